@@ -1,0 +1,44 @@
+# stripescan: `make run` starts the workstation, `make test` runs the whole suite.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: run test lint typecheck pytest chromium train bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	# torch first, pinned: this version installs from the CPU-only wheel on disk.
+	$(BIN)/pip install -q torch==2.13.0
+	$(BIN)/pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/stripescan serve
+
+chromium:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  echo "installing Debian's chromium for the browser tests"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium) \
+	  || (sudo apt-get update -qq && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium); }
+
+lint: $(STAMP)
+	$(BIN)/ruff check backend tests examples docs
+
+typecheck: $(STAMP)
+	$(BIN)/mypy backend/stripescan
+
+pytest: $(STAMP) chromium
+	$(BIN)/pytest -q
+
+test: lint typecheck pytest
+
+train: $(STAMP)
+	$(BIN)/stripescan train
+
+bench: $(STAMP)
+	$(BIN)/stripescan bench
+
+clean:
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

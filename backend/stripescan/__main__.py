@@ -1,0 +1,5 @@
+import sys
+
+from stripescan.cli import main
+
+sys.exit(main())

@@ -1,0 +1,30 @@
+"""Sub-commands of the ``stripescan`` CLI: one module each, see ``stripescan.cli``."""
+
+from __future__ import annotations
+
+import json
+import sys
+from typing import Any
+
+
+class UsageError(Exception):
+    """Bad input on the command line: exit code 2 and one line on stderr."""
+
+
+def emit(args: Any, payload: Any, text: str) -> None:
+    """Print ``payload`` as JSON when ``--json`` was given, else ``text``."""
+    if getattr(args, "json", False):
+        json.dump(payload, sys.stdout, indent=2, default=_default)
+        sys.stdout.write("\n")
+    else:
+        print(text)
+
+
+def _default(obj: Any) -> Any:
+    import numpy as np
+
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")

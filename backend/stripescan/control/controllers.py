@@ -1,0 +1,359 @@
+"""Exposure controllers: the paper's linear iteration (eq. 13) and a secant controller.
+
+A controller is a pure step ``step(state, measurement) -> (state, next_exposure_ms)``
+over frozen dataclasses: the scan loop keeps the state, captures the next frame at
+``next_exposure_ms`` and measures its average stripe width (ASW).
+
+Every frame is classified first, the same way for all controllers:
+
+- in band: a measured ASW within ``band_px`` (an effective image, paper sec. 6.5);
+- dark: no ASW (no effective column) and the frame is not saturated: the stripe is
+  under-exposed or absent, so the exposure steps up by ``recover_up_factor``;
+- bright: no ASW on a saturated frame, or an ASW above the band on a frame that is
+  essentially all saturated (``saturated_fraction >= saturated_fraction_max``) or
+  wider than ``too_wide_px`` (theta_w): the width is no longer a trustworthy
+  measure (the BPNN's output tops out at n = 31 px), so the exposure steps down by
+  at least ``recover_down_factor`` (more if eq. 13 asks for more);
+- out of band: any other measured ASW; the controller iterates.
+
+An ASW that is not finite or not positive counts as no ASW, so no step divides by
+zero. Every exposure a controller asks for is clamped to ``exposure_limits_ms``.
+
+The cap Q (``max_iterations``): after Q out-of-band frames in a row that were each
+answered with a new exposure, the next out-of-band frame is answered by holding its
+exposure (action ``"cap_hold"``) and the count restarts. The scan loop can count
+these holds as frames on which the iteration did not converge.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Literal, Protocol
+
+ControllerName = Literal["linear", "secant"]
+Action = Literal["start", "hold", "correct", "iterate", "secant", "recover_up", "recover_down",
+                 "cap_hold"]
+FrameKind = Literal["in_band", "out_of_band", "dark", "bright"]
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """Settings shared by the controllers.
+
+    Attributes:
+        target_px: C_set, the ideal ASW, px (paper sec. 6.2: 10).
+        band_px: (C_min, C_max), the required ASW range, px (paper: 8 to 12).
+        exposure_limits_ms: the camera's (shortest, longest) exposure, ms.
+        max_iterations: Q, out-of-band iterations in a row before one held frame.
+        recover_up_factor: exposure step up on a dark frame (no ASW).
+        recover_down_factor: the least exposure step down on a bright frame.
+        too_wide_px: an ASW above this is "too wide" (theta_w = 25 px).
+        saturated_fraction_max: a frame with at least this fraction of saturated
+            columns is "essentially all saturated".
+        in_band_gain: secant only: fraction (in log exposure) of the correction
+            toward C_set it makes while in band; 0 holds like the paper.
+        deadband_px: secant only: no in-band correction within this of C_set, px.
+        max_step_ratio: secant only: the largest factor one out-of-band step may
+            change the exposure by (up or down).
+        min_step_rel: secant only: two frames whose exposures differ by less than
+            this fraction give no slope.
+        min_delta_asw_px: secant only: two frames whose ASWs differ by less than
+            this give no slope, px.
+        min_elasticity: secant only: a slope with (dC/dT) * T / C below this is
+            too flat to trust.
+        offset_max_frac: secant only: the intercept used is at most this fraction
+            of min(C_set, C(q)), so a step stays finite and positive.
+    """
+
+    target_px: float = 10.0
+    band_px: tuple[float, float] = (8.0, 12.0)
+    exposure_limits_ms: tuple[float, float] = (0.05, 50.0)
+    max_iterations: int = 5
+    recover_up_factor: float = 4.0
+    recover_down_factor: float = 4.0
+    too_wide_px: float = 25.0
+    saturated_fraction_max: float = 0.9
+    in_band_gain: float = 0.85
+    deadband_px: float = 0.25
+    max_step_ratio: float = 16.0
+    min_step_rel: float = 0.1
+    min_delta_asw_px: float = 0.5
+    min_elasticity: float = 0.05
+    offset_max_frac: float = 0.7
+
+    def __post_init__(self) -> None:
+        lo, hi = self.band_px
+        if not 0 < lo < self.target_px < hi:
+            raise ValueError(f"need 0 < band_px[0] < target_px < band_px[1], got "
+                             f"{self.band_px} and {self.target_px}")
+        t_lo, t_hi = self.exposure_limits_ms
+        if not 0 < t_lo < t_hi:
+            raise ValueError(f"need 0 < exposure_limits_ms[0] < [1], got {self.exposure_limits_ms}")
+        if self.max_iterations < 1:
+            raise ValueError(f"max_iterations must be at least 1, got {self.max_iterations}")
+        if not (self.recover_up_factor > 1 and self.recover_down_factor > 1
+                and self.max_step_ratio > 1):
+            raise ValueError("recover_up_factor, recover_down_factor and max_step_ratio "
+                             "must be greater than 1")
+        if self.too_wide_px <= hi:
+            raise ValueError(f"too_wide_px must be above the band, got {self.too_wide_px}")
+        if not 0 <= self.in_band_gain <= 1:
+            raise ValueError(f"in_band_gain must be in [0, 1], got {self.in_band_gain}")
+        if not 0 < self.offset_max_frac < 1:
+            raise ValueError(f"offset_max_frac must be in (0, 1), got {self.offset_max_frac}")
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the controller learns from one frame.
+
+    Attributes:
+        asw_px: the frame's ASW, px; None when no column was effective.
+        exposure_ms: the exposure the frame was taken with, ms.
+        saturated_fraction: fraction of the stripe's columns whose peak is
+            saturated, 0 to 1.
+    """
+
+    asw_px: float | None
+    exposure_ms: float
+    saturated_fraction: float = 0.0
+
+
+@dataclass(frozen=True)
+class ControlState:
+    """A controller's memory between frames.
+
+    Attributes:
+        exposure_ms: the exposure asked for the next frame, ms.
+        iterations: out-of-band frames in a row answered with a new exposure.
+        in_band: whether the last frame was in band (a valid, effective image).
+        action: what the last step did (``"start"`` before the first frame).
+        previous: secant only: (exposure_ms, asw_px) of the last frame when it
+            was a trustworthy measurement, else None.
+        offset_px: secant only: the estimated intercept a of ASW ~ a + b T, px.
+    """
+
+    exposure_ms: float
+    iterations: int = 0
+    in_band: bool = False
+    action: Action = "start"
+    previous: tuple[float, float] | None = None
+    offset_px: float = 0.0
+
+
+class Controller(Protocol):
+    """An exposure controller: a pure step over frozen state."""
+
+    @property
+    def config(self) -> ControlConfig: ...
+
+    def initial_state(self, exposure_ms: float) -> ControlState:
+        """The state before the first frame, which is taken at ``exposure_ms``."""
+        ...
+
+    def step(self, state: ControlState, measurement: Measurement) -> tuple[ControlState, float]:
+        """Learn from one frame; return the new state and the next exposure, ms."""
+        ...
+
+
+# -- shared rules -----------------------------------------------------------------
+
+
+def classify(measurement: Measurement, config: ControlConfig) -> FrameKind:
+    """Which of in_band, out_of_band, dark or bright a frame is (see the module doc)."""
+    asw = measurement.asw_px
+    saturated = measurement.saturated_fraction >= config.saturated_fraction_max
+    if asw is None or not math.isfinite(asw) or asw <= 0:
+        return "bright" if saturated else "dark"
+    lo, hi = config.band_px
+    if lo <= asw <= hi:
+        return "in_band"
+    if asw > hi and (saturated or asw > config.too_wide_px):
+        return "bright"
+    return "out_of_band"
+
+
+def in_band(asw_px: float | None, config: ControlConfig) -> bool:
+    """Whether an ASW lies in the required range (a valid frame, paper sec. 6.5)."""
+    return asw_px is not None and config.band_px[0] <= asw_px <= config.band_px[1]
+
+
+def clamp_exposure(exposure_ms: float, config: ControlConfig) -> float:
+    """An exposure clamped to the camera's limits, ms."""
+    lo, hi = config.exposure_limits_ms
+    return min(max(exposure_ms, lo), hi)
+
+
+def _exposure(measurement: Measurement) -> float:
+    t = measurement.exposure_ms
+    if not (math.isfinite(t) and t > 0):
+        raise ValueError(f"measurement.exposure_ms must be positive and finite, got {t}")
+    return t
+
+
+def _recover(kind: FrameKind, measurement: Measurement, config: ControlConfig) -> tuple[float, Action]:
+    """Next exposure and action for a dark or bright frame."""
+    t = measurement.exposure_ms
+    if kind == "dark":
+        return t * config.recover_up_factor, "recover_up"
+    ratio = 1.0 / config.recover_down_factor
+    asw = measurement.asw_px
+    if asw is not None and math.isfinite(asw) and asw > 0:
+        ratio = min(ratio, config.target_px / asw)
+    return t * ratio, "recover_down"
+
+
+def _initial(exposure_ms: float, config: ControlConfig) -> ControlState:
+    if not (math.isfinite(exposure_ms) and exposure_ms > 0):
+        raise ValueError(f"exposure_ms must be positive and finite, got {exposure_ms}")
+    return ControlState(exposure_ms=clamp_exposure(exposure_ms, config))
+
+
+# -- the paper's linear iteration -----------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LinearIteration:
+    """The paper's linear iteration, eq. 13: ``T(q+1) = C_set / C(q) * T(q)``.
+
+    The line through the origin and (T(q), C(q)) is taken for the ASW(T) curve.
+    In band the exposure is kept (the paper stops iterating); out of band it
+    iterates, with the recovery rules and the cap Q of the module doc.
+    """
+
+    config: ControlConfig = field(default_factory=ControlConfig)
+
+    def initial_state(self, exposure_ms: float) -> ControlState:
+        return _initial(exposure_ms, self.config)
+
+    def step(self, state: ControlState, measurement: Measurement) -> tuple[ControlState, float]:
+        cfg = self.config
+        t = _exposure(measurement)
+        kind = classify(measurement, cfg)
+        if kind == "in_band":
+            return replace(state, exposure_ms=t, iterations=0, in_band=True, action="hold"), t
+        if state.iterations >= cfg.max_iterations:
+            held = clamp_exposure(t, cfg)
+            return replace(state, exposure_ms=held, iterations=0, in_band=False,
+                           action="cap_hold"), held
+        action: Action
+        if kind == "out_of_band":
+            assert measurement.asw_px is not None
+            nxt, action = t * cfg.target_px / measurement.asw_px, "iterate"  # eq. 13
+        else:
+            nxt, action = _recover(kind, measurement, cfg)
+        nxt = clamp_exposure(nxt, cfg)
+        return replace(state, exposure_ms=nxt, iterations=state.iterations + 1, in_band=False,
+                       action=action), nxt
+
+
+# -- ours: the secant controller --------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SecantController:
+    """Eq. 13 with an intercept: the ASW(T) line need not pass through the origin.
+
+    With the intercept a of ``ASW ~ a + b T`` estimated from the last two
+    trustworthy frames (a secant), the step is
+
+        T(q+1) = T(q) * (C_set - a) / (C(q) - a),
+
+    which is eq. 13 for a = 0 and lands on C_set in one step on any affine curve.
+    The intercept comes from ``b = (C(q) - C(q-1)) / (T(q) - T(q-1))``,
+    ``a = C(q) - b T(q)`` when the pair is informative (exposures and ASWs far
+    enough apart, b positive and not too flat); otherwise the last estimate is
+    kept, and a falling slope resets it to 0: the paper's linear iteration. The
+    intercept used is clamped to at most ``offset_max_frac * min(C_set, C(q))``
+    (and at least -C_set), and an out-of-band step to ``max_step_ratio``.
+
+    Unlike the paper, it keeps correcting in band: the step's ratio raised to
+    ``in_band_gain`` (a damped move toward C_set; none within ``deadband_px``).
+    Keeping the ASW centred as the surface changes along a scan leaves more
+    margin before the next frame leaves the band.
+    """
+
+    config: ControlConfig = field(default_factory=ControlConfig)
+
+    def initial_state(self, exposure_ms: float) -> ControlState:
+        return _initial(exposure_ms, self.config)
+
+    def step(self, state: ControlState, measurement: Measurement) -> tuple[ControlState, float]:
+        cfg = self.config
+        t = _exposure(measurement)
+        kind = classify(measurement, cfg)
+        if kind in ("dark", "bright"):
+            if state.iterations >= cfg.max_iterations:
+                held = clamp_exposure(t, cfg)
+                return replace(state, exposure_ms=held, iterations=0, in_band=False,
+                               action="cap_hold", previous=None), held
+            nxt = clamp_exposure(_recover(kind, measurement, cfg)[0], cfg)
+            recovery: Action = "recover_up" if kind == "dark" else "recover_down"
+            return replace(state, exposure_ms=nxt, iterations=state.iterations + 1,
+                           in_band=False, action=recovery, previous=None), nxt
+
+        asw = measurement.asw_px
+        assert asw is not None
+        offset = self._offset(state, t, asw)
+        a = max(min(offset, cfg.offset_max_frac * min(cfg.target_px, asw)), -cfg.target_px)
+        ratio = (cfg.target_px - a) / (asw - a)
+        state = replace(state, previous=(t, asw), offset_px=offset)
+        if kind == "in_band":
+            if abs(asw - cfg.target_px) <= cfg.deadband_px or cfg.in_band_gain == 0:
+                return replace(state, exposure_ms=t, iterations=0, in_band=True,
+                               action="hold"), t
+            nxt = clamp_exposure(t * ratio**cfg.in_band_gain, cfg)
+            return replace(state, exposure_ms=nxt, iterations=0, in_band=True,
+                           action="correct"), nxt
+        if state.iterations >= cfg.max_iterations:
+            held = clamp_exposure(t, cfg)
+            return replace(state, exposure_ms=held, iterations=0, in_band=False,
+                           action="cap_hold"), held
+        ratio = min(max(ratio, 1.0 / cfg.max_step_ratio), cfg.max_step_ratio)
+        nxt = clamp_exposure(t * ratio, cfg)
+        action: Action = "iterate" if a == 0 else "secant"
+        return replace(state, exposure_ms=nxt, iterations=state.iterations + 1, in_band=False,
+                       action=action), nxt
+
+    def _offset(self, state: ControlState, exposure_ms: float, asw_px: float) -> float:
+        """The intercept estimate after this frame, px (see the class doc)."""
+        cfg = self.config
+        if state.previous is None:
+            return state.offset_px
+        t0, c0 = state.previous
+        dt, dc = exposure_ms - t0, asw_px - c0
+        if abs(dt) < cfg.min_step_rel * max(t0, exposure_ms) or abs(dc) < cfg.min_delta_asw_px:
+            return state.offset_px
+        slope = dc / dt
+        if slope <= 0:
+            return 0.0
+        if slope * exposure_ms / asw_px < cfg.min_elasticity:
+            return state.offset_px
+        a = asw_px - slope * exposure_ms
+        return max(min(a, cfg.offset_max_frac * cfg.target_px), -cfg.target_px)
+
+
+# -- registry ---------------------------------------------------------------------------
+
+CONTROLLERS: dict[str, Callable[[ControlConfig], Controller]] = {
+    "linear": LinearIteration,
+    "secant": SecantController,
+}
+"""Controllers by name; "linear" (the paper's eq. 13) is the default."""
+
+DEFAULT_CONTROLLER: ControllerName = "linear"
+
+
+def make_controller(
+    name: ControllerName = DEFAULT_CONTROLLER, config: ControlConfig | None = None
+) -> Controller:
+    """A controller by its registry name, with ``config`` (defaults: ``ControlConfig()``)."""
+    try:
+        factory = CONTROLLERS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown controller {name!r}; choose one of {', '.join(sorted(CONTROLLERS))}"
+        ) from None
+    return factory(config if config is not None else ControlConfig())

@@ -1,0 +1,23 @@
+"""Devices: the simulated camera, laser and stage, and their interfaces."""
+
+from stripescan.hardware.devices import Camera, DeviceError, Frame, FrameTruth, Rig, Stage
+from stripescan.hardware.laser import LaserModel
+from stripescan.hardware.render import Optics
+from stripescan.hardware.rig import Faults, RigGeometry, SimulatedRig, make_calibration
+from stripescan.hardware.sensor import SensorModel
+
+__all__ = [
+    "Camera",
+    "DeviceError",
+    "Faults",
+    "Frame",
+    "FrameTruth",
+    "LaserModel",
+    "Optics",
+    "Rig",
+    "RigGeometry",
+    "SensorModel",
+    "SimulatedRig",
+    "Stage",
+    "make_calibration",
+]

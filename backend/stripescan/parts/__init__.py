@@ -1,0 +1,24 @@
+"""Parts: manifests (geometry + material + scan range), loading and validation."""
+
+from stripescan.parts.manifest import (
+    SAMPLE_PARTS_DIR,
+    Part,
+    PartError,
+    list_parts,
+    load_part,
+    parse_manifest,
+    read_manifest,
+)
+from stripescan.parts.material import PRESETS, Material
+
+__all__ = [
+    "PRESETS",
+    "SAMPLE_PARTS_DIR",
+    "Material",
+    "Part",
+    "PartError",
+    "list_parts",
+    "load_part",
+    "parse_manifest",
+    "read_manifest",
+]

@@ -1,0 +1,110 @@
+"""Surface materials at the laser's wavelength (650 nm).
+
+A material is what the image formation needs to turn laser irradiance into
+radiance toward the camera: a diffuse (Lambertian) albedo, a Cook-Torrance
+specular lobe, and a scattering tail (subsurface light transport in resin and
+plastic, haze of rough metal) that re-emits a fraction of the light at a
+distance from where it entered, with an exponential kernel exp(-|d|/l) / (2 l).
+
+Preset values and where they come from (typical handbook figures; the
+simulator's job is the right trends, not one laboratory's sample):
+
+- matt ceramic: diffuse albedo ~0.8 (white alumina/glazed-free ceramic, visible
+  reflectance 0.75-0.85); volume scattering of polycrystalline alumina, l ~0.1 mm.
+- aluminium (machined/stamped): Fresnel F0 ~0.91 at 650 nm (Rakic 1995 optical
+  constants), GGX roughness 0.1-0.3, small diffuse part from surface defects.
+- stainless steel: F0 ~0.60 at 650 nm (Johnson & Christy-like constants for Fe/Cr
+  alloys), roughness ~0.15, weak haze.
+- pink / brown resin (filled epoxy/urethane casting resin): diffuse albedo
+  ~0.55 / ~0.25 at 650 nm (red light passes pink pigment, is absorbed more by
+  brown), dielectric gloss F0 ~0.04, strong subsurface scattering l 0.2-1 mm.
+- black plastic (carbon-black ABS): diffuse ~0.01-0.03 (0.012 here), gloss lobe F0 0.04 with
+  roughness ~0.35, no useful subsurface light.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Material:
+    """Reflectance of a surface at 650 nm.
+
+    Attributes:
+        name: a label for people.
+        albedo: diffuse (Lambertian) albedo, 0..1.
+        specular_f0: Fresnel reflectance at normal incidence of the specular lobe, 0..1.
+        roughness: GGX alpha of the specular lobe (0.02 mirror-like .. 1 very rough).
+        scatter_fraction: fraction of the diffusely returned light that leaves the
+            surface through the scattering tail instead of at the entry point, 0..1.
+        scatter_length_mm: mean distance l of the tail's kernel exp(-|d|/l)/(2l), mm.
+        speckle_contrast: contrast (std/mean) of the laser speckle on this surface, 0..1.
+    """
+
+    name: str
+    albedo: float
+    specular_f0: float = 0.04
+    roughness: float = 0.3
+    scatter_fraction: float = 0.0
+    scatter_length_mm: float = 0.2
+    speckle_contrast: float = 0.05
+
+    def __post_init__(self) -> None:
+        for key in ("albedo", "specular_f0", "scatter_fraction", "speckle_contrast"):
+            value = getattr(self, key)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"material.{key} must be within [0, 1], got {value}")
+        if not 0.01 <= self.roughness <= 1.0:
+            raise ValueError(f"material.roughness must be within [0.01, 1], got {self.roughness}")
+        if not 0.001 <= self.scatter_length_mm <= 10.0:
+            raise ValueError(
+                f"material.scatter_length_mm must be within [0.001, 10], got {self.scatter_length_mm}"
+            )
+
+
+PRESETS: dict[str, Material] = {
+    "matt_ceramic": Material("matt ceramic", albedo=0.80, specular_f0=0.03, roughness=0.6,
+                             scatter_fraction=0.35, scatter_length_mm=0.12),
+    "aluminum": Material("stamped aluminium", albedo=0.06, specular_f0=0.91, roughness=0.22,
+                         scatter_fraction=0.30, scatter_length_mm=0.15, speckle_contrast=0.15),
+    "stainless": Material("stainless steel", albedo=0.04, specular_f0=0.60, roughness=0.15,
+                          scatter_fraction=0.25, scatter_length_mm=0.12, speckle_contrast=0.15),
+    "pink_resin": Material("pink resin", albedo=0.55, specular_f0=0.04, roughness=0.25,
+                           scatter_fraction=0.60, scatter_length_mm=0.35),
+    "brown_resin": Material("brown resin", albedo=0.25, specular_f0=0.04, roughness=0.25,
+                            scatter_fraction=0.50, scatter_length_mm=0.25),
+    "black_plastic": Material("black plastic", albedo=0.012, specular_f0=0.04, roughness=0.35,
+                              scatter_fraction=0.05, scatter_length_mm=0.05),
+    "white_plastic": Material("white ABS", albedo=0.70, specular_f0=0.04, roughness=0.3,
+                              scatter_fraction=0.45, scatter_length_mm=0.25),
+}
+
+MATERIAL_FIELDS = tuple(f.name for f in fields(Material))
+
+
+def material_from_spec(spec: dict[str, Any]) -> Material:
+    """Build a material from a manifest table: ``preset`` plus optional overrides.
+
+    Raises:
+        KeyError: with the offending field name when a field is unknown.
+        ValueError: when a value is out of range (the message names the field).
+    """
+    spec = dict(spec)
+    preset = spec.pop("preset", None)
+    if preset is not None:
+        if preset not in PRESETS:
+            raise ValueError(
+                f"material.preset: unknown preset {preset!r} (known: {', '.join(sorted(PRESETS))})"
+            )
+        base = {f: getattr(PRESETS[preset], f) for f in MATERIAL_FIELDS}
+    else:
+        base = {"name": "custom"}
+    for key, value in spec.items():
+        if key not in MATERIAL_FIELDS:
+            raise KeyError(f"material.{key}")
+        base[key] = value
+    if "albedo" not in base:
+        raise ValueError("material.albedo: required when no preset is given")
+    return Material(**base)

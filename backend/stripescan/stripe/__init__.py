@@ -1,0 +1,53 @@
+"""Stripe width and centres: the scientific core (paper sec. 3, 6.1, 6.2).
+
+Pure functions over (H, W) gray images whose stripe runs across the columns:
+
+- :func:`measure_asw`: the average stripe width (ASW, eq. 3) by the BPNN
+  (eq. 1-2) or by Gaussian fitting (eq. 4-8).
+- :func:`extract_centers`: sub-pixel centres by the gray gravity or Steger's method.
+- :func:`smoothness`: AVR and RMSE of a centre line about its moving least
+  squares fit (Table 2).
+
+Training (torch) lives in :mod:`stripescan.stripe.train` and the simulated data
+sets in :mod:`stripescan.stripe.simdata`; neither is imported here.
+"""
+
+from stripescan.stripe.asw import AswResult, WidthMethod, measure_asw, profile_widths
+from stripescan.stripe.bpnn import BpnnModel, load_model, read_model, save_model
+from stripescan.stripe.centers import (
+    THETA_W_PX,
+    CenterMethod,
+    Centers,
+    extract_centers,
+    gravity_rows,
+    steger_rows,
+)
+from stripescan.stripe.gaussfit import GaussFit, column_background, gaussian_fit
+from stripescan.stripe.profiles import THETA_G, Profiles, extract_profiles
+from stripescan.stripe.smoothness import Smoothness, mls_fit, smoothness
+
+__all__ = [
+    "THETA_G",
+    "THETA_W_PX",
+    "AswResult",
+    "BpnnModel",
+    "CenterMethod",
+    "Centers",
+    "GaussFit",
+    "Profiles",
+    "Smoothness",
+    "WidthMethod",
+    "column_background",
+    "extract_centers",
+    "extract_profiles",
+    "gaussian_fit",
+    "gravity_rows",
+    "load_model",
+    "measure_asw",
+    "mls_fit",
+    "profile_widths",
+    "read_model",
+    "save_model",
+    "smoothness",
+    "steger_rows",
+]

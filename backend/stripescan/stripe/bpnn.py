@@ -1,0 +1,116 @@
+"""The BPNN stripe-width model, inference in numpy (paper sec. 3.1, eq. 1-2).
+
+A 31-13-1 network without biases, as the paper writes it: the input is the
+31-pixel window centred on the column's peak, normalised as gray / 255 (so
+saturation stays visible to the network); the hidden layer is
+``B = sigmoid(W A)`` (eq. 1) and the output ``C_v = n * sigmoid(H B)`` (eq. 2),
+n = 31, so widths lie in (0, 31) px.
+
+Torch is not imported here: a frame's widths are one (V, 31) @ (31, 13)
+float32 product and two sigmoids. Training lives in :mod:`stripescan.stripe.train`.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+N_INPUT = 31
+"""n: input neurons, the window length; also the output scale (px)."""
+N_HIDDEN = 13
+"""m: hidden neurons."""
+
+MODELS_DIR = Path(__file__).resolve().parents[3] / "models"
+"""The repository's ``models/`` directory, where the trained weights ship."""
+DEFAULT_MODEL_PATH = MODELS_DIR / "bpnn.npz"
+
+
+@dataclass(frozen=True)
+class BpnnModel:
+    """Weights of the trained 31-13-1 network.
+
+    Attributes:
+        W: (13, 31) float32 input -> hidden weights w_ij (eq. 1), on gray / 255 inputs.
+        H: (13,) float32 hidden -> output weights h_k (eq. 2).
+        n: output scale, px (31: the widest width the network can give).
+    """
+
+    W: npt.NDArray[np.float32]
+    H: npt.NDArray[np.float32]
+    n: float = float(N_INPUT)
+
+    def __post_init__(self) -> None:
+        if self.W.ndim != 2 or self.H.shape != (self.W.shape[0],):
+            raise ValueError(
+                f"inconsistent BPNN weights: W {self.W.shape}, H {self.H.shape}"
+            )
+
+    @functools.cached_property
+    def _w_gray(self) -> npt.NDArray[np.float32]:
+        """(31, 13) W^T with the 1/255 normalisation folded in."""
+        return np.ascontiguousarray((self.W.T / np.float32(255.0)).astype(np.float32))
+
+    def widths(self, windows: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
+        """Width C_v of each profile (eq. 1-2).
+
+        Args:
+            windows: (V, 31) gray on the 0..255 scale (uint8 or float).
+
+        Returns:
+            (V,) float32 widths, px, in (0, n).
+        """
+        if windows.shape[0] == 0:
+            return np.zeros(0, dtype=np.float32)
+        if windows.ndim != 2 or windows.shape[1] != self.W.shape[1]:
+            raise ValueError(
+                f"expected (V, {self.W.shape[1]}) windows, got shape {windows.shape}"
+            )
+        x = windows.astype(np.float32, copy=False)
+        hidden = _sigmoid(x @ self._w_gray)  # B, eq. 1
+        return np.float32(self.n) * _sigmoid(hidden @ self.H)  # C_v, eq. 2
+
+
+def _sigmoid(z: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+    """1 / (1 + exp(-z)), written with tanh so large |z| cannot overflow."""
+    out = np.tanh(z * np.float32(0.5))
+    out *= np.float32(0.5)
+    out += np.float32(0.5)
+    return out
+
+
+def save_model(model: BpnnModel, path: str | Path) -> None:
+    """Write the weights to an ``.npz`` file (W, H, n)."""
+    np.savez(Path(path), W=model.W, H=model.H, n=np.float64(model.n))
+
+
+def read_model(path: str | Path) -> BpnnModel:
+    """Read weights written by :func:`save_model`.
+
+    Raises:
+        FileNotFoundError: no model at ``path`` (run ``stripescan train``).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no BPNN model at {path}; run `stripescan train`")
+    with np.load(path) as data:
+        return BpnnModel(
+            W=np.asarray(data["W"], dtype=np.float32),
+            H=np.asarray(data["H"], dtype=np.float32),
+            n=float(data["n"]),
+        )
+
+
+@functools.lru_cache(maxsize=4)
+def _cached_model(path: str, mtime_ns: int) -> BpnnModel:
+    return read_model(path)
+
+
+def load_model(path: str | Path | None = None) -> BpnnModel:
+    """The BPNN from ``path`` (default ``models/bpnn.npz``), cached while the file is unchanged."""
+    p = Path(path) if path is not None else DEFAULT_MODEL_PATH
+    mtime = p.stat().st_mtime_ns if p.is_file() else -1
+    return _cached_model(str(p), mtime)

@@ -1,0 +1,223 @@
+"""Sub-pixel stripe centres, one per usable column (paper sec. 6.2, 6.4).
+
+A column gives a centre when its peak reaches ``theta_g`` and its width C_v is
+at most ``theta_w`` = 25 px (wider profiles are extremely over-exposed and give
+no point). Two methods:
+
+- ``"gravity"``: the gray gravity method on the 31-pixel window of the paper.
+  The gray above a threshold ``b + 0.1 (peak - b)`` is weighted, ``b`` being the
+  window's dark level (the darker of its two 3-pixel ends): without it the
+  dark offset pulls every centre towards the integer peak and the read noise
+  of 31 samples at up to 15 px lever arm dominates the error.
+- ``"steger"``: Steger's method (IEEE PAMI 1998): the Hessian of the
+  Gaussian-smoothed image at the peak gives the stripe's normal ``n`` and the
+  sub-pixel extremum along it, ``t = -(n . grad) / (n^T Hess n)``; the centre
+  row is where the stripe's tangent through that point meets the column.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from stripescan.stripe.bpnn import BpnnModel, load_model
+from stripescan.stripe.profiles import THETA_G, Profiles, extract_profiles
+
+THETA_W_PX = 25.0
+"""Maximum width C_v of a profile that gives a centre, px (paper sec. 6.2)."""
+
+CenterMethod = Literal["gravity", "steger"]
+
+_GRAVITY_FRACTION = 0.1
+
+
+@dataclass(frozen=True)
+class Centers:
+    """Stripe centres of one frame.
+
+    Attributes:
+        columns: (N,) int64 image column of each centre.
+        rows: (N,) float64 sub-pixel row of the stripe centre in that column.
+        widths: (N,) float64 BPNN width C_v of those columns, px.
+        method: "gravity" or "steger".
+        sampled: columns examined at the sampling interval.
+        dark: sampled columns below theta_g (under-exposed, shadow or self-block).
+        too_wide: effective columns skipped because C_v > theta_w.
+    """
+
+    columns: npt.NDArray[np.int64]
+    rows: npt.NDArray[np.float64]
+    widths: npt.NDArray[np.float64]
+    method: CenterMethod
+    sampled: int
+    dark: int
+    too_wide: int
+
+    @property
+    def count(self) -> int:
+        """N, the number of centres."""
+        return int(self.columns.size)
+
+
+def gravity_rows(profiles: Profiles) -> npt.NDArray[np.float64]:
+    """Gray gravity centre of each profile's 31-pixel window, image rows.
+
+    Args:
+        profiles: V effective profiles.
+
+    Returns:
+        (V,) float64 sub-pixel rows.
+    """
+    win = profiles.windows.astype(np.float32)
+    if win.shape[0] == 0:
+        return np.zeros(0)
+    h = profiles.half_window
+    dark = np.minimum(win[:, :3].mean(axis=1), win[:, -3:].mean(axis=1))
+    peak = profiles.peak_gray.astype(np.float32)
+    threshold = dark + np.float32(_GRAVITY_FRACTION) * (peak - dark)
+    weight = win - threshold[:, None]
+    np.maximum(weight, 0.0, out=weight)
+    offsets = np.arange(-h, h + 1, dtype=np.float32)
+    total = weight.sum(axis=1)
+    moment = weight @ offsets
+    shift = moment / np.maximum(total, np.float32(1e-6))
+    return profiles.peak_rows + shift.astype(np.float64)
+
+
+def steger_rows(
+    image: npt.NDArray[np.generic],
+    columns: npt.NDArray[np.int64],
+    peak_rows: npt.NDArray[np.int64],
+    *,
+    sigma_px: float,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+    """Steger's sub-pixel line centre at each column (row where the line crosses it).
+
+    Args:
+        image: (H, W) gray image.
+        columns: (V,) columns.
+        peak_rows: (V,) integer rows to start from (the column peaks).
+        sigma_px: scale of the Gaussian derivatives, px (>= half the stripe width / sqrt 3).
+
+    Returns:
+        rows (V,) float64 and ok (V,) bool: a bright line's extremum was found
+        within 1 px of the pixel it was evaluated at.
+    """
+    img = np.asarray(image, dtype=np.float32)
+    radius = int(np.ceil(3.0 * sigma_px))
+    t = np.arange(-radius, radius + 1, dtype=np.float64)
+    g = np.exp(-0.5 * (t / sigma_px) ** 2)
+    g /= g.sum()
+    g1 = -t / sigma_px**2 * g  # derivative of the kernel
+    g2 = (t * t / sigma_px**4 - 1.0 / sigma_px**2) * g
+    g2 -= g2.mean()  # a flat image has no curvature
+    # Patch values I(r + i, c + j); the smoothed derivative at (r, c) is
+    # sum_ij I(r + i, c + j) k_row(-i) k_col(-j), so odd kernels change sign.
+    kernels = {
+        "r": (-g1, g),
+        "c": (g, -g1),
+        "rr": (g2, g),
+        "cc": (g, g2),
+        "rc": (-g1, -g1),
+    }
+    centre = peak_rows.astype(np.int64).copy()
+    rows = np.full(columns.size, np.nan)
+    ok = np.zeros(columns.size, dtype=bool)
+    todo = np.arange(columns.size)
+    for _pass in range(2):
+        if todo.size == 0:
+            break
+        patch = _patches(img, columns[todo], centre[todo], radius)
+        d = {k: np.einsum("vij,i,j->v", patch, kr, kc) for k, (kr, kc) in kernels.items()}
+        # Hessian in (row, col); the normal is the eigenvector of the most negative eigenvalue.
+        hrr, hcc, hrc = d["rr"], d["cc"], d["rc"]
+        half_diff = 0.5 * (hrr - hcc)
+        root = np.sqrt(half_diff**2 + hrc**2)
+        lam = 0.5 * (hrr + hcc) - root
+        nr, nc = hrc, lam - hrr  # (H - lam I) n = 0, first row
+        alt = np.abs(nr) + np.abs(nc) < 1e-12
+        nr = np.where(alt, lam - hcc, nr)
+        nc = np.where(alt, hrc, nc)
+        norm = np.hypot(nr, nc)
+        norm[norm == 0] = 1.0
+        nr, nc = nr / norm, nc / norm
+        curv = nr * nr * hrr + 2.0 * nr * nc * hrc + nc * nc * hcc
+        grad_n = nr * d["r"] + nc * d["c"]
+        safe = (lam < 0) & (curv < 0) & (np.abs(nr) > 0.2)
+        tt = np.where(safe, -grad_n / np.where(curv < 0, curv, -1.0), 0.0)
+        delta = np.where(safe, tt / np.where(np.abs(nr) > 0.2, nr, 1.0), np.inf)
+        inside = np.abs(delta) <= 0.5
+        done = todo[inside]
+        rows[done] = centre[done] + delta[inside]
+        ok[done] = True
+        near = np.isfinite(delta) & ~inside & (np.abs(delta) <= 1.5)
+        moved = todo[near]
+        centre[moved] += np.round(delta[near]).astype(np.int64)
+        todo = moved
+    return rows, ok
+
+
+def _patches(
+    img: npt.NDArray[np.float32],
+    columns: npt.NDArray[np.int64],
+    rows: npt.NDArray[np.int64],
+    radius: int,
+) -> npt.NDArray[np.float32]:
+    """(V, 2r+1, 2r+1) neighbourhoods of (rows, columns), the border replicated."""
+    h, w = img.shape
+    off = np.arange(-radius, radius + 1)
+    rr = np.clip(rows[:, None] + off, 0, h - 1)
+    cc = np.clip(columns[:, None] + off, 0, w - 1)
+    return img[rr[:, :, None], cc[:, None, :]]
+
+
+def extract_centers(
+    image: npt.ArrayLike,
+    *,
+    method: CenterMethod = "gravity",
+    theta_g: float = THETA_G,
+    theta_w: float = THETA_W_PX,
+    interval: int = 1,
+    model: BpnnModel | None = None,
+) -> Centers:
+    """Sub-pixel stripe centre of each usable column of a frame.
+
+    Args:
+        image: (H, W) gray image, 0..255 scale, stripe across the columns.
+        method: "gravity" (the paper's, fast) or "steger" (Hessian based).
+        theta_g: minimum peak gray of an effective column, DN.
+        theta_w: maximum width C_v (BPNN) of a column that gives a centre, px.
+        interval: sampling interval, px (1: every column).
+        model: BPNN weights for C_v; the shipped model by default.
+
+    Returns:
+        The :class:`Centers`.
+    """
+    img = np.asarray(image)
+    profiles = extract_profiles(img, theta_g=theta_g, interval=interval)
+    net = model if model is not None else load_model()
+    widths = net.widths(profiles.windows).astype(np.float64)
+    keep = np.flatnonzero(widths <= theta_w)
+    columns = profiles.columns[keep]
+    if method == "gravity":
+        rows = gravity_rows(profiles)[keep]
+    elif method == "steger":
+        scale = float(np.median(widths[keep])) / (2.0 * np.sqrt(3.0)) if keep.size else 1.0
+        rows, ok = steger_rows(
+            img, columns, profiles.peak_rows[keep], sigma_px=max(scale, 1.0)
+        )
+        keep, columns, rows = keep[ok], columns[ok], rows[ok]
+    else:
+        raise ValueError(f"unknown centre method {method!r}; expected 'gravity' or 'steger'")
+    return Centers(
+        columns=columns,
+        rows=rows,
+        widths=widths[keep],
+        method=method,
+        sampled=profiles.sampled,
+        dark=profiles.sampled - profiles.columns.size,
+        too_wide=int((widths > theta_w).sum()),
+    )
