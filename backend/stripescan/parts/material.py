@@ -67,7 +67,7 @@ class Material:
 PRESETS: dict[str, Material] = {
     "matt_ceramic": Material("matt ceramic", albedo=0.80, specular_f0=0.03, roughness=0.6,
                              scatter_fraction=0.35, scatter_length_mm=0.12),
-    "aluminum": Material("stamped aluminium", albedo=0.06, specular_f0=0.91, roughness=0.22,
+    "aluminum": Material("stamped aluminium", albedo=0.06, specular_f0=0.91, roughness=0.15,
                          scatter_fraction=0.30, scatter_length_mm=0.15, speckle_contrast=0.15),
     "stainless": Material("stainless steel", albedo=0.04, specular_f0=0.60, roughness=0.15,
                           scatter_fraction=0.25, scatter_length_mm=0.12, speckle_contrast=0.15),

@@ -1,0 +1,48 @@
+"""Ta and Tb (paper sec. 6.3): the exposures adaptive control settles to at two
+intersection profiles of a part — by default its most and least reflective ones."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stripescan.control import ControlConfig, Measurement, make_controller
+from stripescan.hardware.devices import Rig
+from stripescan.hardware.rig import SimulatedRig
+from stripescan.parts import load_part
+from stripescan.stripe import measure_asw
+
+
+def settle_exposure(rig: Rig, stage_mm: float, *, start_ms: float = 2.0,
+                    controller: str = "linear", max_frames: int = 12,
+                    config: ControlConfig | None = None) -> float | None:
+    """Iterate the controller on one profile until its ASW is in band.
+
+    Returns:
+        the settled exposure, ms; None when the band is not reached in ``max_frames``.
+    """
+    cc = config or ControlConfig(exposure_limits_ms=rig.camera.exposure_limits_ms)
+    ctrl = make_controller(controller, cc)  # type: ignore[arg-type]
+    state = ctrl.initial_state(start_ms)
+    exposure = start_ms
+    for _ in range(max_frames):
+        frame = rig.capture(exposure, stage_mm)
+        asw = measure_asw(frame.image, interval=10)
+        if asw.asw is not None and cc.band_px[0] <= asw.asw <= cc.band_px[1]:
+            return frame.exposure_ms
+        state, exposure = ctrl.step(state, Measurement(asw.asw, frame.exposure_ms))
+    return None
+
+
+def find_ta_tb(part_name: str, *, controller: str = "linear", seed: int = 0,
+               profiles: int = 9) -> tuple[float, float]:
+    """Ta (most reflective profile: shortest settled exposure) and Tb (least
+    reflective: longest), from ``profiles`` positions spread over the scan range."""
+    part = load_part(part_name)
+    rig = SimulatedRig(part, seed=seed)
+    lo, hi = part.scan_range_mm
+    settled = [settle_exposure(rig, float(y), controller=controller)
+               for y in np.linspace(lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo), profiles)]
+    found = [t for t in settled if t is not None]
+    if not found:
+        raise RuntimeError(f"{part_name}: adaptive control reached the band on no profile")
+    return float(min(found)), float(max(found))
