@@ -159,11 +159,11 @@ class Calibration:
             fx=float(cam["fx"]), fy=float(cam["fy"]), cx=float(cam["cx"]), cy=float(cam["cy"]),
             width=int(cam["width"]), height=int(cam["height"]),
             dist_coeffs=tuple(float(v) for v in cam.get("dist_coeffs", [0.0] * 5)),
-            R_sensor_camera=tuple(tuple(float(v) for v in r) for r in data["R_sensor_camera"]),
-            t_sensor_camera=tuple(float(v) for v in data["t_sensor_camera_mm"]),  # type: ignore[arg-type]
-            laser_normal_s=tuple(float(v) for v in data["laser_plane"]["normal_s"]),  # type: ignore[arg-type]
+            R_sensor_camera=tuple(_vec3(r) for r in data["R_sensor_camera"]),
+            t_sensor_camera=_vec3(data["t_sensor_camera_mm"]),
+            laser_normal_s=_vec3(data["laser_plane"]["normal_s"]),
             laser_d_mm=float(data["laser_plane"]["d_mm"]),
-            scan_dir_s=tuple(float(v) for v in data.get("scan_dir_s", [0.0, 1.0, 0.0])),  # type: ignore[arg-type]
+            scan_dir_s=_vec3(data.get("scan_dir_s", [0.0, 1.0, 0.0])),
         )
 
     def save(self, path: str | Path) -> None:
@@ -174,11 +174,17 @@ class Calibration:
         return cls.from_dict(json.loads(Path(path).read_text()))
 
 
+def _vec3(values: Any) -> tuple[float, float, float]:
+    a, b, c = (float(v) for v in values)
+    return (a, b, c)
+
+
 def look_at_rotation(camera_s: FloatArray, target_s: FloatArray, up_s: FloatArray) -> FloatArray:
     """R_sensor_camera for a camera at ``camera_s`` looking at ``target_s``.
 
-    The image's row axis (camera y) points along ``-up_s`` projected onto the
-    image plane, so ``up_s`` appears at the top of the image.
+    The camera's x axis is ``z x (-up_s)`` and its y axis (growing row) is
+    ``z x x``: ``up_s`` appears toward the bottom of the image. The simulated rig
+    builds its own rotation (see ``hardware.rig.make_calibration``).
     """
     z = np.asarray(target_s, float) - np.asarray(camera_s, float)
     z /= np.linalg.norm(z)

@@ -101,9 +101,12 @@ class Camera(Protocol):
 class Rig(Protocol):
     """The whole line structured light sensor with its stage, as the scan loop uses it."""
 
-    calibration: Calibration
-    camera: Camera
-    stage: Stage
+    @property
+    def calibration(self) -> Calibration: ...
+    @property
+    def camera(self) -> Camera: ...
+    @property
+    def stage(self) -> Stage: ...
 
     def capture(self, exposure_ms: float, stage_mm: float | None = None) -> Frame:
         """Take one frame at an exposure, optionally moving the stage first."""

@@ -97,13 +97,17 @@ def scatter_profile(r: Array, sigma: Array, length: Array) -> Array:
     erfcx where the plain form would overflow. Integrates to sqrt(2 pi) sigma,
     like the Gaussian itself.
     """
+    r, sigma, length = np.broadcast_arrays(np.asarray(r, float), np.asarray(sigma, float),
+                                           np.asarray(length, float))
     s_over_l = sigma / length
-    out = np.zeros(np.broadcast(r, sigma, length).shape)
+    out = np.zeros(r.shape)
     g = np.exp(-0.5 * (r / sigma) ** 2)
     for sign in (-1.0, 1.0):
         a = (s_over_l + sign * r / sigma) / np.sqrt(2.0)
-        direct = np.exp(np.minimum(0.5 * s_over_l**2 + sign * r / length, 700.0)) * erfc(a)
-        out += np.where(a >= 0.0, g * erfcx(np.maximum(a, 0.0)), direct)
+        pos = a >= 0.0
+        out[pos] += g[pos] * erfcx(a[pos])
+        neg = ~pos
+        out[neg] += np.exp(0.5 * s_over_l[neg] ** 2 + sign * r[neg] / length[neg]) * erfc(a[neg])
     return np.sqrt(2 * np.pi) * sigma / (4.0 * length) * out
 
 
@@ -262,7 +266,7 @@ def render(scene: Scene, *, exposure_ms: float, stage_mm: float, rng: np.random.
 
     # 7: the band of rows around the stripe.
     fs = part.material.scatter_fraction
-    reach = 4.0 * sigma_tot + (7.0 * length_row if fs > 0 else 0.0)
+    reach = 4.0 * sigma_tot + (5.0 * length_row if fs > 0 else 0.0)
     B = int(np.clip(np.ceil(reach.max(initial=8.0)), 8, 60))
     r_int = np.rint(r0).astype(np.int64)
     offs = np.arange(-B, B + 1)

@@ -64,7 +64,7 @@ def make_calibration(sensor: SensorModel, optics: Optics, geometry: RigGeometry)
     return Calibration(
         fx=f_px, fy=f_px, cx=(sensor.width - 1) / 2.0, cy=(sensor.height - 1) / 2.0,
         width=sensor.width, height=sensor.height,
-        R_sensor_camera=tuple(tuple(float(v) for v in row) for row in R),
+        R_sensor_camera=tuple((float(r[0]), float(r[1]), float(r[2])) for r in R),
         t_sensor_camera=(float(centre[0]), float(centre[1]), float(centre[2])),
         laser_normal_s=(0.0, 1.0, 0.0), laser_d_mm=0.0,
     )

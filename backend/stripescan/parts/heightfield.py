@@ -66,7 +66,11 @@ def grid_from_image(path: Path, *, cell_mm: float, height_mm: float, base_mm: fl
             raise ValueError(f"geometry.file: {path.name} is not a readable image")
         if img.ndim == 3:
             img = img[..., 0]
-        scale = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else 1.0
+        scale = 1.0
+        if img.dtype == np.uint8:
+            scale = 255.0
+        elif img.dtype == np.uint16:
+            scale = 65535.0
         raw = img.astype(np.float64)
     if raw.ndim != 2 or min(raw.shape) < 2:
         raise ValueError(f"geometry.file: {path.name} must be a 2-D height map")

@@ -119,13 +119,13 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
     """
     part = load_part(config.part)
     start, stop, step = _positions(config, part)
-    if rig is None:
-        rig = SimulatedRig(part, seed=config.seed)
+    device: Rig = rig if rig is not None else SimulatedRig(part, seed=config.seed)
+    rig = device
     cal = rig.calibration
     limits = rig.camera.exposure_limits_ms
     cc = ControlConfig(target_px=config.target_px, band_px=config.band_px,
                        exposure_limits_ms=limits)
-    controller = make_controller(config.controller, cc)  # type: ignore[arg-type]
+    controller = make_controller(config.controller, cc)
     state = controller.initial_state(config.exposure_ms)
     exposure = float(min(max(config.exposure_ms, limits[0]), limits[1]))
     band_lo, band_hi = config.band_px
@@ -159,7 +159,7 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
             if should_abort is not None and should_abort():
                 status = "aborted"
                 break
-            frame = rig.capture(exposure, position)
+            frame = device.capture(exposure, position)
             if t0_clock is None:
                 t0_clock = frame.timestamp_s
             t_run = frame.timestamp_s - t0_clock
@@ -169,8 +169,9 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
                     time.sleep(lag)
             asw = measure_asw(frame.image, method=config.asw_method, interval=config.interval)
             in_band = asw.asw is not None and band_lo <= asw.asw <= band_hi
-            sat = float(np.mean(frame.image[:, asw.columns].max(axis=0) >= 255)) \
-                if asw.columns.size else 0.0
+            peaks = frame.image.max(axis=0)[:: config.interval]
+            lit = peaks >= 70
+            sat = float(np.mean(peaks[lit] >= 255)) if lit.any() else 0.0
             if config.mode == "adaptive":
                 state, next_exposure = controller.step(
                     state, Measurement(asw_px=asw.asw, exposure_ms=frame.exposure_ms,
@@ -190,9 +191,9 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
                     new_pts, cols, rows = new_pts[keep], cols[keep], rows[keep]
                 if cols.size >= 10:
                     sm = smoothness(cols, rows)
-                    if np.isfinite(sm.avr):
-                        smooth_avr.append(float(sm.avr))
-                        smooth_rmse.append(float(sm.rmse))
+                    if np.isfinite(sm.avr_px):
+                        smooth_avr.append(float(sm.avr_px))
+                        smooth_rmse.append(float(sm.rmse_px))
             n_new = int(new_pts.shape[0])
             if n_new:
                 chunks.append(new_pts)

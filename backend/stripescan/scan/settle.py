@@ -21,7 +21,7 @@ def settle_exposure(rig: Rig, stage_mm: float, *, start_ms: float = 2.0,
         the settled exposure, ms; None when the band is not reached in ``max_frames``.
     """
     cc = config or ControlConfig(exposure_limits_ms=rig.camera.exposure_limits_ms)
-    ctrl = make_controller(controller, cc)  # type: ignore[arg-type]
+    ctrl = make_controller(controller, cc)
     state = ctrl.initial_state(start_ms)
     exposure = start_ms
     for _ in range(max_frames):

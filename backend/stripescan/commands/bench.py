@@ -1,0 +1,87 @@
+"""`stripescan bench`: rendering, stripe width, centres, per-frame processing and a
+headless scan, timed on this machine. ``--out docs/benchmarks.md`` writes the table."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stripescan.commands import UsageError, emit
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--frames", type=int, default=500, help="frames of the headless scan")
+    p.add_argument("--repeats", type=int, default=200, help="repeats of the fast timings")
+    p.add_argument("--out", type=Path, default=None, help="write a markdown table here")
+
+
+def _time(fn: Any, repeats: int) -> float:
+    fn()
+    best = []
+    for _ in range(3):
+        t = time.perf_counter()
+        for _ in range(repeats):
+            fn()
+        best.append((time.perf_counter() - t) / repeats)
+    return min(best) * 1e3
+
+
+def run_benchmarks(frames: int, repeats: int) -> dict[str, float]:
+    from stripescan.control import ControlConfig, Measurement, make_controller
+    from stripescan.geometry import triangulate
+    from stripescan.hardware import SimulatedRig
+    from stripescan.parts import load_part
+    from stripescan.scan import ScanConfig, run_scan
+    from stripescan.stripe import extract_centers, measure_asw
+    from stripescan.stripe.benchmark import run_stripe_benchmarks
+
+    out: dict[str, float] = {}
+    for name in ("plate_matt_ceramic", "aluminum_stamped", "pink_concave", "mickey_mouse"):
+        rig = SimulatedRig(load_part(name))
+        y = sum(rig.part.scan_range_mm) / 2
+        out[f"render_ms[{name}]"] = _time(lambda r=rig, y=y: r.capture(3.0, y), max(repeats // 10, 10))
+    out.update(run_stripe_benchmarks(repeats=repeats))
+    rig = SimulatedRig(load_part("plate_matt_ceramic"))
+    frame = rig.capture(2.5, 30.0)
+    ctrl = make_controller("linear", ControlConfig())
+    state = ctrl.initial_state(2.5)
+
+    def per_frame() -> None:
+        a = measure_asw(frame.image, interval=10)
+        ctrl.step(state, Measurement(a.asw, frame.exposure_ms))
+        c = extract_centers(frame.image)
+        triangulate(c.columns, c.rows, rig.calibration, frame.stage_mm)
+
+    out["per_frame_processing_ms"] = _time(per_frame, repeats)
+    part = load_part("plate_matt_ceramic")
+    lo = part.scan_range_mm[0]
+    cfg = ScanConfig(part="plate_matt_ceramic", mode="adaptive", exposure_ms=2.5,
+                     start_mm=lo, stop_mm=lo + 0.1 * (frames - 1), step_mm=0.1)
+    t = time.perf_counter()
+    result = run_scan(cfg)
+    dt = time.perf_counter() - t
+    out["scan_frames"] = float(len(result.records))
+    out["scan_fps"] = len(result.records) / dt
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.frames < 10 or args.repeats < 1:
+        raise UsageError("--frames must be at least 10 and --repeats at least 1")
+    res = run_benchmarks(args.frames, args.repeats)
+    lines = ["| benchmark | value |", "| --- | --- |"]
+    lines += [f"| {k} | {v:.4g} |" for k, v in res.items()]
+    head = (f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+            f"numpy {np.__version__}, Python {platform.python_version()}.")
+    text = head + "\n\n" + "\n".join(lines)
+    if args.out is not None:
+        args.out.write_text("# stripescan bench\n\nWritten by `stripescan bench --out "
+                            f"{args.out}`.\n\n{text}\n")
+    emit(args, res, text)
+    return 0

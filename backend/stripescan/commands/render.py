@@ -1,0 +1,69 @@
+"""`stripescan render`: one simulated frame of a part to a PNG (and its truth)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from stripescan.commands import UsageError, emit
+from stripescan.hardware import DeviceError, SimulatedRig
+from stripescan.parts import PartError, load_part
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--part", required=True, help="sample part name or manifest path")
+    p.add_argument("--exposure-ms", type=float, required=True, help="exposure time, ms")
+    p.add_argument("--stage-mm", type=float, default=None,
+                   help="stage position (part y under the laser), mm; default: mid-scan")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True, help="output PNG")
+    p.add_argument("--truth", type=Path, default=None, help="write the frame's ground truth JSON")
+    p.add_argument("--calibration", type=Path, default=None,
+                   help="write the sensor's calibration JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        part = load_part(args.part)
+    except PartError as exc:
+        raise UsageError(str(exc)) from exc
+    if not np.isfinite(args.exposure_ms) or args.exposure_ms <= 0:
+        raise UsageError(f"--exposure-ms must be a positive number, got {args.exposure_ms}")
+    if args.out.suffix.lower() != ".png":
+        raise UsageError(f"--out {args.out}: must end in .png")
+    rig = SimulatedRig(part, seed=args.seed)
+    lo, hi = rig.camera.exposure_limits_ms
+    if not lo <= args.exposure_ms <= hi:
+        raise UsageError(f"--exposure-ms {args.exposure_ms} is outside the camera's limits "
+                         f"[{lo}, {hi}] ms")
+    stage = args.stage_mm if args.stage_mm is not None else sum(part.scan_range_mm) / 2
+    try:
+        frame = rig.capture(args.exposure_ms, stage)
+    except DeviceError as exc:
+        raise UsageError(str(exc)) from exc
+    truth = rig.truth(frame)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(args.out), frame.image):
+        raise UsageError(f"--out {args.out}: cannot write")
+    summary = {"part": part.name, "exposure_ms": frame.exposure_ms, "stage_mm": frame.stage_mm,
+               "out": str(args.out), "visible_columns": int(truth.visible.sum())}
+    if args.truth is not None:
+        payload = {
+            **summary,
+            "row": [None if not np.isfinite(v) else round(float(v), 6) for v in truth.row],
+            "visible": truth.visible.tolist(),
+            "reason": [truth.REASONS[r] for r in truth.reason],
+            "point_part_mm": [None if not v else [round(float(c), 6) for c in p]
+                              for v, p in zip(truth.visible, truth.point_part, strict=True)],
+            "calibration": rig.calibration.to_dict(),
+        }
+        args.truth.write_text(json.dumps(payload) + "\n")
+    if args.calibration is not None:
+        rig.calibration.save(args.calibration)
+    emit(args, summary, f"{args.out}: {part.name} at {frame.stage_mm:g} mm, "
+         f"{frame.exposure_ms:g} ms, {summary['visible_columns']} lit columns")
+    return 0
