@@ -17,12 +17,12 @@ HERE = Path(__file__).resolve().parent
 def mickey() -> None:
     base = trimesh.creation.box(extents=(88.0, 74.0, 2.0))
     base.apply_translation((0.0, 37.0, 1.0))
-    head = trimesh.creation.icosphere(subdivisions=5, radius=21.0)
-    head.apply_translation((0.0, 32.0, -3.0))
+    head = trimesh.creation.icosphere(subdivisions=5, radius=30.0)
+    head.apply_translation((0.0, 31.0, -10.0))
     shells = [base, head]
     for sx in (-1.0, 1.0):
-        ear = trimesh.creation.icosphere(subdivisions=4, radius=12.0)
-        ear.apply_translation((sx * 24.0, 56.0, -1.0))
+        ear = trimesh.creation.icosphere(subdivisions=4, radius=16.0)
+        ear.apply_translation((sx * 27.0, 58.0, -4.0))
         shells.append(ear)
     mesh = trimesh.util.concatenate(shells)
     mesh.export(HERE / "mickey_mouse.stl")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import struct
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import cv2
 import numpy as np
@@ -100,7 +100,7 @@ def _read_bytes(source: Source) -> bytes:
     return data
 
 
-def _decode(data: bytes) -> npt.NDArray[np.generic]:
+def _decode(data: bytes) -> npt.NDArray[Any]:
     size = _header_size(data)
     if size is not None:
         _check_size(*size)
@@ -128,7 +128,7 @@ def _check_size(rows: int, cols: int) -> None:
         )
 
 
-def _to_gray(image: npt.NDArray[np.generic], channel: Channel) -> npt.NDArray[np.uint8]:
+def _to_gray(image: npt.NDArray[Any], channel: Channel) -> npt.NDArray[np.uint8]:
     if image.ndim == 3 and image.shape[2] == 1:
         image = image[:, :, 0]
     if image.ndim == 3:
@@ -145,7 +145,7 @@ def _to_gray(image: npt.NDArray[np.generic], channel: Channel) -> npt.NDArray[np
     return np.ascontiguousarray(_scale(image))
 
 
-def _scale(image: npt.NDArray[np.generic]) -> npt.NDArray[np.uint8]:
+def _scale(image: npt.NDArray[Any]) -> npt.NDArray[np.uint8]:
     """8-bit as is; 16-bit x 255 / 65535; float 0..1 x 255 (above 1: already 0..255)."""
     if image.dtype == np.uint8:
         return image.astype(np.uint8, copy=False)

@@ -15,7 +15,7 @@ def calibration() -> Calibration:
     R = look_at_rotation(camera_s, np.zeros(3), np.array([0.0, 1.0, 0.0]))
     return Calibration(
         fx=2200.0, fy=2200.0, cx=639.5, cy=479.5, width=1280, height=960,
-        R_sensor_camera=tuple(tuple(float(v) for v in row) for row in R),
+        R_sensor_camera=tuple((float(r[0]), float(r[1]), float(r[2])) for r in R),
         t_sensor_camera=(0.0, -150.0, 260.0),
         laser_normal_s=(0.0, 1.0, 0.0),
         laser_d_mm=0.0,

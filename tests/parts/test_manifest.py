@@ -30,8 +30,8 @@ def test_samples_are_all_there_and_load() -> None:
 
 def test_mesh_part_keeps_its_shape() -> None:
     part = load_part("mickey_mouse")
-    # The head's top: sphere centre z = -3, radius 21.
-    assert part.height(0.0, 32.0) == pytest.approx(18.0, abs=0.2)
+    # The head's top: sphere centre z = -10, radius 30.
+    assert part.height(0.0, 31.0) == pytest.approx(20.0, abs=0.2)
     assert part.height(40.0, 5.0) == pytest.approx(2.0, abs=0.05)
 
 

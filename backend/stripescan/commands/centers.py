@@ -45,7 +45,7 @@ def draw_centers(
     color_bgr: tuple[int, int, int] = (0, 255, 0),
 ) -> npt.NDArray[np.uint8]:
     """(H, W, 3) BGR picture of ``gray`` with a 3-pixel dot at each (row, col) centre."""
-    picture = cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR)
+    picture = np.asarray(cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR), dtype=np.uint8)
     r = np.round(rows).astype(np.int64)
     c = np.round(cols).astype(np.int64)
     h, w = gray.shape

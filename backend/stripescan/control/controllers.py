@@ -65,6 +65,10 @@ class ControlConfig:
             too flat to trust.
         offset_max_frac: secant only: the intercept used is at most this fraction
             of min(C_set, C(q)), so a step stays finite and positive.
+        prior_offset_px: secant only: the intercept a of ASW ~ a + b T assumed
+            before two frames have measured it, px. A stripe that has just become
+            visible is a few pixels wide, not zero (the measured curves of
+            docs/physics.md cross T = 0 at 3 to 4 px), so 3 px is a safe prior.
     """
 
     target_px: float = 10.0
@@ -82,6 +86,7 @@ class ControlConfig:
     min_delta_asw_px: float = 0.5
     min_elasticity: float = 0.05
     offset_max_frac: float = 0.7
+    prior_offset_px: float = 3.0
 
     def __post_init__(self) -> None:
         lo, hi = self.band_px
@@ -101,6 +106,8 @@ class ControlConfig:
             raise ValueError(f"too_wide_px must be above the band, got {self.too_wide_px}")
         if not 0 <= self.in_band_gain <= 1:
             raise ValueError(f"in_band_gain must be in [0, 1], got {self.in_band_gain}")
+        if not 0 <= self.prior_offset_px < self.band_px[0]:
+            raise ValueError(f"prior_offset_px must be in [0, band_px[0]), got {self.prior_offset_px}")
         if not 0 < self.offset_max_frac < 1:
             raise ValueError(f"offset_max_frac must be in (0, 1), got {self.offset_max_frac}")
 
@@ -278,7 +285,7 @@ class SecantController:
     config: ControlConfig = field(default_factory=ControlConfig)
 
     def initial_state(self, exposure_ms: float) -> ControlState:
-        return _initial(exposure_ms, self.config)
+        return replace(_initial(exposure_ms, self.config), offset_px=self.config.prior_offset_px)
 
     def step(self, state: ControlState, measurement: Measurement) -> tuple[ControlState, float]:
         cfg = self.config
@@ -296,7 +303,12 @@ class SecantController:
 
         asw = measurement.asw_px
         assert asw is not None
+        measured = state.previous is not None
         offset = self._offset(state, t, asw)
+        if not measured and offset == cfg.prior_offset_px and cfg.prior_offset_px > 0:
+            # The prior, tapered for stripes barely wider than it (a narrow stripe
+            # says little about the intercept, and a large one would blow up the step).
+            offset *= min(max((asw - cfg.prior_offset_px) / cfg.prior_offset_px, 0.0), 1.0)
         a = max(min(offset, cfg.offset_max_frac * min(cfg.target_px, asw)), -cfg.target_px)
         ratio = (cfg.target_px - a) / (asw - a)
         state = replace(state, previous=(t, asw), offset_px=offset)
@@ -313,7 +325,7 @@ class SecantController:
                            action="cap_hold"), held
         ratio = min(max(ratio, 1.0 / cfg.max_step_ratio), cfg.max_step_ratio)
         nxt = clamp_exposure(t * ratio, cfg)
-        action: Action = "iterate" if a == 0 else "secant"
+        action: Action = "secant" if measured else "iterate"
         return replace(state, exposure_ms=nxt, iterations=state.iterations + 1, in_band=False,
                        action=action), nxt
 
@@ -328,7 +340,7 @@ class SecantController:
             return state.offset_px
         slope = dc / dt
         if slope <= 0:
-            return 0.0
+            return cfg.prior_offset_px
         if slope * exposure_ms / asw_px < cfg.min_elasticity:
             return state.offset_px
         a = asw_px - slope * exposure_ms
@@ -346,10 +358,12 @@ CONTROLLERS: dict[str, Callable[[ControlConfig], Controller]] = {
 DEFAULT_CONTROLLER: ControllerName = "linear"
 
 
-def make_controller(
-    name: ControllerName = DEFAULT_CONTROLLER, config: ControlConfig | None = None
-) -> Controller:
-    """A controller by its registry name, with ``config`` (defaults: ``ControlConfig()``)."""
+def make_controller(name: str = DEFAULT_CONTROLLER, config: ControlConfig | None = None) -> Controller:
+    """A controller by its registry name (a ``ControllerName``), with ``config``.
+
+    Raises:
+        ValueError: the name is not in ``CONTROLLERS``.
+    """
     try:
         factory = CONTROLLERS[name]
     except KeyError:

@@ -52,7 +52,7 @@ class SensorModel:
     black_level_dn: float = 3.0
     black_clamp_dn: float = 40.0
     bit_depth: int = 8
-    blooming: float = 0.15
+    blooming: float = 0.5
     exposure_limits_ms: tuple[float, float] = (0.05, 50.0)
     frame_rate_hz: float = 54.0
 

@@ -17,7 +17,9 @@ simulator's job is the right trends, not one laboratory's sample):
   alloys), roughness ~0.15, weak haze.
 - pink / brown resin (filled epoxy/urethane casting resin): diffuse albedo
   ~0.55 / ~0.25 at 650 nm (red light passes pink pigment, is absorbed more by
-  brown), dielectric gloss F0 ~0.04, strong subsurface scattering l 0.2-1 mm.
+  brown), a glossy cast surface (dielectric F0 ~0.045 for n ~1.54, GGX roughness
+  ~0.08: sharp highlights on curved parts), strong subsurface scattering l 0.2-1 mm.
+- glossy white plastic (injection-moulded, painted): albedo ~0.7, F0 0.05, roughness 0.1.
 - black plastic (carbon-black ABS): diffuse ~0.01-0.03 (0.012 here), gloss lobe F0 0.04 with
   roughness ~0.35, no useful subsurface light.
 """
@@ -71,13 +73,13 @@ PRESETS: dict[str, Material] = {
                          scatter_fraction=0.30, scatter_length_mm=0.15, speckle_contrast=0.15),
     "stainless": Material("stainless steel", albedo=0.04, specular_f0=0.60, roughness=0.15,
                           scatter_fraction=0.25, scatter_length_mm=0.12, speckle_contrast=0.15),
-    "pink_resin": Material("pink resin", albedo=0.55, specular_f0=0.04, roughness=0.25,
+    "pink_resin": Material("pink resin", albedo=0.55, specular_f0=0.045, roughness=0.08,
                            scatter_fraction=0.60, scatter_length_mm=0.35),
-    "brown_resin": Material("brown resin", albedo=0.25, specular_f0=0.04, roughness=0.25,
+    "brown_resin": Material("brown resin", albedo=0.25, specular_f0=0.045, roughness=0.08,
                             scatter_fraction=0.50, scatter_length_mm=0.25),
     "black_plastic": Material("black plastic", albedo=0.012, specular_f0=0.04, roughness=0.35,
                               scatter_fraction=0.05, scatter_length_mm=0.05),
-    "white_plastic": Material("white ABS", albedo=0.70, specular_f0=0.04, roughness=0.3,
+    "white_plastic": Material("glossy white plastic", albedo=0.70, specular_f0=0.05, roughness=0.1,
                               scatter_fraction=0.45, scatter_length_mm=0.25),
 }
 

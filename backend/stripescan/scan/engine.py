@@ -189,7 +189,7 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
                     new_pts = triangulate(cols, rows, cal, frame.stage_mm)
                     keep = np.all(np.isfinite(new_pts), axis=1)
                     new_pts, cols, rows = new_pts[keep], cols[keep], rows[keep]
-                if cols.size >= 10:
+                if cols.size >= 10 and len(records) % 4 == 0:  # every 4th frame: 5 ms each
                     sm = smoothness(cols, rows)
                     if np.isfinite(sm.avr_px):
                         smooth_avr.append(float(sm.avr_px))

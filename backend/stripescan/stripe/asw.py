@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -50,7 +50,7 @@ class AswResult:
 
 def profile_widths(
     profiles: Profiles,
-    image: npt.NDArray[np.generic],
+    image: npt.NDArray[Any],
     *,
     method: WidthMethod = "bpnn",
     model: BpnnModel | None = None,

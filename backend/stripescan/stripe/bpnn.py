@@ -1,13 +1,22 @@
 """The BPNN stripe-width model, inference in numpy (paper sec. 3.1, eq. 1-2).
 
-A 31-13-1 network without biases, as the paper writes it: the input is the
-31-pixel window centred on the column's peak, normalised as gray / 255 (so
-saturation stays visible to the network); the hidden layer is
+A 31-13-1 network without biases, as the paper writes it: the hidden layer is
 ``B = sigmoid(W A)`` (eq. 1) and the output ``C_v = n * sigmoid(H B)`` (eq. 2),
 n = 31, so widths lie in (0, 31) px.
 
+Input normalisation (the paper says only "normalized gray"): the 31-pixel
+window centred on the column's peak, divided by the window's maximum. The
+reference width C* = 6 sigma of a Gaussian fit does not change when a profile
+is scaled, so the input should not either; divided by 255 instead, a dim
+(under-exposed) profile reaches a bias-free network as near-zero inputs, and
+the trained network missed the GF ASW of an under-exposed verification stripe
+by 5% (0.4% with the peak normalisation). A saturated profile keeps its
+information: its clipped top becomes a run of ones whose length is what
+widens the fit.
+
 Torch is not imported here: a frame's widths are one (V, 31) @ (31, 13)
-float32 product and two sigmoids. Training lives in :mod:`stripescan.stripe.train`.
+float32 product, a row scaling and two sigmoids. Training lives in
+:mod:`stripescan.stripe.train`.
 """
 
 from __future__ import annotations
@@ -15,6 +24,7 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -34,7 +44,7 @@ class BpnnModel:
     """Weights of the trained 31-13-1 network.
 
     Attributes:
-        W: (13, 31) float32 input -> hidden weights w_ij (eq. 1), on gray / 255 inputs.
+        W: (13, 31) float32 input -> hidden weights w_ij (eq. 1), on peak-normalised inputs.
         H: (13,) float32 hidden -> output weights h_k (eq. 2).
         n: output scale, px (31: the widest width the network can give).
     """
@@ -50,27 +60,32 @@ class BpnnModel:
             )
 
     @functools.cached_property
-    def _w_gray(self) -> npt.NDArray[np.float32]:
-        """(31, 13) W^T with the 1/255 normalisation folded in."""
-        return np.ascontiguousarray((self.W.T / np.float32(255.0)).astype(np.float32))
+    def _w_t(self) -> npt.NDArray[np.float32]:
+        """(31, 13) W^T, contiguous float32."""
+        return np.ascontiguousarray(self.W.T.astype(np.float32))
 
-    def widths(self, windows: npt.NDArray[np.generic]) -> npt.NDArray[np.float32]:
+    def widths(self, windows: npt.NDArray[Any]) -> npt.NDArray[np.float32]:
         """Width C_v of each profile (eq. 1-2).
 
         Args:
-            windows: (V, 31) gray on the 0..255 scale (uint8 or float).
+            windows: (V, 31) gray on the 0..255 scale (uint8 or float), centred on
+                the peak; each is divided by its own maximum (``A = X_v / max X_v``).
 
         Returns:
             (V,) float32 widths, px, in (0, n).
         """
-        if windows.shape[0] == 0:
-            return np.zeros(0, dtype=np.float32)
         if windows.ndim != 2 or windows.shape[1] != self.W.shape[1]:
             raise ValueError(
                 f"expected (V, {self.W.shape[1]}) windows, got shape {windows.shape}"
             )
+        if windows.shape[0] == 0:
+            return np.zeros(0, dtype=np.float32)
         x = windows.astype(np.float32, copy=False)
-        hidden = _sigmoid(x @ self._w_gray)  # B, eq. 1
+        peak = windows.max(axis=1).astype(np.float32)
+        np.maximum(peak, np.float32(1.0), out=peak)
+        z = x @ self._w_t  # W X_v, then / max X_v: the same as W A
+        z /= peak[:, None]
+        hidden = _sigmoid(z)  # B, eq. 1
         return np.float32(self.n) * _sigmoid(hidden @ self.H)  # C_v, eq. 2
 
 

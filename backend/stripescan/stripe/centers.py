@@ -13,12 +13,14 @@ no point). Two methods:
   Gaussian-smoothed image at the peak gives the stripe's normal ``n`` and the
   sub-pixel extremum along it, ``t = -(n . grad) / (n^T Hess n)``; the centre
   row is where the stripe's tangent through that point meets the column.
+  Within the kernel radius of the left and right image borders it uses the
+  column's profile alone (the normal taken along the column).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -88,7 +90,7 @@ def gravity_rows(profiles: Profiles) -> npt.NDArray[np.float64]:
 
 
 def steger_rows(
-    image: npt.NDArray[np.generic],
+    image: npt.NDArray[Any],
     columns: npt.NDArray[np.int64],
     peak_rows: npt.NDArray[np.int64],
     *,
@@ -100,7 +102,8 @@ def steger_rows(
         image: (H, W) gray image.
         columns: (V,) columns.
         peak_rows: (V,) integer rows to start from (the column peaks).
-        sigma_px: scale of the Gaussian derivatives, px (>= half the stripe width / sqrt 3).
+        sigma_px: scale of the Gaussian derivatives, px (>= the half-width of a
+            flat top / sqrt 3).
 
     Returns:
         rows (V,) float64 and ok (V,) bool: a bright line's extremum was found
@@ -126,6 +129,11 @@ def steger_rows(
     centre = peak_rows.astype(np.int64).copy()
     rows = np.full(columns.size, np.nan)
     ok = np.zeros(columns.size, dtype=bool)
+    # Within the kernel radius of the left or right border the 2-D neighbourhood
+    # is cut off; there the profile alone is used (normal along the column).
+    border = (columns < radius) | (columns > img.shape[1] - 1 - radius)
+    delta_1 = np.zeros_like(t)
+    delta_1[radius] = 1.0
     todo = np.arange(columns.size)
     for _pass in range(2):
         if todo.size == 0:
@@ -146,10 +154,16 @@ def steger_rows(
         nr, nc = nr / norm, nc / norm
         curv = nr * nr * hrr + 2.0 * nr * nc * hrc + nc * nc * hcc
         grad_n = nr * d["r"] + nc * d["c"]
+        edge = border[todo]
+        if edge.any():  # 1-D: derivatives along the column only
+            p1 = patch[edge]
+            r1 = np.einsum("vij,i,j->v", p1, -g1, delta_1)
+            rr1 = np.einsum("vij,i,j->v", p1, g2, delta_1)
+            nr[edge], nc[edge], lam[edge], curv[edge], grad_n[edge] = 1.0, 0.0, rr1, rr1, r1
         safe = (lam < 0) & (curv < 0) & (np.abs(nr) > 0.2)
         tt = np.where(safe, -grad_n / np.where(curv < 0, curv, -1.0), 0.0)
         delta = np.where(safe, tt / np.where(np.abs(nr) > 0.2, nr, 1.0), np.inf)
-        inside = np.abs(delta) <= 0.5
+        inside = np.abs(delta) <= (0.5 if _pass == 0 else 1.0)  # x.5: either pixel will do
         done = todo[inside]
         rows[done] = centre[done] + delta[inside]
         ok[done] = True
@@ -205,7 +219,10 @@ def extract_centers(
     if method == "gravity":
         rows = gravity_rows(profiles)[keep]
     elif method == "steger":
-        scale = float(np.median(widths[keep])) / (2.0 * np.sqrt(3.0)) if keep.size else 1.0
+        # sigma >= w / sqrt(3) for a flat top of half-width w (Steger), and a flat
+        # top is under a third of C_v: C_v / 10; no larger, as the bias on a
+        # curved stripe grows with sigma^2.
+        scale = float(np.median(widths[keep])) / 10.0 if keep.size else 1.0
         rows, ok = steger_rows(
             img, columns, profiles.peak_rows[keep], sigma_px=max(scale, 1.0)
         )

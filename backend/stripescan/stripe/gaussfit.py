@@ -24,6 +24,7 @@ this is why the width grows with exposure beyond saturation.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -63,7 +64,7 @@ class GaussFit:
 
 
 def column_background(
-    image: npt.NDArray[np.generic], columns: npt.NDArray[np.int64], *, row_step: int = 4
+    image: npt.NDArray[Any], columns: npt.NDArray[np.int64], *, row_step: int = 4
 ) -> FloatArray:
     """Dark level of each column: the median of every ``row_step``-th pixel, DN.
 
@@ -88,7 +89,8 @@ def initial_fit(
     ``ln y = c0 + c1 p + c2 p^2`` is solved per profile, weighted by ``y^2``
     (Guo's weighting, which keeps the noisy low tail from dominating), on the
     samples above 5% of the profile's maximum. Profiles for which the parabola
-    does not open downwards start from their moments instead.
+    does not open downwards, or whose sigma is off the half-maximum width by
+    more than a factor 2 (a flat, saturated top), start from their moments instead.
 
     Args:
         profiles: (V, P) background-subtracted gray, DN.
@@ -117,7 +119,11 @@ def initial_fit(
     sigma = np.sqrt(-0.5 / c2_safe)
     mu = -c1 / (2.0 * c2_safe)
     amp = np.exp(np.clip(c0 - c1 * c1 / (4.0 * c2_safe), -50.0, 50.0))
-    good &= (np.abs(mu) < p_len / 2.0) & (sigma < _SIGMA_MAX_PX)
+    # Half-maximum width, a robust check on the log fit (a flat saturated top
+    # makes the parabola nearly flat and sigma far too wide).
+    half = (profiles * weights) > 0.5 * peak[:, None]
+    sigma_hm = np.maximum(half.sum(axis=1), 1) / 2.3548
+    good &= (np.abs(mu) < p_len / 2.0) & (sigma < 2.0 * sigma_hm) & (sigma > 0.5 * sigma_hm)
     if not good.all():  # moments of the positive part
         pos = np.clip(profiles, 0.0, None) * weights
         total = np.maximum(pos.sum(axis=1), 1e-9)
@@ -125,7 +131,7 @@ def initial_fit(
         m_var = (pos * (p - m_mu[:, None]) ** 2).sum(axis=1) / total
         bad = ~good
         mu[bad] = m_mu[bad]
-        sigma[bad] = np.sqrt(np.maximum(m_var[bad], 0.25))
+        sigma[bad] = np.minimum(np.sqrt(np.maximum(m_var[bad], 0.25)), sigma_hm[bad])
         amp[bad] = np.maximum(peak[bad], 1.0)
     sigma = np.clip(sigma, _SIGMA_MIN_PX, _SIGMA_MAX_PX)
     return amp, mu + (p_len - 1) / 2.0, sigma
@@ -196,10 +202,18 @@ def gaussian_fit(
             if idx.size == 0:
                 break
             ta = a[idx] + scale[idx] * step[idx, 0]
-            tm = np.clip(m[idx] + scale[idx] * step[idx, 1], -p_len / 2.0, 1.5 * p_len)
-            ts = np.clip(s[idx] + scale[idx] * step[idx, 2], _SIGMA_MIN_PX, _SIGMA_MAX_PX)
+            tm = m[idx] + scale[idx] * step[idx, 1]
+            ts = s[idx] + scale[idx] * step[idx, 2]
+            feasible = (
+                (ta > 0)
+                & (ts >= _SIGMA_MIN_PX)
+                & (ts <= _SIGMA_MAX_PX)
+                & (tm > -p_len / 2.0)
+                & (tm < 1.5 * p_len)
+            )
+            ts = np.clip(ts, _SIGMA_MIN_PX, _SIGMA_MAX_PX)
             tf = _sse(ya[idx], wa[idx], p, ta, tm, ts)
-            ok = tf <= old[idx]
+            ok = feasible & (tf <= old[idx])
             acc = idx[ok]
             new_a[acc], new_m[acc], new_s[acc], new_f[acc] = ta[ok], tm[ok], ts[ok], tf[ok]
             pending[acc] = False
@@ -233,7 +247,7 @@ def _solve(normal: FloatArray, rhs: FloatArray) -> FloatArray:
     if normal.shape[0] == 0:
         return np.zeros_like(rhs)
     try:
-        return np.linalg.solve(normal, rhs[..., None])[..., 0]
+        return np.asarray(np.linalg.solve(normal, rhs[..., None])[..., 0], dtype=np.float64)
     except np.linalg.LinAlgError:
         out = np.zeros_like(rhs)
         det = np.linalg.det(normal)

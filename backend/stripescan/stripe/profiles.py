@@ -3,7 +3,7 @@
 The stripe runs across the columns, one cross-section profile per column. A
 column is *effective* when its maximum gray reaches ``theta_g``; its central
 pixel is found by the extreme value method (the brightest pixel; the middle of
-the run when the top is a flat, saturated plateau), and the profile is the
+the run of near-maximum rows when the top is a flat, saturated plateau), and the profile is the
 ``2 * half_window + 1 = 31`` pixels centred on it.
 
 Windows that would leave the image (a stripe within 15 rows of the top or
@@ -15,6 +15,7 @@ the caller can count them (:attr:`Profiles.edge`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -46,8 +47,8 @@ class Profiles:
 
     columns: IntArray
     peak_rows: IntArray
-    peak_gray: npt.NDArray[np.generic]
-    windows: npt.NDArray[np.generic]
+    peak_gray: npt.NDArray[Any]
+    windows: npt.NDArray[Any]
     image_rows: int
     sampled: int
 
@@ -75,7 +76,7 @@ class Profiles:
         return (self.peak_rows < h) | (self.peak_rows > self.image_rows - 1 - h)
 
 
-def check_image(image: npt.ArrayLike) -> npt.NDArray[np.generic]:
+def check_image(image: npt.ArrayLike) -> npt.NDArray[Any]:
     """Return ``image`` as a 2-D real array, or raise ValueError with the reason.
 
     Args:
@@ -104,8 +105,8 @@ def sampled_columns(width: int, interval: int) -> IntArray:
 
 
 def column_peaks(
-    image: npt.NDArray[np.generic], *, interval: int = 1
-) -> tuple[IntArray, IntArray, npt.NDArray[np.generic]]:
+    image: npt.NDArray[Any], *, interval: int = 1
+) -> tuple[IntArray, IntArray, npt.NDArray[Any]]:
     """Brightest pixel of each sampled column (extreme value method).
 
     A two-level search: block maxima of 16 rows, then the first block holding
@@ -149,12 +150,12 @@ def _first_true(mask: npt.NDArray[np.bool_]) -> IntArray:
 
 
 def gather_windows(
-    image: npt.NDArray[np.generic],
+    image: npt.NDArray[Any],
     columns: IntArray,
     centre_rows: IntArray,
     *,
     half_window: int = HALF_WINDOW,
-) -> npt.NDArray[np.generic]:
+) -> npt.NDArray[Any]:
     """Gray of the window of rows ``centre_rows -/+ half_window`` in each column.
 
     Args:
@@ -200,15 +201,15 @@ def extract_profiles(
     eff = np.flatnonzero(peak >= theta_g)
     columns, first_rows, peak = columns[eff], first_rows[eff], peak[eff]
     windows = gather_windows(img, columns, first_rows, half_window=half_window)
-    # A flat top (saturation) repeats the maximum: centre on the middle of the run.
-    run = _run_length(windows[:, half_window:], peak)
-    plateau = np.flatnonzero(run > 2)
+    # A flat (saturated) top holds the maximum, give or take the noise, over a
+    # run of rows: centre on the middle of that run.
+    shift = _plateau_shift(windows, peak, half_window)
+    moved = np.flatnonzero(shift)
     centre = first_rows
-    if plateau.size:
-        centre = first_rows.copy()
-        centre[plateau] += (run[plateau] - 1) // 2
-        windows[plateau] = gather_windows(
-            img, columns[plateau], centre[plateau], half_window=half_window
+    if moved.size:
+        centre = first_rows + shift
+        windows[moved] = gather_windows(
+            img, columns[moved], centre[moved], half_window=half_window
         )
     return Profiles(
         columns=columns,
@@ -220,10 +221,28 @@ def extract_profiles(
     )
 
 
-def _run_length(tail: npt.NDArray[np.generic], peak: npt.NDArray[np.generic]) -> IntArray:
-    """Length of the run of ``peak`` values at the start of each row of ``tail`` (V, K)."""
-    k = tail.shape[1]
-    equal = tail == peak[:, None]
-    run = np.argmin(equal, axis=1)
-    run[equal.all(axis=1)] = k
-    return run.astype(np.int64)
+def _plateau_shift(
+    windows: npt.NDArray[Any], peak: npt.NDArray[Any], half_window: int
+) -> IntArray:
+    """Rows from the first maximum to the middle of the run of near-maximum samples.
+
+    Near-maximum: within 3% of the peak gray (at least 2 DN), so the noise on a
+    saturated top does not split the run.
+    """
+    peak_f = peak.astype(np.float64)
+    floor = peak_f - np.maximum(0.03 * peak_f, 2.0)
+    near = windows >= floor[:, None]
+    after = _run_length(near[:, half_window + 1 :])
+    before = _run_length(near[:, half_window - 1 :: -1])
+    diff = after - before
+    return np.sign(diff) * (np.abs(diff) // 2)  # halved towards zero: a lone neighbour stays
+
+
+def _run_length(mask: npt.NDArray[np.bool_]) -> IntArray:
+    """Length of the run of True at the start of each row of a (V, K) mask."""
+    k = mask.shape[1]
+    if k == 0:
+        return np.zeros(mask.shape[0], dtype=np.int64)
+    run = np.argmin(mask, axis=1).astype(np.int64)
+    run[mask.all(axis=1)] = k
+    return run

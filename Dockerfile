@@ -1,0 +1,39 @@
+# stripescan workstation: API + operator UI on 8000, 3D viewer on 8080, runs under /data.
+FROM python:3.11-slim
+
+ENV PYTHONDONTWRITEBYTECODE=1 \
+    PYTHONUNBUFFERED=1 \
+    PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1
+
+# OpenCV (headless) needs libGL-free basics only; libgomp for torch and scipy.
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends libgomp1 libglib2.0-0 \
+    && rm -rf /var/lib/apt/lists/*
+
+WORKDIR /app
+
+# torch first, pinned, from the CPU wheel index: the package's own pin allows it.
+RUN pip install torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu
+
+COPY pyproject.toml README.md ./
+COPY backend ./backend
+COPY frontend ./frontend
+COPY models ./models
+COPY sample_parts ./sample_parts
+# Editable, so the package finds frontend/, models/ and sample_parts/ beside backend/.
+RUN pip install -e .
+
+RUN useradd --create-home --uid 1000 stripescan \
+    && mkdir -p /data && chown stripescan:stripescan /data
+USER stripescan
+
+ENV STRIPESCAN_DATA_DIR=/data
+VOLUME ["/data"]
+EXPOSE 8000 8080
+
+HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \
+    CMD ["python", "-c", "import urllib.request, sys; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/api/health', timeout=4).status == 200 else 1)"]
+
+# STRIPESCAN_TOKEN must be set: serving on 0.0.0.0 without it is refused.
+CMD ["stripescan", "serve", "--host", "0.0.0.0"]

@@ -1,0 +1,163 @@
+"""The web service: FastAPI app, routes, websockets, the scan manager.
+
+``create_app(settings)`` builds the app; its lifespan opens the store (runs a
+crash left queued or running are marked interrupted), starts the 3D viewer on
+exactly ``settings.viser_port`` and the scan worker, and on shutdown aborts the
+running scan (it ends as aborted) and stops the viewer. The operator UI
+(``frontend/``) is served at ``/``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import threading
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+from stripescan import __version__
+from stripescan.api import catalog
+from stripescan.api.errors import InvalidRequest, NotFound, Unavailable
+from stripescan.api.events import EventBus
+from stripescan.api.limits import BodyLimitMiddleware
+from stripescan.api.manager import CRASH_ERROR, ScanManager, Viewer
+from stripescan.api.routes import asw, compare, health, parts, scans
+from stripescan.api.ws import router as ws_router
+from stripescan.settings import Settings
+from stripescan.store import Store, TransitionError
+
+log = logging.getLogger(__name__)
+
+FRONTEND_DIR = Path(__file__).resolve().parents[3] / "frontend"
+"""The operator UI, served at ``/``."""
+
+__all__ = ["FRONTEND_DIR", "create_app"]
+
+
+def _start_viewer(settings: Settings) -> Viewer:
+    from stripescan.viewer import SceneViewer
+
+    viewer = SceneViewer(host=settings.host, port=settings.viser_port)
+    viewer.start()
+    if viewer.port != settings.viser_port:
+        viewer.stop()
+        raise RuntimeError(
+            f"the 3D viewer bound port {viewer.port}, not viser_port {settings.viser_port} "
+            "(is another program using it?): free the port or choose another with --viser-port"
+        )
+    return viewer
+
+
+@asynccontextmanager
+async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
+    settings: Settings = app.state.settings
+    store = Store(settings.data_dir)
+    viewer: Viewer | None = None
+    manager: ScanManager | None = None
+    try:
+        marked = store.mark_interrupted(CRASH_ERROR)
+        if marked:
+            log.warning("%d run(s) left by a previous server marked interrupted", len(marked))
+        if settings.viewer:
+            viewer = _start_viewer(settings)
+        manager = ScanManager(store=store, bus=EventBus(), settings=settings, viewer=viewer)
+        app.state.viewer = viewer
+        app.state.manager = manager
+        manager.start()
+        threading.Thread(target=catalog.warm, name="stripescan-parts", daemon=True).start()
+        yield
+    finally:
+        if manager is not None:
+            await asyncio.to_thread(manager.stop)
+        if viewer is not None:
+            _stop_viewer(viewer)
+        store.close()
+
+
+def _stop_viewer(viewer: Viewer) -> None:
+    stop = getattr(viewer, "stop", None)
+    if stop is not None:
+        try:
+            stop()
+        except Exception:
+            log.exception("3D viewer: stop failed")
+
+
+def _message(errors: list[Any]) -> str:
+    """One line naming each bad field: ``band_px: must be ordered ...``."""
+    parts = []
+    for error in errors:
+        loc = [str(p) for p in error.get("loc", ())]
+        if len(loc) > 1 and loc[0] in ("body", "query", "path", "header", "cookie"):
+            loc = loc[1:]
+        msg = str(error.get("msg", "invalid"))
+        msg = msg.removeprefix("Value error, ")
+        parts.append(f"{'.'.join(loc)}: {msg}")
+    return "; ".join(parts)
+
+
+def _error(status_code: int, detail: str, **extra: Any) -> JSONResponse:
+    return JSONResponse({"detail": detail, **extra}, status_code=status_code)
+
+
+def _install_error_handlers(app: FastAPI) -> None:
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(_: Request, exc: RequestValidationError) -> JSONResponse:
+        errors = [
+            {"loc": list(e.get("loc", ())), "msg": e.get("msg"), "type": e.get("type")}
+            for e in exc.errors()
+        ]
+        return _error(422, _message(errors), errors=errors)
+
+    @app.exception_handler(InvalidRequest)
+    async def _refused(_: Request, exc: InvalidRequest) -> JSONResponse:
+        return _error(422, str(exc))
+
+    @app.exception_handler(NotFound)
+    async def _not_found(_: Request, exc: NotFound) -> JSONResponse:
+        return _error(404, str(exc.args[0]) if exc.args else "not found")
+
+    @app.exception_handler(TransitionError)
+    async def _conflict(_: Request, exc: TransitionError) -> JSONResponse:
+        return _error(409, str(exc))
+
+    @app.exception_handler(Unavailable)
+    async def _unavailable(_: Request, exc: Unavailable) -> JSONResponse:
+        return _error(503, str(exc))
+
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The workstation's ASGI app (run it with uvicorn; its lifespan does the rest)."""
+    settings = settings if settings is not None else Settings()
+    app = FastAPI(
+        title="stripescan",
+        version=__version__,
+        summary="Line structured light scanning workstation (BPNN stripe width, adaptive "
+        "exposure)",
+        lifespan=_lifespan,
+    )
+    app.state.settings = settings
+    app.state.viewer = None
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.cors_origins,
+            allow_methods=["GET", "POST", "DELETE"],
+            allow_headers=["Authorization", "Content-Type", "X-Stripescan-Token"],
+        )
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes)
+    _install_error_handlers(app)
+    for module in (health, parts, scans, compare, asw):
+        app.include_router(module.router)
+    app.include_router(ws_router)
+    app.mount("/", StaticFiles(directory=FRONTEND_DIR, html=True, check_dir=False), name="ui")
+    return app

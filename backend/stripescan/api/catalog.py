@@ -1,0 +1,111 @@
+"""The sample parts as the API lists them, and their pictures (hill-shaded height maps)."""
+
+from __future__ import annotations
+
+import functools
+import logging
+import re
+import threading
+
+import cv2
+import numpy as np
+
+from stripescan.api.errors import NotFound
+from stripescan.api.schemas import PART_NAME_PATTERN, PartPublic, PartsPublic
+from stripescan.parts import Part, PartError, list_parts, load_part
+
+log = logging.getLogger(__name__)
+_NAME = re.compile(PART_NAME_PATTERN)
+_LOADING = threading.Lock()
+
+
+def load(name: str) -> Part:
+    """:func:`load_part`, one load at a time: a mesh part takes seconds to rasterise,
+    and two threads asking for it at once should pay that once (the parts cache it)."""
+    with _LOADING:
+        return load_part(name)
+
+
+THUMBNAIL_PX = 192
+"""Length of the thumbnail's long side, px."""
+
+
+def render_thumbnail(part: Part, *, size_px: int = THUMBNAIL_PX) -> bytes:
+    """PNG of the part seen from above: height in colour (viridis), lit from the upper left.
+
+    Image rows run along the scan direction (part y), columns along the laser line (x).
+    """
+    sx, sy = part.size_mm
+    cell = max(sx, sy) / size_px
+    cols = max(2, round(sx / cell))
+    rows = max(2, round(sy / cell))
+    x = np.linspace(-sx / 2, sx / 2, cols)
+    y = np.linspace(0.0, sy, rows)
+    z = part.height(x[None, :], y[:, None])
+    on = np.isfinite(z)
+    z = np.where(on, z, np.nanmin(z) if on.any() else 0.0)
+    dz_dy, dz_dx = np.gradient(z, cell)
+    normal = np.stack([-dz_dx, -dz_dy, np.ones_like(z)], axis=-1)
+    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    light = np.array([-1.0, -1.0, 1.5])
+    shade = np.clip(normal @ (light / np.linalg.norm(light)), 0.0, 1.0)
+    lo, hi = float(z.min()), float(z.max())
+    level = ((z - lo) / (hi - lo) * 255.0) if hi > lo else np.full_like(z, 128.0)
+    color = cv2.applyColorMap(level.astype(np.uint8), cv2.COLORMAP_VIRIDIS).astype(np.float64)
+    picture = color * (0.35 + 0.65 * shade[..., None])
+    picture[~on] = (24.0, 24.0, 24.0)
+    ok, buf = cv2.imencode(".png", np.clip(picture, 0, 255).astype(np.uint8))
+    if not ok:
+        raise RuntimeError(f"PNG encoding of the thumbnail of {part.name} failed")
+    return buf.tobytes()
+
+
+def part_thumbnail(part: Part) -> bytes:
+    """:func:`render_thumbnail` of a part, rendered once per part and manifest version."""
+    mtime_ns = part.source.stat().st_mtime_ns if part.source is not None else 0
+    return _cached(part.name, mtime_ns)
+
+
+@functools.lru_cache(maxsize=64)
+def _cached(name: str, mtime_ns: int) -> bytes:
+    return render_thumbnail(load(name))
+
+
+def part_public(part: Part) -> PartPublic:
+    return PartPublic(
+        **part.summary(), thumbnail_url=f"/api/parts/{part.name}/thumbnail.png"
+    )
+
+
+def find_part(name: str) -> Part:
+    """A sample part by name.
+
+    Raises:
+        NotFound: no sample part of that name (or a broken manifest).
+    """
+    if not _NAME.match(name) or name not in list_parts():
+        raise NotFound(f"unknown part {name!r}")
+    try:
+        return load(name)
+    except PartError as exc:
+        raise NotFound(f"part {name!r} cannot be loaded: {exc}") from None
+
+
+def warm() -> None:
+    """Load every sample part once (a mesh part takes seconds), so the first list is quick."""
+    for name in list_parts():
+        try:
+            load(name)
+        except PartError:
+            continue
+
+
+def read_parts() -> PartsPublic:
+    """Every sample part that loads (a broken manifest is logged and left out)."""
+    data = []
+    for name in list_parts():
+        try:
+            data.append(part_public(load(name)))
+        except PartError as exc:
+            log.warning("part %s left out: %s", name, exc)
+    return PartsPublic(data=data, count=len(data))

@@ -1,0 +1,73 @@
+"""Typed dependencies of the routes: the settings, the manager, the token check."""
+
+from __future__ import annotations
+
+import hmac
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, status
+from starlette.requests import HTTPConnection
+
+from stripescan.api.manager import ScanManager, Viewer
+from stripescan.settings import Settings
+
+TOKEN_HEADER = "X-Stripescan-Token"
+TOKEN_QUERY = "token"
+
+
+def get_settings(conn: HTTPConnection) -> Settings:
+    settings: Settings = conn.app.state.settings
+    return settings
+
+
+def get_manager(conn: HTTPConnection) -> ScanManager:
+    manager: ScanManager = conn.app.state.manager
+    return manager
+
+
+def get_viewer(conn: HTTPConnection) -> Viewer | None:
+    viewer: Viewer | None = conn.app.state.viewer
+    return viewer
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+ManagerDep = Annotated[ScanManager, Depends(get_manager)]
+ViewerDep = Annotated[Viewer | None, Depends(get_viewer)]
+
+
+def presented_token(conn: HTTPConnection) -> str | None:
+    """The token a request carries: ``Authorization: Bearer``, the X header, or ``?token=``."""
+    auth = conn.headers.get("authorization", "")
+    scheme, _, value = auth.partition(" ")
+    if scheme.lower() == "bearer" and value.strip():
+        return value.strip()
+    return conn.headers.get(TOKEN_HEADER) or conn.query_params.get(TOKEN_QUERY)
+
+
+def token_ok(conn: HTTPConnection, settings: Settings) -> bool:
+    """True when no token is set or the request carries the right one."""
+    if settings.token is None:
+        return True
+    given = presented_token(conn)
+    if given is None:
+        return False
+    return hmac.compare_digest(given.encode(), settings.token.get_secret_value().encode())
+
+
+TOKEN_REQUIRED = (
+    "a valid token is required (Authorization: Bearer <token>, "
+    f"{TOKEN_HEADER}: <token>, or ?{TOKEN_QUERY}=<token>)"
+)
+
+
+def require_token(conn: HTTPConnection, settings: SettingsDep) -> None:
+    """Refuse (401) a mutating request without the workstation's token, when one is set."""
+    if not token_ok(conn, settings):
+        raise HTTPException(
+            status_code=status.HTTP_401_UNAUTHORIZED,
+            detail=TOKEN_REQUIRED,
+            headers={"WWW-Authenticate": "Bearer"},
+        )
+
+
+TokenDep = Annotated[None, Depends(require_token)]

@@ -1,0 +1,45 @@
+"""``/api/asw``: ASW and centres of any stripe image file."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, File, HTTPException, Query, UploadFile, status
+
+from stripescan.api.analysis import measure_upload
+from stripescan.api.deps import SettingsDep, TokenDep
+from stripescan.api.schemas import AswPublic
+from stripescan.imageio import Channel
+from stripescan.stripe import WidthMethod
+
+router = APIRouter(prefix="/api", tags=["asw"])
+
+
+@router.post(
+    "/asw",
+    responses={
+        401: {"description": "token required"},
+        413: {"description": "file too large"},
+        422: {"description": "not a usable image"},
+        503: {"description": "the BPNN model is missing"},
+    },
+)
+def measure_image(
+    file: Annotated[UploadFile, File(description="a stripe image: PNG, BMP, JPEG or TIFF")],
+    settings: SettingsDep,
+    _: TokenDep,
+    method: WidthMethod = "bpnn",
+    interval: Annotated[int, Query(ge=1, le=64)] = 1,
+    channel: Channel = "red",
+    vertical: bool = False,
+) -> AswPublic:
+    """Average stripe width (BPNN or Gaussian fits) and sub-pixel centres of an image."""
+    data = file.file.read(settings.max_upload_bytes + 1)
+    if len(data) > settings.max_upload_bytes:
+        raise HTTPException(
+            status_code=status.HTTP_413_CONTENT_TOO_LARGE,
+            detail=f"file: larger than the {settings.max_upload_bytes} bytes accepted",
+        )
+    return measure_upload(
+        data, method=method, interval=interval, channel=channel, vertical=vertical
+    )

@@ -1,0 +1,112 @@
+"""``/api/scans``: start, list, read, abort and delete runs; their files and traces."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query, status
+from fastapi.responses import FileResponse, Response
+
+from stripescan.api.deps import ManagerDep, TokenDep
+from stripescan.api.schemas import ScanCreate, ScanPublic, ScansPublic, TracePublic
+from stripescan.scan.records import Mode
+from stripescan.store import FINAL, RunState
+
+router = APIRouter(prefix="/api/scans", tags=["scans"])
+
+_NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"description": "unknown scan"}}
+_CONFLICT: dict[int | str, dict[str, Any]] = {409: {"description": "the scan's state forbids it"}}
+_UNAUTHORIZED: dict[int | str, dict[str, Any]] = {401: {"description": "token required"}}
+
+MEDIA_TYPES = {
+    "cloud.ply": "application/octet-stream",
+    "mesh.ply": "application/octet-stream",
+    "report.json": "application/json",
+    "frames.csv": "text/csv",
+}
+
+
+@router.post(
+    "",
+    status_code=status.HTTP_202_ACCEPTED,
+    responses={404: {"description": "unknown part"}, **_UNAUTHORIZED},
+)
+def create_scan(body: ScanCreate, manager: ManagerDep, _: TokenDep) -> ScanPublic:
+    """Queue a scan; it runs as soon as the rig is free (FIFO, one at a time)."""
+    return manager.create(body)
+
+
+@router.get("")
+def read_scans(
+    manager: ManagerDep,
+    part: str | None = None,
+    status: RunState | None = None,
+    mode: Mode | None = None,
+    comparison_id: str | None = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 100,
+    offset: Annotated[int, Query(ge=0)] = 0,
+) -> ScansPublic:
+    """Runs, newest first."""
+    return manager.list_scans(
+        part=part, status=status, mode=mode, comparison_id=comparison_id, limit=limit,
+        offset=offset,
+    )
+
+
+@router.get("/{scan_id}", responses=_NOT_FOUND)
+def read_scan(scan_id: str, manager: ManagerDep) -> ScanPublic:
+    return manager.read(scan_id)
+
+
+@router.post(
+    "/{scan_id}/abort",
+    status_code=status.HTTP_202_ACCEPTED,
+    responses={**_NOT_FOUND, **_CONFLICT, **_UNAUTHORIZED},
+)
+def abort_scan(scan_id: str, manager: ManagerDep, _: TokenDep) -> ScanPublic:
+    """Abort a queued run at once, or a running one after its current frame."""
+    return manager.abort(scan_id)
+
+
+@router.delete(
+    "/{scan_id}",
+    status_code=status.HTTP_204_NO_CONTENT,
+    response_class=Response,
+    responses={**_NOT_FOUND, **_CONFLICT, **_UNAUTHORIZED},
+)
+def delete_scan(scan_id: str, manager: ManagerDep, _: TokenDep) -> Response:
+    manager.delete(scan_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.get("/{scan_id}/trace", responses=_NOT_FOUND)
+def read_scan_trace(scan_id: str, manager: ManagerDep) -> TracePublic:
+    """Every frame's record so far."""
+    return TracePublic(frames=manager.trace(scan_id))
+
+
+@router.get(
+    "/{scan_id}/files/{name}",
+    response_class=Response,
+    responses={
+        200: {"content": {t: {} for t in sorted(set(MEDIA_TYPES.values()))}},
+        **_NOT_FOUND,
+    },
+)
+def read_scan_file(scan_id: str, name: str, manager: ManagerDep) -> Response:
+    """One of the run's files; a running scan's partial ones as they are now."""
+    row, path = manager.file(scan_id, name)
+    media_type = MEDIA_TYPES[name]
+    filename = f"{scan_id[:8]}-{name}"
+    if row.status in FINAL:
+        return FileResponse(path, media_type=media_type, filename=filename)
+    # Still being written: one read of the file as it is now (cloud.ply is replaced
+    # atomically; frames.csv grows, so its unfinished last line is cut).
+    data = path.read_bytes()
+    if name == "frames.csv" and not data.endswith(b"\n"):
+        data = data[: data.rfind(b"\n") + 1]
+    return Response(
+        content=data,
+        media_type=media_type,
+        headers={"Content-Disposition": f'attachment; filename="{filename}"'},
+    )

@@ -1,0 +1,290 @@
+"""Every body the API reads or writes, and every websocket message: one model each.
+
+docs/api.md is the contract written out for people; these models are the same
+contract for the machine (``/openapi.json``).
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+
+from stripescan.control import ControllerName
+from stripescan.hardware.sensor import SensorModel
+from stripescan.scan.records import AswMethod, Mode
+from stripescan.store import RunState
+
+EXPOSURE_LIMITS_MS: tuple[float, float] = SensorModel().exposure_limits_ms
+"""The simulated camera's (shortest, longest) exposure, ms."""
+WINDOW_PX = 31.0
+"""n, the BPNN's window: no stripe width outside (0, 31] px can be measured."""
+PART_NAME_PATTERN = r"^[a-z0-9_]{1,64}$"
+MAX_LABEL_CHARS = 80
+
+
+def _check_stop_after_start(stop: float | None, info: ValidationInfo) -> float | None:
+    start = info.data.get("start_mm")
+    if stop is not None and start is not None and stop <= start:
+        raise ValueError(f"must be greater than start_mm ({start:g}), got {stop:g}")
+    return stop
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class ScanCreate(_Strict):
+    """What an operator asks for when starting a scan."""
+
+    part: str = Field(pattern=PART_NAME_PATTERN, description="sample part name")
+    mode: Mode = Field(default="adaptive", description="adaptive exposure or one fixed exposure")
+    exposure_ms: float = Field(
+        default=2.0,
+        ge=EXPOSURE_LIMITS_MS[0],
+        le=EXPOSURE_LIMITS_MS[1],
+        description="fixed exposure, or the adaptive run's first exposure, ms",
+    )
+    controller: ControllerName = Field(
+        default="linear", description="adaptive runs: linear (paper eq. 13) or secant"
+    )
+    step_mm: float | None = Field(
+        default=None, ge=0.02, le=5.0, description="profile spacing, mm (null: the part's)"
+    )
+    speed_mm_s: float | None = Field(
+        default=None,
+        ge=0.5,
+        le=100.0,
+        description="continuous motion at this speed, mm/s (null: step mode)",
+    )
+    band_px: tuple[float, float] = Field(
+        default=(8.0, 12.0), description="ASW band of a valid frame, px, ordered, within 1..31"
+    )
+    target_px: float = Field(default=10.0, description="C_set, px, within band_px")
+    asw_method: AswMethod = Field(default="bpnn", description="ASW by the BPNN or Gaussian fits")
+    interval: int = Field(default=10, ge=1, le=64, description="control sampling interval, px")
+    start_mm: float | None = Field(
+        default=None, ge=0.0, description="first stage position, mm (null: the part's)"
+    )
+    stop_mm: float | None = Field(
+        default=None, ge=0.0, description="last stage position, mm (null: the part's)"
+    )
+    adapt_speed: bool = Field(
+        default=False, description="hold the profile while the exposure settles (beyond the paper)"
+    )
+    label: str | None = Field(default=None, max_length=MAX_LABEL_CHARS, description="free text")
+    seed: int = Field(default=0, ge=0, le=2**31 - 1, description="noise seed of the rig")
+
+    @field_validator("band_px")
+    @classmethod
+    def _band_ordered(cls, band: tuple[float, float]) -> tuple[float, float]:
+        lo, hi = band
+        if not 1.0 <= lo < hi <= WINDOW_PX:
+            raise ValueError(
+                f"must be ordered [lo, hi] with 1 <= lo < hi <= {WINDOW_PX:g} px, "
+                f"got [{lo:g}, {hi:g}]"
+            )
+        return band
+
+    @field_validator("target_px")
+    @classmethod
+    def _target_in_band(cls, target: float, info: ValidationInfo) -> float:
+        band = info.data.get("band_px")
+        if band is not None and not band[0] <= target <= band[1]:
+            raise ValueError(f"must lie within band_px [{band[0]:g}, {band[1]:g}], got {target:g}")
+        return target
+
+    @field_validator("stop_mm")
+    @classmethod
+    def _stop_after_start(cls, stop: float | None, info: ValidationInfo) -> float | None:
+        return _check_stop_after_start(stop, info)
+
+
+class ScanPublic(BaseModel):
+    """A run as the API shows it."""
+
+    id: str = Field(description="uuid4 hex")
+    part: str
+    mode: Mode
+    controller: str
+    exposure_ms: float
+    label: str | None
+    status: RunState
+    progress: float = Field(description="0..1 along the scan range")
+    frames: int
+    points: int
+    created_at: datetime
+    started_at: datetime | None
+    ended_at: datetime | None
+    error: str | None
+    metrics: dict[str, Any] = Field(description="the run's metrics once it ended, else {}")
+    files: list[str] = Field(description="run files written so far")
+    comparison_id: str | None = Field(description="the comparison the run belongs to")
+    config: dict[str, Any] = Field(description="the run's full scan configuration")
+
+
+class ScansPublic(BaseModel):
+    data: list[ScanPublic]
+    count: int = Field(description="runs matching the filters in all (not only this page)")
+
+
+class FramePublic(BaseModel):
+    """One frame's record (a row of frames.csv)."""
+
+    index: int
+    time_s: float = Field(description="rig clock since the run's start, s")
+    stage_mm: float
+    exposure_ms: float
+    asw_px: float | None = Field(description="average stripe width, px; null: no column")
+    valid: bool = Field(description="its centres became points")
+    effective_columns: int
+    points: int = Field(description="points this frame added")
+    next_exposure_ms: float
+    in_band: bool = Field(description="its ASW lay within the band")
+
+
+class TracePublic(BaseModel):
+    frames: list[FramePublic]
+
+
+class CompactFrame(BaseModel):
+    """The numbers of a frame that plots need."""
+
+    index: int
+    stage_mm: float
+    exposure_ms: float
+    asw_px: float | None
+    valid: bool
+
+
+class PartPublic(BaseModel):
+    name: str
+    description: str
+    kind: str = Field(description="analytic, heightmap or mesh")
+    size_mm: tuple[float, float] = Field(description="(x, y) footprint, mm; y is the scan axis")
+    height_mm: float = Field(description="highest point of the surface, mm")
+    material: str
+    scan_range_mm: tuple[float, float]
+    step_mm: float
+    thumbnail_url: str
+
+
+class PartsPublic(BaseModel):
+    data: list[PartPublic]
+    count: int
+
+
+class HealthPublic(BaseModel):
+    status: Literal["ok"]
+    version: str
+    scan_running: bool
+    active_scan: str | None = Field(description="id of the running scan")
+    queued: int
+    viser_port: int
+    viewer: bool = Field(description="the 3D viewer is running")
+
+
+class CompareCreate(_Strict):
+    """A Ta-fixed, Tb-fixed and adaptive run of one part (paper sec. 6.3)."""
+
+    part: str = Field(pattern=PART_NAME_PATTERN)
+    controller: ControllerName = Field(default="linear", description="of the adaptive run")
+    step_mm: float | None = Field(default=None, ge=0.02, le=5.0)
+    start_mm: float | None = Field(default=None, ge=0.0)
+    stop_mm: float | None = Field(default=None, ge=0.0)
+    asw_method: AswMethod = "bpnn"
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+
+    @field_validator("stop_mm")
+    @classmethod
+    def _stop_after_start(cls, stop: float | None, info: ValidationInfo) -> float | None:
+        return _check_stop_after_start(stop, info)
+
+
+class ComparisonPublic(BaseModel):
+    comparison_id: str
+    ta_ms: float = Field(description="Ta: settled exposure of the most reflective profile, ms")
+    tb_ms: float = Field(description="Tb: settled exposure of the least reflective profile, ms")
+    scans: list[ScanPublic] = Field(description="Ta-fixed, Tb-fixed and adaptive, queued")
+
+
+class CompareRun(ScanPublic):
+    trace: list[CompactFrame]
+
+
+class ComparePublic(BaseModel):
+    runs: list[CompareRun]
+
+
+class CentersPublic(BaseModel):
+    columns: list[int]
+    rows: list[float] = Field(description="sub-pixel rows of the centres, px")
+
+
+class AswPublic(BaseModel):
+    """ASW and centres of an uploaded stripe image (after orientation: stripe across columns)."""
+
+    asw_px: float | None
+    effective_columns: int
+    widths_px: list[float]
+    columns: list[int]
+    centers: CentersPublic
+    height: int
+    width: int
+    method: str
+    interval: int
+    reason: str | None = Field(description="why there is no ASW")
+
+
+# -- websocket messages -----------------------------------------------------------------
+
+
+class StateMessage(BaseModel):
+    """Sent on connect, and again when a queued run starts."""
+
+    type: Literal["state"] = "state"
+    scan: ScanPublic
+    trace: list[CompactFrame] = Field(description="frames so far")
+
+
+class FrameMessage(BaseModel):
+    """One frame of the running scan."""
+
+    type: Literal["frame"] = "frame"
+    index: int
+    stage_mm: float
+    exposure_ms: float
+    asw_px: float | None
+    valid: bool
+    effective_columns: int
+    points: int = Field(description="points this frame added")
+    total_points: int
+    progress: float
+    time_s: float
+    next_exposure_ms: float
+    in_band: bool
+
+
+class FramesMessage(BaseModel):
+    """Frames that queued up while the client was slow, in order."""
+
+    type: Literal["frames"] = "frames"
+    frames: list[FrameMessage]
+
+
+class PreviewMessage(BaseModel):
+    """Announces the binary JPEG message that follows it."""
+
+    type: Literal["preview"] = "preview"
+    index: int = Field(description="frame index of the picture")
+    width: int = Field(description="JPEG width, px")
+    height: int = Field(description="JPEG height, px")
+    centers: list[tuple[float, float]] = Field(description="[col, row] in JPEG pixels")
+
+
+class EndMessage(BaseModel):
+    """The run ended (any final status); the server closes the socket next."""
+
+    type: Literal["end"] = "end"
+    scan: ScanPublic

@@ -1,0 +1,41 @@
+"""Persistence of runs: SQLite metadata and the run files under one data directory."""
+
+from stripescan.store.db import (
+    DB_NAME,
+    RUN_FILES,
+    RunRow,
+    Store,
+    StoreInUse,
+    is_run_id,
+    new_run_id,
+    read_frames_csv,
+    to_jsonable,
+    utc_now,
+)
+from stripescan.store.states import (
+    ACTIVE,
+    FINAL,
+    TRANSITIONS,
+    RunState,
+    TransitionError,
+    check_transition,
+)
+
+__all__ = [
+    "ACTIVE",
+    "DB_NAME",
+    "FINAL",
+    "RUN_FILES",
+    "TRANSITIONS",
+    "RunRow",
+    "RunState",
+    "Store",
+    "StoreInUse",
+    "TransitionError",
+    "check_transition",
+    "is_run_id",
+    "new_run_id",
+    "read_frames_csv",
+    "to_jsonable",
+    "utc_now",
+]

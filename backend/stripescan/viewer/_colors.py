@@ -1,0 +1,112 @@
+"""Colour maps of the 3D view: pure functions from values to (N, 3) uint8 RGB.
+
+The scales are fixed per run (the part's height range, the ASW band), so a
+point keeps its colour while the cloud grows and only new points need sending.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+Rgb = npt.NDArray[np.uint8]
+
+# Viridis at nine evenly spaced stops (matplotlib's table, rounded to 8 bit).
+_VIRIDIS = np.array(
+    [
+        [68, 1, 84],
+        [71, 44, 122],
+        [59, 81, 139],
+        [44, 113, 142],
+        [33, 144, 141],
+        [39, 173, 129],
+        [92, 200, 99],
+        [170, 220, 50],
+        [253, 231, 37],
+    ],
+    dtype=np.float64,
+)
+
+# Width map: narrow (blue) -> in band (green) -> wide (red). The band's edges sit at
+# the 2nd and 4th stops, so every colour inside the band is a green.
+_WIDTH_STOPS = np.array(
+    [
+        [40, 70, 200],  # far below the band
+        [90, 170, 240],  # lower band edge
+        [60, 200, 90],  # target
+        [240, 200, 60],  # upper band edge
+        [220, 40, 40],  # far above the band
+    ],
+    dtype=np.float64,
+)
+
+NO_VALUE_RGB = np.array([128, 128, 128], dtype=np.uint8)
+"""Colour of points without a value (NaN), e.g. an unknown stripe width."""
+
+# Distinct run colours (Tableau 10), used when colouring by run.
+RUN_PALETTE: tuple[tuple[int, int, int], ...] = (
+    (78, 121, 167),
+    (242, 142, 43),
+    (89, 161, 79),
+    (225, 87, 89),
+    (118, 183, 178),
+    (237, 201, 72),
+    (176, 122, 161),
+    (255, 157, 167),
+    (156, 117, 95),
+    (186, 176, 172),
+)
+
+
+def _lookup(t: FloatArray, stops: FloatArray) -> Rgb:
+    """Piecewise-linear colour of t in [0, 1] over evenly spaced stops; NaN -> grey."""
+    finite = np.isfinite(t)
+    tc = np.clip(np.where(finite, t, 0.0), 0.0, 1.0) * (len(stops) - 1)
+    i0 = np.minimum(np.floor(tc).astype(np.int64), len(stops) - 2)
+    frac = (tc - i0)[:, None]
+    rgb = stops[i0] * (1.0 - frac) + stops[i0 + 1] * frac
+    out = np.rint(rgb).astype(np.uint8)
+    out[~finite] = NO_VALUE_RGB
+    return out
+
+
+def height_colors(z_mm: npt.ArrayLike, *, z_range_mm: tuple[float, float]) -> Rgb:
+    """Viridis colours of heights.
+
+    Args:
+        z_mm: (N,) heights, mm.
+        z_range_mm: (low, high) heights mapped to the ends of the scale, mm.
+
+    Returns:
+        (N, 3) uint8 RGB.
+    """
+    z = np.asarray(z_mm, dtype=np.float64).reshape(-1)
+    lo, hi = z_range_mm
+    span = max(hi - lo, 1e-9)
+    return _lookup((z - lo) / span, _VIRIDIS)
+
+
+def width_colors(
+    asw_px: npt.ArrayLike, *, band_px: tuple[float, float] = (8.0, 12.0)
+) -> Rgb:
+    """Colours of stripe widths: blue below the band, greens inside, red above.
+
+    Args:
+        asw_px: (N,) widths, px; NaN for unknown.
+        band_px: (low, high) the valid band, px (the paper's [8, 12]).
+
+    Returns:
+        (N, 3) uint8 RGB.
+    """
+    w = np.asarray(asw_px, dtype=np.float64).reshape(-1)
+    lo, hi = band_px
+    half = max(hi - lo, 1e-9) / 2.0
+    # lo - half -> 0, lo -> 0.25, middle -> 0.5, hi -> 0.75, hi + half -> 1.
+    t = 0.25 + (w - lo) / (2.0 * half) * 0.5
+    return _lookup(t, _WIDTH_STOPS)
+
+
+def run_color(index: int) -> tuple[int, int, int]:
+    """The index-th distinct run colour (cycles after ten)."""
+    return RUN_PALETTE[index % len(RUN_PALETTE)]

@@ -1,0 +1,56 @@
+"""The part's true surface as a coarse triangle mesh (the view's reference)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import numpy.typing as npt
+
+HeightFn = Callable[[npt.NDArray[np.float64], npt.NDArray[np.float64]], npt.ArrayLike]
+
+
+def grid_mesh(
+    height: HeightFn,
+    size_mm: tuple[float, float],
+    *,
+    cell_mm: float = 2.0,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Triangulate z = height(x, y) on a regular grid over the part's footprint.
+
+    The footprint is x in [-size_x/2, size_x/2], y in [0, size_y] (part frame).
+    Cells with a NaN corner are left out, so holes in the surface stay holes.
+
+    Args:
+        height: the part's height function, mm (NaN off the surface).
+        size_mm: (x, y) footprint size, mm.
+        cell_mm: grid spacing, mm (the last cell may be shorter).
+
+    Returns:
+        vertices (V, 3) float64 mm and faces (F, 3) int64 vertex indices,
+        counter-clockwise seen from +z.
+    """
+    if cell_mm <= 0:
+        raise ValueError(f"cell_mm: must be > 0, got {cell_mm}")
+    sx, sy = size_mm
+    nx = max(int(np.ceil(sx / cell_mm)), 1) + 1
+    ny = max(int(np.ceil(sy / cell_mm)), 1) + 1
+    xs = np.linspace(-sx / 2.0, sx / 2.0, nx)
+    ys = np.linspace(0.0, sy, ny)
+    gx, gy = np.meshgrid(xs, ys)  # (ny, nx): row = y index, col = x index
+    gz = np.asarray(height(gx, gy), dtype=np.float64).reshape(gx.shape)
+
+    finite = np.isfinite(gz)
+    index = np.full(gz.shape, -1, dtype=np.int64)
+    index[finite] = np.arange(int(finite.sum()))
+    vertices = np.stack([gx[finite], gy[finite], gz[finite]], axis=-1)
+
+    a = index[:-1, :-1]  # (x0, y0)
+    b = index[:-1, 1:]  # (x1, y0)
+    c = index[1:, 1:]  # (x1, y1)
+    d = index[1:, :-1]  # (x0, y1)
+    whole = (a >= 0) & (b >= 0) & (c >= 0) & (d >= 0)
+    lower = np.stack([a[whole], b[whole], c[whole]], axis=-1)
+    upper = np.stack([a[whole], c[whole], d[whole]], axis=-1)
+    faces = np.concatenate([lower, upper], axis=0)
+    return vertices, faces

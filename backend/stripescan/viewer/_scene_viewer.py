@@ -1,0 +1,715 @@
+"""The workstation's 3D view: one viser server holding every run's cloud and surface.
+
+Scene tree (scene unit: metre; part coordinates are mm and scaled by 1e-3)::
+
+    /stage                      a 10 mm grid on the stage top under the shown runs
+    /runs/<run>                 frame of one run (moved along x in side-by-side layout)
+    /runs/<run>/reference       the part's true surface, faint (a checkbox toggles it)
+    /runs/<run>/cloud/<k>       the k-th chunk of the run's points
+    /runs/<run>/surface         the run's Delaunay surface, once set
+    /runs/<run>/label           the run's label (side-by-side layout)
+
+Points arrive from the scan thread through :meth:`SceneViewer.add_points`, which
+only queues them. A flusher thread sends each run's new points at most
+``1 / min_update_interval_s`` times a second. Points are kept in chunks of
+:data:`CHUNK_POINTS`; an update re-sends only the chunks that changed (the open
+one, in the usual case), because colour scales are fixed per run (the part's
+height range, the ASW band), so a sent point never changes colour while the
+cloud grows.
+"""
+
+from __future__ import annotations
+
+import html
+import re
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal, get_args
+
+import numpy as np
+import numpy.typing as npt
+import viser
+
+from stripescan.parts import load_part
+from stripescan.viewer._colors import height_colors, run_color, width_colors
+from stripescan.viewer._reference import grid_mesh
+
+Layout = Literal["overlay", "side_by_side"]
+ColorBy = Literal["height", "asw", "run"]
+
+CHUNK_POINTS = 65_536
+"""Points per scene node; an update re-sends only the chunks that changed."""
+MM = 1e-3
+"""Scene units (m) per part unit (mm)."""
+SIDE_BY_SIDE_GAP_MM = 20.0
+"""Gap between runs in the side-by-side layout, mm."""
+REFERENCE_CELL_MM = 2.0
+"""Grid spacing of the reference mesh, mm."""
+
+_LAYOUT_LABELS: dict[str, Layout] = {"Overlay": "overlay", "Side by side": "side_by_side"}
+_COLOR_LABELS: dict[str, ColorBy] = {
+    "Height": "height",
+    "Stripe width (ASW)": "asw",
+    "Run": "run",
+}
+_NODE_NAME_RE = re.compile(r"[^A-Za-z0-9_.-]")
+_SURFACE_RGB = (196, 204, 214)
+_REFERENCE_RGB = (150, 150, 150)
+
+
+@dataclass
+class _Run:
+    """One run's data and its scene nodes (guarded by the viewer's lock)."""
+
+    run_id: str
+    label: str
+    part_name: str
+    node: str
+    color_index: int
+    size_mm: tuple[float, float]
+    z_range_mm: tuple[float, float]
+    frame: Any
+    label_node: Any
+    reference: Any = None
+    # Chunks of points (float32 metres) and their widths (float64 px); the last one is open.
+    chunks_m: list[npt.NDArray[np.float32]] = field(default_factory=list)
+    chunks_asw: list[npt.NDArray[np.float64]] = field(default_factory=list)
+    pending_m: list[npt.NDArray[np.float32]] = field(default_factory=list)
+    pending_asw: list[npt.NDArray[np.float64]] = field(default_factory=list)
+    cloud_nodes: list[Any] = field(default_factory=list)
+    dirty_from: int | None = None
+    n_points: int = 0
+    updates: int = 0
+    last_sent_s: float = float("-inf")
+    surface_m: tuple[npt.NDArray[np.float32], npt.NDArray[np.uint32]] | None = None
+    surface: Any = None
+    checkbox: Any = None
+    ended: bool = False
+
+
+class SceneViewer:
+    """The 3D view of the workstation, served by viser's own web client.
+
+    Args:
+        host: address to listen on.
+        port: port to listen on; 0 picks a free one.
+        min_update_interval_s: least time between two cloud updates of one run, s.
+        max_runs: runs kept in the scene; beyond it the oldest ended run that is
+            not shown is dropped (:meth:`has_run` says whether one is still there).
+        point_size_mm: initial point size, mm.
+        verbose: let viser print its connection log.
+    """
+
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        *,
+        min_update_interval_s: float = 0.2,
+        max_runs: int = 16,
+        point_size_mm: float = 0.4,
+        verbose: bool = False,
+    ) -> None:
+        if not 0 <= port <= 65535:
+            raise ValueError(f"port: must be within 0..65535, got {port}")
+        if min_update_interval_s < 0:
+            raise ValueError(f"min_update_interval_s: must be >= 0, got {min_update_interval_s}")
+        if max_runs < 1:
+            raise ValueError(f"max_runs: must be >= 1, got {max_runs}")
+        self.host = host
+        self._requested_port = port
+        self._min_interval_s = min_update_interval_s
+        self._max_runs = max_runs
+        self._point_size_mm = point_size_mm
+        self._verbose = verbose
+        self._lock = threading.RLock()
+        self._server: viser.ViserServer | None = None
+        self._runs: dict[str, _Run] = {}
+        self._shown: list[str] = []
+        self._layout: Layout = "overlay"
+        self._color_by: ColorBy = "height"
+        self._show_points = True
+        self._show_surface = True
+        self._show_reference = True
+        self._references: dict[str, tuple[npt.NDArray[np.float32], npt.NDArray[np.uint32]]] = {}
+        self._next_color = 0
+        self._stop_event = threading.Event()
+        self._flusher: threading.Thread | None = None
+        self._legend: Any = None
+        self._stage: Any = None
+        self._runs_folder: Any = None
+        self._layout_dropdown: Any = None
+        self._syncing_gui = False
+
+    # ------------------------------------------------------------------ lifecycle
+
+    @property
+    def port(self) -> int:
+        """The port the viewer listens on (the requested one until started)."""
+        if self._server is not None:
+            return self._server.get_port()
+        return self._requested_port
+
+    @property
+    def running(self) -> bool:
+        """Whether the viser server is up."""
+        return self._server is not None
+
+    def start(self) -> None:
+        """Start the viser server and the update thread.
+
+        Raises:
+            RuntimeError: already started, or the requested port is taken (viser
+                would silently have moved to another one).
+        """
+        with self._lock:
+            if self._server is not None:
+                raise RuntimeError(f"the 3D viewer is already running on port {self.port}")
+            server = viser.ViserServer(host=self.host, port=self._requested_port,
+                                       verbose=self._verbose)
+            bound = server.get_port()
+            if self._requested_port != 0 and bound != self._requested_port:
+                server.stop()
+                raise RuntimeError(
+                    f"3D viewer: port {self._requested_port} on {self.host} is in use "
+                    f"(viser would have moved to {bound}); free it or choose another viser port"
+                )
+            self._server = server
+            self._setup_scene(server)
+            self._setup_gui(server)
+            self._stop_event.clear()
+            self._flusher = threading.Thread(
+                target=self._flush_loop, name="stripescan-viewer-flush", daemon=True
+            )
+            self._flusher.start()
+
+    def stop(self) -> None:
+        """Stop the server and free its port (idempotent)."""
+        self._stop_event.set()
+        flusher, self._flusher = self._flusher, None
+        if flusher is not None:
+            flusher.join(timeout=5.0)
+        with self._lock:
+            server, self._server = self._server, None
+            self._runs.clear()
+            self._shown = []
+            self._legend = None
+            self._stage = None
+            self._runs_folder = None
+            self._layout_dropdown = None
+        if server is not None:
+            server.stop()
+
+    def __enter__(self) -> SceneViewer:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # ------------------------------------------------------------------ runs
+
+    def begin_run(self, run_id: str, label: str, part_name: str) -> None:
+        """Add a run: an empty cloud and the part's true surface as reference.
+
+        The new run is shown alone (overlay layout) and the camera frames it.
+        A run already in the scene under the same id is replaced.
+
+        Raises:
+            stripescan.parts.PartError: unknown part.
+        """
+        part = load_part(part_name)
+        server = self._need_server()
+        with self._lock:
+            if run_id in self._runs:
+                self._drop_run(run_id)
+            self._evict()
+            node = f"/runs/{_node_name(run_id)}"
+            z_lo = 0.0
+            z_hi = max(float(part.z_max_mm), z_lo + 1.0)
+            run = _Run(
+                run_id=run_id,
+                label=label or run_id,
+                part_name=part_name,
+                node=node,
+                color_index=self._next_color,
+                size_mm=(float(part.size_mm[0]), float(part.size_mm[1])),
+                z_range_mm=(z_lo, z_hi),
+                frame=server.scene.add_frame(node, show_axes=False, visible=False),
+                label_node=server.scene.add_label(
+                    f"{node}/label", label or run_id,
+                    position=(0.0, -4.0 * MM, z_hi * MM), anchor="top-center",
+                    visible=False,
+                ),
+            )
+            self._next_color += 1
+            vertices_m, faces = self._reference_mesh(part_name)
+            run.reference = server.scene.add_mesh_simple(
+                f"{node}/reference", vertices_m, faces, color=_REFERENCE_RGB, opacity=0.25,
+                side="double", cast_shadow=False, receive_shadow=False,
+                visible=self._show_reference,
+            )
+            with self._runs_folder:
+                run.checkbox = server.gui.add_checkbox(
+                    f"{run.label} ({run_id[:8]})", False,
+                    hint=f"run {run_id}, part {part_name}",
+                )
+            run.checkbox.on_update(lambda _: self._on_run_toggled())
+            self._runs[run_id] = run
+            self._show(server, [run_id], "overlay")
+
+    def add_points(
+        self, run_id: str, points: npt.ArrayLike, asw_px: npt.ArrayLike
+    ) -> None:
+        """Append points to a run's cloud (thread-safe, cheap: the update thread sends them).
+
+        Args:
+            run_id: a run added by :meth:`begin_run`.
+            points: (N, 3) float64 part-frame points, mm.
+            asw_px: (N,) stripe width of each point's frame, px (NaN: unknown).
+
+        Raises:
+            KeyError: unknown run.
+            ValueError: wrong shapes.
+        """
+        pts = np.asarray(points, dtype=np.float64)
+        asw = np.asarray(asw_px, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise ValueError(f"points: must have shape (N, 3), got {pts.shape}")
+        if asw.shape != (pts.shape[0],):
+            raise ValueError(f"asw_px: must have shape ({pts.shape[0]},), got {asw.shape}")
+        keep = np.isfinite(pts).all(axis=1)
+        if not keep.all():
+            pts, asw = pts[keep], asw[keep]
+        if len(pts) == 0:
+            with self._lock:
+                self._need_run(run_id)
+            return
+        pts_m = (pts * MM).astype(np.float32)
+        with self._lock:
+            run = self._need_run(run_id)
+            run.pending_m.append(pts_m)
+            run.pending_asw.append(asw.copy())
+            run.n_points += len(pts_m)
+
+    def set_surface(
+        self, run_id: str, vertices: npt.ArrayLike, faces: npt.ArrayLike
+    ) -> None:
+        """Show a run's surface mesh (its Delaunay triangulation).
+
+        Args:
+            run_id: a run added by :meth:`begin_run`.
+            vertices: (V, 3) float64 part-frame vertices, mm.
+            faces: (F, 3) int vertex indices.
+
+        Raises:
+            KeyError: unknown run.
+            ValueError: wrong shapes or indices out of range.
+        """
+        v = np.asarray(vertices, dtype=np.float64)
+        f = np.asarray(faces)
+        if v.ndim != 2 or v.shape[1] != 3:
+            raise ValueError(f"vertices: must have shape (V, 3), got {v.shape}")
+        if f.ndim != 2 or f.shape[1] != 3 or (f.size and not np.issubdtype(f.dtype, np.integer)):
+            raise ValueError(f"faces: must be integer indices of shape (F, 3), got {f.shape}")
+        if f.size and (f.min() < 0 or f.max() >= len(v)):
+            raise ValueError(f"faces: indices must be within 0..{len(v) - 1}")
+        server = self._need_server()
+        with self._lock:
+            run = self._need_run(run_id)
+            run.surface_m = ((v * MM).astype(np.float32), f.astype(np.uint32))
+            self._send_surface(server, run)
+
+    def end_run(self, run_id: str) -> None:
+        """Mark a run complete and send whatever points are still queued.
+
+        Raises:
+            KeyError: unknown run.
+        """
+        server = self._need_server()
+        with self._lock:
+            run = self._need_run(run_id)
+            run.ended = True
+            self._flush(server, run)
+
+    def remove_run(self, run_id: str) -> None:
+        """Take a run out of the scene (e.g. when it is deleted); unknown ids are ignored."""
+        with self._lock:
+            if run_id in self._runs:
+                self._drop_run(run_id)
+                self._shown = [r for r in self._shown if r != run_id]
+
+    def has_run(self, run_id: str) -> bool:
+        """Whether a run is in the scene (runs beyond ``max_runs`` get dropped)."""
+        with self._lock:
+            return run_id in self._runs
+
+    def point_count(self, run_id: str) -> int:
+        """Points received for a run so far.
+
+        Raises:
+            KeyError: unknown run.
+        """
+        with self._lock:
+            return self._need_run(run_id).n_points
+
+    def show_runs(self, run_ids: Sequence[str], layout: Layout = "overlay") -> list[str]:
+        """Show these runs only, overlaid or side by side, and frame them.
+
+        Side by side puts each run's nodes next to the previous one along x, the
+        part width plus :data:`SIDE_BY_SIDE_GAP_MM` apart, in the given order.
+
+        Args:
+            run_ids: runs to show, in order.
+            layout: "overlay" or "side_by_side".
+
+        Returns:
+            The ids that are not in the scene (never added, removed or dropped);
+            the caller may add them again (begin_run, add_points, set_surface,
+            end_run) and call this once more.
+
+        Raises:
+            ValueError: unknown layout.
+        """
+        if layout not in get_args(Layout):
+            raise ValueError(f"layout: must be overlay or side_by_side, got {layout!r}")
+        server = self._need_server()
+        with self._lock:
+            missing = [r for r in run_ids if r not in self._runs]
+            shown = [r for r in dict.fromkeys(run_ids) if r in self._runs]
+            self._show(server, shown, layout)
+            return missing
+
+    def stats(self) -> dict[str, Any]:
+        """What the view holds: port, connected clients, shown runs, and per run its
+        points, chunks, updates sent, whether it ended or has a surface, and its x
+        offset (mm) in the current layout."""
+        with self._lock:
+            server = self._server
+            return {
+                "port": self.port,
+                "running": server is not None,
+                "clients": len(server.get_clients()) if server is not None else 0,
+                "layout": self._layout,
+                "color_by": self._color_by,
+                "shown": list(self._shown),
+                "runs": {
+                    r.run_id: {
+                        "points": r.n_points,
+                        "chunks": len(r.chunks_m),
+                        "updates": r.updates,
+                        "ended": r.ended,
+                        "surface": r.surface_m is not None,
+                        "offset_mm": float(r.frame.position[0]) / MM,
+                    }
+                    for r in self._runs.values()
+                },
+            }
+
+    # ------------------------------------------------------------------ internals
+
+    def _need_server(self) -> viser.ViserServer:
+        server = self._server
+        if server is None:
+            raise RuntimeError("the 3D viewer is not running: call start() first")
+        return server
+
+    def _need_run(self, run_id: str) -> _Run:
+        try:
+            return self._runs[run_id]
+        except KeyError:
+            raise KeyError(f"run {run_id!r} is not in the 3D view: call begin_run first") from None
+
+    def _reference_mesh(
+        self, part_name: str
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint32]]:
+        cached = self._references.get(part_name)
+        if cached is None:
+            part = load_part(part_name)
+            vertices, faces = grid_mesh(part.height, part.size_mm, cell_mm=REFERENCE_CELL_MM)
+            cached = ((vertices * MM).astype(np.float32), faces.astype(np.uint32))
+            self._references[part_name] = cached
+        return cached
+
+    def _setup_scene(self, server: viser.ViserServer) -> None:
+        server.scene.set_up_direction("+z")
+        server.initial_camera.near = 0.001
+        server.initial_camera.far = 50.0
+        server.initial_camera.fov = float(np.deg2rad(45.0))
+        self._frame_camera(server, (-0.05, 0.05), (0.0, 0.07), (0.0, 0.02))
+
+    def _setup_gui(self, server: viser.ViserServer) -> None:
+        server.gui.configure_theme(dark_mode=True, show_logo=False, show_share_button=False,
+                                   control_width="small")
+        server.gui.set_panel_label("stripescan 3D view")
+        color_by = server.gui.add_dropdown(
+            "Colour by", tuple(_COLOR_LABELS), initial_value="Height",
+            hint="Colour the points by height, by the stripe width of their frame, or by run",
+        )
+        show_points = server.gui.add_checkbox("Points", True)
+        show_surface = server.gui.add_checkbox("Surface mesh", True)
+        show_reference = server.gui.add_checkbox(
+            "Reference (true part)", True, hint="The part's true surface, faint",
+        )
+        point_size = server.gui.add_slider(
+            "Point size (mm)", min=0.1, max=2.0, step=0.1, initial_value=self._point_size_mm,
+        )
+        self._legend = server.gui.add_html(self._legend_html())
+        self._layout_dropdown = server.gui.add_dropdown(
+            "Layout", tuple(_LAYOUT_LABELS), initial_value="Overlay",
+            hint="Overlay the shown runs, or place them side by side along x",
+        )
+        self._runs_folder = server.gui.add_folder("Runs shown")
+        layout = self._layout_dropdown
+        # Start as a bar: the view is small inside the operator UI; a click opens the panel.
+        server.gui.main_panel.minimize()
+
+        @layout.on_update
+        def _(_: Any) -> None:
+            with self._lock:
+                if self._syncing_gui or self._server is None:
+                    return
+                self._show(self._server, list(self._shown), _LAYOUT_LABELS[layout.value])
+
+        @color_by.on_update
+        def _(_: Any) -> None:
+            with self._lock:
+                self._color_by = _COLOR_LABELS[color_by.value]
+                self._recolor_all()
+
+        @show_points.on_update
+        def _(_: Any) -> None:
+            with self._lock:
+                self._show_points = show_points.value
+                for run in self._runs.values():
+                    for node in run.cloud_nodes:
+                        node.visible = self._show_points
+
+        @show_surface.on_update
+        def _(_: Any) -> None:
+            with self._lock:
+                self._show_surface = show_surface.value
+                for run in self._runs.values():
+                    if run.surface is not None:
+                        run.surface.visible = self._show_surface
+
+        @show_reference.on_update
+        def _(_: Any) -> None:
+            with self._lock:
+                self._show_reference = show_reference.value
+                for run in self._runs.values():
+                    if run.reference is not None:
+                        run.reference.visible = self._show_reference
+
+        @point_size.on_update
+        def _(_: Any) -> None:
+            with self._lock:
+                self._point_size_mm = float(point_size.value)
+                for run in self._runs.values():
+                    for node in run.cloud_nodes:
+                        node.point_size = self._point_size_mm * MM
+
+    def _on_run_toggled(self) -> None:
+        """A run's checkbox in the viewer's own panel changed: show the checked runs."""
+        with self._lock:
+            if self._syncing_gui or self._server is None:
+                return
+            shown = [r.run_id for r in self._runs.values() if r.checkbox.value]
+            self._show(self._server, shown, self._layout)
+
+    def _sync_gui(self) -> None:
+        """Make the run checkboxes and the layout dropdown match what is shown."""
+        self._syncing_gui = True
+        try:
+            for run in self._runs.values():
+                want = run.run_id in self._shown
+                if run.checkbox is not None and run.checkbox.value != want:
+                    run.checkbox.value = want
+            if self._layout_dropdown is not None:
+                label = next(k for k, v in _LAYOUT_LABELS.items() if v == self._layout)
+                if self._layout_dropdown.value != label:
+                    self._layout_dropdown.value = label
+        finally:
+            self._syncing_gui = False
+
+    def _legend_html(self) -> str:
+        def swatch(rgb: tuple[int, int, int]) -> str:
+            return (f'<span style="display:inline-block;width:10px;height:10px;'
+                    f'margin-right:4px;background:rgb{rgb}"></span>')
+
+        style = 'style="font-size:12px;line-height:1.5;padding:2px 0"'
+        if self._color_by == "height":
+            runs = [self._runs[r] for r in self._shown if r in self._runs]
+            lo, hi = runs[0].z_range_mm if runs else (0.0, 1.0)
+            return (f'<div {style}>Height {lo:.1f} mm '
+                    f'<span style="display:inline-block;width:90px;height:10px;vertical-align:middle;'
+                    f'background:linear-gradient(90deg,#440154,#3b518b,#21908d,#5cc863,#fde725)">'
+                    f'</span> {hi:.1f} mm</div>')
+        if self._color_by == "asw":
+            return (f'<div {style}>{swatch((40, 70, 200))}narrow &lt; 8 px<br>'
+                    f'{swatch((60, 200, 90))}in band 8-12 px<br>'
+                    f'{swatch((220, 40, 40))}wide &gt; 12 px<br>'
+                    f'{swatch((128, 128, 128))}unknown</div>')
+        rows = [f"{swatch(run_color(self._runs[r].color_index))}{html.escape(self._runs[r].label)}"
+                for r in self._shown if r in self._runs]
+        return f'<div {style}>{"<br>".join(rows) or "no run shown"}</div>'
+
+    def _update_legend(self) -> None:
+        if self._legend is not None:
+            self._legend.content = self._legend_html()
+
+    def _colors(self, run: _Run, k: int) -> npt.NDArray[np.uint8]:
+        if self._color_by == "height":
+            return height_colors(run.chunks_m[k][:, 2] / MM, z_range_mm=run.z_range_mm)
+        if self._color_by == "asw":
+            return width_colors(run.chunks_asw[k])
+        rgb = np.array(run_color(run.color_index), dtype=np.uint8)
+        return np.broadcast_to(rgb, (len(run.chunks_m[k]), 3)).copy()
+
+    def _flush_loop(self) -> None:
+        tick = max(min(self._min_interval_s / 4.0, 0.05), 0.01)
+        while not self._stop_event.wait(tick):
+            with self._lock:
+                server = self._server
+                if server is None:
+                    continue
+                now = time.monotonic()
+                for run in list(self._runs.values()):
+                    if run.pending_m and now - run.last_sent_s >= self._min_interval_s:
+                        self._flush(server, run)
+
+    def _flush(self, server: viser.ViserServer, run: _Run) -> None:
+        """Move queued points into chunks and send the chunks that changed."""
+        if run.pending_m:
+            pieces_m, pieces_asw = run.pending_m, run.pending_asw
+            if run.chunks_m and len(run.chunks_m[-1]) < CHUNK_POINTS:
+                # Reopen the last chunk: it is re-sent with the new points.
+                pieces_m = [run.chunks_m.pop(), *pieces_m]
+                pieces_asw = [run.chunks_asw.pop(), *pieces_asw]
+            start = len(run.chunks_m)
+            merged_m = np.concatenate(pieces_m)
+            merged_asw = np.concatenate(pieces_asw)
+            for i in range(0, len(merged_m), CHUNK_POINTS):
+                run.chunks_m.append(merged_m[i:i + CHUNK_POINTS])
+                run.chunks_asw.append(merged_asw[i:i + CHUNK_POINTS])
+            run.pending_m, run.pending_asw = [], []
+            run.dirty_from = start if run.dirty_from is None else min(run.dirty_from, start)
+        if run.dirty_from is None:
+            return
+        for k in range(run.dirty_from, len(run.chunks_m)):
+            handle = server.scene.add_point_cloud(
+                f"{run.node}/cloud/{k}", run.chunks_m[k], self._colors(run, k),
+                point_size=self._point_size_mm * MM, point_shape="rounded",
+                precision="float32", point_shading="flat", visible=self._show_points,
+            )
+            if k < len(run.cloud_nodes):
+                run.cloud_nodes[k] = handle
+            else:
+                run.cloud_nodes.append(handle)
+        run.dirty_from = None
+        run.updates += 1
+        run.last_sent_s = time.monotonic()
+
+    def _recolor_all(self) -> None:
+        server = self._server
+        if server is None:
+            return
+        for run in self._runs.values():
+            if run.chunks_m:
+                run.dirty_from = 0
+                self._flush(server, run)
+            if run.surface_m is not None:
+                self._send_surface(server, run)
+        self._update_legend()
+
+    def _send_surface(self, server: viser.ViserServer, run: _Run) -> None:
+        assert run.surface_m is not None
+        vertices_m, faces = run.surface_m
+        color = run_color(run.color_index) if self._color_by == "run" else _SURFACE_RGB
+        run.surface = server.scene.add_mesh_simple(
+            f"{run.node}/surface", vertices_m, faces, color=color, side="double",
+            cast_shadow=False, receive_shadow=False, visible=self._show_surface,
+        )
+
+    def _drop_run(self, run_id: str) -> None:
+        run = self._runs.pop(run_id)
+        run.frame.remove()  # removes the run's whole subtree
+        if run.checkbox is not None:
+            run.checkbox.remove()
+
+    def _evict(self) -> None:
+        """Drop the oldest ended runs not shown until there is room for one more."""
+        while len(self._runs) >= self._max_runs:
+            victim = next((r for r in self._runs.values()
+                           if r.ended and r.run_id not in self._shown), None)
+            if victim is None:
+                victim = next((r for r in self._runs.values() if r.run_id not in self._shown),
+                              next(iter(self._runs.values())))
+            self._drop_run(victim.run_id)
+            self._shown = [r for r in self._shown if r != victim.run_id]
+
+    def _show(self, server: viser.ViserServer, shown: list[str], layout: Layout) -> None:
+        self._shown = shown
+        self._layout = layout
+        x_mm = 0.0
+        x_lo_mm, x_hi_mm, y_hi_mm, z_hi_mm = 0.0, 0.0, 0.0, 0.0
+        for i, run_id in enumerate(shown):
+            run = self._runs[run_id]
+            half = run.size_mm[0] / 2.0
+            if layout == "side_by_side" and i > 0:
+                x_mm += half
+            run.frame.position = (x_mm * MM, 0.0, 0.0)
+            x_lo_mm = min(x_lo_mm, x_mm - half)
+            x_hi_mm = max(x_hi_mm, x_mm + half)
+            y_hi_mm = max(y_hi_mm, run.size_mm[1])
+            z_hi_mm = max(z_hi_mm, run.z_range_mm[1])
+            if layout == "side_by_side":
+                x_mm += half + SIDE_BY_SIDE_GAP_MM
+            run.label_node.visible = layout == "side_by_side" and len(shown) > 1
+        for run_id, run in self._runs.items():
+            run.frame.visible = run_id in shown
+        if shown:
+            x_range = (x_lo_mm * MM, x_hi_mm * MM)
+            y_range = (0.0, y_hi_mm * MM)
+            self._stage = server.scene.add_grid(
+                "/stage", width=(x_hi_mm - x_lo_mm + 20.0) * MM, height=(y_hi_mm + 20.0) * MM,
+                plane="xy", cell_size=10.0 * MM, section_size=50.0 * MM,
+                cell_color=(70, 70, 70), section_color=(110, 110, 110),
+                position=(sum(x_range) / 2.0, y_hi_mm / 2.0 * MM, -0.05 * MM),
+                shadow_opacity=0.0,
+            )
+            self._frame_camera(server, x_range, y_range, (0.0, z_hi_mm * MM))
+        self._update_legend()
+        self._sync_gui()
+
+    def _frame_camera(
+        self,
+        server: viser.ViserServer,
+        x_range: tuple[float, float],
+        y_range: tuple[float, float],
+        z_range: tuple[float, float],
+    ) -> None:
+        """Point the initial and every connected client's camera at a box (metres)."""
+        center = np.array([sum(x_range) / 2.0, sum(y_range) / 2.0, sum(z_range) / 2.0])
+        extent = max(x_range[1] - x_range[0], y_range[1] - y_range[0], 1e-3)
+        # From in front of the part (low y), above it: 45 deg vertical field of view.
+        distance = 1.25 * extent
+        direction = np.array([0.0, -0.75, 0.66])
+        position = center + distance * direction / np.linalg.norm(direction)
+        server.initial_camera.look_at = tuple(center)
+        server.initial_camera.position = tuple(position)
+        for client in server.get_clients().values():
+            try:
+                client.camera.position = tuple(position)
+                client.camera.look_at = tuple(center)
+            except (AssertionError, ValueError):
+                # The client has not reported its camera yet; the initial camera applies.
+                continue
+
+
+def _node_name(run_id: str) -> str:
+    """A run id as one scene-tree path component."""
+    name = _NODE_NAME_RE.sub("_", run_id)
+    return name or "_"

@@ -1,0 +1,301 @@
+// stripescan operator UI: wires the part chooser, run setup, live view, 3D view,
+// history and compare views to the workstation's API (docs/api.md).
+
+import { ACTIVE, api, hideMessage, hooks, setToken, showError, showMessage } from "./api.js";
+import { CompareView } from "./compare.js";
+import { HistoryView } from "./history.js";
+import { LiveView, runName } from "./live.js";
+import { PartsPanel } from "./parts.js";
+import { FormError, SetupForm } from "./setup.js";
+
+const HEALTH_MS = 2000;
+const HISTORY_MS = 4000;
+const VIEWER_SHOW_PATH = "/api/viewer/show";
+
+const state = {
+  tab: "scan",
+  health: null,
+  offline: false,
+  viewerSrc: null,
+  following: false, // a lookup of the rig's active run is in flight
+};
+
+// ---------------------------------------------------------------------------- token
+
+function takeTokenFromUrl() {
+  const url = new URL(location.href);
+  const token = url.searchParams.get("token");
+  if (token) {
+    setToken(token);
+    url.searchParams.delete("token");
+    history.replaceState(null, "", url);
+  }
+}
+
+hooks.onUnauthorized = () => {
+  const form = document.getElementById("token-form");
+  form.hidden = false;
+  document.getElementById("token-input").focus();
+};
+
+document.getElementById("token-form").addEventListener("submit", (ev) => {
+  ev.preventDefault();
+  setToken(document.getElementById("token-input").value.trim());
+  document.getElementById("token-form").hidden = true;
+  hideMessage();
+  showMessage("Token set: repeat the action.", "info");
+});
+
+// ---------------------------------------------------------------------------- tabs
+
+function switchTab(name) {
+  state.tab = name;
+  for (const b of document.querySelectorAll(".tabs [data-tab]")) {
+    b.setAttribute("aria-selected", String(b.dataset.tab === name));
+  }
+  for (const v of ["scan", "history", "compare"]) {
+    document.getElementById(`view-${v}`).hidden = v !== name;
+  }
+  if (name === "history") history_.refresh();
+  if (name === "compare") compare.refresh();
+}
+
+for (const b of document.querySelectorAll(".tabs [data-tab]")) {
+  b.addEventListener("click", () => switchTab(b.dataset.tab));
+}
+document.querySelector(".banner-close").addEventListener("click", hideMessage);
+
+// ---------------------------------------------------------------------------- views
+
+const live = new LiveView({
+  onChange: () => updateButtons(),
+  onEnd: (scan) => {
+    if (scan.status === "failed") showMessage(`Run ${runName(scan)} failed: ${scan.error ?? "no reason given"}`, "error");
+    else if (scan.status === "aborted") showMessage(`Run ${runName(scan)} aborted${scan.error ? `: ${scan.error}` : ""}`, "info");
+    else if (scan.status === "interrupted") showMessage(`Run ${runName(scan)} was interrupted${scan.error ? `: ${scan.error}` : ""}`, "error");
+    history_.refresh();
+    if (compare.has(scan.id)) compare.refresh();
+    pollHealth();
+  },
+});
+
+const parts = new PartsPanel({
+  list: document.getElementById("part-list"),
+  details: document.getElementById("part-details"),
+  onSelect: (part) => setup.setPart(part),
+});
+
+const setup = new SetupForm(document.getElementById("setup-form"), { onSubmit: startScan });
+
+const history_ = new HistoryView({
+  onCompare: (ids) => {
+    compare.show(ids);
+    switchTab("compare");
+  },
+  onOpen: (scan) => {
+    live.attach(scan);
+    switchTab("scan");
+  },
+});
+
+let compare = null;
+
+// ---------------------------------------------------------------------------- actions
+
+const startBtn = document.getElementById("start");
+const abortBtn = document.getElementById("abort");
+const compareBtn = document.getElementById("compare-btn");
+
+function updateButtons() {
+  abortBtn.disabled = !live.active;
+  abortBtn.title = live.active ? `abort ${runName(live.scan)}` : "no scan to abort";
+}
+
+async function startScan(body) {
+  startBtn.disabled = true;
+  try {
+    const scan = await api.post("/api/scans", body);
+    if (!live.active) {
+      live.attach(scan);
+    } else {
+      showMessage(`Queued ${runName(scan)}: it starts when the rig is free.`, "info");
+    }
+    switchTab("scan");
+    history_.refresh();
+  } catch (err) {
+    showError("Starting the scan failed", err);
+  } finally {
+    startBtn.disabled = false;
+  }
+}
+
+abortBtn.addEventListener("click", async () => {
+  const id = live.scanId;
+  if (!id || !live.active) return;
+  abortBtn.disabled = true;
+  try {
+    await api.post(`/api/scans/${encodeURIComponent(id)}/abort`);
+    showMessage(`Aborting ${runName(live.scan)}…`, "info");
+  } catch (err) {
+    showError("Aborting the scan failed", err);
+    updateButtons();
+  }
+});
+
+compareBtn.addEventListener("click", async () => {
+  let body;
+  try {
+    body = setup.readCompare();
+  } catch (err) {
+    if (err instanceof FormError) {
+      setup.showError(err);
+      return;
+    }
+    throw err;
+  }
+  compareBtn.disabled = true;
+  const label = compareBtn.textContent;
+  compareBtn.textContent = "Finding Ta and Tb…";
+  try {
+    const res = await api.post("/api/compare", body);
+    const ids = res.scans.map((s) => s.id);
+    const note = res.ta_ms !== undefined
+      ? `${body.part}: Ta ${res.ta_ms.toFixed(3)} ms, Tb ${res.tb_ms.toFixed(3)} ms, adaptive`
+      : `${body.part}: fixed vs adaptive`;
+    await compare.show(ids, note);
+    switchTab("compare");
+    showMessage(`Queued 3 runs of ${body.part} (Ta, Tb, adaptive). The comparison fills in as they finish.`, "info");
+    if (!live.active) live.attach(res.scans[0]);
+    history_.refresh();
+  } catch (err) {
+    showError("Starting the comparison failed", err);
+  } finally {
+    compareBtn.disabled = false;
+    compareBtn.textContent = label;
+  }
+});
+
+// ---------------------------------------------------------------------------- health
+
+function setRigStatus(kind, text) {
+  const box = document.getElementById("rig-status");
+  box.dataset.state = kind;
+  box.querySelector(".rig-text").textContent = text;
+}
+
+function setViewer(health) {
+  const frame = document.getElementById("viewer-frame");
+  const missing = document.getElementById("viewer-missing");
+  const open = document.getElementById("viewer-open");
+  if (health.viewer === false) {
+    missing.hidden = false;
+    frame.hidden = true;
+    open.hidden = true;
+    document.getElementById("viewer-info").textContent = "";
+    return;
+  }
+  const src = `${location.protocol}//${location.hostname}:${health.viser_port}/`;
+  if (state.viewerSrc !== src) {
+    state.viewerSrc = src;
+    frame.src = src;
+    open.href = src;
+  }
+  missing.hidden = true;
+  frame.hidden = false;
+  open.hidden = false;
+  document.getElementById("viewer-info").textContent = `port ${health.viser_port}`;
+}
+
+async function pollHealth() {
+  let health;
+  try {
+    health = await api.get("/api/health");
+  } catch (err) {
+    if (!state.offline) {
+      state.offline = true;
+      setRigStatus("offline", "workstation not reachable");
+      showError("Lost the connection to the workstation", err);
+    }
+    return;
+  }
+  if (state.offline) {
+    state.offline = false;
+    hideMessage();
+  }
+  state.health = health;
+  setViewer(health);
+  const queued = health.queued ? ` · ${health.queued} queued` : "";
+  if (health.scan_running) setRigStatus("scanning", `scanning${queued}`);
+  else setRigStatus("idle", `rig idle${queued}`);
+  document.getElementById("rig-status").title = `stripescan ${health.version}`;
+  await followRig(health);
+}
+
+/** When the view shows no active run and the rig is busy, follow the rig's run. */
+async function followRig(health) {
+  if (live.active || state.following) return;
+  let id = health.active_scan ?? null;
+  state.following = true;
+  try {
+    if (!id && health.scan_running) {
+      const { data } = await api.get("/api/scans?status=running&limit=1");
+      id = data[0]?.id ?? null;
+    }
+    if (!id && health.queued) {
+      const { data } = await api.get("/api/scans?status=queued&limit=500");
+      const oldest = data.reduce((a, b) => (a && a.created_at <= b.created_at ? a : b), null);
+      id = oldest?.id ?? null;
+    }
+    if (id && id !== live.scanId) live.attach(await api.get(`/api/scans/${encodeURIComponent(id)}`));
+    else if (id && id === live.scanId && !live.active) live.attach(await api.get(`/api/scans/${encodeURIComponent(id)}`));
+  } catch (err) {
+    if (err.status !== 404) showError("Following the running scan failed", err);
+  } finally {
+    state.following = false;
+  }
+}
+
+/** Whether the workstation offers POST /api/viewer/show (the 3D view's compare layouts). */
+async function viewerShowRoute() {
+  try {
+    const schema = await api.get("/openapi.json");
+    return Boolean(schema?.paths?.[VIEWER_SHOW_PATH]?.post);
+  } catch {
+    return false;
+  }
+}
+
+// ---------------------------------------------------------------------------- start
+
+async function main() {
+  takeTokenFromUrl();
+  const canShow3d = await viewerShowRoute();
+  compare = new CompareView({
+    show3d: canShow3d
+      ? async (ids, layout) => {
+          const res = await api.post(VIEWER_SHOW_PATH, { ids, layout });
+          const missing = res?.missing ?? [];
+          switchTab("scan");
+          if (missing.length) showMessage(`Not in the 3D view: ${missing.length} of ${ids.length} runs.`, "info");
+        }
+      : null,
+  });
+  updateButtons();
+  await pollHealth();
+  try {
+    await parts.load();
+    history_.setParts(parts.parts);
+  } catch (err) {
+    showError("Loading the parts failed", err);
+  }
+  setInterval(pollHealth, HEALTH_MS);
+  setInterval(() => {
+    if (state.tab === "history" || history_.hasActive) history_.refresh();
+  }, HISTORY_MS);
+  history_.refresh();
+}
+
+main();
+
+// Exposed for people debugging at the console and for the browser tests.
+window.stripescan = { live, history: history_, get compare() { return compare; }, parts, state, ACTIVE };

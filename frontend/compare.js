@@ -1,0 +1,174 @@
+// Compare: any selection of runs (GET /api/compare?ids=...): overlaid ASW traces with the
+// band, R_eff / R_in / points / holes / truth error bars, and a table of the metrics.
+
+import { ACTIVE, api, el, fmt, fmtInt, showError } from "./api.js";
+import { BarChart, LineChart, RUN_COLORS } from "./charts.js";
+import { bandOf, runName } from "./live.js";
+
+const POLL_MS = 2000;
+
+// Rows of the metrics table: [key, label, digits].
+const METRIC_ROWS = [
+  ["R_eff", "R_eff (effective points / columns × valid frames)", 3],
+  ["R_in", "R_in (invalid frames / frames)", 3],
+  ["in_band_fraction", "frames with ASW in the band", 3],
+  ["points", "points", 0],
+  ["frames", "frames", 0],
+  ["holes", "holes", 0],
+  ["coverage", "coverage of the footprint", 3],
+  ["truth_rmse_mm", "truth RMSE (mm)", 4],
+  ["truth_p95_mm", "truth p95 error (mm)", 4],
+  ["avr_px", "AVR (px)", 3],
+  ["rmse_px", "ASW RMSE to target (px)", 3],
+];
+
+export class CompareView {
+  /** @param {{show3d?: ((ids: string[], layout: string) => Promise<void>) | null}} opts */
+  constructor({ show3d = null } = {}) {
+    this.ids = [];
+    this.runs = [];
+    this.note = "";
+    this.timer = null;
+    this.show3d = show3d;
+    this.x = "stage_mm";
+    this.aswChart = new LineChart(document.getElementById("compare-asw-chart"), {
+      xLabel: "stage position (mm)", yLabel: "ASW (px)", yMin: 0, yMax: 16,
+    });
+    this.bars = {
+      reff: new BarChart(document.getElementById("bar-reff"), { title: "R_eff", yMax: 1, format: (v) => v.toFixed(3) }),
+      rin: new BarChart(document.getElementById("bar-rin"), { title: "R_in", yMax: 1, format: (v) => v.toFixed(3) }),
+      points: new BarChart(document.getElementById("bar-points"), { title: "Points", integer: true, format: (v) => fmtInt(v) }),
+      holes: new BarChart(document.getElementById("bar-holes"), { title: "Holes", integer: true, format: (v) => fmtInt(v) }),
+      rmse: new BarChart(document.getElementById("bar-rmse"), { title: "Truth RMSE (mm)", format: (v) => v.toFixed(3) }),
+    };
+    for (const input of document.querySelectorAll('input[name="compare-x"]')) {
+      input.addEventListener("change", () => {
+        this.x = input.value;
+        this.aswChart.options.xLabel = this.x === "index" ? "frame" : "stage position (mm)";
+        this._render();
+      });
+    }
+    const box = document.getElementById("compare-3d");
+    box.hidden = !show3d;
+    if (show3d) {
+      document.getElementById("show3d-overlay").addEventListener("click", () => this._show3d("overlay"));
+      document.getElementById("show3d-side").addEventListener("click", () => this._show3d("side_by_side"));
+    }
+  }
+
+  /** Compare these runs; `note` says where they come from (e.g. Ta and Tb). */
+  async show(ids, note = "") {
+    this.ids = [...ids];
+    this.note = note;
+    await this.refresh();
+  }
+
+  /** Whether a run is among those compared. */
+  has(id) {
+    return this.ids.includes(id);
+  }
+
+  async refresh() {
+    clearTimeout(this.timer);
+    if (this.ids.length === 0) {
+      this.runs = [];
+      this._render();
+      return;
+    }
+    try {
+      const q = new URLSearchParams({ ids: this.ids.join(",") });
+      const { runs } = await api.get(`/api/compare?${q}`);
+      this.runs = runs;
+      this._render();
+    } catch (err) {
+      showError("Loading the comparison failed", err);
+    }
+    if (this.runs.some((r) => ACTIVE.has(r.status))) {
+      this.timer = setTimeout(() => this.refresh(), POLL_MS);
+    }
+  }
+
+  _color(i) {
+    return RUN_COLORS[i % RUN_COLORS.length];
+  }
+
+  _render() {
+    const empty = this.runs.length === 0;
+    document.getElementById("compare-empty").hidden = !empty;
+    document.getElementById("compare-body").hidden = empty;
+    const view = document.getElementById("compare-view");
+    view.dataset.runs = String(this.runs.length);
+    const pending = this.runs.filter((r) => ACTIVE.has(r.status)).length;
+    document.getElementById("compare-note").textContent = [
+      this.note,
+      pending ? `${pending} of ${this.runs.length} still to finish` : "",
+    ].filter(Boolean).join(" · ");
+    document.getElementById("compare-legend").replaceChildren(
+      ...this.runs.map((r, i) =>
+        el(
+          "span",
+          { class: "legend-item", dataset: { scanId: r.id, status: r.status }, title: `run ${r.id}` },
+          el("span", { class: "legend-swatch", style: `background:${this._color(i)}` }),
+          runName(r),
+          " ",
+          el("span", { class: "badge", dataset: { status: r.status } }, r.status),
+        ),
+      ),
+    );
+    if (empty) return;
+
+    const [lo, hi] = bandOf(this.runs[0]);
+    this.aswChart.options.yMax = Math.max(16, hi + 4);
+    this.aswChart.setBands([{ from: lo, to: hi, color: "rgba(63, 185, 80, 0.13)", label: `band ${lo}–${hi} px` }]);
+    this.aswChart.setSeries(
+      this.runs.map((r, i) => ({
+        name: runName(r),
+        color: this._color(i),
+        xs: r.trace.map((f) => (this.x === "index" ? f.index : f.stage_mm)),
+        ys: r.trace.map((f) => f.asw_px),
+        width: 1.3,
+      })),
+    );
+    const metric = (r, key) => {
+      const v = r.metrics?.[key];
+      return v === null || v === undefined ? null : Number(v);
+    };
+    const items = (key, fallback) =>
+      this.runs.map((r, i) => ({ label: runName(r), value: metric(r, key) ?? (fallback ? fallback(r) : null), color: this._color(i) }));
+    this.bars.reff.setItems(items("R_eff"));
+    this.bars.rin.setItems(items("R_in"));
+    this.bars.points.setItems(items("points", (r) => r.points));
+    this.bars.holes.setItems(items("holes"));
+    this.bars.rmse.setItems(items("truth_rmse_mm"));
+    this._renderTable(metric);
+  }
+
+  _renderTable(metric) {
+    const table = document.getElementById("compare-table");
+    table.querySelector("thead").replaceChildren(
+      el("tr", {}, el("th", {}, "metric"), ...this.runs.map((r, i) =>
+        el("th", { class: "num", style: `color:${this._color(i)}` }, runName(r)))),
+    );
+    const rows = [
+      el("tr", {}, el("td", {}, "mode"), ...this.runs.map((r) =>
+        el("td", { class: "num" }, r.mode === "fixed" ? `fixed ${fmt(r.exposure_ms, 3)} ms` : `adaptive · ${r.controller}`))),
+      el("tr", {}, el("td", {}, "status"), ...this.runs.map((r) =>
+        el("td", { class: "num" }, el("span", { class: "badge", dataset: { status: r.status } }, r.status)))),
+      ...METRIC_ROWS.map(([key, label, digits]) =>
+        el("tr", { dataset: { metric: key } }, el("td", {}, label), ...this.runs.map((r) => {
+          const v = metric(r, key) ?? (key === "points" ? r.points : key === "frames" ? r.frames : null);
+          return el("td", { class: "num" }, digits === 0 ? fmtInt(v) : fmt(v, digits));
+        }))),
+    ];
+    table.querySelector("tbody").replaceChildren(...rows);
+  }
+
+  async _show3d(layout) {
+    if (!this.show3d || this.ids.length === 0) return;
+    try {
+      await this.show3d(this.ids, layout);
+    } catch (err) {
+      showError("Showing the runs in the 3D view failed", err);
+    }
+  }
+}

@@ -1,0 +1,199 @@
+// History: every run the workstation keeps (GET /api/scans), with its metrics, files,
+// abort / delete, and a selection to compare.
+
+import { ACTIVE, FILE_NAMES, api, el, fileUrl, fmt, fmtInt, showError, showMessage } from "./api.js";
+import { runName } from "./live.js";
+
+const PAGE = 200;
+
+function when(iso) {
+  if (!iso) return "–";
+  const d = new Date(iso);
+  const today = new Date();
+  const time = d.toLocaleTimeString("en-GB", { hour: "2-digit", minute: "2-digit", second: "2-digit" });
+  return d.toDateString() === today.toDateString() ? time : `${d.toLocaleDateString("en-CA")} ${time}`;
+}
+
+function modeText(scan) {
+  return scan.mode === "fixed"
+    ? `fixed ${fmt(scan.exposure_ms, 2)} ms`
+    : `adaptive · ${scan.controller}`;
+}
+
+export class HistoryView {
+  /** @param {{onCompare: (ids: string[]) => void, onOpen: (scan: object) => void}} opts */
+  constructor({ onCompare, onOpen }) {
+    this.onCompare = onCompare;
+    this.onOpen = onOpen;
+    this.table = document.getElementById("history");
+    this.body = this.table.querySelector("tbody");
+    this.selected = new Set();
+    this.scans = [];
+    this.loading = false;
+    this.compareBtn = document.getElementById("compare-selected");
+    this.compareBtn.addEventListener("click", () => this.onCompare([...this.selected]));
+    document.getElementById("history-refresh").addEventListener("click", () => this.refresh());
+    for (const id of ["filter-part", "filter-status", "filter-mode"]) {
+      document.getElementById(id).addEventListener("change", () => this.refresh());
+    }
+    document.getElementById("select-all").addEventListener("change", (ev) => {
+      for (const s of this.scans) {
+        if (ev.target.checked) this.selected.add(s.id);
+        else this.selected.delete(s.id);
+      }
+      this._render();
+    });
+  }
+
+  /** Offer the parts in the part filter. */
+  setParts(parts) {
+    const select = document.getElementById("filter-part");
+    select.replaceChildren(el("option", { value: "" }, "all"), ...parts.map((p) => el("option", { value: p.name }, p.name)));
+  }
+
+  /** Whether any listed run is queued or running (then the view keeps refreshing). */
+  get hasActive() {
+    return this.scans.some((s) => ACTIVE.has(s.status));
+  }
+
+  async refresh() {
+    if (this.loading) return;
+    this.loading = true;
+    const q = new URLSearchParams({ limit: String(PAGE) });
+    for (const [id, key] of [["filter-part", "part"], ["filter-status", "status"], ["filter-mode", "mode"]]) {
+      const v = document.getElementById(id).value;
+      if (v) q.set(key, v);
+    }
+    try {
+      const { data, count } = await api.get(`/api/scans?${q}`);
+      this.scans = data;
+      document.getElementById("history-count").textContent =
+        count > data.length ? `${data.length} of ${count} runs` : `${count} run${count === 1 ? "" : "s"}`;
+      this._render();
+    } catch (err) {
+      showError("Loading the run history failed", err);
+    } finally {
+      this.loading = false;
+    }
+  }
+
+  _render() {
+    const ids = new Set(this.scans.map((s) => s.id));
+    this.body.replaceChildren(...this.scans.map((s) => this._row(s)));
+    document.getElementById("history-empty").hidden = this.scans.length > 0;
+    const n = [...this.selected].length;
+    this.compareBtn.disabled = n === 0;
+    this.compareBtn.textContent = n ? `Compare selected (${n})` : "Compare selected";
+    const all = document.getElementById("select-all");
+    all.checked = this.scans.length > 0 && this.scans.every((s) => this.selected.has(s.id));
+    all.indeterminate = !all.checked && this.scans.some((s) => this.selected.has(s.id));
+    // Forget selections of runs that were deleted.
+    for (const id of this.selected) {
+      if (!ids.has(id) && !this._filtered()) this.selected.delete(id);
+    }
+  }
+
+  _filtered() {
+    return ["filter-part", "filter-status", "filter-mode"].some((id) => document.getElementById(id).value);
+  }
+
+  _row(s) {
+    const m = s.metrics ?? {};
+    const active = ACTIVE.has(s.status);
+    const selected = this.selected.has(s.id);
+    const check = el("input", {
+      type: "checkbox",
+      "aria-label": `select run ${runName(s)}`,
+      dataset: { testid: `select-${s.id}` },
+      checked: selected,
+      onchange: (ev) => {
+        if (ev.target.checked) this.selected.add(s.id);
+        else this.selected.delete(s.id);
+        this._render();
+      },
+    });
+    const files = FILE_NAMES.map((name) =>
+      s.files?.includes(name)
+        ? el("a", {
+          href: fileUrl(s.id, name),
+          download: `${s.id.slice(0, 8)}-${name}`,
+          title: `download ${name}`,
+          dataset: { file: name },
+        }, name.split(".")[0])
+        : null,
+    );
+    const actions = el("td", { class: "actions-cell" });
+    actions.append(
+      el("button", { type: "button", class: "btn link", title: "show in the Scan view", onclick: () => this.onOpen(s) }, active ? "watch" : "view"),
+    );
+    if (active) {
+      actions.append(el("button", { type: "button", class: "btn small danger", dataset: { action: "abort" }, onclick: () => this._abort(s) }, "Abort"));
+    } else {
+      actions.append(this._deleteButton(s));
+    }
+    const status = el("span", { class: "badge", dataset: { status: s.status } }, s.status);
+    const statusCell = el("td", {}, status);
+    if (s.status === "running") statusCell.append(` ${Math.round((s.progress ?? 0) * 100)} %`);
+    if (s.error) statusCell.append(el("span", { class: "err", title: s.error }, s.error));
+    return el(
+      "tr",
+      { dataset: { scanId: s.id, status: s.status }, class: selected ? "selected" : null },
+      el("td", { class: "sel" }, check),
+      el("td", { class: "run-cell", title: `run ${s.id}` }, runName(s), el("br"),
+        el("span", { class: "id" }, `${s.part} · ${s.id.slice(0, 8)}`)),
+      el("td", {}, modeText(s)),
+      statusCell,
+      el("td", {}, when(s.started_at ?? s.created_at)),
+      el("td", { class: "num" }, fmtInt(s.frames)),
+      el("td", { class: "num" }, fmtInt(s.points)),
+      el("td", { class: "num" }, fmt(m.R_eff, 3)),
+      el("td", { class: "num" }, fmt(m.R_in, 3)),
+      el("td", { class: "num" }, fmt(m.truth_rmse_mm, 3)),
+      el("td", { class: "files" }, files),
+      actions,
+    );
+  }
+
+  _deleteButton(s) {
+    let armed = null;
+    const button = el("button", {
+      type: "button",
+      class: "btn small",
+      dataset: { action: "delete" },
+      title: "delete this run and its files",
+      onclick: async () => {
+        if (!armed) {
+          button.textContent = "Confirm delete";
+          button.classList.add("confirm");
+          armed = setTimeout(() => {
+            armed = null;
+            button.textContent = "Delete";
+            button.classList.remove("confirm");
+          }, 4000);
+          return;
+        }
+        clearTimeout(armed);
+        button.disabled = true;
+        try {
+          await api.del(`/api/scans/${encodeURIComponent(s.id)}`);
+          this.selected.delete(s.id);
+          showMessage(`Deleted run ${runName(s)}`, "info");
+          await this.refresh();
+        } catch (err) {
+          button.disabled = false;
+          showError(`Deleting run ${runName(s)} failed`, err);
+        }
+      },
+    }, "Delete");
+    return button;
+  }
+
+  async _abort(s) {
+    try {
+      await api.post(`/api/scans/${encodeURIComponent(s.id)}/abort`);
+      await this.refresh();
+    } catch (err) {
+      showError(`Aborting run ${runName(s)} failed`, err);
+    }
+  }
+}

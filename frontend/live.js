@@ -1,0 +1,402 @@
+// The live view of one scan over its websocket (/ws/scans/{id}): the stripe image with
+// its centres, ASW / exposure / R_eff and R_in over frames, progress and time left.
+
+import { ACTIVE, api, fmt, fmtDuration, fmtInt, wsUrl } from "./api.js";
+import { LineChart } from "./charts.js";
+
+/** Camera columns at full resolution: V_c of R_eff = N_eff / (V_c * N_val). */
+export const COLUMNS = 1280;
+
+const OK = "#3fb950";
+const BAD = "#f0524a";
+const BAND = "rgba(63, 185, 80, 0.13)";
+
+/** A run's name for people: its label, or what it is. */
+export function runName(scan) {
+  if (!scan) return "";
+  if (scan.label) return scan.label;
+  const what = scan.mode === "fixed" ? `fixed ${fmt(scan.exposure_ms, 2)} ms` : `adaptive (${scan.controller})`;
+  return `${scan.part} · ${what}`;
+}
+
+/** The run's ASW band, px: from its configuration, else the paper's [8, 12]. */
+export function bandOf(scan) {
+  const band = scan?.config?.band_px;
+  return Array.isArray(band) && band.length === 2 ? band : [8, 12];
+}
+
+export class LiveView {
+  /** @param {{onEnd?: (scan: object) => void, onChange?: (scan: object) => void}} opts */
+  constructor({ onEnd = () => {}, onChange = () => {} } = {}) {
+    this.onEnd = onEnd;
+    this.onChange = onChange;
+    this.scan = null;
+    this.ws = null;
+    this.ended = true;
+    this.retries = 0;
+    this.previewMeta = null;
+    this.bitmap = null;
+    this.bitmapMeta = null;
+    this.startedAt = null;
+
+    this.previewCanvas = document.getElementById("preview-canvas");
+    this.showCenters = document.getElementById("show-centers");
+    this.showCenters.addEventListener("change", () => this._drawPreview());
+    this.showSaturation = document.getElementById("show-saturation");
+    this.showSaturation.addEventListener("change", () => {
+      this._prepareFrame();
+      this._drawPreview();
+    });
+    this.frameCanvas = document.createElement("canvas");
+    new ResizeObserver(() => this._drawPreview()).observe(this.previewCanvas);
+
+    this.aswChart = new LineChart(document.getElementById("asw-chart"), {
+      xLabel: "frame", xInteger: true, yLabel: "ASW (px)", yMin: 0, yMax: 16, emptyText: "ASW appears here as frames arrive",
+    });
+    this.exposureChart = new LineChart(document.getElementById("exposure-chart"), {
+      xLabel: "frame", xInteger: true, yLabel: "exposure (ms)", yMin: 0, yMinSpan: 0.5, emptyText: "no frames yet",
+    });
+    this.ratesChart = new LineChart(document.getElementById("rates-chart"), {
+      xLabel: "frame", xInteger: true, yLabel: "ratio", yMin: 0, yMax: 1, emptyText: "no frames yet",
+    });
+    this._reset();
+    this.timer = setInterval(() => this._renderProgress(), 1000);
+  }
+
+  /** The id of the run shown, or null. */
+  get scanId() {
+    return this.scan ? this.scan.id : null;
+  }
+
+  /** Whether the run shown is queued or running. */
+  get active() {
+    return Boolean(this.scan && ACTIVE.has(this.scan.status) && !this.ended);
+  }
+
+  /** Follow a run (ScanPublic): reset the view and open its websocket. */
+  attach(scan) {
+    this._closeSocket();
+    this.scan = scan;
+    this.ended = !ACTIVE.has(scan.status);
+    this.retries = 0;
+    this._reset();
+    this._renderHeader();
+    if (this.ended) {
+      this._loadFinished(scan);
+    } else {
+      this._connect();
+    }
+    this.onChange(scan);
+  }
+
+  _reset() {
+    this.d = { index: [], asw: [], exposure: [], valid: [], reff: [], rin: [] };
+    this.nValid = 0;
+    this.nInvalid = 0;
+    this.totalPoints = 0;
+    this.lastFrame = null;
+    this.previewMeta = null;
+    this.bitmap = null;
+    this.bitmapMeta = null;
+    this.startedAt = null;
+    this.previewCanvas.dataset.frames = "0";
+    document.getElementById("preview-info").textContent = "waiting for frames";
+    this._drawPreview();
+    this._renderCharts();
+    this._renderTiles();
+  }
+
+  // ------------------------------------------------------------------ websocket
+
+  _connect() {
+    const id = this.scan.id;
+    const ws = new WebSocket(wsUrl(`/ws/scans/${encodeURIComponent(id)}`));
+    ws.binaryType = "blob";
+    this.ws = ws;
+    ws.addEventListener("message", (ev) => {
+      if (this.ws !== ws) return;
+      if (typeof ev.data === "string") this._onMessage(JSON.parse(ev.data));
+      else this._onPreviewImage(ev.data);
+    });
+    ws.addEventListener("close", () => {
+      if (this.ws !== ws) return;
+      this.ws = null;
+      if (!this.ended) this._recheck(id);
+    });
+  }
+
+  _closeSocket() {
+    const ws = this.ws;
+    this.ws = null;
+    if (ws && ws.readyState <= WebSocket.OPEN) ws.close();
+  }
+
+  /** The socket closed without an end message: look the run up, reconnect if it goes on. */
+  async _recheck(id) {
+    const wait = Math.min(1000 * 2 ** this.retries, 8000);
+    this.retries += 1;
+    await new Promise((r) => setTimeout(r, wait));
+    if (this.scanId !== id || this.ended) return;
+    try {
+      const scan = await api.get(`/api/scans/${encodeURIComponent(id)}`);
+      if (this.scanId !== id) return;
+      if (ACTIVE.has(scan.status)) {
+        this.scan = scan;
+        this._connect();
+      } else {
+        this._finish(scan);
+      }
+    } catch (err) {
+      if (this.scanId === id && err.status !== 404) this._recheck(id);
+    }
+  }
+
+  _onMessage(msg) {
+    switch (msg.type) {
+      case "state":
+        this.scan = msg.scan;
+        this._reset();
+        for (const f of msg.trace ?? []) this._addFrame(f);
+        this.totalPoints = msg.scan.points ?? this.totalPoints;
+        this._renderAll();
+        this.onChange(this.scan);
+        break;
+      case "frame":
+        this._addFrame(msg);
+        this._renderAll();
+        break;
+      case "frames":
+        for (const f of msg.frames) this._addFrame(f);
+        this._renderAll();
+        break;
+      case "preview":
+        this.previewMeta = msg;
+        break;
+      case "end":
+        this._finish(msg.scan);
+        break;
+      default:
+        break;
+    }
+  }
+
+  _addFrame(f) {
+    const d = this.d;
+    if (d.index.length && f.index <= d.index[d.index.length - 1]) return;
+    if (this.scan && this.scan.status === "queued") this.scan = { ...this.scan, status: "running" };
+    if (this.startedAt === null) this.startedAt = Date.now() - 1000 * (f.time_s ?? 0);
+    d.index.push(f.index);
+    d.asw.push(f.asw_px ?? null);
+    d.exposure.push(f.exposure_ms);
+    d.valid.push(Boolean(f.valid));
+    if (f.valid) this.nValid += 1;
+    else this.nInvalid += 1;
+    let known = true;
+    if (f.total_points !== undefined) this.totalPoints = f.total_points;
+    else if (f.points !== undefined) this.totalPoints += f.points;
+    else known = false;
+    const n = d.index.length;
+    d.rin.push(this.nInvalid / n);
+    d.reff.push(known && this.nValid ? this.totalPoints / (COLUMNS * this.nValid) : null);
+    if (f.progress !== undefined && this.scan) this.scan = { ...this.scan, progress: f.progress };
+    this.lastFrame = f;
+  }
+
+  async _onPreviewImage(blob) {
+    const meta = this.previewMeta;
+    this.previewMeta = null;
+    if (!meta) return;
+    const scanId = this.scanId;
+    let bitmap;
+    try {
+      bitmap = await createImageBitmap(blob);
+    } catch {
+      return; // a damaged picture: the next one replaces it
+    }
+    if (this.scanId !== scanId) return;
+    this.bitmap?.close?.();
+    this.bitmap = bitmap;
+    this.bitmapMeta = meta;
+    this._prepareFrame();
+    this.previewCanvas.dataset.frames = String(Number(this.previewCanvas.dataset.frames) + 1);
+    this.previewCanvas.dataset.index = String(meta.index);
+    const asw = this._frameValue(meta.index, "asw");
+    const info = document.getElementById("preview-info");
+    info.textContent = `#${meta.index}` + (asw !== null && asw !== undefined ? ` · ${fmt(asw, 2)} px` : "");
+    info.title = `frame ${meta.index}: ${meta.centers.length} centres shown, ${meta.width} × ${meta.height} preview`;
+    this._drawPreview();
+  }
+
+  /** The picture to draw: the JPEG, with saturated pixels in magenta when asked. */
+  _prepareFrame() {
+    const bmp = this.bitmap;
+    if (!bmp) return;
+    const c = this.frameCanvas;
+    c.width = bmp.width;
+    c.height = bmp.height;
+    const ctx = c.getContext("2d", { willReadFrequently: true });
+    ctx.drawImage(bmp, 0, 0);
+    if (!this.showSaturation.checked) return;
+    const img = ctx.getImageData(0, 0, c.width, c.height);
+    const px = img.data;
+    let saturated = 0;
+    for (let i = 0; i < px.length; i += 4) {
+      if (px[i] >= 250) {
+        px[i] = 255; px[i + 1] = 0; px[i + 2] = 200;
+        saturated += 1;
+      }
+    }
+    if (saturated) ctx.putImageData(img, 0, 0);
+  }
+
+  _frameValue(index, key) {
+    const i = this.d.index.lastIndexOf(index);
+    return i >= 0 ? this.d[key][i] : null;
+  }
+
+  /** A finished run opened from elsewhere: its trace from the API, no socket. */
+  async _loadFinished(scan) {
+    try {
+      const { frames } = await api.get(`/api/scans/${encodeURIComponent(scan.id)}/trace`);
+      if (this.scanId !== scan.id) return;
+      for (const f of frames) this._addFrame(f);
+    } catch {
+      // No trace (e.g. a failed run): the header still says what happened.
+    }
+    this._renderAll();
+  }
+
+  _finish(scan) {
+    this.ended = true;
+    this.scan = scan;
+    this._closeSocket();
+    this._renderAll();
+    this.onChange(scan);
+    this.onEnd(scan);
+  }
+
+  // ------------------------------------------------------------------ drawing
+
+  _renderAll() {
+    this._renderHeader();
+    this._renderCharts();
+    this._renderTiles();
+  }
+
+  _renderHeader() {
+    const scan = this.scan;
+    document.getElementById("run-name").textContent = scan ? runName(scan) : "no scan yet";
+    document.getElementById("run-name").title = scan ? `run ${scan.id}` : "";
+    const badge = document.getElementById("run-status");
+    badge.dataset.status = scan ? scan.status : "none";
+    badge.textContent = scan ? scan.status : "idle";
+    if (scan?.error) badge.title = scan.error;
+    else badge.removeAttribute("title");
+    this._renderProgress();
+  }
+
+  _renderProgress() {
+    const scan = this.scan;
+    const p = scan ? Math.min(Math.max(scan.progress ?? 0, 0), 1) : 0;
+    const bar = document.getElementById("progress");
+    bar.dataset.status = scan ? scan.status : "none";
+    bar.querySelector(".progress-fill").style.width = `${(p * 100).toFixed(1)}%`;
+    bar.setAttribute("aria-valuenow", (p * 100).toFixed(0));
+    document.getElementById("progress-text").textContent = scan ? `${(p * 100).toFixed(0)} %` : "–";
+    const left = document.getElementById("time-left");
+    if (!scan) {
+      left.textContent = "–";
+      return;
+    }
+    const started = scan.started_at ? Date.parse(scan.started_at) : this.startedAt;
+    if (scan.status === "queued") {
+      left.textContent = "waiting for the rig";
+    } else if (scan.status === "running" && !this.ended) {
+      const elapsed = started ? (Date.now() - started) / 1000 : null;
+      if (elapsed !== null && p > 0.005) {
+        left.textContent = `${fmtDuration((elapsed * (1 - p)) / p)} left · ${fmtDuration(elapsed)} elapsed`;
+      } else {
+        left.textContent = elapsed !== null ? `${fmtDuration(elapsed)} elapsed` : "starting…";
+      }
+    } else {
+      const ended = scan.ended_at ? Date.parse(scan.ended_at) : null;
+      left.textContent = started && ended ? `took ${fmtDuration((ended - started) / 1000)}` : scan.status;
+    }
+  }
+
+  _renderCharts() {
+    const d = this.d;
+    const colors = d.valid.map((v) => (v ? OK : BAD));
+    const [lo, hi] = bandOf(this.scan);
+    this.aswChart.options.yMax = Math.max(16, hi + 4);
+    this.aswChart.setBands([{ from: lo, to: hi, color: BAND, label: `band ${lo}–${hi} px` }]);
+    this.aswChart.setMarkers({ xs: d.index, colors });
+    this.aswChart.setSeries([
+      { name: "", color: "rgba(201, 209, 217, 0.45)", xs: d.index, ys: d.asw, width: 1, dots: true, dotColors: colors },
+    ]);
+    this.exposureChart.setMarkers({ xs: d.index, colors });
+    this.exposureChart.setSeries([
+      { name: "", color: "#e2a03d", xs: d.index, ys: d.exposure, width: 1.5, dots: d.index.length < 300, dotColors: colors },
+    ]);
+    this.ratesChart.setSeries([
+      { name: "R_eff", color: "#4e9bd6", xs: d.index, ys: d.reff, width: 2 },
+      { name: "R_in", color: BAD, xs: d.index, ys: d.rin, width: 2 },
+    ]);
+    const canvas = document.getElementById("asw-chart");
+    canvas.dataset.frames = String(d.index.length);
+  }
+
+  _renderTiles() {
+    const n = this.d.index.length;
+    const m = this.ended && this.scan?.metrics ? this.scan.metrics : {};
+    const rin = m.R_in ?? (n ? this.nInvalid / n : null);
+    const reff = m.R_eff ?? (this.nValid ? this.totalPoints / (COLUMNS * this.nValid) : null);
+    const f = this.lastFrame;
+    const set = (id, text) => { document.getElementById(id).textContent = text; };
+    set("m-frames", fmtInt(n || this.scan?.frames || null));
+    set("m-valid", n ? `${fmtInt(this.nValid)} / ${fmtInt(this.nInvalid)}` : "–");
+    set("m-rin", fmt(rin, 3));
+    set("m-reff", fmt(reff, 3));
+    set("m-points", fmtInt(this.totalPoints || this.scan?.points || null));
+    set("m-asw", f ? fmt(f.asw_px, 2) : "–");
+    set("m-exposure", f ? fmt(f.exposure_ms, 3) : "–");
+    set("m-rmse", m.truth_rmse_mm !== undefined && m.truth_rmse_mm !== null ? `${fmt(m.truth_rmse_mm, 3)} mm` : "–");
+  }
+
+  _drawPreview() {
+    const canvas = this.previewCanvas;
+    const dpr = window.devicePixelRatio || 1;
+    const w = Math.max(canvas.clientWidth, 10);
+    const h = Math.max(canvas.clientHeight, 10);
+    if (canvas.width !== Math.round(w * dpr) || canvas.height !== Math.round(h * dpr)) {
+      canvas.width = Math.round(w * dpr);
+      canvas.height = Math.round(h * dpr);
+    }
+    const ctx = canvas.getContext("2d");
+    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+    ctx.fillStyle = "#000";
+    ctx.fillRect(0, 0, w, h);
+    const bmp = this.bitmap;
+    const meta = this.bitmapMeta;
+    if (!bmp || !meta) {
+      ctx.fillStyle = "#8b96a5";
+      ctx.font = "12px system-ui, sans-serif";
+      ctx.textAlign = "center";
+      ctx.textBaseline = "middle";
+      ctx.fillText(this.active ? "waiting for the first stripe image…" : "the stripe image of the running scan appears here", w / 2, h / 2);
+      return;
+    }
+    const scale = Math.min(w / meta.width, h / meta.height);
+    const dw = meta.width * scale, dh = meta.height * scale;
+    const x0 = (w - dw) / 2, y0 = (h - dh) / 2;
+    ctx.imageSmoothingEnabled = true;
+    ctx.drawImage(this.frameCanvas, x0, y0, dw, dh);
+    if (this.showCenters.checked && meta.centers.length) {
+      ctx.fillStyle = "rgba(0, 230, 255, 0.8)";
+      const r = Math.max(0.5, scale * 0.45);
+      for (const [col, row] of meta.centers) {
+        ctx.fillRect(x0 + (col + 0.5) * scale - r, y0 + (row + 0.5) * scale - r, 2 * r, 2 * r);
+      }
+    }
+  }
+}

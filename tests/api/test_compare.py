@@ -1,0 +1,48 @@
+from __future__ import annotations
+
+from fastapi.testclient import TestClient
+from tests.api.conftest import SHORT, wait_status
+
+from stripescan.scan import find_ta_tb
+
+
+def test_compare_queues_ta_tb_and_adaptive_runs(client: TestClient) -> None:
+    r = client.post("/api/compare", json={**SHORT, "controller": "secant"})
+    assert r.status_code == 202, r.text
+    body = r.json()
+    ta, tb = find_ta_tb("plate_matt_ceramic", controller="secant")
+    assert (body["ta_ms"], body["tb_ms"]) == (ta, tb)
+    scans = body["scans"]
+    assert [(s["mode"], s["exposure_ms"]) for s in scans[:2]] == [("fixed", ta), ("fixed", tb)]
+    assert scans[2]["mode"] == "adaptive" and scans[2]["controller"] == "secant"
+    assert {s["comparison_id"] for s in scans} == {body["comparison_id"]}
+    ids = [s["id"] for s in scans]
+    for sid in ids:
+        assert wait_status(client, sid)["status"] == "finished"
+
+    listed = client.get("/api/scans", params={"comparison_id": body["comparison_id"]}).json()
+    assert listed["count"] == 3
+
+    r = client.get("/api/compare", params={"ids": ",".join(reversed(ids))})
+    assert r.status_code == 200
+    runs = r.json()["runs"]
+    assert [run["id"] for run in runs] == list(reversed(ids))
+    for run in runs:
+        assert len(run["trace"]) == run["frames"] == 9
+        assert set(run["trace"][0]) == {"index", "stage_mm", "exposure_ms", "asw_px", "valid"}
+        assert "R_eff" in run["metrics"]
+
+
+def test_compare_refuses_unknown_parts_and_ids(client: TestClient) -> None:
+    r = client.post("/api/compare", json={"part": "nope"})
+    assert r.status_code == 404
+    assert r.json()["detail"].startswith("unknown part 'nope'")
+    assert client.post("/api/compare", json={"part": "sphere", "controller": "x"}).status_code == 422
+    r = client.get("/api/compare", params={"ids": "0" * 32})
+    assert r.status_code == 404
+    assert r.json() == {"detail": f"scan '{'0' * 32}' not found"}
+    assert client.get("/api/compare", params={"ids": "../x"}).status_code == 404
+    r = client.get("/api/compare", params={"ids": ", ,"})
+    assert r.status_code == 422
+    assert r.json() == {"detail": "ids: give 1 to 12 scan ids, got 0"}
+    assert client.get("/api/compare").status_code == 422

@@ -1,0 +1,42 @@
+"""The 3D viewer the workstation starts: on exactly its port, fed by the scans."""
+
+from __future__ import annotations
+
+import socket
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+from tests.api.conftest import SHORT, make_settings, start, wait_for, wait_status
+
+from stripescan.api import create_app
+
+
+def test_scans_reach_the_viewer(data_dir: Path) -> None:
+    settings = make_settings(data_dir, viewer=True)
+    app = create_app(settings)
+    with TestClient(app) as client:
+        health = client.get("/api/health").json()
+        assert health["viewer"] is True and health["viser_port"] == settings.viser_port
+        viewer = app.state.viewer
+        assert viewer.port == settings.viser_port
+        scan = start(client, SHORT)
+        done = wait_status(client, scan["id"])
+        assert done["status"] == "finished"
+        assert viewer.has_run(scan["id"])
+        wait_for(lambda: viewer.point_count(scan["id"]) == done["points"], 10, "the points")
+        assert client.delete(f"/api/scans/{scan['id']}").status_code == 204
+        assert not viewer.has_run(scan["id"])
+    with socket.socket() as probe:  # stopped with the app: its port is free again
+        probe.bind(("127.0.0.1", settings.viser_port))
+
+
+def test_a_taken_viser_port_stops_the_start_with_a_clear_error(data_dir: Path) -> None:
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        app = create_app(make_settings(data_dir, viewer=True, viser_port=port))
+        with pytest.raises(RuntimeError, match=f"port {port} on 127.0.0.1 is in use"):
+            with TestClient(app):
+                pass

@@ -1,0 +1,166 @@
+"""Fixtures of the browser tests: the real workstation in a subprocess, Debian's chromium.
+
+The server runs ``python -m stripescan serve --fast`` on two free ports with a fresh data
+directory; its log and the tests' screenshots go to ``test-artifacts/browser/``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+ARTIFACTS = ROOT / "test-artifacts" / "browser"
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+VIEWPORT = {"width": 1280, "height": 800}
+START_TIMEOUT_S = 90.0
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class Workstation:
+    """The server under test."""
+
+    base_url: str
+    port: int
+    viser_port: int
+    data_dir: Path
+    process: subprocess.Popen[bytes]
+    log_path: Path
+
+    def get(self, path: str) -> Any:
+        with urllib.request.urlopen(f"{self.base_url}{path}", timeout=10) as resp:
+            return json.loads(resp.read())
+
+    def status_of(self, path: str) -> int:
+        try:
+            with urllib.request.urlopen(f"{self.base_url}{path}", timeout=10) as resp:
+                return int(resp.status)
+        except urllib.error.HTTPError as exc:
+            return int(exc.code)
+
+    def log_tail(self, n: int = 40) -> str:
+        try:
+            return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-n:])
+        except OSError:
+            return "(no log)"
+
+
+@pytest.fixture(scope="session")
+def artifacts() -> Path:
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    return ARTIFACTS
+
+
+@pytest.fixture(scope="module")
+def workstation(tmp_path_factory: pytest.TempPathFactory, artifacts: Path) -> Iterator[Workstation]:
+    port, viser_port = free_port(), free_port()
+    while viser_port == port:
+        viser_port = free_port()
+    data_dir = tmp_path_factory.mktemp("stripescan-data")
+    log_path = artifacts / "server.log"
+    log = log_path.open("wb")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("STRIPESCAN_")}
+    process = subprocess.Popen(
+        [sys.executable, "-m", "stripescan", "serve", "--port", str(port),
+         "--viser-port", str(viser_port), "--data-dir", str(data_dir), "--fast",
+         "--log-level", "warning"],
+        cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env=env,
+    )
+    ws = Workstation(f"http://127.0.0.1:{port}", port, viser_port, data_dir, process, log_path)
+    try:
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while True:
+            if process.poll() is not None:
+                pytest.fail(f"stripescan serve exited with {process.returncode}:\n{ws.log_tail()}")
+            try:
+                health = ws.get("/api/health")
+                if health["status"] == "ok":
+                    break
+            except (OSError, ValueError):
+                pass
+            if time.monotonic() > deadline:
+                pytest.fail(f"stripescan serve not up after {START_TIMEOUT_S:.0f} s:\n{ws.log_tail()}")
+            time.sleep(0.25)
+        assert health["viser_port"] == viser_port
+        yield ws
+    finally:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait(timeout=10)
+        log.close()
+
+
+@dataclass
+class Browser:
+    """A chromium page on the operator UI, with what it saw."""
+
+    page: Any
+    errors: list[str] = field(default_factory=list)
+    viser_bytes: list[int] = field(default_factory=lambda: [0])
+    viser_sockets: list[str] = field(default_factory=list)
+
+
+@pytest.fixture(scope="module")
+def browser(workstation: Workstation) -> Iterator[Browser]:
+    if not CHROMIUM.exists():
+        pytest.fail(f"{CHROMIUM} is missing: install Debian's chromium (make chromium)")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        chromium = p.chromium.launch(executable_path=str(CHROMIUM), headless=True,
+                                     args=CHROMIUM_ARGS)
+        context = chromium.new_context(viewport=VIEWPORT, accept_downloads=True)
+        page = context.new_page()
+        page.set_default_timeout(30_000)
+        b = Browser(page=page)
+        page.on("pageerror", lambda exc: b.errors.append(f"pageerror: {exc}"))
+        page.on("console", lambda msg: b.errors.append(f"console: {msg.text}")
+                if msg.type == "error" else None)
+
+        def on_socket(ws: Any) -> None:
+            if f":{workstation.viser_port}" not in ws.url:
+                return
+            b.viser_sockets.append(ws.url)
+
+            def count(payload: str | bytes) -> None:
+                b.viser_bytes[0] += len(payload)
+
+            ws.on("framereceived", count)
+
+        page.on("websocket", on_socket)
+        try:
+            yield b
+        finally:
+            context.close()
+            chromium.close()

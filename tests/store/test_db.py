@@ -1,0 +1,128 @@
+"""The run store: the transition table, id checks, WAL, threads."""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+from pathlib import Path
+
+import pytest
+
+from stripescan.store import (
+    ACTIVE,
+    FINAL,
+    TRANSITIONS,
+    RunState,
+    Store,
+    TransitionError,
+    check_transition,
+    is_run_id,
+    new_run_id,
+    read_frames_csv,
+    to_jsonable,
+)
+
+
+@pytest.fixture
+def store(tmp_path: Path):  # type: ignore[no-untyped-def]
+    s = Store(tmp_path)
+    yield s
+    s.close()
+
+
+def _new(store: Store) -> str:
+    return store.create(part="sphere", mode="adaptive", controller="linear", exposure_ms=2.0,
+                        label="x", config={"part": "sphere"}).id
+
+
+def test_the_named_sets_split_the_states() -> None:
+    assert ACTIVE | FINAL == set(RunState) and not ACTIVE & FINAL
+    for state in FINAL:
+        assert TRANSITIONS[state] == frozenset()
+    assert RunState.RUNNING in TRANSITIONS[RunState.QUEUED]
+    assert RunState.FINISHED not in TRANSITIONS[RunState.QUEUED]
+
+
+@pytest.mark.parametrize("current", list(RunState))
+@pytest.mark.parametrize("new", list(RunState))
+def test_check_transition_follows_the_table(current: RunState, new: RunState) -> None:
+    if new in TRANSITIONS[current]:
+        check_transition("r", current, new)
+    else:
+        with pytest.raises(TransitionError, match=f"scan r is {current.value}: it cannot "
+                                                  f"become {new.value}"):
+            check_transition("r", current, new)
+
+
+def test_transition_is_checked_and_atomic(store: Store) -> None:
+    rid = _new(store)
+    row = store.transition(rid, RunState.RUNNING, progress=0.5)
+    assert (row.status, row.progress) == (RunState.RUNNING, 0.5)
+    store.transition(rid, RunState.FINISHED, metrics={"R_eff": float("nan"), "n": 3})
+    assert store.get(rid).metrics == {"R_eff": None, "n": 3}  # type: ignore[union-attr]
+    with pytest.raises(TransitionError):
+        store.transition(rid, RunState.RUNNING)
+    with pytest.raises(KeyError):
+        store.transition(new_run_id(), RunState.RUNNING)
+    with pytest.raises(ValueError, match="cannot update status"):
+        store.update(rid, status="queued")
+
+
+def test_only_run_ids_reach_the_database_or_the_disk(store: Store) -> None:
+    assert is_run_id(new_run_id())
+    for bad in ("", "..", "../../etc/passwd", "A" * 32, "0" * 33, "0" * 31, "0" * 31 + "/"):
+        assert not is_run_id(bad)
+        assert store.get(bad) is None
+        assert store.file_path(bad, "cloud.ply") is None
+        with pytest.raises(KeyError):
+            store.run_dir(bad)
+    rid = _new(store)
+    (store.run_dir(rid) / "secret.txt").write_text("x")
+    assert store.file_path(rid, "secret.txt") is None
+    assert store.files(rid) == []
+
+
+def test_wal_mode(store: Store, tmp_path: Path) -> None:
+    db = sqlite3.connect(tmp_path / "stripescan.db")
+    assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    db.close()
+
+
+def test_threads_may_write_at_once(store: Store) -> None:
+    ids = [_new(store) for _ in range(4)]
+
+    def work(rid: str) -> None:
+        for i in range(50):
+            store.update(rid, frames=i + 1, points=i)
+
+    threads = [threading.Thread(target=work, args=(rid,)) for rid in ids]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert {store.get(rid).frames for rid in ids} == {50}  # type: ignore[union-attr]
+
+
+def test_delete_refuses_active_runs(store: Store) -> None:
+    rid = _new(store)
+    with pytest.raises(TransitionError, match="is queued: abort it before deleting"):
+        store.delete(rid)
+    store.transition(rid, RunState.ABORTED)
+    store.delete(rid)
+    assert store.get(rid) is None and not store.run_dir(rid).exists()
+
+
+def test_frames_csv_reader_skips_a_half_written_line() -> None:
+    text = (b"index,time_s,stage_mm,exposure_ms,asw_px,valid,effective_columns,points,"
+            b"next_exposure_ms,in_band\n0,0.0,1.0,2.0,,0,0,0,2.6,0\n1,0.1,1.2,2.6,9.0,1,5,5,2.6,1\n"
+            b"2,0.2,1.4")
+    records = read_frames_csv(text)
+    assert [r["index"] for r in records] == [0, 1]
+    assert records[0]["asw_px"] is None and records[1]["valid"] and records[1]["in_band"]
+
+
+def test_to_jsonable() -> None:
+    import numpy as np
+
+    assert to_jsonable({"a": np.float32(1.5), "b": [np.int64(2), float("inf")],
+                        "c": np.arange(2)}) == {"a": 1.5, "b": [2, None], "c": [0, 1]}

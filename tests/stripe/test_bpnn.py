@@ -1,0 +1,102 @@
+"""The BPNN: shipped weights, numpy vs torch, accuracy against GF (Table 1), training."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stripescan.stripe import measure_asw
+from stripescan.stripe.bpnn import DEFAULT_MODEL_PATH, N_HIDDEN, N_INPUT, load_model, read_model
+from stripescan.stripe.profiles import extract_profiles
+
+
+def test_shipped_model_is_the_papers_31_13_1() -> None:
+    model = load_model()
+    assert DEFAULT_MODEL_PATH.is_file()
+    assert model.W.shape == (N_HIDDEN, N_INPUT) == (13, 31)
+    assert model.H.shape == (13,)
+    assert model.n == 31.0
+    assert (DEFAULT_MODEL_PATH.parent / "MODEL_CARD.md").is_file()
+
+
+def test_numpy_inference_agrees_with_torch(gaussian_frame) -> None:
+    torch = pytest.importorskip("torch")
+    from stripescan.stripe.train import TorchBpnn
+
+    model = load_model()
+    frame = gaussian_frame(sigma_px=np.linspace(0.8, 6.0, 240),
+                           amplitude=np.geomspace(70, 5000, 240))
+    windows = extract_profiles(frame.image).windows
+    rng = np.random.default_rng(0)
+    windows = np.concatenate([windows, rng.integers(0, 256, (100, 31)).astype(np.uint8)])
+    net = TorchBpnn.from_model(model).double()
+    with torch.no_grad():
+        expected = net(torch.as_tensor(windows, dtype=torch.float64)).numpy()
+    np.testing.assert_allclose(model.widths(windows), expected, atol=1e-5, rtol=0)
+    assert isinstance(model.widths(windows), np.ndarray)
+
+
+def test_bpnn_follows_gf_on_gaussian_frames(gaussian_frame) -> None:
+    for amplitude in (120.0, 230.0, 700.0):  # unsaturated and saturated
+        frame = gaussian_frame(sigma_px=np.linspace(0.9, 2.5, 240), amplitude=amplitude)
+        gf = measure_asw(frame.image, method="gf")
+        nn = measure_asw(frame.image, method="bpnn")
+        np.testing.assert_array_equal(gf.columns, nn.columns)
+        assert gf.asw is not None and nn.asw is not None
+        assert abs(nn.asw - gf.asw) / gf.asw < 0.03
+
+
+def test_table1_bpnn_within_2_percent_of_gf_on_held_out_stripes() -> None:
+    """Acceptance 2: the six verification stripes of the paper's Fig. 9 / Table 1."""
+    from stripescan.stripe.simdata import verification_frames
+
+    for vf in verification_frames(seed=0):
+        gf = measure_asw(vf.image, method="gf")
+        nn = measure_asw(vf.image, method="bpnn")
+        assert gf.asw is not None and nn.asw is not None
+        assert abs(nn.asw - gf.asw) / gf.asw < 0.02, vf.stripe
+
+
+def test_output_range_stops_at_n(gaussian_frame) -> None:
+    frame = gaussian_frame(sigma_px=6.0, amplitude=50000.0)  # far over-exposed, GF far above 31
+    gf = measure_asw(frame.image, method="gf")
+    nn = measure_asw(frame.image, method="bpnn")
+    assert gf.asw is not None and gf.asw > 31.0
+    assert (nn.widths < 31.0).all() and (nn.widths > 28.0).all()
+
+
+def test_empty_and_malformed_windows() -> None:
+    model = load_model()
+    assert model.widths(np.zeros((0, 31), np.uint8)).shape == (0,)
+    with pytest.raises(ValueError, match=r"expected \(V, 31\) windows"):
+        model.widths(np.zeros((4, 30), np.uint8))
+    with pytest.raises(FileNotFoundError, match="stripescan train"):
+        read_model(Path("/nonexistent/bpnn.npz"))
+
+
+def test_training_reduces_the_error_and_round_trips(tmp_path: Path) -> None:
+    torch = pytest.importorskip("torch")
+    torch.set_num_threads(1)
+    from stripescan.stripe.bpnn import save_model
+    from stripescan.stripe.gaussfit import gaussian_fit
+    from stripescan.stripe.train import TorchBpnn, train_bpnn
+
+    rng = np.random.default_rng(0)
+    p = np.arange(31.0)
+    sigma = rng.uniform(0.8, 4.0, 3000)
+    amp = rng.uniform(80, 600, 3000)
+    windows = np.clip(np.round(3 + amp[:, None] * np.exp(
+        -0.5 * ((p - 15 - rng.uniform(-0.5, 0.5, (3000, 1))) / sigma[:, None]) ** 2)), 0, 255)
+    widths = gaussian_fit(windows, background=3.0).width_px
+    model, report = train_bpnn(windows, widths, epochs=6, log_every=2, seed=1)
+    assert report.epochs == 6 and report.stopped == "epoch cap"
+    assert report.history[-1][1] < report.history[0][1]
+    assert report.val_rmse_px < 2.0
+    path = tmp_path / "m.npz"
+    save_model(model, path)
+    again = read_model(path)
+    np.testing.assert_array_equal(again.W, model.W)
+    back = TorchBpnn.from_model(again).to_model()
+    np.testing.assert_array_equal(back.H, model.H)

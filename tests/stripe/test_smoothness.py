@@ -1,0 +1,65 @@
+"""Centre-line smoothness (Table 2): MLS residuals, and the exposure ordering."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stripescan.stripe import extract_centers, smoothness
+from stripescan.stripe.smoothness import mls_fit, segment_ids
+
+
+def test_a_smooth_line_has_no_residual() -> None:
+    cols = np.arange(0, 400, dtype=np.float64)
+    rows = 100.0 + 0.3 * cols + 2e-4 * cols**2 + 5.0 * np.sin(cols / 80.0)
+    s = smoothness(cols, rows)
+    assert s.count == 400
+    assert s.avr_px < 2e-3 and s.rmse_px < 3e-3
+
+
+def test_rmse_measures_the_noise() -> None:
+    rng = np.random.default_rng(0)
+    cols = np.arange(2000, dtype=np.float64)
+    noise = 0.3
+    rows = 200.0 + 20.0 * np.sin(cols / 150.0) + rng.normal(0.0, noise, cols.size)
+    s = smoothness(cols, rows, radius_px=15.0)
+    # the local quadratic absorbs a little of the noise (leverage of the point itself)
+    assert 0.8 * noise < s.rmse_px < noise
+    assert s.avr_px == pytest.approx(s.rmse_px * np.sqrt(2 / np.pi), rel=0.08)
+
+
+def test_steps_and_gaps_cut_the_line_into_segments() -> None:
+    cols = np.r_[np.arange(0, 100), np.arange(120, 200)].astype(np.float64)
+    rows = np.where(cols < 60, 50.0, 80.0)  # a 30 px step at column 60, a gap at 100-120
+    np.testing.assert_array_equal(np.unique(segment_ids(cols, rows)), [0, 1, 2])
+    s = smoothness(cols, rows)
+    assert s.rmse_px < 1e-9  # the step is geometry, not noise
+    fitted = mls_fit(cols, rows)  # without segments the fit smears the step
+    assert np.nanmax(np.abs(fitted - rows)) > 1.0
+
+
+def test_too_few_neighbours_give_nan() -> None:
+    s = smoothness([0.0, 50.0, 100.0], [1.0, 2.0, 3.0])
+    assert s.count == 0 and np.isnan(s.avr_px)
+
+
+@pytest.mark.parametrize("part_name", ["pink_concave", "brown_convex"])
+def test_well_exposed_stripes_are_smoothest(part_name: str) -> None:
+    """Acceptance 5, paper Table 2: well exposed (ASW 10 px) beats under and over exposed."""
+    from stripescan.hardware import SimulatedRig
+    from stripescan.parts import load_part
+    from stripescan.stripe.simdata import find_exposure_ms
+
+    part = load_part(part_name)
+    stage_mm = 0.5 * sum(part.scan_range_mm)
+    scores = {}
+    for label, target in (("under", 5.0), ("well", 10.0), ("over", 18.0)):
+        rig = SimulatedRig(part, seed=1)
+        exposure_ms = find_exposure_ms(rig, stage_mm, target, steps=10)
+        image = rig.capture(exposure_ms=exposure_ms, stage_mm=stage_mm).image
+        centers = extract_centers(image)
+        scores[label] = smoothness(centers.columns, centers.rows)
+    for metric in ("avr_px", "rmse_px"):
+        well = getattr(scores["well"], metric)
+        assert well < getattr(scores["under"], metric)
+        assert well < getattr(scores["over"], metric)

@@ -1,0 +1,68 @@
+"""Colour maps and the reference mesh of the 3D view."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stripescan.parts import load_part
+from stripescan.viewer import grid_mesh, height_colors, run_color, width_colors
+from stripescan.viewer._colors import NO_VALUE_RGB
+
+
+def test_height_colors_span_viridis_and_clip() -> None:
+    rgb = height_colors([0.0, 10.0, -5.0, 20.0], z_range_mm=(0.0, 10.0))
+    assert rgb.dtype == np.uint8 and rgb.shape == (4, 3)
+    assert tuple(rgb[0]) == (68, 1, 84)
+    assert tuple(rgb[1]) == (253, 231, 37)
+    assert tuple(rgb[2]) == tuple(rgb[0]) and tuple(rgb[3]) == tuple(rgb[1])
+
+
+def test_width_colors_are_green_in_band_and_grey_when_unknown() -> None:
+    inside = width_colors(np.linspace(8.2, 11.8, 9))
+    assert (inside[:, 1] >= inside[:, 0]).sum() >= 6
+    narrow, wide, unknown = width_colors([2.0, 30.0, np.nan])
+    assert narrow[2] > narrow[0]  # blue
+    assert wide[0] > wide[2]  # red
+    assert tuple(unknown) == tuple(NO_VALUE_RGB)
+
+
+def test_run_colors_are_distinct_and_cycle() -> None:
+    assert len({run_color(i) for i in range(10)}) == 10
+    assert run_color(10) == run_color(0)
+
+
+def test_grid_mesh_of_a_plate() -> None:
+    vertices, faces = grid_mesh(lambda x, y: np.full(np.shape(x), 4.0), (100.0, 70.0), cell_mm=2.0)
+    assert vertices.shape == (51 * 36, 3)
+    assert faces.shape == (2 * 50 * 35, 3)
+    assert np.all(vertices[:, 2] == 4.0)
+    assert vertices[:, 0].min() == -50.0 and vertices[:, 0].max() == 50.0
+    # Counter-clockwise seen from +z: every face normal points up.
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    assert np.all(np.cross(b - a, c - a)[:, 2] > 0)
+
+
+def test_grid_mesh_leaves_holes_open() -> None:
+    def height(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return np.where((np.abs(x) < 5) & (np.abs(y - 10) < 5), np.nan, 1.0)
+
+    vertices, faces = grid_mesh(height, (40.0, 20.0), cell_mm=2.0)
+    assert np.isfinite(vertices).all()
+    assert faces.max() < len(vertices)
+    full = 2 * 20 * 10
+    assert len(faces) < full
+
+
+def test_grid_mesh_of_a_sample_part_matches_its_height() -> None:
+    part = load_part("sphere")
+    vertices, faces = grid_mesh(part.height, part.size_mm, cell_mm=2.0)
+    assert len(faces) > 0
+    expected = part.height(vertices[:, 0], vertices[:, 1])
+    assert vertices[:, 2] == pytest.approx(expected)
+    assert vertices[:, 2].max() == pytest.approx(part.z_max_mm, abs=0.5)
+
+
+def test_grid_mesh_refuses_a_bad_cell() -> None:
+    with pytest.raises(ValueError, match="cell_mm: must be > 0"):
+        grid_mesh(lambda x, y: np.zeros(np.shape(x)), (10.0, 10.0), cell_mm=0.0)

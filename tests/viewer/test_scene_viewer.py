@@ -1,0 +1,247 @@
+"""SceneViewer: port handling, runs, throttled updates, layouts, clean stop."""
+
+from __future__ import annotations
+
+import socket
+import time
+import urllib.request
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from stripescan.parts import PartError, load_part
+from stripescan.viewer import CHUNK_POINTS, SIDE_BY_SIDE_GAP_MM, SceneViewer
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _port_is_free(port: int) -> bool:
+    with socket.socket() as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        return True
+
+
+def _profile(y_mm: float, n: int = 1280) -> np.ndarray:
+    return np.c_[np.linspace(-45.0, 45.0, n), np.full(n, y_mm), np.full(n, 4.0)]
+
+
+@pytest.fixture()
+def viewer() -> Iterator[SceneViewer]:
+    v = SceneViewer(port=_free_port(), min_update_interval_s=0.2)
+    v.start()
+    yield v
+    v.stop()
+
+
+def _wait_for(predicate, timeout_s: float = 5.0) -> None:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.02)
+    raise AssertionError("condition not met in time")
+
+
+def test_start_binds_the_requested_port_and_serves_the_client() -> None:
+    port = _free_port()
+    v = SceneViewer(port=port)
+    v.start()
+    try:
+        assert v.port == port
+        assert v.running
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5) as resp:
+            assert resp.status == 200
+            assert b"<html" in resp.read(4096).lower()
+    finally:
+        v.stop()
+    assert not v.running
+    assert _port_is_free(port)
+
+
+def test_stop_is_idempotent_and_a_viewer_can_start_again() -> None:
+    port = _free_port()
+    v = SceneViewer(port=port)
+    v.start()
+    v.stop()
+    v.stop()
+    v.start()
+    assert v.port == port
+    v.stop()
+    assert _port_is_free(port)
+
+
+def test_a_taken_port_is_refused_with_a_clear_message() -> None:
+    with socket.socket() as blocker:
+        blocker.bind(("127.0.0.1", 0))
+        blocker.listen()
+        port = int(blocker.getsockname()[1])
+        v = SceneViewer(port=port)
+        with pytest.raises(RuntimeError, match=rf"port {port} on 127.0.0.1 is in use"):
+            v.start()
+        assert not v.running
+        assert v.port == port
+
+
+def test_port_zero_picks_a_free_port() -> None:
+    v = SceneViewer(port=0)
+    v.start()
+    try:
+        assert v.port > 0
+    finally:
+        port = v.port
+        v.stop()
+    assert _port_is_free(port)
+
+
+def test_double_start_and_calls_before_start_are_refused() -> None:
+    v = SceneViewer(port=0)
+    with pytest.raises(RuntimeError, match="not running"):
+        v.begin_run("a", "a", "plate_matt_ceramic")
+    v.start()
+    try:
+        with pytest.raises(RuntimeError, match="already running"):
+            v.start()
+    finally:
+        v.stop()
+
+
+def test_points_accumulate_and_updates_are_throttled(viewer: SceneViewer) -> None:
+    viewer.begin_run("r1", "adaptive", "plate_matt_ceramic")
+    t0 = time.monotonic()
+    n = 0
+    for i in range(60):  # ~0.6 s of frames at 100 fps
+        pts = _profile(5.0 + 0.2 * i)
+        viewer.add_points("r1", pts, np.full(len(pts), 10.0))
+        n += len(pts)
+        time.sleep(0.01)
+    elapsed = time.monotonic() - t0
+    assert viewer.point_count("r1") == n
+    _wait_for(lambda: viewer.stats()["runs"]["r1"]["updates"] >= 1)
+    updates = viewer.stats()["runs"]["r1"]["updates"]
+    # At most one update per 0.2 s (plus the one at the start of the window).
+    assert 1 <= updates <= int(elapsed / 0.2) + 2
+    viewer.end_run("r1")
+    run = viewer.stats()["runs"]["r1"]
+    assert run["ended"]
+    assert run["chunks"] == -(-n // CHUNK_POINTS)
+
+
+def test_queued_points_are_sent_without_further_calls(viewer: SceneViewer) -> None:
+    viewer.begin_run("r1", "late", "plate_matt_ceramic")
+    viewer.add_points("r1", _profile(10.0), np.full(1280, 9.0))
+    _wait_for(lambda: viewer.stats()["runs"]["r1"]["chunks"] == 1, timeout_s=2.0)
+
+
+def test_large_clouds_are_split_into_chunks(viewer: SceneViewer) -> None:
+    viewer.begin_run("big", "big", "sphere")
+    rng = np.random.default_rng(0)
+    n = 2 * CHUNK_POINTS + 123
+    pts = rng.uniform(0.0, 50.0, (n, 3))
+    viewer.add_points("big", pts[: n // 2], rng.uniform(5, 15, n // 2))
+    viewer.add_points("big", pts[n // 2 :], np.full(n - n // 2, np.nan))
+    viewer.end_run("big")
+    run = viewer.stats()["runs"]["big"]
+    assert run["points"] == n
+    assert run["chunks"] == 3
+
+
+def test_non_finite_points_are_dropped(viewer: SceneViewer) -> None:
+    viewer.begin_run("r", "r", "plate_matt_ceramic")
+    pts = _profile(10.0, n=10)
+    pts[3] = np.nan
+    viewer.add_points("r", pts, np.full(10, 10.0))
+    assert viewer.point_count("r") == 9
+
+
+def test_bad_input_is_refused(viewer: SceneViewer) -> None:
+    with pytest.raises(KeyError, match="'nope' is not in the 3D view"):
+        viewer.add_points("nope", np.zeros((1, 3)), np.zeros(1))
+    with pytest.raises(PartError):
+        viewer.begin_run("x", "x", "no_such_part")
+    viewer.begin_run("r", "r", "plate_matt_ceramic")
+    with pytest.raises(ValueError, match=r"points: must have shape \(N, 3\)"):
+        viewer.add_points("r", np.zeros((4, 2)), np.zeros(4))
+    with pytest.raises(ValueError, match=r"asw_px: must have shape \(4,\)"):
+        viewer.add_points("r", np.zeros((4, 3)), np.zeros(3))
+    with pytest.raises(ValueError, match="faces: indices must be within 0..2"):
+        viewer.set_surface("r", np.zeros((3, 3)), np.array([[0, 1, 3]]))
+    with pytest.raises(ValueError, match="layout: must be overlay or side_by_side"):
+        viewer.show_runs(["r"], "stacked")  # type: ignore[arg-type]
+
+
+def test_surface_and_end(viewer: SceneViewer) -> None:
+    viewer.begin_run("r", "r", "plate_matt_ceramic")
+    viewer.add_points("r", _profile(10.0), np.full(1280, 10.0))
+    vertices = np.array([[0.0, 0.0, 4.0], [10.0, 0.0, 4.0], [0.0, 10.0, 4.0]])
+    viewer.set_surface("r", vertices, np.array([[0, 1, 2]]))
+    viewer.end_run("r")
+    run = viewer.stats()["runs"]["r"]
+    assert run["surface"] and run["ended"] and run["chunks"] == 1
+
+
+def test_side_by_side_offsets_by_part_width_plus_gap(viewer: SceneViewer) -> None:
+    ids = ["ta", "tb", "ad"]
+    for run_id in ids:
+        viewer.begin_run(run_id, run_id, "plate_matt_ceramic")
+        viewer.end_run(run_id)
+    assert viewer.stats()["shown"] == ["ad"]  # a new run is shown alone
+
+    missing = viewer.show_runs([*ids, "gone"], "side_by_side")
+    assert missing == ["gone"]
+    stats = viewer.stats()
+    assert stats["shown"] == ids and stats["layout"] == "side_by_side"
+    width = load_part("plate_matt_ceramic").size_mm[0]
+    offsets = [stats["runs"][r]["offset_mm"] for r in ids]
+    assert offsets[0] == pytest.approx(0.0)
+    assert np.diff(offsets) == pytest.approx([width + SIDE_BY_SIDE_GAP_MM] * 2, abs=1e-3)
+
+    viewer.show_runs(ids, "overlay")
+    stats = viewer.stats()
+    assert [stats["runs"][r]["offset_mm"] for r in ids] == pytest.approx([0.0] * 3, abs=1e-6)
+
+
+def test_remove_and_eviction_of_old_runs() -> None:
+    v = SceneViewer(port=0, max_runs=2)
+    v.start()
+    try:
+        for run_id in ["a", "b", "c"]:
+            v.begin_run(run_id, run_id, "plate_matt_ceramic")
+            v.end_run(run_id)
+        assert not v.has_run("a") and v.has_run("b") and v.has_run("c")
+        v.remove_run("c")
+        v.remove_run("never")
+        assert not v.has_run("c")
+        assert v.show_runs(["a", "b"]) == ["a"]
+    finally:
+        v.stop()
+
+
+def test_rerunning_an_id_replaces_the_run(viewer: SceneViewer) -> None:
+    viewer.begin_run("r", "first", "plate_matt_ceramic")
+    viewer.add_points("r", _profile(10.0), np.full(1280, 10.0))
+    viewer.begin_run("r", "second", "sphere")
+    assert viewer.point_count("r") == 0
+
+
+def test_the_viewer_panel_checkboxes_follow_and_drive_the_shown_runs(
+    viewer: SceneViewer,
+) -> None:
+    for run_id in ["a", "b"]:
+        viewer.begin_run(run_id, run_id, "plate_matt_ceramic")
+    runs = viewer._runs  # the panel's widgets are the viewer's own
+    assert [runs[r].checkbox.value for r in "ab"] == [False, True]
+    viewer.show_runs(["a", "b"], "side_by_side")
+    assert [runs[r].checkbox.value for r in "ab"] == [True, True]
+    assert viewer._layout_dropdown.value == "Side by side"
+    runs["b"].checkbox.value = False  # as when the operator unticks it in the panel
+    assert viewer.stats()["shown"] == ["a"]
+    viewer._layout_dropdown.value = "Overlay"
+    assert viewer.stats()["layout"] == "overlay"
