@@ -41,10 +41,12 @@ def frames(folder: Path) -> list[tuple[str, Path, dict]]:
     return out
 
 
-def overlay(image: np.ndarray, rows: np.ndarray, cols: np.ndarray, path: Path) -> None:
-    """Half-size gray picture of ``image`` with its centres in green."""
+def overlay(image: np.ndarray, wide: tuple, kept: tuple, path: Path) -> None:
+    """Half-size gray picture of ``image``: (rows, cols) centres of columns wider
+    than theta_w in red, the centres the workstation keeps in green."""
     small = cv2.resize(image, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
-    cv2.imwrite(str(path), draw_centers(small, rows * 0.5, cols * 0.5))
+    picture = draw_centers(small, wide[0] * 0.5, wide[1] * 0.5, color_bgr=(0, 0, 255))
+    cv2.imwrite(str(path), draw_centers(picture, kept[0] * 0.5, kept[1] * 0.5))
 
 
 def main() -> None:
@@ -64,20 +66,22 @@ def main() -> None:
         gf_in = float(gf.widths[within].mean()) if within.any() else float("nan")
         nn_in = float(nn.widths[within].mean()) if within.any() else float("nan")
         centers = extract_centers(image)
+        every = extract_centers(image, theta_w=np.inf)
         lines.append(
             f"| {label} | {gf.effective_columns} | {int(within.sum())} | {gf_in:.2f} | "
             f"{nn_in:.2f} | {(nn_in - gf_in) / gf_in * 100:+.1f}% | {gf.asw:.2f} | "
             f"{nn.asw:.2f} | {centers.count} |"
         )
         name = None
+        kept = (centers.rows, centers.columns.astype(float))
+        wide = (every.rows, every.columns.astype(float))
         if path.name == "fabscan_1_1_050.jpg":
             name = "real_overlay_fabscan.png"
-            overlay(image, centers.rows, centers.columns.astype(float), args.out / name)
+            overlay(image, wide, kept, args.out / name)
         elif options.get("background") is not None:
             name = "real_overlay_3dss.png"
             # back to the file's orientation: the stripe runs down the rows
-            overlay(np.ascontiguousarray(image.T), centers.columns.astype(float), centers.rows,
-                    args.out / name)
+            overlay(np.ascontiguousarray(image.T), wide[::-1], kept[::-1], args.out / name)
         if name:
             pictures.append(f"![{label}]({name})")
     table = "\n".join(lines)
@@ -117,9 +121,12 @@ What this shows:
   subtracts is not the light around the stripe, and the BPNN, which sees only
   the window, reads the lit surroundings as part of the stripe. Subtract a
   laser-off frame.
-- The centres (green) follow the visible stripe, including its steep and
-  broken segments; `tests/stripe/test_real_images.py` checks that every centre
-  lies on its column's lit band.
+- The overlays (half size) show the gray gravity centres: green where the
+  column is within theta_w (the points the workstation keeps), red where it
+  is wider (computed here with theta_w lifted, to show where they would lie).
+  Both follow the visible stripe, including its steep and broken segments;
+  `tests/stripe/test_real_images.py` checks that every kept centre lies on
+  its column's lit band.
 
 {chr(10).join(pictures)}
 """)

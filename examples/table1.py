@@ -96,7 +96,8 @@ def main() -> None:
     fig11, (ax_a, ax_b) = plt.subplots(1, 2, figsize=(11, 4))
     for label in "abcdef":
         pts = [(k, a, t) for (lab, k, a, t) in interval_rows if lab == label]
-        ax_a.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=f"({label})")
+        ax_a.plot([p[0] for p in pts], [np.nan if p[1] is None else p[1] for p in pts], "o-",
+                  label=f"({label})")
         ax_b.plot([p[0] for p in pts], [p[2] for p in pts], "o-", label=f"({label})")
     ax_a.set_xlabel("sampling interval (px)")
     ax_a.set_ylabel("ASW, BPNN (px)")
@@ -149,9 +150,12 @@ def render(rows: list, interval_rows: list, bench: dict[str, float], quick: bool
         asws = {lab: a for (lab, kk, a, t) in interval_rows if kk == k}
         base = {lab: a for (lab, kk, a, t) in interval_rows if kk == 1}
         times = [t for (lab, kk, a, t) in interval_rows if kk == k]
-        change = max(abs(asws[lab] - base[lab]) / base[lab] for lab in labels)
-        ilines.append(f"| {k} | " + " | ".join(f"{asws[lab]:.3f}" for lab in labels)
-                      + f" | {change * 100:.2f}% | {np.mean(times):.3f} |")
+        changes = [abs(asws[lab] - base[lab]) / base[lab] for lab in labels
+                   if asws[lab] is not None and base[lab] is not None]
+        cells = ["n/a" if asws[lab] is None else f"{asws[lab]:.3f}" for lab in labels]
+        ilines.append(f"| {k} | " + " | ".join(cells)
+                      + f" | {max(changes, default=float('nan')) * 100:.2f}% "
+                      f"| {np.mean(times):.3f} |")
     b = bench
     note = "\n**Quick run (few repeats): timings are rough.**\n" if quick else ""
     return f"""# Table 1: GF vs BPNN on the verification stripes

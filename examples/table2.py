@@ -85,9 +85,11 @@ Paper (Table 2, gray gravity on real frames): AVR 0.49 / 0.42 / 0.28 px and
 RMSE 0.74 / 0.56 / 0.39 px (over / under / adaptive) for the concave part,
 0.43 / 0.37 / 0.29 and 0.67 / 0.51 / 0.39 for the convex one. The simulated
 frames are an order of magnitude smoother (ideal surfaces, mild speckle, a
-low-noise sensor), but the order is the paper's where it matters: the well
-exposed stripe gives the smoothest gray gravity centre line, and the under
-exposed one loses centres.
+low-noise sensor), but the order is the paper's where it matters: on both
+parts the well exposed stripe gives the smoothest gray gravity centre line.
+Steger's centres are smoother still, and over-exposure hurts them least (its
+smoothing scale grows with the stripe width); it is the more accurate option
+in `stripescan centers --method steger`, at about 5 ms a frame.
 
 ![Fig. 12](fig12_centres.png)
 """)

@@ -95,10 +95,24 @@ const history_ = new HistoryView({
   onOpen: (scan) => {
     live.attach(scan);
     switchTab("scan");
+    if (viewer3d.available) {
+      viewer3d.show([scan.id], "overlay").catch((err) => showError("Showing the run in the 3D view failed", err));
+    }
   },
 });
 
 let compare = null;
+
+// The 3D view's own layouts (overlay / side by side of chosen runs) need the workstation's
+// POST /api/viewer/show; the UI offers them only where the OpenAPI schema lists it.
+const viewer3d = {
+  available: false,
+  async show(ids, layout) {
+    const res = await api.post(VIEWER_SHOW_PATH, { ids, layout });
+    const missing = res?.missing ?? [];
+    if (missing.length) showMessage(`Not in the 3D view: ${missing.length} of ${ids.length} runs.`, "info");
+  },
+};
 
 // ---------------------------------------------------------------------------- actions
 
@@ -269,14 +283,12 @@ async function viewerShowRoute() {
 
 async function main() {
   takeTokenFromUrl();
-  const canShow3d = await viewerShowRoute();
+  viewer3d.available = await viewerShowRoute();
   compare = new CompareView({
-    show3d: canShow3d
+    show3d: viewer3d.available
       ? async (ids, layout) => {
-          const res = await api.post(VIEWER_SHOW_PATH, { ids, layout });
-          const missing = res?.missing ?? [];
+          await viewer3d.show(ids, layout);
           switchTab("scan");
-          if (missing.length) showMessage(`Not in the 3D view: ${missing.length} of ${ids.length} runs.`, "info");
         }
       : null,
   });

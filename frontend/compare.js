@@ -119,7 +119,8 @@ export class CompareView {
 
     const [lo, hi] = bandOf(this.runs[0]);
     this.aswChart.options.yMax = Math.max(16, hi + 4);
-    this.aswChart.setBands([{ from: lo, to: hi, color: "rgba(63, 185, 80, 0.13)", label: `band ${lo}–${hi} px` }]);
+    this.aswChart.setBands([{ from: lo, to: hi, color: "rgba(63, 185, 80, 0.13)" }]);
+    document.getElementById("compare-band").textContent = `band ${lo}–${hi} px`;
     this.aswChart.setSeries(
       this.runs.map((r, i) => ({
         name: runName(r),

@@ -119,7 +119,7 @@ export class HistoryView {
           download: `${s.id.slice(0, 8)}-${name}`,
           title: `download ${name}`,
           dataset: { file: name },
-        }, name.split(".")[0])
+        }, { "cloud.ply": "cloud", "mesh.ply": "mesh", "report.json": "report", "frames.csv": "csv" }[name])
         : null,
     );
     const actions = el("td", { class: "actions-cell" });
@@ -140,8 +140,7 @@ export class HistoryView {
       { dataset: { scanId: s.id, status: s.status }, class: selected ? "selected" : null },
       el("td", { class: "sel" }, check),
       el("td", { class: "run-cell", title: `run ${s.id}` }, runName(s), el("br"),
-        el("span", { class: "id" }, `${s.part} · ${s.id.slice(0, 8)}`)),
-      el("td", {}, modeText(s)),
+        el("span", { class: "id" }, s.label ? `${s.id.slice(0, 8)} · ${s.part} · ${modeText(s)}` : s.id.slice(0, 8))),
       statusCell,
       el("td", {}, when(s.started_at ?? s.created_at)),
       el("td", { class: "num" }, fmtInt(s.frames)),

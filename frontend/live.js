@@ -89,12 +89,17 @@ export class LiveView {
     this.onChange(scan);
   }
 
-  _reset() {
+  _resetData() {
+    this.frames = [];
     this.d = { index: [], asw: [], exposure: [], valid: [], reff: [], rin: [] };
     this.nValid = 0;
     this.nInvalid = 0;
     this.totalPoints = 0;
     this.lastFrame = null;
+  }
+
+  _reset() {
+    this._resetData();
     this.previewMeta = null;
     this.bitmap = null;
     this.bitmapMeta = null;
@@ -153,14 +158,21 @@ export class LiveView {
 
   _onMessage(msg) {
     switch (msg.type) {
-      case "state":
+      case "state": {
+        // On connect, and again when a queued run starts: the frames so far, compact.
         this.scan = msg.scan;
-        this._reset();
-        for (const f of msg.trace ?? []) this._addFrame(f);
-        this.totalPoints = msg.scan.points ?? this.totalPoints;
+        const trace = msg.trace ?? [];
+        const last = this.frames.length ? this.frames[this.frames.length - 1].index : -1;
+        const missing = trace.filter((f) => f.index > last);
+        for (const f of missing) this._addFrame(f);
+        if (missing.length) {
+          this.totalPoints = msg.scan.points ?? this.totalPoints;
+          this._fillPoints(msg.scan.id);
+        }
         this._renderAll();
         this.onChange(this.scan);
         break;
+      }
       case "frame":
         this._addFrame(msg);
         this._renderAll();
@@ -180,9 +192,31 @@ export class LiveView {
     }
   }
 
+  /** Compact frames carry no point counts: take them from the run's full trace. */
+  async _fillPoints(id) {
+    let frames;
+    try {
+      ({ frames } = await api.get(`/api/scans/${encodeURIComponent(id)}/trace`));
+    } catch {
+      return; // R_eff stays unknown for those frames
+    }
+    if (this.scanId !== id) return;
+    const byIndex = new Map(frames.map((f) => [f.index, f]));
+    const merged = this.frames.map((f) => (f.points === undefined && byIndex.has(f.index) ? byIndex.get(f.index) : f));
+    const live = this.frames.length ? this.frames[this.frames.length - 1].index : -1;
+    for (const f of frames) if (f.index > live) merged.push(f);
+    const { lastFrame, scan } = this;
+    this._resetData();
+    for (const f of merged) this._addFrame(f);
+    this.lastFrame = lastFrame ?? this.lastFrame;
+    this.scan = scan;
+    this._renderAll();
+  }
+
   _addFrame(f) {
     const d = this.d;
     if (d.index.length && f.index <= d.index[d.index.length - 1]) return;
+    this.frames.push(f);
     if (this.scan && this.scan.status === "queued") this.scan = { ...this.scan, status: "running" };
     if (this.startedAt === null) this.startedAt = Date.now() - 1000 * (f.time_s ?? 0);
     d.index.push(f.index);
@@ -329,7 +363,8 @@ export class LiveView {
     const colors = d.valid.map((v) => (v ? OK : BAD));
     const [lo, hi] = bandOf(this.scan);
     this.aswChart.options.yMax = Math.max(16, hi + 4);
-    this.aswChart.setBands([{ from: lo, to: hi, color: BAND, label: `band ${lo}–${hi} px` }]);
+    this.aswChart.setBands([{ from: lo, to: hi, color: BAND }]);
+    document.getElementById("asw-band").textContent = `band ${lo}–${hi} px`;
     this.aswChart.setMarkers({ xs: d.index, colors });
     this.aswChart.setSeries([
       { name: "", color: "rgba(201, 209, 217, 0.45)", xs: d.index, ys: d.asw, width: 1, dots: true, dotColors: colors },

@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 from PIL import Image
 from plyfile import PlyData
-
 from tests.browser.conftest import Browser, Workstation
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(300)]

@@ -175,7 +175,8 @@ def test_classify() -> None:
     assert classify(Measurement(12.0, 1.0), CFG) == "in_band"
     assert classify(Measurement(7.9, 1.0), CFG) == "out_of_band"
     assert classify(Measurement(20.0, 1.0), CFG) == "out_of_band"
-    assert classify(Measurement(20.0, 1.0, 0.9), CFG) == "bright"
+    # Saturated with a measured width: the width still says how far off it is.
+    assert classify(Measurement(20.0, 1.0, 0.9), CFG) == "out_of_band"
     assert classify(Measurement(25.5, 1.0), CFG) == "bright"
 
 

@@ -74,7 +74,7 @@ def test_bad_files_exit_2_and_the_good_ones_still_print(stripescan, files, capsy
     [
         (["--interval", "0"], "--interval must be >= 1 px, got 0"),
         (["--background", "/nonexistent.png"], "--background /nonexistent.png: no such file"),
-        (["--theta-g", "300"], "--theta-g must be within 0..255"),
+        (["--theta-g", "300"], "--theta-g must be within 0..255, got 300"),
     ],
 )
 def test_bad_options_exit_2(stripescan, files, capsys, extra, message) -> None:

@@ -14,7 +14,7 @@ from stripescan.stripe.profiles import (
 )
 
 
-@pytest.mark.parametrize("rows", [1, 15, 16, 17, 120, 961])
+@pytest.mark.parametrize("rows", [1, 15, 16, 17, 120, 961, 4500])
 @pytest.mark.parametrize("dtype", [np.uint8, np.float32])
 def test_column_peaks_equal_argmax(rows: int, dtype: type) -> None:
     rng = np.random.default_rng(rows)

@@ -48,7 +48,7 @@ def test_bpnn_mean_width_follows_gf_within_theta_w(name: str, tolerance: float) 
 def test_centres_follow_the_visible_stripe(name: str) -> None:
     image = _image(name)
     centers = extract_centers(image)
-    assert centers.count > 300
+    assert centers.count > 80  # most columns of these stripes are wider than theta_w
     profile = image[:, centers.columns].astype(np.float64)
     peak = profile.max(axis=0)
     r = np.round(centers.rows).astype(int)

@@ -44,11 +44,17 @@ def draw_centers(
     *,
     color_bgr: tuple[int, int, int] = (0, 255, 0),
 ) -> npt.NDArray[np.uint8]:
-    """(H, W, 3) BGR picture of ``gray`` with a 3-pixel dot at each (row, col) centre."""
-    picture = np.asarray(cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR), dtype=np.uint8)
+    """(H, W, 3) BGR picture of ``gray`` with a 3-pixel dot at each (row, col) centre.
+
+    ``gray`` may also be a BGR picture already (to draw a second set of centres).
+    """
+    if gray.ndim == 3:
+        picture = gray.copy()
+    else:
+        picture = np.asarray(cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR), dtype=np.uint8)
     r = np.round(rows).astype(np.int64)
     c = np.round(cols).astype(np.int64)
-    h, w = gray.shape
+    h, w = gray.shape[:2]
     for dr in (-1, 0, 1):
         rr = np.clip(r + dr, 0, h - 1)
         picture[rr, np.clip(c, 0, w - 1)] = color_bgr

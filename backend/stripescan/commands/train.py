@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from stripescan.commands import UsageError, emit
-from stripescan.stripe.bpnn import MODELS_DIR, save_model
+from stripescan.stripe.bpnn import MODELS_DIR, BpnnModel, save_model
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,13 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from stripescan.stripe.asw import measure_asw
-    from stripescan.stripe.simdata import (
-        MATERIAL_PLATES,
-        TRAINING_PARTS,
-        training_set,
-        verification_frames,
-    )
+    from stripescan.stripe.simdata import MATERIAL_PLATES, TRAINING_PARTS, training_set
     from stripescan.stripe.train import train_bpnn
 
     if args.epochs < 1:
@@ -93,26 +87,7 @@ def run(args: argparse.Namespace) -> int:
         target_rmse_px=args.target_rmse_px,
         progress=lambda e, r: say(f"epoch {e}: training RMS width error {r:.3f} px"),
     )
-    verification: list[dict[str, Any]] = []
-    for vf in verification_frames(seed=args.seed):
-        gf = measure_asw(vf.image, method="gf")
-        nn = measure_asw(vf.image, method="bpnn", model=model)
-        if gf.asw is None or nn.asw is None:
-            continue
-        verification.append(
-            {
-                "label": vf.stripe.label,
-                "part": vf.stripe.part,
-                "exposure": vf.stripe.exposure,
-                "exposure_ms": round(vf.exposure_ms, 4),
-                "asw_gf_px": round(gf.asw, 4),
-                "asw_bpnn_px": round(nn.asw, 4),
-                "deviation_px": round(abs(nn.asw - gf.asw), 4),
-                "relative_deviation": round(abs(nn.asw - gf.asw) / gf.asw, 5),
-                "column_rmse_px": round(float(np.sqrt(np.mean((nn.widths - gf.widths) ** 2))), 4),
-                "effective_columns": gf.effective_columns,
-            }
-        )
+    verification = verify_model(model, seed=args.seed)
     widths = data.widths_px
     synthetic = np.array([data.frames[i][0] == "synthetic" for i in data.frame], dtype=bool)
     summary: dict[str, Any] = {
@@ -134,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
             "above_n_px": int((widths > 31).sum()),
         },
         "training": {k: v for k, v in asdict(report).items() if k != "history"},
+        "target_rmse_px": args.target_rmse_px,
         "history": report.history,
         "verification": verification,
         "environment": {
@@ -156,11 +132,40 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def verify_model(model: BpnnModel, *, seed: int = 0) -> list[dict[str, Any]]:
+    """GF vs BPNN ASW of ``model`` on the held-out verification stripes (Table 1)."""
+    from stripescan.stripe.asw import measure_asw
+    from stripescan.stripe.simdata import verification_frames
+
+    rows: list[dict[str, Any]] = []
+    for vf in verification_frames(seed=seed):
+        gf = measure_asw(vf.image, method="gf")
+        nn = measure_asw(vf.image, method="bpnn", model=model)
+        if gf.asw is None or nn.asw is None:
+            continue
+        rows.append(
+            {
+                "label": vf.stripe.label,
+                "part": vf.stripe.part,
+                "exposure": vf.stripe.exposure,
+                "exposure_ms": round(vf.exposure_ms, 4),
+                "asw_gf_px": round(gf.asw, 4),
+                "asw_bpnn_px": round(nn.asw, 4),
+                "deviation_px": round(abs(nn.asw - gf.asw), 4),
+                "relative_deviation": round(abs(nn.asw - gf.asw) / gf.asw, 5),
+                "column_rmse_px": round(float(np.sqrt(np.mean((nn.widths - gf.widths) ** 2))), 4),
+                "effective_columns": gf.effective_columns,
+            }
+        )
+    return rows
+
+
 def render_model_card(summary: dict[str, Any]) -> str:
     """MODEL_CARD.md of a training run, from its summary."""
     d, t = summary["data"], summary["training"]
     rows = "\n".join(
         f"| ({v['label']}) | {v['part']} | {v['exposure']} | {v['exposure_ms']:.3f} | "
+        f"{v['effective_columns']} | "
         f"{v['asw_gf_px']:.3f} | {v['asw_bpnn_px']:.3f} | {v['relative_deviation'] * 100:.2f}% | "
         f"{v['column_rmse_px']:.3f} |"
         for v in summary["verification"]
@@ -212,15 +217,16 @@ inference in `stripescan.stripe.bpnn`, torch only for training.
 
 Gradient descent, learning rate 0.5, minibatches of {t['batch_size']}, loss eq. 9 on
 widths / n summed over the batch, seed {t['seed']}. Stopped after {t['epochs']} epochs
-({t['stopped']}; threshold: training RMS error below the target). Training RMS width
+({t['stopped']}; the other stop is a training RMS error below
+{summary['target_rmse_px']:g} px). Training RMS width
 error {t['train_rmse_px']:.3f} px, validation RMS {t['val_rmse_px']:.3f} px (mean
 absolute {t['val_mean_abs_px']:.3f} px) over {t['val_samples']} profiles;
 {t['seconds']:.0f} s.
 
 ## Verification (held-out stripes, like the paper's Fig. 9 / Table 1)
 
-| stripe | part | exposure | T (ms) | ASW GF (px) | ASW BPNN (px) | deviation | column RMSE (px) |
-| --- | --- | --- | --- | --- | --- | --- | --- |
+| stripe | part | exposure | T (ms) | effective columns | ASW GF (px) | ASW BPNN (px) | deviation | column RMSE (px) |
+| --- | --- | --- | --- | --- | --- | --- | --- | --- |
 {rows}
 
 `docs/table1.md` has the full table with timings, `docs/real_images.md` the

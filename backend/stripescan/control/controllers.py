@@ -9,11 +9,12 @@ Every frame is classified first, the same way for all controllers:
 - in band: a measured ASW within ``band_px`` (an effective image, paper sec. 6.5);
 - dark: no ASW (no effective column) and the frame is not saturated: the stripe is
   under-exposed or absent, so the exposure steps up by ``recover_up_factor``;
-- bright: no ASW on a saturated frame, or an ASW above the band on a frame that is
-  essentially all saturated (``saturated_fraction >= saturated_fraction_max``) or
-  wider than ``too_wide_px`` (theta_w): the width is no longer a trustworthy
-  measure (the BPNN's output tops out at n = 31 px), so the exposure steps down by
-  at least ``recover_down_factor`` (more if eq. 13 asks for more);
+- bright: no ASW on a saturated frame, or an ASW wider than ``too_wide_px``
+  (theta_w): the width is no longer a trustworthy measure (the BPNN's output tops
+  out at n = 31 px), so the exposure steps down by at least ``recover_down_factor``
+  (more if eq. 13 asks for more). A saturated frame whose ASW is measured is not
+  "bright": in band, a stripe is already saturated at its top (paper sec. 6.2,
+  Fig. 3b), and the width still tells how far off the exposure is;
 - out of band: any other measured ASW; the controller iterates.
 
 An ASW that is not finite or not positive counts as no ASW, so no step divides by
@@ -177,7 +178,7 @@ def classify(measurement: Measurement, config: ControlConfig) -> FrameKind:
     lo, hi = config.band_px
     if lo <= asw <= hi:
         return "in_band"
-    if asw > hi and (saturated or asw > config.too_wide_px):
+    if asw > config.too_wide_px:
         return "bright"
     return "out_of_band"
 

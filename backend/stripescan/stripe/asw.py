@@ -68,7 +68,7 @@ def profile_widths(
     """
     if method == "bpnn":
         net = model if model is not None else load_model()
-        return net.widths(profiles.windows).astype(np.float64)
+        return net.widths(profiles.windows, peak=profiles.peak_gray).astype(np.float64)
     if method == "gf":
         background = column_background(image, profiles.columns)
         fit = gaussian_fit(profiles.windows, background=background, valid=profiles.valid)

@@ -64,12 +64,16 @@ class BpnnModel:
         """(31, 13) W^T, contiguous float32."""
         return np.ascontiguousarray(self.W.T.astype(np.float32))
 
-    def widths(self, windows: npt.NDArray[Any]) -> npt.NDArray[np.float32]:
+    def widths(
+        self, windows: npt.NDArray[Any], *, peak: npt.NDArray[Any] | None = None
+    ) -> npt.NDArray[np.float32]:
         """Width C_v of each profile (eq. 1-2).
 
         Args:
             windows: (V, 31) gray on the 0..255 scale (uint8 or float), centred on
                 the peak; each is divided by its own maximum (``A = X_v / max X_v``).
+            peak: (V,) the maximum of each window, when the caller knows it
+                (:attr:`Profiles.peak_gray`); computed otherwise.
 
         Returns:
             (V,) float32 widths, px, in (0, n).
@@ -81,10 +85,10 @@ class BpnnModel:
         if windows.shape[0] == 0:
             return np.zeros(0, dtype=np.float32)
         x = windows.astype(np.float32, copy=False)
-        peak = windows.max(axis=1).astype(np.float32)
-        np.maximum(peak, np.float32(1.0), out=peak)
+        top = (windows.max(axis=1) if peak is None else peak).astype(np.float32)
+        np.maximum(top, np.float32(1.0), out=top)
         z = x @ self._w_t  # W X_v, then / max X_v: the same as W A
-        z /= peak[:, None]
+        z /= top[:, None]
         hidden = _sigmoid(z)  # B, eq. 1
         return np.float32(self.n) * _sigmoid(hidden @ self.H)  # C_v, eq. 2
 

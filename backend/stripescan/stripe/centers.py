@@ -213,7 +213,7 @@ def extract_centers(
     img = np.asarray(image)
     profiles = extract_profiles(img, theta_g=theta_g, interval=interval)
     net = model if model is not None else load_model()
-    widths = net.widths(profiles.windows).astype(np.float64)
+    widths = net.widths(profiles.windows, peak=profiles.peak_gray).astype(np.float64)
     keep = np.flatnonzero(widths <= theta_w)
     columns = profiles.columns[keep]
     if method == "gravity":

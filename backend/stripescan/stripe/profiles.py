@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from numpy.lib.stride_tricks import as_strided
 
 THETA_G = 70
 """Minimum peak gray of an effective column, DN (paper sec. 6.2)."""
@@ -109,9 +110,10 @@ def column_peaks(
 ) -> tuple[IntArray, IntArray, npt.NDArray[Any]]:
     """Brightest pixel of each sampled column (extreme value method).
 
-    A two-level search: block maxima of 16 rows, then the first block holding
-    the column maximum, then the first row of that block holding it. It returns
-    the same row as ``image.argmax(axis=0)`` at a fraction of its cost.
+    A two-level search: maxima of blocks of 16 rows (one pass over the frame,
+    vectorised across its columns), then the first block holding the column
+    maximum, then the first row of that block holding it. It returns the same
+    row as ``image[:, ::interval].argmax(axis=0)`` at a fraction of its cost.
 
     Args:
         image: (H, W) gray image.
@@ -122,29 +124,36 @@ def column_peaks(
     """
     rows, width = image.shape
     columns = sampled_columns(width, interval)
-    sub = image[:, ::interval] if interval > 1 else image
     n_blocks = rows // _BLOCK_ROWS
     main = n_blocks * _BLOCK_ROWS
-    if n_blocks:
-        block_max = sub[:main].reshape(n_blocks, _BLOCK_ROWS, sub.shape[1]).max(axis=1)
-    else:
-        block_max = np.empty((0, sub.shape[1]), dtype=image.dtype)
+    blocks = image[:main].reshape(n_blocks, _BLOCK_ROWS, width)
+    # block maxima of all columns, then sampled: cheaper than a strided pass
+    block_max = blocks.max(axis=1)[:, ::interval] if n_blocks else image[:0, ::interval]
     if main < rows:  # the rows left over form one more, shorter block
-        block_max = np.concatenate([block_max, sub[main:].max(axis=0, keepdims=True)])
+        tail = image[main:, ::interval].max(axis=0, keepdims=True)
+        block_max = np.concatenate([block_max, tail])
     peak = block_max.max(axis=0)
     first_block = _first_true(block_max == peak)
-    start = first_block * _BLOCK_ROWS
-    offsets = np.arange(_BLOCK_ROWS)
-    rows_in_block = np.minimum(start[:, None] + offsets, rows - 1)
-    block = np.take(image.ravel(), rows_in_block * width + columns[:, None])
-    peak_rows = start + _first_true((block == peak[:, None]).T)
+    in_main = first_block < n_blocks
+    if in_main.all():
+        block = blocks[first_block, :, columns]  # (S, 16)
+    else:
+        offsets = np.arange(_BLOCK_ROWS)
+        block_rows = np.minimum(first_block[:, None] * _BLOCK_ROWS + offsets, rows - 1)
+        block = np.take(image.ravel(), block_rows * width + columns[:, None])
+    # argmax along the last axis of a contiguous bool array is fast (not so along axis 0)
+    peak_rows = first_block * _BLOCK_ROWS + np.argmax(block == peak[:, None], axis=1)
     return columns, peak_rows.astype(np.int64), peak
 
 
 def _first_true(mask: npt.NDArray[np.bool_]) -> IntArray:
-    """Index of the first True along axis 0 of a (K, S) mask with K <= 255 (0 if none)."""
+    """Index of the first True along axis 0 of a (K, S) mask (0 if none).
+
+    ``(mask * rank).max(axis=0)`` with ranks K .. 1 reduces along axis 0 as fast
+    as a max does, where ``argmax(axis=0)`` is many times slower.
+    """
     k = mask.shape[0]
-    rank = np.arange(k, 0, -1, dtype=np.uint8)[:, None]  # k, k-1, ..., 1
+    rank = np.arange(k, 0, -1, dtype=np.uint8 if k <= 255 else np.uint32)[:, None]
     best = (mask * rank).max(axis=0)
     return (k - best.astype(np.int64)) % k
 
@@ -168,12 +177,20 @@ def gather_windows(
         (V, 2 * half_window + 1) image dtype; samples outside the image are 0.
     """
     rows, width = image.shape
+    n = 2 * half_window + 1
+    start = centre_rows - half_window
+    inside = (start >= 0) & (start <= rows - n)
+    if rows >= n and inside.all():  # the usual case: a view of all windows, one gather
+        s_row, s_col = image.strides
+        view = as_strided(  # view[r, c, k] = image[r + k, c], read-only
+            image, shape=(rows - n + 1, width, n), strides=(s_row, s_col, s_row), writeable=False
+        )
+        return np.asarray(view[start, columns])
     win_rows = centre_rows[:, None] + np.arange(-half_window, half_window + 1)
-    inside = (win_rows >= 0) & (win_rows < rows)
+    valid = (win_rows >= 0) & (win_rows < rows)
     flat = np.clip(win_rows, 0, rows - 1) * width + columns[:, None]
     windows = np.take(image.ravel(), flat)
-    if not inside.all():
-        windows[~inside] = 0
+    windows[~valid] = 0
     return windows
 
 
@@ -227,15 +244,26 @@ def _plateau_shift(
     """Rows from the first maximum to the middle of the run of near-maximum samples.
 
     Near-maximum: within 3% of the peak gray (at least 2 DN), so the noise on a
-    saturated top does not split the run.
+    saturated top does not split the run. Only columns whose neighbours of
+    the peak are near-maximum are examined.
     """
-    peak_f = peak.astype(np.float64)
-    floor = peak_f - np.maximum(0.03 * peak_f, 2.0)
-    near = windows >= floor[:, None]
-    after = _run_length(near[:, half_window + 1 :])
-    before = _run_length(near[:, half_window - 1 :: -1])
+    peak_f = peak.astype(np.float32)
+    floor = peak_f - np.maximum(np.float32(0.03) * peak_f, np.float32(2.0))
+    if np.issubdtype(windows.dtype, np.integer):  # compare integers with integers
+        floor = np.ceil(floor).astype(np.int16)
+    h = half_window
+    shift = np.zeros(windows.shape[0], dtype=np.int64)
+    cand = np.flatnonzero(
+        (windows[:, h + 1] >= floor) | (windows[:, h - 1] >= floor)
+    )
+    if cand.size == 0:
+        return shift
+    near = windows[cand] >= floor[cand, None]
+    after = _run_length(near[:, h + 1 :])
+    before = _run_length(near[:, h - 1 :: -1])
     diff = after - before
-    return np.sign(diff) * (np.abs(diff) // 2)  # halved towards zero: a lone neighbour stays
+    shift[cand] = np.sign(diff) * (np.abs(diff) // 2)  # halved towards zero: a lone neighbour stays
+    return shift
 
 
 def _run_length(mask: npt.NDArray[np.bool_]) -> IntArray:
@@ -243,6 +271,7 @@ def _run_length(mask: npt.NDArray[np.bool_]) -> IntArray:
     k = mask.shape[1]
     if k == 0:
         return np.zeros(mask.shape[0], dtype=np.int64)
-    run = np.argmin(mask, axis=1).astype(np.int64)
-    run[mask.all(axis=1)] = k
+    stop = ~mask
+    run = np.argmax(stop, axis=1).astype(np.int64)
+    run[~stop.any(axis=1)] = k
     return run

@@ -66,7 +66,7 @@ VERIFICATION_STRIPES = (
     VerificationStripe("c", "verify_smooth", "over", 19.0),
     VerificationStripe("d", "verify_arc", "normal", 10.0),
     VerificationStripe("e", "verify_smooth", "over", 15.0),
-    VerificationStripe("f", "verify_random", "under", 5.0),
+    VerificationStripe("f", "verify_random", "under", 5.3),
 )
 """The six stripes of the paper's Fig. 9 / Table 1: (a) normal wave, (b, f) under
 exposed random, (c, e) over exposed smooth, (d) normal arc."""
@@ -246,19 +246,29 @@ class VerificationFrame:
 
 
 def find_exposure_ms(
-    rig: SimulatedRig, stage_mm: float, target_asw_px: float, *, steps: int = 14
+    rig: SimulatedRig,
+    stage_mm: float,
+    target_asw_px: float,
+    *,
+    steps: int = 14,
+    min_effective: float = 0.5,
 ) -> float:
     """Exposure giving a GF ASW (interval 10) of ``target_asw_px``, by bisection on log T.
 
-    The ASW grows monotonically with exposure (paper sec. 4), so bisection on
-    the camera's exposure range finds it; frames without an effective column
-    count as too dark.
+    The ASW grows monotonically with exposure (paper sec. 4) once the stripe
+    is lit along its length, so bisection on the camera's exposure range finds
+    it. Near the threshold it is not monotonic (the first columns to light up
+    are the brightest and widest), so frames with fewer than ``min_effective``
+    of their columns effective count as too dark.
     """
     lo, hi = (float(np.log(v)) for v in rig.camera.exposure_limits_ms)
     for _ in range(steps):
         mid = 0.5 * (lo + hi)
         image = rig.capture(exposure_ms=float(np.exp(mid)), stage_mm=stage_mm).image
-        asw = measure_asw(image, method="gf", interval=10).asw
+        result = measure_asw(image, method="gf", interval=10)
+        asw = result.asw
+        if result.effective_columns < min_effective * result.sampled:
+            asw = None
         if asw is None or asw < target_asw_px:
             lo = mid
         else:
