@@ -107,7 +107,7 @@ What this shows:
   and, on the bust, subsurface scattering in plaster), so most columns give no
   centre, as the paper's theta_w intends. A workstation would shorten the
   exposure of such a camera.
-- On the columns within theta_w the BPNN follows GF within about 2% on every
+- On the columns within theta_w the BPNN follows GF within about 1% on every
   FabScan frame. On the plaster bust it reads about 8% narrower: its profiles
   carry one-sided scattering pedestals and a demosaicing ripple (alternate rows
   of the red plane) that the Gauss-Newton fit folds into sigma; the network,

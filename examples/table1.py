@@ -170,7 +170,8 @@ normal arc, as the paper's Fig. 9.
 {note}
 {table}
 
-Paper (Table 1): deviation at most 0.0403 px (4.03% relative at most), BPNN
+Paper (Table 1): deviation at most 0.0403, relative (its text says pixels,
+but its ASW rows give 0.197 px, 2.79%, for stripe (a)), so at most 4.03%; BPNN
 0.43-0.95% of GF's time with a per-column GF taking 1.1-2.8 s per frame.
 Here the deviation is at most {max(devs):.4f} px ({max(rel) * 100:.2f}%). Our GF is
 itself vectorised (all columns' Gauss-Newton systems solved at once), so the

@@ -287,7 +287,7 @@ export class BarChart extends CanvasChart {
   _draw() {
     const [w, h] = this._prepare();
     const ctx = this.ctx;
-    const left = 40, right = 8, top = 22, bottom = 20;
+    const left = 40, right = 8, top = 30, bottom = 20;
     const pw = w - left - right, ph = h - top - bottom;
     if (pw <= 10 || ph <= 10) return;
     ctx.fillStyle = TEXT;

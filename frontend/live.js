@@ -161,6 +161,7 @@ export class LiveView {
       case "state": {
         // On connect, and again when a queued run starts: the frames so far, compact.
         this.scan = msg.scan;
+        this.retries = 0;
         const trace = msg.trace ?? [];
         const last = this.frames.length ? this.frames[this.frames.length - 1].index : -1;
         const missing = trace.filter((f) => f.index > last);

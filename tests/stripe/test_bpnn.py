@@ -100,3 +100,19 @@ def test_training_reduces_the_error_and_round_trips(tmp_path: Path) -> None:
     np.testing.assert_array_equal(again.W, model.W)
     back = TorchBpnn.from_model(again).to_model()
     np.testing.assert_array_equal(back.H, model.H)
+
+
+def test_the_hot_path_does_not_import_torch() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np\n"
+        "from stripescan.stripe import measure_asw, extract_centers\n"
+        "image = np.zeros((64, 64), np.uint8); image[30:33] = 200\n"
+        "measure_asw(image); extract_centers(image)\n"
+        "assert 'torch' not in sys.modules, 'torch imported'\n"
+        "assert 'stripescan.hardware' not in sys.modules, 'simulator imported'\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

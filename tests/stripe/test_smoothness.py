@@ -45,7 +45,7 @@ def test_too_few_neighbours_give_nan() -> None:
 
 @pytest.mark.parametrize("part_name", ["pink_concave", "brown_convex"])
 def test_well_exposed_stripes_are_smoothest(part_name: str) -> None:
-    """Acceptance 5, paper Table 2: well exposed (ASW 10 px) beats under and over exposed."""
+    """Acceptance 5, paper Table 2: well exposed (ASW 10 px) beats under (5) and over (22)."""
     from stripescan.hardware import SimulatedRig
     from stripescan.parts import load_part
     from stripescan.stripe.simdata import find_exposure_ms
@@ -53,9 +53,9 @@ def test_well_exposed_stripes_are_smoothest(part_name: str) -> None:
     part = load_part(part_name)
     stage_mm = 0.5 * sum(part.scan_range_mm)
     scores = {}
-    for label, target in (("under", 5.0), ("well", 10.0), ("over", 18.0)):
+    for label, target in (("under", 5.0), ("well", 10.0), ("over", 22.0)):
         rig = SimulatedRig(part, seed=1)
-        exposure_ms = find_exposure_ms(rig, stage_mm, target, steps=10)
+        exposure_ms = find_exposure_ms(rig, stage_mm, target)
         image = rig.capture(exposure_ms=exposure_ms, stage_mm=stage_mm).image
         centers = extract_centers(image)
         scores[label] = smoothness(centers.columns, centers.rows)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from stripescan.parts import load_part
-from stripescan.viewer import grid_mesh, height_colors, run_color, width_colors
+from stripescan.viewer import cluster_mesh, grid_mesh, height_colors, run_color, width_colors
 from stripescan.viewer._colors import NO_VALUE_RGB
 
 
@@ -66,3 +66,32 @@ def test_grid_mesh_of_a_sample_part_matches_its_height() -> None:
 def test_grid_mesh_refuses_a_bad_cell() -> None:
     with pytest.raises(ValueError, match="cell_mm: must be > 0"):
         grid_mesh(lambda x, y: np.zeros(np.shape(x)), (10.0, 10.0), cell_mm=0.0)
+
+
+def _wavy(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return 3.0 + np.sin(x / 7.0) * np.cos(y / 5.0)
+
+
+def test_cluster_mesh_thins_and_keeps_the_surface() -> None:
+    vertices, faces = grid_mesh(_wavy, (60.0, 40.0), cell_mm=0.25)
+    v, f = cluster_mesh(vertices, faces, cell_mm=1.0)
+    assert len(f) < len(faces) / 8 and len(v) < len(vertices) / 8
+    assert f.min() >= 0 and f.max() < len(v)
+    assert len(np.unique(np.sort(f, axis=1), axis=0)) == len(f)  # no face twice
+    a, b, c = (v[f[:, i]] for i in range(3))
+    # Clustering may fold a few faces where cells cut the slope; nearly all face up.
+    assert (np.cross(b - a, c - a)[:, 2] > 0).mean() > 0.99
+    # The thinned vertices stay on the surface (within the cell's sag).
+    assert np.abs(v[:, 2] - _wavy(v[:, 0], v[:, 1])).max() < 0.1
+
+
+def test_cluster_mesh_with_cells_finer_than_the_mesh_changes_nothing() -> None:
+    vertices, faces = grid_mesh(_wavy, (20.0, 10.0), cell_mm=2.0)
+    v, f = cluster_mesh(vertices, faces, cell_mm=0.01)
+    assert len(v) == len(vertices) and len(f) == len(faces)
+    assert np.allclose(np.sort(v, axis=0), np.sort(vertices, axis=0))
+
+
+def test_cluster_mesh_refuses_a_bad_cell() -> None:
+    with pytest.raises(ValueError, match="cell_mm: must be > 0"):
+        cluster_mesh(np.zeros((3, 3)), np.array([[0, 1, 2]]), cell_mm=-1.0)

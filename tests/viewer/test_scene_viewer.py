@@ -245,3 +245,25 @@ def test_the_viewer_panel_checkboxes_follow_and_drive_the_shown_runs(
     assert viewer.stats()["shown"] == ["a"]
     viewer._layout_dropdown.value = "Overlay"
     assert viewer.stats()["layout"] == "overlay"
+
+
+def test_big_clouds_and_surfaces_are_thinned_for_display_only() -> None:
+    v = SceneViewer(port=0, max_points_shown=1000, max_surface_faces=500)
+    v.start()
+    try:
+        v.begin_run("r", "r", "plate_matt_ceramic")
+        rng = np.random.default_rng(1)
+        v.add_points("r", rng.uniform(0, 40, (5000, 3)), np.full(5000, 10.0))
+        v.end_run("r")
+        run = v.stats()["runs"]["r"]
+        assert run["points"] == 5000
+        assert 500 <= run["points_shown"] <= 1000
+        xs, ys = np.meshgrid(np.linspace(-40, 40, 81), np.linspace(0, 60, 61))
+        vertices = np.c_[xs.ravel(), ys.ravel(), np.full(xs.size, 4.0)]
+        faces = np.array([[i, i + 1, i + 82] for i in range(80 * 60) if (i + 1) % 81])
+        v.set_surface("r", vertices, faces)
+        run = v.stats()["runs"]["r"]
+        assert run["surface_faces_in"] == len(faces)
+        assert 0 < run["surface_faces"] <= 500
+    finally:
+        v.stop()

@@ -205,7 +205,7 @@ inference in `stripescan.stripe.bpnn`, torch only for training.
   cores, Gaussian and exponential (scattering) skirts, often one-sided,
   lopsided flanks, tops clipped below 255 (a saturated channel after a
   background subtraction). Without them the network missed GF by 6-9% on the
-  real FabScan frames (docs/real_images.md); with them, by about 2%.
+  real FabScan frames; with them, by about 1% (docs/real_images.md).
 - {d['frames']} frames, {d['profiles']} profiles in all; 10% held back for validation.
 - Targets: the GF reference width C* = 6 sigma (Gauss-Newton, eq. 4-8, dark
   level subtracted), clipped to 0.985 n = 30.5 px. Width percentiles (0, 5, 25, 50,

@@ -35,7 +35,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from stripescan.parts.heightfield import HeightGrid, grid_from_image, grid_from_mesh
+from stripescan.parts.heightfield import grid_from_image, grid_from_mesh
 from stripescan.parts.material import Material, material_from_spec
 from stripescan.parts.shapes import RECIPES
 

@@ -20,7 +20,7 @@ simulator's job is the right trends, not one laboratory's sample):
   brown), a glossy cast surface (dielectric F0 ~0.045 for n ~1.54, GGX roughness
   ~0.08: sharp highlights on curved parts), strong subsurface scattering l 0.2-1 mm.
 - glossy white plastic (injection-moulded, painted): albedo ~0.7, F0 0.05, roughness 0.1.
-- black plastic (carbon-black ABS): diffuse ~0.01-0.03 (0.012 here), gloss lobe F0 0.04 with
+- black plastic (carbon-black ABS): diffuse ~0.01-0.03 (0.009 here), gloss lobe F0 0.04 with
   roughness ~0.35, no useful subsurface light.
 """
 
@@ -77,7 +77,7 @@ PRESETS: dict[str, Material] = {
                            scatter_fraction=0.60, scatter_length_mm=0.35),
     "brown_resin": Material("brown resin", albedo=0.25, specular_f0=0.045, roughness=0.08,
                             scatter_fraction=0.50, scatter_length_mm=0.25),
-    "black_plastic": Material("black plastic", albedo=0.012, specular_f0=0.04, roughness=0.35,
+    "black_plastic": Material("black plastic", albedo=0.009, specular_f0=0.04, roughness=0.35,
                               scatter_fraction=0.05, scatter_length_mm=0.05),
     "white_plastic": Material("glossy white plastic", albedo=0.70, specular_f0=0.05, roughness=0.1,
                               scatter_fraction=0.45, scatter_length_mm=0.25),

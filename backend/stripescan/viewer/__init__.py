@@ -15,7 +15,7 @@ This is the only module that imports viser. Use::
 """
 
 from stripescan.viewer._colors import height_colors, run_color, width_colors
-from stripescan.viewer._reference import grid_mesh
+from stripescan.viewer._reference import cluster_mesh, grid_mesh
 from stripescan.viewer._scene_viewer import (
     CHUNK_POINTS,
     MM,
@@ -32,6 +32,7 @@ __all__ = [
     "ColorBy",
     "Layout",
     "SceneViewer",
+    "cluster_mesh",
     "grid_mesh",
     "height_colors",
     "run_color",

@@ -54,3 +54,43 @@ def grid_mesh(
     upper = np.stack([a[whole], c[whole], d[whole]], axis=-1)
     faces = np.concatenate([lower, upper], axis=0)
     return vertices, faces
+
+
+def cluster_mesh(
+    vertices: npt.NDArray[np.float64],
+    faces: npt.NDArray[np.integer],
+    *,
+    cell_mm: float,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Simplify a mesh by vertex clustering (Rossignac and Borrel 1993), for display.
+
+    Vertices in one cubic cell of the grid become one vertex at their mean; faces
+    whose corners fall into fewer than three cells disappear, and faces that became
+    equal are kept once.
+
+    Args:
+        vertices: (V, 3) float64 vertices, mm.
+        faces: (F, 3) vertex indices.
+        cell_mm: edge of the grid's cells, mm.
+
+    Returns:
+        vertices (V', 3) float64 mm and faces (F', 3) int64, V' <= V, F' <= F.
+    """
+    if cell_mm <= 0:
+        raise ValueError(f"cell_mm: must be > 0, got {cell_mm}")
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if len(v) == 0 or len(f) == 0:
+        return v.reshape(-1, 3), f
+    cells = np.floor(v / cell_mm).astype(np.int64)
+    _, cluster, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+    cluster = cluster.reshape(-1)
+    sums = np.zeros((len(counts), 3))
+    np.add.at(sums, cluster, v)
+    new_vertices = sums / counts[:, None]
+    g = cluster[f]
+    keep = (g[:, 0] != g[:, 1]) & (g[:, 1] != g[:, 2]) & (g[:, 0] != g[:, 2])
+    g = g[keep]
+    # Keep the first of faces with the same corners (in any order), in their own order.
+    _, first = np.unique(np.sort(g, axis=1), axis=0, return_index=True)
+    return new_vertices, g[np.sort(first)]

@@ -34,7 +34,7 @@ import viser
 
 from stripescan.parts import load_part
 from stripescan.viewer._colors import height_colors, run_color, width_colors
-from stripescan.viewer._reference import grid_mesh
+from stripescan.viewer._reference import cluster_mesh, grid_mesh
 
 Layout = Literal["overlay", "side_by_side"]
 ColorBy = Literal["height", "asw", "run"]
@@ -47,6 +47,8 @@ SIDE_BY_SIDE_GAP_MM = 20.0
 """Gap between runs in the side-by-side layout, mm."""
 REFERENCE_CELL_MM = 2.0
 """Grid spacing of the reference mesh, mm."""
+SURFACE_CELL_MM = 0.5
+"""First cell size of the vertex clustering that thins a large surface for display, mm."""
 
 _LAYOUT_LABELS: dict[str, Layout] = {"Overlay": "overlay", "Side by side": "side_by_side"}
 _COLOR_LABELS: dict[str, ColorBy] = {
@@ -81,9 +83,11 @@ class _Run:
     cloud_nodes: list[Any] = field(default_factory=list)
     dirty_from: int | None = None
     n_points: int = 0
+    stride: int = 1
     updates: int = 0
     last_sent_s: float = float("-inf")
     surface_m: tuple[npt.NDArray[np.float32], npt.NDArray[np.uint32]] | None = None
+    surface_faces_in: int = 0
     surface: Any = None
     checkbox: Any = None
     ended: bool = False
@@ -99,6 +103,10 @@ class SceneViewer:
         max_runs: runs kept in the scene; beyond it the oldest ended run that is
             not shown is dropped (:meth:`has_run` says whether one is still there).
         point_size_mm: initial point size, mm.
+        max_points_shown: most points drawn per run; beyond it every k-th point is
+            drawn (the view's panel changes it). Keeps the view fluid on machines
+            that render WebGL in software; the run's files keep every point.
+        max_surface_faces: a larger surface is thinned by vertex clustering for display.
         verbose: let viser print its connection log.
     """
 
@@ -110,6 +118,8 @@ class SceneViewer:
         min_update_interval_s: float = 0.2,
         max_runs: int = 16,
         point_size_mm: float = 0.4,
+        max_points_shown: int = 200_000,
+        max_surface_faces: int = 100_000,
         verbose: bool = False,
     ) -> None:
         if not 0 <= port <= 65535:
@@ -118,11 +128,15 @@ class SceneViewer:
             raise ValueError(f"min_update_interval_s: must be >= 0, got {min_update_interval_s}")
         if max_runs < 1:
             raise ValueError(f"max_runs: must be >= 1, got {max_runs}")
+        if max_points_shown < 1 or max_surface_faces < 1:
+            raise ValueError("max_points_shown and max_surface_faces: must be >= 1")
         self.host = host
         self._requested_port = port
         self._min_interval_s = min_update_interval_s
         self._max_runs = max_runs
         self._point_size_mm = point_size_mm
+        self._max_points_shown = max_points_shown
+        self._max_surface_faces = max_surface_faces
         self._verbose = verbose
         self._lock = threading.RLock()
         self._server: viser.ViserServer | None = None
@@ -304,6 +318,9 @@ class SceneViewer:
             vertices: (V, 3) float64 part-frame vertices, mm.
             faces: (F, 3) int vertex indices.
 
+        A surface of more than ``max_surface_faces`` faces is drawn thinned by vertex
+        clustering (cells from :data:`SURFACE_CELL_MM` up, until it fits).
+
         Raises:
             KeyError: unknown run.
             ValueError: wrong shapes or indices out of range.
@@ -317,9 +334,15 @@ class SceneViewer:
         if f.size and (f.min() < 0 or f.max() >= len(v)):
             raise ValueError(f"faces: indices must be within 0..{len(v) - 1}")
         server = self._need_server()
+        faces_in = len(f)
+        cell_mm = SURFACE_CELL_MM
+        while len(f) > self._max_surface_faces:
+            v, f = cluster_mesh(v, f, cell_mm=cell_mm)
+            cell_mm *= 1.6
         with self._lock:
             run = self._need_run(run_id)
             run.surface_m = ((v * MM).astype(np.float32), f.astype(np.uint32))
+            run.surface_faces_in = faces_in
             self._send_surface(server, run)
 
     def end_run(self, run_id: str) -> None:
@@ -384,8 +407,8 @@ class SceneViewer:
 
     def stats(self) -> dict[str, Any]:
         """What the view holds: port, connected clients, shown runs, and per run its
-        points, chunks, updates sent, whether it ended or has a surface, and its x
-        offset (mm) in the current layout."""
+        points (received and drawn), chunks, updates sent, whether it ended, its
+        surface's faces (given and drawn), and its x offset (mm) in the layout."""
         with self._lock:
             server = self._server
             return {
@@ -398,10 +421,13 @@ class SceneViewer:
                 "runs": {
                     r.run_id: {
                         "points": r.n_points,
+                        "points_shown": sum(len(c[:: r.stride]) for c in r.chunks_m),
                         "chunks": len(r.chunks_m),
                         "updates": r.updates,
                         "ended": r.ended,
                         "surface": r.surface_m is not None,
+                        "surface_faces": 0 if r.surface_m is None else len(r.surface_m[1]),
+                        "surface_faces_in": r.surface_faces_in,
                         "offset_mm": float(r.frame.position[0]) / MM,
                     }
                     for r in self._runs.values()
@@ -435,6 +461,8 @@ class SceneViewer:
 
     def _setup_scene(self, server: viser.ViserServer) -> None:
         server.scene.set_up_direction("+z")
+        # No shadows: nothing here needs them, and each costs a render pass.
+        server.scene.configure_default_lights(enabled=True, cast_shadow=False)
         server.initial_camera.near = 0.001
         server.initial_camera.far = 50.0
         server.initial_camera.fov = float(np.deg2rad(45.0))
@@ -456,7 +484,20 @@ class SceneViewer:
         point_size = server.gui.add_slider(
             "Point size (mm)", min=0.1, max=2.0, step=0.1, initial_value=self._point_size_mm,
         )
+        max_shown = server.gui.add_slider(
+            "Max points (k)", min=50, max=2000, step=50,
+            initial_value=int(min(max(round(self._max_points_shown / 50_000) * 50, 50), 2000)),
+            hint="Most points drawn per run; beyond it every k-th point is drawn",
+        )
         self._legend = server.gui.add_html(self._legend_html())
+
+        @max_shown.on_update
+        def _(_: Any) -> None:
+            with self._lock:
+                self._max_points_shown = int(max_shown.value) * 1000
+                if self._server is not None:
+                    for run in self._runs.values():
+                        self._flush(self._server, run)
         self._layout_dropdown = server.gui.add_dropdown(
             "Layout", tuple(_LAYOUT_LABELS), initial_value="Overlay",
             hint="Overlay the shown runs, or place them side by side along x",
@@ -561,12 +602,14 @@ class SceneViewer:
             self._legend.content = self._legend_html()
 
     def _colors(self, run: _Run, k: int) -> npt.NDArray[np.uint8]:
+        """Colours of the drawn points (every ``run.stride``-th) of chunk k."""
+        pts = run.chunks_m[k][:: run.stride]
         if self._color_by == "height":
-            return height_colors(run.chunks_m[k][:, 2] / MM, z_range_mm=run.z_range_mm)
+            return height_colors(pts[:, 2] / MM, z_range_mm=run.z_range_mm)
         if self._color_by == "asw":
-            return width_colors(run.chunks_asw[k])
+            return width_colors(run.chunks_asw[k][:: run.stride])
         rgb = np.array(run_color(run.color_index), dtype=np.uint8)
-        return np.broadcast_to(rgb, (len(run.chunks_m[k]), 3)).copy()
+        return np.broadcast_to(rgb, (len(pts), 3)).copy()
 
     def _flush_loop(self) -> None:
         tick = max(min(self._min_interval_s / 4.0, 0.05), 0.01)
@@ -596,11 +639,15 @@ class SceneViewer:
                 run.chunks_asw.append(merged_asw[i:i + CHUNK_POINTS])
             run.pending_m, run.pending_asw = [], []
             run.dirty_from = start if run.dirty_from is None else min(run.dirty_from, start)
+        stride = max(1, -(-run.n_points // self._max_points_shown))
+        if stride != run.stride:
+            run.stride = stride
+            run.dirty_from = 0
         if run.dirty_from is None:
             return
         for k in range(run.dirty_from, len(run.chunks_m)):
             handle = server.scene.add_point_cloud(
-                f"{run.node}/cloud/{k}", run.chunks_m[k], self._colors(run, k),
+                f"{run.node}/cloud/{k}", run.chunks_m[k][:: run.stride], self._colors(run, k),
                 point_size=self._point_size_mm * MM, point_shape="rounded",
                 precision="float32", point_shading="flat", visible=self._show_points,
             )
