@@ -40,3 +40,27 @@ def test_a_taken_viser_port_stops_the_start_with_a_clear_error(data_dir: Path) -
         with pytest.raises(RuntimeError, match=f"port {port} on 127.0.0.1 is in use"):
             with TestClient(app):
                 pass
+
+
+def test_show_runs_in_the_viewer_reloads_dropped_runs(data_dir: Path) -> None:
+    settings = make_settings(data_dir, viewer=True)
+    app = create_app(settings)
+    with TestClient(app) as client:
+        a = start(client, SHORT)
+        wait_status(client, a["id"])
+        b = start(client, SHORT)
+        done = wait_status(client, b["id"])
+        viewer = app.state.viewer
+        viewer.remove_run(a["id"])  # as if the view had dropped it to bound its memory
+        assert not viewer.has_run(a["id"])
+        r = client.post("/api/viewer/show", json={"ids": [a["id"], b["id"]],
+                                                  "layout": "side_by_side"})
+        assert r.status_code == 200, r.text
+        assert r.json() == {"shown": [a["id"], b["id"]], "missing": []}
+        assert viewer.has_run(a["id"])
+        wait_for(lambda: viewer.point_count(a["id"]) == done["points"] or
+                 viewer.point_count(a["id"]) > 0, 10, "the reloaded points")
+        assert client.post("/api/viewer/show", json={"ids": ["0" * 32]}).status_code == 404
+        assert client.post("/api/viewer/show", json={"ids": []}).status_code == 422
+        bad = client.post("/api/viewer/show", json={"ids": [a["id"]], "layout": "grid"})
+        assert bad.status_code == 422 and bad.json()["detail"].startswith("layout")

@@ -29,7 +29,7 @@ from stripescan.api.errors import InvalidRequest, NotFound, Unavailable
 from stripescan.api.events import EventBus
 from stripescan.api.limits import BodyLimitMiddleware
 from stripescan.api.manager import CRASH_ERROR, ScanManager, Viewer
-from stripescan.api.routes import asw, compare, health, parts, scans
+from stripescan.api.routes import asw, compare, health, parts, scans, viewer
 from stripescan.api.ws import router as ws_router
 from stripescan.settings import Settings
 from stripescan.store import Store, TransitionError
@@ -156,7 +156,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes)
     _install_error_handlers(app)
-    for module in (health, parts, scans, compare, asw):
+    for module in (health, parts, scans, compare, asw, viewer):
         app.include_router(module.router)
     app.include_router(ws_router)
     app.mount("/", StaticFiles(directory=FRONTEND_DIR, html=True, check_dir=False), name="ui")

@@ -17,7 +17,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import cv2
 import numpy as np
@@ -85,6 +85,11 @@ class Viewer(Protocol):
     def end_run(self, run_id: str) -> None: ...
 
     def remove_run(self, run_id: str) -> None: ...
+
+    def has_run(self, run_id: str) -> bool: ...
+
+    def show_runs(self, run_ids: list[str], layout: Literal["overlay", "side_by_side"]) -> list[str]:
+        ...
 
 
 @dataclass
@@ -258,6 +263,57 @@ class ScanManager:
             trace = [_compact(r) for r in self._records(run_id)]
             runs.append(CompareRun(**public.model_dump(), trace=trace))
         return ComparePublic(runs=runs)
+
+    def show_in_viewer(
+        self, ids: list[str], layout: Literal["overlay", "side_by_side"]
+    ) -> tuple[list[str], list[str]]:
+        """Show runs in the 3D view, re-adding from their files the ones it dropped.
+
+        Returns:
+            (shown, missing): missing runs are unknown or have no cloud.ply yet.
+        """
+        if self.viewer is None:
+            raise Unavailable("the 3D view is off in this workstation's settings")
+        for run_id in ids:
+            row = self._row(run_id)
+            if not self.viewer.has_run(run_id):
+                self._reload_into_viewer(row)
+        missing = [i for i in ids if not self.viewer.has_run(i)]
+        shown = [i for i in ids if i not in missing]
+        if shown:
+            missing += self.viewer.show_runs(shown, layout)
+        return [i for i in shown if i not in missing], missing
+
+    def _reload_into_viewer(self, row: RunRow) -> None:
+        """Put a stored run back into the 3D view from its cloud.ply and mesh.ply."""
+        from plyfile import PlyData
+
+        assert self.viewer is not None
+        cloud = self.store.file_path(row.id, "cloud.ply")
+        if cloud is None:
+            return
+        try:
+            v = PlyData.read(str(cloud))["vertex"].data
+        except (OSError, ValueError, KeyError):
+            return
+        pts = np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float64)
+        names = v.dtype.names or ()
+        asw = (np.asarray(v["asw_px"], dtype=np.float64) if "asw_px" in names
+               else np.zeros(len(pts)))
+        self.viewer.begin_run(row.id, row.label or row.id[:8], row.part)
+        self.viewer.add_points(row.id, pts, asw)
+        mesh = self.store.file_path(row.id, "mesh.ply")
+        if mesh is not None:
+            try:
+                m = PlyData.read(str(mesh))
+                verts = np.stack([m["vertex"].data[k] for k in ("x", "y", "z")], axis=1)
+                faces = np.vstack(m["face"].data["vertex_indices"]).astype(np.int64) \
+                    if m["face"].count else np.zeros((0, 3), np.int64)
+                if len(faces):
+                    self.viewer.set_surface(row.id, verts.astype(np.float64), faces)
+            except (OSError, ValueError, KeyError):
+                pass
+        self.viewer.end_run(row.id)
 
     def file(self, run_id: str, name: str) -> tuple[RunRow, Path]:
         """The run and the path of one of its files (404 when missing)."""

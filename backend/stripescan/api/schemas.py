@@ -288,3 +288,19 @@ class EndMessage(BaseModel):
 
     type: Literal["end"] = "end"
     scan: ScanPublic
+
+
+class ViewerShow(BaseModel):
+    """Runs to show in the 3D view, and how."""
+
+    model_config = ConfigDict(extra="forbid")
+    ids: list[str] = Field(min_length=1, max_length=12,
+                           description="scan ids (32 lowercase hex characters each)")
+    layout: Literal["overlay", "side_by_side"] = "overlay"
+
+
+class ViewerShown(BaseModel):
+    """Which of the asked runs the 3D view shows now."""
+
+    shown: list[str]
+    missing: list[str] = Field(description="runs that have no point cloud yet")
