@@ -67,7 +67,13 @@ def run_benchmarks(frames: int, repeats: int) -> dict[str, float]:
     result = run_scan(cfg)
     dt = time.perf_counter() - t
     out["scan_frames"] = float(len(result.records))
-    out["scan_fps"] = len(result.records) / dt
+    out["scan_points"] = float(result.points.shape[0])
+    # The scan's frame rate: capture (rendering) + ASW + control + centres +
+    # triangulation + frames.csv, frame after frame.
+    out["scan_fps"] = float(result.metrics["loop_fps"])
+    # After the last frame: the Delaunay surface of all points, metrics, files.
+    out["scan_surface_s"] = float(result.metrics["surface_s"])
+    out["scan_total_s"] = dt
     return out
 
 

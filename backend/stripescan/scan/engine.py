@@ -238,7 +238,9 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
     except DeviceError as exc:
         status = "failed"
         error = str(exc)
+    loop_s = time.monotonic() - t0_wall
     points, pprops = stacked()
+    t_surface = time.monotonic()
     surface: Surface | None = None
     try:
         spacing = config.speed_mm_s / fps if continuous and config.speed_mm_s else step
@@ -247,9 +249,13 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
         error = error or f"surface: {exc}"
     scanned = (start, min(stop, max((r.stage_mm for r in records), default=start)))
     smooth = (float(np.mean(smooth_avr)), float(np.mean(smooth_rmse))) if smooth_avr else None
+    surface_s = time.monotonic() - t_surface
     metrics = run_metrics(records, points, part, columns=cal.width, surface=surface,
                           scan_range_mm=scanned if scanned[1] > scanned[0] else (start, stop),
                           band_px=config.band_px, smooth=smooth)
+    metrics["loop_s"] = loop_s
+    metrics["loop_fps"] = len(records) / loop_s if loop_s > 0 else None
+    metrics["surface_s"] = surface_s
     result = ScanResult(config=config, status=status, error=error,  # type: ignore[arg-type]
                         records=records, points=points, point_props=pprops, metrics=metrics)
     if recorder is not None:
