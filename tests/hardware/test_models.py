@@ -77,3 +77,15 @@ def test_beam_caustic() -> None:
     zr = laser.rayleigh_mm
     assert laser.radius_mm(np.array(laser.focus_mm + zr)) == pytest.approx(
         laser.waist_mm * np.sqrt(2))
+
+
+def test_blooming_keeps_the_stripe_centre() -> None:
+    """Spilled charge must not pull the stripe toward a pixel centre."""
+    s = SensorModel(blooming=0.5)
+    rows = np.arange(61)[:, None]
+    offsets = np.array([-0.4, -0.2, 0.0, 0.25, 0.45])
+    centre = 30 + offsets
+    band = (4 * s.full_well_e * np.exp(-0.5 * ((rows - centre) / 1.2) ** 2)).astype(np.float32)
+    out = s.bloom(band, offsets)
+    centroid = (out * rows).sum(axis=0) / out.sum(axis=0)
+    np.testing.assert_allclose(centroid, centre, atol=0.03)

@@ -283,7 +283,7 @@ def render(scene: Scene, *, exposure_ms: float, stage_mm: float, rng: np.random.
         signal *= np.maximum(1.0 + np.float32(contrast) * speckle, 0.0)
     signal += np.float32(sensor.dark_current_e_s * exposure_ms * 1e-3)
     peak_e = signal.max(axis=0) if signal.size else np.zeros(0)
-    signal = sensor.bloom(signal)
+    signal = sensor.bloom(signal, r0 - r_int)
     dn = sensor.digitize(signal, rng)
     inside_rows = (rows >= 0) & (rows < H)
     cc = np.broadcast_to(ci[None, :], rows.shape)

@@ -83,31 +83,42 @@ class SensorModel:
         dn += np.float32(self.black_level_dn + 0.5)
         return np.clip(dn, 0, 2**self.bit_depth - 1).astype(np.uint8)
 
-    def bloom(self, electrons: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+    def bloom(self, electrons: npt.NDArray[np.float32],
+              centre_offset: npt.NDArray[np.float64] | None = None) -> npt.NDArray[np.float32]:
         """Spill charge above the full well into the pixels above and below.
 
         Args:
             electrons: (rows, cols) mean electrons of a band around the stripe,
-                the stripe centred on the middle row.
+                the stripe centred near the middle row.
+            centre_offset: (cols,) where the stripe's centre lies relative to the
+                middle row, px (-0.5 .. 0.5); 0 when not given.
 
         Returns:
-            the band after blooming: a share ``blooming`` of each column's excess
-            charge fills the pixels next to the saturated run, half upward and
-            half downward from the middle row, each up to the full well.
+            the band after blooming: a share ``blooming`` of the charge above the
+            full well leaves its pixel toward the nearer end of the stripe (pixels
+            below the centre spill downward, those above upward, the centre pixel
+            both ways in proportion), filling the unsaturated pixels beyond the
+            saturated run up to the full well. Charge is conserved and the centroid
+            of the spilled charge stays on the stripe's centre.
         """
         fw = np.float32(self.full_well_e)
-        excess = np.maximum(electrons - fw, 0.0).sum(axis=0) * np.float32(self.blooming / 2)
+        over = np.maximum(electrons - fw, 0.0) * np.float32(self.blooming)
         out = np.minimum(electrons, fw)
-        cols = np.nonzero(excess > 0)[0]
+        cols = np.nonzero(over.sum(axis=0) > 0)[0]
         if cols.size == 0 or self.blooming <= 0:
             return out
         mid = electrons.shape[0] // 2
+        off = np.zeros(cols.size) if centre_offset is None else np.asarray(centre_offset)[cols]
+        d = np.arange(electrons.shape[0])[:, None] - mid - off[None, :]
+        down_share = np.clip(0.5 + d, 0.0, 1.0).astype(np.float32)
+        sub_over = over[:, cols]
+        spills = {1: (sub_over * down_share).sum(axis=0), -1: (sub_over * (1 - down_share)).sum(axis=0)}
         sub = out[:, cols]
-        spill = excess[cols][None, :]
-        for rows in (np.arange(mid + 1, sub.shape[0]), np.arange(mid - 1, -1, -1)):
+        for direction, rows in ((1, np.arange(mid + 1, sub.shape[0])),
+                                (-1, np.arange(mid - 1, -1, -1))):
             side = sub[rows]
             room = fw - side
             filled_before = np.cumsum(room, axis=0) - room
-            sub[rows] = side + np.clip(spill - filled_before, 0.0, room)
+            sub[rows] = side + np.clip(spills[direction][None, :] - filled_before, 0.0, room)
         out[:, cols] = sub
         return out
