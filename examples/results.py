@@ -81,6 +81,20 @@ acceptance checks:
 
 {chr(10).join(check_rows)}
 
+Reading the checks. Where the paper's linear iteration falls short of 90% in
+band (the stamped part), its invalid frames sit at the large slope near the
+start, the top of the ramp and the bead: there a profile mixes bright and dim
+columns, and as the exposure rises newly effective dim columns (narrow) hold the
+mean width down, so ASW(T) is flat or even jumps; and eq. 13 stops iterating as
+soon as a frame is in band, so the ASW hovers at the band's edge and noise pushes
+it out. Our controller keeps the ASW centred in band and reaches 90%. The truth
+RMSE of the adaptive cloud is below both fixed runs' where Ta and Tb differ a
+lot (stamped, convex), but not on the concave and Mickey parts, where Ta is within
+a factor 1.2 to 1.7 of the adaptive exposures: in this simulated sensor the most
+accurate centres come from stripes just below saturation (about 6 to 8 px), a
+little under the paper's 10 px target, so the shorter fixed exposure can win by
+about a micrometre.
+
 Plots per part: `results_<part>_asw_traces.png` (ASW along the scan with the
 band, Fig. 13b), `results_<part>_r_eff.png` (Fig. 16), `results_<part>_r_in.png`
 (Fig. 17) and `results_<part>_surfaces.png` (the surfaces seen from above,
