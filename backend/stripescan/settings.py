@@ -45,6 +45,9 @@ class Settings(BaseSettings):
             (none by default: the UI is served from the same origin).
         preview_fps: most stripe previews per second sent to each websocket.
         viewer: start the 3D viewer (tests may turn it off).
+        allow_fault_injection: accept a scan's ``faults`` (dropped, corrupted frames, a
+            stalled stage in the simulated devices) for reliability tests; off by
+            default, when a scan asking for faults is refused (422).
     """
 
     model_config = SettingsConfigDict(env_prefix="STRIPESCAN_", extra="ignore")
@@ -59,6 +62,7 @@ class Settings(BaseSettings):
     cors_origins: list[str] = Field(default_factory=list)
     preview_fps: float = Field(default=20.0, gt=0.0, le=60.0)
     viewer: bool = True
+    allow_fault_injection: bool = False
 
     @model_validator(mode="after")
     def _refuse_open_host_without_token(self) -> Settings:

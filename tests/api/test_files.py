@@ -50,9 +50,10 @@ def test_running_scan_serves_partial_files(client: TestClient) -> None:
     assert r.text.endswith("\n")
     rows = list(csv.DictReader(io.StringIO(r.text)))
     assert rows and [int(x["index"]) for x in rows] == list(range(len(rows)))
-    still = client.get(f"/api/scans/{sid}").json()
+    # A frame's row is on disk before the frame is announced: the live count catches up.
+    still = wait_for(lambda: (s := client.get(f"/api/scans/{sid}").json())["frames"]
+                     >= len(rows) and s, 10, "the live frame count")
     assert still["status"] == "running"
-    assert still["frames"] >= len(rows)
     client.post(f"/api/scans/{sid}/abort")
     done = wait_status(client, sid)
     assert done["status"] == "aborted"

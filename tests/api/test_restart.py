@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import csv
 import io
+import json
 import os
 import signal
+import sqlite3
 import subprocess
 import sys
 from pathlib import Path
@@ -17,6 +20,7 @@ from plyfile import PlyData
 from tests.api.conftest import LONG, SHORT, free_port, make_settings, start, wait_for, wait_status
 
 from stripescan.api import create_app
+from stripescan.scan.records import FrameRecord
 from stripescan.store import RunState, Store, StoreInUse
 
 REPO = Path(__file__).resolve().parents[2]
@@ -101,6 +105,41 @@ def _wait_up(http: httpx.Client, proc: subprocess.Popen[bytes]) -> dict[str, Any
     return result
 
 
+def _check_files_after_a_crash(run_dir: Path, recorded_frames: int) -> None:
+    """Nothing a killed run recorded is lost or corrupt: every complete frames.csv row is
+    well formed (only an unfinished last line may be cut), the database counted no frame
+    the file lacks, cloud.ply parses and holds exactly the points of a prefix of the rows,
+    report.json (if any) parses."""
+    text = (run_dir / "frames.csv").read_text()
+    lines = text.split("\n")
+    complete = lines[:-1]  # the last piece is "" or a line cut by the kill
+    rows = list(csv.reader(complete))
+    assert tuple(rows[0]) == FrameRecord.CSV_FIELDS
+    for i, row in enumerate(rows[1:]):
+        assert len(row) == len(FrameRecord.CSV_FIELDS) and int(row[0]) == i, row
+        assert float(row[2]) >= 0 and float(row[3]) > 0 and int(row[7]) >= 0
+    assert recorded_frames <= len(rows) - 1
+    cloud = PlyData.read(str(run_dir / "cloud.ply"))["vertex"]
+    prefix = [0]
+    for row in rows[1:]:
+        prefix.append(prefix[-1] + int(row[7]))
+    assert cloud.count in prefix
+    if (run_dir / "report.json").exists():
+        json.loads((run_dir / "report.json").read_text())
+
+
+def _check_database(data_dir: Path) -> int:
+    """The run database after a crash: WAL mode, intact; the running run's frame count."""
+    db = sqlite3.connect(data_dir / "stripescan.db")
+    try:
+        assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+        assert db.execute("PRAGMA integrity_check").fetchall() == [("ok",)]
+        (frames,) = db.execute("SELECT frames FROM runs WHERE status = 'running'").fetchone()
+    finally:
+        db.close()
+    return int(frames)
+
+
 def test_a_killed_server_leaves_an_interrupted_run_with_partial_files(tmp_path: Path) -> None:
     data_dir = tmp_path / "data"
     port, viser_port = free_port(), free_port()
@@ -123,6 +162,7 @@ def test_a_killed_server_leaves_an_interrupted_run_with_partial_files(tmp_path: 
                 proc.kill()
                 proc.wait(10)
         partial = PlyData.read(str(data_dir / "runs" / sid / "cloud.ply"))
+        _check_files_after_a_crash(data_dir / "runs" / sid, _check_database(data_dir))
         assert partial["vertex"].count > 0
 
         proc = _serve(port, viser_port, data_dir, log)

@@ -4,7 +4,8 @@
 crash left queued or running are marked interrupted), starts the 3D viewer on
 exactly ``settings.viser_port`` and the scan worker, and on shutdown aborts the
 running scan (it ends as aborted) and stops the viewer. The operator UI
-(``frontend/``) is served at ``/``.
+(``frontend/``) is served at ``/``; it never claims an ``/api`` or ``/ws`` path, so a
+wrong method there is a 405 listing the allowed ones and an unknown one a JSON 404.
 """
 
 from __future__ import annotations
@@ -18,10 +19,14 @@ from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI, Request
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match, Mount, compile_path
+from starlette.types import Scope
 
 from stripescan import __version__
 from stripescan.api import catalog
@@ -91,6 +96,30 @@ def _stop_viewer(viewer: Viewer) -> None:
             log.exception("3D viewer: stop failed")
 
 
+class _UiMount(Mount):
+    """The operator UI at ``/``, for every path outside ``/api`` and ``/ws``."""
+
+    def matches(self, scope: Scope) -> tuple[Match, Scope]:
+        first = str(scope.get("path", "")).lstrip("/").split("/", 1)[0]
+        if first in ("api", "ws"):
+            return Match.NONE, {}
+        return super().matches(scope)
+
+
+HTTP_METHODS = frozenset({"get", "put", "post", "delete", "options", "head", "patch", "trace"})
+
+
+def _allowed_methods(request: Request) -> str:
+    """Every method the API takes on this path, from its OpenAPI paths (Starlette's 405
+    lists only the first route that matched the path)."""
+    path = request.scope.get("path", "")
+    methods: set[str] = set()
+    for template, operations in request.app.openapi()["paths"].items():
+        if compile_path(template)[0].match(path):
+            methods |= {m.upper() for m in operations if m in HTTP_METHODS}
+    return ", ".join(sorted(methods))
+
+
 def _message(errors: list[Any]) -> str:
     """One line naming each bad field: ``band_px: must be ordered ...``."""
     parts = []
@@ -133,6 +162,12 @@ def _install_error_handlers(app: FastAPI) -> None:
     async def _unavailable(_: Request, exc: Unavailable) -> JSONResponse:
         return _error(503, str(exc))
 
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> Response:
+        if exc.status_code == 405:
+            headers = {**(exc.headers or {}), "Allow": _allowed_methods(request)}
+            exc = StarletteHTTPException(405, exc.detail, headers=headers)
+        return await http_exception_handler(request, exc)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -159,5 +194,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for module in (health, parts, scans, compare, asw, viewer):
         app.include_router(module.router)
     app.include_router(ws_router)
-    app.mount("/", StaticFiles(directory=FRONTEND_DIR, html=True, check_dir=False), name="ui")
+    ui = StaticFiles(directory=FRONTEND_DIR, html=True, check_dir=False)
+    app.router.routes.append(_UiMount("/", app=ui, name="ui"))  # what app.mount does
     return app

@@ -9,11 +9,16 @@ mailbox, drained by its websocket in the event loop.
   ``state`` message.
 - A preview replaces the one not yet sent: slow clients see fewer pictures.
 - ``state`` and ``end`` messages are kept and sent in order around the frames.
+
+Each message is encoded to JSON text once, however many subscribers send it
+(twenty viewers of one scan cost one encoding per message, not twenty), and
+outside the mailbox lock, so the worker never waits on an encoding.
 """
 
 from __future__ import annotations
 
 import asyncio
+import json
 import threading
 from dataclasses import dataclass
 from typing import Any
@@ -24,12 +29,45 @@ DEFAULT_MAX_FRAMES = 50_000
 """Pending frame messages a subscriber may hold before it is cut off."""
 
 
+def encode(message: Json) -> str:
+    """JSON text of a message, as compact as Starlette's ``send_json`` writes it."""
+    return json.dumps(message, separators=(",", ":"), ensure_ascii=False)
+
+
+class Message:
+    """One published message, shared by every subscriber; its text is encoded once,
+    by the first reader that needs it (all readers run in the one event loop)."""
+
+    __slots__ = ("data", "_text")
+
+    def __init__(self, data: Json) -> None:
+        self.data = data
+        self._text: str | None = None
+
+    @property
+    def text(self) -> str:
+        if self._text is None:
+            self._text = encode(self.data)
+        return self._text
+
+
 @dataclass(frozen=True)
 class Outgoing:
-    """One websocket message: JSON text or binary bytes."""
+    """One websocket message: JSON (``json``, and ``text`` its encoding) or binary bytes."""
 
     json: Json | None = None
+    text: str | None = None
     binary: bytes | None = None
+
+    @classmethod
+    def of(cls, message: Message) -> Outgoing:
+        return cls(json=message.data, text=message.text)
+
+    @classmethod
+    def batch(cls, frames: list[Message]) -> Outgoing:
+        """Frames that queued up, as one ``frames`` message."""
+        text = '{"type":"frames","frames":[' + ",".join(m.text for m in frames) + "]}"
+        return cls(json={"type": "frames", "frames": [m.data for m in frames]}, text=text)
 
 
 class Subscription:
@@ -43,10 +81,10 @@ class Subscription:
         self._max_frames = max_frames
         self._wake = asyncio.Event()
         self._lock = threading.Lock()
-        self._states: list[Json] = []
-        self._frames: list[Json] = []
-        self._preview: tuple[Json, bytes] | None = None
-        self._end: Json | None = None
+        self._states: list[Message] = []
+        self._frames: list[Message] = []
+        self._preview: tuple[Message, bytes] | None = None
+        self._end: Message | None = None
         self._signaled = False
         self.closed = False
         self.overflowed = False
@@ -62,12 +100,12 @@ class Subscription:
         except RuntimeError:  # the loop is gone: the client vanished with it
             self.closed = True
 
-    def put_state(self, message: Json) -> None:
+    def put_state(self, message: Message) -> None:
         with self._lock:
             self._states.append(message)
             self._notify()
 
-    def put_frame(self, message: Json) -> None:
+    def put_frame(self, message: Message) -> None:
         with self._lock:
             if self.closed:
                 return
@@ -81,12 +119,12 @@ class Subscription:
             self._frames.append(message)
             self._notify()
 
-    def put_preview(self, message: Json, jpeg: bytes) -> None:
+    def put_preview(self, message: Message, jpeg: bytes) -> None:
         with self._lock:
             self._preview = (message, jpeg)
             self._notify()
 
-    def put_end(self, message: Json) -> None:
+    def put_end(self, message: Message) -> None:
         with self._lock:
             self._end = message
             self._notify()
@@ -102,22 +140,24 @@ class Subscription:
         with self._lock:
             self._wake.clear()
             self._signaled = False
-            out = [Outgoing(json=m) for m in self._states]
-            self._states = []
-            if len(self._frames) == 1:
-                out.append(Outgoing(json=self._frames[0]))
-            elif self._frames:
-                out.append(Outgoing(json={"type": "frames", "frames": self._frames}))
-            self._frames = []
-            if self._preview is not None:
-                meta, jpeg = self._preview
-                out += [Outgoing(json=meta), Outgoing(binary=jpeg)]
-                self._preview = None
-            if self._end is not None:
-                out.append(Outgoing(json=self._end))
-                self._end = None
+            states, self._states = self._states, []
+            frames, self._frames = self._frames, []
+            preview, self._preview = self._preview, None
+            end, self._end = self._end, None
+            if end is not None:
                 self.ended = True
-            return out
+        # Encoding happens here, outside the lock: the worker never waits for it.
+        out = [Outgoing.of(m) for m in states]
+        if len(frames) == 1:
+            out.append(Outgoing.of(frames[0]))
+        elif frames:
+            out.append(Outgoing.batch(frames))
+        if preview is not None:
+            meta, jpeg = preview
+            out += [Outgoing.of(meta), Outgoing(binary=jpeg)]
+        if end is not None:
+            out.append(Outgoing.of(end))
+        return out
 
     async def next(self) -> list[Outgoing]:
         """Wait for messages and take them all; [] once the subscription is closed."""
@@ -162,20 +202,24 @@ class EventBus:
             return bool(self._subs.get(run_id))
 
     def publish_state(self, run_id: str, message: Json) -> None:
+        shared = Message(message)
         for sub in self._of(run_id):
-            sub.put_state(message)
+            sub.put_state(shared)
 
     def publish_frame(self, run_id: str, message: Json) -> None:
+        shared = Message(message)
         for sub in self._of(run_id):
-            sub.put_frame(message)
+            sub.put_frame(shared)
 
     def publish_preview(self, run_id: str, message: Json, jpeg: bytes) -> None:
+        shared = Message(message)
         for sub in self._of(run_id):
-            sub.put_preview(message, jpeg)
+            sub.put_preview(shared, jpeg)
 
     def publish_end(self, run_id: str, message: Json) -> None:
+        shared = Message(message)
         for sub in self._of(run_id):
-            sub.put_end(message)
+            sub.put_end(shared)
 
     def close_all(self) -> None:
         with self._lock:

@@ -5,6 +5,10 @@ through :meth:`stripescan.store.Store.transition`, the one transition check),
 runs :func:`stripescan.scan.run_scan` in its worker thread, and publishes what
 happens on the :class:`EventBus` (websockets) and to the 3D viewer. A slow or
 vanished browser never slows the scan: publishing does not wait.
+
+Storage that cannot be written (a full disk, a broken database) is reported, not
+crashed on: a request that must write answers 503, a scan that cannot write its
+files or progress ends failed with the reason, and the worker goes on.
 """
 
 from __future__ import annotations
@@ -12,9 +16,12 @@ from __future__ import annotations
 import asyncio
 import logging
 import queue
+import sqlite3
 import threading
 import time
-from dataclasses import asdict, dataclass, field
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field, replace
 from functools import partial
 from pathlib import Path
 from typing import Any, Literal, Protocol
@@ -44,6 +51,7 @@ from stripescan.api.schemas import (
     StateMessage,
 )
 from stripescan.geometry import delaunay_surface
+from stripescan.hardware import Faults, Rig, SimulatedRig
 from stripescan.parts import Part, PartError, list_parts
 from stripescan.scan import FrameEvent, ScanConfig, ScanResult, find_ta_tb, run_scan
 from stripescan.settings import Settings
@@ -67,6 +75,24 @@ STOP_TIMEOUT_S = 30.0
 SHUTDOWN_ERROR = "aborted: the server shut down during the run"
 NOT_STARTED_ERROR = "the server stopped before the run started"
 CRASH_ERROR = "the server stopped before the run ended"
+FAULTS_REFUSED = "fault injection is off on this workstation (allow_fault_injection)"
+
+
+def storage_error(exc: OSError | sqlite3.Error) -> str:
+    """Why the run store could not be written, in one line."""
+    if isinstance(exc, OSError):
+        where = f" ({exc.filename})" if exc.filename else ""
+        return f"could not write the run's data: {exc.strerror or exc}{where}"
+    return f"could not write the run database: {exc}"
+
+
+@contextmanager
+def _writing() -> Iterator[None]:
+    """Turn a storage failure of a request into 503 (Unavailable) with the reason."""
+    try:
+        yield
+    except (OSError, sqlite3.Error) as exc:
+        raise Unavailable(storage_error(exc)) from None
 
 
 class Viewer(Protocol):
@@ -116,6 +142,13 @@ def _compact(record: dict[str, Any]) -> CompactFrame:
     )
 
 
+def _rig(config: ScanConfig, faults: dict[str, Any] | None) -> Rig | None:
+    """The simulated rig of a run that asked for faults (None: the scan's own default)."""
+    if not faults:
+        return None
+    return SimulatedRig(catalog.load(config.part), seed=config.seed, faults=Faults(**faults))
+
+
 def _config_from_json(data: dict[str, Any]) -> ScanConfig:
     fields = {k: v for k, v in data.items() if k in ScanConfig.__dataclass_fields__}
     if "band_px" in fields:
@@ -149,6 +182,8 @@ class ScanManager:
         self._active: _ActiveRun | None = None
         self._stopping = False
         self._thread: threading.Thread | None = None
+        self._unrecorded: dict[str, tuple[RunState, dict[str, Any]]] = {}
+        """Ends of runs the database could not record yet: shown, and written later."""
 
     # -- life ------------------------------------------------------------------------------
 
@@ -179,6 +214,7 @@ class ScanManager:
             self._thread.join(timeout_s)
             if self._thread.is_alive():
                 log.error("the scan worker did not stop within %.0f s", timeout_s)
+        self._record_ends()
         self.bus.close_all()
 
     @property
@@ -195,10 +231,29 @@ class ScanManager:
         row = self.store.get(run_id)
         if row is None:
             raise NotFound(f"scan {run_id!r} not found")
-        return row
+        return self._with_end(row)
+
+    def _with_end(self, row: RunRow) -> RunRow:
+        """The stored run, with its end if the database could not record it yet."""
+        with self._lock:
+            end = self._unrecorded.get(row.id)
+        return row if end is None else replace(row, status=end[0], **end[1])
+
+    def _record_ends(self) -> None:
+        """Write the ends the database refused (a disk that has room again)."""
+        with self._lock:
+            for run_id, (status, ended) in list(self._unrecorded.items()):
+                try:
+                    self.store.transition(run_id, status, **ended)
+                except (OSError, sqlite3.Error):
+                    return
+                except (KeyError, TransitionError):
+                    pass
+                del self._unrecorded[run_id]
 
     def public(self, row: RunRow) -> ScanPublic:
         """The API's view of a stored run, with the live numbers of the running one."""
+        row = self._with_end(row)
         progress, frames, points = row.progress, row.frames, row.points
         with self._lock:
             active = self._active
@@ -348,21 +403,28 @@ class ScanManager:
 
     def create(self, body: ScanCreate, *, comparison_id: str | None = None) -> ScanPublic:
         """Queue a run; the worker starts it when the rig is free (FIFO)."""
+        if body.faults is not None and not self.settings.allow_fault_injection:
+            raise InvalidRequest("faults", FAULTS_REFUSED)
         part = self._part(body.part)
         self._check_range(part, body.start_mm, body.stop_mm)
-        config = ScanConfig(**{**body.model_dump(), "band_px": tuple(body.band_px)})
+        fields = body.model_dump(exclude={"faults"})
+        config = ScanConfig(**{**fields, "band_px": tuple(body.band_px)})
+        stored = asdict(config)
+        if body.faults is not None:
+            stored["faults"] = body.faults.model_dump()
         with self._lock:
             if self._stopping:
                 raise Unavailable("the workstation is shutting down")
-            row = self.store.create(
-                part=config.part,
-                mode=config.mode,
-                controller=config.controller,
-                exposure_ms=config.exposure_ms,
-                label=config.label,
-                config=asdict(config),
-                comparison_id=comparison_id,
-            )
+            with _writing():
+                row = self.store.create(
+                    part=config.part,
+                    mode=config.mode,
+                    controller=config.controller,
+                    exposure_ms=config.exposure_ms,
+                    label=config.label,
+                    config=stored,
+                    comparison_id=comparison_id,
+                )
             self._queue.put(row.id)
         return self.public(row)
 
@@ -410,7 +472,8 @@ class ScanManager:
         with self._lock:
             row = self._row(run_id)
             if row.status is RunState.QUEUED:
-                row = self.store.transition(run_id, RunState.ABORTED, ended_at=utc_now())
+                with _writing():
+                    row = self.store.transition(run_id, RunState.ABORTED, ended_at=utc_now())
                 self.bus.publish_end(run_id, self._end_message(row))
             elif row.status is RunState.RUNNING and self.active_id == run_id:
                 assert self._active is not None
@@ -425,8 +488,10 @@ class ScanManager:
     def delete(self, run_id: str) -> None:
         """Delete a run that has ended, with its files."""
         with self._lock:
+            self._record_ends()
             try:
-                self.store.delete(run_id)
+                with _writing():
+                    self.store.delete(run_id)
             except KeyError:
                 raise NotFound(f"scan {run_id!r} not found") from None
         self._viewer("remove_run", run_id)
@@ -466,6 +531,7 @@ class ScanManager:
         with self._lock:
             if self._stopping:
                 return
+            self._record_ends()
             try:
                 row = self.store.transition(run_id, RunState.RUNNING, started_at=utc_now())
             except (KeyError, TransitionError):
@@ -479,8 +545,10 @@ class ScanManager:
         self._viewer("begin_run", run_id, label, row.part)
         result: ScanResult | None = None
         try:
+            config = _config_from_json(row.config)
             result = run_scan(
-                _config_from_json(row.config),
+                config,
+                rig=_rig(config, row.config.get("faults")),
                 on_frame=partial(self._on_frame, active),
                 should_abort=active.abort.is_set,
                 out_dir=self.store.run_dir(run_id),
@@ -490,6 +558,10 @@ class ScanManager:
             error = result.error
             metrics = to_jsonable(result.metrics)
             frames, points = len(result.records), int(result.points.shape[0])
+        except (OSError, sqlite3.Error) as exc:
+            log.error("scan %s failed: %s", run_id, storage_error(exc))
+            status, error, metrics = RunState.FAILED, storage_error(exc), {}
+            frames, points = len(active.trace), active.points
         except Exception as exc:
             log.exception("scan %s failed", run_id)
             status, error, metrics = RunState.FAILED, f"{type(exc).__name__}: {exc}", {}
@@ -497,12 +569,21 @@ class ScanManager:
         if status is RunState.ABORTED and active.shutdown:
             error = error or SHUTDOWN_ERROR
         progress = 1.0 if status is RunState.FINISHED else active.progress
+        ended: dict[str, Any] = {
+            "ended_at": utc_now(), "progress": progress, "frames": frames, "points": points,
+            "metrics": metrics, "error": error,
+        }
         with self._lock:
-            row = self.store.transition(
-                run_id, status, ended_at=utc_now(), progress=progress, frames=frames,
-                points=points, metrics=metrics, error=error,
-            )
-            self._active = None
+            try:
+                row = self.store.transition(run_id, status, **ended)
+            except (OSError, sqlite3.Error) as exc:
+                # Shown as ended now; written before the next run or at shutdown. If the
+                # database never takes it, the next start marks the run interrupted.
+                log.error("scan %s ended %s, but it could not be recorded: %s", run_id,
+                          status.value, storage_error(exc))
+                self._unrecorded[run_id] = (status, ended)
+            finally:
+                self._active = None
             self.bus.publish_end(run_id, self._end_message(row))
         self._show_surface(run_id, result)
         self._viewer("end_run", run_id)

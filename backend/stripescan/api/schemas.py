@@ -35,10 +35,30 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
+class FaultsCreate(_Strict):
+    """Faults to inject into the simulated devices of one run (reliability tests; see
+    :class:`stripescan.hardware.Faults`). Captures are counted from 1 per run."""
+
+    drop_frame_every: int = Field(
+        default=0, ge=0, le=100_000,
+        description="every n-th capture is dropped (a camera timeout: the run fails); 0: never",
+    )
+    corrupt_frame_every: int = Field(
+        default=0, ge=0, le=100_000,
+        description="every n-th capture is random noise (not used: the run goes on); 0: never",
+    )
+    stage_stall_at_mm: float | None = Field(
+        default=None, ge=0.0, le=10_000.0,
+        description="the stage stalls at this position, mm (the run fails there); null: never",
+    )
+
+
 class ScanCreate(_Strict):
     """What an operator asks for when starting a scan."""
 
-    part: str = Field(pattern=PART_NAME_PATTERN, description="sample part name")
+    part: str = Field(
+        pattern=PART_NAME_PATTERN, description="sample part name", examples=["plate_matt_ceramic"]
+    )
     mode: Mode = Field(default="adaptive", description="adaptive exposure or one fixed exposure")
     exposure_ms: float = Field(
         default=2.0,
@@ -75,6 +95,11 @@ class ScanCreate(_Strict):
     )
     label: str | None = Field(default=None, max_length=MAX_LABEL_CHARS, description="free text")
     seed: int = Field(default=0, ge=0, le=2**31 - 1, description="noise seed of the rig")
+    faults: FaultsCreate | None = Field(
+        default=None,
+        description="fault injection into the simulated devices; refused (422) unless the "
+        "workstation allows it (allow_fault_injection)",
+    )
 
     @field_validator("band_px")
     @classmethod
@@ -99,6 +124,26 @@ class ScanCreate(_Strict):
     @classmethod
     def _stop_after_start(cls, stop: float | None, info: ValidationInfo) -> float | None:
         return _check_stop_after_start(stop, info)
+
+
+class ErrorPublic(BaseModel):
+    """Every error the API answers (4xx, 5xx)."""
+
+    detail: str = Field(description="what is wrong, one line")
+
+
+class FieldErrorPublic(BaseModel):
+    loc: list[str | int] = Field(description="where: body, query or path, then the field")
+    msg: str
+    type: str
+
+
+class ValidationErrorPublic(ErrorPublic):
+    """A request whose fields are invalid (422): ``detail`` names each field first."""
+
+    errors: list[FieldErrorPublic] = Field(
+        default_factory=list, description="each invalid field (validation errors only)"
+    )
 
 
 class ScanPublic(BaseModel):
@@ -188,7 +233,9 @@ class HealthPublic(BaseModel):
 class CompareCreate(_Strict):
     """A Ta-fixed, Tb-fixed and adaptive run of one part (paper sec. 6.3)."""
 
-    part: str = Field(pattern=PART_NAME_PATTERN)
+    part: str = Field(
+        pattern=PART_NAME_PATTERN, description="sample part name", examples=["plate_matt_ceramic"]
+    )
     controller: ControllerName = Field(default="linear", description="of the adaptive run")
     step_mm: float | None = Field(default=None, ge=0.02, le=5.0)
     start_mm: float | None = Field(default=None, ge=0.0)

@@ -82,8 +82,8 @@ async def stream_scan(
             for item in batch:
                 if item.binary is not None:
                     await websocket.send_bytes(item.binary)
-                else:
-                    await websocket.send_json(item.json)
+                elif item.text is not None:
+                    await websocket.send_text(item.text)
             if sub.ended:
                 break
         if sub.overflowed:

@@ -2,14 +2,25 @@
 
 Settings come from the environment (``STRIPESCAN_*``, see
 :mod:`stripescan.settings`); the options given here win. A host other than
-127.0.0.1 needs a token. Both ports are checked before anything starts.
+127.0.0.1 needs a token. Both ports and the data directory (a writable directory
+whose run database opens) are checked before anything starts; a problem ends the
+command with exit code 2 and one line.
+
+SIGTERM (``docker stop``, systemd) stops the server cleanly: a running scan is
+aborted after its frame and marked, its files are written, and the command
+exits 0; Ctrl-C does the same and exits 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import socket
+import sqlite3
+import sys
+import tempfile
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 from pydantic import ValidationError
@@ -74,28 +85,60 @@ def check_port_free(host: str, port: int, what: str) -> None:
             ) from None
 
 
+def check_data_dir(data_dir: Path) -> None:
+    """Raise UsageError unless ``data_dir`` is a directory this process can write, whose
+    run database opens, and that no other server holds."""
+    from stripescan.store import DB_NAME, Store, StoreInUse
+
+    where = f"--data-dir {data_dir}"
+    if data_dir.exists() and not data_dir.is_dir():
+        raise UsageError(f"{where}: not a directory")
+    try:
+        data_dir.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=data_dir) as probe:
+            probe.write(b"stripescan")
+            probe.flush()
+        Store(data_dir).close()
+    except OSError as exc:
+        raise UsageError(f"{where}: cannot write there ({exc.strerror or exc})") from None
+    except sqlite3.Error as exc:
+        raise UsageError(f"{where}: the run database {DB_NAME} cannot be opened ({exc})") from None
+    except StoreInUse as exc:
+        raise UsageError(str(exc)) from None
+
+
+class _Terminated(Exception):
+    """SIGTERM arrived; uvicorn re-raises it once it has shut down cleanly."""
+
+
+def _terminate(signum: int, frame: FrameType | None) -> None:
+    raise _Terminated
+
+
 def run(args: argparse.Namespace) -> int:
     import uvicorn
 
     from stripescan.api import create_app
-    from stripescan.store import Store, StoreInUse
 
     settings = settings_from_args(args)
     check_port_free(settings.host, settings.port, "port")
     if settings.viewer:
         check_port_free(settings.host, settings.viser_port, "viser_port")
-    try:
-        settings.data_dir.mkdir(parents=True, exist_ok=True)
-        Store(settings.data_dir).close()  # refuse a data directory another server holds
-    except OSError as exc:
-        raise UsageError(f"--data-dir {settings.data_dir}: {exc.strerror or exc}") from None
-    except StoreInUse as exc:
-        raise UsageError(str(exc)) from None
+    check_data_dir(settings.data_dir)
     app = create_app(settings)
     config = uvicorn.Config(
         app, host=settings.host, port=settings.port, log_level=args.log_level,
         timeout_graceful_shutdown=10,
+        # Previews are JPEG: compressing them again for every viewer costs CPU, saves nothing.
+        ws_per_message_deflate=False,
     )
     server = uvicorn.Server(config)
-    server.run()
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        server.run()
+    except _Terminated:
+        print("stripescan serve: stopped (SIGTERM)", file=sys.stderr)
+        return 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return 0 if server.started else 1

@@ -4,6 +4,10 @@ Per frame (paper sec. 5 and 6.5): capture at the current exposure; the ASW at
 the control's sampling interval decides whether the frame is an effective
 image (ASW in the band: its centres become points) or an invalid one (used only
 to set the next exposure). Fixed runs use every frame, as a traditional scan.
+
+A frame that is no stripe image at all (a corrupted transfer: most of its pixels
+lit) is recorded as invalid and counted (metric ``corrupt_frames``); it gives no
+points and the controller does not see it, so the run goes on unharmed.
 """
 
 from __future__ import annotations
@@ -28,9 +32,21 @@ from stripescan.hardware.rig import SimulatedRig
 from stripescan.parts import Part, load_part
 from stripescan.scan.metrics import run_metrics
 from stripescan.scan.records import FrameEvent, FrameRecord, ScanConfig, ScanResult
-from stripescan.stripe import extract_centers, measure_asw, smoothness
+from stripescan.stripe import THETA_G, extract_centers, measure_asw, smoothness
 
 FrameCallback = Callable[[FrameEvent], None]
+
+MAX_LIT_FRACTION = 0.5
+"""A stripe image has a dark background: a laser line lights a few % of its pixels
+(under 4 % in every sample part at the longest exposure). A frame with more than
+this fraction of its pixels at or above THETA_G is corrupt (random noise: ~73 %)."""
+
+
+def is_corrupt(image: npt.NDArray[np.uint8]) -> bool:
+    """True when an (H, W) frame cannot be a stripe image (most pixels lit; sampled
+    every 4th row and column)."""
+    sample = image[::4, ::4]
+    return bool(np.count_nonzero(sample >= THETA_G) > MAX_LIT_FRACTION * sample.size)
 
 
 class _Recorder:
@@ -140,6 +156,7 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
     status: str = "finished"
     error: str | None = None
     total_points = 0
+    corrupt = 0
     position = start
     holds = 0
     t0_clock: float | None = None
@@ -167,18 +184,23 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
                 lag = t_run - (time.monotonic() - t0_wall)
                 if lag > 0:
                     time.sleep(lag)
-            asw = measure_asw(frame.image, method=config.asw_method, interval=config.interval)
-            in_band = asw.asw is not None and band_lo <= asw.asw <= band_hi
-            peaks = frame.image.max(axis=0)[:: config.interval]
-            lit = peaks >= 70
-            sat = float(np.mean(peaks[lit] >= 255)) if lit.any() else 0.0
-            if config.mode == "adaptive":
-                state, next_exposure = controller.step(
-                    state, Measurement(asw_px=asw.asw, exposure_ms=frame.exposure_ms,
-                                       saturated_fraction=sat))
+            asw_px: float | None = None
+            in_band = use = False
+            next_exposure = exposure
+            if is_corrupt(frame.image):
+                corrupt += 1  # not measured, not used, not shown to the controller
             else:
-                next_exposure = exposure
-            use = in_band if config.mode == "adaptive" else asw.asw is not None
+                asw_px = measure_asw(frame.image, method=config.asw_method,
+                                     interval=config.interval).asw
+                in_band = asw_px is not None and band_lo <= asw_px <= band_hi
+                peaks = frame.image.max(axis=0)[:: config.interval]
+                lit = peaks >= 70
+                sat = float(np.mean(peaks[lit] >= 255)) if lit.any() else 0.0
+                if config.mode == "adaptive":
+                    state, next_exposure = controller.step(
+                        state, Measurement(asw_px=asw_px, exposure_ms=frame.exposure_ms,
+                                           saturated_fraction=sat))
+                use = in_band if config.mode == "adaptive" else asw_px is not None
             cols = np.zeros(0, dtype=np.int64)
             rows = np.zeros(0)
             new_pts = np.zeros((0, 3))
@@ -197,7 +219,7 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
             n_new = int(new_pts.shape[0])
             if n_new:
                 chunks.append(new_pts)
-                props["asw_px"].append(np.full(n_new, asw.asw, dtype=np.float32))
+                props["asw_px"].append(np.full(n_new, asw_px, dtype=np.float32))
                 props["exposure_ms"].append(np.full(n_new, frame.exposure_ms, dtype=np.float32))
                 props["intensity"].append(frame.image[np.clip(np.rint(rows).astype(np.int64), 0,
                                                               frame.image.shape[0] - 1), cols])
@@ -206,7 +228,7 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
             record = FrameRecord(
                 index=index, time_s=round(t_run, 6), stage_mm=round(frame.stage_mm, 6),
                 exposure_ms=round(frame.exposure_ms, 6),
-                asw_px=None if asw.asw is None else round(float(asw.asw), 4),
+                asw_px=None if asw_px is None else round(float(asw_px), 4),
                 valid=bool(use), effective_columns=int(cols.size), points=n_new,
                 next_exposure_ms=round(float(next_exposure), 6), in_band=bool(in_band))
             records.append(record)
@@ -253,6 +275,7 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
     metrics = run_metrics(records, points, part, columns=cal.width, surface=surface,
                           scan_range_mm=scanned if scanned[1] > scanned[0] else (start, stop),
                           band_px=config.band_px, smooth=smooth)
+    metrics["corrupt_frames"] = corrupt
     metrics["loop_s"] = loop_s
     metrics["loop_fps"] = len(records) / loop_s if loop_s > 0 else None
     metrics["surface_s"] = surface_s
@@ -309,7 +332,10 @@ def write_outputs(result: ScanResult, out_dir: Path, *, surface: Surface | None 
         w.writerow([("" if v is None else (int(v) if isinstance(v, bool) else v))
                     for v in (getattr(r, k) for k in FrameRecord.CSV_FIELDS)])
     tmp = paths["frames.csv"].with_name(".frames.csv.tmp")
-    tmp.write_text(buf.getvalue())
+    with open(tmp, "w", newline="") as f:
+        f.write(buf.getvalue())
+        f.flush()
+        os.fsync(f.fileno())
     os.replace(tmp, paths["frames.csv"])
     write_json_atomic(paths["report.json"], report(result))
     return paths

@@ -208,13 +208,23 @@ class Store:
                 f"data directory {self.data_dir} is in use by another stripescan server"
             ) from None
         self._lock = threading.RLock()
-        self._db = sqlite3.connect(
-            self.data_dir / DB_NAME, check_same_thread=False, isolation_level=None, timeout=10.0
-        )
-        self._db.row_factory = sqlite3.Row
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=NORMAL")
-        self._db.executescript(_SCHEMA)
+        try:
+            self._db = sqlite3.connect(
+                self.data_dir / DB_NAME, check_same_thread=False, isolation_level=None,
+                timeout=10.0,
+            )
+        except BaseException:
+            self._lock_file.close()
+            raise
+        try:
+            self._db.row_factory = sqlite3.Row
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=NORMAL")
+            self._db.executescript(_SCHEMA)
+        except BaseException:  # not a database, or not writable: release the directory
+            self._db.close()
+            self._lock_file.close()
+            raise
 
     def close(self) -> None:
         with self._lock:

@@ -8,6 +8,7 @@ from fastapi import APIRouter, File, HTTPException, Query, UploadFile, status
 
 from stripescan.api.analysis import measure_upload
 from stripescan.api.deps import SettingsDep, TokenDep
+from stripescan.api.responses import INVALID, MALFORMED, TOO_LARGE, UNAUTHORIZED, errors
 from stripescan.api.schemas import AswPublic
 from stripescan.imageio import Channel
 from stripescan.stripe import WidthMethod
@@ -17,12 +18,11 @@ router = APIRouter(prefix="/api", tags=["asw"])
 
 @router.post(
     "/asw",
-    responses={
-        401: {"description": "token required"},
-        413: {"description": "file too large"},
-        422: {"description": "not a usable image"},
-        503: {"description": "the BPNN model is missing"},
-    },
+    responses=errors({
+        400: MALFORMED, 401: UNAUTHORIZED, 413: TOO_LARGE,
+        422: f"not a usable image, or {INVALID}",
+        503: "the BPNN model is missing",
+    }),
 )
 def measure_image(
     file: Annotated[UploadFile, File(description="a stripe image: PNG, BMP, JPEG or TIFF")],

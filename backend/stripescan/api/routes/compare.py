@@ -8,6 +8,14 @@ from fastapi import APIRouter, Query, status
 
 from stripescan.api.deps import ManagerDep, TokenDep
 from stripescan.api.errors import InvalidRequest
+from stripescan.api.responses import (
+    INVALID,
+    MALFORMED,
+    TOO_LARGE,
+    UNAUTHORIZED,
+    UNAVAILABLE,
+    errors,
+)
 from stripescan.api.schemas import CompareCreate, ComparePublic, ComparisonPublic
 
 router = APIRouter(prefix="/api/compare", tags=["compare"])
@@ -18,7 +26,10 @@ MAX_COMPARED = 12
 @router.post(
     "",
     status_code=status.HTTP_202_ACCEPTED,
-    responses={401: {"description": "token required"}, 404: {"description": "unknown part"}},
+    responses=errors({
+        400: MALFORMED, 401: UNAUTHORIZED, 404: "unknown part", 413: TOO_LARGE, 422: INVALID,
+        503: UNAVAILABLE,
+    }),
 )
 def create_comparison(body: CompareCreate, manager: ManagerDep, _: TokenDep) -> ComparisonPublic:
     """Find Ta and Tb of the part (adaptive control settled on its profiles), then queue
@@ -26,7 +37,7 @@ def create_comparison(body: CompareCreate, manager: ManagerDep, _: TokenDep) -> 
     return manager.compare(body)
 
 
-@router.get("", responses={404: {"description": "unknown scan"}})
+@router.get("", responses=errors({404: "unknown scan", 422: INVALID}))
 def read_comparison(
     manager: ManagerDep,
     ids: Annotated[str, Query(description="comma-separated scan ids", max_length=33 * 12)],

@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from fastapi import APIRouter
 from fastapi.responses import Response
 
 from stripescan.api import catalog
+from stripescan.api.responses import INVALID, Responses, errors
 from stripescan.api.schemas import PartPublic, PartsPublic
 
 router = APIRouter(prefix="/api/parts", tags=["parts"])
 
-_NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"description": "unknown part"}}
+_NOT_FOUND: Responses = errors({404: "unknown part", 422: INVALID})
 
 
 @router.get("")

@@ -2,21 +2,32 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, Query, status
 from fastapi.responses import FileResponse, Response
 
 from stripescan.api.deps import ManagerDep, TokenDep
+from stripescan.api.responses import (
+    INVALID,
+    MALFORMED,
+    TOO_LARGE,
+    UNAUTHORIZED,
+    UNAVAILABLE,
+    Responses,
+    errors,
+)
 from stripescan.api.schemas import ScanCreate, ScanPublic, ScansPublic, TracePublic
 from stripescan.scan.records import Mode
 from stripescan.store import FINAL, RunState
 
 router = APIRouter(prefix="/api/scans", tags=["scans"])
 
-_NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"description": "unknown scan"}}
-_CONFLICT: dict[int | str, dict[str, Any]] = {409: {"description": "the scan's state forbids it"}}
-_UNAUTHORIZED: dict[int | str, dict[str, Any]] = {401: {"description": "token required"}}
+_READ: Responses = errors({404: "unknown scan", 422: INVALID})
+_ACT: Responses = errors({
+    401: UNAUTHORIZED, 404: "unknown scan", 409: "the scan's state forbids it", 422: INVALID,
+    503: UNAVAILABLE,
+})
 
 MEDIA_TYPES = {
     "cloud.ply": "application/octet-stream",
@@ -29,14 +40,17 @@ MEDIA_TYPES = {
 @router.post(
     "",
     status_code=status.HTTP_202_ACCEPTED,
-    responses={404: {"description": "unknown part"}, **_UNAUTHORIZED},
+    responses=errors({
+        400: MALFORMED, 401: UNAUTHORIZED, 404: "unknown part", 413: TOO_LARGE, 422: INVALID,
+        503: UNAVAILABLE,
+    }),
 )
 def create_scan(body: ScanCreate, manager: ManagerDep, _: TokenDep) -> ScanPublic:
     """Queue a scan; it runs as soon as the rig is free (FIFO, one at a time)."""
     return manager.create(body)
 
 
-@router.get("")
+@router.get("", responses=errors({422: INVALID}))
 def read_scans(
     manager: ManagerDep,
     part: str | None = None,
@@ -53,7 +67,7 @@ def read_scans(
     )
 
 
-@router.get("/{scan_id}", responses=_NOT_FOUND)
+@router.get("/{scan_id}", responses=_READ)
 def read_scan(scan_id: str, manager: ManagerDep) -> ScanPublic:
     return manager.read(scan_id)
 
@@ -61,7 +75,7 @@ def read_scan(scan_id: str, manager: ManagerDep) -> ScanPublic:
 @router.post(
     "/{scan_id}/abort",
     status_code=status.HTTP_202_ACCEPTED,
-    responses={**_NOT_FOUND, **_CONFLICT, **_UNAUTHORIZED},
+    responses=_ACT,
 )
 def abort_scan(scan_id: str, manager: ManagerDep, _: TokenDep) -> ScanPublic:
     """Abort a queued run at once, or a running one after its current frame."""
@@ -72,14 +86,14 @@ def abort_scan(scan_id: str, manager: ManagerDep, _: TokenDep) -> ScanPublic:
     "/{scan_id}",
     status_code=status.HTTP_204_NO_CONTENT,
     response_class=Response,
-    responses={**_NOT_FOUND, **_CONFLICT, **_UNAUTHORIZED},
+    responses=_ACT,
 )
 def delete_scan(scan_id: str, manager: ManagerDep, _: TokenDep) -> Response:
     manager.delete(scan_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
-@router.get("/{scan_id}/trace", responses=_NOT_FOUND)
+@router.get("/{scan_id}/trace", responses=_READ)
 def read_scan_trace(scan_id: str, manager: ManagerDep) -> TracePublic:
     """Every frame's record so far."""
     return TracePublic(frames=manager.trace(scan_id))
@@ -90,7 +104,7 @@ def read_scan_trace(scan_id: str, manager: ManagerDep) -> TracePublic:
     response_class=Response,
     responses={
         200: {"content": {t: {} for t in sorted(set(MEDIA_TYPES.values()))}},
-        **_NOT_FOUND,
+        **_READ,
     },
 )
 def read_scan_file(scan_id: str, name: str, manager: ManagerDep) -> Response:

@@ -5,14 +5,16 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from stripescan.api.deps import ManagerDep, TokenDep
+from stripescan.api.responses import INVALID, MALFORMED, TOO_LARGE, UNAUTHORIZED, errors
 from stripescan.api.schemas import ViewerShow, ViewerShown
 
 router = APIRouter(prefix="/api/viewer", tags=["viewer"])
 
 
-@router.post("/show", responses={401: {"description": "token required"},
-                                  404: {"description": "unknown scan"},
-                                  503: {"description": "the 3D view is off"}})
+@router.post("/show", responses=errors({
+    400: MALFORMED, 401: UNAUTHORIZED, 404: "unknown scan", 413: TOO_LARGE, 422: INVALID,
+    503: "the 3D view is off",
+}))
 def show_runs(body: ViewerShow, manager: ManagerDep, _: TokenDep) -> ViewerShown:
     """Show these runs only, overlaid or side by side; runs the view dropped to keep
     its memory bounded are put back from their files."""

@@ -1,0 +1,58 @@
+"""SIGTERM (``docker stop``, systemd) stops a scanning server cleanly: the scan ends
+``aborted`` with the reason, its files are complete, the process exits 0."""
+
+from __future__ import annotations
+
+import io
+import json
+import signal
+from pathlib import Path
+from typing import IO, Any
+
+import httpx
+from plyfile import PlyData
+from tests.api.conftest import LONG
+from tests.reliability.conftest import wait_frames
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
+
+from stripescan.api.manager import SHUTDOWN_ERROR
+from stripescan.store import RunState, Store, read_frames_csv
+
+
+def test_sigterm_aborts_the_scan_marks_it_and_exits_0(spawn: Any, server_log: IO[bytes],
+                                                      tmp_path: Path) -> None:
+    server = spawn()
+    with httpx.Client(base_url=server.base_url, timeout=10) as http:
+        sid = http.post("/api/scans", json=LONG).json()["id"]
+        wait_frames(http, sid, 5)
+        with connect(f"{server.ws_url}/ws/scans/{sid}", max_size=None) as viewer:
+            assert json.loads(viewer.recv(timeout=10))["type"] == "state"
+            server.signal(signal.SIGTERM)
+            try:
+                while True:
+                    viewer.recv(timeout=30)
+            except ConnectionClosed as closed:
+                assert closed.rcvd is not None and closed.rcvd.code in (1001, 1012)
+        assert server.wait(30) == 0
+    server_log.flush()
+    assert (tmp_path / "server.log").read_text().rstrip().endswith(
+        "stripescan serve: stopped (SIGTERM)")
+
+    store = Store(server.data_dir)  # the stop released the data directory
+    try:
+        row = store.get(sid)
+        assert row is not None
+        assert (row.status, row.error) == (RunState.ABORTED, SHUTDOWN_ERROR)
+        assert row.ended_at is not None and 5 <= row.frames < 300
+        run_dir = store.run_dir(sid)
+        assert store.files(sid) == ["cloud.ply", "mesh.ply", "report.json", "frames.csv"]
+    finally:
+        store.close()
+    records = read_frames_csv((run_dir / "frames.csv").read_bytes())
+    assert [r["index"] for r in records] == list(range(row.frames))
+    report = json.loads((run_dir / "report.json").read_text())
+    assert (report["status"], report["error"]) == ("aborted", None)
+    assert report["metrics"]["frames"] == row.frames
+    cloud = PlyData.read(io.BytesIO((run_dir / "cloud.ply").read_bytes()))
+    assert cloud["vertex"].count == row.points == sum(r["points"] for r in records)
