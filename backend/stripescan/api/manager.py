@@ -341,8 +341,6 @@ class ScanManager:
 
     def _reload_into_viewer(self, row: RunRow) -> None:
         """Put a stored run back into the 3D view from its cloud.ply and mesh.ply."""
-        from plyfile import PlyData
-
         assert self.viewer is not None
         cloud = self.store.file_path(row.id, "cloud.ply")
         if cloud is None:
@@ -360,14 +358,11 @@ class ScanManager:
         mesh = self.store.file_path(row.id, "mesh.ply")
         if mesh is not None:
             try:
-                m = PlyData.read(str(mesh))
-                verts = np.stack([m["vertex"].data[k] for k in ("x", "y", "z")], axis=1)
-                faces = np.vstack(m["face"].data["vertex_indices"]).astype(np.int64) \
-                    if m["face"].count else np.zeros((0, 3), np.int64)
-                if len(faces):
-                    self.viewer.set_surface(row.id, verts.astype(np.float64), faces)
+                verts, faces = _read_mesh(mesh)
             except (OSError, ValueError, KeyError):
-                pass
+                faces = np.zeros((0, 3), np.int64)
+            if len(faces):
+                self.viewer.set_surface(row.id, verts, faces)
         self.viewer.end_run(row.id)
 
     def file(self, run_id: str, name: str) -> tuple[RunRow, Path]:
@@ -643,15 +638,7 @@ class ScanManager:
         try:
             mesh = self.store.file_path(run_id, "mesh.ply")
             if mesh is not None:
-                ply = PlyData.read(str(mesh))
-                v = ply["vertex"]
-                vertices = np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float64)
-                indices = ply["face"]["vertex_indices"]
-                faces = (
-                    np.vstack(indices).astype(np.int64)
-                    if len(indices)
-                    else np.zeros((0, 3), dtype=np.int64)
-                )
+                vertices, faces = _read_mesh(mesh)
             elif result is not None and result.points.shape[0] >= 3:
                 surface = delaunay_surface(result.points)
                 vertices, faces = surface.vertices, surface.faces
@@ -662,3 +649,14 @@ class ScanManager:
             return
         if faces.shape[0]:
             self._viewer("set_surface", run_id, vertices, faces)
+
+
+def _read_mesh(path: Path) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Vertices (V, 3) and triangle faces (F, 3) of a run's mesh.ply."""
+    ply = PlyData.read(str(path))
+    v = ply["vertex"]
+    vertices = np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float64)
+    indices = ply["face"]["vertex_indices"]
+    faces = (np.vstack(indices).astype(np.int64) if len(indices)
+             else np.zeros((0, 3), dtype=np.int64))
+    return vertices, faces
