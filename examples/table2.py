@@ -85,12 +85,13 @@ Paper (Table 2, gray gravity on real frames): AVR 0.49 / 0.42 / 0.28 px and
 RMSE 0.74 / 0.56 / 0.39 px (over / under / adaptive) for the concave part,
 0.43 / 0.37 / 0.29 and 0.67 / 0.51 / 0.39 for the convex one. The simulated
 frames are an order of magnitude smoother (ideal surfaces, mild speckle, a
-low-noise sensor), but the order is the paper's where it matters: on both
-parts the well exposed stripe gives the smoothest gray gravity centre line.
-The margin over the over-exposed stripe is small in simulation: at an ASW of
-18 px the convex part's line is about as smooth as at 10 px (its blooming is
-symmetric and it has no inter-reflections at corners, where the paper sees
-its noisiest over-exposed centres), hence 22 px here.
+low-noise sensor). Over-exposure is clearly the worst on both parts, as in
+the paper. Under- and well-exposed stripes are about equally smooth here
+(within a few thousandths of a pixel, either way round from profile to
+profile): the simulated under-exposed stripe (ASW 5 px) still peaks far above
+the sensor's noise, and speckle, which dominates, is relative to the signal. The
+paper's under-exposed frames were noisier and broken; that part of Table 2 is
+not reproduced by this sensor model.
 Steger's centres are smoother still, and over-exposure hurts them least (its
 smoothing scale grows with the stripe width); it is the more accurate option
 in `stripescan centers --method steger`, at a few ms a frame.
