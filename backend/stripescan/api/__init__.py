@@ -67,6 +67,8 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     store = Store(settings.data_dir)
     viewer: Viewer | None = None
     manager: ScanManager | None = None
+    warm_stop = threading.Event()
+    warmer: threading.Thread | None = None
     try:
         marked = store.mark_interrupted(CRASH_ERROR)
         if marked:
@@ -77,9 +79,16 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.viewer = viewer
         app.state.manager = manager
         manager.start()
-        threading.Thread(target=catalog.warm, name="stripescan-parts", daemon=True).start()
+        # Not left running at interpreter exit: a daemon thread still inside numpy or
+        # trimesh when Python finalises can abort the process.
+        warmer = threading.Thread(target=catalog.warm, args=(warm_stop,),
+                                  name="stripescan-parts", daemon=True)
+        warmer.start()
         yield
     finally:
+        warm_stop.set()
+        if warmer is not None:
+            await asyncio.to_thread(warmer.join, 30)
         if manager is not None:
             await asyncio.to_thread(manager.stop)
         if viewer is not None:

@@ -91,9 +91,14 @@ def find_part(name: str) -> Part:
         raise NotFound(f"part {name!r} cannot be loaded: {exc}") from None
 
 
-def warm() -> None:
-    """Load every sample part once (a mesh part takes seconds), so the first list is quick."""
+def warm(stop: threading.Event | None = None) -> None:
+    """Load every sample part once (a mesh part takes seconds), so the first list is quick.
+
+    Checks ``stop`` between parts, so a shutdown waits for one part at most.
+    """
     for name in list_parts():
+        if stop is not None and stop.is_set():
+            return
         try:
             load(name)
         except PartError:

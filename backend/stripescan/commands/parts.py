@@ -22,13 +22,13 @@ def run(args: argparse.Namespace) -> int:
             rows.append(load_part(name, args.dir).summary())
         except PartError as exc:
             rows.append({"name": name, "error": str(exc)})
-    lines = [f"{'name':22s} {'kind':9s} {'material':18s} {'size mm':>13s} {'scan mm':>13s}"]
+    lines = [f"{'name':22s} {'kind':9s} {'material':22s} {'size mm':>13s} {'scan mm':>13s}"]
     for r in rows:
         if "error" in r:
             lines.append(f"{r['name']:22s} error: {r['error']}")
             continue
         size = "x".join(f"{v:g}" for v in r["size_mm"])
         scan = "-".join(f"{v:g}" for v in r["scan_range_mm"])
-        lines.append(f"{r['name']:22s} {r['kind']:9s} {r['material']:18s} {size:>13s} {scan:>13s}")
+        lines.append(f"{r['name']:22s} {r['kind']:9s} {r['material']:22s} {size:>13s} {scan:>13s}")
     emit(args, rows, "\n".join(lines))
     return 0
