@@ -194,7 +194,7 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
                                      interval=config.interval).asw
                 in_band = asw_px is not None and band_lo <= asw_px <= band_hi
                 peaks = frame.image.max(axis=0)[:: config.interval]
-                lit = peaks >= 70
+                lit = peaks >= THETA_G
                 sat = float(np.mean(peaks[lit] >= 255)) if lit.any() else 0.0
                 if config.mode == "adaptive":
                     state, next_exposure = controller.step(
