@@ -69,10 +69,15 @@ class _Recorder:
         self._writer.writerow(row)
         self._csv.flush()
 
-    def maybe_cloud(self, points: npt.NDArray[np.float64], props: dict[str, Any]) -> None:
+    def maybe_cloud(
+        self, cloud: Callable[[], tuple[npt.NDArray[np.float64], dict[str, Any]]]
+    ) -> None:
+        """Rewrite cloud.ply when ``cloud_every_s`` has passed; ``cloud`` builds the
+        points only then (stacking every frame's points on every frame is quadratic)."""
         now = time.monotonic()
         if now - self._last_cloud >= self._every:
             self._last_cloud = now
+            points, props = cloud()
             write_ply_points(self.dir / "cloud.ply", points, properties=props)
 
     def close(self) -> None:
@@ -235,7 +240,7 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
             if recorder is not None:
                 recorder.frame(record)
                 if n_new:
-                    recorder.maybe_cloud(*stacked())
+                    recorder.maybe_cloud(stacked)
             if on_frame is not None:
                 on_frame(FrameEvent(record=record, image=frame.image, center_cols=cols,
                                     center_rows=rows, new_points=new_pts,
