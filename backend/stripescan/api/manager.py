@@ -50,7 +50,6 @@ from stripescan.api.schemas import (
     ScansPublic,
     StateMessage,
 )
-from stripescan.geometry import delaunay_surface
 from stripescan.hardware import Faults, Rig, SimulatedRig
 from stripescan.parts import Part, PartError, list_parts
 from stripescan.scan import FrameEvent, ScanConfig, ScanResult, find_ta_tb, run_scan
@@ -639,9 +638,8 @@ class ScanManager:
             mesh = self.store.file_path(run_id, "mesh.ply")
             if mesh is not None:
                 vertices, faces = _read_mesh(mesh)
-            elif result is not None and result.points.shape[0] >= 3:
-                surface = delaunay_surface(result.points)
-                vertices, faces = surface.vertices, surface.faces
+            elif result is not None and result.surface is not None:
+                vertices, faces = result.surface.vertices, result.surface.faces
             else:
                 return
         except Exception:

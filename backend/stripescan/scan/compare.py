@@ -89,10 +89,8 @@ def plot_comparison(results: list[tuple[str, ScanResult]], out_dir: Path, *, par
     fig, axes = plt.subplots(1, len(results), figsize=(4 * len(results), 3.6), squeeze=False)
     for ax, (label, res) in zip(axes[0], results, strict=True):
         pts = res.points
-        if len(pts) >= 3:
-            from stripescan.geometry import delaunay_surface
-
-            surf = delaunay_surface(pts)
+        surf = res.surface  # computed by the run: no second Delaunay here
+        if surf is not None:
             if surf.faces.shape[0]:
                 ax.tripcolor(surf.vertices[:, 0], surf.vertices[:, 1], surf.faces,
                              surf.vertices[:, 2], shading="gouraud", cmap="viridis")

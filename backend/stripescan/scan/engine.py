@@ -285,10 +285,11 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
     metrics["loop_fps"] = len(records) / loop_s if loop_s > 0 else None
     metrics["surface_s"] = surface_s
     result = ScanResult(config=config, status=status, error=error,  # type: ignore[arg-type]
-                        records=records, points=points, point_props=pprops, metrics=metrics)
+                        records=records, points=points, point_props=pprops, metrics=metrics,
+                        surface=surface)
     if recorder is not None:
         recorder.close()
-        write_outputs(result, recorder.dir, surface=surface)
+        write_outputs(result, recorder.dir)
     return result
 
 
@@ -322,6 +323,7 @@ def write_outputs(result: ScanResult, out_dir: Path, *, surface: Surface | None 
                                                "frames.csv")}
     write_ply_points(paths["cloud.ply"], result.points, properties=result.point_props,
                      binary=binary)
+    surface = surface if surface is not None else result.surface
     if surface is None and len(result.points) >= 3:
         surface = delaunay_surface(result.points)
     if surface is not None:

@@ -128,7 +128,8 @@ class ScanResult:
         points: (N, 3) float64 part-frame points, mm.
         point_props: per-point (N,) arrays: asw_px, exposure_ms, intensity, frame.
         metrics: R_eff, R_in, in_band_fraction, truth errors, coverage, ... (see metrics.py).
-        exposures: {"Ta": ..., "Tb": ...} where known.
+        surface: the Delaunay surface of the points (None with fewer than 3), a
+            ``stripescan.geometry.Surface``.
     """
 
     config: ScanConfig
@@ -138,3 +139,4 @@ class ScanResult:
     points: npt.NDArray[np.float64]
     point_props: dict[str, npt.NDArray[Any]]
     metrics: dict[str, Any] = field(default_factory=dict)
+    surface: Any = None
