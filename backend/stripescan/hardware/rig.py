@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -179,15 +179,6 @@ class SimulatedRig:
         mean_dark = np.float32(s.dark_current_e_s * 10e-3)
         return [s.digitize(np.full((s.height, s.width), mean_dark, dtype=np.float32), self._rng)
                 for _ in range(count)]
-
-    def with_part(self, part: Part) -> SimulatedRig:
-        """A rig of the same devices and calibration carrying another part."""
-        return SimulatedRig(part, sensor=self.sensor, laser=self.laser, optics=self.optics,
-                            geometry=self.geometry, faults=self.faults)
-
-    def with_faults(self, faults: Faults) -> SimulatedRig:
-        return SimulatedRig(self.part, sensor=self.sensor, laser=self.laser, optics=self.optics,
-                            geometry=self.geometry, faults=replace(faults))
 
     def capture(self, exposure_ms: float, stage_mm: float | None = None) -> Frame:
         """Take one frame (moving the stage first when ``stage_mm`` is given).

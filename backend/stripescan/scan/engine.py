@@ -64,9 +64,7 @@ class _Recorder:
         self._every = cloud_every_s
 
     def frame(self, record: FrameRecord) -> None:
-        row = [("" if v is None else (int(v) if isinstance(v, bool) else v))
-               for v in (getattr(record, k) for k in FrameRecord.CSV_FIELDS)]
-        self._writer.writerow(row)
+        self._writer.writerow(record.csv_row())
         self._csv.flush()
 
     def maybe_cloud(
@@ -336,8 +334,7 @@ def write_outputs(result: ScanResult, out_dir: Path, *, surface: Surface | None 
     w = csv.writer(buf)
     w.writerow(FrameRecord.CSV_FIELDS)
     for r in result.records:
-        w.writerow([("" if v is None else (int(v) if isinstance(v, bool) else v))
-                    for v in (getattr(r, k) for k in FrameRecord.CSV_FIELDS)])
+        w.writerow(r.csv_row())
     tmp = paths["frames.csv"].with_name(".frames.csv.tmp")
     with open(tmp, "w", newline="") as f:
         f.write(buf.getvalue())

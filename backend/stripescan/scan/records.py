@@ -92,6 +92,11 @@ class FrameRecord:
     def to_dict(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in self.CSV_FIELDS}
 
+    def csv_row(self) -> list[Any]:
+        """The frames.csv row: booleans as 0/1, a missing ASW as an empty cell."""
+        return [("" if v is None else (int(v) if isinstance(v, bool) else v))
+                for v in (getattr(self, k) for k in self.CSV_FIELDS)]
+
 
 @dataclass(frozen=True)
 class FrameEvent:
