@@ -168,6 +168,24 @@ def test_saturated_or_too_wide_frame_steps_down(name: str) -> None:
     assert state.in_band
 
 
+def test_secant_steps_on_the_wide_window_width_of_a_bright_frame() -> None:
+    """A frame at the BPNN's 31 px ceiling that carries the wide-window GF width:
+    the secant takes a secant step on it (prior intercept 3 px), the paper's
+    linear iteration ignores it and recovers by its factor."""
+    m = Measurement(asw_px=30.5, exposure_ms=20.0, saturated_fraction=1.0, wide_asw_px=73.0)
+    state, nxt = make_controller("secant").step(make_controller("secant").initial_state(20.0), m)
+    assert nxt == pytest.approx(20.0 * (10.0 - 3.0) / (73.0 - 3.0))
+    assert state.action == "iterate" and state.previous == (20.0, 73.0)
+    lin = make_controller("linear")
+    state, nxt = lin.step(lin.initial_state(20.0), m)
+    assert nxt == pytest.approx(5.0) and state.action == "recover_down"
+    # A wide width that is no wider than the band is not trusted: recovery.
+    sec = make_controller("secant")
+    odd = dataclasses.replace(m, wide_asw_px=11.0)
+    state, nxt = sec.step(sec.initial_state(20.0), odd)
+    assert nxt == pytest.approx(5.0) and state.action == "recover_down"
+
+
 def test_classify() -> None:
     assert classify(Measurement(None, 1.0), CFG) == "dark"
     assert classify(Measurement(None, 1.0, 0.95), CFG) == "bright"

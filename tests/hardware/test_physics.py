@@ -87,3 +87,21 @@ def test_profiles_of_one_part_differ_widely() -> None:
     assert all(a is not None for a in asws)
     vals = np.array(asws, dtype=float)
     assert vals.max() / vals.min() > 1.8, np.round(vals, 2)
+
+
+def test_an_over_exposed_stripe_is_not_cut_by_the_rendered_band() -> None:
+    """Only a band of rows is rendered around the stripe; it must grow with the
+    exposure, or a 10x over-exposed stripe would end in a cliff at a fixed height
+    (it used to stop at 21 rows on the matt plate). The lit extent keeps growing
+    with the exposure and the stripe fades to 0 DN before the band ends."""
+    rig = SimulatedRig(load_part("plate_matt_ceramic"), seed=3)
+    extents = []
+    for t in (4.0, 12.0, 24.0, 48.0):
+        col = rig.capture(t, 30.0).image[:, 640].astype(int)
+        lit = np.flatnonzero(col >= 70)
+        extents.append(lit[-1] - lit[0] + 1)
+        # Just outside the lit run the column falls off smoothly: no cliff from
+        # 255 (or a bright flank) straight to 0.
+        assert col[lit[0] - 1] > 0 and col[lit[-1] + 1] > 0
+    assert all(a < b for a, b in zip(extents, extents[1:], strict=False)), extents
+    assert extents[-1] > 60, extents

@@ -72,19 +72,33 @@ def test_reaches_the_band_from_ten_times_off(controller: str) -> None:
 
 
 def _frames_to_band(rig: SimulatedRig, start: float, controller: str) -> int:
-    from stripescan.control import Measurement, make_controller
-    from stripescan.stripe import measure_asw
+    from stripescan.control import make_controller
+    from stripescan.scan import measure_frame
 
     ctrl = make_controller(controller, ControlConfig())
     state = ctrl.initial_state(start)
     t = start
     for n in range(1, 20):
         frame = rig.capture(t, 30.0)
-        a = measure_asw(frame.image, interval=10).asw
-        if a is not None and 8 <= a <= 12:
+        m = measure_frame(frame.image, frame.exposure_ms, config=ctrl.config)
+        if m.asw_px is not None and 8 <= m.asw_px <= 12:
             return n - 1  # iterations after the first frame
-        state, t = ctrl.step(state, Measurement(a, frame.exposure_ms))
+        state, t = ctrl.step(state, m)
     return 99
+
+
+def test_secant_beats_linear_from_ten_times_off_both_ways() -> None:
+    """Acceptance (issue 4, item 2): from 10x too short or too long on the matt plate,
+    our controller needs fewer iterations than the linear one. From too long the
+    first frame reads ~31 px (the BPNN's ceiling); the wide-window GF width lets
+    the secant land in band in one step, where eq. 13 needs a recovery step first."""
+    rig = SimulatedRig(load_part("plate_matt_ceramic"), seed=4)
+    best = settle_exposure(rig, 30.0, start_ms=2.0)
+    assert best is not None
+    for start in (best / 10, best * 10):
+        lin = _frames_to_band(rig, start, "linear")
+        sec = _frames_to_band(rig, start, "secant")
+        assert lin <= 4 and sec < lin, (start, lin, sec)
 
 
 def test_secant_needs_fewer_frames_than_linear_on_average() -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stripescan.stripe import measure_asw
+from stripescan.stripe import measure_asw, measure_wide_asw
 
 
 def test_dark_frame_has_no_asw_and_says_why() -> None:
@@ -55,3 +55,51 @@ def test_sampling_interval_changes_asw_by_under_2_percent() -> None:
         for interval in (5, 10):
             asw = measure_asw(vf.image, interval=interval).asw
             assert asw is not None and abs(asw - base) / base < 0.02
+
+
+def test_wide_window_measures_stripes_wider_than_31_px(gaussian_frame) -> None:
+    """A stripe of 6 sigma = 48 px: the BPNN tops out near 31 px, GF on the widened
+    window recovers the true width."""
+    f = gaussian_frame(rows=300, sigma_px=8.0, amplitude=200.0, offset_dn=3.0)
+    assert measure_asw(f.image, interval=10).asw < 32.0
+    wide = measure_wide_asw(f.image, interval=10)
+    assert wide.method == "gf" and wide.effective_columns == 24
+    assert wide.asw == pytest.approx(48.0, rel=0.02)
+    # In the 31-px window's range it is the ordinary GF.
+    narrow = gaussian_frame(sigma_px=1.5, amplitude=180.0)
+    assert measure_wide_asw(narrow.image).asw == pytest.approx(
+        measure_asw(narrow.image, method="gf", interval=10).asw, rel=1e-6)
+    with pytest.raises(ValueError):
+        measure_wide_asw(f.image, max_half_window=0)
+
+
+def test_wide_window_holds_a_saturated_stripe(gaussian_frame) -> None:
+    """Clipped at 255, GF's width is wider than the core's 6 sigma (paper Fig. 3b):
+    the 31-px window cuts the flanks off and misjudges it; the widened window holds
+    the whole stripe, so widening it further changes nothing."""
+    from stripescan.stripe import extract_profiles, profile_widths
+
+    f = gaussian_frame(rows=300, sigma_px=8.0, amplitude=600.0, offset_dn=3.0)
+    wide = measure_wide_asw(f.image, interval=10).asw
+    widest = profile_widths(extract_profiles(f.image, interval=10, half_window=100), f.image,
+                            method="gf").mean()
+    cut = measure_asw(f.image, method="gf", interval=10).asw
+    assert wide > 50.0 and wide == pytest.approx(widest, rel=0.01)
+    assert abs(cut - widest) > 0.1 * widest
+
+
+def test_wide_window_width_keeps_growing_with_the_exposure() -> None:
+    """On the simulated matt plate the ASW grows about linearly with the exposure
+    (paper sec. 4); past the BPNN's 31 px ceiling the wide-window width carries on
+    along the line through the in-range widths (within 15 %)."""
+    from stripescan.hardware.rig import SimulatedRig
+    from stripescan.parts import load_part
+
+    rig = SimulatedRig(load_part("plate_matt_ceramic"), seed=2)
+    w2, w4 = (measure_asw(rig.capture(t, 30.0).image, interval=10).asw for t in (2.0, 4.0))
+    slope = (w4 - w2) / 2.0
+    for t in (12.0, 24.0):
+        image = rig.capture(t, 30.0).image
+        assert measure_asw(image, interval=10).asw < 31.5
+        expected = w4 + slope * (t - 4.0)
+        assert measure_wide_asw(image).asw == pytest.approx(expected, rel=0.15)

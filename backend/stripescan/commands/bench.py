@@ -33,12 +33,12 @@ def _time(fn: Any, repeats: int) -> float:
 
 
 def run_benchmarks(frames: int, repeats: int) -> dict[str, float]:
-    from stripescan.control import ControlConfig, Measurement, make_controller
+    from stripescan.control import ControlConfig, make_controller
     from stripescan.geometry import triangulate
     from stripescan.hardware import SimulatedRig
     from stripescan.parts import load_part
-    from stripescan.scan import ScanConfig, run_scan
-    from stripescan.stripe import extract_centers, measure_asw
+    from stripescan.scan import ScanConfig, measure_frame, run_scan
+    from stripescan.stripe import extract_centers
     from stripescan.stripe.benchmark import run_stripe_benchmarks
 
     out: dict[str, float] = {}
@@ -53,8 +53,7 @@ def run_benchmarks(frames: int, repeats: int) -> dict[str, float]:
     state = ctrl.initial_state(2.5)
 
     def per_frame() -> None:
-        a = measure_asw(frame.image, interval=10)
-        ctrl.step(state, Measurement(a.asw, frame.exposure_ms))
+        ctrl.step(state, measure_frame(frame.image, frame.exposure_ms, config=ctrl.config))
         c = extract_centers(frame.image)
         triangulate(c.columns, c.rows, rig.calibration, frame.stage_mm)
 

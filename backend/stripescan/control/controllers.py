@@ -122,11 +122,15 @@ class Measurement:
         exposure_ms: the exposure the frame was taken with, ms.
         saturated_fraction: fraction of the stripe's columns whose peak is
             saturated, 0 to 1.
+        wide_asw_px: the ASW by GF on a window that holds the whole stripe
+            (:func:`stripescan.stripe.measure_wide_asw`), px; measured only for
+            "bright" frames, whose ``asw_px`` tops out near 31 px; else None.
     """
 
     asw_px: float | None
     exposure_ms: float
     saturated_fraction: float = 0.0
+    wide_asw_px: float | None = None
 
 
 @dataclass(frozen=True)
@@ -277,6 +281,11 @@ class SecantController:
     intercept used is clamped to at most ``offset_max_frac * min(C_set, C(q))``
     (and at least -C_set), and an out-of-band step to ``max_step_ratio``.
 
+    A bright frame (the ASW at the BPNN's 31 px ceiling, or above theta_w) that
+    carries ``wide_asw_px`` is stepped on that width like any other out-of-band
+    frame: from ten times the right exposure one step lands near C_set, where
+    the recovery factor needs two or three.
+
     Unlike the paper, it keeps correcting in band: the step's ratio raised to
     ``in_band_gain`` (a damped move toward C_set; none within ``deadband_px``).
     Keeping the ASW centred as the surface changes along a scan leaves more
@@ -292,6 +301,12 @@ class SecantController:
         cfg = self.config
         t = _exposure(measurement)
         kind = classify(measurement, cfg)
+        wide = measurement.wide_asw_px
+        if kind == "bright" and wide is not None and math.isfinite(wide) and wide > cfg.band_px[1]:
+            # The stripe outgrew the 31-px window, but a wider window still measures
+            # it on the same scale: step on that width instead of a blind recovery.
+            measurement = replace(measurement, asw_px=wide)
+            kind = "out_of_band"
         if kind in ("dark", "bright"):
             if state.iterations >= cfg.max_iterations:
                 held = clamp_exposure(t, cfg)

@@ -89,19 +89,25 @@ def measure(
     *,
     floor_px: float = 1.0,
     ceiling_px: float = 31.0,
+    too_wide_px: float = 25.0,
+    wide_ceiling_px: float = 241.0,
 ) -> Measurement:
     """What the stripe measurement reports for one frame of a plant.
 
     Below ``floor_px`` no column is effective (ASW None); at ``ceiling_px`` (the
     BPNN's largest output, n = 31 px) the width stops growing and the frame counts
-    as all saturated.
+    as all saturated. A width above ``too_wide_px`` (theta_w) also comes with the wide
+    window's width (``wide_asw_px``, as the scan loop measures it), which tops
+    out at ``wide_ceiling_px`` (the widest window).
     """
     asw = plant.asw_px(exposure_ms, frame)
     if not asw >= floor_px:
         return Measurement(asw_px=None, exposure_ms=exposure_ms)
+    wide = min(asw, wide_ceiling_px) if asw > too_wide_px else None
     if asw >= ceiling_px:
-        return Measurement(asw_px=ceiling_px, exposure_ms=exposure_ms, saturated_fraction=1.0)
-    return Measurement(asw_px=asw, exposure_ms=exposure_ms)
+        return Measurement(asw_px=ceiling_px, exposure_ms=exposure_ms, saturated_fraction=1.0,
+                           wide_asw_px=wide)
+    return Measurement(asw_px=asw, exposure_ms=exposure_ms, wide_asw_px=wide)
 
 
 @dataclass(frozen=True, eq=False)

@@ -111,6 +111,39 @@ def scatter_profile(r: Array, sigma: Array, length: Array) -> Array:
     return np.sqrt(2 * np.pi) * sigma / (4.0 * length) * out
 
 
+def band_half_rows(peak_e: Array, sigma_px: Array, length_px: Array, scatter_fraction: float,
+                   sensor: SensorModel, *, limit: int = 240) -> int:
+    """Half height B of the band of rows rendered around the stripe, px.
+
+    Wide enough that whatever lies outside reads 0 DN: the Gaussian core and the
+    scattering tail must have fallen below half the black clamp, and the charge
+    that blooms past the saturated run must fit. So the band grows with the
+    exposure (a 10x over-exposed stripe is far wider than a well exposed one);
+    at least 8 rows, at most ``limit``.
+
+    Args:
+        peak_e: (N,) expected peak electrons of the core per column.
+        sigma_px: (N,) sigma of the core in the image, px.
+        length_px: (N,) scattering length in the image, px.
+        scatter_fraction: share of the light in the scattering tail.
+        sensor: gives the black clamp (in electrons), the full well and blooming.
+    """
+    if peak_e.size == 0:
+        return 8
+    floor_e = max(0.5 * sensor.black_clamp_dn / sensor.gain_dn_per_e, 1.0)
+    core = sigma_px * np.sqrt(2.0 * np.maximum(np.log(np.maximum(peak_e / floor_e, 1.0)), 8.0))
+    reach = core
+    if scatter_fraction > 0:
+        tail_e = scatter_fraction * peak_e * np.sqrt(2.0 * np.pi) * sigma_px / (2.0 * length_px)
+        reach = reach + length_px * np.maximum(np.log(np.maximum(tail_e / floor_e, 1.0)) + 1.0, 5.0)
+    if sensor.blooming > 0:
+        # All the charge above the full well, spilled at the full well, half each way.
+        total_e = peak_e * np.sqrt(2.0 * np.pi) * sigma_px
+        reach = reach + sensor.blooming * np.maximum(total_e - sensor.full_well_e, 0.0) / (
+            2.0 * sensor.full_well_e)
+    return int(np.clip(np.ceil(reach.max() + 1.0), 8, limit))
+
+
 @dataclass(frozen=True)
 class Scene:
     """Everything fixed while a part is scanned: the rig and the part."""
@@ -266,8 +299,7 @@ def render(scene: Scene, *, exposure_ms: float, stage_mm: float, rng: np.random.
 
     # 7: the band of rows around the stripe.
     fs = part.material.scatter_fraction
-    reach = 4.0 * sigma_tot + (5.0 * length_row if fs > 0 else 0.0)
-    B = int(np.clip(np.ceil(reach.max(initial=8.0)), 8, 60))
+    B = band_half_rows(e0 * sigma_row / sigma_tot, sigma_tot, length_row, fs, sensor)
     r_int = np.rint(r0).astype(np.int64)
     offs = np.arange(-B, B + 1)
     rows = r_int[None, :] + offs[:, None]

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from stripescan.control import ControlConfig, Measurement, make_controller
+from stripescan.control import ControlConfig, Measurement, classify, make_controller
 from stripescan.geometry import delaunay_surface, triangulate, write_ply_mesh, write_ply_points
 from stripescan.geometry.surface import Surface
 from stripescan.hardware.devices import DeviceError, Rig
@@ -32,7 +32,14 @@ from stripescan.hardware.rig import SimulatedRig
 from stripescan.parts import Part, load_part
 from stripescan.scan.metrics import run_metrics
 from stripescan.scan.records import FrameEvent, FrameRecord, ScanConfig, ScanResult
-from stripescan.stripe import THETA_G, extract_centers, measure_asw, smoothness
+from stripescan.stripe import (
+    THETA_G,
+    WidthMethod,
+    extract_centers,
+    measure_asw,
+    measure_wide_asw,
+    smoothness,
+)
 
 FrameCallback = Callable[[FrameEvent], None]
 
@@ -40,6 +47,27 @@ MAX_LIT_FRACTION = 0.5
 """A stripe image has a dark background: a laser line lights a few % of its pixels
 (under 4 % in every sample part at the longest exposure). A frame with more than
 this fraction of its pixels at or above THETA_G is corrupt (random noise: ~73 %)."""
+
+
+def measure_frame(image: npt.NDArray[np.uint8], exposure_ms: float, *, config: ControlConfig,
+                  method: WidthMethod = "bpnn", interval: int = 10) -> Measurement:
+    """What the controller learns from one frame.
+
+    The ASW at the sampling interval (BPNN by default), the share of the lit
+    sampled columns whose peak is saturated, and, only for a frame the
+    controller would call "bright" (the ASW above theta_w, or none on a
+    saturated frame), the ASW on a window wide enough for the whole stripe
+    (:func:`stripescan.stripe.measure_wide_asw`, a few ms).
+    """
+    asw = measure_asw(image, method=method, interval=interval).asw
+    peaks = image.max(axis=0)[::interval]
+    lit = peaks >= THETA_G
+    sat = float(np.mean(peaks[lit] >= 255)) if lit.any() else 0.0
+    m = Measurement(asw_px=asw, exposure_ms=exposure_ms, saturated_fraction=sat)
+    if classify(m, config) == "bright":
+        m = Measurement(asw_px=asw, exposure_ms=exposure_ms, saturated_fraction=sat,
+                        wide_asw_px=measure_wide_asw(image, interval=interval).asw)
+    return m
 
 
 def is_corrupt(image: npt.NDArray[np.uint8]) -> bool:
@@ -193,16 +221,15 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
             if is_corrupt(frame.image):
                 corrupt += 1  # not measured, not used, not shown to the controller
             else:
-                asw_px = measure_asw(frame.image, method=config.asw_method,
-                                     interval=config.interval).asw
-                in_band = asw_px is not None and band_lo <= asw_px <= band_hi
-                peaks = frame.image.max(axis=0)[:: config.interval]
-                lit = peaks >= THETA_G
-                sat = float(np.mean(peaks[lit] >= 255)) if lit.any() else 0.0
                 if config.mode == "adaptive":
-                    state, next_exposure = controller.step(
-                        state, Measurement(asw_px=asw_px, exposure_ms=frame.exposure_ms,
-                                           saturated_fraction=sat))
+                    m = measure_frame(frame.image, frame.exposure_ms, config=cc,
+                                      method=config.asw_method, interval=config.interval)
+                    asw_px = m.asw_px
+                    state, next_exposure = controller.step(state, m)
+                else:
+                    asw_px = measure_asw(frame.image, method=config.asw_method,
+                                         interval=config.interval).asw
+                in_band = asw_px is not None and band_lo <= asw_px <= band_hi
                 use = in_band if config.mode == "adaptive" else asw_px is not None
             cols = np.zeros(0, dtype=np.int64)
             rows = np.zeros(0)

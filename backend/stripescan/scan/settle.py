@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from stripescan.control import ControlConfig, Measurement, make_controller
+from stripescan.control import ControlConfig, make_controller
 from stripescan.hardware.devices import Rig
 from stripescan.hardware.rig import SimulatedRig
 from stripescan.parts import load_part
-from stripescan.stripe import measure_asw
+from stripescan.scan.engine import measure_frame
 
 
 def settle_exposure(rig: Rig, stage_mm: float, *, start_ms: float = 2.0,
@@ -26,10 +26,10 @@ def settle_exposure(rig: Rig, stage_mm: float, *, start_ms: float = 2.0,
     exposure = start_ms
     for _ in range(max_frames):
         frame = rig.capture(exposure, stage_mm)
-        asw = measure_asw(frame.image, interval=10)
-        if asw.asw is not None and cc.band_px[0] <= asw.asw <= cc.band_px[1]:
+        m = measure_frame(frame.image, frame.exposure_ms, config=cc, interval=10)
+        if m.asw_px is not None and cc.band_px[0] <= m.asw_px <= cc.band_px[1]:
             return frame.exposure_ms
-        state, exposure = ctrl.step(state, Measurement(asw.asw, frame.exposure_ms))
+        state, exposure = ctrl.step(state, m)
     return None
 
 

@@ -12,7 +12,13 @@ Training (torch) lives in :mod:`stripescan.stripe.train` and the simulated data
 sets in :mod:`stripescan.stripe.simdata`; neither is imported here.
 """
 
-from stripescan.stripe.asw import AswResult, WidthMethod, measure_asw, profile_widths
+from stripescan.stripe.asw import (
+    AswResult,
+    WidthMethod,
+    measure_asw,
+    measure_wide_asw,
+    profile_widths,
+)
 from stripescan.stripe.bpnn import BpnnModel, load_model, read_model, save_model
 from stripescan.stripe.centers import (
     THETA_W_PX,
@@ -44,6 +50,7 @@ __all__ = [
     "gravity_rows",
     "load_model",
     "measure_asw",
+    "measure_wide_asw",
     "mls_fit",
     "profile_widths",
     "read_model",

@@ -10,7 +10,7 @@ import numpy.typing as npt
 
 from stripescan.stripe.bpnn import BpnnModel, load_model
 from stripescan.stripe.gaussfit import column_background, gaussian_fit
-from stripescan.stripe.profiles import THETA_G, Profiles, extract_profiles
+from stripescan.stripe.profiles import HALF_WINDOW, THETA_G, Profiles, check_image, extract_profiles
 
 WidthMethod = Literal["bpnn", "gf"]
 
@@ -119,4 +119,56 @@ def measure_asw(
         sampled=profiles.sampled,
         edge_columns=int(profiles.edge.sum()),
         reason=reason,
+    )
+
+
+WIDE_MAX_HALF_WINDOW = 120
+"""Largest half window of :func:`measure_wide_asw`, px (a 241-pixel window)."""
+
+
+def measure_wide_asw(
+    image: npt.ArrayLike,
+    *,
+    interval: int = 10,
+    theta_g: float = THETA_G,
+    max_half_window: int = WIDE_MAX_HALF_WINDOW,
+) -> AswResult:
+    """ASW of an over-exposed frame: GF on a window that holds the whole stripe.
+
+    The paper's 31-pixel window, and with it the BPNN's output (at most n = 31 px),
+    stop measuring a stripe once it is wider than the window: at ten times the
+    right exposure every column reads about 31 px. GF needs no window of fixed
+    size: here each sampled column's window is widened to hold the lit extent of
+    the widest column (first to last pixel >= ``theta_g``) with 8 px to spare
+    each side, from 31 up to ``2 * max_half_window + 1`` pixels, so the fitted
+    width C* = 6 sigma keeps growing with the exposure as below 31 px
+    (docs/control.md), up to GF's bound of 6 x 20 px. Saturated samples stay in
+    the fit as in :func:`stripescan.stripe.gaussian_fit` (paper Fig. 3b). It
+    costs a GF of the sampled columns (2-10 ms), so the scan loop calls it only
+    for frames whose ASW is too wide to trust.
+
+    Returns:
+        An :class:`AswResult` with ``method`` "gf"; ``asw`` None when no column
+        is effective.
+    """
+    img = check_image(image)
+    if max_half_window < 1:
+        raise ValueError(f"max_half_window must be at least 1 px, got {max_half_window}")
+    lit = img[:, ::interval] >= theta_g
+    any_lit = lit.any(axis=0)
+    half = HALF_WINDOW
+    if any_lit.any():
+        first = np.argmax(lit, axis=0)
+        last = lit.shape[0] - 1 - np.argmax(lit[::-1], axis=0)
+        extent = int((last - first + 1)[any_lit].max())
+        half = int(np.clip(extent + 8, HALF_WINDOW, max(max_half_window, HALF_WINDOW)))
+    profiles = extract_profiles(img, theta_g=theta_g, interval=interval, half_window=half)
+    widths = profile_widths(profiles, img, method="gf")
+    asw = float(widths.mean()) if widths.size else None
+    return AswResult(
+        asw=asw, widths=widths, columns=profiles.columns, method="gf", interval=interval,
+        theta_g=float(theta_g), sampled=profiles.sampled,
+        edge_columns=int(np.count_nonzero(profiles.edge)),
+        reason=None if asw is not None else f"no effective column: no sampled column reaches "
+                                            f"theta_g = {theta_g:g}",
     )
