@@ -107,16 +107,19 @@ What this shows:
   and, on the bust, subsurface scattering in plaster), so most columns give no
   centre, as the paper's theta_w intends. A workstation would shorten the
   exposure of such a camera.
-- On the columns within theta_w the BPNN follows GF within about 1% on every
-  FabScan frame. On the plaster bust it reads about 8% narrower: its profiles
-  carry one-sided scattering pedestals and a demosaicing ripple (alternate rows
-  of the red plane) that the Gauss-Newton fit folds into sigma; the network,
-  trained on simulated and synthetic profiles, does not fully reproduce GF
-  there.
+- On the columns within theta_w the BPNN follows GF within 2% on every
+  FabScan frame and within about 3% on the plaster bust. The bust's profiles
+  sit on a broad pedestal of light scattered through the plaster (8-15% of the
+  peak at 3 to 4 sigma, on both sides) that the Gauss-Newton fit folds into
+  sigma. A network trained on the simulated and synthetic profiles alone read
+  the bust 7% narrower than GF; the training set now includes such glow
+  pedestals (`simdata.pedestal_frame`, models/MODEL_CARD.md).
 - Over all columns the BPNN's ASW clips near 30 px while GF goes on to 35-57
   px: the network's output range ends at n = 31 px (models/MODEL_CARD.md).
-  Both are far beyond the 8-12 px window, so the controller reacts the same
-  way: shorter exposure.
+  Both are far beyond the 8-12 px window. The paper's linear iteration then
+  steps the exposure down by its recovery factor; our secant controller
+  measures such a frame again by GF on a window sized to the stripe
+  (`stripescan.stripe.measure_wide_asw`) and steps on that width.
 - Raw 3dss (room light, no background subtraction): the column median that GF
   subtracts is not the light around the stripe, and the BPNN, which sees only
   the window, reads the lit surroundings as part of the stripe. Subtract a

@@ -11,6 +11,10 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
+
+from stripescan.parts import load_part
+from stripescan.scan import ScanConfig, run_scan, truth_errors
 from stripescan.scan.compare import compare_part
 
 PARTS = ["aluminum_stamped", "mickey_mouse", "brown_convex", "pink_concave"]
@@ -22,6 +26,64 @@ def pct(v: float | None) -> str:
 
 def mm(v: float | None) -> str:
     return "-" if v is None else f"{1000 * v:.1f}"
+
+
+WIDTH_BINS = ((3.0, 6.0), (6.0, 8.0), (8.0, 10.0), (10.0, 12.0), (12.0, 16.0), (16.0, 25.0))
+GRAY_BINS = ((70, 130), (130, 190), (190, 255), (255, 256))
+
+
+def _cell(err_mm: np.ndarray, mask: np.ndarray) -> str:
+    n = int(mask.sum())
+    if n < 500:
+        return "-"
+    return f"{1000 * float(np.sqrt(np.mean(err_mm[mask] ** 2))):.1f} ({n // 1000}k)"
+
+
+def accuracy_by_width(part: str, exposures: tuple[float, ...] = (0.7, 1.0, 1.4, 2.0, 2.8, 4.0,
+                                                                   5.6, 8.0),
+                      step_mm: float = 1.0) -> str:
+    """A markdown row: truth RMSE (µm) of fixed-exposure points binned by the ASW of
+    the frame they come from (eight fixed runs at 1 mm steps, ~15 s)."""
+    p = load_part(part)
+    widths, errors = [], []
+    for t in exposures:
+        r = run_scan(ScanConfig(part=part, mode="fixed", exposure_ms=t, step_mm=step_mm))
+        e = truth_errors(r.points, p)
+        ok = np.isfinite(e)
+        widths.append(r.point_props["asw_px"][ok])
+        errors.append(e[ok])
+    w, e = np.concatenate(widths), np.concatenate(errors)
+    return f"| {part} | " + " | ".join(_cell(e, (w >= lo) & (w < hi)) for lo, hi in WIDTH_BINS) + " |"
+
+
+def accuracy_by_gray(part: str, run_dir: Path) -> str:
+    """A markdown row: truth RMSE (µm) of one run's points by the gray value at the
+    centre (cloud.ply's intensity), read back from the run's cloud.ply."""
+    from plyfile import PlyData
+
+    v = PlyData.read(str(run_dir / "cloud.ply"))["vertex"]
+    pts = np.column_stack([v["x"], v["y"], v["z"]])
+    e = truth_errors(pts, load_part(part))
+    gray = np.asarray(v["intensity"], dtype=np.int64)
+    ok = np.isfinite(e)
+    e, gray = e[ok], gray[ok]
+    return (f"| {part} | {run_dir.name} | "
+            + " | ".join(_cell(e, (gray >= lo) & (gray < hi)) for lo, hi in GRAY_BINS) + " |")
+
+
+def low_set_point(part: str, ta_rmse_mm: float, target_px: float = 7.0,
+                  band_px: tuple[float, float] = (5.5, 8.5)) -> str:
+    """A markdown row: both controllers' truth RMSE with a set point below the paper's,
+    against the part's fixed Ta run."""
+    p = load_part(part)
+    cells = []
+    for controller in ("linear", "secant"):
+        r = run_scan(ScanConfig(part=part, mode="adaptive", controller=controller,
+                                exposure_ms=2.5, target_px=target_px, band_px=band_px))
+        e = truth_errors(r.points, p)
+        cells.append(f"{1000 * float(np.sqrt(np.nanmean(e ** 2))):.1f} "
+                     f"({pct(r.metrics['in_band_fraction'])} in band)")
+    return f"| {part} | {1000 * ta_rmse_mm:.1f} | " + " | ".join(cells) + " |"
 
 
 def main(out: Path, runs: Path) -> Path:
@@ -48,9 +110,15 @@ def main(out: Path, runs: Path) -> Path:
             "truth RMSE adaptive < Ta and Tb": ad["truth_rmse_mm"] < min(ta["truth_rmse_mm"],
                                                                          tb["truth_rmse_mm"]),
             "R_in adaptive": ad["R_in"],
+            "Ta truth RMSE": ta["truth_rmse_mm"],
         })
     (runs / "checks.json").write_text(json.dumps(checks, indent=2))
-    keys = [k for k in checks[0] if k not in ("part", "R_in adaptive")]
+    width_rows = [accuracy_by_width(part) for part in ("pink_concave", "mickey_mouse")]
+    gray_rows = [accuracy_by_gray("pink_concave", runs / "pink_concave" / label)
+                 for label in ("Ta", "adaptive", "adaptive_secant")]
+    ta_rmse = {c["part"]: c["Ta truth RMSE"] for c in checks}
+    low_rows = [low_set_point(part, ta_rmse[part]) for part in ("pink_concave", "mickey_mouse")]
+    keys = [k for k in checks[0] if k not in ("part", "R_in adaptive", "Ta truth RMSE")]
     check_rows = ["| part | " + " | ".join(keys) + " | R_in (linear) |",
                   "| --- |" + " --- |" * (len(keys) + 1)]
     for c in checks:
@@ -87,13 +155,44 @@ start, the top of the ramp and the bead: there a profile mixes bright and dim
 columns, and as the exposure rises newly effective dim columns (narrow) hold the
 mean width down, so ASW(T) is flat or even jumps; and eq. 13 stops iterating as
 soon as a frame is in band, so the ASW hovers at the band's edge and noise pushes
-it out. Our controller keeps the ASW centred in band and reaches 90%. The truth
-RMSE of the adaptive cloud is below both fixed runs' where Ta and Tb differ a
-lot (stamped, convex), but not on the concave and Mickey parts, where Ta is within
-a factor 1.2 to 1.7 of the adaptive exposures: in this simulated sensor the most
-accurate centres come from stripes just below saturation (about 6 to 8 px), a
-little under the paper's 10 px target, so the shorter fixed exposure can win by
-about a micrometre.
+it out. Our controller keeps the ASW centred in band and stays above 90%.
+
+The truth RMSE of the adaptive cloud is below both fixed runs' where Ta and Tb
+differ a lot (stamped, convex), but not on the concave and Mickey parts, where
+Ta is within a factor 1.2 to 1.7 of the adaptive exposures. Two measurements
+say why. First, the accuracy of a frame's centres against the width of its
+stripe (fixed runs at 0.7 to 8 ms, 1 mm steps; truth RMSE in µm, points in
+thousands):
+
+| part | ASW 3-6 px | 6-8 | 8-10 | 10-12 | 12-16 | 16-25 |
+| --- | --- | --- | --- | --- | --- | --- |
+{chr(10).join(width_rows)}
+
+In this simulated sensor the most accurate centres come from stripes of 6 to
+10 px: the error rises once the stripe's core saturates (at about 8 px on the
+resins; gray gravity on a clipped, bloomed top), while speckle, the largest
+error term below saturation, is relative to the signal, so a narrow stripe is
+hardly worse. The paper's set point, 10 px, is at the upper end of that range,
+and a fixed exposure that keeps a gently varying part at 6 to 9 px can beat it.
+Second, by the gray value at the stripe's centre on the concave part (cloud.ply's
+intensity of the three runs above; 255: a saturated core):
+
+| part | run | gray 70-129 | 130-189 | 190-254 | 255 |
+| --- | --- | --- | --- | --- | --- |
+{chr(10).join(gray_rows)}
+
+The adaptive runs' exposures are longer than Ta's (3.4 against 2.0 ms): more of
+their centres are saturated, and at the same centre gray they are less accurate
+as well (their stripes are wider: the scattering tail rises above the black
+clamp with the exposure).
+The favourite width is a property of the sensor, not a constant: with a set
+point of 7 px (band 5.5 to 8.5 px, the width at which this sensor's core starts
+to saturate; `ScanConfig.target_px` and `band_px`), the adaptive runs beat the
+fixed Ta run on both parts (truth RMSE, µm):
+
+| part | fixed Ta | linear, C_set 7 px | secant, C_set 7 px |
+| --- | --- | --- | --- |
+{chr(10).join(low_rows)}
 
 Plots per part: `results_<part>_asw_traces.png` (ASW along the scan with the
 band, Fig. 13b), `results_<part>_r_eff.png` (Fig. 16), `results_<part>_r_in.png`

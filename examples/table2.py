@@ -92,9 +92,11 @@ profile): the simulated under-exposed stripe (ASW 5 px) still peaks far above
 the sensor's noise, and speckle, which dominates, is relative to the signal. The
 paper's under-exposed frames were noisier and broken; that part of Table 2 is
 not reproduced by this sensor model.
-Steger's centres are smoother still, and over-exposure hurts them least (its
-smoothing scale grows with the stripe width); it is the more accurate option
-in `stripescan centers --method steger`, at a few ms a frame.
+Steger's centres are smoother still, and their mean residual (AVR) is smallest
+on over-exposed stripes (its smoothing scale grows with the stripe width),
+though a few outliers can lift its RMSE there (RMSE three times AVR); it is
+the more accurate option in `stripescan centers --method steger`, at a few ms
+a frame.
 
 ![Fig. 12](fig12_centres.png)
 """)

@@ -59,6 +59,23 @@ def test_table1_bpnn_within_2_percent_of_gf_on_held_out_stripes() -> None:
         assert abs(nn.asw - gf.asw) / gf.asw < 0.02, vf.stripe
 
 
+def test_bpnn_follows_gf_on_glow_pedestals_it_never_saw() -> None:
+    """Stripes on a broad glow pedestal (simdata.pedestal_frame, a seed outside the
+    training set's 5000..5019): GF folds the pedestal into its width and the
+    network follows it, on the columns within theta_w, within 1.5% (measured: 0.2%;
+    the model trained without such profiles missed by 2-3%)."""
+    from stripescan.stripe import THETA_W_PX
+    from stripescan.stripe.simdata import pedestal_frame
+
+    for seed in (123, 456):
+        image = pedestal_frame(seed=seed, cols=400)
+        gf = measure_asw(image, method="gf")
+        nn = measure_asw(image, method="bpnn")
+        within = gf.widths <= THETA_W_PX
+        assert within.sum() > 300
+        assert abs(nn.widths[within].mean() / gf.widths[within].mean() - 1) < 0.015
+
+
 def test_output_range_stops_at_n(gaussian_frame) -> None:
     frame = gaussian_frame(sigma_px=6.0, amplitude=50000.0)  # far over-exposed, GF far above 31
     gf = measure_asw(frame.image, method="gf")

@@ -26,13 +26,15 @@ def _image(name: str) -> np.ndarray:
 
 
 @pytest.mark.parametrize(("name", "tolerance"),
-                         [("fabscan_000", 0.05), ("fabscan_050", 0.05), ("3dss", 0.10)])
+                         [("fabscan_000", 0.05), ("fabscan_050", 0.05), ("3dss", 0.05)])
 def test_bpnn_mean_width_follows_gf_within_theta_w(name: str, tolerance: float) -> None:
-    """Acceptance 6: on columns whose GF width is within theta_w = 25 px.
+    """Acceptance 6: on columns whose GF width is within theta_w = 25 px, the BPNN's
+    mean width within 5% of GF's (measured: FabScan under 1%, the plaster bust
+    about 3%, docs/real_images.md).
 
-    The plaster bust (3dss) has one-sided scattering pedestals and demosaicing
-    ripple that GF folds into its width; the BPNN reads it narrower (about 8%,
-    see docs/real_images.md), hence its wider tolerance.
+    The plaster bust (3dss) sits on a broad glow pedestal that GF folds into its
+    width; the shipped model learnt it from `simdata.pedestal_frame` profiles
+    (without them it read 7% narrower).
     """
     image = _image(name)
     gf = measure_asw(image, method="gf")

@@ -58,6 +58,11 @@ def run_benchmarks(frames: int, repeats: int) -> dict[str, float]:
         triangulate(c.columns, c.rows, rig.calibration, frame.stage_mm)
 
     out["per_frame_processing_ms"] = _time(per_frame, repeats)
+    # A 10x over-exposed frame: the secant controller's extra wide-window GF.
+    bright = rig.capture(25.0, 30.0)
+    out["bright_frame_measurement_ms"] = _time(
+        lambda: measure_frame(bright.image, bright.exposure_ms, config=ctrl.config),
+        max(repeats // 10, 10))
     part = load_part("plate_matt_ceramic")
     lo = part.scan_range_mm[0]
     cfg = ScanConfig(part="plate_matt_ceramic", mode="adaptive", exposure_ms=2.5,

@@ -66,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
             print(text, file=sys.stderr, flush=True)
 
     parts = MATERIAL_PLATES[:2] if args.quick else TRAINING_PARTS
-    exposures, stages, synthetic_frames = (8, 1, 1) if args.quick else (22, 3, 20)
+    exposures, stages, synthetic_frames, pedestal_frames = (
+        (8, 1, 1, 1) if args.quick else (22, 3, 20, 20))
     epochs = min(args.epochs, 3) if args.quick else args.epochs
     t0 = time.perf_counter()
     data = training_set(
@@ -75,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
         exposures=exposures,
         stages=stages,
         synthetic_frames=synthetic_frames,
+        pedestal_frames=pedestal_frames,
     )
     data_s = time.perf_counter() - t0
     say(f"training data: {data.widths_px.size} profiles from {len(data.frames)} frames "
@@ -89,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     )
     verification = verify_model(model, seed=args.seed)
     widths = data.widths_px
-    synthetic = np.array([data.frames[i][0] == "synthetic" for i in data.frame], dtype=bool)
+    source = np.array([data.frames[i][0] for i in data.frame])
     summary: dict[str, Any] = {
         "model": "bpnn.npz",
         "seed": args.seed,
@@ -101,7 +103,9 @@ def run(args: argparse.Namespace) -> int:
             "frames": len(data.frames),
             "synthetic_frames": synthetic_frames,
             "profiles": int(widths.size),
-            "synthetic_profiles": int(synthetic.sum()),
+            "synthetic_profiles": int((source == "synthetic").sum()),
+            "pedestal_frames": pedestal_frames,
+            "pedestal_profiles": int((source == "pedestal").sum()),
             "seconds": round(data_s, 1),
             "width_percentiles_px": {
                 str(q): round(float(np.percentile(widths, q)), 2) for q in (0, 5, 25, 50, 75, 95, 100)
@@ -198,7 +202,7 @@ inference in `stripescan.stripe.bpnn`, torch only for training.
   ({', '.join(d['parts'])}), each swept in exposure over the camera's range
   ({d['exposures_per_sweep']} log-spaced steps, until far beyond saturation) at
   {d['stage_positions']} stage positions; one effective column (peak >= theta_g = 70)
-  in six per frame.
+  in four per frame.
 - Synthetic profiles (`simdata.synthetic_frame`, {d['synthetic_frames']} frames of
   1000 columns, every effective column): {d['synthetic_profiles']} profiles of shapes
   the simulated optics never make but real cameras do: wide unsaturated
@@ -206,6 +210,13 @@ inference in `stripescan.stripe.bpnn`, torch only for training.
   lopsided flanks, tops clipped below 255 (a saturated channel after a
   background subtraction). Without them the network missed GF by 6-9% on the
   real FabScan frames; with them, by about 1% (docs/real_images.md).
+- Glow pedestals (`simdata.pedestal_frame`, {d['pedestal_frames']} frames of 1000
+  columns): {d['pedestal_profiles']} profiles of a core on a broad pedestal of light
+  scattered far through the material (3-30% of the peak, 4-40 px long, one or
+  both sides), with speckle, and one simulated column in four instead of six
+  so the simulated stripes keep their weight. Without them the network read
+  the real plaster bust (3dss_laser.png) 7% narrower than GF; with them, about
+  3% (GF folds the pedestal into sigma, and the network learns to).
 - {d['frames']} frames, {d['profiles']} profiles in all; 10% held back for validation.
 - Targets: the GF reference width C* = 6 sigma (Gauss-Newton, eq. 4-8, dark
   level subtracted), clipped to 0.985 n = 30.5 px. Width percentiles (0, 5, 25, 50,

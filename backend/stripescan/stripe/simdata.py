@@ -137,14 +137,16 @@ def training_frames(
 def training_set(
     *,
     seed: int = 0,
-    column_step: int = 6,
+    column_step: int = 4,
     parts: tuple[str, ...] = TRAINING_PARTS,
     exposures: int = 22,
     stages: int = 3,
     synthetic_frames: int = 20,
+    pedestal_frames: int = 20,
 ) -> TrainingSet:
     """Profiles of every ``column_step``-th effective column of :func:`training_frames`,
-    and of every effective column of ``synthetic_frames`` synthetic frames.
+    and of every effective column of ``synthetic_frames`` synthetic frames and
+    ``pedestal_frames`` glow-pedestal frames.
 
     Args:
         seed: simulator seed (frames are reproducible from it).
@@ -152,6 +154,7 @@ def training_set(
             are nearly the same profile); the offset changes from frame to frame.
         parts, exposures, stages: the sweep, as :func:`training_frames`.
         synthetic_frames: frames of :func:`synthetic_frame` added, every column used.
+        pedestal_frames: frames of :func:`pedestal_frame` added, every column used.
 
     Returns:
         The :class:`TrainingSet` (profiles whose GF did not converge are left out).
@@ -166,9 +169,13 @@ def training_set(
             ("synthetic", 0.0, 0.0, synthetic_frame(seed=seed + 1 + k))
             for k in range(synthetic_frames)
         ),
+        (
+            ("pedestal", 0.0, 0.0, pedestal_frame(seed=seed + 5000 + k))
+            for k in range(pedestal_frames)
+        ),
     )
     for i, (name, exposure_ms, stage_mm, image) in enumerate(frames_iter):
-        step = 1 if name == "synthetic" else column_step
+        step = 1 if name in ("synthetic", "pedestal") else column_step
         profiles = extract_profiles(image)
         pick = np.arange(i % step, profiles.columns.size, step)
         sub = Profiles(
@@ -201,7 +208,8 @@ def synthetic_frame(
     Each column: a Gaussian core (sigma 0.6-5 px, log-uniform; peak 40-4000 DN
     above the dark level, log-uniform), in a third a wider Gaussian skirt
     (1.5-4 x sigma, up to 30% of the peak; haze), in another third an
-    exponential one (1-8 px each side, up to 30%; subsurface scattering),
+    exponential one (1-30 px each side, log-uniform, up to 30%; subsurface
+    scattering, glow),
     either skirt often lopsided (the far side 0, 0.3 or 3 times the near one),
     in a third lopsided flanks (sigma ratio 0.7-1.4), a dark level of 0-8 DN,
     read noise of 0.5-3 DN and shot noise, then clipped at 255 (or, in a
@@ -223,8 +231,10 @@ def synthetic_frame(
     skirt = np.where(d < 0, skirt, skirt * rng.choice([1.0, 0.0, 0.3, 3.0], cols))
     wide = sigma * rng.uniform(1.5, 4.0, cols)
     gauss_skirt = np.exp(-0.5 * (d / wide) ** 2)
-    # subsurface scattering: an exponential tail, each side its own length
-    length = np.where(d < 0, rng.uniform(1.0, 8.0, cols), rng.uniform(1.0, 8.0, cols))
+    # subsurface scattering or glow: an exponential tail, each side its own length,
+    # log-uniform 1-30 px (a plaster bust's glow runs past the 31-px window)
+    length = np.exp(np.where(d < 0, rng.uniform(0.0, np.log(30.0), cols),
+                             rng.uniform(0.0, np.log(30.0), cols)))
     exp_skirt = np.exp(-np.abs(d) / length)
     profile = profile + skirt * np.where(kind < 0.35, gauss_skirt, exp_skirt)
     signal = peak * profile
@@ -233,6 +243,36 @@ def synthetic_frame(
     image = dark + signal + rng.normal(0.0, 1.0, signal.shape) * rng.uniform(0.5, 3.0, cols)
     top = np.where(rng.random(cols) < 0.25, rng.uniform(120.0, 255.0, cols), 255.0)
     return np.round(np.clip(image, 0.0, top)).astype(np.uint8)
+
+
+def pedestal_frame(
+    *, cols: int = 1000, rows: int = 200, seed: int = 0
+) -> npt.NDArray[np.uint8]:
+    """(rows, cols) uint8 frame of stripes on a broad glow pedestal, one per column.
+
+    Real stripes on plaster, skin or wax (the 3DScanScience bust in
+    docs/real_images.md) sit on a pedestal of light scattered far through the
+    material: 3-30% of the peak, decaying over 4-40 px, so it still lifts both
+    ends of the 31-pixel window, which GF folds into its width. Each column: a
+    Gaussian core (sigma 0.8-5 px, log-uniform; peak 60-600 DN, log-uniform, so
+    mostly unsaturated), an exponential pedestal on one side and, in most
+    columns, on the other too (each its own length), speckle of contrast 0-25%,
+    read noise of 0.5-3 DN, clipped at 255 and rounded.
+    """
+    rng = np.random.default_rng(seed)
+    d = np.arange(rows, dtype=np.float64)[:, None] - (rows / 2 + rng.uniform(-0.5, 0.5, cols))
+    sigma = np.exp(rng.uniform(np.log(0.8), np.log(5.0), cols))
+    peak = np.exp(rng.uniform(np.log(60.0), np.log(600.0), cols))
+    level = rng.uniform(0.03, 0.3, cols)
+    near = np.exp(rng.uniform(np.log(4.0), np.log(40.0), cols))
+    far = np.exp(rng.uniform(np.log(4.0), np.log(40.0), cols))
+    far_share = rng.choice([0.0, 0.5, 1.0, 1.0], cols)
+    pedestal = level * np.where(d < 0, np.exp(d / near), far_share * np.exp(-d / far))
+    profile = np.exp(-0.5 * (d / sigma) ** 2) + pedestal
+    speckle = rng.uniform(0.0, 0.25, cols)
+    signal = peak * profile * np.maximum(1.0 + speckle * rng.standard_normal(profile.shape), 0.0)
+    image = signal + rng.normal(0.0, 1.0, signal.shape) * rng.uniform(0.5, 3.0, cols)
+    return np.round(np.clip(image, 0.0, 255.0)).astype(np.uint8)
 
 
 @dataclass(frozen=True)
