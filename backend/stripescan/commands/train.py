@@ -251,9 +251,11 @@ check on real camera frames.
   limit for GF: it cannot see the flanks of a stripe much wider than the window.
 - What the workstation does with wider stripes: they are beyond theta_w = 25 px,
   so they give no centre point (`extract_centers` skips them); a frame made of
-  them has an ASW that clips near 30 px, far above the 8-12 px window, so the
-  controller treats it as over-exposed and shortens the exposure (the linear
-  iteration T * 10 / C_avr cuts it to a third or less) until the ASW is measurable.
+  them has an ASW that clips near 30 px, far above the 8-12 px window. The
+  paper's linear iteration then divides the exposure by at least its recovery
+  factor of 4; our secant controller measures such a frame again by GF on a
+  window sized to the stripe (`stripe.measure_wide_asw`: up to 241 px, widths
+  up to 120 px) and steps on that width (docs/control.md).
 - Trained on the simulator's sensor (black level 3 DN, 8-bit): on a camera with
   another dark level, subtract a laser-off frame (`--background`) first.
 - Profiles within 15 rows of the top or bottom edge see black (0) beyond the
