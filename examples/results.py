@@ -1,7 +1,8 @@
 """Fixed (Ta, Tb) vs adaptive scans of the paper's four parts -> docs/results.md.
 
 Run: .venv/bin/python examples/results.py [--out docs] [--runs DIR]
-(about 10 minutes on a 2-core machine: 4 parts x 4 full scans, plots included).
+(3 to 10 minutes on a 2-core machine: 4 parts x 4 full scans, plots included,
+and the accuracy studies of "Reading the checks").
 """
 
 from __future__ import annotations
@@ -168,9 +169,10 @@ thousands):
 | --- | --- | --- | --- | --- | --- | --- |
 {chr(10).join(width_rows)}
 
-In this simulated sensor the most accurate centres come from stripes of 6 to
-10 px: the error rises once the stripe's core saturates (at about 8 px on the
-resins; gray gravity on a clipped, bloomed top), while speckle, the largest
+In this simulated sensor the most accurate centres come from stripes narrower
+than 10 px (best at 6 to 8 px): the error rises once the stripe's core
+saturates (at about 8 px on the resins; gray gravity on a clipped, bloomed
+top), while speckle, the largest
 error term below saturation, is relative to the signal, so a narrow stripe is
 hardly worse. The paper's set point, 10 px, is at the upper end of that range,
 and a fixed exposure that keeps a gently varying part at 6 to 9 px can beat it.
@@ -187,8 +189,9 @@ as well (their stripes are wider: the scattering tail rises above the black
 clamp with the exposure).
 The favourite width is a property of the sensor, not a constant: with a set
 point of 7 px (band 5.5 to 8.5 px, the width at which this sensor's core starts
-to saturate; `ScanConfig.target_px` and `band_px`), the adaptive runs beat the
-fixed Ta run on both parts (truth RMSE, µm):
+to saturate; `ScanConfig.target_px` and `band_px`), our secant controller beats
+the fixed Ta run on both parts, and the linear iteration does on the Mickey
+part (truth RMSE, µm):
 
 | part | fixed Ta | linear, C_set 7 px | secant, C_set 7 px |
 | --- | --- | --- | --- |

@@ -46,8 +46,9 @@ def test_too_few_neighbours_give_nan() -> None:
 @pytest.mark.parametrize("part_name", ["pink_concave", "brown_convex"])
 def test_over_exposed_stripes_are_roughest(part_name: str) -> None:
     """Paper Table 2, as far as this sensor model reproduces it: over-exposed centre
-    lines (ASW 22 px) are the least smooth, averaged over three profiles. (Well and
-    under-exposed lines come out about equally smooth here: docs/table2.md.)"""
+    lines (ASW 22 px) are the least smooth, averaged over three profiles. (Well-exposed
+    lines beat under-exposed ones on the concave part only, and 7 px lines beat
+    both: docs/table2.md.)"""
     from stripescan.hardware import SimulatedRig
     from stripescan.parts import load_part
     from stripescan.stripe.simdata import find_exposure_ms
