@@ -14,9 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from stripescan.hardware import SimulatedRig
 from stripescan.parts import load_part
 from stripescan.scan import ScanConfig, run_scan, truth_errors
 from stripescan.scan.compare import compare_part
+from stripescan.scan.setpoint import find_set_point
 
 PARTS = ["aluminum_stamped", "mickey_mouse", "brown_convex", "pink_concave"]
 
@@ -72,24 +74,35 @@ def accuracy_by_gray(part: str, run_dir: Path) -> str:
             + " | ".join(_cell(e, (gray >= lo) & (gray < hi)) for lo, hi in GRAY_BINS) + " |")
 
 
-def low_set_point(part: str, ta_rmse_mm: float, target_px: float = 7.0,
-                  band_px: tuple[float, float] = (5.5, 8.5)) -> str:
-    """A markdown row: both controllers' truth RMSE with a set point below the paper's,
-    against the part's fixed Ta run."""
+def measured_set_point(part: str, by_label: dict[str, dict]) -> tuple[str, dict[str, bool]]:
+    """A markdown row, and which controllers beat both fixed runs: the set point `stripescan setpoint` measures for the part, and
+    both controllers' runs with it, against the part's Ta and paper-band runs."""
     p = load_part(part)
-    cells = []
+    lo, hi = p.scan_range_mm
+    study = find_set_point(SimulatedRig(p, seed=0), [lo + f * (hi - lo) for f in (0.3, 0.5, 0.7)])
+    runs = {}
     for controller in ("linear", "secant"):
-        r = run_scan(ScanConfig(part=part, mode="adaptive", controller=controller,
-                                exposure_ms=2.5, target_px=target_px, band_px=band_px))
+        r = run_scan(ScanConfig(part=part, mode="adaptive", controller=controller, exposure_ms=2.5,
+                                target_px=study.favourite_px, band_px=study.band_px))
         e = truth_errors(r.points, p)
-        cells.append(f"{1000 * float(np.sqrt(np.nanmean(e ** 2))):.1f} "
-                     f"({pct(r.metrics['in_band_fraction'])} in band)")
-    return f"| {part} | {1000 * ta_rmse_mm:.1f} | " + " | ".join(cells) + " |"
+        runs[controller] = (float(np.sqrt(np.nanmean(e ** 2))), r.metrics["R_eff"],
+                            r.metrics["coverage"], r.metrics["in_band_fraction"])
+    ta, ad, ours = by_label["Ta"], by_label["adaptive"], by_label["adaptive_secant"]
+    fixed = min(ta["truth_rmse_mm"], by_label["Tb"]["truth_rmse_mm"])
+    wins = {name: runs[name][0] < fixed for name in runs}
+    return (f"| {part} | {study.favourite_px:g} ({study.band_px[0]:g}-{study.band_px[1]:g}) | "
+            f"{mm(ta['truth_rmse_mm'])} | {mm(ad['truth_rmse_mm'])} / {mm(ours['truth_rmse_mm'])} | "
+            f"{mm(runs['linear'][0])} / {mm(runs['secant'][0])} | "
+            f"{pct(ad['R_eff'])} / {pct(ours['R_eff'])} | "
+            f"{pct(runs['linear'][1])} / {pct(runs['secant'][1])} | "
+            f"{pct(ours['coverage'])} | {pct(runs['secant'][2])} | "
+            f"{pct(runs['linear'][3])} / {pct(runs['secant'][3])} |"), wins
 
 
 def main(out: Path, runs: Path) -> Path:
     rows = []
     checks = []
+    runs_by_part: dict[str, dict[str, dict]] = {}
     for part in PARTS:
         payload = compare_part(part, runs / part)
         for name in ("asw_traces.png", "r_eff.png", "r_in.png", "surfaces.png"):
@@ -97,6 +110,7 @@ def main(out: Path, runs: Path) -> Path:
             if src.exists():
                 shutil.copy(src, out / f"results_{part}_{name}")
         by = {r["label"]: r for r in payload["runs"]}
+        runs_by_part[part] = by
         for r in payload["runs"]:
             rows.append(f"| {part} | {r['label']} | {r['exposure_ms']:.3f} | {pct(r['R_eff'])} | "
                         f"{pct(r['R_in'])} | {pct(r['in_band_fraction'])} | {r['points']} | "
@@ -111,15 +125,19 @@ def main(out: Path, runs: Path) -> Path:
             "truth RMSE adaptive < Ta and Tb": ad["truth_rmse_mm"] < min(ta["truth_rmse_mm"],
                                                                          tb["truth_rmse_mm"]),
             "R_in adaptive": ad["R_in"],
-            "Ta truth RMSE": ta["truth_rmse_mm"],
         })
     (runs / "checks.json").write_text(json.dumps(checks, indent=2))
     width_rows = [accuracy_by_width(part) for part in ("pink_concave", "mickey_mouse")]
     gray_rows = [accuracy_by_gray("pink_concave", runs / "pink_concave" / label)
                  for label in ("Ta", "adaptive", "adaptive_secant")]
-    ta_rmse = {c["part"]: c["Ta truth RMSE"] for c in checks}
-    low_rows = [low_set_point(part, ta_rmse[part]) for part in ("pink_concave", "mickey_mouse")]
-    keys = [k for k in checks[0] if k not in ("part", "R_in adaptive", "Ta truth RMSE")]
+    set_point = [measured_set_point(part, runs_by_part[part]) for part in PARTS]
+    set_point_rows = [row for row, _ in set_point]
+    wins = {name: sum(w[name] for _, w in set_point) for name in ("linear", "secant")}
+    set_point_summary = (
+        f"With the measured set point our secant controller's cloud is more accurate than "
+        f"both fixed runs on {wins['secant']} of {len(PARTS)} parts, the linear iteration's "
+        f"on {wins['linear']}")
+    keys = [k for k in checks[0] if k not in ("part", "R_in adaptive")]
     check_rows = ["| part | " + " | ".join(keys) + " | R_in (linear) |",
                   "| --- |" + " --- |" * (len(keys) + 1)]
     for c in checks:
@@ -187,15 +205,22 @@ The adaptive runs' exposures are longer than Ta's (3.4 against 2.0 ms): more of
 their centres are saturated, and at the same centre gray they are less accurate
 as well (their stripes are wider: the scattering tail rises above the black
 clamp with the exposure).
-The favourite width is a property of the sensor, not a constant: with a set
-point of 7 px (band 5.5 to 8.5 px, the width at which this sensor's core starts
-to saturate; `ScanConfig.target_px` and `band_px`), our secant controller beats
-the fixed Ta run on both parts, and the linear iteration does on the Mickey
-part (truth RMSE, µm):
+The favourite width is a property of the sensor, not a constant. `stripescan
+setpoint` measures it without ground truth, as the width whose centre lines are
+smoothest on three profiles of the part (docs/control.md), and recommends a band
+of +-20 % around it. Scanning with it (both controllers; µm, R_eff, coverage of
+the scanned area, share of frames in the new band):
 
-| part | fixed Ta | linear, C_set 7 px | secant, C_set 7 px |
-| --- | --- | --- | --- |
-{chr(10).join(low_rows)}
+| part | set point (band), px | truth RMSE, Ta | at 10 px: linear / secant | at the set point: linear / secant | R_eff at 10 px | R_eff at the set point | coverage at 10 px (secant) | coverage at the set point (secant) | in band at the set point |
+| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |
+{chr(10).join(set_point_rows)}
+
+{set_point_summary}.
+The price is integrity: narrower stripes leave more dim columns below theta_g, so R_eff and the coverage fall where the part's
+brightness varies most. The paper's 10 px favours complete surfaces, this
+sensor's favourite the accuracy of the points that are there; an operator
+chooses per job (`--target-px`, `--band-px`, or the API's `target_px` and
+`band_px`).
 
 Plots per part: `results_<part>_asw_traces.png` (ASW along the scan with the
 band, Fig. 13b), `results_<part>_r_eff.png` (Fig. 16), `results_<part>_r_in.png`

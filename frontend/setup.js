@@ -13,7 +13,7 @@ const LIMITS = {
   exposure_ms: [0.05, 50],
   step_mm: [0.02, 5],
   speed_mm_s: [0.5, 100],
-  band_px: [1, 31],
+  band_px: [1, 25], // high strictly below theta_w = 25 px
 };
 
 export class SetupForm {
@@ -113,7 +113,13 @@ export class SetupForm {
     const lo = this._number("band-lo", { range: LIMITS.band_px, label: "Band low" });
     const hi = this._number("band-hi", { range: LIMITS.band_px, label: "Band high" });
     if (!(lo < hi)) throw new FormError("band-hi", `Band: low (${lo}) must be below high (${hi})`);
+    if (hi >= LIMITS.band_px[1]) {
+      throw new FormError("band-hi", `Band high: must be below theta_w = ${LIMITS.band_px[1]} px, got ${hi}`);
+    }
     const target = this._number("target-px", { range: [lo, hi], label: "Target" });
+    if (!(lo < target && target < hi)) {
+      throw new FormError("target-px", `Target: must lie strictly inside the band ${lo}–${hi}, got ${target}`);
+    }
     const label = this._input("label").value.trim();
     if (label.length > 80) throw new FormError("label", "Label: at most 80 characters");
     return {

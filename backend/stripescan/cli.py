@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "serve": "run the workstation (API, operator UI, 3D view) on 127.0.0.1",
     "scan": "run one headless scan and write cloud.ply, mesh.ply, report.json, frames.csv",
     "compare": "run Ta, Tb and adaptive scans of one part and write compare.json and plots",
+    "setpoint": "measure this sensor's favourite stripe width (set point and band) on a part",
     "asw": "average stripe width of stripe image files (simulated or real)",
     "centers": "sub-pixel stripe centres of stripe image files",
     "render": "render one simulated frame of a sample part to a PNG",

@@ -82,10 +82,14 @@ def test_unknown_part_is_404_with_the_known_ones(client: TestClient) -> None:
     [
         ({"exposure_ms": 100.0}, "exposure_ms", "less than or equal to 50"),
         ({"exposure_ms": 0.01}, "exposure_ms", "greater than or equal to 0.05"),
-        ({"band_px": [12, 8]}, "band_px", "must be ordered [lo, hi] with 1 <= lo < hi <= 31 px, "
-                                          "got [12, 8]"),
+        ({"band_px": [12, 8]}, "band_px", "must be ordered [lo, hi] with 1 <= lo < hi < 25 px "
+                                          "(theta_w), got [12, 8]"),
         ({"band_px": [8, 40]}, "band_px", "got [8, 40]"),
-        ({"target_px": 20}, "target_px", "must lie within band_px [8, 12], got 20"),
+        # A band reaching theta_w, or a set point on the band's edge, used to be
+        # accepted and then failed the run in the controller.
+        ({"band_px": [8, 28]}, "band_px", "got [8, 28]"),
+        ({"target_px": 20}, "target_px", "must lie strictly inside band_px [8, 12], got 20"),
+        ({"target_px": 12}, "target_px", "must lie strictly inside band_px [8, 12], got 12"),
         ({"label": "x" * 81}, "label", "at most 80 characters"),
         ({"mode": "auto"}, "mode", "'adaptive' or 'fixed'"),
         ({"controller": "pid"}, "controller", "'linear' or 'secant'"),
@@ -227,3 +231,21 @@ def test_running_scan_shows_live_progress(client: TestClient) -> None:
     assert len(trace) >= 3
     client.post(f"/api/scans/{blocker['id']}/abort")
     wait_status(client, blocker["id"])
+
+
+def test_a_scan_with_its_own_set_point_and_band(client: TestClient) -> None:
+    """The set point and band that `stripescan setpoint` recommends for this sensor
+    (about 7 px, band 5.6-8.4) run end to end: the controller aims at them, and the
+    run's in-band share is counted against that band."""
+    r = client.post("/api/scans", json={**SHORT, "controller": "secant", "exposure_ms": 2.0,
+                                        "target_px": 7.0, "band_px": [5.6, 8.4]})
+    assert r.status_code == 202, r.text
+    done = wait_status(client, r.json()["id"])
+    assert done["status"] == "finished", done["error"]
+    assert done["config"]["band_px"] == [5.6, 8.4] and done["config"]["target_px"] == 7.0
+    frames = client.get(f"/api/scans/{done['id']}/files/frames.csv").text.splitlines()
+    header = frames[0].split(",")
+    rows = [dict(zip(header, line.split(","), strict=True)) for line in frames[1:]]
+    widths = [float(row["asw_px"]) for row in rows[2:]]  # after the first corrections
+    assert all(5.6 <= w <= 8.4 for w in widths), widths
+    assert done["metrics"]["in_band_fraction"] >= 0.75

@@ -99,6 +99,23 @@ def test_form_and_api_errors_are_shown(workstation: Workstation, browser: Browse
     page.fill("#exposure-ms", "2")
     assert page.locator("#setup-error").inner_text() == ""
 
+    # The set point and band follow the API's rules (docs/api.md): a set point on
+    # the band's edge, or a band reaching theta_w, is refused in the form.
+    details = page.locator("details.advanced")
+    if not details.evaluate("d => d.open"):
+        page.click("details.advanced summary")
+    page.fill("#target-px", "12")
+    page.click("#start")
+    assert page.locator("#setup-error").inner_text() == (
+        "Target: must lie strictly inside the band 8–12, got 12")
+    page.fill("#target-px", "10")
+    page.fill("#band-hi", "25")
+    page.click("#start")
+    assert page.locator("#setup-error").inner_text() == (
+        "Band high: must be below theta_w = 25 px, got 25")
+    page.fill("#band-hi", "12")
+    assert requests == []
+
     # An error the API answers shows its detail in the banner.
     def refuse(route: Any) -> None:
         if route.request.method == "POST":

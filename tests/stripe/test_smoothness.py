@@ -69,3 +69,30 @@ def test_over_exposed_stripes_are_roughest(part_name: str) -> None:
     for i in range(2):  # AVR, RMSE
         assert mean["over"][i] > 1.2 * mean["well"][i]
         assert mean["over"][i] > 1.2 * mean["under"][i]
+
+
+@pytest.mark.parametrize("part_name", ["pink_concave", "brown_convex"])
+def test_well_exposed_at_the_sensors_set_point_is_smoothest(part_name: str) -> None:
+    """Paper Table 2's order with "well exposed" at this sensor's measured set point
+    (7 px, `stripescan setpoint`, docs/control.md): well < under < over in AVR and
+    RMSE, averaged over six frames (fresh noise each). At the paper's 10 px the
+    convex part's under-exposed line is as smooth (docs/table2.md)."""
+    from stripescan.hardware import SimulatedRig
+    from stripescan.parts import load_part
+    from stripescan.stripe.simdata import find_exposure_ms
+
+    part = load_part(part_name)
+    stage_mm = 0.5 * sum(part.scan_range_mm)
+    mean = {}
+    for label, target in (("under", 5.0), ("well", 7.0), ("over", 22.0)):
+        rig = SimulatedRig(part, seed=1)
+        exposure_ms = find_exposure_ms(rig, stage_mm, target)
+        values = []
+        for _ in range(6):
+            image = rig.capture(exposure_ms=exposure_ms, stage_mm=stage_mm).image
+            centers = extract_centers(image)
+            s = smoothness(centers.columns, centers.rows)
+            values.append((s.avr_px, s.rmse_px))
+        mean[label] = np.mean(values, axis=0)
+    for i in range(2):  # AVR, RMSE
+        assert mean["well"][i] < 0.9 * mean["under"][i] < 0.9 * mean["over"][i], mean

@@ -18,8 +18,9 @@ from stripescan.store import RunState
 
 EXPOSURE_LIMITS_MS: tuple[float, float] = SensorModel().exposure_limits_ms
 """The simulated camera's (shortest, longest) exposure, ms."""
-WINDOW_PX = 31.0
-"""n, the BPNN's window: no stripe width outside (0, 31] px can be measured."""
+BAND_MAX_PX = 25.0
+"""The band must end below theta_w = 25 px: wider profiles give no centre, and the
+controllers treat a wider ASW as over-exposed."""
 PART_NAME_PATTERN = r"^[a-z0-9_]{1,64}$"
 MAX_LABEL_CHARS = 80
 
@@ -79,9 +80,10 @@ class ScanCreate(_Strict):
         description="continuous motion at this speed, mm/s (null: step mode)",
     )
     band_px: tuple[float, float] = Field(
-        default=(8.0, 12.0), description="ASW band of a valid frame, px, ordered, within 1..31"
+        default=(8.0, 12.0),
+        description="ASW band of a valid frame, px, ordered, 1 <= lo < hi < 25 (theta_w)",
     )
-    target_px: float = Field(default=10.0, description="C_set, px, within band_px")
+    target_px: float = Field(default=10.0, description="C_set, px, strictly inside band_px")
     asw_method: AswMethod = Field(default="bpnn", description="ASW by the BPNN or Gaussian fits")
     interval: int = Field(default=10, ge=1, le=64, description="control sampling interval, px")
     start_mm: float | None = Field(
@@ -105,9 +107,9 @@ class ScanCreate(_Strict):
     @classmethod
     def _band_ordered(cls, band: tuple[float, float]) -> tuple[float, float]:
         lo, hi = band
-        if not 1.0 <= lo < hi <= WINDOW_PX:
+        if not 1.0 <= lo < hi < BAND_MAX_PX:
             raise ValueError(
-                f"must be ordered [lo, hi] with 1 <= lo < hi <= {WINDOW_PX:g} px, "
+                f"must be ordered [lo, hi] with 1 <= lo < hi < {BAND_MAX_PX:g} px (theta_w), "
                 f"got [{lo:g}, {hi:g}]"
             )
         return band
@@ -116,8 +118,9 @@ class ScanCreate(_Strict):
     @classmethod
     def _target_in_band(cls, target: float, info: ValidationInfo) -> float:
         band = info.data.get("band_px")
-        if band is not None and not band[0] <= target <= band[1]:
-            raise ValueError(f"must lie within band_px [{band[0]:g}, {band[1]:g}], got {target:g}")
+        if band is not None and not band[0] < target < band[1]:
+            raise ValueError(f"must lie strictly inside band_px [{band[0]:g}, {band[1]:g}], "
+                             f"got {target:g}")
         return target
 
     @field_validator("stop_mm")

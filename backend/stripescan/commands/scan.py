@@ -12,6 +12,7 @@ from stripescan.commands import UsageError, emit
 from stripescan.control import CONTROLLERS
 from stripescan.parts import PartError, load_part
 from stripescan.scan import FrameEvent, ScanConfig, report, run_scan
+from stripescan.stripe import THETA_W_PX
 
 
 def add_scan_options(p: argparse.ArgumentParser) -> None:
@@ -24,6 +25,11 @@ def add_scan_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--asw-method", choices=["bpnn", "gf"], default="bpnn")
     p.add_argument("--adapt-speed", action="store_true",
                    help="hold or slow the stage on invalid frames (profile spacing kept)")
+    p.add_argument("--target-px", type=float, default=10.0,
+                   help="C_set, the ASW the control aims at, px (the paper's 10; "
+                        "`stripescan setpoint` measures this sensor's)")
+    p.add_argument("--band-px", type=float, nargs=2, default=(8.0, 12.0), metavar=("LO", "HI"),
+                   help="ASW band of a valid frame, px (the paper's 8 12)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True, help="output directory")
 
@@ -51,6 +57,13 @@ def base_config(args: argparse.Namespace, **extra: Any) -> ScanConfig:
         raise UsageError(f"--step-mm must be within [0.005, 10] mm, got {args.step_mm}")
     if args.speed_mm_s is not None and not 0.1 <= args.speed_mm_s <= 100:
         raise UsageError(f"--speed-mm-s must be within [0.1, 100] mm/s, got {args.speed_mm_s}")
+    lo, hi = args.band_px
+    target = args.target_px
+    if not all(math.isfinite(v) for v in (lo, hi, target)):
+        raise UsageError(f"--target-px and --band-px must be numbers, got {target} and {lo} {hi}")
+    if not 0 < lo < target < hi < THETA_W_PX:
+        raise UsageError(f"need 0 < --band-px LO < --target-px < --band-px HI < theta_w = "
+                         f"{THETA_W_PX:g} px, got {lo:g} < {target:g} < {hi:g}")
     start = part.scan_range_mm[0] if args.start_mm is None else args.start_mm
     stop = part.scan_range_mm[1] if args.stop_mm is None else args.stop_mm
     if not 0 <= start < stop <= part.size_mm[1]:
@@ -58,7 +71,8 @@ def base_config(args: argparse.Namespace, **extra: Any) -> ScanConfig:
                          f"0..{part.size_mm[1]:g} mm and start before it stops")
     return ScanConfig(part=args.part, step_mm=args.step_mm, speed_mm_s=args.speed_mm_s,
                       start_mm=args.start_mm, stop_mm=args.stop_mm, asw_method=args.asw_method,
-                      adapt_speed=args.adapt_speed, seed=args.seed, **extra)
+                      adapt_speed=args.adapt_speed, seed=args.seed, target_px=target,
+                      band_px=(lo, hi), **extra)
 
 
 def _progress(stream: Any) -> Any:

@@ -25,6 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from stripescan.hardware import SimulatedRig
+from stripescan.hardware.devices import Rig
 from stripescan.parts import load_part
 from stripescan.stripe.asw import measure_asw
 from stripescan.stripe.gaussfit import column_background, gaussian_fit
@@ -286,7 +287,7 @@ class VerificationFrame:
 
 
 def find_exposure_ms(
-    rig: SimulatedRig,
+    rig: Rig,
     stage_mm: float,
     target_asw_px: float,
     *,

@@ -1,0 +1,97 @@
+"""``stripescan scan``, ``compare`` and ``setpoint`` on the command line: files, JSON,
+and bad input (exit 2, one line naming the problem)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+from plyfile import PlyData
+
+from stripescan import cli
+
+SHORT = ["--part", "plate_matt_ceramic", "--start-mm", "10", "--stop-mm", "12", "--step-mm", "0.5"]
+
+
+def test_scan_writes_files_with_the_set_point_it_was_given(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "run"
+    rc = cli.main(["scan", *SHORT, "--controller", "secant", "--target-px", "7",
+                   "--band-px", "5.6", "8.4", "--out", str(out), "--json"])
+    assert rc == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["status"] == "finished" and rep["controller"] == "secant"
+    assert rep["config"]["target_px"] == 7.0 and rep["config"]["band_px"] == [5.6, 8.4]
+    with open(out / "frames.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == rep["metrics"]["frames"] == 5
+    # in_band is counted against the band given, not the paper's 8..12 px
+    for row in rows:
+        asw = float(row["asw_px"])
+        assert row["in_band"] == ("1" if 5.6 <= asw <= 8.4 else "0"), row
+    assert PlyData.read(str(out / "cloud.ply"))["vertex"].count == rep["points"] > 0
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--band-px", "12", "8"], "need 0 < --band-px LO < --target-px < --band-px HI < theta_w"),
+        (["--band-px", "8", "30"], "< theta_w = 25 px, got 8 < 10 < 30"),
+        (["--target-px", "12"], "got 8 < 12 < 12"),
+        (["--target-px", "nan"], "--target-px and --band-px must be numbers"),
+        (["--exposure-ms", "80"], "--exposure-ms must be within the camera's [0.05, 50] ms"),
+        (["--step-mm", "20"], "--step-mm must be within [0.005, 10] mm, got 20.0"),
+        (["--start-mm", "30", "--stop-mm", "20"], "scan range [30.0, 20.0] mm must lie within"),
+    ],
+)
+def test_scan_bad_options_exit_2_with_one_line(tmp_path: Path, capsys, extra: list[str],
+                                               message: str) -> None:
+    args = ["scan", "--part", "plate_matt_ceramic", "--out", str(tmp_path / "x"), *extra]
+    assert cli.main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("stripescan scan: error: ") and "\n" not in err
+    assert message in err, err
+    assert not (tmp_path / "x").exists()  # nothing started, nothing written
+
+
+def test_compare_refuses_an_unknown_part_and_controller(tmp_path: Path, capsys) -> None:
+    assert cli.main(["compare", "--part", "nope", "--out", str(tmp_path)]) == 2
+    assert "unknown part 'nope'" in capsys.readouterr().err
+    assert cli.main(["compare", "--part", "sphere", "--controllers", "linear,pid",
+                     "--out", str(tmp_path)]) == 2
+    assert "--controllers: unknown pid" in capsys.readouterr().err
+
+
+def test_setpoint_finds_this_sensors_favourite_width(capsys) -> None:
+    """On the simulated sensor the smoothest centre lines come from stripes of about
+    6-8 px (docs/table2.md), narrower than the paper's 10 px; the recommended band is
+    +-20 % around it and satisfies the scan command's own rules."""
+    assert cli.main(["setpoint", "--part", "pink_concave", "--frames", "3", "--json"]) == 0
+    study = json.loads(capsys.readouterr().out)
+    assert study["part"] == "pink_concave" and len(study["stages_mm"]) == 3
+    assert 6.0 <= study["favourite_px"] <= 8.5
+    lo, hi = study["band_px"]
+    assert lo == pytest.approx(0.8 * study["favourite_px"], abs=0.06)
+    assert hi == pytest.approx(1.2 * study["favourite_px"], abs=0.06)
+    rows = study["rows"]
+    assert len(rows) >= 8
+    smoothest = min(rows, key=lambda r: r["avr_px"])
+    assert smoothest["avr_px"] < min(r["avr_px"] for r in rows if r["asw_px"] >= 9.5)
+    # wider stripes are more saturated: the sweep really covers under to over exposure
+    sat = [r["saturated_fraction"] for r in rows]
+    assert sat[0] < 0.1 and sat[-1] > 0.9
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--part", "nope"], "unknown part 'nope'"),
+        (["--part", "pink_concave", "--stage-mm", "500"], "--stage-mm 500.0 is not on the part"),
+        (["--part", "pink_concave", "--frames", "1"], "--frames must be within [2, 50], got 1"),
+    ],
+)
+def test_setpoint_bad_input_exits_2(capsys, extra: list[str], message: str) -> None:
+    assert cli.main(["setpoint", *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("stripescan setpoint: error: ") and message in err, err
