@@ -88,8 +88,8 @@ def measured_set_point(part: str, by_label: dict[str, dict]) -> tuple[str, dict[
         runs[controller] = (float(np.sqrt(np.nanmean(e ** 2))), r.metrics["R_eff"],
                             r.metrics["coverage"], r.metrics["in_band_fraction"])
     ta, ad, ours = by_label["Ta"], by_label["adaptive"], by_label["adaptive_secant"]
-    fixed = min(ta["truth_rmse_mm"], by_label["Tb"]["truth_rmse_mm"])
-    wins = {name: runs[name][0] < fixed for name in runs}
+    fixed_rmse = [r["truth_rmse_mm"] for r in (ta, by_label["Tb"]) if r["truth_rmse_mm"] is not None]
+    wins = {name: bool(fixed_rmse) and runs[name][0] < min(fixed_rmse) for name in runs}
     return (f"| {part} | {study.favourite_px:g} ({study.band_px[0]:g}-{study.band_px[1]:g}) | "
             f"{mm(ta['truth_rmse_mm'])} | {mm(ad['truth_rmse_mm'])} / {mm(ours['truth_rmse_mm'])} | "
             f"{mm(runs['linear'][0])} / {mm(runs['secant'][0])} | "

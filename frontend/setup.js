@@ -13,7 +13,7 @@ const LIMITS = {
   exposure_ms: [0.05, 50],
   step_mm: [0.02, 5],
   speed_mm_s: [0.5, 100],
-  band_px: [1, 25], // high strictly below theta_w = 25 px
+  band_px: [3, 25], // strictly between the secant's 3 px prior and theta_w = 25 px
 };
 
 export class SetupForm {
@@ -113,6 +113,9 @@ export class SetupForm {
     const lo = this._number("band-lo", { range: LIMITS.band_px, label: "Band low" });
     const hi = this._number("band-hi", { range: LIMITS.band_px, label: "Band high" });
     if (!(lo < hi)) throw new FormError("band-hi", `Band: low (${lo}) must be below high (${hi})`);
+    if (lo <= LIMITS.band_px[0]) {
+      throw new FormError("band-lo", `Band low: must be above ${LIMITS.band_px[0]} px, got ${lo}`);
+    }
     if (hi >= LIMITS.band_px[1]) {
       throw new FormError("band-hi", `Band high: must be below theta_w = ${LIMITS.band_px[1]} px, got ${hi}`);
     }

@@ -82,11 +82,12 @@ def test_unknown_part_is_404_with_the_known_ones(client: TestClient) -> None:
     [
         ({"exposure_ms": 100.0}, "exposure_ms", "less than or equal to 50"),
         ({"exposure_ms": 0.01}, "exposure_ms", "greater than or equal to 0.05"),
-        ({"band_px": [12, 8]}, "band_px", "must be ordered [lo, hi] with 1 <= lo < hi < 25 px "
+        ({"band_px": [12, 8]}, "band_px", "must be ordered [lo, hi] with 3 < lo < hi < 25 px "
                                           "(theta_w), got [12, 8]"),
+        ({"band_px": [2, 6], "target_px": 4}, "band_px", "got [2, 6]"),
         ({"band_px": [8, 40]}, "band_px", "got [8, 40]"),
-        # A band reaching theta_w, or a set point on the band's edge, used to be
-        # accepted and then failed the run in the controller.
+        # A band reaching theta_w or starting at 3 px or below, or a set point on the
+        # band's edge, used to be accepted and then failed the run in the controller.
         ({"band_px": [8, 28]}, "band_px", "got [8, 28]"),
         ({"target_px": 20}, "target_px", "must lie strictly inside band_px [8, 12], got 20"),
         ({"target_px": 12}, "target_px", "must lie strictly inside band_px [8, 12], got 12"),

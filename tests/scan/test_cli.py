@@ -36,7 +36,8 @@ def test_scan_writes_files_with_the_set_point_it_was_given(tmp_path: Path, capsy
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
-        (["--band-px", "12", "8"], "need 0 < --band-px LO < --target-px < --band-px HI < theta_w"),
+        (["--band-px", "12", "8"], "need 3 < --band-px LO < --target-px < --band-px HI < theta_w"),
+        (["--band-px", "2", "6", "--target-px", "4"], "got 2 < 4 < 6"),
         (["--band-px", "8", "30"], "< theta_w = 25 px, got 8 < 10 < 30"),
         (["--target-px", "12"], "got 8 < 12 < 12"),
         (["--target-px", "nan"], "--target-px and --band-px must be numbers"),

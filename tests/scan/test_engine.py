@@ -80,7 +80,8 @@ def _frames_to_band(rig: SimulatedRig, start: float, controller: str) -> int:
     t = start
     for n in range(1, 20):
         frame = rig.capture(t, 30.0)
-        m = measure_frame(frame.image, frame.exposure_ms, config=ctrl.config)
+        m = measure_frame(frame.image, frame.exposure_ms, config=ctrl.config,
+                          wide=ctrl.uses_wide_asw)
         if m.asw_px is not None and 8 <= m.asw_px <= 12:
             return n - 1  # iterations after the first frame
         state, t = ctrl.step(state, m)

@@ -70,7 +70,7 @@ def test_wide_window_measures_stripes_wider_than_31_px(gaussian_frame) -> None:
     assert measure_wide_asw(narrow.image).asw == pytest.approx(
         measure_asw(narrow.image, method="gf", interval=10).asw, rel=1e-6)
     with pytest.raises(ValueError):
-        measure_wide_asw(f.image, max_half_window=0)
+        measure_wide_asw(f.image, max_half_window=10)
 
 
 def test_wide_window_holds_a_saturated_stripe(gaussian_frame) -> None:

@@ -11,16 +11,20 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
-from stripescan.control import ControllerName
+from stripescan.control import ControlConfig, ControllerName
 from stripescan.hardware.sensor import SensorModel
 from stripescan.scan.records import AswMethod, Mode
 from stripescan.store import RunState
+from stripescan.stripe import THETA_W_PX
 
 EXPOSURE_LIMITS_MS: tuple[float, float] = SensorModel().exposure_limits_ms
 """The simulated camera's (shortest, longest) exposure, ms."""
-BAND_MAX_PX = 25.0
+BAND_MAX_PX = THETA_W_PX
 """The band must end below theta_w = 25 px: wider profiles give no centre, and the
 controllers treat a wider ASW as over-exposed."""
+BAND_MIN_PX = ControlConfig().prior_offset_px
+"""The band must start above 3 px: the width the secant controller assumes for a
+stripe that has just become visible (``ControlConfig.prior_offset_px``)."""
 PART_NAME_PATTERN = r"^[a-z0-9_]{1,64}$"
 MAX_LABEL_CHARS = 80
 
@@ -81,7 +85,7 @@ class ScanCreate(_Strict):
     )
     band_px: tuple[float, float] = Field(
         default=(8.0, 12.0),
-        description="ASW band of a valid frame, px, ordered, 1 <= lo < hi < 25 (theta_w)",
+        description="ASW band of a valid frame, px, ordered, 3 < lo < hi < 25 (theta_w)",
     )
     target_px: float = Field(default=10.0, description="C_set, px, strictly inside band_px")
     asw_method: AswMethod = Field(default="bpnn", description="ASW by the BPNN or Gaussian fits")
@@ -107,10 +111,10 @@ class ScanCreate(_Strict):
     @classmethod
     def _band_ordered(cls, band: tuple[float, float]) -> tuple[float, float]:
         lo, hi = band
-        if not 1.0 <= lo < hi < BAND_MAX_PX:
+        if not BAND_MIN_PX < lo < hi < BAND_MAX_PX:
             raise ValueError(
-                f"must be ordered [lo, hi] with 1 <= lo < hi < {BAND_MAX_PX:g} px (theta_w), "
-                f"got [{lo:g}, {hi:g}]"
+                f"must be ordered [lo, hi] with {BAND_MIN_PX:g} < lo < hi < {BAND_MAX_PX:g} px "
+                f"(theta_w), got [{lo:g}, {hi:g}]"
             )
         return band
 

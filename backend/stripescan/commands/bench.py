@@ -53,7 +53,8 @@ def run_benchmarks(frames: int, repeats: int) -> dict[str, float]:
     state = ctrl.initial_state(2.5)
 
     def per_frame() -> None:
-        ctrl.step(state, measure_frame(frame.image, frame.exposure_ms, config=ctrl.config))
+        ctrl.step(state, measure_frame(frame.image, frame.exposure_ms, config=ctrl.config,
+                                       wide=ctrl.uses_wide_asw))
         c = extract_centers(frame.image)
         triangulate(c.columns, c.rows, rig.calibration, frame.stage_mm)
 
@@ -61,7 +62,7 @@ def run_benchmarks(frames: int, repeats: int) -> dict[str, float]:
     # A 10x over-exposed frame: the secant controller's extra wide-window GF.
     bright = rig.capture(25.0, 30.0)
     out["bright_frame_measurement_ms"] = _time(
-        lambda: measure_frame(bright.image, bright.exposure_ms, config=ctrl.config),
+        lambda: measure_frame(bright.image, bright.exposure_ms, config=ctrl.config, wide=True),
         max(repeats // 10, 10))
     part = load_part("plate_matt_ceramic")
     lo = part.scan_range_mm[0]

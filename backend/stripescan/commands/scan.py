@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from stripescan.commands import UsageError, emit
-from stripescan.control import CONTROLLERS
+from stripescan.control import CONTROLLERS, ControlConfig
 from stripescan.parts import PartError, load_part
 from stripescan.scan import FrameEvent, ScanConfig, report, run_scan
 from stripescan.stripe import THETA_W_PX
@@ -61,8 +61,9 @@ def base_config(args: argparse.Namespace, **extra: Any) -> ScanConfig:
     target = args.target_px
     if not all(math.isfinite(v) for v in (lo, hi, target)):
         raise UsageError(f"--target-px and --band-px must be numbers, got {target} and {lo} {hi}")
-    if not 0 < lo < target < hi < THETA_W_PX:
-        raise UsageError(f"need 0 < --band-px LO < --target-px < --band-px HI < theta_w = "
+    floor = ControlConfig().prior_offset_px
+    if not floor < lo < target < hi < THETA_W_PX:
+        raise UsageError(f"need {floor:g} < --band-px LO < --target-px < --band-px HI < theta_w = "
                          f"{THETA_W_PX:g} px, got {lo:g} < {target:g} < {hi:g}")
     start = part.scan_range_mm[0] if args.start_mm is None else args.start_mm
     stop = part.scan_range_mm[1] if args.stop_mm is None else args.stop_mm

@@ -42,8 +42,9 @@ def run(args: argparse.Namespace) -> int:
     lines = [f"{part.name}: centre-line smoothness against stripe width, "
              f"{len(study.stages_mm)} profiles x {study.frames} frames",
              "  ASW (px)  exposure (ms)  AVR (px)           RMSE (px)  saturated"]
-    for r in study.rows:
-        mark = "  <- favourite" if round(r.asw_px, 1) == study.favourite_px else ""
+    favourite = next(i for i, r in enumerate(study.rows) if round(r.asw_px, 1) == study.favourite_px)
+    for i, r in enumerate(study.rows):
+        mark = "  <- favourite" if i == favourite else ""
         lines.append(f"  {r.asw_px:7.1f}  {r.exposure_ms:13.3f}  {r.avr_px:.4f} +- {r.avr_se_px:.4f}"
                      f"  {r.rmse_px:9.4f}  {100 * r.saturated_fraction:8.0f}%{mark}")
     lo_b, hi_b = study.band_px

@@ -161,6 +161,12 @@ class Controller(Protocol):
     @property
     def config(self) -> ControlConfig: ...
 
+    @property
+    def uses_wide_asw(self) -> bool:
+        """Whether :meth:`step` reads ``Measurement.wide_asw_px`` (the scan loop
+        measures it only then: a GF of a few ms on each bright frame)."""
+        ...
+
     def initial_state(self, exposure_ms: float) -> ControlState:
         """The state before the first frame, which is taken at ``exposure_ms``."""
         ...
@@ -237,6 +243,10 @@ class LinearIteration:
 
     config: ControlConfig = field(default_factory=ControlConfig)
 
+    @property
+    def uses_wide_asw(self) -> bool:
+        return False
+
     def initial_state(self, exposure_ms: float) -> ControlState:
         return _initial(exposure_ms, self.config)
 
@@ -293,6 +303,10 @@ class SecantController:
     """
 
     config: ControlConfig = field(default_factory=ControlConfig)
+
+    @property
+    def uses_wide_asw(self) -> bool:
+        return True
 
     def initial_state(self, exposure_ms: float) -> ControlState:
         return replace(_initial(exposure_ms, self.config), offset_px=self.config.prior_offset_px)

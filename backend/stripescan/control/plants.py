@@ -90,7 +90,7 @@ def measure(
     floor_px: float = 1.0,
     ceiling_px: float = 31.0,
     too_wide_px: float = 25.0,
-    wide_ceiling_px: float = 241.0,
+    wide_ceiling_px: float = 120.0,
 ) -> Measurement:
     """What the stripe measurement reports for one frame of a plant.
 
@@ -98,7 +98,7 @@ def measure(
     BPNN's largest output, n = 31 px) the width stops growing and the frame counts
     as all saturated. A width above ``too_wide_px`` (theta_w) also comes with the wide
     window's width (``wide_asw_px``, as the scan loop measures it), which tops
-    out at ``wide_ceiling_px`` (the widest window).
+    out at ``wide_ceiling_px`` (GF's bound: 6 x 20 px).
     """
     asw = plant.asw_px(exposure_ms, frame)
     if not asw >= floor_px:

@@ -20,7 +20,7 @@ def compare_part(part: str, out_dir: Path, *, controllers: tuple[str, ...] = ("l
     out_dir.mkdir(parents=True, exist_ok=True)
     base = base or ScanConfig(part=part)
     base = replace(base, part=part)
-    ta, tb = find_ta_tb(part, seed=base.seed)
+    ta, tb = find_ta_tb(part, seed=base.seed, target_px=base.target_px, band_px=base.band_px)
     runs: list[tuple[str, ScanConfig]] = [
         ("Ta", replace(base, mode="fixed", exposure_ms=ta, label="Ta")),
         ("Tb", replace(base, mode="fixed", exposure_ms=tb, label="Tb")),

@@ -50,21 +50,23 @@ this fraction of its pixels at or above THETA_G is corrupt (random noise: ~73 %)
 
 
 def measure_frame(image: npt.NDArray[np.uint8], exposure_ms: float, *, config: ControlConfig,
-                  method: WidthMethod = "bpnn", interval: int = 10) -> Measurement:
+                  method: WidthMethod = "bpnn", interval: int = 10,
+                  wide: bool = True) -> Measurement:
     """What the controller learns from one frame.
 
     The ASW at the sampling interval (BPNN by default), the share of the lit
-    sampled columns whose peak is saturated, and, only for a frame the
-    controller would call "bright" (the ASW above theta_w, or none on a
-    saturated frame), the ASW on a window wide enough for the whole stripe
-    (:func:`stripescan.stripe.measure_wide_asw`, a few ms).
+    sampled columns whose peak is saturated, and, when ``wide`` and the
+    controller would call the frame "bright" (its ASW above theta_w), the ASW on
+    a window wide enough for the whole stripe
+    (:func:`stripescan.stripe.measure_wide_asw`, a few ms). Pass
+    ``wide=controller.uses_wide_asw``.
     """
     asw = measure_asw(image, method=method, interval=interval).asw
     peaks = image.max(axis=0)[::interval]
     lit = peaks >= THETA_G
     sat = float(np.mean(peaks[lit] >= 255)) if lit.any() else 0.0
     m = Measurement(asw_px=asw, exposure_ms=exposure_ms, saturated_fraction=sat)
-    if classify(m, config) == "bright":
+    if wide and classify(m, config) == "bright":
         m = Measurement(asw_px=asw, exposure_ms=exposure_ms, saturated_fraction=sat,
                         wide_asw_px=measure_wide_asw(image, interval=interval).asw)
     return m
@@ -223,7 +225,8 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
             else:
                 if config.mode == "adaptive":
                     m = measure_frame(frame.image, frame.exposure_ms, config=cc,
-                                      method=config.asw_method, interval=config.interval)
+                                      method=config.asw_method, interval=config.interval,
+                                      wide=controller.uses_wide_asw)
                     asw_px = m.asw_px
                     state, next_exposure = controller.step(state, m)
                 else:

@@ -26,7 +26,8 @@ def settle_exposure(rig: Rig, stage_mm: float, *, start_ms: float = 2.0,
     exposure = start_ms
     for _ in range(max_frames):
         frame = rig.capture(exposure, stage_mm)
-        m = measure_frame(frame.image, frame.exposure_ms, config=cc, interval=10)
+        m = measure_frame(frame.image, frame.exposure_ms, config=cc, interval=10,
+                          wide=ctrl.uses_wide_asw)
         if m.asw_px is not None and cc.band_px[0] <= m.asw_px <= cc.band_px[1]:
             return frame.exposure_ms
         state, exposure = ctrl.step(state, m)
@@ -34,13 +35,17 @@ def settle_exposure(rig: Rig, stage_mm: float, *, start_ms: float = 2.0,
 
 
 def find_ta_tb(part_name: str, *, controller: str = "linear", seed: int = 0,
-               profiles: int = 9) -> tuple[float, float]:
+               profiles: int = 9, target_px: float = 10.0,
+               band_px: tuple[float, float] = (8.0, 12.0)) -> tuple[float, float]:
     """Ta (most reflective profile: shortest settled exposure) and Tb (least
-    reflective: longest), from ``profiles`` positions spread over the scan range."""
+    reflective: longest), from ``profiles`` positions spread over the scan range,
+    settled to ``band_px`` around ``target_px``."""
     part = load_part(part_name)
     rig = SimulatedRig(part, seed=seed)
+    cc = ControlConfig(target_px=target_px, band_px=band_px,
+                       exposure_limits_ms=rig.camera.exposure_limits_ms)
     lo, hi = part.scan_range_mm
-    settled = [settle_exposure(rig, float(y), controller=controller)
+    settled = [settle_exposure(rig, float(y), controller=controller, config=cc)
                for y in np.linspace(lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo), profiles)]
     found = [t for t in settled if t is not None]
     if not found:

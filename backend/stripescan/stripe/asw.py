@@ -152,16 +152,19 @@ def measure_wide_asw(
         is effective.
     """
     img = check_image(image)
-    if max_half_window < 1:
-        raise ValueError(f"max_half_window must be at least 1 px, got {max_half_window}")
+    if max_half_window < HALF_WINDOW:
+        raise ValueError(f"max_half_window must be at least the paper's {HALF_WINDOW} px, "
+                         f"got {max_half_window}")
     lit = img[:, ::interval] >= theta_g
     any_lit = lit.any(axis=0)
     half = HALF_WINDOW
     if any_lit.any():
         first = np.argmax(lit, axis=0)
         last = lit.shape[0] - 1 - np.argmax(lit[::-1], axis=0)
+        # The widest column sets every window: a window cut short misjudges its
+        # column, a wider one costs time only (GF hardly moves for a far glint).
         extent = int((last - first + 1)[any_lit].max())
-        half = int(np.clip(extent + 8, HALF_WINDOW, max(max_half_window, HALF_WINDOW)))
+        half = int(np.clip(extent + 8, HALF_WINDOW, max_half_window))
     profiles = extract_profiles(img, theta_g=theta_g, interval=interval, half_window=half)
     widths = profile_widths(profiles, img, method="gf")
     asw = float(widths.mean()) if widths.size else None
