@@ -24,8 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stripescan.control import ControlConfig
 from stripescan.hardware.devices import Rig
-from stripescan.stripe import THETA_G, extract_centers, measure_asw, smoothness
+from stripescan.scan.engine import measure_frame
+from stripescan.stripe import extract_centers, smoothness
 from stripescan.stripe.simdata import find_exposure_ms
 
 WIDTHS_PX: tuple[float, ...] = (5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 14.0)
@@ -92,6 +94,7 @@ def find_set_point(rig: Rig, stages_mm: Sequence[float], *,
         raise ValueError("find_set_point needs at least one profile")
     if frames < 2 or len(widths_px) < 3:
         raise ValueError(f"need at least 2 frames and 3 widths, got {frames} and {len(widths_px)}")
+    config = ControlConfig(exposure_limits_ms=rig.camera.exposure_limits_ms)
     rows: list[SetPointRow] = []
     for target in widths_px:
         exposures, asws, avrs, rmses, counts, sats = [], [], [], [], [], []
@@ -99,19 +102,17 @@ def find_set_point(rig: Rig, stages_mm: Sequence[float], *,
             exposure = find_exposure_ms(rig, stage, float(target))
             for _ in range(frames):
                 image = rig.capture(exposure, stage).image
-                asw = measure_asw(image, interval=10).asw
+                m = measure_frame(image, exposure, config=config, wide=False)
                 centres = extract_centers(image)
                 s = smoothness(centres.columns, centres.rows)
-                if asw is None or not np.isfinite(s.avr_px):
+                if m.asw_px is None or not np.isfinite(s.avr_px):
                     continue
-                peaks = image.max(axis=0)[::10]
-                lit = peaks >= THETA_G
                 exposures.append(exposure)
-                asws.append(asw)
+                asws.append(m.asw_px)
                 avrs.append(s.avr_px)
                 rmses.append(s.rmse_px)
                 counts.append(centres.count)
-                sats.append(float(np.mean(peaks[lit] >= 255)) if lit.any() else 0.0)
+                sats.append(m.saturated_fraction)
         if len(avrs) < 2:
             continue
         rows.append(SetPointRow(
