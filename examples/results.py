@@ -219,8 +219,36 @@ the scanned area, share of frames in the new band):
 The price is integrity: narrower stripes leave more dim columns below theta_g, so R_eff and the coverage fall where the part's
 brightness varies most. The paper's 10 px favours complete surfaces, this
 sensor's favourite the accuracy of the points that are there; an operator
-chooses per job (`--target-px`, `--band-px`, or the API's `target_px` and
-`band_px`).
+chooses per job (`--target-px`, `--band-px`, the API's `target_px` and
+`band_px`, or *Measure set point* in the browser, which fills them from `POST
+/api/setpoint`).
+
+Could the simulated sensor simply be given the paper's favourite width? The paper
+defines the favourite profile as the brightest one that is not saturated (its
+Fig. 3a) and finds it about 10 px wide (6 sigma, so sigma about 1.7 px). Ours is
+about 5 px (sigma 0.85 px: the line's 0.075 mm sigma seen at 30 deg plus a
+diffraction-limited f/8 lens, 0.6 px). A blurrier lens, 1.5 px (a manually focused
+varifocal lens far from its diffraction limit), gives the paper's 10 px. We tried
+it once (`Optics.blur_px = 1.5`, the BPNN retrained on it: validation 0.57 px, worst
+held-out Table 1 deviation 0.69 %; measured by hand, this script does not rerun it)
+and kept 0.6 px, because the checks that fail move rather than vanish:
+
+| part | Ta / Tb (ms) | truth RMSE Ta / Tb / linear / secant (µm) | R_eff Ta / linear / secant | linear in band |
+| --- | --- | --- | --- | --- |
+| aluminum_stamped | 0.413 / 3.623 | 28.6 / 29.9 / 24.9 / 24.4 | 32.0% / 43.6% / 61.3% | 84.9% |
+| mickey_mouse | 2.000 / 2.000 | 8.8 / 8.8 / 8.8 / 8.8 | 68.3% / 68.3% / 69.1% | 100% |
+| brown_convex | 1.214 / 8.000 | 10.3 / 9.7 / 10.3 / 8.7 | 35.4% / 69.2% / 71.5% | 94.9% |
+| pink_concave | 2.000 / 2.567 | 10.2 / 9.4 / 10.7 / 9.8 | 73.6% / 64.7% / 73.9% | 97.8% |
+
+The most accurate stripes do move to 10-13 px (pink_concave: 11.7 µm at 7-8 px,
+9.0 at 12-13 px, 12.9 at 22-23 px; binned by the ASW of the 0.6 px model), and the
+linear iteration does better on the stamped part (84.9 % in band, 78.3 % now). But
+on Mickey every profile is in band at the 2 ms start, so Ta = Tb and nothing is
+compared; on the pink part the linear iteration drops to about 1.2 ms at the
+specular highlight and stays there (its ASW averages only the columns above
+theta_g, and these are in band), so its R_eff falls below Ta's; and the linear
+iteration's cloud is more accurate than both fixed runs' only on the stamped part
+(the secant's on all but the pink part, where Tb's slightly wider stripes win).
 
 Plots per part: `results_<part>_asw_traces.png` (ASW along the scan with the
 band, Fig. 13b), `results_<part>_r_eff.png` (Fig. 16), `results_<part>_r_in.png`

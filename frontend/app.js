@@ -189,6 +189,30 @@ compareBtn.addEventListener("click", async () => {
   }
 });
 
+const setPointBtn = document.getElementById("setpoint-btn");
+const setPointResult = document.getElementById("setpoint-result");
+
+setPointBtn.addEventListener("click", async () => {
+  if (!setup.part) {
+    setup.showError(new FormError("part-list", "Choose a part first"));
+    return;
+  }
+  const part = setup.part.name;
+  setPointBtn.disabled = true;
+  setPointResult.textContent = `measuring on ${part}…`;
+  try {
+    const res = await api.post("/api/setpoint", { part });
+    setup.applySetPoint(res);
+    setPointResult.textContent = `${part}: smoothest at ${res.favourite_px} px, band ` +
+      `${res.band_px[0]}–${res.band_px[1]} px (${res.stages_mm.length} profiles; the paper's: 10, 8–12)`;
+  } catch (err) {
+    setPointResult.textContent = "";
+    showError("Measuring the set point failed", err);
+  } finally {
+    setPointBtn.disabled = false;
+  }
+});
+
 // ---------------------------------------------------------------------------- health
 
 function setRigStatus(kind, text) {
@@ -310,4 +334,4 @@ async function main() {
 main();
 
 // Exposed for people debugging at the console and for the browser tests.
-window.stripescan = { live, history: history_, get compare() { return compare; }, parts, state, ACTIVE };
+window.stripescan = { live, setup, history: history_, get compare() { return compare; }, parts, state, ACTIVE };

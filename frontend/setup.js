@@ -102,14 +102,8 @@ export class SetupForm {
     return { start_mm: start, stop_mm: stop };
   }
 
-  /** The ScanCreate body, or a FormError naming the first wrong field. */
-  read() {
-    if (!this.part) throw new FormError("part-list", "Choose a part first");
-    const adaptive = this.mode === "adaptive";
-    const continuous = this.motion === "continuous";
-    const exposure = this._number("exposure-ms", { range: LIMITS.exposure_ms, label: "Exposure" });
-    const step = continuous ? null : this._number("step-mm", { range: LIMITS.step_mm, label: "Step" });
-    const speed = continuous ? this._number("speed-mm-s", { range: LIMITS.speed_mm_s, label: "Speed" }) : null;
+  /** The band and set point fields (Advanced), checked as the API checks them. */
+  setPoint() {
     const lo = this._number("band-lo", { range: LIMITS.band_px, label: "Band low" });
     const hi = this._number("band-hi", { range: LIMITS.band_px, label: "Band high" });
     if (!(lo < hi)) throw new FormError("band-hi", `Band: low (${lo}) must be below high (${hi})`);
@@ -123,6 +117,26 @@ export class SetupForm {
     if (!(lo < target && target < hi)) {
       throw new FormError("target-px", `Target: must lie strictly inside the band ${lo}–${hi}, got ${target}`);
     }
+    return { band_px: [lo, hi], target_px: target };
+  }
+
+  /** Put a measured set point (POST /api/setpoint) into the band and target fields. */
+  applySetPoint({ favourite_px, band_px }) {
+    this._input("band-lo").value = String(band_px[0]);
+    this._input("band-hi").value = String(band_px[1]);
+    this._input("target-px").value = String(favourite_px);
+    this._clearError();
+  }
+
+  /** The ScanCreate body, or a FormError naming the first wrong field. */
+  read() {
+    if (!this.part) throw new FormError("part-list", "Choose a part first");
+    const adaptive = this.mode === "adaptive";
+    const continuous = this.motion === "continuous";
+    const exposure = this._number("exposure-ms", { range: LIMITS.exposure_ms, label: "Exposure" });
+    const step = continuous ? null : this._number("step-mm", { range: LIMITS.step_mm, label: "Step" });
+    const speed = continuous ? this._number("speed-mm-s", { range: LIMITS.speed_mm_s, label: "Speed" }) : null;
+    const { band_px, target_px } = this.setPoint();
     const label = this._input("label").value.trim();
     if (label.length > 80) throw new FormError("label", "Label: at most 80 characters");
     return {
@@ -132,8 +146,8 @@ export class SetupForm {
       controller: this._input("controller").value,
       step_mm: step,
       speed_mm_s: speed,
-      band_px: [lo, hi],
-      target_px: target,
+      band_px,
+      target_px,
       asw_method: this._input("asw-method").value,
       adapt_speed: adaptive && continuous && this._input("adapt-speed").checked,
       label: label || null,
@@ -141,13 +155,15 @@ export class SetupForm {
     };
   }
 
-  /** What POST /api/compare takes from this form: part, controller, step, range, method. */
+  /** What POST /api/compare takes from this form: part, controller, step, range, method,
+   * band and set point. */
   readCompare() {
     if (!this.part) throw new FormError("part-list", "Choose a part first");
     const body = {
       part: this.part.name,
       controller: this._input("controller").value,
       asw_method: this._input("asw-method").value,
+      ...this.setPoint(),
       ...this.range(),
     };
     if (this.motion === "step") body.step_mm = this._number("step-mm", { range: LIMITS.step_mm, label: "Step" });

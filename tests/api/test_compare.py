@@ -46,3 +46,29 @@ def test_compare_refuses_unknown_parts_and_ids(client: TestClient) -> None:
     assert r.status_code == 422
     assert r.json() == {"detail": "ids: give 1 to 12 scan ids, got 0"}
     assert client.get("/api/compare").status_code == 422
+
+
+def test_compare_at_a_set_point_of_its_own(client: TestClient) -> None:
+    """Ta and Tb are settled into the band given, and all three runs aim at and are
+    judged by it (the CLI's --target-px / --band-px)."""
+    band = (5.6, 8.4)
+    r = client.post("/api/compare", json={**SHORT, "target_px": 7.0, "band_px": list(band)})
+    assert r.status_code == 202, r.text
+    body = r.json()
+    ta, tb = find_ta_tb("plate_matt_ceramic", target_px=7.0, band_px=band)
+    assert (body["ta_ms"], body["tb_ms"]) == (ta, tb)
+    assert ta < find_ta_tb("plate_matt_ceramic")[0]  # a narrower stripe needs less light
+    for scan in body["scans"]:
+        assert scan["config"]["band_px"] == list(band) and scan["config"]["target_px"] == 7.0
+    for scan in body["scans"]:
+        assert wait_status(client, scan["id"])["status"] == "finished"
+
+
+def test_compare_refuses_a_bad_band(client: TestClient) -> None:
+    r = client.post("/api/compare", json={**SHORT, "band_px": [8.0, 26.0]})
+    assert r.status_code == 422
+    assert "band_px" in r.json()["detail"] and "theta_w" in r.json()["detail"]
+    r = client.post("/api/compare", json={**SHORT, "target_px": 12.0})
+    assert r.status_code == 422
+    assert "target_px" in r.json()["detail"] and "strictly inside" in r.json()["detail"]
+    assert client.get("/api/scans").json()["count"] == 0  # nothing was queued

@@ -148,6 +148,39 @@ def test_form_and_api_errors_are_shown(workstation: Workstation, browser: Browse
     page.click("#banner .banner-close")
 
 
+def test_measure_the_set_point_of_a_part(
+    workstation: Workstation, browser: Browser, artifacts: Path
+) -> None:
+    """The Advanced section's button asks the workstation for the sensor's favourite
+    width on the part and puts it, with its band, into the form."""
+    page = _open(browser, workstation)
+    page.click(f'[data-part="{PART}"]')
+    details = page.locator("details.advanced")
+    if not details.evaluate("d => d.open"):
+        page.click("details.advanced summary")
+    with page.expect_response("**/api/setpoint", timeout=60_000) as answer:
+        page.click("#setpoint-btn")
+    assert answer.value.status == 200
+    sent = answer.value.request.post_data_json
+    assert sent == {"part": PART}
+    measured = answer.value.json()
+    page.wait_for_function("!document.getElementById('setpoint-btn').disabled")
+    lo, hi = measured["band_px"]
+    assert float(page.input_value("#target-px")) == measured["favourite_px"]
+    assert (float(page.input_value("#band-lo")), float(page.input_value("#band-hi"))) == (lo, hi)
+    assert lo < measured["favourite_px"] < hi
+    assert page.locator("#setpoint-result").inner_text().startswith(
+        f"{PART}: smoothest at {measured['favourite_px']:g} px, band {lo:g}–{hi:g} px")
+    # What the form now holds is what a scan would be sent with.
+    body = page.evaluate("window.stripescan.setup.read()")
+    assert body["target_px"] == measured["favourite_px"] and body["band_px"] == [lo, hi]
+    page.locator("aside").screenshot(path=str(artifacts / "02-set-point.png"))
+    # Back to the paper's set point for the tests that follow.
+    page.fill("#band-lo", "8")
+    page.fill("#band-hi", "12")
+    page.fill("#target-px", "10")
+
+
 def test_adaptive_scan_live_then_download_cloud(
     workstation: Workstation, browser: Browser, artifacts: Path, tmp_path: Path
 ) -> None:
@@ -236,7 +269,10 @@ def test_compare_fixed_vs_adaptive(
     page.click(f'[data-part="{PART}"]')
     _set_range(page, *COMPARE_MM)
     page.fill("#step-mm", f"{COMPARE_STEP_MM:g}")
-    page.click("#compare-btn")
+    with page.expect_request("**/api/compare") as asked:
+        page.click("#compare-btn")
+    sent = asked.value.post_data_json
+    assert (sent["part"], sent["band_px"], sent["target_px"]) == (PART, [8, 12], 10)
     view = page.locator("#compare-view")
     page.wait_for_function(
         "document.getElementById('compare-view').dataset.runs === '3'", timeout=90_000

@@ -3,7 +3,8 @@
 Allow header of a 405), and what the schema forbids is refused.
 
 A real server as deployed (3D viewer on) on free loopback ports, fault injection
-allowed, scans cut to 3 frames so the runs the fuzzer starts stay short.
+allowed, scans cut to 3 frames and set-point sweeps to one profile and three widths,
+so what the fuzzer starts stays short.
 Deterministic (derandomized), at most 20 examples an operation.
 
 One check is left out: ``positive_data_acceptance`` (schema-valid input must be
@@ -38,11 +39,17 @@ schema = schemathesis.openapi.from_dict(
 def base_url(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     run_scan = manager.run_scan
 
+    find_set_point = manager.find_set_point
+
     def short_scan(config: Any, **kwargs: Any) -> Any:
         return run_scan(replace(config, max_frames=3), **kwargs)
 
+    def short_sweep(rig: Any, stages_mm: Any, **kwargs: Any) -> Any:
+        return find_set_point(rig, list(stages_mm)[:1], widths_px=(6.0, 8.0, 10.0), frames=2)
+
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(manager, "run_scan", short_scan)
+        patch.setattr(manager, "find_set_point", short_sweep)
         settings_ = make_settings(tmp_path_factory.mktemp("schema"), allow_fault_injection=True,
                                   viewer=True)
         with serving(create_app(settings_)) as url:

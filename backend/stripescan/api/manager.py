@@ -48,11 +48,14 @@ from stripescan.api.schemas import (
     ScanCreate,
     ScanPublic,
     ScansPublic,
+    SetPointCreate,
+    SetPointPublic,
     StateMessage,
 )
 from stripescan.hardware import Faults, Rig, SimulatedRig
 from stripescan.parts import Part, PartError, list_parts
 from stripescan.scan import FrameEvent, ScanConfig, ScanResult, find_ta_tb, run_scan
+from stripescan.scan.setpoint import default_stages_mm, find_set_point
 from stripescan.settings import Settings
 from stripescan.store import (
     FINAL,
@@ -427,7 +430,8 @@ class ScanManager:
         part = self._part(body.part)
         self._check_range(part, body.start_mm, body.stop_mm)
         try:
-            ta, tb = find_ta_tb(body.part, controller=body.controller, seed=body.seed)
+            ta, tb = find_ta_tb(body.part, controller=body.controller, seed=body.seed,
+                                target_px=body.target_px, band_px=body.band_px)
         except RuntimeError as exc:
             raise InvalidRequest("part", str(exc)) from None
         comparison_id = new_run_id()
@@ -438,6 +442,8 @@ class ScanManager:
             "stop_mm": body.stop_mm,
             "asw_method": body.asw_method,
             "seed": body.seed,
+            "band_px": tuple(body.band_px),
+            "target_px": body.target_px,
         }
         bodies = [
             {**common, "mode": "fixed", "exposure_ms": ta, "label": f"Ta fixed {ta:.3g} ms"},
@@ -455,6 +461,25 @@ class ScanManager:
             for b in bodies
         ]
         return ComparisonPublic(comparison_id=comparison_id, ta_ms=ta, tb_ms=tb, scans=scans)
+
+    def set_point(self, body: SetPointCreate) -> SetPointPublic:
+        """Measure the sensor's favourite stripe width on a part (about 4 s).
+
+        Like Ta and Tb for a comparison, it is measured on a rig of its own, beside
+        any scan in progress: on the simulated sensor the two do not interfere.
+        """
+        part = self._part(body.part)
+        stages = body.stages_mm or default_stages_mm(part.scan_range_mm)
+        for i, stage in enumerate(stages):
+            if not 0.0 <= stage <= part.size_mm[1]:
+                raise InvalidRequest(f"stages_mm.{i}", f"{stage:g} mm is not on the part "
+                                     f"({part.name}: 0..{part.size_mm[1]:g} mm)")
+        try:
+            study = find_set_point(SimulatedRig(part, seed=body.seed), stages,
+                                   frames=body.frames)
+        except ValueError as exc:
+            raise InvalidRequest("part", f"{part.name}: {exc}") from None
+        return SetPointPublic.model_validate({"part": part.name, **asdict(study)})
 
     def abort(self, run_id: str) -> ScanPublic:
         """Abort a queued run now, or ask the running one to stop after its frame.

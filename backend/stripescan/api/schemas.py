@@ -9,7 +9,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictFloat, ValidationInfo, field_validator
 
 from stripescan.control import ControlConfig, ControllerName
 from stripescan.hardware.sensor import SensorModel
@@ -36,6 +36,28 @@ def _check_stop_after_start(stop: float | None, info: ValidationInfo) -> float |
     return stop
 
 
+def _check_band(band: tuple[float, float]) -> tuple[float, float]:
+    lo, hi = band
+    if not BAND_MIN_PX < lo < hi < BAND_MAX_PX:
+        raise ValueError(
+            f"must be ordered [lo, hi] with {BAND_MIN_PX:g} < lo < hi < {BAND_MAX_PX:g} px "
+            f"(theta_w), got [{lo:g}, {hi:g}]"
+        )
+    return band
+
+
+def _check_target_in_band(target: float, info: ValidationInfo) -> float:
+    band = info.data.get("band_px")
+    if band is not None and not band[0] < target < band[1]:
+        raise ValueError(f"must lie strictly inside band_px [{band[0]:g}, {band[1]:g}], "
+                         f"got {target:g}")
+    return target
+
+
+BAND_FIELD_DESCRIPTION = "ASW band of a valid frame, px, ordered, 3 < lo < hi < 25 (theta_w)"
+TARGET_FIELD_DESCRIPTION = "C_set, px, strictly inside band_px"
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
@@ -45,11 +67,11 @@ class FaultsCreate(_Strict):
     :class:`stripescan.hardware.Faults`). Captures are counted from 1 per run."""
 
     drop_frame_every: int = Field(
-        default=0, ge=0, le=100_000,
+        strict=True, default=0, ge=0, le=100_000,
         description="every n-th capture is dropped (a camera timeout: the run fails); 0: never",
     )
     corrupt_frame_every: int = Field(
-        default=0, ge=0, le=100_000,
+        strict=True, default=0, ge=0, le=100_000,
         description="every n-th capture is random noise (not used: the run goes on); 0: never",
     )
     stage_stall_at_mm: float | None = Field(
@@ -83,13 +105,10 @@ class ScanCreate(_Strict):
         le=100.0,
         description="continuous motion at this speed, mm/s (null: step mode)",
     )
-    band_px: tuple[float, float] = Field(
-        default=(8.0, 12.0),
-        description="ASW band of a valid frame, px, ordered, 3 < lo < hi < 25 (theta_w)",
-    )
-    target_px: float = Field(default=10.0, description="C_set, px, strictly inside band_px")
+    band_px: tuple[float, float] = Field(default=(8.0, 12.0), description=BAND_FIELD_DESCRIPTION)
+    target_px: float = Field(default=10.0, description=TARGET_FIELD_DESCRIPTION)
     asw_method: AswMethod = Field(default="bpnn", description="ASW by the BPNN or Gaussian fits")
-    interval: int = Field(default=10, ge=1, le=64, description="control sampling interval, px")
+    interval: int = Field(strict=True, default=10, ge=1, le=64, description="control sampling interval, px")
     start_mm: float | None = Field(
         default=None, ge=0.0, description="first stage position, mm (null: the part's)"
     )
@@ -100,7 +119,7 @@ class ScanCreate(_Strict):
         default=False, description="hold the profile while the exposure settles (beyond the paper)"
     )
     label: str | None = Field(default=None, max_length=MAX_LABEL_CHARS, description="free text")
-    seed: int = Field(default=0, ge=0, le=2**31 - 1, description="noise seed of the rig")
+    seed: int = Field(strict=True, default=0, ge=0, le=2**31 - 1, description="noise seed of the rig")
     faults: FaultsCreate | None = Field(
         default=None,
         description="fault injection into the simulated devices; refused (422) unless the "
@@ -110,22 +129,12 @@ class ScanCreate(_Strict):
     @field_validator("band_px")
     @classmethod
     def _band_ordered(cls, band: tuple[float, float]) -> tuple[float, float]:
-        lo, hi = band
-        if not BAND_MIN_PX < lo < hi < BAND_MAX_PX:
-            raise ValueError(
-                f"must be ordered [lo, hi] with {BAND_MIN_PX:g} < lo < hi < {BAND_MAX_PX:g} px "
-                f"(theta_w), got [{lo:g}, {hi:g}]"
-            )
-        return band
+        return _check_band(band)
 
     @field_validator("target_px")
     @classmethod
     def _target_in_band(cls, target: float, info: ValidationInfo) -> float:
-        band = info.data.get("band_px")
-        if band is not None and not band[0] < target < band[1]:
-            raise ValueError(f"must lie strictly inside band_px [{band[0]:g}, {band[1]:g}], "
-                             f"got {target:g}")
-        return target
+        return _check_target_in_band(target, info)
 
     @field_validator("stop_mm")
     @classmethod
@@ -247,8 +256,24 @@ class CompareCreate(_Strict):
     step_mm: float | None = Field(default=None, ge=0.02, le=5.0)
     start_mm: float | None = Field(default=None, ge=0.0)
     stop_mm: float | None = Field(default=None, ge=0.0)
+    band_px: tuple[float, float] = Field(
+        default=(8.0, 12.0),
+        description=f"{BAND_FIELD_DESCRIPTION}; Ta and Tb are settled into it, every run is "
+        "judged by it",
+    )
+    target_px: float = Field(default=10.0, description=TARGET_FIELD_DESCRIPTION)
     asw_method: AswMethod = "bpnn"
-    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+    seed: int = Field(strict=True, default=0, ge=0, le=2**31 - 1)
+
+    @field_validator("band_px")
+    @classmethod
+    def _band_ordered(cls, band: tuple[float, float]) -> tuple[float, float]:
+        return _check_band(band)
+
+    @field_validator("target_px")
+    @classmethod
+    def _target_in_band(cls, target: float, info: ValidationInfo) -> float:
+        return _check_target_in_band(target, info)
 
     @field_validator("stop_mm")
     @classmethod
@@ -261,6 +286,45 @@ class ComparisonPublic(BaseModel):
     ta_ms: float = Field(description="Ta: settled exposure of the most reflective profile, ms")
     tb_ms: float = Field(description="Tb: settled exposure of the least reflective profile, ms")
     scans: list[ScanPublic] = Field(description="Ta-fixed, Tb-fixed and adaptive, queued")
+
+
+class SetPointCreate(_Strict):
+    """Measure the sensor's favourite stripe width on a part (``stripescan setpoint``)."""
+
+    part: str = Field(
+        pattern=PART_NAME_PATTERN, description="sample part name", examples=["pink_concave"]
+    )
+    stages_mm: list[StrictFloat] | None = Field(
+        default=None, min_length=1, max_length=9,
+        description="profiles to sweep, stage positions, mm (null: 30, 50 and 70 % of the "
+        "part's scan range)",
+    )
+    frames: int = Field(strict=True, default=4, ge=2, le=12, description="frames per profile and width")
+    seed: int = Field(strict=True, default=0, ge=0, le=2**31 - 1, description="noise seed of the rig")
+
+
+class SetPointRowPublic(BaseModel):
+    """The sweep at one target width, averaged over profiles and frames."""
+
+    target_px: float = Field(description="the GF ASW the exposure was set for, px")
+    exposure_ms: float = Field(description="mean exposure that gives it, ms")
+    asw_px: float = Field(description="mean BPNN ASW there (what the controller sees), px")
+    avr_px: float = Field(description="mean AVR of the centre lines about their MLS fit, px")
+    avr_se_px: float = Field(description="standard error of avr_px, px")
+    rmse_px: float = Field(description="mean RMSE of the same residuals, px")
+    centres: float = Field(description="mean centres per frame")
+    saturated_fraction: float = Field(description="share of lit sampled columns at 255, 0..1")
+
+
+class SetPointPublic(BaseModel):
+    """The measured favourite width and the band to scan with (docs/control.md)."""
+
+    part: str
+    stages_mm: list[float]
+    frames: int
+    rows: list[SetPointRowPublic] = Field(description="one row per target width of the sweep")
+    favourite_px: float = Field(description="the set point to scan with (target_px), px")
+    band_px: tuple[float, float] = Field(description="favourite +-20 %, px (band_px)")
 
 
 class CompareRun(ScanPublic):

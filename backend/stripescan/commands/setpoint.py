@@ -21,7 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from stripescan.hardware import SimulatedRig
-    from stripescan.scan.setpoint import find_set_point
+    from stripescan.scan.setpoint import default_stages_mm, find_set_point
 
     try:
         part = load_part(args.part)
@@ -29,8 +29,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from exc
     if not 2 <= args.frames <= 50:
         raise UsageError(f"--frames must be within [2, 50], got {args.frames}")
-    lo, hi = part.scan_range_mm
-    stages = args.stage_mm or [lo + f * (hi - lo) for f in (0.3, 0.5, 0.7)]
+    stages = args.stage_mm or default_stages_mm(part.scan_range_mm)
     bad = [s for s in stages if not (math.isfinite(s) and 0 <= s <= part.size_mm[1])]
     if bad:
         raise UsageError(f"--stage-mm {bad[0]} is not on the part ({part.name}: "

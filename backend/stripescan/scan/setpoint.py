@@ -81,6 +81,12 @@ class SetPointStudy:
     band_px: tuple[float, float]
 
 
+def default_stages_mm(scan_range_mm: tuple[float, float]) -> list[float]:
+    """The profiles swept when none are given: 30, 50 and 70 % along the scan range."""
+    lo, hi = scan_range_mm
+    return [lo + f * (hi - lo) for f in (0.3, 0.5, 0.7)]
+
+
 def find_set_point(rig: Rig, stages_mm: Sequence[float], *,
                    widths_px: Sequence[float] = WIDTHS_PX, frames: int = 4) -> SetPointStudy:
     """Sweep the stripe width on ``stages_mm`` and pick the smoothest (see the module doc).

@@ -1,0 +1,38 @@
+"""``POST /api/setpoint``: the favourite stripe width of the sensor, measured on a part."""
+
+from __future__ import annotations
+
+from fastapi.testclient import TestClient
+
+from stripescan.hardware import SimulatedRig
+from stripescan.parts import load_part
+from stripescan.scan.setpoint import find_set_point
+
+
+def test_set_point_is_what_the_sweep_measures(client: TestClient) -> None:
+    r = client.post("/api/setpoint", json={"part": "pink_concave", "stages_mm": [35.0],
+                                           "frames": 2})
+    assert r.status_code == 200, r.text
+    body = r.json()
+    study = find_set_point(SimulatedRig(load_part("pink_concave"), seed=0), [35.0], frames=2)
+    assert body["favourite_px"] == study.favourite_px
+    assert tuple(body["band_px"]) == study.band_px
+    assert body["stages_mm"] == [35.0] and body["frames"] == 2
+    assert [row["target_px"] for row in body["rows"]] == [row.target_px for row in study.rows]
+    # the answer is a valid scan request: the band and set point pass ScanCreate's rules
+    lo, hi = body["band_px"]
+    r = client.post("/api/scans", json={"part": "pink_concave", "start_mm": 30.0, "stop_mm": 31.0,
+                                        "target_px": body["favourite_px"], "band_px": [lo, hi]})
+    assert r.status_code == 202, r.text
+
+
+def test_set_point_refuses_bad_input(client: TestClient) -> None:
+    r = client.post("/api/setpoint", json={"part": "nope"})
+    assert r.status_code == 404 and r.json()["detail"].startswith("unknown part 'nope'")
+    r = client.post("/api/setpoint", json={"part": "pink_concave", "stages_mm": [10.0, 500.0]})
+    assert r.status_code == 422
+    assert r.json()["detail"] == "stages_mm.1: 500 mm is not on the part (pink_concave: 0..70 mm)"
+    r = client.post("/api/setpoint", json={"part": "pink_concave", "frames": 1})
+    assert r.status_code == 422 and "frames" in r.json()["detail"]
+    r = client.post("/api/setpoint", json={"part": "pink_concave", "stages_mm": []})
+    assert r.status_code == 422 and "stages_mm" in r.json()["detail"]
