@@ -70,7 +70,8 @@ def test_shutdown_aborts_the_running_scan_and_drops_the_queue(data_dir: Path) ->
         assert a.status is RunState.ABORTED
         assert a.error == "aborted: the server shut down during the run"
         assert a.ended_at is not None
-        assert (store.run_dir(a.id) / "report.json").is_file()
+        report = json.loads((store.run_dir(a.id) / "report.json").read_text())
+        assert (report["status"], report["error"]) == ("aborted", a.error)
         assert b.status is RunState.INTERRUPTED
         assert b.error == "the server stopped before the run started"
     finally:

@@ -143,6 +143,8 @@ def test_second_start_is_queued_fifo_and_abort_of_queued_is_immediate(
     assert aborted["error"] is None
     assert aborted["progress"] < 1
     assert aborted["files"] == ["cloud.ply", "mesh.ply", "report.json", "frames.csv"]
+    report = client.get(f"/api/scans/{blocker['id']}/files/report.json").json()
+    assert (report["status"], report["error"]) == ("aborted", None)  # the operator's abort
 
     done = wait_status(client, third["id"])
     assert done["status"] == "finished"

@@ -52,7 +52,7 @@ def test_sigterm_aborts_the_scan_marks_it_and_exits_0(spawn: Any, server_log: IO
     records = read_frames_csv((run_dir / "frames.csv").read_bytes())
     assert [r["index"] for r in records] == list(range(row.frames))
     report = json.loads((run_dir / "report.json").read_text())
-    assert (report["status"], report["error"]) == ("aborted", None)
+    assert (report["status"], report["error"]) == ("aborted", SHUTDOWN_ERROR)
     assert report["metrics"]["frames"] == row.frames
     cloud = PlyData.read(io.BytesIO((run_dir / "cloud.ply").read_bytes()))
     assert cloud["vertex"].count == row.points == sum(r["points"] for r in records)

@@ -572,6 +572,7 @@ class ScanManager:
                 should_abort=active.abort.is_set,
                 out_dir=self.store.run_dir(run_id),
                 realtime=self.settings.realtime,
+                abort_reason=lambda: SHUTDOWN_ERROR if active.shutdown else None,
             )
             status = RunState(result.status)
             error = result.error

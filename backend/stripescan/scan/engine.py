@@ -148,7 +148,8 @@ def _positions(config: ScanConfig, part: Part) -> tuple[float, float, float]:
 
 def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallback | None = None,
              should_abort: Callable[[], bool] | None = None, out_dir: Path | None = None,
-             realtime: bool = False) -> ScanResult:
+             realtime: bool = False,
+             abort_reason: Callable[[], str | None] | None = None) -> ScanResult:
     """Run one scan.
 
     Args:
@@ -156,6 +157,8 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
         rig: the sensor and stage (a :class:`SimulatedRig` of the part by default).
         on_frame: called after every frame with its :class:`FrameEvent`.
         should_abort: polled before every frame; True ends the run as "aborted".
+        abort_reason: asked once when the run is aborted; its answer is the run's
+            ``error`` (report.json), e.g. why the workstation stopped it. None: no error.
         out_dir: where the run's files are written as it goes (None: nowhere).
         realtime: pace frames at the camera's frame rate (wall clock).
 
@@ -208,6 +211,7 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
                 break
             if should_abort is not None and should_abort():
                 status = "aborted"
+                error = abort_reason() if abort_reason is not None else None
                 break
             frame = device.capture(exposure, position)
             if t0_clock is None:
