@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
-from tests.api.conftest import SHORT, make_settings, start, wait_for, wait_status
+from tests.api.conftest import LONG, SHORT, make_settings, start, wait_for, wait_status
 
 from stripescan.api import create_app
 
@@ -29,6 +29,32 @@ def test_scans_reach_the_viewer(data_dir: Path) -> None:
         assert not viewer.has_run(scan["id"])
     with socket.socket() as probe:  # stopped with the app: its port is free again
         probe.bind(("127.0.0.1", settings.viser_port))
+
+
+def test_the_surface_grows_during_the_scan(data_dir: Path) -> None:
+    """Strips of the Delaunay surface reach the 3D view while the scan runs; when it
+    ends (here: aborted), its final surface from mesh.ply replaces them."""
+    app = create_app(make_settings(data_dir, viewer=True))
+    with TestClient(app) as client:
+        viewer = app.state.viewer
+        scan = start(client, LONG)
+        sid = scan["id"]
+
+        def strips() -> int:
+            run = viewer.stats()["runs"].get(sid, {})
+            return int(run.get("surface_live_patches", 0))
+
+        wait_for(lambda: strips() >= 1, 60, "a strip of the growing surface")
+        assert client.get(f"/api/scans/{sid}").json()["status"] == "running"
+        vertices, faces = viewer.surface_shown(sid)
+        assert len(faces) > 1000 and not viewer.stats()["runs"][sid]["surface"]
+        client.post(f"/api/scans/{sid}/abort")
+        assert wait_status(client, sid)["status"] == "aborted"
+        wait_for(lambda: viewer.stats()["runs"][sid]["surface"], 10, "the final surface")
+        assert strips() == 0
+        grown_y = vertices[:, 1].max()
+        final_vertices, _ = viewer.surface_shown(sid)
+        assert final_vertices[:, 1].max() >= grown_y - 1.0  # it covers what had grown (thinned)
 
 
 def test_a_taken_viser_port_stops_the_start_with_a_clear_error(data_dir: Path) -> None:

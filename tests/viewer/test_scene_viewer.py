@@ -267,3 +267,70 @@ def test_big_clouds_and_surfaces_are_thinned_for_display_only() -> None:
         assert 0 < run["surface_faces"] <= 500
     finally:
         v.stop()
+
+
+def _triangle_areas_and_centroids(vertices: np.ndarray, faces: np.ndarray):  # type: ignore[no-untyped-def]
+    a, b, c = (vertices[faces[:, i], :2] for i in range(3))
+    cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    return 0.5 * np.abs(cross), (a + b + c) / 3.0
+
+
+def test_the_surface_grows_in_strips_around_holes_and_the_final_one_replaces_them() -> None:
+    """Profiles arrive one by one (one add_points call each) over a plate with a hole
+    (profiles 20-27 have no points at |x| < 5 mm): the view triangulates a strip once
+    20 new profiles have come, the strips join without a gap, no triangle crosses the
+    hole, the end of the run triangulates the rest, and the final surface replaces them."""
+    v = SceneViewer(port=0, min_update_interval_s=0.05)
+    v.start()
+    try:
+        v.begin_run("r", "r", "plate_matt_ceramic")
+        ys = 10.0 + 0.2 * np.arange(45)
+
+        def add(indices: range) -> None:
+            for i in indices:
+                pts = _profile(float(ys[i]), n=901)  # 0.1 mm along the line
+                if 20 <= i <= 27:
+                    pts = pts[np.abs(pts[:, 0]) >= 5.0]
+                v.add_points("r", pts, np.full(len(pts), 10.0))
+
+        def strips() -> int:
+            return int(v.stats()["runs"]["r"]["surface_live_patches"])
+
+        add(range(0, 19))
+        time.sleep(0.7)
+        assert strips() == 0  # 19 profiles: no strip yet
+        add(range(19, 20))
+        _wait_for(lambda: strips() == 1)
+        add(range(20, 40))
+        _wait_for(lambda: strips() == 2)
+        add(range(40, 45))  # 5 new profiles wait for more, or for the run's end
+        time.sleep(0.7)
+        assert strips() == 2
+        vertices, faces = v.surface_shown("r")
+        assert vertices[:, 1].min() == pytest.approx(ys[0])
+        assert vertices[:, 1].max() == pytest.approx(ys[39])
+        area, centroid = _triangle_areas_and_centroids(vertices, faces)
+        hole = (np.abs(centroid[:, 0]) < 4.0) & (centroid[:, 1] > ys[20]) & (centroid[:, 1] < ys[27])
+        assert not hole.any(), "a triangle crosses the hole"
+        # Everything else between the first and the 40th profile is covered, once.
+        hole_area = 10.0 * (ys[28] - ys[19])
+        expected = 90.0 * (ys[39] - ys[0]) - hole_area
+        assert area.sum() == pytest.approx(expected, rel=0.02)
+        assert not v.stats()["runs"]["r"]["surface"]
+
+        v.end_run("r")
+        _wait_for(lambda: strips() == 3)
+        vertices, _ = v.surface_shown("r")
+        assert vertices[:, 1].max() == pytest.approx(ys[-1])
+
+        final = np.array([[0.0, 10.0, 4.0], [10.0, 10.0, 4.0], [0.0, 20.0, 4.0]])
+        v.set_surface("r", final, np.array([[0, 1, 2]]))
+        run = v.stats()["runs"]["r"]
+        assert run["surface"] and run["surface_live_patches"] == 0
+        vertices, faces = v.surface_shown("r")
+        assert faces.tolist() == [[0, 1, 2]] and np.allclose(vertices, final, atol=1e-4)
+        v.add_points("r", _profile(30.0), np.full(1280, 10.0))  # late points add no strip
+        time.sleep(0.7)
+        assert v.stats()["runs"]["r"]["surface_live_patches"] == 0
+    finally:
+        v.stop()

@@ -7,6 +7,7 @@ Scene tree (scene unit: metre; part coordinates are mm and scaled by 1e-3)::
     /runs/<run>/reference       the part's true surface, faint (a checkbox toggles it)
     /runs/<run>/cloud/<k>       the k-th chunk of the run's points
     /runs/<run>/surface         the run's Delaunay surface, once set
+    /runs/<run>/surface_live/<k> the k-th strip of the surface growing during the run
     /runs/<run>/label           the run's label (side-by-side layout)
 
 Points arrive from the scan thread through :meth:`SceneViewer.add_points`, which
@@ -16,6 +17,13 @@ only queues them. A flusher thread sends each run's new points at most
 one, in the usual case), because colour scales are fixed per run (the part's
 height range, the ASW band), so a sent point never changes colour while the
 cloud grows.
+
+The surface grows with the cloud: every :data:`LIVE_PATCH_PROFILES` profiles (one
+:meth:`SceneViewer.add_points` call is one profile) the flusher triangulates the
+new profiles, thinned along the line, together with the last profile of the
+previous strip, and adds the strip to the scene; the triangulation runs outside
+the lock, so the scan never waits for it. :meth:`SceneViewer.set_surface` (the
+run's final surface, from all its points) replaces the strips.
 """
 
 from __future__ import annotations
@@ -32,6 +40,7 @@ import numpy as np
 import numpy.typing as npt
 import viser
 
+from stripescan.geometry import delaunay_surface
 from stripescan.parts import load_part
 from stripescan.viewer._colors import height_colors, run_color, width_colors
 from stripescan.viewer._reference import cluster_mesh, grid_mesh
@@ -49,6 +58,14 @@ REFERENCE_CELL_MM = 2.0
 """Grid spacing of the reference mesh, mm."""
 SURFACE_CELL_MM = 0.5
 """First cell size of the vertex clustering that thins a large surface for display, mm."""
+LIVE_PATCH_PROFILES = 20
+"""New profiles that make a strip of the growing surface."""
+LIVE_PATCH_MAX_PROFILES = 80
+"""Most profiles in one strip (a fast scan is caught up with in several)."""
+LIVE_POINTS_PER_PROFILE = 200
+"""Points per profile the growing surface keeps (every k-th along the line)."""
+LIVE_PATCH_INTERVAL_S = 0.5
+"""Least time between two strips of one run, s."""
 
 _LAYOUT_LABELS: dict[str, Layout] = {"Overlay": "overlay", "Side by side": "side_by_side"}
 _COLOR_LABELS: dict[str, ColorBy] = {
@@ -89,6 +106,14 @@ class _Run:
     surface_m: tuple[npt.NDArray[np.float32], npt.NDArray[np.uint32]] | None = None
     surface_faces_in: int = 0
     surface: Any = None
+    # The growing surface: thinned profiles not yet triangulated (the first one is the
+    # last profile of the previous strip), and the strips sent (node, vertices m, faces).
+    live_profiles: list[npt.NDArray[np.float64]] = field(default_factory=list)
+    live_new: int = 0
+    live_busy: bool = False
+    live_last_s: float = float("-inf")
+    live_patches: list[tuple[Any, npt.NDArray[np.float32], npt.NDArray[np.uint32]]] = field(
+        default_factory=list)
     checkbox: Any = None
     ended: bool = False
 
@@ -302,11 +327,15 @@ class SceneViewer:
                 self._need_run(run_id)
             return
         pts_m = (pts * MM).astype(np.float32)
+        thinned = pts[:: max(1, len(pts) // LIVE_POINTS_PER_PROFILE)].copy()
         with self._lock:
             run = self._need_run(run_id)
             run.pending_m.append(pts_m)
             run.pending_asw.append(asw.copy())
             run.n_points += len(pts_m)
+            if run.surface_m is None:
+                run.live_profiles.append(thinned)
+                run.live_new += 1
 
     def set_surface(
         self, run_id: str, vertices: npt.ArrayLike, faces: npt.ArrayLike
@@ -343,6 +372,9 @@ class SceneViewer:
             run = self._need_run(run_id)
             run.surface_m = ((v * MM).astype(np.float32), f.astype(np.uint32))
             run.surface_faces_in = faces_in
+            for node, _, _ in run.live_patches:
+                node.remove()
+            run.live_patches, run.live_profiles, run.live_new = [], [], 0
             self._send_surface(server, run)
 
     def end_run(self, run_id: str) -> None:
@@ -428,11 +460,37 @@ class SceneViewer:
                         "surface": r.surface_m is not None,
                         "surface_faces": 0 if r.surface_m is None else len(r.surface_m[1]),
                         "surface_faces_in": r.surface_faces_in,
+                        "surface_live_patches": len(r.live_patches),
+                        "surface_live_faces": sum(len(p[2]) for p in r.live_patches),
                         "offset_mm": float(r.frame.position[0]) / MM,
                     }
                     for r in self._runs.values()
                 },
             }
+
+    def surface_shown(
+        self, run_id: str
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+        """The surface the view draws for a run, vertices in mm and faces: the final
+        one once set (thinned for display), else the strips grown so far (possibly none).
+
+        Raises:
+            KeyError: unknown run.
+        """
+        with self._lock:
+            run = self._need_run(run_id)
+            if run.surface_m is not None:
+                pieces = [(run.surface_m[0], run.surface_m[1])]
+            else:
+                pieces = [(v, f) for _, v, f in run.live_patches]
+        vertices, faces, base = [], [], 0
+        for v, f in pieces:
+            vertices.append(v.astype(np.float64) / MM)
+            faces.append(f.astype(np.int64) + base)
+            base += len(v)
+        if not vertices:
+            return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+        return np.concatenate(vertices), np.concatenate(faces)
 
     # ------------------------------------------------------------------ internals
 
@@ -535,6 +593,8 @@ class SceneViewer:
                 for run in self._runs.values():
                     if run.surface is not None:
                         run.surface.visible = self._show_surface
+                    for node, _, _ in run.live_patches:
+                        node.visible = self._show_surface
 
         @show_reference.on_update
         def _(_: Any) -> None:
@@ -614,6 +674,7 @@ class SceneViewer:
     def _flush_loop(self) -> None:
         tick = max(min(self._min_interval_s / 4.0, 0.05), 0.01)
         while not self._stop_event.wait(tick):
+            jobs: list[tuple[_Run, list[npt.NDArray[np.float64]]]] = []
             with self._lock:
                 server = self._server
                 if server is None:
@@ -622,6 +683,11 @@ class SceneViewer:
                 for run in list(self._runs.values()):
                     if run.pending_m and now - run.last_sent_s >= self._min_interval_s:
                         self._flush(server, run)
+                    profiles = self._take_live_job(run, now)
+                    if profiles is not None:
+                        jobs.append((run, profiles))
+            for run, profiles in jobs:
+                self._grow_surface(run, profiles)
 
     def _flush(self, server: viser.ViserServer, run: _Run) -> None:
         """Move queued points into chunks and send the chunks that changed."""
@@ -669,16 +735,60 @@ class SceneViewer:
                 self._flush(server, run)
             if run.surface_m is not None:
                 self._send_surface(server, run)
+            run.live_patches = [(self._send_live_patch(server, run, k, v, f), v, f)
+                                for k, (_, v, f) in enumerate(run.live_patches)]
         self._update_legend()
+
+    def _surface_color(self, run: _Run) -> tuple[int, int, int]:
+        return run_color(run.color_index) if self._color_by == "run" else _SURFACE_RGB
 
     def _send_surface(self, server: viser.ViserServer, run: _Run) -> None:
         assert run.surface_m is not None
         vertices_m, faces = run.surface_m
-        color = run_color(run.color_index) if self._color_by == "run" else _SURFACE_RGB
         run.surface = server.scene.add_mesh_simple(
-            f"{run.node}/surface", vertices_m, faces, color=color, side="double",
-            cast_shadow=False, receive_shadow=False, visible=self._show_surface,
+            f"{run.node}/surface", vertices_m, faces, color=self._surface_color(run),
+            side="double", cast_shadow=False, receive_shadow=False, visible=self._show_surface,
         )
+
+    def _send_live_patch(self, server: viser.ViserServer, run: _Run, k: int,
+                         vertices_m: npt.NDArray[np.float32],
+                         faces: npt.NDArray[np.uint32]) -> Any:
+        return server.scene.add_mesh_simple(
+            f"{run.node}/surface_live/{k}", vertices_m, faces, color=self._surface_color(run),
+            side="double", cast_shadow=False, receive_shadow=False, visible=self._show_surface,
+        )
+
+    def _take_live_job(self, run: _Run, now: float) -> list[npt.NDArray[np.float64]] | None:
+        """The profiles of the run's next strip, if one is due (called under the lock)."""
+        if run.live_busy or run.surface_m is not None or run.live_new == 0:
+            return None
+        if run.live_new < LIVE_PATCH_PROFILES and not run.ended:
+            return None
+        if now - run.live_last_s < LIVE_PATCH_INTERVAL_S or len(run.live_profiles) < 2:
+            return None
+        taken = run.live_profiles[: LIVE_PATCH_MAX_PROFILES + 1]
+        run.live_profiles = run.live_profiles[len(taken) - 1:]
+        run.live_new = len(run.live_profiles) - 1
+        run.live_busy = True
+        run.live_last_s = now
+        return taken
+
+    def _grow_surface(self, run: _Run, profiles: list[npt.NDArray[np.float64]]) -> None:
+        """Triangulate one strip (outside the lock) and add it to the scene."""
+        try:
+            strip = delaunay_surface(np.concatenate(profiles))
+        except (ValueError, RuntimeError, MemoryError):
+            strip = None  # a degenerate strip (e.g. one line of points) draws nothing
+        with self._lock:
+            run.live_busy = False
+            server = self._server
+            if (strip is None or not len(strip.faces) or server is None
+                    or self._runs.get(run.run_id) is not run or run.surface_m is not None):
+                return
+            vertices_m = (strip.vertices * MM).astype(np.float32)
+            faces = strip.faces.astype(np.uint32)
+            node = self._send_live_patch(server, run, len(run.live_patches), vertices_m, faces)
+            run.live_patches.append((node, vertices_m, faces))
 
     def _drop_run(self, run_id: str) -> None:
         run = self._runs.pop(run_id)
