@@ -249,6 +249,13 @@ specular highlight and stays there (its ASW averages only the columns above
 theta_g, and these are in band), so its R_eff falls below Ta's; and the linear
 iteration's cloud is more accurate than both fixed runs' only on the stamped part
 (the secant's on all but the pink part, where Tb's slightly wider stripes win).
+Halfway, at 1.2 px (retrained; `stripescan setpoint` then finds 8 to 11 px), the
+stamped part's linear iteration is 80.6 % in band, and on Mickey Ta and Tb lie
+within 1.3x of each other and beat the adaptive runs (8.2 and 8.2 against 8.4 µm;
+R_eff 70.2 % against 69.9 %). Our Mickey's nine profiles are too alike for the
+paper's observation (a large R_in there, its Fig. 17): a profile's ASW averages
+some 900 columns, and the head's steep sides are a small share of them (a 10 mm
+snout added to the head left the linear iteration's R_in at 0.6 %).
 
 Plots per part: `results_<part>_asw_traces.png` (ASW along the scan with the
 band, Fig. 13b), `results_<part>_r_eff.png` (Fig. 16), `results_<part>_r_in.png`
