@@ -202,6 +202,11 @@ setPointBtn.addEventListener("click", async () => {
   setPointResult.textContent = `measuring on ${part}…`;
   try {
     const res = await api.post("/api/setpoint", { part });
+    if (setup.part?.name !== part) {
+      // The operator chose another part meanwhile: this set point is not that part's.
+      setPointResult.textContent = "";
+      return;
+    }
     setup.applySetPoint(res);
     setPointResult.textContent = `${part}: smoothest at ${res.favourite_px} px, band ` +
       `${res.band_px[0]}–${res.band_px[1]} px (${res.stages_mm.length} profiles; the paper's: 10, 8–12)`;

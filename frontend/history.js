@@ -29,7 +29,9 @@ export class HistoryView {
     this.body = this.table.querySelector("tbody");
     this.selected = new Set();
     this.scans = [];
-    this.loading = false;
+    this.loading = null; // the load in flight
+    this.again = false; // a refresh was asked for during it
+    this.armed = null; // {id, timer}: the run whose delete awaits its confirming click
     this.compareBtn = document.getElementById("compare-selected");
     this.compareBtn.addEventListener("click", () => this.onCompare([...this.selected]));
     document.getElementById("history-refresh").addEventListener("click", () => this.refresh());
@@ -56,9 +58,26 @@ export class HistoryView {
     return this.scans.some((s) => ACTIVE.has(s.status));
   }
 
+  /** Load the list again. A call while a load is in flight is not lost: that load
+   * may have been answered before what the caller changed, so one more follows it. */
   async refresh() {
-    if (this.loading) return;
-    this.loading = true;
+    if (this.loading) {
+      this.again = true;
+      return this.loading;
+    }
+    this.loading = this._load();
+    try {
+      await this.loading;
+    } finally {
+      this.loading = null;
+    }
+    if (this.again) {
+      this.again = false;
+      await this.refresh();
+    }
+  }
+
+  async _load() {
     const q = new URLSearchParams({ limit: String(PAGE) });
     for (const [id, key] of [["filter-part", "part"], ["filter-status", "status"], ["filter-mode", "mode"]]) {
       const v = document.getElementById(id).value;
@@ -72,8 +91,6 @@ export class HistoryView {
       this._render();
     } catch (err) {
       showError("Loading the run history failed", err);
-    } finally {
-      this.loading = false;
     }
   }
 
@@ -153,25 +170,33 @@ export class HistoryView {
     );
   }
 
+  // The armed delete (the first click) survives a refresh that redraws the rows: it is
+  // kept by run id here, not in the button the refresh replaces.
   _deleteButton(s) {
-    let armed = null;
+    const armed = () => this.armed?.id === s.id;
     const button = el("button", {
       type: "button",
-      class: "btn small",
+      class: armed() ? "btn small confirm" : "btn small",
       dataset: { action: "delete" },
       title: "delete this run and its files",
       onclick: async () => {
-        if (!armed) {
+        if (!armed()) {
+          if (this.armed) clearTimeout(this.armed.timer);
           button.textContent = "Confirm delete";
           button.classList.add("confirm");
-          armed = setTimeout(() => {
-            armed = null;
-            button.textContent = "Delete";
-            button.classList.remove("confirm");
+          const timer = setTimeout(() => {
+            this.armed = null;
+            const now = this.body.querySelector(`tr[data-scan-id="${s.id}"] button[data-action="delete"]`);
+            if (now) {
+              now.textContent = "Delete";
+              now.classList.remove("confirm");
+            }
           }, 4000);
+          this.armed = { id: s.id, timer };
           return;
         }
-        clearTimeout(armed);
+        clearTimeout(this.armed.timer);
+        this.armed = null;
         button.disabled = true;
         try {
           await api.del(`/api/scans/${encodeURIComponent(s.id)}`);
@@ -183,7 +208,7 @@ export class HistoryView {
           showError(`Deleting run ${runName(s)} failed`, err);
         }
       },
-    }, "Delete");
+    }, armed() ? "Confirm delete" : "Delete");
     return button;
   }
 

@@ -54,6 +54,9 @@ export class SetupForm {
   /** Show a part's defaults (its profile step and scan range). */
   setPart(part) {
     this.part = part;
+    // A measured set point names its part; another part's would mislead.
+    const measured = document.getElementById("setpoint-result");
+    if (measured && !measured.textContent.startsWith(`${part.name}:`)) measured.textContent = "";
     this._input("step-mm").value = String(part.step_mm);
     const [r0, r1] = part.scan_range_mm;
     for (const [id, v] of [["start-mm", r0], ["stop-mm", r1]]) {

@@ -71,4 +71,8 @@ def test_compare_refuses_a_bad_band(client: TestClient) -> None:
     r = client.post("/api/compare", json={**SHORT, "target_px": 12.0})
     assert r.status_code == 422
     assert "target_px" in r.json()["detail"] and "strictly inside" in r.json()["detail"]
+    # a band given alone must hold the default set point (it was a 500 here)
+    r = client.post("/api/compare", json={**SHORT, "band_px": [5.6, 8.4]})
+    assert r.status_code == 422
+    assert r.json()["detail"] == "target_px: must lie strictly inside band_px [5.6, 8.4], got 10"
     assert client.get("/api/scans").json()["count"] == 0  # nothing was queued

@@ -91,6 +91,10 @@ def test_unknown_part_is_404_with_the_known_ones(client: TestClient) -> None:
         ({"band_px": [8, 28]}, "band_px", "got [8, 28]"),
         ({"target_px": 20}, "target_px", "must lie strictly inside band_px [8, 12], got 20"),
         ({"target_px": 12}, "target_px", "must lie strictly inside band_px [8, 12], got 12"),
+        # A band given alone must hold the default 10 px (a default is validated too).
+        ({"band_px": [5.6, 8.4]}, "target_px",
+         "must lie strictly inside band_px [5.6, 8.4], got 10"),
+        ({"seed": True}, "seed", "must be an integer, not a boolean"),
         ({"label": "x" * 81}, "label", "at most 80 characters"),
         ({"mode": "auto"}, "mode", "'adaptive' or 'fixed'"),
         ({"controller": "pid"}, "controller", "'linear' or 'secant'"),

@@ -36,3 +36,19 @@ def test_set_point_refuses_bad_input(client: TestClient) -> None:
     assert r.status_code == 422 and "frames" in r.json()["detail"]
     r = client.post("/api/setpoint", json={"part": "pink_concave", "stages_mm": []})
     assert r.status_code == 422 and "stages_mm" in r.json()["detail"]
+
+
+def test_one_set_point_sweep_at_a_time(client: TestClient) -> None:
+    """A second request while a sweep runs is told to come back (503), not queued
+    behind it in the server's threads."""
+    manager = client.app.state.manager  # type: ignore[attr-defined]
+    assert manager._sweeping.acquire(blocking=False)  # a sweep in progress
+    try:
+        r = client.post("/api/setpoint", json={"part": "pink_concave"})
+        assert r.status_code == 503
+        assert r.json()["detail"].startswith("a set-point measurement is running")
+    finally:
+        manager._sweeping.release()
+    r = client.post("/api/setpoint", json={"part": "pink_concave", "stages_mm": [35.0],
+                                           "frames": 2})
+    assert r.status_code == 200

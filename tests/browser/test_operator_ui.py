@@ -175,6 +175,10 @@ def test_measure_the_set_point_of_a_part(
     body = page.evaluate("window.stripescan.setup.read()")
     assert body["target_px"] == measured["favourite_px"] and body["band_px"] == [lo, hi]
     page.locator("aside").screenshot(path=str(artifacts / "02-set-point.png"))
+    # Another part: the note of the sphere's set point goes (the fields stay as set).
+    page.click('[data-part="plate_matt_ceramic"]')
+    assert page.locator("#setpoint-result").inner_text() == ""
+    page.click(f'[data-part="{PART}"]')
     # Back to the paper's set point for the tests that follow.
     page.fill("#band-lo", "8")
     page.fill("#band-hi", "12")
@@ -342,6 +346,10 @@ def test_delete_a_run_from_the_history(workstation: Workstation, browser: Browse
     row.wait_for()
     button = row.locator('button[data-action="delete"]')
     button.click()
+    assert button.inner_text() == "Confirm delete"
+    # A refresh that redraws the rows (they poll) keeps the first click: it used to
+    # put a fresh "Delete" button there, and the confirming click armed it again.
+    page.evaluate("window.stripescan.history.refresh()")
     assert button.inner_text() == "Confirm delete"
     button.click()
     row.wait_for(state="detached")

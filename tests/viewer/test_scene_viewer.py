@@ -334,3 +334,41 @@ def test_the_surface_grows_in_strips_around_holes_and_the_final_one_replaces_the
         assert v.stats()["runs"]["r"]["surface_live_patches"] == 0
     finally:
         v.stop()
+
+
+def test_the_growing_surface_keeps_to_the_face_budget() -> None:
+    """However fine the scan, the strips of a whole part hold at most max_surface_faces
+    faces (they are thinned to an even grid; the final surface replaces them)."""
+    v = SceneViewer(port=0, min_update_interval_s=0.05, max_surface_faces=4000)
+    v.start()
+    try:
+        v.begin_run("r", "r", "plate_matt_ceramic")  # 90 x 70 mm: a 1.8 mm grid
+        ys = 10.0 + 0.1 * np.arange(201)  # 20 mm of the part at 0.1 mm steps
+        for start in range(0, 200, 20):
+            for y in ys[start:start + 20]:
+                v.add_points("r", _profile(float(y), n=1801), np.full(1801, 10.0))
+            _wait_for(lambda n=start // 20 + 1: v.stats()["runs"]["r"]["surface_live_patches"] == n)
+        vertices, faces = v.surface_shown("r")
+        covered = vertices[:, 1].max() - vertices[:, 1].min()
+        assert covered == pytest.approx(ys[199] - ys[0], abs=0.2)
+        budget = 4000 * covered / 70.0
+        assert 0.5 * budget < len(faces) <= 1.1 * budget, (len(faces), budget)
+        area, _ = _triangle_areas_and_centroids(vertices, faces)
+        assert area.sum() == pytest.approx(90.0 * covered, rel=0.03)  # thinned, not torn
+    finally:
+        v.stop()
+
+
+def test_missing_profiles_leave_a_gap_in_the_growing_surface(viewer: SceneViewer) -> None:
+    """Frames that gave no points (invalid, or nothing lit) leave no profile: the strip
+    does not bridge the gap, as mesh.ply does not (1.6 mm here, against 3 grid steps of
+    about 0.4 mm)."""
+    viewer.begin_run("r", "r", "plate_matt_ceramic")
+    ys = [10.0 + 0.2 * i for i in range(30) if not 10 <= i <= 16]
+    for y in ys:
+        viewer.add_points("r", _profile(y, n=901), np.full(901, 10.0))
+    _wait_for(lambda: viewer.stats()["runs"]["r"]["surface_live_patches"] == 1)
+    vertices, faces = viewer.surface_shown("r")
+    _, centroid = _triangle_areas_and_centroids(vertices, faces)
+    assert not ((centroid[:, 1] > 11.85) & (centroid[:, 1] < 13.35)).any()
+    assert (centroid[:, 1] < 11.8).any() and (centroid[:, 1] > 13.4).any()

@@ -75,6 +75,7 @@ PROGRESS_SAVE_S = 0.5
 """How often a running scan's progress is written to the database, s."""
 STOP_TIMEOUT_S = 30.0
 SHUTDOWN_ERROR = "aborted: the server shut down during the run"
+SWEEP_BUSY = "a set-point measurement is running: try again when it has ended (a few seconds)"
 NOT_STARTED_ERROR = "the server stopped before the run started"
 CRASH_ERROR = "the server stopped before the run ended"
 FAULTS_REFUSED = "fault injection is off on this workstation (allow_fault_injection)"
@@ -186,6 +187,8 @@ class ScanManager:
         self._thread: threading.Thread | None = None
         self._unrecorded: dict[str, tuple[RunState, dict[str, Any]]] = {}
         """Ends of runs the database could not record yet: shown, and written later."""
+        self._sweeping = threading.Lock()
+        """Held while a set-point sweep runs: one at a time, the others are 503."""
 
     # -- life ------------------------------------------------------------------------------
 
@@ -434,6 +437,8 @@ class ScanManager:
                                 target_px=body.target_px, band_px=body.band_px)
         except RuntimeError as exc:
             raise InvalidRequest("part", str(exc)) from None
+        except ValueError as exc:  # the models check band and set point first; a safety net
+            raise InvalidRequest("band_px", str(exc)) from None
         comparison_id = new_run_id()
         common: dict[str, Any] = {
             "part": body.part,
@@ -474,11 +479,15 @@ class ScanManager:
             if not 0.0 <= stage <= part.size_mm[1]:
                 raise InvalidRequest(f"stages_mm.{i}", f"{stage:g} mm is not on the part "
                                      f"({part.name}: 0..{part.size_mm[1]:g} mm)")
+        if not self._sweeping.acquire(blocking=False):
+            raise Unavailable(SWEEP_BUSY)
         try:
             study = find_set_point(SimulatedRig(part, seed=body.seed), stages,
                                    frames=body.frames)
         except ValueError as exc:
             raise InvalidRequest("part", f"{part.name}: {exc}") from None
+        finally:
+            self._sweeping.release()
         return SetPointPublic.model_validate({"part": part.name, **asdict(study)})
 
     def abort(self, run_id: str) -> ScanPublic:

@@ -7,9 +7,17 @@ contract for the machine (``/openapi.json``).
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictFloat, ValidationInfo, field_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    StrictFloat,
+    ValidationInfo,
+    field_validator,
+)
 
 from stripescan.control import ControlConfig, ControllerName
 from stripescan.hardware.sensor import SensorModel
@@ -46,12 +54,28 @@ def _check_band(band: tuple[float, float]) -> tuple[float, float]:
     return band
 
 
+def _target_error(target: float, band: tuple[float, float]) -> str | None:
+    if band[0] < target < band[1]:
+        return None
+    return f"must lie strictly inside band_px [{band[0]:g}, {band[1]:g}], got {target:g}"
+
+
 def _check_target_in_band(target: float, info: ValidationInfo) -> float:
     band = info.data.get("band_px")
-    if band is not None and not band[0] < target < band[1]:
-        raise ValueError(f"must lie strictly inside band_px [{band[0]:g}, {band[1]:g}], "
-                         f"got {target:g}")
+    if band is not None and (error := _target_error(target, band)) is not None:
+        raise ValueError(error)
     return target
+
+
+def _no_bool(value: Any) -> Any:
+    if isinstance(value, bool):
+        raise ValueError("must be an integer, not a boolean")
+    return value
+
+
+Int = Annotated[int, BeforeValidator(_no_bool)]
+"""An integer field that takes 3 or 3.0 but not true/false (which pydantic would read
+as 1/0)."""
 
 
 BAND_FIELD_DESCRIPTION = "ASW band of a valid frame, px, ordered, 3 < lo < hi < 25 (theta_w)"
@@ -66,12 +90,12 @@ class FaultsCreate(_Strict):
     """Faults to inject into the simulated devices of one run (reliability tests; see
     :class:`stripescan.hardware.Faults`). Captures are counted from 1 per run."""
 
-    drop_frame_every: int = Field(
-        strict=True, default=0, ge=0, le=100_000,
+    drop_frame_every: Int = Field(
+        default=0, ge=0, le=100_000,
         description="every n-th capture is dropped (a camera timeout: the run fails); 0: never",
     )
-    corrupt_frame_every: int = Field(
-        strict=True, default=0, ge=0, le=100_000,
+    corrupt_frame_every: Int = Field(
+        default=0, ge=0, le=100_000,
         description="every n-th capture is random noise (not used: the run goes on); 0: never",
     )
     stage_stall_at_mm: float | None = Field(
@@ -106,9 +130,12 @@ class ScanCreate(_Strict):
         description="continuous motion at this speed, mm/s (null: step mode)",
     )
     band_px: tuple[float, float] = Field(default=(8.0, 12.0), description=BAND_FIELD_DESCRIPTION)
-    target_px: float = Field(default=10.0, description=TARGET_FIELD_DESCRIPTION)
+    target_px: float = Field(
+        # validated when left out too: a band given alone must still hold the 10 px
+        default=10.0, validate_default=True, description=TARGET_FIELD_DESCRIPTION,
+    )
     asw_method: AswMethod = Field(default="bpnn", description="ASW by the BPNN or Gaussian fits")
-    interval: int = Field(strict=True, default=10, ge=1, le=64, description="control sampling interval, px")
+    interval: Int = Field(default=10, ge=1, le=64, description="control sampling interval, px")
     start_mm: float | None = Field(
         default=None, ge=0.0, description="first stage position, mm (null: the part's)"
     )
@@ -119,7 +146,7 @@ class ScanCreate(_Strict):
         default=False, description="hold the profile while the exposure settles (beyond the paper)"
     )
     label: str | None = Field(default=None, max_length=MAX_LABEL_CHARS, description="free text")
-    seed: int = Field(strict=True, default=0, ge=0, le=2**31 - 1, description="noise seed of the rig")
+    seed: Int = Field(default=0, ge=0, le=2**31 - 1, description="noise seed of the rig")
     faults: FaultsCreate | None = Field(
         default=None,
         description="fault injection into the simulated devices; refused (422) unless the "
@@ -261,9 +288,12 @@ class CompareCreate(_Strict):
         description=f"{BAND_FIELD_DESCRIPTION}; Ta and Tb are settled into it, every run is "
         "judged by it",
     )
-    target_px: float = Field(default=10.0, description=TARGET_FIELD_DESCRIPTION)
+    target_px: float = Field(
+        # validated when left out too: a band given alone must still hold the 10 px
+        default=10.0, validate_default=True, description=TARGET_FIELD_DESCRIPTION,
+    )
     asw_method: AswMethod = "bpnn"
-    seed: int = Field(strict=True, default=0, ge=0, le=2**31 - 1)
+    seed: Int = Field(default=0, ge=0, le=2**31 - 1)
 
     @field_validator("band_px")
     @classmethod
@@ -295,12 +325,12 @@ class SetPointCreate(_Strict):
         pattern=PART_NAME_PATTERN, description="sample part name", examples=["pink_concave"]
     )
     stages_mm: list[StrictFloat] | None = Field(
-        default=None, min_length=1, max_length=9,
+        default=None, min_length=1, max_length=5,
         description="profiles to sweep, stage positions, mm (null: 30, 50 and 70 % of the "
         "part's scan range)",
     )
-    frames: int = Field(strict=True, default=4, ge=2, le=12, description="frames per profile and width")
-    seed: int = Field(strict=True, default=0, ge=0, le=2**31 - 1, description="noise seed of the rig")
+    frames: Int = Field(default=4, ge=2, le=8, description="frames per profile and width")
+    seed: Int = Field(default=0, ge=0, le=2**31 - 1, description="noise seed of the rig")
 
 
 class SetPointRowPublic(BaseModel):

@@ -20,15 +20,20 @@ cloud grows.
 
 The surface grows with the cloud: every :data:`LIVE_PATCH_PROFILES` profiles (one
 :meth:`SceneViewer.add_points` call is one profile) the flusher triangulates the
-new profiles, thinned along the line, together with the last profile of the
-previous strip, and adds the strip to the scene; the triangulation runs outside
-the lock, so the scan never waits for it. :meth:`SceneViewer.set_surface` (the
-run's final surface, from all its points) replaces the strips.
+new profiles together with the last profile of the previous strip, so strips join,
+and adds the strip to the scene; the triangulation runs outside the lock, so the
+scan never waits for it. The strips are thinned to an even grid, along the line and
+across profiles, coarse enough that a whole part's strips hold at most
+``max_surface_faces`` faces and never finer than the profile step; a triangle is
+kept when its edges are at most three grid steps long, as in the run's mesh.ply.
+:meth:`SceneViewer.set_surface` (the run's final surface, from all its points)
+replaces the strips.
 """
 
 from __future__ import annotations
 
 import html
+import logging
 import re
 import threading
 import time
@@ -44,6 +49,8 @@ from stripescan.geometry import delaunay_surface
 from stripescan.parts import load_part
 from stripescan.viewer._colors import height_colors, run_color, width_colors
 from stripescan.viewer._reference import cluster_mesh, grid_mesh
+
+log = logging.getLogger(__name__)
 
 Layout = Literal["overlay", "side_by_side"]
 ColorBy = Literal["height", "asw", "run"]
@@ -62,8 +69,6 @@ LIVE_PATCH_PROFILES = 20
 """New profiles that make a strip of the growing surface."""
 LIVE_PATCH_MAX_PROFILES = 80
 """Most profiles in one strip (a fast scan is caught up with in several)."""
-LIVE_POINTS_PER_PROFILE = 200
-"""Points per profile the growing surface keeps (every k-th along the line)."""
 LIVE_PATCH_INTERVAL_S = 0.5
 """Least time between two strips of one run, s."""
 
@@ -109,6 +114,7 @@ class _Run:
     # The growing surface: thinned profiles not yet triangulated (the first one is the
     # last profile of the previous strip), and the strips sent (node, vertices m, faces).
     live_profiles: list[npt.NDArray[np.float64]] = field(default_factory=list)
+    live_grid_mm: float = 0.0
     live_new: int = 0
     live_busy: bool = False
     live_last_s: float = float("-inf")
@@ -283,6 +289,9 @@ class SceneViewer:
                     visible=False,
                 ),
             )
+            # Strips over the whole part fit max_surface_faces: 2 faces per grid cell.
+            run.live_grid_mm = float(np.sqrt(2.0 * run.size_mm[0] * run.size_mm[1]
+                                             / self._max_surface_faces))
             self._next_color += 1
             vertices_m, faces = self._reference_mesh(part_name)
             run.reference = server.scene.add_mesh_simple(
@@ -327,14 +336,14 @@ class SceneViewer:
                 self._need_run(run_id)
             return
         pts_m = (pts * MM).astype(np.float32)
-        thinned = pts[:: max(1, len(pts) // LIVE_POINTS_PER_PROFILE)].copy()
+        profile = pts.copy()
         with self._lock:
             run = self._need_run(run_id)
             run.pending_m.append(pts_m)
             run.pending_asw.append(asw.copy())
             run.n_points += len(pts_m)
             if run.surface_m is None:
-                run.live_profiles.append(thinned)
+                run.live_profiles.append(profile)
                 run.live_new += 1
 
     def set_surface(
@@ -776,19 +785,26 @@ class SceneViewer:
     def _grow_surface(self, run: _Run, profiles: list[npt.NDArray[np.float64]]) -> None:
         """Triangulate one strip (outside the lock) and add it to the scene."""
         try:
-            strip = delaunay_surface(np.concatenate(profiles))
-        except (ValueError, RuntimeError, MemoryError):
-            strip = None  # a degenerate strip (e.g. one line of points) draws nothing
-        with self._lock:
-            run.live_busy = False
-            server = self._server
-            if (strip is None or not len(strip.faces) or server is None
-                    or self._runs.get(run.run_id) is not run or run.surface_m is not None):
-                return
-            vertices_m = (strip.vertices * MM).astype(np.float32)
-            faces = strip.faces.astype(np.uint32)
-            node = self._send_live_patch(server, run, len(run.live_patches), vertices_m, faces)
-            run.live_patches.append((node, vertices_m, faces))
+            try:
+                strip = _strip_surface(profiles, run.live_grid_mm)
+            except (ValueError, RuntimeError, MemoryError):
+                strip = None  # a degenerate strip (e.g. one line of points) draws nothing
+            with self._lock:
+                server = self._server
+                if (strip is None or server is None or self._runs.get(run.run_id) is not run
+                        or run.surface_m is not None):
+                    return
+                vertices_m = (strip[0] * MM).astype(np.float32)
+                faces = strip[1].astype(np.uint32)
+                node = self._send_live_patch(server, run, len(run.live_patches), vertices_m,
+                                             faces)
+                run.live_patches.append((node, vertices_m, faces))
+        except Exception:  # the flusher must live on: it also sends every run's points
+            log.exception("3D viewer: a strip of the growing surface of run %s failed",
+                          run.run_id)
+        finally:
+            with self._lock:
+                run.live_busy = False
 
     def _drop_run(self, run_id: str) -> None:
         run = self._runs.pop(run_id)
@@ -864,6 +880,34 @@ class SceneViewer:
             except (AssertionError, ValueError):
                 # The client has not reported its camera yet; the initial camera applies.
                 continue
+
+
+def _strip_surface(
+    profiles: list[npt.NDArray[np.float64]], grid_mm: float
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]] | None:
+    """One strip of the growing surface: the profiles (mm) thinned to an even grid of at
+    least ``grid_mm`` and at least the profile step, triangulated with the edge rule of
+    mesh.ply (three grid steps). The first and last profiles are always kept: they are
+    shared with the neighbouring strips. None: nothing to draw."""
+    y = np.array([float(np.median(p[:, 1])) for p in profiles])
+    gaps = np.abs(np.diff(y))
+    step_y = float(np.median(gaps[gaps > 0])) if np.any(gaps > 0) else grid_mm
+    along = [np.abs(np.diff(p[:, 0])) for p in profiles if len(p) > 1]
+    dx = float(np.median(np.concatenate(along))) if along else grid_mm
+    dx = dx if dx > 0 else grid_mm
+    grid = max(grid_mm, step_y, dx)
+    # Evenly spaced profiles from the first to the last, about one grid step apart.
+    rows = max(1, round(abs(y[-1] - y[0]) / grid))
+    keep = np.unique(np.round(np.linspace(0, len(profiles) - 1, rows + 1)).astype(int))
+    # The nominal spacing (profiles kept x the step): a gap of missing profiles (invalid
+    # frames) must not widen the edge limit and get bridged.
+    spacing_y = float(np.max(np.diff(keep))) * step_y if len(keep) > 1 else step_y
+    stride = max(1, round(grid / dx))
+    points = np.concatenate([profiles[i][::stride] for i in keep])
+    surface = delaunay_surface(points, step_x_mm=dx * stride, step_y_mm=max(spacing_y, step_y))
+    if not len(surface.faces):
+        return None
+    return surface.vertices, surface.faces
 
 
 def _node_name(run_id: str) -> str:

@@ -15,10 +15,12 @@ router = APIRouter(prefix="/api/setpoint", tags=["setpoint"])
     "",
     responses=errors({
         400: MALFORMED, 401: UNAUTHORIZED, 404: "unknown part", 413: TOO_LARGE, 422: INVALID,
+        503: "another set-point measurement is running",
     }),
 )
 def measure_set_point(body: SetPointCreate, manager: ManagerDep, _: TokenDep) -> SetPointPublic:
     """Sweep the stripe width on a few profiles of the part and return the width whose
     centre lines are smoothest (the set point ``target_px``) with its band ``band_px``:
-    what ``stripescan setpoint`` prints. Takes about 4 s; nothing is stored."""
+    what ``stripescan setpoint`` prints. Takes about 4 s (3 profiles x 4 frames; at most
+    5 x 8, about 12 s); one at a time; nothing is stored."""
     return manager.set_point(body)
