@@ -79,6 +79,19 @@ def run_benchmarks(frames: int, repeats: int) -> dict[str, float]:
     # After the last frame: the Delaunay surface of all points, metrics, files.
     out["scan_surface_s"] = float(result.metrics["surface_s"])
     out["scan_total_s"] = dt
+    # The 3D view's growing surface: one strip, triangulated on the viewer's thread
+    # (27 profiles: a strip at the camera's 54 fps; 80: the most one strip takes).
+    from stripescan.viewer import live_grid_mm, strip_surface
+
+    frame_of = result.point_props["frame"]
+    order = np.argsort(frame_of, kind="stable")
+    cuts = np.flatnonzero(np.diff(frame_of[order])) + 1
+    profiles = np.split(result.points[order], cuts)
+    grid = live_grid_mm(part.size_mm)
+    for n in (27, 80):
+        if len(profiles) > n:
+            out[f"live_strip_ms[{n} profiles]"] = _time(
+                lambda n=n: strip_surface(profiles[:n + 1], grid), 5)
     return out
 
 

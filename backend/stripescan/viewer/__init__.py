@@ -23,6 +23,8 @@ from stripescan.viewer._scene_viewer import (
     ColorBy,
     Layout,
     SceneViewer,
+    live_grid_mm,
+    strip_surface,
 )
 
 __all__ = [
@@ -35,6 +37,8 @@ __all__ = [
     "cluster_mesh",
     "grid_mesh",
     "height_colors",
+    "live_grid_mm",
     "run_color",
+    "strip_surface",
     "width_colors",
 ]

@@ -289,9 +289,7 @@ class SceneViewer:
                     visible=False,
                 ),
             )
-            # Strips over the whole part fit max_surface_faces: 2 faces per grid cell.
-            run.live_grid_mm = float(np.sqrt(2.0 * run.size_mm[0] * run.size_mm[1]
-                                             / self._max_surface_faces))
+            run.live_grid_mm = live_grid_mm(run.size_mm, self._max_surface_faces)
             self._next_color += 1
             vertices_m, faces = self._reference_mesh(part_name)
             run.reference = server.scene.add_mesh_simple(
@@ -786,7 +784,7 @@ class SceneViewer:
         """Triangulate one strip (outside the lock) and add it to the scene."""
         try:
             try:
-                strip = _strip_surface(profiles, run.live_grid_mm)
+                strip = strip_surface(profiles, run.live_grid_mm)
             except (ValueError, RuntimeError, MemoryError):
                 strip = None  # a degenerate strip (e.g. one line of points) draws nothing
             with self._lock:
@@ -882,8 +880,14 @@ class SceneViewer:
                 continue
 
 
-def _strip_surface(
-    profiles: list[npt.NDArray[np.float64]], grid_mm: float
+def live_grid_mm(size_mm: tuple[float, float], max_faces: int = 100_000) -> float:
+    """The grid of the growing surface on a part of this footprint (mm): coarse enough
+    that strips over the whole part hold at most ``max_faces`` (2 faces a cell)."""
+    return float(np.sqrt(2.0 * size_mm[0] * size_mm[1] / max_faces))
+
+
+def strip_surface(
+    profiles: Sequence[npt.NDArray[np.float64]], grid_mm: float
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]] | None:
     """One strip of the growing surface: the profiles (mm) thinned to an even grid of at
     least ``grid_mm`` and at least the profile step, triangulated with the edge rule of
