@@ -86,6 +86,27 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
+class _RunRequest(_Strict):
+    """The rules shared by the bodies that start runs (ScanCreate, CompareCreate): an
+    ordered band below theta_w, a set point strictly inside it, a range that ends after
+    it starts. Field order matters: band_px before target_px, start_mm before stop_mm."""
+
+    @field_validator("band_px", check_fields=False)
+    @classmethod
+    def _band_ordered(cls, band: tuple[float, float]) -> tuple[float, float]:
+        return _check_band(band)
+
+    @field_validator("target_px", check_fields=False)
+    @classmethod
+    def _target_in_band(cls, target: float, info: ValidationInfo) -> float:
+        return _check_target_in_band(target, info)
+
+    @field_validator("stop_mm", check_fields=False)
+    @classmethod
+    def _stop_after_start(cls, stop: float | None, info: ValidationInfo) -> float | None:
+        return _check_stop_after_start(stop, info)
+
+
 class FaultsCreate(_Strict):
     """Faults to inject into the simulated devices of one run (reliability tests; see
     :class:`stripescan.hardware.Faults`). Captures are counted from 1 per run."""
@@ -104,7 +125,7 @@ class FaultsCreate(_Strict):
     )
 
 
-class ScanCreate(_Strict):
+class ScanCreate(_RunRequest):
     """What an operator asks for when starting a scan."""
 
     part: str = Field(
@@ -152,21 +173,6 @@ class ScanCreate(_Strict):
         description="fault injection into the simulated devices; refused (422) unless the "
         "workstation allows it (allow_fault_injection)",
     )
-
-    @field_validator("band_px")
-    @classmethod
-    def _band_ordered(cls, band: tuple[float, float]) -> tuple[float, float]:
-        return _check_band(band)
-
-    @field_validator("target_px")
-    @classmethod
-    def _target_in_band(cls, target: float, info: ValidationInfo) -> float:
-        return _check_target_in_band(target, info)
-
-    @field_validator("stop_mm")
-    @classmethod
-    def _stop_after_start(cls, stop: float | None, info: ValidationInfo) -> float | None:
-        return _check_stop_after_start(stop, info)
 
 
 class ErrorPublic(BaseModel):
@@ -273,7 +279,7 @@ class HealthPublic(BaseModel):
     viewer: bool = Field(description="the 3D viewer is running")
 
 
-class CompareCreate(_Strict):
+class CompareCreate(_RunRequest):
     """A Ta-fixed, Tb-fixed and adaptive run of one part (paper sec. 6.3)."""
 
     part: str = Field(
@@ -294,21 +300,6 @@ class CompareCreate(_Strict):
     )
     asw_method: AswMethod = "bpnn"
     seed: Int = Field(default=0, ge=0, le=2**31 - 1)
-
-    @field_validator("band_px")
-    @classmethod
-    def _band_ordered(cls, band: tuple[float, float]) -> tuple[float, float]:
-        return _check_band(band)
-
-    @field_validator("target_px")
-    @classmethod
-    def _target_in_band(cls, target: float, info: ValidationInfo) -> float:
-        return _check_target_in_band(target, info)
-
-    @field_validator("stop_mm")
-    @classmethod
-    def _stop_after_start(cls, stop: float | None, info: ValidationInfo) -> float | None:
-        return _check_stop_after_start(stop, info)
 
 
 class ComparisonPublic(BaseModel):
