@@ -1,7 +1,7 @@
 // stripescan operator UI: wires the part chooser, run setup, live view, 3D view,
 // history and compare views to the workstation's API (docs/api.md).
 
-import { ACTIVE, api, hideMessage, hooks, setToken, showError, showMessage } from "./api.js";
+import { ACTIVE, api, el, fmt, hideMessage, hooks, setToken, showError, showMessage } from "./api.js";
 import { CompareView } from "./compare.js";
 import { HistoryView } from "./history.js";
 import { LiveView, runName } from "./live.js";
@@ -191,6 +191,24 @@ compareBtn.addEventListener("click", async () => {
 
 const setPointBtn = document.getElementById("setpoint-btn");
 const setPointResult = document.getElementById("setpoint-result");
+const setPointSweep = document.getElementById("setpoint-sweep");
+
+/** The sweep behind a measured set point, the favourite row marked. */
+function showSweep(res) {
+  const favourite = res.rows.reduce(
+    (best, r) => (Math.abs(r.asw_px - res.favourite_px) < Math.abs(best.asw_px - res.favourite_px) ? r : best),
+    res.rows[0],
+  );
+  setPointSweep.querySelector("tbody").replaceChildren(
+    ...res.rows.map((r) => el("tr", { class: r === favourite ? "favourite" : "" },
+      el("td", {}, fmt(r.asw_px, 1)),
+      el("td", {}, fmt(r.exposure_ms, 3)),
+      el("td", {}, `${fmt(r.avr_px, 4)} ± ${fmt(r.avr_se_px, 4)}`),
+      el("td", {}, `${Math.round(100 * r.saturated_fraction)} %`),
+    )),
+  );
+  setPointSweep.hidden = false;
+}
 
 setPointBtn.addEventListener("click", async () => {
   if (!setup.part) {
@@ -208,10 +226,12 @@ setPointBtn.addEventListener("click", async () => {
       return;
     }
     setup.applySetPoint(res);
+    showSweep(res);
     setPointResult.textContent = `${part}: smoothest at ${res.favourite_px} px, band ` +
       `${res.band_px[0]}–${res.band_px[1]} px (${res.stages_mm.length} profiles; the paper's: 10, 8–12)`;
   } catch (err) {
     setPointResult.textContent = "";
+    setPointSweep.hidden = true;
     showError("Measuring the set point failed", err);
   } finally {
     setPointBtn.disabled = false;

@@ -56,7 +56,10 @@ export class SetupForm {
     this.part = part;
     // A measured set point names its part; another part's would mislead.
     const measured = document.getElementById("setpoint-result");
-    if (measured && !measured.textContent.startsWith(`${part.name}:`)) measured.textContent = "";
+    if (measured && !measured.textContent.startsWith(`${part.name}:`)) {
+      measured.textContent = "";
+      document.getElementById("setpoint-sweep").hidden = true;
+    }
     this._input("step-mm").value = String(part.step_mm);
     const [r0, r1] = part.scan_range_mm;
     for (const [id, v] of [["start-mm", r0], ["stop-mm", r1]]) {

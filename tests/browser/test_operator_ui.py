@@ -171,13 +171,25 @@ def test_measure_the_set_point_of_a_part(
     assert lo < measured["favourite_px"] < hi
     assert page.locator("#setpoint-result").inner_text().startswith(
         f"{PART}: smoothest at {measured['favourite_px']:g} px, band {lo:g}–{hi:g} px")
+    # The sweep behind it, one row per width, the favourite marked.
+    sweep = page.locator("#setpoint-sweep")
+    assert sweep.is_visible()
+    sweep.locator("summary").click()
+    rows = sweep.locator("tbody tr")
+    assert rows.count() == len(measured["rows"])
+    favourite = sweep.locator("tbody tr.favourite td").first.inner_text()
+    assert float(favourite) == pytest.approx(measured["favourite_px"], abs=0.051)
+    saturated = [r.split("\t")[-1] for r in rows.all_inner_texts()]
+    assert saturated[0] != saturated[-1]  # the sweep spans under to over exposure
     # What the form now holds is what a scan would be sent with.
     body = page.evaluate("window.stripescan.setup.read()")
     assert body["target_px"] == measured["favourite_px"] and body["band_px"] == [lo, hi]
     page.locator("aside").screenshot(path=str(artifacts / "02-set-point.png"))
+    sweep.screenshot(path=str(artifacts / "02-set-point-sweep.png"))
     # Another part: the note of the sphere's set point goes (the fields stay as set).
     page.click('[data-part="plate_matt_ceramic"]')
     assert page.locator("#setpoint-result").inner_text() == ""
+    assert not sweep.is_visible()
     page.click(f'[data-part="{PART}"]')
     # Back to the paper's set point for the tests that follow.
     page.fill("#band-lo", "8")
