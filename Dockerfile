@@ -1,4 +1,4 @@
-# stripescan workstation: API + operator UI on 8000, 3D viewer on 8080, runs under /data.
+# stripescan workstation: API, operator UI and 3D view (through /viewer) on 8000, runs under /data.
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
@@ -30,7 +30,8 @@ USER stripescan
 
 ENV STRIPESCAN_DATA_DIR=/data
 VOLUME ["/data"]
-EXPOSE 8000 8080
+# The viser server behind /viewer listens on the container's loopback (8080): not exposed.
+EXPOSE 8000
 
 HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \
     CMD ["python", "-c", "import urllib.request, sys; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/api/health', timeout=4).status == 200 else 1)"]

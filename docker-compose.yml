@@ -8,8 +8,9 @@ services:
       STRIPESCAN_TOKEN: ${STRIPESCAN_TOKEN:?set STRIPESCAN_TOKEN to the workstation's secret}
       STRIPESCAN_DATA_DIR: /data
     ports:
+      # One port: the 3D view goes through the workstation's /viewer, with the token;
+      # the viser server (8080) listens on the container's loopback only.
       - "8000:8000"
-      - "8080:8080"
     volumes:
       - stripescan-data:/data
     healthcheck:

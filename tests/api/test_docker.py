@@ -26,8 +26,8 @@ def service() -> dict[str, Any]:
 
 
 def test_ports_volume_and_environment(service: dict[str, Any]) -> None:
-    assert f"{PORT}:{PORT}" in service["ports"]
-    assert f"{VISER_PORT}:{VISER_PORT}" in service["ports"]
+    # One port: the 3D view goes through /viewer; viser listens on loopback only.
+    assert service["ports"] == [f"{PORT}:{PORT}"]
     assert any(v.endswith(":/data") for v in service["volumes"])
     env = service["environment"]
     assert env["STRIPESCAN_DATA_DIR"] == "/data"
@@ -45,6 +45,7 @@ def test_dockerfile_installs_torch_first_and_serves_on_all_interfaces() -> None:
     assert text.index("torch==2.13.0") < text.index("pip install -e .")
     assert 'CMD ["stripescan", "serve", "--host", "0.0.0.0"]' in text
     assert "ENV STRIPESCAN_DATA_DIR=/data" in text
+    assert "EXPOSE 8000\n" in text and f"EXPOSE {PORT} {VISER_PORT}" not in text
     assert f"http://127.0.0.1:{PORT}/api/health" in text
 
 

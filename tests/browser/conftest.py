@@ -148,7 +148,8 @@ def browser(workstation: Workstation) -> Iterator[Browser]:
                 if msg.type == "error" else None)
 
         def on_socket(ws: Any) -> None:
-            if f":{workstation.viser_port}" not in ws.url:
+            # The 3D view's websocket, through the workstation's /viewer (not /ws/...).
+            if not ws.url.split("?")[0].endswith("/viewer"):
                 return
             b.viser_sockets.append(ws.url)
 

@@ -10,6 +10,7 @@ import io
 import re
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 import numpy as np
 import pytest
@@ -73,9 +74,11 @@ def test_parts_and_the_3d_view_load(
     )
     assert page.input_value("#step-mm") == f"{part['step_mm']:g}"
 
-    # The 3D view is viser's own client, from the viewer's port, and it connects.
+    # The 3D view is viser's own client, served by the workstation, and its websocket
+    # goes through the workstation's /viewer (viser listens on loopback only).
     iframe_src = page.locator("#viewer iframe").get_attribute("src")
-    assert iframe_src == f"http://127.0.0.1:{workstation.viser_port}/"
+    assert iframe_src == (f"/viewer/?websocket="
+                          f"{quote(f'ws://127.0.0.1:{workstation.port}/viewer', safe='')}")
     page.frame_locator("#viewer iframe").locator("canvas").first.wait_for(state="attached")
     for _ in range(50):
         if browser.viser_sockets:

@@ -29,7 +29,7 @@ from starlette.routing import Match, Mount, compile_path
 from starlette.types import Scope
 
 from stripescan import __version__
-from stripescan.api import catalog
+from stripescan.api import catalog, viewer_proxy
 from stripescan.api.errors import InvalidRequest, NotFound, Unavailable
 from stripescan.api.events import EventBus
 from stripescan.api.limits import BodyLimitMiddleware
@@ -50,7 +50,9 @@ __all__ = ["FRONTEND_DIR", "create_app"]
 def _start_viewer(settings: Settings) -> Viewer:
     from stripescan.viewer import SceneViewer
 
-    viewer = SceneViewer(host=settings.host, port=settings.viser_port)
+    # Loopback only: browsers reach it through the workstation's /viewer (with the
+    # token), never directly (api/viewer_proxy.py).
+    viewer = SceneViewer(host="127.0.0.1", port=settings.viser_port)
     viewer.start()
     if viewer.port != settings.viser_port:
         viewer.stop()
@@ -203,6 +205,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for module in (health, parts, scans, compare, setpoint, asw, viewer):
         app.include_router(module.router)
     app.include_router(ws_router)
+    app.include_router(viewer_proxy.router)
     ui = StaticFiles(directory=FRONTEND_DIR, html=True, check_dir=False)
     app.router.routes.append(_UiMount("/", app=ui, name="ui"))  # what app.mount does
     return app

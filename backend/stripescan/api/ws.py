@@ -30,7 +30,7 @@ CLOSE_TRY_AGAIN = 1013
 """The client fell too far behind: reconnect for a fresh state."""
 
 
-async def _deny(websocket: WebSocket, status_code: int, detail: str) -> None:
+async def deny(websocket: WebSocket, status_code: int, detail: str) -> None:
     """Answer the handshake with an HTTP error (or a policy close without the extension)."""
     try:
         await websocket.send_denial_response(
@@ -58,13 +58,13 @@ async def stream_scan(
     websocket: WebSocket, scan_id: str, manager: ManagerDep, settings: SettingsDep
 ) -> None:
     if not token_ok(websocket, settings):
-        await _deny(websocket, 401, TOKEN_REQUIRED)
+        await deny(websocket, 401, TOKEN_REQUIRED)
         return
     loop = asyncio.get_running_loop()
     try:
         sub, state, end = manager.subscribe(scan_id, loop)
     except NotFound as exc:
-        await _deny(websocket, 404, str(exc))
+        await deny(websocket, 404, str(exc))
         return
     watcher: asyncio.Task[None] | None = None
     try:

@@ -23,6 +23,7 @@ from stripescan.viewer._scene_viewer import (
     ColorBy,
     Layout,
     SceneViewer,
+    client_index_path,
     live_grid_mm,
     strip_surface,
 )
@@ -34,6 +35,7 @@ __all__ = [
     "ColorBy",
     "Layout",
     "SceneViewer",
+    "client_index_path",
     "cluster_mesh",
     "grid_mesh",
     "height_colors",

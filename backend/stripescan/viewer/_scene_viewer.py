@@ -39,6 +39,7 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal, get_args
 
 import numpy as np
@@ -878,6 +879,12 @@ class SceneViewer:
             except (AssertionError, ValueError):
                 # The client has not reported its camera yet; the initial camera applies.
                 continue
+
+
+def client_index_path() -> Path:
+    """viser's own web client (one self-contained HTML file), for a server that serves
+    it itself and passes its websocket through (the workstation's ``/viewer/``)."""
+    return Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
 
 
 def live_grid_mm(size_mm: tuple[float, float], max_faces: int = 100_000) -> float:
