@@ -750,21 +750,22 @@ class SceneViewer:
     def _surface_color(self, run: _Run) -> tuple[int, int, int]:
         return run_color(run.color_index) if self._color_by == "run" else _SURFACE_RGB
 
-    def _send_surface(self, server: viser.ViserServer, run: _Run) -> None:
-        assert run.surface_m is not None
-        vertices_m, faces = run.surface_m
-        run.surface = server.scene.add_mesh_simple(
-            f"{run.node}/surface", vertices_m, faces, color=self._surface_color(run),
+    def _add_surface_mesh(self, server: viser.ViserServer, run: _Run, name: str,
+                          vertices_m: npt.NDArray[np.float32],
+                          faces: npt.NDArray[np.uint32]) -> Any:
+        return server.scene.add_mesh_simple(
+            f"{run.node}/{name}", vertices_m, faces, color=self._surface_color(run),
             side="double", cast_shadow=False, receive_shadow=False, visible=self._show_surface,
         )
+
+    def _send_surface(self, server: viser.ViserServer, run: _Run) -> None:
+        assert run.surface_m is not None
+        run.surface = self._add_surface_mesh(server, run, "surface", *run.surface_m)
 
     def _send_live_patch(self, server: viser.ViserServer, run: _Run, k: int,
                          vertices_m: npt.NDArray[np.float32],
                          faces: npt.NDArray[np.uint32]) -> Any:
-        return server.scene.add_mesh_simple(
-            f"{run.node}/surface_live/{k}", vertices_m, faces, color=self._surface_color(run),
-            side="double", cast_shadow=False, receive_shadow=False, visible=self._show_surface,
-        )
+        return self._add_surface_mesh(server, run, f"surface_live/{k}", vertices_m, faces)
 
     def _take_live_job(self, run: _Run, now: float) -> list[npt.NDArray[np.float64]] | None:
         """The profiles of the run's next strip, if one is due (called under the lock)."""
