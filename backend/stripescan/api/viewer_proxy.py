@@ -98,7 +98,7 @@ async def viewer_socket(websocket: WebSocket, settings: SettingsDep) -> None:
         tasks = [asyncio.create_task(_to_browser(upstream, websocket)),
                  asyncio.create_task(_to_viser(websocket, upstream))]
         try:
-            _, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+            await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         finally:
             for task in tasks:
                 task.cancel()
