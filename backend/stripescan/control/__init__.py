@@ -2,7 +2,9 @@
 
 from stripescan.control.controllers import (
     CONTROLLERS,
+    DEFAULT_BAND_PX,
     DEFAULT_CONTROLLER,
+    DEFAULT_TARGET_PX,
     Action,
     ControlConfig,
     Controller,
@@ -30,7 +32,9 @@ from stripescan.control.plants import (
 
 __all__ = [
     "CONTROLLERS",
+    "DEFAULT_BAND_PX",
     "DEFAULT_CONTROLLER",
+    "DEFAULT_TARGET_PX",
     "Action",
     "AffinePlant",
     "ControlConfig",

@@ -39,6 +39,13 @@ Action = Literal["start", "hold", "correct", "iterate", "secant", "recover_up", 
 FrameKind = Literal["in_band", "out_of_band", "dark", "bright"]
 
 
+DEFAULT_TARGET_PX = 10.0
+"""The paper's set point C_set, px (sec. 5)."""
+
+DEFAULT_BAND_PX: tuple[float, float] = (8.0, 12.0)
+"""The paper's band of a valid frame, px (sec. 5): ASW within it is an effective image."""
+
+
 @dataclass(frozen=True)
 class ControlConfig:
     """Settings shared by the controllers.
@@ -72,8 +79,8 @@ class ControlConfig:
             docs/physics.md cross T = 0 at 3 to 4 px), so 3 px is a safe prior.
     """
 
-    target_px: float = 10.0
-    band_px: tuple[float, float] = (8.0, 12.0)
+    target_px: float = DEFAULT_TARGET_PX
+    band_px: tuple[float, float] = DEFAULT_BAND_PX
     exposure_limits_ms: tuple[float, float] = (0.05, 50.0)
     max_iterations: int = 5
     recover_up_factor: float = 4.0
