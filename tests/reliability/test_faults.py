@@ -28,7 +28,7 @@ from stripescan.hardware import Faults, SimulatedRig
 from stripescan.hardware.rig import SimulatedStage
 from stripescan.parts import load_part
 from stripescan.scan import ScanConfig, run_scan
-from stripescan.scan.engine import is_corrupt
+from stripescan.scan.pipeline import is_corrupt
 
 
 @pytest.fixture

@@ -19,7 +19,7 @@ from tests.api.conftest import SHORT, free_port, make_settings, start, wait_stat
 from stripescan.api import create_app
 from stripescan.cli import main
 from stripescan.commands import serve
-from stripescan.scan import engine
+from stripescan.scan import outputs
 from stripescan.store import RunState, Store
 
 ENOSPC = OSError(errno.ENOSPC, "No space left on device")
@@ -77,7 +77,7 @@ def test_serve_refuses_a_broken_run_database(tmp_path: Path,
 def test_a_full_disk_mid_run_fails_the_run_and_the_service_goes_on(
     client: TestClient, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    written = engine._Recorder.frame
+    written = outputs.Recorder.frame
     calls = {"n": 0}
 
     def frame(self: Any, record: Any) -> None:
@@ -86,7 +86,7 @@ def test_a_full_disk_mid_run_fails_the_run_and_the_service_goes_on(
             raise ENOSPC
         written(self, record)
 
-    monkeypatch.setattr(engine._Recorder, "frame", frame)
+    monkeypatch.setattr(outputs.Recorder, "frame", frame)
     done = wait_status(client, start(client, SHORT)["id"])
     assert done["status"] == "failed"
     assert done["error"] == "could not write the run's data: No space left on device"

@@ -8,7 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from stripescan.scan.engine import report, run_scan, write_json_atomic
+from stripescan.scan.engine import run_scan
+from stripescan.scan.outputs import report, write_json_atomic
 from stripescan.scan.records import ScanConfig, ScanResult
 from stripescan.scan.settle import find_ta_tb
 

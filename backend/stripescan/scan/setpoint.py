@@ -24,10 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stripescan.control import ControlConfig
+from stripescan.control import ControlConfig, make_controller
 from stripescan.hardware.devices import Rig
-from stripescan.scan.engine import measure_frame
-from stripescan.stripe import extract_centers, smoothness
+from stripescan.scan.pipeline import PipelineConfig, initial_state, process_frame
 from stripescan.stripe.simdata import find_exposure_ms
 
 WIDTHS_PX: tuple[float, ...] = (5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 14.0)
@@ -100,33 +99,8 @@ def find_set_point(rig: Rig, stages_mm: Sequence[float], *,
         raise ValueError("find_set_point needs at least one profile")
     if frames < 2 or len(widths_px) < 3:
         raise ValueError(f"need at least 2 frames and 3 widths, got {frames} and {len(widths_px)}")
-    config = ControlConfig(exposure_limits_ms=rig.camera.exposure_limits_ms)
-    rows: list[SetPointRow] = []
-    for target in widths_px:
-        exposures, asws, avrs, rmses, counts, sats = [], [], [], [], [], []
-        for stage in stages:
-            exposure = find_exposure_ms(rig, stage, float(target))
-            for _ in range(frames):
-                image = rig.capture(exposure, stage).image
-                m = measure_frame(image, exposure, config=config, wide=False)
-                centres = extract_centers(image)
-                s = smoothness(centres.columns, centres.rows)
-                if m.asw_px is None or not np.isfinite(s.avr_px):
-                    continue
-                exposures.append(exposure)
-                asws.append(m.asw_px)
-                avrs.append(s.avr_px)
-                rmses.append(s.rmse_px)
-                counts.append(centres.count)
-                sats.append(m.saturated_fraction)
-        if len(avrs) < 2:
-            continue
-        rows.append(SetPointRow(
-            target_px=float(target), exposure_ms=float(np.mean(exposures)),
-            asw_px=float(np.mean(asws)), avr_px=float(np.mean(avrs)),
-            avr_se_px=float(np.std(avrs, ddof=1) / np.sqrt(len(avrs))),
-            rmse_px=float(np.mean(rmses)), centres=float(np.mean(counts)),
-            saturated_fraction=float(np.mean(sats))))
+    found = (_sweep_width(rig, stages, float(w), frames) for w in widths_px)
+    rows = [row for row in found if row is not None]
     if not rows:
         raise ValueError("no stripe width gave a measurable centre line on these profiles")
     # The one-standard-error rule: of the widths as smooth as the smoothest within
@@ -137,3 +111,38 @@ def find_set_point(rig: Rig, stages_mm: Sequence[float], *,
     band = (round(favourite * (1 - BAND_HALF_WIDTH), 1), round(favourite * (1 + BAND_HALF_WIDTH), 1))
     return SetPointStudy(stages_mm=stages, frames=frames, rows=tuple(rows), favourite_px=favourite,
                          band_px=band)
+
+
+def _sweep_width(rig: Rig, stages: tuple[float, ...], target_px: float,
+                 frames: int) -> SetPointRow | None:
+    """The sweep's row at one target width (None: fewer than two measurable frames).
+
+    Each frame goes through the frame pipeline as a fixed-exposure frame: its ASW,
+    saturated share, centres and their smoothness on every frame."""
+    config = PipelineConfig(mode="fixed",
+                            control=ControlConfig(exposure_limits_ms=rig.camera.exposure_limits_ms),
+                            smooth_every=1, triangulate=False)
+    controller = make_controller("linear", config.control)
+    kept: list[tuple[float, float, float, float, int, float]] = []
+    for stage in stages:
+        exposure = find_exposure_ms(rig, stage, target_px)
+        state = initial_state(controller, exposure)
+        for _ in range(frames):
+            frame = rig.capture(exposure, stage)
+            outcome, state = process_frame(frame, state, controller=controller,
+                                           calibration=rig.calibration, config=config)
+            m, s = outcome.measurement, outcome.smoothness
+            if m is None or m.asw_px is None or s is None:
+                continue
+            kept.append((exposure, m.asw_px, s.avr_px, s.rmse_px, int(outcome.center_cols.size),
+                         m.saturated_fraction))
+    if len(kept) < 2:
+        return None
+    exposures, asws, avrs, rmses, counts, sats = (np.array(c, dtype=np.float64)
+                                                  for c in zip(*kept, strict=True))
+    return SetPointRow(
+        target_px=target_px, exposure_ms=float(np.mean(exposures)),
+        asw_px=float(np.mean(asws)), avr_px=float(np.mean(avrs)),
+        avr_se_px=float(np.std(avrs, ddof=1) / np.sqrt(len(avrs))),
+        rmse_px=float(np.mean(rmses)), centres=float(np.mean(counts)),
+        saturated_fraction=float(np.mean(sats)))

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from stripescan.control import ControlConfig, make_controller
+from stripescan.control import DEFAULT_BAND_PX, DEFAULT_TARGET_PX, ControlConfig, make_controller
 from stripescan.hardware.devices import Rig
-from stripescan.hardware.rig import SimulatedRig
+from stripescan.hardware.factory import RigFactory, simulated_rig
 from stripescan.parts import load_part
-from stripescan.scan.engine import measure_frame
+from stripescan.scan.pipeline import PipelineConfig, initial_state, process_frame
 
 
 def settle_exposure(rig: Rig, stage_mm: float, *, start_ms: float = 2.0,
@@ -22,26 +22,30 @@ def settle_exposure(rig: Rig, stage_mm: float, *, start_ms: float = 2.0,
     """
     cc = config or ControlConfig(exposure_limits_ms=rig.camera.exposure_limits_ms)
     ctrl = make_controller(controller, cc)
-    state = ctrl.initial_state(start_ms)
-    exposure = start_ms
+    pipeline = PipelineConfig(mode="adaptive", control=cc, smooth_every=0, triangulate=False)
+    state = initial_state(ctrl, start_ms)
     for _ in range(max_frames):
-        frame = rig.capture(exposure, stage_mm)
-        m = measure_frame(frame.image, frame.exposure_ms, config=cc, interval=10,
-                          wide=ctrl.uses_wide_asw)
-        if m.asw_px is not None and cc.band_px[0] <= m.asw_px <= cc.band_px[1]:
+        frame = rig.capture(state.exposure_ms, stage_mm)
+        outcome, state = process_frame(frame, state, controller=ctrl,
+                                       calibration=rig.calibration, config=pipeline)
+        if outcome.record.in_band:
             return frame.exposure_ms
-        state, exposure = ctrl.step(state, m)
     return None
 
 
 def find_ta_tb(part_name: str, *, controller: str = "linear", seed: int = 0,
-               profiles: int = 9, target_px: float = 10.0,
-               band_px: tuple[float, float] = (8.0, 12.0)) -> tuple[float, float]:
+               profiles: int = 9, target_px: float = DEFAULT_TARGET_PX,
+               band_px: tuple[float, float] = DEFAULT_BAND_PX,
+               rig_factory: RigFactory | None = None) -> tuple[float, float]:
     """Ta (most reflective profile: shortest settled exposure) and Tb (least
     reflective: longest), from ``profiles`` positions spread over the scan range,
-    settled to ``band_px`` around ``target_px``."""
+    settled to ``band_px`` around ``target_px``, on a rig of ``rig_factory``.
+
+    Raises:
+        RuntimeError: the band was reached on no profile.
+    """
     part = load_part(part_name)
-    rig = SimulatedRig(part, seed=seed)
+    rig = (rig_factory or simulated_rig)(part, seed, None)
     cc = ControlConfig(target_px=target_px, band_px=band_px,
                        exposure_limits_ms=rig.camera.exposure_limits_ms)
     lo, hi = part.scan_range_mm

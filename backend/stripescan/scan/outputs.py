@@ -1,0 +1,154 @@
+"""A run's files: frames.csv as it goes, cloud.ply every second, the rest at the end."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from stripescan.geometry import delaunay_surface, write_ply_mesh, write_ply_points
+from stripescan.geometry.surface import Surface
+from stripescan.scan.records import FrameRecord, ScanResult
+
+
+class Recorder:
+    """Writes a run's files as it goes: frames.csv every frame, cloud.ply every
+    ``cloud_every_s`` seconds (atomically)."""
+
+    def __init__(self, out_dir: Path, cloud_every_s: float = 1.0) -> None:
+        self.dir = out_dir
+        out_dir.mkdir(parents=True, exist_ok=True)
+        self._csv = open(out_dir / "frames.csv", "w", newline="", buffering=1)  # noqa: SIM115
+        self._writer = csv.writer(self._csv)
+        self._writer.writerow(FrameRecord.CSV_FIELDS)
+        self._csv.flush()
+        self._last_cloud = time.monotonic()
+        self._every = cloud_every_s
+
+    def frame(self, record: FrameRecord) -> None:
+        self._writer.writerow(record.csv_row())
+        self._csv.flush()
+
+    def maybe_cloud(
+        self, cloud: Callable[[], tuple[npt.NDArray[np.float64], dict[str, Any]]]
+    ) -> None:
+        """Rewrite cloud.ply when ``cloud_every_s`` has passed; ``cloud`` builds the
+        points only then."""
+        now = time.monotonic()
+        if now - self._last_cloud >= self._every:
+            self._last_cloud = now
+            points, props = cloud()
+            write_ply_points(self.dir / "cloud.ply", points, properties=props)
+
+    def close(self) -> None:
+        self._csv.flush()
+        os.fsync(self._csv.fileno())
+        self._csv.close()
+
+
+def write_json_atomic(path: Path, payload: Any) -> None:
+    """Write JSON to a temporary file beside ``path``, fsync, rename."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w") as f:
+        json.dump(payload, f, indent=2, default=_json_default)
+        f.write("\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(type(obj).__name__)
+
+
+def report(result: ScanResult) -> dict[str, Any]:
+    """report.json of a run: the compare.json run fields plus the full metrics."""
+    c = result.config
+    m = result.metrics
+    return {
+        "part": c.part,
+        "label": c.label,
+        "mode": c.mode,
+        "controller": c.controller if c.mode == "adaptive" else None,
+        "exposure_ms": c.exposure_ms,
+        "status": result.status,
+        "error": result.error,
+        "R_eff": m.get("R_eff"),
+        "R_in": m.get("R_in"),
+        "in_band_fraction": m.get("in_band_fraction"),
+        "truth_rmse_mm": m.get("truth_rmse_mm"),
+        "points": m.get("points"),
+        "surface": m.get("surface"),
+        "config": {k: getattr(c, k) for k in c.__dataclass_fields__},
+        "metrics": m,
+    }
+
+
+def write_outputs(result: ScanResult, out_dir: Path, *, surface: Surface | None = None,
+                  binary: bool = True, points: bool = True, mesh: bool = True,
+                  frames: bool = True) -> dict[str, Path]:
+    """Write a run's cloud.ply, mesh.ply, frames.csv and report.json (always).
+
+    Args:
+        result: the run.
+        out_dir: its folder.
+        surface: the mesh to write (default: the run's; a whole-cloud Delaunay when
+            the run has none).
+        binary: binary PLY (else ASCII).
+        points, mesh, frames: write cloud.ply, mesh.ply, frames.csv.
+
+    Returns:
+        The paths of the four files, by name.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {name: out_dir / name for name in ("cloud.ply", "mesh.ply", "report.json",
+                                               "frames.csv")}
+    if points:
+        write_ply_points(paths["cloud.ply"], result.points, properties=result.point_props,
+                         binary=binary)
+    if mesh:
+        _write_mesh(paths["mesh.ply"], result, surface, binary)
+    if frames:
+        _write_frames(paths["frames.csv"], result.records)
+    write_json_atomic(paths["report.json"], report(result))
+    return paths
+
+
+def _write_mesh(path: Path, result: ScanResult, surface: Surface | None, binary: bool) -> None:
+    surface = surface if surface is not None else result.surface
+    if surface is None and len(result.points) >= 3 and result.metrics.get("surface") is None:
+        surface = delaunay_surface(result.points)
+    if surface is not None:
+        write_ply_mesh(path, surface.vertices, surface.faces, normals=surface.vertex_normals,
+                       binary=binary)
+    else:
+        write_ply_mesh(path, np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), binary=binary)
+
+
+def _write_frames(path: Path, records: list[FrameRecord]) -> None:
+    """frames.csv, atomically."""
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(FrameRecord.CSV_FIELDS)
+    for r in records:
+        w.writerow(r.csv_row())
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as f:
+        f.write(buf.getvalue())
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)

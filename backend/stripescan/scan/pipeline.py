@@ -1,0 +1,255 @@
+"""One frame through the sensor's processing: the seam every run path shares.
+
+:func:`process_frame` is a pure step ``(frame, state) -> (outcome, state)``: it
+measures the frame's ASW (paper sec. 3), steps the exposure controller (sec. 5),
+decides whether the frame is an effective image (sec. 6.5), extracts the centres
+of an effective frame and triangulates them (sec. 2), and writes the frame's
+record. It never captures, moves, sleeps or writes: the scan loop
+(:mod:`stripescan.scan.engine`), Ta/Tb settling (:mod:`stripescan.scan.settle`)
+and the set-point sweep (:mod:`stripescan.scan.setpoint`) are short loops that
+feed it frames from a :class:`stripescan.hardware.Rig`.
+
+A frame that is no stripe image at all (a corrupted transfer: most of its pixels
+lit) is recorded as invalid and counted; it gives no points and the controller
+does not see it, so a run goes on unharmed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from stripescan.control import ControlConfig, Controller, ControlState, Measurement, classify
+from stripescan.geometry import Calibration, triangulate
+from stripescan.hardware.devices import Frame
+from stripescan.scan.records import FrameRecord, Mode
+from stripescan.stripe import THETA_G, WidthMethod, extract_centers, measure_asw, measure_wide_asw
+from stripescan.stripe.smoothness import Smoothness, smoothness
+
+MAX_LIT_FRACTION = 0.5
+"""A stripe image has a dark background: a laser line lights a few % of its pixels
+(under 4 % in every sample part at the longest exposure). A frame with more than
+this fraction of its pixels at or above THETA_G is corrupt (random noise: ~73 %)."""
+
+_NO_COLUMNS = np.zeros(0, dtype=np.int64)
+_NO_ROWS = np.zeros(0, dtype=np.float64)
+_NO_POINTS = np.zeros((0, 3), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """How frames are processed.
+
+    Attributes:
+        mode: "adaptive" (the controller sets the next exposure; only frames with
+            their ASW in the band give points) or "fixed" (every frame with centres
+            gives points).
+        control: the controller's band, set point and limits.
+        asw_method: ASW by the BPNN or by Gaussian fitting.
+        interval: column sampling interval of the control's ASW, px.
+        smooth_every: measure the centre line's smoothness (MLS AVR, paper Table 2)
+            on every n-th effective frame (0: never).
+        triangulate: turn centres into points (False for sweeps that need only
+            the image measurements).
+    """
+
+    mode: Mode = "adaptive"
+    control: ControlConfig = field(default_factory=ControlConfig)
+    asw_method: WidthMethod = "bpnn"
+    interval: int = 10
+    smooth_every: int = 4
+    triangulate: bool = True
+
+
+@dataclass(frozen=True)
+class PipelineState:
+    """What the pipeline carries from one frame to the next.
+
+    Attributes:
+        control: the controller's state.
+        exposure_ms: the exposure the next frame should be taken with, ms.
+        index: the next frame's number in the run, from 0.
+        t0_s: the rig clock time of the run's first frame, s (None before it).
+    """
+
+    control: ControlState
+    exposure_ms: float
+    index: int = 0
+    t0_s: float | None = None
+
+
+@dataclass(frozen=True)
+class FrameOutcome:
+    """What one frame gave.
+
+    Attributes:
+        record: its row of frames.csv.
+        measurement: what the frame measured (None for a corrupt frame); adaptive
+            runs' controllers learn from it.
+        corrupt: the frame was no stripe image.
+        center_cols: (K,) int64 columns of its centres (effective frames only).
+        center_rows: (K,) float64 their sub-pixel rows.
+        points: (K, 3) float64 their points, part frame, mm.
+        intensity: (K,) uint8 the image's gray level at each centre.
+        smoothness: the centre line's smoothness, when it was measured.
+    """
+
+    record: FrameRecord
+    measurement: Measurement | None
+    corrupt: bool
+    center_cols: npt.NDArray[np.int64]
+    center_rows: npt.NDArray[np.float64]
+    points: npt.NDArray[np.float64]
+    intensity: npt.NDArray[np.uint8]
+    smoothness: Smoothness | None = None
+
+
+def initial_state(controller: Controller, exposure_ms: float) -> PipelineState:
+    """The pipeline before the first frame, taken at ``exposure_ms`` (clamped to the
+    controller's exposure limits)."""
+    lo, hi = controller.config.exposure_limits_ms
+    return PipelineState(control=controller.initial_state(exposure_ms),
+                         exposure_ms=float(min(max(exposure_ms, lo), hi)))
+
+
+def measure_frame(image: npt.NDArray[np.uint8], exposure_ms: float, *, config: ControlConfig,
+                  method: WidthMethod = "bpnn", interval: int = 10,
+                  wide: bool = True) -> Measurement:
+    """What the controller learns from one frame.
+
+    The ASW at the sampling interval (BPNN by default), the share of the lit
+    sampled columns whose peak is saturated, and, when ``wide`` and the
+    controller would call the frame "bright" (its ASW above theta_w), the ASW on
+    a window wide enough for the whole stripe
+    (:func:`stripescan.stripe.measure_wide_asw`, a few ms). Pass
+    ``wide=controller.uses_wide_asw``.
+    """
+    asw = measure_asw(image, method=method, interval=interval).asw
+    peaks = image.max(axis=0)[::interval]
+    lit = peaks >= THETA_G
+    sat = float(np.mean(peaks[lit] >= 255)) if lit.any() else 0.0
+    m = Measurement(asw_px=asw, exposure_ms=exposure_ms, saturated_fraction=sat)
+    if wide and classify(m, config) == "bright":
+        m = replace(m, wide_asw_px=measure_wide_asw(image, interval=interval).asw)
+    return m
+
+
+def is_corrupt(image: npt.NDArray[np.uint8]) -> bool:
+    """True when an (H, W) frame cannot be a stripe image (most pixels lit; sampled
+    every 4th row and column)."""
+    sample = image[::4, ::4]
+    return bool(np.count_nonzero(sample >= THETA_G) > MAX_LIT_FRACTION * sample.size)
+
+
+def process_frame(frame: Frame, state: PipelineState, *, controller: Controller,
+                  calibration: Calibration, config: PipelineConfig,
+                  ) -> tuple[FrameOutcome, PipelineState]:
+    """One frame: measure, control, validity, centres, points, record (module doc).
+
+    Args:
+        frame: the camera frame, taken at ``state.exposure_ms`` (or what the camera
+            made of it: the record keeps the frame's own exposure).
+        state: the pipeline's state before this frame.
+        controller: the exposure controller of adaptive runs (also given for fixed
+            runs, where it is not stepped).
+        calibration: the sensor's calibration, for triangulation.
+        config: how frames are processed.
+
+    Returns:
+        The frame's outcome and the state for the next frame.
+    """
+    t0 = frame.timestamp_s if state.t0_s is None else state.t0_s
+    corrupt = is_corrupt(frame.image)
+    measurement, asw_px, control_state, next_ms = (
+        (None, None, state.control, state.exposure_ms) if corrupt
+        else _measure(frame, state, controller, config))
+    lo, hi = config.control.band_px
+    in_band = asw_px is not None and lo <= asw_px <= hi
+    use = in_band if config.mode == "adaptive" else asw_px is not None
+    cols, rows, points, smooth = _NO_COLUMNS, _NO_ROWS, _NO_POINTS, None
+    if use:
+        cols, rows, points = _centres(frame, calibration, config.triangulate)
+        every = config.smooth_every
+        if every and cols.size >= 10 and state.index % every == 0:
+            s = smoothness(cols, rows)
+            smooth = s if np.isfinite(s.avr_px) else None
+    intensity = frame.image[np.clip(np.rint(rows).astype(np.int64), 0,
+                                    frame.image.shape[0] - 1), cols]
+    record = FrameRecord(
+        index=state.index, time_s=round(frame.timestamp_s - t0, 6),
+        stage_mm=round(frame.stage_mm, 6), exposure_ms=round(frame.exposure_ms, 6),
+        asw_px=None if asw_px is None else round(float(asw_px), 4), valid=bool(use),
+        effective_columns=int(cols.size), points=int(points.shape[0]),
+        next_exposure_ms=round(float(next_ms), 6), in_band=bool(in_band))
+    outcome = FrameOutcome(record=record, measurement=measurement, corrupt=corrupt,
+                           center_cols=cols, center_rows=rows, points=points,
+                           intensity=intensity, smoothness=smooth)
+    return outcome, PipelineState(control=control_state, exposure_ms=float(next_ms),
+                                  index=state.index + 1, t0_s=t0)
+
+
+def _measure(frame: Frame, state: PipelineState, controller: Controller, config: PipelineConfig,
+             ) -> tuple[Measurement | None, float | None, ControlState, float]:
+    """(measurement, ASW, controller state, next exposure) of a stripe image; fixed
+    runs measure it too (the controller is not stepped)."""
+    adaptive = config.mode == "adaptive"
+    m = measure_frame(frame.image, frame.exposure_ms, config=config.control,
+                      method=config.asw_method, interval=config.interval,
+                      wide=adaptive and controller.uses_wide_asw)
+    if not adaptive:
+        return m, m.asw_px, state.control, state.exposure_ms
+    control_state, next_ms = controller.step(state.control, m)
+    return m, m.asw_px, control_state, next_ms
+
+
+def _centres(frame: Frame, calibration: Calibration, to_points: bool,
+             ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Centres of an effective frame and their finite points (columns, rows, points)."""
+    centers = extract_centers(frame.image)
+    cols, rows = centers.columns, centers.rows
+    if not to_points or not cols.size:
+        return cols, rows, _NO_POINTS
+    points = triangulate(cols, rows, calibration, frame.stage_mm)
+    keep = np.all(np.isfinite(points), axis=1)
+    return cols[keep], rows[keep], points[keep]
+
+
+class PointCloud:
+    """The points of a run as they come, frame by frame, with their properties.
+
+    ``properties()`` has, per point, the frame's ASW (px, float32), exposure (ms,
+    float32), the gray level at the centre (uint8) and the frame index (int32).
+    Stacking happens only when asked (stacking every frame would be quadratic).
+    """
+
+    PROPERTIES = ("asw_px", "exposure_ms", "intensity", "frame")
+
+    def __init__(self) -> None:
+        self._points: list[npt.NDArray[np.float64]] = []
+        self._props: dict[str, list[npt.NDArray[Any]]] = {k: [] for k in self.PROPERTIES}
+        self.count = 0
+
+    def add(self, outcome: FrameOutcome) -> None:
+        """Add a frame's points (nothing for a frame without points)."""
+        n = int(outcome.points.shape[0])
+        if not n:
+            return
+        r = outcome.record
+        asw = np.nan if r.asw_px is None else r.asw_px
+        self._points.append(outcome.points)
+        self._props["asw_px"].append(np.full(n, asw, dtype=np.float32))
+        self._props["exposure_ms"].append(np.full(n, r.exposure_ms, dtype=np.float32))
+        self._props["intensity"].append(outcome.intensity)
+        self._props["frame"].append(np.full(n, r.index, dtype=np.int32))
+        self.count += n
+
+    def points(self) -> npt.NDArray[np.float64]:
+        """(N, 3) float64 all points so far, part frame, mm."""
+        return np.concatenate(self._points) if self._points else np.zeros((0, 3))
+
+    def properties(self) -> dict[str, npt.NDArray[Any]]:
+        """Per-point (N,) arrays, in the order of :meth:`points`."""
+        return {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in self._props.items()}
