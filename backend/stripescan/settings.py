@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ipaddress
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -45,6 +46,8 @@ class Settings(BaseSettings):
             (none by default: the UI is served from the same origin).
         preview_fps: most stripe previews per second sent to each websocket.
         viewer: start the 3D viewer (tests may turn it off).
+        rig: the sensor and stage the workstation drives (``simulated``: the physical
+            simulator; see ``stripescan.hardware.RIG_KINDS``).
         allow_fault_injection: accept a scan's ``faults`` (dropped, corrupted frames, a
             stalled stage in the simulated devices) for reliability tests; off by
             default, when a scan asking for faults is refused (422).
@@ -63,6 +66,7 @@ class Settings(BaseSettings):
     preview_fps: float = Field(default=20.0, gt=0.0, le=60.0)
     viewer: bool = True
     allow_fault_injection: bool = False
+    rig: Literal["simulated"] = "simulated"
 
     @model_validator(mode="after")
     def _refuse_open_host_without_token(self) -> Settings:

@@ -17,7 +17,7 @@ import os
 import tempfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -244,3 +244,26 @@ def _atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> Path:
     finally:
         os.close(dir_fd)
     return path
+
+
+def read_ply_points(path: Path | str) -> tuple[npt.NDArray[np.float64], dict[str, npt.NDArray[Any]]]:
+    """Points (N, 3) float64 and their other vertex properties, by name, of a PLY file."""
+    from plyfile import PlyData
+
+    v = PlyData.read(str(path))["vertex"].data
+    points = np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float64)
+    names = v.dtype.names or ()
+    return points, {n: np.asarray(v[n]) for n in names if n not in ("x", "y", "z")}
+
+
+def read_ply_mesh(path: Path | str) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Vertices (V, 3) float64 and triangle faces (F, 3) int64 of a PLY mesh."""
+    from plyfile import PlyData
+
+    ply = PlyData.read(str(path))
+    v = ply["vertex"]
+    vertices = np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float64)
+    indices = ply["face"]["vertex_indices"]
+    faces = (np.vstack(indices).astype(np.int64) if len(indices)
+             else np.zeros((0, 3), dtype=np.int64))
+    return vertices, faces

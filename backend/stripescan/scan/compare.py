@@ -8,47 +8,66 @@ from typing import Any
 
 import numpy as np
 
+from stripescan.hardware.factory import RigFactory
 from stripescan.scan.engine import run_scan
 from stripescan.scan.outputs import report, write_json_atomic
 from stripescan.scan.records import ScanConfig, ScanResult
 from stripescan.scan.settle import find_ta_tb
 
 
+def comparison_runs(base: ScanConfig, ta_ms: float, tb_ms: float,
+                    controllers: tuple[str, ...] = ("linear",)) -> list[tuple[str, ScanConfig]]:
+    """The runs of a comparison (paper sec. 6.3): Ta-fixed, Tb-fixed, and one adaptive
+    run per controller starting from the geometric mean of Ta and Tb.
+
+    Returns:
+        (short label, config) pairs: "Ta", "Tb", "adaptive" (the paper's linear
+        iteration) and "adaptive_<name>" for other controllers; each config's
+        ``label`` names the run for people ("Ta fixed 2 ms", "adaptive (linear)").
+    """
+    runs: list[tuple[str, ScanConfig]] = [
+        ("Ta", replace(base, mode="fixed", exposure_ms=ta_ms, label=f"Ta fixed {ta_ms:.3g} ms")),
+        ("Tb", replace(base, mode="fixed", exposure_ms=tb_ms, label=f"Tb fixed {tb_ms:.3g} ms")),
+    ]
+    for name in controllers:
+        short = "adaptive" if name == "linear" else f"adaptive_{name}"
+        runs.append((short, replace(base, mode="adaptive", controller=name,
+                                    label=f"adaptive ({name})",
+                                    exposure_ms=float(np.sqrt(ta_ms * tb_ms)))))
+    return runs
+
+
 def compare_part(part: str, out_dir: Path, *, controllers: tuple[str, ...] = ("linear", "secant"),
-                 base: ScanConfig | None = None, plots: bool = True) -> dict[str, Any]:
+                 base: ScanConfig | None = None, plots: bool = True,
+                 rig_factory: RigFactory | None = None) -> dict[str, Any]:
     """Run Ta-fixed, Tb-fixed and one adaptive run per controller; write compare.json
     (and plots) under ``out_dir``, each run's files in its own folder."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    base = base or ScanConfig(part=part)
-    base = replace(base, part=part)
-    ta, tb = find_ta_tb(part, seed=base.seed, target_px=base.target_px, band_px=base.band_px)
-    runs: list[tuple[str, ScanConfig]] = [
-        ("Ta", replace(base, mode="fixed", exposure_ms=ta, label="Ta")),
-        ("Tb", replace(base, mode="fixed", exposure_ms=tb, label="Tb")),
-    ]
-    for name in controllers:
-        label = "adaptive" if name == "linear" else f"adaptive_{name}"
-        runs.append((label, replace(base, mode="adaptive", controller=name, label=label,
-                                    exposure_ms=float(np.sqrt(ta * tb)))))
+    base = replace(base or ScanConfig(part=part), part=part)
+    ta, tb = find_ta_tb(part, seed=base.seed, target_px=base.target_px, band_px=base.band_px,
+                        rig_factory=rig_factory)
     results: list[tuple[str, ScanResult]] = []
     entries = []
-    for label, cfg in runs:
-        run_dir = out_dir / label
-        result = run_scan(cfg, out_dir=run_dir)
+    for label, cfg in comparison_runs(base, ta, tb, controllers):
+        result = run_scan(cfg, out_dir=out_dir / label, rig_factory=rig_factory)
         results.append((label, result))
-        r = report(result)
-        entries.append({"label": label, "mode": cfg.mode, "controller": r["controller"],
-                        "exposure_ms": cfg.exposure_ms, "R_eff": r["R_eff"], "R_in": r["R_in"],
-                        "in_band_fraction": r["in_band_fraction"],
-                        "truth_rmse_mm": r["truth_rmse_mm"], "points": r["points"],
-                        "coverage": result.metrics.get("coverage"),
-                        "holes": result.metrics.get("holes"),
-                        "frames": result.metrics.get("frames"), "dir": label})
+        entries.append(_entry(label, result))
     payload = {"part": part, "Ta_ms": ta, "Tb_ms": tb, "runs": entries}
     write_json_atomic(out_dir / "compare.json", payload)
     if plots:
         plot_comparison(results, out_dir, part=part, band_px=base.band_px)
     return payload
+
+
+def _entry(label: str, result: ScanResult) -> dict[str, Any]:
+    """One run's line of compare.json."""
+    r, cfg = report(result), result.config
+    return {"label": label, "mode": cfg.mode, "controller": r["controller"],
+            "exposure_ms": cfg.exposure_ms, "R_eff": r["R_eff"], "R_in": r["R_in"],
+            "in_band_fraction": r["in_band_fraction"], "truth_rmse_mm": r["truth_rmse_mm"],
+            "points": r["points"], "coverage": result.metrics.get("coverage"),
+            "holes": result.metrics.get("holes"), "frames": result.metrics.get("frames"),
+            "dir": label}
 
 
 def plot_comparison(results: list[tuple[str, ScanResult]], out_dir: Path, *, part: str,

@@ -1,0 +1,296 @@
+"""The run queue: one rig, a FIFO of runs, one worker thread, abort.
+
+Every status change goes through :meth:`stripescan.store.Store.transition`, the one
+transition check. The worker runs :func:`stripescan.scan.run_scan` on a rig from
+the workstation's rig factory and hands every frame to the
+:class:`~stripescan.api.publisher.RunPublisher`.
+
+Storage that cannot be written (a full disk, a broken database) is reported, not
+crashed on: a request that must write answers 503, a scan that cannot write its
+files or progress ends failed with the reason, and the worker goes on. An end
+the database refuses is kept in memory, shown, and written when it can be.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import sqlite3
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from functools import partial
+from typing import Any
+
+from stripescan.api.errors import Unavailable
+from stripescan.api.publisher import LiveRun, RunPublisher
+from stripescan.api.schemas import EndMessage, ScanPublic, StateMessage
+from stripescan.hardware import Faults, Rig, RigFactory
+from stripescan.parts import load_part
+from stripescan.scan import ScanConfig, ScanResult, run_scan
+from stripescan.store import RunRow, RunState, Store, TransitionError, to_jsonable, utc_now
+
+log = logging.getLogger(__name__)
+
+SHUTDOWN_ERROR = "aborted: the server shut down during the run"
+NOT_STARTED_ERROR = "the server stopped before the run started"
+CRASH_ERROR = "the server stopped before the run ended"
+
+
+def storage_error(exc: OSError | sqlite3.Error) -> str:
+    """Why the run store could not be written, in one line."""
+    if isinstance(exc, OSError):
+        where = f" ({exc.filename})" if exc.filename else ""
+        return f"could not write the run's data: {exc.strerror or exc}{where}"
+    return f"could not write the run database: {exc}"
+
+
+@contextmanager
+def writing() -> Iterator[None]:
+    """Turn a storage failure of a request into 503 (Unavailable) with the reason."""
+    try:
+        yield
+    except (OSError, sqlite3.Error) as exc:
+        raise Unavailable(storage_error(exc)) from None
+
+
+def config_from_json(data: dict[str, Any]) -> ScanConfig:
+    """The ScanConfig of a stored run (unknown keys, e.g. ``faults``, left out)."""
+    fields = {k: v for k, v in data.items() if k in ScanConfig.__dataclass_fields__}
+    if "band_px" in fields:
+        fields["band_px"] = tuple(fields["band_px"])
+    return ScanConfig(**fields)
+
+
+@dataclass
+class _Active:
+    """The run the worker is scanning."""
+
+    id: str
+    abort: threading.Event = field(default_factory=threading.Event)
+    shutdown: bool = False
+
+
+@dataclass(frozen=True)
+class _End:
+    """How a run ended, as the store records it."""
+
+    status: RunState
+    fields: dict[str, Any]
+
+
+class RunQueue:
+    """Runs scans one at a time on one rig, in the order they were asked for.
+
+    Args:
+        store: the run database.
+        publisher: shows the running scan.
+        rig_factory: makes the rig of each run.
+        realtime: pace frames at the camera's rate.
+        public: the API's view of a stored run (for the state and end messages).
+
+    ``lock`` is held around every status change and its message; a reader that takes
+    it (then the publisher's) sees a run and its messages consistently.
+    """
+
+    def __init__(self, *, store: Store, publisher: RunPublisher, rig_factory: RigFactory,
+                 realtime: bool, public: Callable[[RunRow], ScanPublic]) -> None:
+        self.store = store
+        self.publisher = publisher
+        self.rig_factory = rig_factory
+        self.realtime = realtime
+        self._public = public
+        self.lock = threading.RLock()
+        self._lock = self.lock
+        self._queue: queue.Queue[str | None] = queue.Queue()
+        self._active: _Active | None = None
+        self._stopping = False
+        self._thread: threading.Thread | None = None
+        self._unrecorded: dict[str, _End] = {}
+
+    # -- life -----------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Start the worker; queued runs in the store (none after recovery) are queued again."""
+        for run_id in self.store.ids_in(frozenset({RunState.QUEUED})):
+            self._queue.put(run_id)
+        self._thread = threading.Thread(target=self._work, name="stripescan-scan", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout_s: float) -> None:
+        """Abort the running scan (it ends as aborted), drop the queue, join the worker."""
+        with self._lock:
+            self._stopping = True
+            if self._active is not None:
+                self._active.shutdown = True
+                self._active.abort.set()
+            for run_id in self.store.ids_in(frozenset({RunState.QUEUED})):
+                try:
+                    row = self.store.transition(run_id, RunState.INTERRUPTED, ended_at=utc_now(),
+                                                error=NOT_STARTED_ERROR)
+                except (KeyError, TransitionError):
+                    continue
+                self.publisher.publish_end(run_id, self._end_message(row))
+        self._queue.put(None)
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+            if self._thread.is_alive():
+                log.error("the scan worker did not stop within %.0f s", timeout_s)
+        self.record_ends()
+
+    @property
+    def stopping(self) -> bool:
+        with self._lock:
+            return self._stopping
+
+    @property
+    def active_id(self) -> str | None:
+        with self._lock:
+            return self._active.id if self._active is not None else None
+
+    # -- ends the database has not taken yet ----------------------------------------------
+
+    def with_end(self, row: RunRow) -> RunRow:
+        """The stored run, with its end if the database could not record it yet."""
+        with self._lock:
+            end = self._unrecorded.get(row.id)
+        return row if end is None else replace(row, status=end.status, **end.fields)
+
+    def record_ends(self) -> None:
+        """Write the ends the database refused (a disk that has room again)."""
+        with self._lock:
+            for run_id, end in list(self._unrecorded.items()):
+                try:
+                    self.store.transition(run_id, end.status, **end.fields)
+                except (OSError, sqlite3.Error):
+                    return
+                except (KeyError, TransitionError):
+                    pass
+                del self._unrecorded[run_id]
+
+    # -- acting ---------------------------------------------------------------------------
+
+    def enqueue(self, create: Callable[[], RunRow]) -> RunRow:
+        """Store a new run with ``create()`` and queue it (503 while shutting down)."""
+        with self._lock:
+            if self._stopping:
+                raise Unavailable("the workstation is shutting down")
+            with writing():
+                row = create()
+            self._queue.put(row.id)
+        return row
+
+    def abort(self, run_id: str, row: RunRow) -> RunRow:
+        """Abort a queued run now, or ask the running one to stop after its frame.
+
+        Raises:
+            TransitionError: the run has already ended.
+        """
+        with self._lock:
+            if row.status is RunState.QUEUED:
+                with writing():
+                    row = self.store.transition(run_id, RunState.ABORTED, ended_at=utc_now())
+                self.publisher.publish_end(run_id, self._end_message(row))
+            elif (row.status is RunState.RUNNING and self._active is not None
+                  and self._active.id == run_id):
+                self._active.abort.set()
+            else:
+                raise TransitionError(f"scan {run_id} is {row.status.value}: only queued or "
+                                      "running scans can be aborted")
+            return row
+
+    def delete(self, run_id: str) -> None:
+        """Delete an ended run with its files (KeyError: no such run)."""
+        with self._lock:
+            self.record_ends()
+            with writing():
+                self.store.delete(run_id)
+
+    # -- the worker -----------------------------------------------------------------------
+
+    def _work(self) -> None:
+        while True:
+            run_id = self._queue.get()
+            if run_id is None:
+                return
+            try:
+                self._run_one(run_id)
+            except Exception:  # keep the worker alive whatever one run does
+                log.exception("scan %s: unexpected failure of the worker", run_id)
+
+    def _take(self, run_id: str) -> tuple[RunRow, _Active] | None:
+        """Mark a queued run running (None: it was aborted or deleted while it waited)."""
+        with self._lock:
+            if self._stopping:
+                return None
+            self.record_ends()
+            try:
+                row = self.store.transition(run_id, RunState.RUNNING, started_at=utc_now())
+            except (KeyError, TransitionError):
+                return None
+            self._active = _Active(id=run_id)
+            return row, self._active
+
+    def _run_one(self, run_id: str) -> None:
+        taken = self._take(run_id)
+        if taken is None:
+            return
+        row, active = taken
+        label = row.label or f"{row.mode} {row.exposure_ms:g} ms"
+        with self._lock:
+            live = self.publisher.run_started(run_id, self._state_message(row))
+        self.publisher.show_start(run_id, label, row.part)
+        result, end = self._scan(row, active, live)
+        with self._lock:
+            try:
+                row = self.store.transition(run_id, end.status, **end.fields)
+            except (OSError, sqlite3.Error) as exc:
+                # Shown as ended now; written before the next run or at shutdown. If the
+                # database never takes it, the next start marks the run interrupted.
+                log.error("scan %s ended %s, but it could not be recorded: %s", run_id,
+                          end.status.value, storage_error(exc))
+                self._unrecorded[run_id] = end
+            finally:
+                self._active = None
+            self.publisher.run_ended(run_id, self._end_message(row))
+        self.publisher.show_result(run_id, result)
+
+    def _end_message(self, row: RunRow) -> dict[str, Any]:
+        return EndMessage(scan=self._public(row)).model_dump(mode="json")
+
+    def _state_message(self, row: RunRow) -> dict[str, Any]:
+        return StateMessage(scan=self._public(row), trace=[]).model_dump(mode="json")
+
+    def _rig(self, config: ScanConfig, faults: dict[str, Any] | None) -> Rig:
+        return self.rig_factory(load_part(config.part), config.seed,
+                                Faults(**faults) if faults else None)
+
+    def _scan(self, row: RunRow, active: _Active,
+              live: LiveRun) -> tuple[ScanResult | None, _End]:
+        """Run the scan of ``row``; its result and how it ended."""
+        result: ScanResult | None = None
+        try:
+            config = config_from_json(row.config)
+            result = run_scan(
+                config, rig=self._rig(config, row.config.get("faults")),
+                on_frame=partial(self.publisher.frame, live), should_abort=active.abort.is_set,
+                out_dir=self.store.run_dir(row.id), realtime=self.realtime,
+                abort_reason=lambda: SHUTDOWN_ERROR if active.shutdown else None)
+            status, error = RunState(result.status), result.error
+            metrics = to_jsonable(result.metrics)
+            frames, points = len(result.records), int(result.points.shape[0])
+        except (OSError, sqlite3.Error) as exc:
+            log.error("scan %s failed: %s", row.id, storage_error(exc))
+            status, error, metrics = RunState.FAILED, storage_error(exc), {}
+            frames, points = len(live.trace), live.points
+        except Exception as exc:
+            log.exception("scan %s failed", row.id)
+            status, error, metrics = RunState.FAILED, f"{type(exc).__name__}: {exc}", {}
+            frames, points = len(live.trace), live.points
+        if status is RunState.ABORTED and active.shutdown:
+            error = error or SHUTDOWN_ERROR
+        progress = 1.0 if status is RunState.FINISHED else live.progress
+        return result, _End(status, {"ended_at": utc_now(), "progress": progress,
+                                     "frames": frames, "points": points, "metrics": metrics,
+                                     "error": error})
