@@ -147,86 +147,114 @@ def parse_manifest(data: dict[str, Any], *, base_dir: Path, source: Path | None 
     sx, sy = _pair(data, "size_mm", "part")
     if not (1.0 <= sx <= 500.0 and 1.0 <= sy <= 2000.0):
         raise PartError(f"size_mm: must be within [1, 500] x [1, 2000] mm, got {[sx, sy]}")
-
     geo = _need(data, "geometry", "part", dict)
     kind = _need(geo, "kind", "geometry", str)
-    surface: Any
+    surface = _surface(geo, kind, base_dir, (sx, sy))
+    material = _material(_need(data, "material", "part", dict))
+    start, stop, step = _scan_range(_need(data, "scan", "part", dict), sy)
+    z_max = _check_heights(surface, (sx, sy))
+    return Part(
+        name=name, description=description, size_mm=(sx, sy),
+        kind=kind,  # type: ignore[arg-type]
+        material=material, scan_range_mm=(start, stop), step_mm=step, source=source,
+        _surface=surface, z_max_mm=z_max,
+    )
+
+
+def _surface(geo: dict[str, Any], kind: str, base_dir: Path, size_mm: tuple[float, float]) -> Any:
+    """The height function h(x, y) of the manifest's ``geometry`` table."""
     if kind == "analytic":
-        recipe_name = _need(geo, "recipe", "geometry", str)
-        if recipe_name not in RECIPES:
+        return _analytic_surface(geo)
+    if kind in ("heightmap", "mesh"):
+        return _file_surface(geo, kind, base_dir, size_mm)
+    raise PartError(f"geometry.kind: must be analytic, heightmap or mesh, got {kind!r}")
+
+
+def _analytic_surface(geo: dict[str, Any]) -> Any:
+    """An analytic recipe with its checked parameters."""
+    recipe_name = _need(geo, "recipe", "geometry", str)
+    if recipe_name not in RECIPES:
+        raise PartError(
+            f"geometry.recipe: unknown recipe {recipe_name!r} (known: {', '.join(sorted(RECIPES))})"
+        )
+    recipe = RECIPES[recipe_name]
+    params = geo.get("params", {})
+    if not isinstance(params, dict):
+        raise PartError("geometry.params: must be a table")
+    accepted = set(inspect.signature(recipe).parameters) - {"x", "y"}
+    for key, value in params.items():
+        if key not in accepted:
             raise PartError(
-                f"geometry.recipe: unknown recipe {recipe_name!r} (known: {', '.join(sorted(RECIPES))})"
+                f"geometry.params.{key}: not a parameter of {recipe_name} "
+                f"(known: {', '.join(sorted(accepted))})"
             )
-        recipe = RECIPES[recipe_name]
-        params = geo.get("params", {})
-        if not isinstance(params, dict):
-            raise PartError("geometry.params: must be a table")
-        accepted = set(inspect.signature(recipe).parameters) - {"x", "y"}
-        for key, value in params.items():
-            if key not in accepted:
-                raise PartError(
-                    f"geometry.params.{key}: not a parameter of {recipe_name} "
-                    f"(known: {', '.join(sorted(accepted))})"
-                )
-            if not isinstance(value, int | float) or isinstance(value, bool):
-                raise PartError(f"geometry.params.{key}: must be a number, got {value!r}")
-        fixed = {k: float(v) for k, v in params.items()}
+        if not isinstance(value, int | float) or isinstance(value, bool):
+            raise PartError(f"geometry.params.{key}: must be a number, got {value!r}")
+    fixed = {k: float(v) for k, v in params.items()}
 
-        def surface(x: Array, y: Array, _r: Any = recipe, _p: dict[str, float] = fixed) -> Array:
-            return np.asarray(_r(x, y, **_p), dtype=np.float64)
+    def surface(x: Array, y: Array, _r: Any = recipe, _p: dict[str, float] = fixed) -> Array:
+        return np.asarray(_r(x, y, **_p), dtype=np.float64)
 
-    elif kind in ("heightmap", "mesh"):
-        file_name = _need(geo, "file", "geometry", str)
-        path = (base_dir / file_name).resolve()
-        if not path.is_file():
-            raise PartError(f"geometry.file: {file_name} not found beside the manifest")
-        cell = float(_need(geo, "cell_mm", "geometry", (int, float)))
-        if not 0.01 <= cell <= 5.0:
-            raise PartError(f"geometry.cell_mm: must be within [0.01, 5] mm, got {cell}")
-        try:
-            if kind == "heightmap":
-                surface = grid_from_image(
-                    path, cell_mm=cell,
-                    height_mm=float(_need(geo, "height_mm", "geometry", (int, float))),
-                    base_mm=float(geo.get("base_mm", 0.0)), x0_mm=-sx / 2, y0_mm=0.0)
-            else:
-                surface = grid_from_mesh(path, cell_mm=cell, x_range=(-sx / 2, sx / 2),
-                                         y_range=(0.0, sy), scale=float(geo.get("scale", 1.0)))
-        except (ValueError, OSError) as exc:
-            msg = str(exc)
-            raise PartError(msg if msg.startswith("geometry.") else f"geometry.file: {msg}") from exc
-    else:
-        raise PartError(f"geometry.kind: must be analytic, heightmap or mesh, got {kind!r}")
+    return surface
 
-    mat_table = _need(data, "material", "part", dict)
+
+def _file_surface(geo: dict[str, Any], kind: str, base_dir: Path,
+                  size_mm: tuple[float, float]) -> Any:
+    """A height map image or a mesh beside the manifest, rasterised on its grid."""
+    sx, sy = size_mm
+    file_name = _need(geo, "file", "geometry", str)
+    path = (base_dir / file_name).resolve()
+    if not path.is_file():
+        raise PartError(f"geometry.file: {file_name} not found beside the manifest")
+    cell = float(_need(geo, "cell_mm", "geometry", (int, float)))
+    if not 0.01 <= cell <= 5.0:
+        raise PartError(f"geometry.cell_mm: must be within [0.01, 5] mm, got {cell}")
     try:
-        material = material_from_spec(mat_table)
+        if kind == "heightmap":
+            return grid_from_image(
+                path, cell_mm=cell,
+                height_mm=float(_need(geo, "height_mm", "geometry", (int, float))),
+                base_mm=float(geo.get("base_mm", 0.0)), x0_mm=-sx / 2, y0_mm=0.0)
+        return grid_from_mesh(path, cell_mm=cell, x_range=(-sx / 2, sx / 2),
+                              y_range=(0.0, sy), scale=float(geo.get("scale", 1.0)))
+    except (ValueError, OSError) as exc:
+        msg = str(exc)
+        raise PartError(msg if msg.startswith("geometry.") else f"geometry.file: {msg}") from exc
+
+
+def _material(table: dict[str, Any]) -> Any:
+    """The manifest's ``material`` table as a Material."""
+    try:
+        return material_from_spec(table)
     except KeyError as exc:
         raise PartError(f"{exc.args[0]}: unknown material field") from exc
     except (TypeError, ValueError) as exc:
         raise PartError(str(exc)) from exc
 
-    scan = _need(data, "scan", "part", dict)
+
+def _scan_range(scan: dict[str, Any], length_mm: float) -> tuple[float, float, float]:
+    """(start, stop, step) of the manifest's ``scan`` table, mm."""
     start = float(_need(scan, "start_mm", "scan", (int, float)))
     stop = float(_need(scan, "stop_mm", "scan", (int, float)))
     step = float(scan.get("step_mm", 0.2))
-    if not 0.0 <= start < stop <= sy:
+    if not 0.0 <= start < stop <= length_mm:
         raise PartError(f"scan.start_mm/stop_mm: need 0 <= start < stop <= size_mm[1], got {start}, {stop}")
     if not 0.005 <= step <= 10.0:
         raise PartError(f"scan.step_mm: must be within [0.005, 10] mm, got {step}")
+    return start, stop, step
 
+
+def _check_heights(surface: Any, size_mm: tuple[float, float]) -> float:
+    """The surface's highest point over the footprint, mm, after checking it has one and
+    never dips below the stage top."""
+    sx, sy = size_mm
     xs, ys = np.meshgrid(np.linspace(-sx / 2, sx / 2, 201), np.linspace(0, sy, 201))
     z = np.asarray(surface(xs, ys), dtype=np.float64)
     if not np.isfinite(z).any():
         raise PartError("geometry: the surface has no finite height over the footprint")
     if np.nanmin(z) < 0:
         raise PartError(f"geometry: the surface dips below the stage top (min z {np.nanmin(z):.3f} mm)")
-    return Part(
-        name=name, description=description, size_mm=(sx, sy),
-        kind=kind,  # type: ignore[arg-type]
-        material=material, scan_range_mm=(start, stop), step_mm=step, source=source,
-        _surface=surface, z_max_mm=float(np.nanmax(z)),
-    )
+    return float(np.nanmax(z))
 
 
 def read_manifest(path: str | Path) -> Part:
