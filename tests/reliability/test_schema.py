@@ -27,7 +27,7 @@ from schemathesis.checks import positive_data_acceptance
 from tests.api.conftest import make_settings
 from tests.reliability.conftest import serving
 
-from stripescan.api import create_app, manager
+from stripescan.api import create_app, manager, queue
 from stripescan.settings import Settings
 
 schema = schemathesis.openapi.from_dict(
@@ -37,7 +37,7 @@ schema = schemathesis.openapi.from_dict(
 
 @pytest.fixture(scope="module")
 def base_url(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    run_scan = manager.run_scan
+    run_scan = queue.run_scan
 
     find_set_point = manager.find_set_point
 
@@ -48,7 +48,7 @@ def base_url(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
         return find_set_point(rig, list(stages_mm)[:1], widths_px=(6.0, 8.0, 10.0), frames=2)
 
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(manager, "run_scan", short_scan)
+        patch.setattr(queue, "run_scan", short_scan)
         patch.setattr(manager, "find_set_point", short_sweep)
         settings_ = make_settings(tmp_path_factory.mktemp("schema"), allow_fault_injection=True,
                                   viewer=True)

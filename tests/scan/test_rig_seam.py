@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -154,3 +155,31 @@ def test_ta_tb_and_the_set_point_come_from_the_injected_rig(
     # The sweep's widths grow with the exposures it settled to, as on any sensor.
     rows = sorted(study.rows, key=lambda r: r.exposure_ms)
     assert [r.asw_px for r in rows] == sorted(r.asw_px for r in rows)
+
+
+def test_the_workstation_scans_compares_and_sweeps_on_the_injected_rig(
+        playback: Playback, tmp_path: Path) -> None:
+    from fastapi.testclient import TestClient
+    from tests.api.conftest import make_settings, start, wait_status
+
+    from stripescan.api import create_app
+
+    window = {"start_mm": SCAN_STAGES_MM[0], "stop_mm": SCAN_STAGES_MM[-1], "step_mm": 0.5}
+    with TestClient(create_app(make_settings(tmp_path / "data"),
+                               rigs=playback.factory)) as client:
+        done = wait_status(client, start(client, {"part": PART, "exposure_ms": 0.3,
+                                                  "adapt_speed": True, **window})["id"])
+        assert done["status"] == "finished" and done["points"] > 0
+        r = client.post("/api/compare", json={"part": PART, **window})
+        assert r.status_code == 202, r.text
+        comparison = r.json()
+        assert comparison["ta_ms"] in EXPOSURES_MS and comparison["tb_ms"] in EXPOSURES_MS
+        runs = [wait_status(client, s["id"]) for s in comparison["scans"]]
+        assert [s["status"] for s in runs] == ["finished"] * 3
+        r = client.post("/api/setpoint", json={"part": PART, "stages_mm": [SCAN_STAGES_MM[2]],
+                                               "frames": 2})
+        assert r.status_code == 200, r.text
+    served = [t for rig in playback.made for _, t in rig.captures]
+    # One rig a run, one for Ta/Tb, one for the sweep; every frame served by a playback rig.
+    assert len(playback.made) == 1 + 1 + 3 + 1
+    assert served and set(served) <= set(EXPOSURES_MS)

@@ -36,6 +36,7 @@ from stripescan.api.limits import BodyLimitMiddleware
 from stripescan.api.manager import CRASH_ERROR, ScanManager, Viewer
 from stripescan.api.routes import asw, compare, health, parts, scans, setpoint, viewer
 from stripescan.api.ws import router as ws_router
+from stripescan.hardware import RigFactory
 from stripescan.settings import Settings
 from stripescan.store import Store, TransitionError
 
@@ -77,7 +78,8 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
             log.warning("%d run(s) left by a previous server marked interrupted", len(marked))
         if settings.viewer:
             viewer = _start_viewer(settings)
-        manager = ScanManager(store=store, bus=EventBus(), settings=settings, viewer=viewer)
+        manager = ScanManager(store=store, bus=EventBus(), settings=settings, viewer=viewer,
+                              rigs=app.state.rigs)
         app.state.viewer = viewer
         app.state.manager = manager
         manager.start()
@@ -181,8 +183,13 @@ def _install_error_handlers(app: FastAPI) -> None:
         return await http_exception_handler(request, exc)
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
-    """The workstation's ASGI app (run it with uvicorn; its lifespan does the rest)."""
+def create_app(settings: Settings | None = None, *, rigs: RigFactory | None = None) -> FastAPI:
+    """The workstation's ASGI app (run it with uvicorn; its lifespan does the rest).
+
+    Args:
+        settings: the workstation's settings (default: from the environment).
+        rigs: the rig factory of its scans (default: the one ``settings.rig`` names).
+    """
     settings = settings if settings is not None else Settings()
     app = FastAPI(
         title="stripescan",
@@ -193,6 +200,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.viewer = None
+    app.state.rigs = rigs
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

@@ -23,11 +23,11 @@ from dataclasses import dataclass, field, replace
 from functools import partial
 from typing import Any
 
+from stripescan.api import catalog
 from stripescan.api.errors import Unavailable
 from stripescan.api.publisher import LiveRun, RunPublisher
 from stripescan.api.schemas import EndMessage, ScanPublic, StateMessage
 from stripescan.hardware import Faults, Rig, RigFactory
-from stripescan.parts import load_part
 from stripescan.scan import ScanConfig, ScanResult, run_scan
 from stripescan.store import RunRow, RunState, Store, TransitionError, to_jsonable, utc_now
 
@@ -263,7 +263,7 @@ class RunQueue:
         return StateMessage(scan=self._public(row), trace=[]).model_dump(mode="json")
 
     def _rig(self, config: ScanConfig, faults: dict[str, Any] | None) -> Rig:
-        return self.rig_factory(load_part(config.part), config.seed,
+        return self.rig_factory(catalog.load(config.part), config.seed,
                                 Faults(**faults) if faults else None)
 
     def _scan(self, row: RunRow, active: _Active,

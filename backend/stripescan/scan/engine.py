@@ -191,7 +191,7 @@ def _finish(run: _Run, status: str, error: str | None, *, abort: Callable[[], bo
     result.metrics["surface"] = note
     if run.recorder is not None:
         write_outputs(result, run.recorder.dir, points=False, frames=False,
-                      mesh=result.surface is not None)
+                      mesh=note not in (SURFACE_SKIPPED_SHUTDOWN, SURFACE_ABORTED))
     return result
 
 
