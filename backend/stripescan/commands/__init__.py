@@ -28,3 +28,21 @@ def _default(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def add_rig_option(p: Any) -> None:
+    """``--rig``: which sensor and stage a command drives (the simulator by default)."""
+    from stripescan.hardware import RIG_KINDS
+
+    p.add_argument("--rig", choices=RIG_KINDS, default="simulated",
+                   help="the sensor and stage to drive (default: the physical simulator)")
+
+
+def rigs_of(args: Any) -> Any:
+    """The rig factory ``--rig`` names (a :data:`stripescan.hardware.RigFactory`)."""
+    from stripescan.hardware import rig_factory
+
+    try:
+        return rig_factory(getattr(args, "rig", "simulated"))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from exc

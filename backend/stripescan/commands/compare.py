@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from stripescan.commands import UsageError, emit
+from stripescan.commands import UsageError, emit, rigs_of
 from stripescan.commands.scan import add_scan_options, base_config
 from stripescan.control import CONTROLLERS
 from stripescan.scan.compare import compare_part
@@ -25,7 +25,7 @@ def run(args: argparse.Namespace) -> int:
                          f"(known: {', '.join(sorted(CONTROLLERS))})")
     base = base_config(args)
     payload = compare_part(args.part, args.out, controllers=names, base=base,
-                           plots=not args.no_plots)
+                           plots=not args.no_plots, rig_factory=rigs_of(args))
     lines = [f"{payload['part']}: Ta {payload['Ta_ms']:.3f} ms, Tb {payload['Tb_ms']:.3f} ms"]
     for r in payload["runs"]:
         rmse = r["truth_rmse_mm"]

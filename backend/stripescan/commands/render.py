@@ -1,4 +1,4 @@
-"""`stripescan render`: one simulated frame of a part to a PNG (and its truth)."""
+"""`stripescan render`: one frame of a part to a PNG (and its simulated truth)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from stripescan.commands import UsageError, emit
-from stripescan.hardware import DeviceError, SimulatedRig
+from stripescan.commands import UsageError, add_rig_option, emit, rigs_of
+from stripescan.hardware import DeviceError
 from stripescan.parts import PartError, load_part
 
 
@@ -20,6 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stage-mm", type=float, default=None,
                    help="stage position (part y under the laser), mm; default: mid-scan")
     p.add_argument("--seed", type=int, default=0)
+    add_rig_option(p)
     p.add_argument("--out", type=Path, required=True, help="output PNG")
     p.add_argument("--truth", type=Path, default=None, help="write the frame's ground truth JSON")
     p.add_argument("--calibration", type=Path, default=None,
@@ -35,7 +36,9 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--exposure-ms must be a positive number, got {args.exposure_ms}")
     if args.out.suffix.lower() != ".png":
         raise UsageError(f"--out {args.out}: must end in .png")
-    rig = SimulatedRig(part, seed=args.seed)
+    rig = rigs_of(args)(part, args.seed, None)
+    if not hasattr(rig, "truth"):
+        raise UsageError(f"--rig {args.rig}: keeps no ground truth; render needs a simulated rig")
     lo, hi = rig.camera.exposure_limits_ms
     if not lo <= args.exposure_ms <= hi:
         raise UsageError(f"--exposure-ms {args.exposure_ms} is outside the camera's limits "

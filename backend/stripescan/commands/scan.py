@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from stripescan.commands import UsageError, emit
+from stripescan.commands import UsageError, add_rig_option, emit, rigs_of
 from stripescan.control import CONTROLLERS, ControlConfig
 from stripescan.parts import PartError, load_part
 from stripescan.scan import FrameEvent, ScanConfig, report, run_scan
@@ -31,6 +31,7 @@ def add_scan_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--band-px", type=float, nargs=2, default=(8.0, 12.0), metavar=("LO", "HI"),
                    help="ASW band of a valid frame, px (the paper's 8 12)")
     p.add_argument("--seed", type=int, default=0)
+    add_rig_option(p)
     p.add_argument("--out", type=Path, required=True, help="output directory")
 
 
@@ -94,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
     if args.out.exists() and not args.out.is_dir():
         raise UsageError(f"--out {args.out}: exists and is not a directory")
     tty = sys.stderr.isatty() and not args.json
-    result = run_scan(config, out_dir=args.out, on_frame=_progress(sys.stderr) if tty else None)
+    result = run_scan(config, out_dir=args.out, rig_factory=rigs_of(args),
+                      on_frame=_progress(sys.stderr) if tty else None)
     if tty:
         sys.stderr.write("\n")
     if args.ascii:

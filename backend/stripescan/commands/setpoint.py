@@ -6,7 +6,7 @@ import argparse
 import math
 from dataclasses import asdict
 
-from stripescan.commands import UsageError, emit
+from stripescan.commands import UsageError, add_rig_option, emit, rigs_of
 from stripescan.parts import PartError, load_part
 
 
@@ -17,10 +17,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "of the scan range)")
     p.add_argument("--frames", type=int, default=4, help="frames per profile and width")
     p.add_argument("--seed", type=int, default=0, help="noise seed of the simulated rig")
+    add_rig_option(p)
 
 
 def run(args: argparse.Namespace) -> int:
-    from stripescan.hardware import SimulatedRig
     from stripescan.scan.setpoint import default_stages_mm, find_set_point
 
     try:
@@ -35,7 +35,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--stage-mm {bad[0]} is not on the part ({part.name}: "
                          f"0..{part.size_mm[1]:g} mm)")
     try:
-        study = find_set_point(SimulatedRig(part, seed=args.seed), stages, frames=args.frames)
+        study = find_set_point(rigs_of(args)(part, args.seed, None), stages,
+                               frames=args.frames)
     except ValueError as exc:
         raise UsageError(f"{part.name}: {exc}") from exc
     lines = [f"{part.name}: centre-line smoothness against stripe width, "
