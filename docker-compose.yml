@@ -7,6 +7,10 @@ services:
     environment:
       STRIPESCAN_TOKEN: ${STRIPESCAN_TOKEN:?set STRIPESCAN_TOKEN to the workstation's secret}
       STRIPESCAN_DATA_DIR: /data
+      # One value for both: the workstation's shutdown budget and how long docker waits
+      # before it kills (the running scan's end is recorded within it).
+      STRIPESCAN_SHUTDOWN_GRACE_S: ${STRIPESCAN_SHUTDOWN_GRACE_S:-30}
+    stop_grace_period: ${STRIPESCAN_SHUTDOWN_GRACE_S:-30}s
     ports:
       # One port: the 3D view goes through the workstation's /viewer, with the token;
       # the viser server (8080) listens on the container's loopback only.

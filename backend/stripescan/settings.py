@@ -46,6 +46,10 @@ class Settings(BaseSettings):
             (none by default: the UI is served from the same origin).
         preview_fps: most stripe previews per second sent to each websocket.
         viewer: start the 3D viewer (tests may turn it off).
+        shutdown_grace_s: the time the workstation takes to stop after SIGTERM, s: open
+            connections get a quarter of it (at most 5 s) to close, the scan worker the
+            rest less 2 s to record the running scan's end. docker-compose.yml's
+            ``stop_grace_period`` is the same value (``STRIPESCAN_SHUTDOWN_GRACE_S``).
         rig: the sensor and stage the workstation drives (``simulated``: the physical
             simulator; see ``stripescan.hardware.RIG_KINDS``).
         allow_fault_injection: accept a scan's ``faults`` (dropped, corrupted frames, a
@@ -67,6 +71,7 @@ class Settings(BaseSettings):
     viewer: bool = True
     allow_fault_injection: bool = False
     rig: Literal["simulated"] = "simulated"
+    shutdown_grace_s: float = Field(default=30.0, ge=5.0, le=600.0)
 
     @model_validator(mode="after")
     def _refuse_open_host_without_token(self) -> Settings:
@@ -80,6 +85,16 @@ class Settings(BaseSettings):
         if self.port == self.viser_port:
             raise ValueError(f"port and viser_port are both {self.port}: give two ports")
         return self
+
+    @property
+    def connections_grace_s(self) -> float:
+        """What open connections get to close at shutdown, s."""
+        return min(5.0, self.shutdown_grace_s / 4)
+
+    @property
+    def worker_stop_s(self) -> float:
+        """What the scan worker gets to record the running scan's end at shutdown, s."""
+        return self.shutdown_grace_s - self.connections_grace_s - 2.0
 
     @property
     def runs_dir(self) -> Path:

@@ -14,6 +14,7 @@ from stripescan.control import ControlConfig
 from stripescan.hardware import Faults, SimulatedRig
 from stripescan.parts import PartError, load_part
 from stripescan.scan import ScanConfig, run_scan
+from stripescan.scan.engine import SURFACE_ABORTED, SURFACE_SKIPPED_SHUTDOWN
 from stripescan.scan.metrics import r_eff, r_in
 from stripescan.scan.settle import settle_exposure
 
@@ -120,6 +121,38 @@ def test_abort_keeps_the_partial_run(tmp_path: Path) -> None:
     assert result.status == "aborted"
     assert len(result.records) == 5
     assert PlyData.read(str(tmp_path / "cloud.ply"))["vertex"].count == result.points.shape[0]
+
+
+def test_an_abort_after_acquisition_stops_the_surface_and_the_run_ends_aborted(
+        tmp_path: Path) -> None:
+    """The operator aborts while the surface is built (every frame taken): the run ends
+    aborted, says why, and has its complete cloud but no mesh."""
+    cfg = ScanConfig(part="plate_matt_ceramic", mode="fixed", exposure_ms=2.5, start_mm=10,
+                     stop_mm=12, step_mm=0.25)
+    frames = round((12 - 10) / 0.25) + 1
+    seen: list[object] = []
+    result = run_scan(cfg, on_frame=seen.append, should_abort=lambda: len(seen) >= frames,
+                      out_dir=tmp_path)
+    assert len(result.records) == frames  # acquisition was complete
+    assert result.status == "aborted" and result.surface is None
+    assert result.error == SURFACE_ABORTED
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert (report["status"], report["error"], report["surface"]) == (
+        "aborted", SURFACE_ABORTED, SURFACE_ABORTED)
+    assert not (tmp_path / "mesh.ply").exists()
+    assert PlyData.read(str(tmp_path / "cloud.ply"))["vertex"].count == result.points.shape[0]
+
+
+def test_a_shutdown_after_acquisition_skips_the_surface(tmp_path: Path) -> None:
+    cfg = ScanConfig(part="plate_matt_ceramic", mode="fixed", exposure_ms=2.5, start_mm=10,
+                     stop_mm=12, step_mm=0.25)
+    seen: list[object] = []
+    result = run_scan(cfg, on_frame=seen.append, should_abort=lambda: len(seen) >= 9,
+                      abort_reason=lambda: "stopping", out_dir=tmp_path)
+    assert (result.status, result.error) == ("aborted", "stopping")
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["surface"] == SURFACE_SKIPPED_SHUTDOWN and report["status"] == "aborted"
+    assert not (tmp_path / "mesh.ply").exists()
 
 
 def test_a_device_fault_fails_the_run_and_keeps_its_data(tmp_path: Path) -> None:

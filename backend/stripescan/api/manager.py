@@ -51,10 +51,9 @@ from stripescan.scan.setpoint import default_stages_mm, find_set_point
 from stripescan.settings import Settings
 from stripescan.store import FINAL, RunRow, RunState, Store, read_frames_csv
 
-__all__ = ["CRASH_ERROR", "NOT_STARTED_ERROR", "SHUTDOWN_ERROR", "STOP_TIMEOUT_S",
-           "ScanManager", "Viewer", "storage_error"]
+__all__ = ["CRASH_ERROR", "NOT_STARTED_ERROR", "SHUTDOWN_ERROR", "ScanManager", "Viewer",
+           "storage_error"]
 
-STOP_TIMEOUT_S = 30.0
 SWEEP_BUSY = "a set-point measurement is running: try again when it has ended (a few seconds)"
 FAULTS_REFUSED = "fault injection is off on this workstation (allow_fault_injection)"
 
@@ -90,9 +89,10 @@ class ScanManager:
         """Start the worker (runs still queued in the store are queued again)."""
         self.queue.start()
 
-    def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> None:
-        """Abort the running scan (it ends as aborted), drop the queue, join the worker."""
-        self.queue.stop(timeout_s)
+    def stop(self, timeout_s: float | None = None) -> None:
+        """Abort the running scan (it ends as aborted), drop the queue, join the worker
+        (for ``timeout_s``, default the settings' ``worker_stop_s``)."""
+        self.queue.stop(self.settings.worker_stop_s if timeout_s is None else timeout_s)
         self.bus.close_all()
 
     @property

@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
     app = create_app(settings)
     config = uvicorn.Config(
         app, host=settings.host, port=settings.port, log_level=args.log_level,
-        timeout_graceful_shutdown=10,
+        timeout_graceful_shutdown=int(settings.connections_grace_s),
         # Previews are JPEG: compressing them again for every viewer costs CPU, saves nothing.
         ws_per_message_deflate=False,
     )

@@ -104,11 +104,10 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
     run = _start(config, part, device, out_dir)
     abort = should_abort or (lambda: False)
     status, error = _acquire(run, on_frame, abort, realtime)
-    shutdown = None
-    if status == "aborted" and abort_reason is not None:
-        shutdown = abort_reason()
-        error = shutdown
-    return _finish(run, status, error, abort=abort, skip_surface=shutdown is not None)
+    reason = abort_reason or (lambda: None)
+    if status == "aborted":
+        error = reason()
+    return _finish(run, status, error, abort=abort, reason=reason)
 
 
 def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None) -> _Run:
@@ -175,8 +174,13 @@ def _keep(run: _Run, outcome: Any) -> None:
 
 
 def _finish(run: _Run, status: str, error: str | None, *, abort: Callable[[], bool],
-            skip_surface: bool) -> ScanResult:
-    """Record the run's end, then build its surface and final metrics."""
+            reason: Callable[[], str | None]) -> ScanResult:
+    """Record the run's end, then build its surface and final metrics.
+
+    Files and report.json are written before the surface: a run stopped during it
+    (or a process killed then) keeps a recorded end. An abort during the surface
+    step ends the run "aborted" without a mesh; a shutdown skips the surface.
+    """
     points, props = run.cloud.points(), run.cloud.properties()
     result = ScanResult(config=run.config, status=status, error=error,  # type: ignore[arg-type]
                         records=run.records, points=points, point_props=props,
@@ -185,7 +189,7 @@ def _finish(run: _Run, status: str, error: str | None, *, abort: Callable[[], bo
         run.recorder.close()
         write_outputs(result, run.recorder.dir, mesh=False)
     t_surface = time.monotonic()
-    note = SURFACE_SKIPPED_SHUTDOWN if skip_surface else _build_surface(result, run, abort)
+    note = _build_surface(result, run, abort, reason)
     result.metrics = _metrics(run, points, result.surface)
     result.metrics["surface_s"] = time.monotonic() - t_surface
     result.metrics["surface"] = note
@@ -195,24 +199,31 @@ def _finish(run: _Run, status: str, error: str | None, *, abort: Callable[[], bo
     return result
 
 
-def _build_surface(result: ScanResult, run: _Run, abort: Callable[[], bool]) -> str | None:
+def _build_surface(result: ScanResult, run: _Run, abort: Callable[[], bool],
+                   reason: Callable[[], str | None]) -> str | None:
     """Mesh the run's points into ``result.surface``; what became of it (report.json's
     ``surface``: "built", why not, or None for fewer than three points)."""
+    if abort():
+        shutdown = reason()
+        if shutdown is not None:  # the workstation is stopping: no time for the surface
+            if result.status == "finished":
+                result.status, result.error = "aborted", shutdown
+            return SURFACE_SKIPPED_SHUTDOWN
     if len(result.points) < 3:
         return None
     try:
-        result.surface = _surface(result.points, run.motion.spacing_mm)
+        result.surface = _surface(result.points, run.motion.spacing_mm, abort)
     except (ValueError, MemoryError) as exc:  # a degenerate cloud gives no surface
         result.error = result.error or f"surface: {exc}"
         return f"failed: {exc}"
     if abort() and result.status == "finished":
         result.status, result.surface = "aborted", None
-        result.error = result.error or SURFACE_ABORTED
+        result.error = reason() or SURFACE_ABORTED
         return SURFACE_ABORTED
     return "built" if result.surface is not None else None
 
 
-def _surface(points: Any, spacing_mm: float) -> Surface | None:
+def _surface(points: Any, spacing_mm: float, should_stop: Callable[[], bool]) -> Surface | None:
     """The run's final surface (None: nothing to mesh)."""
     return delaunay_surface(points, step_y_mm=spacing_mm)
 
