@@ -7,7 +7,7 @@ import pytest
 from scipy.integrate import quad
 
 from stripescan.hardware import LaserModel, SensorModel
-from stripescan.hardware.render import brdf, scatter_profile
+from stripescan.hardware.radiometry import brdf, scatter_profile
 from stripescan.parts import PRESETS
 
 

@@ -37,14 +37,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.special import erfc, erfcx
 
 from stripescan.geometry.calibration import Calibration
 from stripescan.hardware.devices import FrameTruth
 from stripescan.hardware.laser import LaserModel
+from stripescan.hardware.radiometry import band_half_rows, brdf, scatter_profile
 from stripescan.hardware.sensor import SensorModel
 from stripescan.parts.manifest import Part
-from stripescan.parts.material import Material
 
 Array = npt.NDArray[np.float64]
 
@@ -64,84 +63,6 @@ class Optics:
     focal_mm: float = 12.0
     f_number: float = 8.0
     blur_px: float = 0.6
-
-
-def brdf(material: Material, n: Array, l_dir: Array, v_dir: Array) -> Array:
-    """Reflectance f_r (1/sr): Lambertian albedo plus a Cook-Torrance GGX lobe.
-
-    Args:
-        material: the surface.
-        n, l_dir, v_dir: (N, 3) unit normal, direction to the light, direction to the camera.
-    """
-    nl = np.clip(np.sum(n * l_dir, axis=-1), 1e-6, 1.0)
-    nv = np.clip(np.sum(n * v_dir, axis=-1), 1e-6, 1.0)
-    h = l_dir + v_dir
-    h /= np.linalg.norm(h, axis=-1, keepdims=True)
-    nh = np.clip(np.sum(n * h, axis=-1), 0.0, 1.0)
-    vh = np.clip(np.sum(v_dir * h, axis=-1), 0.0, 1.0)
-    a2 = material.roughness**2
-    d = a2 / (np.pi * (nh * nh * (a2 - 1.0) + 1.0) ** 2)
-    f = material.specular_f0 + (1.0 - material.specular_f0) * (1.0 - vh) ** 5
-
-    def g1(c: Array) -> Array:
-        return 2.0 * c / (c + np.sqrt(a2 + (1.0 - a2) * c * c))
-
-    spec = d * f * g1(nl) * g1(nv) / (4.0 * nl * nv)
-    return material.albedo / np.pi + spec
-
-
-def scatter_profile(r: Array, sigma: Array, length: Array) -> Array:
-    """A unit-peak Gaussian of ``sigma`` convolved with exp(-|d|/l)/(2l), at offsets r.
-
-    Closed form (both one-sided exponentially modified Gaussians), evaluated with
-    erfcx where the plain form would overflow. Integrates to sqrt(2 pi) sigma,
-    like the Gaussian itself.
-    """
-    r, sigma, length = np.broadcast_arrays(np.asarray(r, float), np.asarray(sigma, float),
-                                           np.asarray(length, float))
-    s_over_l = sigma / length
-    out = np.zeros(r.shape)
-    g = np.exp(-0.5 * (r / sigma) ** 2)
-    for sign in (-1.0, 1.0):
-        a = (s_over_l + sign * r / sigma) / np.sqrt(2.0)
-        pos = a >= 0.0
-        out[pos] += g[pos] * erfcx(a[pos])
-        neg = ~pos
-        out[neg] += np.exp(0.5 * s_over_l[neg] ** 2 + sign * r[neg] / length[neg]) * erfc(a[neg])
-    return np.sqrt(2 * np.pi) * sigma / (4.0 * length) * out
-
-
-def band_half_rows(peak_e: Array, sigma_px: Array, length_px: Array, scatter_fraction: float,
-                   sensor: SensorModel, *, limit: int = 240) -> int:
-    """Half height B of the band of rows rendered around the stripe, px.
-
-    Wide enough that whatever lies outside reads 0 DN: the Gaussian core and the
-    scattering tail must have fallen below half the black clamp, and the charge
-    that blooms past the saturated run must fit. So the band grows with the
-    exposure (a 10x over-exposed stripe is far wider than a well exposed one);
-    at least 8 rows, at most ``limit``.
-
-    Args:
-        peak_e: (N,) expected peak electrons of the core per column.
-        sigma_px: (N,) sigma of the core in the image, px.
-        length_px: (N,) scattering length in the image, px.
-        scatter_fraction: share of the light in the scattering tail.
-        sensor: gives the black clamp (in electrons), the full well and blooming.
-    """
-    if peak_e.size == 0:
-        return 8
-    floor_e = max(0.5 * sensor.black_clamp_dn / sensor.gain_dn_per_e, 1.0)
-    core = sigma_px * np.sqrt(2.0 * np.maximum(np.log(np.maximum(peak_e / floor_e, 1.0)), 8.0))
-    reach = core
-    if scatter_fraction > 0:
-        tail_e = scatter_fraction * peak_e * np.sqrt(2.0 * np.pi) * sigma_px / (2.0 * length_px)
-        reach = reach + length_px * np.maximum(np.log(np.maximum(tail_e / floor_e, 1.0)) + 1.0, 5.0)
-    if sensor.blooming > 0:
-        # All the charge above the full well, spilled at the full well, half each way.
-        total_e = peak_e * np.sqrt(2.0 * np.pi) * sigma_px
-        reach = reach + sensor.blooming * np.maximum(total_e - sensor.full_well_e, 0.0) / (
-            2.0 * sensor.full_well_e)
-    return int(np.clip(np.ceil(reach.max() + 1.0), 8, limit))
 
 
 @dataclass(frozen=True)
@@ -191,6 +112,359 @@ def _camera_visible(scene: Scene, P_s: Array, stage_mm: float) -> npt.NDArray[np
     return ~blocked
 
 
+@dataclass(frozen=True)
+class _Profile:
+    """The part's profile in the laser plane, M samples along the line (steps 1-3).
+
+    Attributes:
+        x_mm: (M,) ascending sample positions, sensor x, mm.
+        rows_px: (M,) float64 image row of each sample's projection, px.
+        cols_px: (M,) float64 image column of each sample's projection, px.
+        good: (M,) bool, on the part, lit by the laser and seen by the camera.
+        status: (M,) int64 reason code of each sample (VISIBLE, OFF_PART, ...).
+    """
+
+    x_mm: Array
+    rows_px: Array
+    cols_px: Array
+    good: npt.NDArray[np.bool_]
+    status: npt.NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class _SurfaceColumns:
+    """The K image columns that show a surface point inside the image (step 4).
+
+    Attributes:
+        columns: (K,) int64 image column indices, ascending.
+        point_s: (K, 3) float64 exact surface point of each column, sensor frame, mm.
+        row_px: (K,) float64 image row of its projection, px.
+    """
+
+    columns: npt.NDArray[np.int64]
+    point_s: Array
+    row_px: Array
+
+
+@dataclass(frozen=True)
+class _LitColumns:
+    """The columns whose surface faces both the laser and the camera (step 5).
+
+    Attributes:
+        columns: (K,) int64 image column indices.
+        point_s: (K, 3) surface point, sensor frame, mm.
+        row_px: (K,) image row of its projection, px.
+        normal: (K, 3) unit surface normal, sensor frame.
+        l_dir: (K, 3) unit direction from the point to the laser's apex.
+        v_dir: (K, 3) unit direction from the point to the camera centre.
+        cos_in: (K,) cosine of the laser's incidence angle (> 1e-3).
+        d_laser_mm: (K,) distance from the laser's apex, mm.
+    """
+
+    columns: npt.NDArray[np.int64]
+    point_s: Array
+    row_px: Array
+    normal: Array
+    l_dir: Array
+    v_dir: Array
+    cos_in: Array
+    d_laser_mm: Array
+
+
+@dataclass(frozen=True)
+class _StripeShape:
+    """Cross-section of the stripe in the image, per lit column (step 6).
+
+    Attributes:
+        sigma_row_px: (K,) sigma of the projected laser line alone, px.
+        sigma_px: (K,) total sigma of the core (with lens blur and pixel area), px.
+        length_px: (K,) scattering length in the image, px (>= 0.05).
+    """
+
+    sigma_row_px: Array
+    sigma_px: Array
+    length_px: Array
+
+
+def _laser_profile(scene: Scene, stage_mm: float, apex: Array) -> _Profile:
+    """Steps 1-3: sample the profile in the laser plane, its shadow and occlusion.
+
+    Args:
+        stage_mm: the laser crosses the part at part y = stage_mm.
+        apex: (3,) the fan's apex, sensor frame, mm.
+    """
+    xs = scene.x_samples_mm
+    zs = scene.part.height(xs, np.full_like(xs, stage_mm))
+    on_part = np.isfinite(zs)
+    lit = _laser_lit(xs, zs, apex)
+    P = np.stack([xs, np.zeros_like(xs), np.nan_to_num(zs)], axis=-1)
+    seen = np.zeros_like(lit)
+    if lit.any():
+        seen[lit] = _camera_visible(scene, P[lit], stage_mm)
+    rows_s, cols_s, _ = scene.calibration.project_sensor(P)
+    good = on_part & lit & seen
+    status = np.where(~on_part, OFF_PART, np.where(~lit, LASER_SHADOW,
+                      np.where(~seen, CAMERA_OCCLUDED, VISIBLE)))
+    return _Profile(x_mm=xs, rows_px=rows_s, cols_px=cols_s, good=good, status=status)
+
+
+def _column_guess(profile: _Profile, width: int) -> tuple[
+        npt.NDArray[np.uint8], npt.NDArray[np.int64], Array]:
+    """Step 4a: interpolate each image column's point on the lit, visible profile.
+
+    A column is usable when it falls between two adjacent good samples that
+    project in ascending column order less than 4 rows apart (a larger jump of
+    the stripe is a step: hidden).
+
+    Args:
+        profile: the sampled profile.
+        width: W, the image width, px.
+
+    Returns:
+        reason (W,) uint8 code per column (VISIBLE for the usable ones),
+        columns (K,) int64 usable columns, x_mm (K,) their interpolated sensor x, mm.
+    """
+    xs, rows_s, cols_s, good = profile.x_mm, profile.rows_px, profile.cols_px, profile.good
+    cols = np.arange(width, dtype=np.float64)
+    seg = np.searchsorted(cols_s, cols) - 1
+    inside = (seg >= 0) & (seg < xs.size - 1)
+    seg = np.clip(seg, 0, xs.size - 2)
+    ok = inside & good[seg] & good[seg + 1] & (cols_s[seg + 1] > cols_s[seg])
+    ok &= np.abs(rows_s[seg + 1] - rows_s[seg]) < 4.0
+    near = np.where(np.abs(cols_s[seg] - cols) < np.abs(cols_s[seg + 1] - cols), seg, seg + 1)
+    reason = np.where(ok, VISIBLE, profile.status[near]).astype(np.uint8)
+    # Between two visible samples across a jump of the stripe (a step): hidden.
+    reason[~ok & (reason == VISIBLE)] = CAMERA_OCCLUDED
+    w_seg = (cols - cols_s[seg]) / np.where(ok, cols_s[seg + 1] - cols_s[seg], 1.0)
+    x = xs[seg] + w_seg * (xs[seg + 1] - xs[seg])
+    ci = np.nonzero(ok)[0]
+    return reason, ci, x[ci]
+
+
+def _newton_columns(scene: Scene, columns: npt.NDArray[np.int64], x_mm: Array,
+                    stage_mm: float) -> Array:
+    """Step 4b: three Newton steps on col(x) = c, so each point projects onto its column.
+
+    Args:
+        columns: (K,) target image columns.
+        x_mm: (K,) starting sensor x of the points, mm.
+        stage_mm: stage position, mm.
+
+    Returns:
+        (K,) refined sensor x, mm.
+    """
+    part, cal = scene.part, scene.calibration
+    x = x_mm
+    y_part = np.full_like(x, stage_mm)
+    for _ in range(3):
+        z = part.height(x, y_part)
+        Pc = np.stack([x, np.zeros_like(x), z], axis=-1)
+        _, c0, _ = cal.project_sensor(Pc)
+        z1 = part.height(x + 1e-4, y_part)
+        _, c1, _ = cal.project_sensor(np.stack([x + 1e-4, np.zeros_like(x), z1], axis=-1))
+        slope = (c1 - c0) / 1e-4
+        x = x - np.where(np.abs(slope) > 1e-9, (c0 - columns) / slope, 0.0)
+    return x
+
+
+def _surface_columns(scene: Scene, profile: _Profile, stage_mm: float) -> tuple[
+        _SurfaceColumns, npt.NDArray[np.uint8]]:
+    """Step 4: the exact surface point of every image column that shows one.
+
+    Args:
+        profile: the sampled profile (steps 1-3).
+        stage_mm: stage position, mm.
+
+    Returns:
+        The columns inside the image, and reason (W,) uint8: OFF_PART where the
+        refined point left the part, OUTSIDE_IMAGE where it projects off the image.
+    """
+    reason, ci_guess, x = _column_guess(profile, scene.sensor.width)
+    x = _newton_columns(scene, ci_guess, x, stage_mm)
+    z = scene.part.height(x, np.full_like(x, stage_mm))
+    fin = np.isfinite(z)
+    ci, x, z = ci_guess[fin], x[fin], z[fin]
+    reason[np.setdiff1d(ci_guess, ci)] = OFF_PART
+    Ps = np.stack([x, np.zeros_like(x), z], axis=-1)
+    r0, _, depth = scene.calibration.project_sensor(Ps)
+    in_img = (r0 >= 0) & (r0 <= scene.sensor.height - 1) & (depth > 0)
+    reason[ci[~in_img]] = OUTSIDE_IMAGE
+    return _SurfaceColumns(columns=ci[in_img], point_s=Ps[in_img], row_px=r0[in_img]), reason
+
+
+def _facing_columns(scene: Scene, surface: _SurfaceColumns, stage_mm: float, apex: Array,
+                    reason: npt.NDArray[np.uint8]) -> tuple[_LitColumns, npt.NDArray[np.uint8]]:
+    """Step 5a: keep the points whose surface faces both the laser and the camera.
+
+    Args:
+        surface: the columns' surface points (step 4).
+        stage_mm: stage position, mm.
+        apex: (3,) the fan's apex, sensor frame, mm.
+        reason: (W,) uint8 codes so far (not changed).
+
+    Returns:
+        The facing columns, and a new reason (W,) uint8: LASER_SHADOW where the
+        surface turns away from the laser, else CAMERA_OCCLUDED where it turns
+        away from the camera.
+    """
+    ci, Ps, r0 = surface.columns, surface.point_s, surface.row_px
+    n = scene.part.normal(Ps[:, 0], np.full(len(ci), stage_mm))
+    to_l = apex - Ps
+    d_laser = np.linalg.norm(to_l, axis=-1)
+    l_dir = to_l / d_laser[:, None]
+    to_c = scene.calibration.t - Ps
+    v_dir = to_c / np.linalg.norm(to_c, axis=-1, keepdims=True)
+    nl = np.sum(n * l_dir, axis=-1)
+    nv = np.sum(n * v_dir, axis=-1)
+    facing = (nl > 1e-3) & (nv > 1e-3)
+    reason = reason.copy()
+    reason[ci[~facing & (nl <= 1e-3)]] = LASER_SHADOW
+    reason[ci[~facing & (nl > 1e-3)]] = CAMERA_OCCLUDED
+    lit = _LitColumns(columns=ci[facing], point_s=Ps[facing], row_px=r0[facing],
+                      normal=n[facing], l_dir=l_dir[facing], v_dir=v_dir[facing],
+                      cos_in=nl[facing], d_laser_mm=d_laser[facing])
+    return lit, reason
+
+
+def _expected_electrons(scene: Scene, lit: _LitColumns, exposure_ms: float) -> tuple[
+        Array, Array]:
+    """Step 5b: radiometry, from the laser's line power to electrons at the stripe peak.
+
+    Args:
+        lit: the facing columns.
+        exposure_ms: exposure time, ms.
+
+    Returns:
+        sigma_u_mm (K,) sigma of the beam across the line at the surface, mm, and
+        e0 (K,) electrons per pixel at the peak of a pixel-sized line, e-.
+    """
+    laser, sensor = scene.laser, scene.sensor
+    sigma_u = laser.radius_mm(lit.d_laser_mm) / 2.0
+    peak_w_mm2 = laser.line_power_density_w_mm(lit.d_laser_mm) / (np.sqrt(2 * np.pi) * sigma_u)
+    irradiance = peak_w_mm2 * lit.cos_in
+    radiance = irradiance * brdf(scene.part.material, lit.normal, lit.l_dir, lit.v_dir) * 1e6
+    optical_axis = scene.calibration.R[:, 2]
+    cos_off = np.clip(-(lit.v_dir @ optical_axis), 0.0, 1.0)
+    e_pix = radiance * np.pi / (4.0 * scene.optics.f_number**2) * cos_off**4
+    pixel_m2 = (sensor.pixel_um * 1e-6) ** 2
+    e0 = (e_pix * pixel_m2 * exposure_ms * 1e-3 * sensor.photons_per_joule(laser.wavelength_nm)
+          * sensor.quantum_efficiency)
+    return sigma_u, e0
+
+
+def _stripe_shape(scene: Scene, lit: _LitColumns, sigma_u_mm: Array) -> _StripeShape:
+    """Step 6: the stripe's thickness in the image, from a small step across the line.
+
+    Args:
+        lit: the facing columns.
+        sigma_u_mm: (K,) sigma of the beam across the line, mm.
+    """
+    n, nl = lit.normal, lit.cos_in
+    line_t = np.stack([np.ones_like(nl), np.zeros_like(nl), -n[:, 0] / n[:, 2]], axis=-1)
+    across = np.cross(n, line_t)
+    across /= np.linalg.norm(across, axis=-1, keepdims=True)
+    eps = 1e-3
+    r1, _, _ = scene.calibration.project_sensor(lit.point_s + eps * across)
+    drow_ds = np.abs(r1 - lit.row_px) / eps  # px per mm along the surface, across the line
+    t_u = np.maximum(np.abs(across[:, 1]), 1e-3)
+    sigma_row = sigma_u_mm / t_u * drow_ds
+    sigma_tot = np.sqrt(sigma_row**2 + scene.optics.blur_px**2 + 1.0 / 12.0)
+    length_row = np.maximum(scene.part.material.scatter_length_mm * drow_ds, 0.05)
+    return _StripeShape(sigma_row_px=sigma_row, sigma_px=sigma_tot, length_px=length_row)
+
+
+def _band_electrons(scene: Scene, row_px: Array, amp_e: Array, shape: _StripeShape) -> tuple[
+        npt.NDArray[np.int64], npt.NDArray[np.float32]]:
+    """Step 7a: expected electrons in the band of rows around the stripe (no noise).
+
+    Args:
+        row_px: (K,) stripe centre row per column, px.
+        amp_e: (K,) peak electrons of the core, e-.
+        shape: the stripe's cross-section.
+
+    Returns:
+        rows (2B+1, K) int64 image rows of the band and electrons (2B+1, K) float32.
+    """
+    fs = scene.part.material.scatter_fraction
+    B = band_half_rows(amp_e, shape.sigma_px, shape.length_px, fs, scene.sensor)
+    r_int = np.rint(row_px).astype(np.int64)
+    offs = np.arange(-B, B + 1)
+    rows = r_int[None, :] + offs[:, None]
+    dr = rows - row_px[None, :]
+    signal = (1.0 - fs) * amp_e * np.exp(-0.5 * (dr / shape.sigma_px) ** 2)
+    if fs > 0:
+        signal += fs * amp_e * scatter_profile(dr, shape.sigma_px, shape.length_px)
+    return rows, signal.astype(np.float32)
+
+
+def _expose_band(scene: Scene, background: npt.NDArray[np.uint8], lit: _LitColumns,
+                 e0: Array, shape: _StripeShape, exposure_ms: float,
+                 rng: np.random.Generator) -> tuple[npt.NDArray[np.uint8], Array]:
+    """Step 7: the band of rows around the stripe, through speckle and the sensor.
+
+    Draws from ``rng`` in a fixed order: the speckle (when the material has
+    any), then the sensor's noise.
+
+    Args:
+        background: (H, W) uint8 dark frame, copied as the base.
+        lit: the facing columns.
+        e0: (K,) electrons at the peak of a pixel-sized line, e-.
+        shape: the stripe's cross-section.
+        exposure_ms: exposure time, ms.
+        rng: noise source.
+
+    Returns:
+        image (H, W) uint8 and peak_e (K,) expected peak electrons per column
+        (before blooming and saturation), e-.
+    """
+    sensor, ci, r0 = scene.sensor, lit.columns, lit.row_px
+    image = background.copy()
+    amp = e0 * shape.sigma_row_px / shape.sigma_px
+    rows, signal = _band_electrons(scene, r0, amp, shape)
+    contrast = scene.part.material.speckle_contrast
+    if contrast > 0:
+        speckle = rng.standard_normal(signal.shape, dtype=np.float32)
+        signal *= np.maximum(1.0 + np.float32(contrast) * speckle, 0.0)
+    signal += np.float32(sensor.dark_current_e_s * exposure_ms * 1e-3)
+    peak_e = signal.max(axis=0) if signal.size else np.zeros(0)
+    signal = sensor.bloom(signal, r0 - np.rint(r0).astype(np.int64))
+    dn = sensor.digitize(signal, rng)
+    inside_rows = (rows >= 0) & (rows < sensor.height)
+    cc = np.broadcast_to(ci[None, :], rows.shape)
+    image[rows[inside_rows], cc[inside_rows]] = dn[inside_rows]
+    return image, peak_e
+
+
+def _frame_truth(scene: Scene, lit: _LitColumns, sigma_px: Array, peak_e: Array,
+                 reason: npt.NDArray[np.uint8], stage_mm: float) -> FrameTruth:
+    """The ground truth of the frame: the lit columns spread over all W columns.
+
+    Args:
+        lit: the columns that show the stripe.
+        sigma_px: (K,) sigma of the stripe core, px.
+        peak_e: (K,) expected peak electrons, e-.
+        reason: (W,) uint8 codes of the steps (not changed).
+        stage_mm: stage position, mm.
+    """
+    W, ci = scene.sensor.width, lit.columns
+    truth_row = np.full(W, np.nan)
+    truth_row[ci] = lit.row_px
+    visible = np.zeros(W, dtype=bool)
+    visible[ci] = True
+    reason = reason.copy()
+    reason[ci] = VISIBLE
+    reason[~visible & (reason == VISIBLE)] = CAMERA_OCCLUDED
+    point_s = np.full((W, 3), np.nan)
+    point_s[ci] = lit.point_s
+    point_p = scene.calibration.sensor_to_part(point_s, stage_mm)
+    sig = np.full(W, np.nan)
+    sig[ci] = sigma_px
+    pk = np.full(W, np.nan)
+    pk[ci] = peak_e
+    return FrameTruth(row=truth_row, visible=visible, point_part=point_p, point_sensor=point_s,
+                      reason=reason, sigma_px=sig, peak_e=pk)
+
+
 def render(scene: Scene, *, exposure_ms: float, stage_mm: float, rng: np.random.Generator,
            background: npt.NDArray[np.uint8]) -> tuple[npt.NDArray[np.uint8], FrameTruth]:
     """Render one frame.
@@ -205,135 +479,12 @@ def render(scene: Scene, *, exposure_ms: float, stage_mm: float, rng: np.random.
     Returns:
         (image (H, W) uint8, truth).
     """
-    cal, part, laser, sensor, optics = (scene.calibration, scene.part, scene.laser,
-                                        scene.sensor, scene.optics)
-    H, W = sensor.height, sensor.width
-    image = background.copy()
-    apex = np.asarray(laser.position_s, dtype=np.float64)
-    C = cal.t
-
-    # 1-3: the profile in the laser plane, shadow and occlusion.
-    xs = scene.x_samples_mm
-    zs = part.height(xs, np.full_like(xs, stage_mm))
-    on_part = np.isfinite(zs)
-    lit = _laser_lit(xs, zs, apex)
-    P = np.stack([xs, np.zeros_like(xs), np.nan_to_num(zs)], axis=-1)
-    seen = np.zeros_like(lit)
-    if lit.any():
-        seen[lit] = _camera_visible(scene, P[lit], stage_mm)
-    rows_s, cols_s, _ = cal.project_sensor(P)
-    good = on_part & lit & seen
-    status = np.where(~on_part, OFF_PART, np.where(~lit, LASER_SHADOW,
-                      np.where(~seen, CAMERA_OCCLUDED, VISIBLE)))
-
-    # 4: the surface point of every image column.
-    cols = np.arange(W, dtype=np.float64)
-    seg = np.searchsorted(cols_s, cols) - 1
-    inside = (seg >= 0) & (seg < xs.size - 1)
-    seg = np.clip(seg, 0, xs.size - 2)
-    ok = inside & good[seg] & good[seg + 1] & (cols_s[seg + 1] > cols_s[seg])
-    ok &= np.abs(rows_s[seg + 1] - rows_s[seg]) < 4.0
-    near = np.where(np.abs(cols_s[seg] - cols) < np.abs(cols_s[seg + 1] - cols), seg, seg + 1)
-    reason = np.where(ok, VISIBLE, status[near]).astype(np.uint8)
-    # Between two visible samples across a jump of the stripe (a step): hidden.
-    reason[~ok & (reason == VISIBLE)] = CAMERA_OCCLUDED
-    w_seg = (cols - cols_s[seg]) / np.where(ok, cols_s[seg + 1] - cols_s[seg], 1.0)
-    x = xs[seg] + w_seg * (xs[seg + 1] - xs[seg])
-    ci = np.nonzero(ok)[0]
-    x = x[ci]
-    y_part = np.full_like(x, stage_mm)
-    for _ in range(3):  # Newton on col(x) = c
-        z = part.height(x, y_part)
-        Pc = np.stack([x, np.zeros_like(x), z], axis=-1)
-        _, c0, _ = cal.project_sensor(Pc)
-        z1 = part.height(x + 1e-4, y_part)
-        _, c1, _ = cal.project_sensor(np.stack([x + 1e-4, np.zeros_like(x), z1], axis=-1))
-        slope = (c1 - c0) / 1e-4
-        x = x - np.where(np.abs(slope) > 1e-9, (c0 - ci) / slope, 0.0)
-    z = part.height(x, y_part)
-    fin = np.isfinite(z)
-    ci, x, z = ci[fin], x[fin], z[fin]
-    reason[np.setdiff1d(np.nonzero(ok)[0], ci)] = OFF_PART
-    Ps = np.stack([x, np.zeros_like(x), z], axis=-1)
-    r0, _, depth = cal.project_sensor(Ps)
-    in_img = (r0 >= 0) & (r0 <= H - 1) & (depth > 0)
-    reason[ci[~in_img]] = OUTSIDE_IMAGE
-    ci, Ps, r0 = ci[in_img], Ps[in_img], r0[in_img]
-
-    # 5: radiometry.
-    n = part.normal(Ps[:, 0], np.full(len(ci), stage_mm))
-    to_l = apex - Ps
-    d_laser = np.linalg.norm(to_l, axis=-1)
-    l_dir = to_l / d_laser[:, None]
-    to_c = C - Ps
-    v_dir = to_c / np.linalg.norm(to_c, axis=-1, keepdims=True)
-    nl = np.sum(n * l_dir, axis=-1)
-    nv = np.sum(n * v_dir, axis=-1)
-    facing = (nl > 1e-3) & (nv > 1e-3)
-    reason[ci[~facing & (nl <= 1e-3)]] = LASER_SHADOW
-    reason[ci[~facing & (nl > 1e-3)]] = CAMERA_OCCLUDED
-    ci, Ps, r0, n, l_dir, v_dir, nl, d_laser = (a[facing] for a in
-                                                (ci, Ps, r0, n, l_dir, v_dir, nl, d_laser))
-    sigma_u = laser.radius_mm(d_laser) / 2.0
-    peak_w_mm2 = laser.line_power_density_w_mm(d_laser) / (np.sqrt(2 * np.pi) * sigma_u)
-    irradiance = peak_w_mm2 * nl
-    radiance = irradiance * brdf(part.material, n, l_dir, v_dir) * 1e6  # W / (m^2 sr)
-    optical_axis = cal.R[:, 2]
-    cos_off = np.clip(-(v_dir @ optical_axis), 0.0, 1.0)
-    e_pix = radiance * np.pi / (4.0 * optics.f_number**2) * cos_off**4
-    pixel_m2 = (sensor.pixel_um * 1e-6) ** 2
-    e0 = (e_pix * pixel_m2 * exposure_ms * 1e-3 * sensor.photons_per_joule(laser.wavelength_nm)
-          * sensor.quantum_efficiency)
-
-    # 6: stripe thickness in the image.
-    line_t = np.stack([np.ones_like(nl), np.zeros_like(nl), -n[:, 0] / n[:, 2]], axis=-1)
-    across = np.cross(n, line_t)
-    across /= np.linalg.norm(across, axis=-1, keepdims=True)
-    eps = 1e-3
-    r1, _, _ = cal.project_sensor(Ps + eps * across)
-    drow_ds = np.abs(r1 - r0) / eps  # px per mm along the surface, across the line
-    t_u = np.maximum(np.abs(across[:, 1]), 1e-3)
-    sigma_row = sigma_u / t_u * drow_ds
-    sigma_tot = np.sqrt(sigma_row**2 + optics.blur_px**2 + 1.0 / 12.0)
-    length_row = np.maximum(part.material.scatter_length_mm * drow_ds, 0.05)
-
-    # 7: the band of rows around the stripe.
-    fs = part.material.scatter_fraction
-    B = band_half_rows(e0 * sigma_row / sigma_tot, sigma_tot, length_row, fs, sensor)
-    r_int = np.rint(r0).astype(np.int64)
-    offs = np.arange(-B, B + 1)
-    rows = r_int[None, :] + offs[:, None]
-    dr = rows - r0[None, :]
-    amp = e0 * sigma_row / sigma_tot
-    signal = (1.0 - fs) * amp * np.exp(-0.5 * (dr / sigma_tot) ** 2)
-    if fs > 0:
-        signal += fs * amp * scatter_profile(dr, sigma_tot, length_row)
-    signal = signal.astype(np.float32)
-    contrast = part.material.speckle_contrast
-    if contrast > 0:
-        speckle = rng.standard_normal(signal.shape, dtype=np.float32)
-        signal *= np.maximum(1.0 + np.float32(contrast) * speckle, 0.0)
-    signal += np.float32(sensor.dark_current_e_s * exposure_ms * 1e-3)
-    peak_e = signal.max(axis=0) if signal.size else np.zeros(0)
-    signal = sensor.bloom(signal, r0 - r_int)
-    dn = sensor.digitize(signal, rng)
-    inside_rows = (rows >= 0) & (rows < H)
-    cc = np.broadcast_to(ci[None, :], rows.shape)
-    image[rows[inside_rows], cc[inside_rows]] = dn[inside_rows]
-
-    truth_row = np.full(W, np.nan)
-    truth_row[ci] = r0
-    visible = np.zeros(W, dtype=bool)
-    visible[ci] = True
-    reason[ci] = VISIBLE
-    reason[~visible & (reason == VISIBLE)] = CAMERA_OCCLUDED
-    point_s = np.full((W, 3), np.nan)
-    point_s[ci] = Ps
-    point_p = cal.sensor_to_part(point_s, stage_mm)
-    sig = np.full(W, np.nan)
-    sig[ci] = sigma_tot
-    pk = np.full(W, np.nan)
-    pk[ci] = peak_e
-    truth = FrameTruth(row=truth_row, visible=visible, point_part=point_p, point_sensor=point_s,
-                       reason=reason, sigma_px=sig, peak_e=pk)
+    apex = np.asarray(scene.laser.position_s, dtype=np.float64)
+    profile = _laser_profile(scene, stage_mm, apex)
+    surface, reason = _surface_columns(scene, profile, stage_mm)
+    lit, reason = _facing_columns(scene, surface, stage_mm, apex, reason)
+    sigma_u_mm, e0 = _expected_electrons(scene, lit, exposure_ms)
+    shape = _stripe_shape(scene, lit, sigma_u_mm)
+    image, peak_e = _expose_band(scene, background, lit, e0, shape, exposure_ms, rng)
+    truth = _frame_truth(scene, lit, shape.sigma_px, peak_e, reason, stage_mm)
     return image, truth

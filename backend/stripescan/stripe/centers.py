@@ -89,6 +89,104 @@ def gravity_rows(profiles: Profiles) -> npt.NDArray[np.float64]:
     return profiles.peak_rows + shift.astype(np.float64)
 
 
+@dataclass(frozen=True)
+class _GaussKernels:
+    """1-D sampled Gaussian kernels of Steger's method, 2r+1 taps each.
+
+    Attributes:
+        radius: r = ceil(3 sigma), px.
+        smooth: (2r+1,) float64 Gaussian, unit sum.
+        d1: (2r+1,) its first derivative.
+        d2: (2r+1,) its second derivative, zero mean (a flat image has no curvature).
+        impulse: (2r+1,) unit impulse at the centre tap (no smoothing across).
+        pairs: (row kernel, column kernel) of the smoothed derivatives "r", "c",
+            "rr", "cc" and "rc" of a patch (odd kernels reversed: patch values
+            I(r + i, c + j) are weighted by k_row(-i) k_col(-j)).
+    """
+
+    radius: int
+    smooth: npt.NDArray[np.float64]
+    d1: npt.NDArray[np.float64]
+    d2: npt.NDArray[np.float64]
+    impulse: npt.NDArray[np.float64]
+    pairs: dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]]
+
+
+def _gauss_kernels(sigma_px: float) -> _GaussKernels:
+    """The Gaussian derivative kernels at scale ``sigma_px`` (px)."""
+    radius = int(np.ceil(3.0 * sigma_px))
+    t = np.arange(-radius, radius + 1, dtype=np.float64)
+    g = np.exp(-0.5 * (t / sigma_px) ** 2)
+    g /= g.sum()
+    g1 = -t / sigma_px**2 * g
+    g2 = (t * t / sigma_px**4 - 1.0 / sigma_px**2) * g
+    g2 -= g2.mean()
+    impulse = np.zeros_like(t)
+    impulse[radius] = 1.0
+    pairs = {"r": (-g1, g), "c": (g, -g1), "rr": (g2, g), "cc": (g, g2), "rc": (-g1, -g1)}
+    return _GaussKernels(radius=radius, smooth=g, d1=g1, d2=g2, impulse=impulse, pairs=pairs)
+
+
+def _hessian_fit(patch: npt.NDArray[np.float32], kernels: _GaussKernels) -> tuple[
+        npt.NDArray[np.float64], ...]:
+    """The line's normal and derivatives along it from the 2-D Hessian of each patch.
+
+    The normal is the eigenvector of the Hessian's most negative eigenvalue.
+
+    Args:
+        patch: (V, 2r+1, 2r+1) neighbourhoods centred on the evaluation pixels.
+        kernels: the Gaussian kernels.
+
+    Returns:
+        (V,) float64 arrays: nr (the normal's row component), lam (that
+        eigenvalue), curv (second derivative along the normal) and grad_n
+        (first derivative along the normal).
+    """
+    d = {k: np.einsum("vij,i,j->v", patch, kr, kc) for k, (kr, kc) in kernels.pairs.items()}
+    hrr, hcc, hrc = d["rr"], d["cc"], d["rc"]
+    half_diff = 0.5 * (hrr - hcc)
+    root = np.sqrt(half_diff**2 + hrc**2)
+    lam = 0.5 * (hrr + hcc) - root
+    nr, nc = hrc, lam - hrr  # (H - lam I) n = 0, first row
+    alt = np.abs(nr) + np.abs(nc) < 1e-12
+    nr = np.where(alt, lam - hcc, nr)
+    nc = np.where(alt, hrc, nc)
+    norm = np.hypot(nr, nc)
+    norm[norm == 0] = 1.0
+    nr, nc = nr / norm, nc / norm
+    curv = nr * nr * hrr + 2.0 * nr * nc * hrc + nc * nc * hcc
+    grad_n = nr * d["r"] + nc * d["c"]
+    return nr, lam, curv, grad_n
+
+
+def _row_offsets(patch: npt.NDArray[np.float32], edge: npt.NDArray[np.bool_],
+                 kernels: _GaussKernels) -> npt.NDArray[np.float64]:
+    """Row offset of the bright line's centre from each patch's centre pixel.
+
+    The extremum along the normal, t = -(n . grad) / (n^T Hess n), moved along
+    the stripe's tangent back onto the column: t / n_row. On ``edge`` patches the
+    derivatives are taken along the column only (normal = the column).
+
+    Args:
+        patch: (V, 2r+1, 2r+1) neighbourhoods centred on the evaluation pixels.
+        edge: (V,) bool, within the kernel radius of the left or right border.
+        kernels: the Gaussian kernels.
+
+    Returns:
+        (V,) float64 offsets, px; inf where no bright line was found (not a
+        maximum, or a normal too close to the row direction).
+    """
+    nr, lam, curv, grad_n = _hessian_fit(patch, kernels)
+    if edge.any():
+        p1 = patch[edge]
+        r1 = np.einsum("vij,i,j->v", p1, -kernels.d1, kernels.impulse)
+        rr1 = np.einsum("vij,i,j->v", p1, kernels.d2, kernels.impulse)
+        nr[edge], lam[edge], curv[edge], grad_n[edge] = 1.0, rr1, rr1, r1
+    safe = (lam < 0) & (curv < 0) & (np.abs(nr) > 0.2)
+    tt = np.where(safe, -grad_n / np.where(curv < 0, curv, -1.0), 0.0)
+    return np.where(safe, tt / np.where(np.abs(nr) > 0.2, nr, 1.0), np.inf)
+
+
 def steger_rows(
     image: npt.NDArray[Any],
     columns: npt.NDArray[np.int64],
@@ -97,6 +195,9 @@ def steger_rows(
     sigma_px: float,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
     """Steger's sub-pixel line centre at each column (row where the line crosses it).
+
+    Evaluated at the peak pixel; where the centre lies 0.5..1.5 px away, once
+    more at the pixel it points to.
 
     Args:
         image: (H, W) gray image.
@@ -110,60 +211,21 @@ def steger_rows(
         within 1 px of the pixel it was evaluated at.
     """
     img = np.asarray(image, dtype=np.float32)
-    radius = int(np.ceil(3.0 * sigma_px))
-    t = np.arange(-radius, radius + 1, dtype=np.float64)
-    g = np.exp(-0.5 * (t / sigma_px) ** 2)
-    g /= g.sum()
-    g1 = -t / sigma_px**2 * g  # derivative of the kernel
-    g2 = (t * t / sigma_px**4 - 1.0 / sigma_px**2) * g
-    g2 -= g2.mean()  # a flat image has no curvature
-    # Patch values I(r + i, c + j); the smoothed derivative at (r, c) is
-    # sum_ij I(r + i, c + j) k_row(-i) k_col(-j), so odd kernels change sign.
-    kernels = {
-        "r": (-g1, g),
-        "c": (g, -g1),
-        "rr": (g2, g),
-        "cc": (g, g2),
-        "rc": (-g1, -g1),
-    }
+    kernels = _gauss_kernels(sigma_px)
+    radius = kernels.radius
     centre = peak_rows.astype(np.int64).copy()
     rows = np.full(columns.size, np.nan)
     ok = np.zeros(columns.size, dtype=bool)
     # Within the kernel radius of the left or right border the 2-D neighbourhood
     # is cut off; there the profile alone is used (normal along the column).
     border = (columns < radius) | (columns > img.shape[1] - 1 - radius)
-    delta_1 = np.zeros_like(t)
-    delta_1[radius] = 1.0
     todo = np.arange(columns.size)
-    for _pass in range(2):
+    for pass_ in range(2):
         if todo.size == 0:
             break
         patch = _patches(img, columns[todo], centre[todo], radius)
-        d = {k: np.einsum("vij,i,j->v", patch, kr, kc) for k, (kr, kc) in kernels.items()}
-        # Hessian in (row, col); the normal is the eigenvector of the most negative eigenvalue.
-        hrr, hcc, hrc = d["rr"], d["cc"], d["rc"]
-        half_diff = 0.5 * (hrr - hcc)
-        root = np.sqrt(half_diff**2 + hrc**2)
-        lam = 0.5 * (hrr + hcc) - root
-        nr, nc = hrc, lam - hrr  # (H - lam I) n = 0, first row
-        alt = np.abs(nr) + np.abs(nc) < 1e-12
-        nr = np.where(alt, lam - hcc, nr)
-        nc = np.where(alt, hrc, nc)
-        norm = np.hypot(nr, nc)
-        norm[norm == 0] = 1.0
-        nr, nc = nr / norm, nc / norm
-        curv = nr * nr * hrr + 2.0 * nr * nc * hrc + nc * nc * hcc
-        grad_n = nr * d["r"] + nc * d["c"]
-        edge = border[todo]
-        if edge.any():  # 1-D: derivatives along the column only
-            p1 = patch[edge]
-            r1 = np.einsum("vij,i,j->v", p1, -g1, delta_1)
-            rr1 = np.einsum("vij,i,j->v", p1, g2, delta_1)
-            nr[edge], nc[edge], lam[edge], curv[edge], grad_n[edge] = 1.0, 0.0, rr1, rr1, r1
-        safe = (lam < 0) & (curv < 0) & (np.abs(nr) > 0.2)
-        tt = np.where(safe, -grad_n / np.where(curv < 0, curv, -1.0), 0.0)
-        delta = np.where(safe, tt / np.where(np.abs(nr) > 0.2, nr, 1.0), np.inf)
-        inside = np.abs(delta) <= (0.5 if _pass == 0 else 1.0)  # x.5: either pixel will do
+        delta = _row_offsets(patch, border[todo], kernels)
+        inside = np.abs(delta) <= (0.5 if pass_ == 0 else 1.0)  # x.5: either pixel will do
         done = todo[inside]
         rows[done] = centre[done] + delta[inside]
         ok[done] = True
