@@ -86,6 +86,20 @@ export const api = {
   del: (path) => request("DELETE", path),
 };
 
+let cfg = null;
+
+/** Load the workstation's defaults, limits and choices (GET /api/config) once: the UI
+ * keeps no copies of them. */
+export async function loadConfig() {
+  cfg = await api.get("/api/config");
+  return cfg;
+}
+
+/** The configuration loadConfig() loaded (ConfigPublic), or null before it. */
+export function config() {
+  return cfg;
+}
+
 /** Where a run's file downloads from. */
 export function fileUrl(scanId, name) {
   return `/api/scans/${encodeURIComponent(scanId)}/files/${encodeURIComponent(name)}`;

@@ -1,7 +1,7 @@
 // stripescan operator UI: wires the part chooser, run setup, live view, 3D view,
 // history and compare views to the workstation's API (docs/api.md).
 
-import { ACTIVE, api, el, fmt, hideMessage, hooks, setToken, showError, showMessage, wsUrl } from "./api.js";
+import { ACTIVE, api, config, el, fmt, hideMessage, hooks, loadConfig, setToken, showError, showMessage, wsUrl } from "./api.js";
 import { CompareView } from "./compare.js";
 import { HistoryView } from "./history.js";
 import { LiveView, runName } from "./live.js";
@@ -227,8 +227,10 @@ setPointBtn.addEventListener("click", async () => {
     }
     setup.applySetPoint(res);
     showSweep(res);
+    const defaults = config()?.defaults;
+    const paper = defaults ? `; the paper's: ${defaults.target_px}, ${defaults.band_px[0]}–${defaults.band_px[1]}` : "";
     setPointResult.textContent = `${part}: smoothest at ${res.favourite_px} px, band ` +
-      `${res.band_px[0]}–${res.band_px[1]} px (${res.stages_mm.length} profiles; the paper's: 10, 8–12)`;
+      `${res.band_px[0]}–${res.band_px[1]} px (${res.stages_mm.length} profiles${paper})`;
   } catch (err) {
     setPointResult.textContent = "";
     setPointSweep.hidden = true;
@@ -334,6 +336,12 @@ async function viewerShowRoute() {
 
 async function main() {
   takeTokenFromUrl();
+  try {
+    setup.applyConfig(await loadConfig());
+    live.refresh();
+  } catch (err) {
+    showError("Loading the workstation's defaults failed", err);
+  }
   viewer3d.available = await viewerShowRoute();
   compare = new CompareView({
     show3d: viewer3d.available

@@ -3,7 +3,7 @@
 
 import { ACTIVE, api, el, fmt, fmtInt, showError } from "./api.js";
 import { BarChart, LineChart, RUN_COLORS } from "./charts.js";
-import { bandOf, runName } from "./live.js";
+import { runName, showBand } from "./live.js";
 
 const POLL_MS = 2000;
 
@@ -32,7 +32,7 @@ export class CompareView {
     this.show3d = show3d;
     this.x = "stage_mm";
     this.aswChart = new LineChart(document.getElementById("compare-asw-chart"), {
-      xLabel: "stage position (mm)", yLabel: "ASW (px)", yMin: 0, yMax: 16,
+      xLabel: "stage position (mm)", yLabel: "ASW (px)", yMin: 0,
     });
     this.bars = {
       reff: new BarChart(document.getElementById("bar-reff"), { title: "R_eff", yMax: 1, format: (v) => v.toFixed(3) }),
@@ -117,10 +117,7 @@ export class CompareView {
     );
     if (empty) return;
 
-    const [lo, hi] = bandOf(this.runs[0]);
-    this.aswChart.options.yMax = Math.max(16, hi + 4);
-    this.aswChart.setBands([{ from: lo, to: hi, color: "rgba(63, 185, 80, 0.13)" }]);
-    document.getElementById("compare-band").textContent = `band ${lo}–${hi} px`;
+    showBand(this.aswChart, this.runs[0], "compare-band", "rgba(63, 185, 80, 0.13)");
     this.aswChart.setSeries(
       this.runs.map((r, i) => ({
         name: runName(r),

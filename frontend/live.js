@@ -1,7 +1,7 @@
 // The live view of one scan over its websocket (/ws/scans/{id}): the stripe image with
 // its centres, ASW / exposure / R_eff and R_in over frames, progress and time left.
 
-import { ACTIVE, api, fmt, fmtDuration, fmtInt, wsUrl } from "./api.js";
+import { ACTIVE, api, config, fmt, fmtDuration, fmtInt, wsUrl } from "./api.js";
 import { LineChart } from "./charts.js";
 
 /** Camera columns at full resolution: V_c of R_eff = N_eff / (V_c * N_val). */
@@ -19,10 +19,28 @@ export function runName(scan) {
   return `${scan.part} · ${what}`;
 }
 
-/** The run's ASW band, px: from its configuration, else the paper's [8, 12]. */
+/** The run's ASW band, px: from its configuration, else the workstation's default
+ * (null before GET /api/config answered). */
 export function bandOf(scan) {
   const band = scan?.config?.band_px;
-  return Array.isArray(band) && band.length === 2 ? band : [8, 12];
+  if (Array.isArray(band) && band.length === 2) return band;
+  const cfg = config();
+  return cfg ? cfg.defaults.band_px : null;
+}
+
+/** Shade a chart's band (the run's, see bandOf) and say it in the element `labelId`. */
+export function showBand(chart, scan, labelId, color) {
+  const band = bandOf(scan);
+  const label = document.getElementById(labelId);
+  if (!band) {
+    chart.setBands([]);
+    label.textContent = "band –";
+    return;
+  }
+  const [lo, hi] = band;
+  chart.options.yMax = hi + 4;
+  chart.setBands([{ from: lo, to: hi, color }]);
+  label.textContent = `band ${lo}–${hi} px`;
 }
 
 export class LiveView {
@@ -51,7 +69,7 @@ export class LiveView {
     new ResizeObserver(() => this._drawPreview()).observe(this.previewCanvas);
 
     this.aswChart = new LineChart(document.getElementById("asw-chart"), {
-      xLabel: "frame", xInteger: true, yLabel: "ASW (px)", yMin: 0, yMax: 16, emptyText: "ASW appears here as frames arrive",
+      xLabel: "frame", xInteger: true, yLabel: "ASW (px)", yMin: 0, emptyText: "ASW appears here as frames arrive",
     });
     this.exposureChart = new LineChart(document.getElementById("exposure-chart"), {
       xLabel: "frame", xInteger: true, yLabel: "exposure (ms)", yMin: 0, yMinSpan: 0.5, emptyText: "no frames yet",
@@ -61,6 +79,11 @@ export class LiveView {
     });
     this._reset();
     this.timer = setInterval(() => this._renderProgress(), 1000);
+  }
+
+  /** Draw again (e.g. once the workstation's default band is known). */
+  refresh() {
+    this._renderAll();
   }
 
   /** The id of the run shown, or null. */
@@ -362,10 +385,7 @@ export class LiveView {
   _renderCharts() {
     const d = this.d;
     const colors = d.valid.map((v) => (v ? OK : BAD));
-    const [lo, hi] = bandOf(this.scan);
-    this.aswChart.options.yMax = Math.max(16, hi + 4);
-    this.aswChart.setBands([{ from: lo, to: hi, color: BAND }]);
-    document.getElementById("asw-band").textContent = `band ${lo}–${hi} px`;
+    showBand(this.aswChart, this.scan, "asw-band", BAND);
     this.aswChart.setMarkers({ xs: d.index, colors });
     this.aswChart.setSeries([
       { name: "", color: "rgba(201, 209, 217, 0.45)", xs: d.index, ys: d.asw, width: 1, dots: true, dotColors: colors },

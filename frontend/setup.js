@@ -1,4 +1,7 @@
-// The run setup form: sensible defaults, the API's limits checked before sending.
+// The run setup form: the workstation's defaults and limits (GET /api/config), checked
+// before sending as the API checks them.
+
+import { el } from "./api.js";
 
 /** A field the operator has to correct; `field` is the input's id. */
 export class FormError extends Error {
@@ -8,12 +11,10 @@ export class FormError extends Error {
   }
 }
 
-// The limits of ScanCreate (docs/api.md).
-const LIMITS = {
-  exposure_ms: [0.05, 50],
-  step_mm: [0.02, 5],
-  speed_mm_s: [0.5, 100],
-  band_px: [3, 25], // strictly between the secant's 3 px prior and theta_w = 25 px
+// How the choices read for people; a choice not named here shows its API name.
+const CHOICE_TEXT = {
+  controller: { linear: "linear (paper)", secant: "secant (ours)" },
+  "asw-method": { bpnn: "BPNN", gf: "Gaussian fit" },
 };
 
 export class SetupForm {
@@ -24,6 +25,7 @@ export class SetupForm {
   constructor(form, { onSubmit }) {
     this.form = form;
     this.part = null;
+    this.limits = null; // ConfigPublic.limits, once applyConfig ran
     this.error = document.getElementById("setup-error");
     form.addEventListener("change", () => this._sync());
     form.addEventListener("input", () => this._clearError());
@@ -37,6 +39,36 @@ export class SetupForm {
       }
     });
     this._sync();
+  }
+
+  /** Fill the defaults, limits and choices of the workstation (ConfigPublic). */
+  applyConfig(cfg) {
+    const { defaults, limits } = cfg;
+    this.limits = limits;
+    for (const [id, names, chosen] of [
+      ["controller", cfg.controllers, defaults.controller],
+      ["asw-method", cfg.asw_methods, defaults.asw_method],
+    ]) {
+      this._input(id).replaceChildren(
+        ...names.map((n) => el("option", { value: n, selected: n === chosen }, CHOICE_TEXT[id][n] ?? n)),
+      );
+    }
+    const exposure = this._input("exposure-ms");
+    [exposure.min, exposure.max] = limits.exposure_ms.map(String);
+    exposure.value = String(defaults.exposure_ms);
+    [this._input("step-mm").min, this._input("step-mm").max] = limits.step_mm.map(String);
+    [this._input("speed-mm-s").min, this._input("speed-mm-s").max] = limits.speed_mm_s.map(String);
+    this._input("label").maxLength = limits.label_chars;
+    for (const id of ["band-lo", "band-hi", "target-px"]) {
+      [this._input(id).min, this._input(id).max] = limits.band_px.map(String);
+    }
+    this.applySetPoint({ favourite_px: defaults.target_px, band_px: defaults.band_px });
+  }
+
+  /** The limits, or a FormError before the workstation's configuration arrived. */
+  _limits() {
+    if (!this.limits) throw new FormError("setup-form", "The workstation's limits have not loaded yet: try again");
+    return this.limits;
   }
 
   _input(id) {
@@ -110,14 +142,15 @@ export class SetupForm {
 
   /** The band and set point fields (Advanced), checked as the API checks them. */
   setPoint() {
-    const lo = this._number("band-lo", { range: LIMITS.band_px, label: "Band low" });
-    const hi = this._number("band-hi", { range: LIMITS.band_px, label: "Band high" });
+    const limits = this._limits();
+    const lo = this._number("band-lo", { range: limits.band_px, label: "Band low" });
+    const hi = this._number("band-hi", { range: limits.band_px, label: "Band high" });
     if (!(lo < hi)) throw new FormError("band-hi", `Band: low (${lo}) must be below high (${hi})`);
-    if (lo <= LIMITS.band_px[0]) {
-      throw new FormError("band-lo", `Band low: must be above ${LIMITS.band_px[0]} px, got ${lo}`);
+    if (lo <= limits.band_px[0]) {
+      throw new FormError("band-lo", `Band low: must be above ${limits.band_px[0]} px, got ${lo}`);
     }
-    if (hi >= LIMITS.band_px[1]) {
-      throw new FormError("band-hi", `Band high: must be below theta_w = ${LIMITS.band_px[1]} px, got ${hi}`);
+    if (hi >= limits.band_px[1]) {
+      throw new FormError("band-hi", `Band high: must be below theta_w = ${limits.band_px[1]} px, got ${hi}`);
     }
     const target = this._number("target-px", { range: [lo, hi], label: "Target" });
     if (!(lo < target && target < hi)) {
@@ -139,12 +172,15 @@ export class SetupForm {
     if (!this.part) throw new FormError("part-list", "Choose a part first");
     const adaptive = this.mode === "adaptive";
     const continuous = this.motion === "continuous";
-    const exposure = this._number("exposure-ms", { range: LIMITS.exposure_ms, label: "Exposure" });
-    const step = continuous ? null : this._number("step-mm", { range: LIMITS.step_mm, label: "Step" });
-    const speed = continuous ? this._number("speed-mm-s", { range: LIMITS.speed_mm_s, label: "Speed" }) : null;
+    const limits = this._limits();
+    const exposure = this._number("exposure-ms", { range: limits.exposure_ms, label: "Exposure" });
+    const step = continuous ? null : this._number("step-mm", { range: limits.step_mm, label: "Step" });
+    const speed = continuous ? this._number("speed-mm-s", { range: limits.speed_mm_s, label: "Speed" }) : null;
     const { band_px, target_px } = this.setPoint();
     const label = this._input("label").value.trim();
-    if (label.length > 80) throw new FormError("label", "Label: at most 80 characters");
+    if (label.length > limits.label_chars) {
+      throw new FormError("label", `Label: at most ${limits.label_chars} characters`);
+    }
     return {
       part: this.part.name,
       mode: adaptive ? "adaptive" : "fixed",
@@ -172,7 +208,7 @@ export class SetupForm {
       ...this.setPoint(),
       ...this.range(),
     };
-    if (this.motion === "step") body.step_mm = this._number("step-mm", { range: LIMITS.step_mm, label: "Step" });
+    if (this.motion === "step") body.step_mm = this._number("step-mm", { range: this._limits().step_mm, label: "Step" });
     for (const k of ["start_mm", "stop_mm"]) if (body[k] === null) delete body[k];
     return body;
   }

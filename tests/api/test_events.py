@@ -3,10 +3,43 @@
 from __future__ import annotations
 
 import asyncio
+import json
 import threading
 import time
+from datetime import UTC, datetime
 
 from stripescan.api.events import EventBus, Outgoing
+from stripescan.api.messages import (
+    EndMessage,
+    FrameMessage,
+    FramesMessage,
+    PreviewMessage,
+    StateMessage,
+    parse_message,
+)
+from stripescan.api.schemas import ScanPublic
+from stripescan.store import RunState
+
+SCAN = ScanPublic(
+    id="0" * 32, part="sphere", mode="adaptive", controller="linear", exposure_ms=2.0,
+    label=None, status=RunState.RUNNING, progress=0.0, frames=0, points=0,
+    created_at=datetime(2024, 1, 1, tzinfo=UTC), started_at=None, ended_at=None, error=None,
+    metrics={}, files=[], comparison_id=None, config={},
+)
+STATE = StateMessage(scan=SCAN, trace=[])
+END = EndMessage(scan=SCAN.model_copy(update={"status": RunState.FINISHED}))
+
+
+def frame(i: int) -> FrameMessage:
+    return FrameMessage(
+        index=i, time_s=0.1 * i, stage_mm=0.5 * i, exposure_ms=2.0, asw_px=None if i % 3 else 9.5,
+        valid=i % 2 == 0, effective_columns=i, points=i, next_exposure_ms=2.5, in_band=False,
+        total_points=i * (i + 1) // 2, progress=i / 2000,
+    )
+
+
+def preview(i: int) -> PreviewMessage:
+    return PreviewMessage(index=i, width=640, height=480, centers=[(1.0, 2.0)])
 
 
 def frames_of(batch: list[Outgoing]) -> list[int]:
@@ -28,9 +61,9 @@ def test_a_slow_subscriber_gets_every_frame_batched_and_only_the_last_preview() 
 
         def worker() -> None:  # the scan thread: 2000 frames, a preview with each
             for i in range(2000):
-                bus.publish_frame("r", {"type": "frame", "index": i})
-                bus.publish_preview("r", {"type": "preview", "index": i}, bytes([i % 256]))
-            bus.publish_end("r", {"type": "end"})
+                bus.publish_frame("r", frame(i))
+                bus.publish_preview("r", preview(i), bytes([i % 256]))
+            bus.publish_end("r", END)
 
         t0 = time.monotonic()
         thread = threading.Thread(target=worker)
@@ -43,7 +76,7 @@ def test_a_slow_subscriber_gets_every_frame_batched_and_only_the_last_preview() 
         previews = [b for b in batch if b.json is not None and b.json["type"] == "preview"]
         assert [p.json["index"] for p in previews if p.json] == [1999]
         assert [b.binary for b in batch if b.binary is not None] == [bytes([1999 % 256])]
-        assert batch[-1].json == {"type": "end"}
+        assert batch[-1].json == END.model_dump(mode="json")
         assert sub.ended
 
     asyncio.run(main())
@@ -53,12 +86,13 @@ def test_single_frames_go_one_by_one_to_a_quick_reader() -> None:
     async def main() -> None:
         bus = EventBus()
         sub = bus.subscribe("r", asyncio.get_running_loop())
-        bus.publish_state("r", {"type": "state"})
-        bus.publish_frame("r", {"type": "frame", "index": 0})
+        bus.publish_state("r", STATE)
+        bus.publish_frame("r", frame(0))
         batch = await sub.next()
-        assert [b.json for b in batch] == [{"type": "state"}, {"type": "frame", "index": 0}]
-        bus.publish_frame("r", {"type": "frame", "index": 1})
-        assert [b.json for b in await sub.next()] == [{"type": "frame", "index": 1}]
+        assert [b.json for b in batch] == [STATE.model_dump(mode="json"),
+                                           frame(0).model_dump(mode="json")]
+        bus.publish_frame("r", frame(1))
+        assert [b.json for b in await sub.next()] == [frame(1).model_dump(mode="json")]
 
     asyncio.run(main())
 
@@ -69,12 +103,12 @@ def test_a_subscriber_too_far_behind_is_cut_off_not_the_scan() -> None:
         slow = bus.subscribe("r", asyncio.get_running_loop())
         quick = bus.subscribe("r", asyncio.get_running_loop())
         for i in range(150):
-            bus.publish_frame("r", {"type": "frame", "index": i})
+            bus.publish_frame("r", frame(i))
         assert slow.overflowed and slow.closed
         assert await slow.next() == []
         assert quick.overflowed  # it did not read either
         other = bus.subscribe("r", asyncio.get_running_loop())
-        bus.publish_frame("r", {"type": "frame", "index": 150})
+        bus.publish_frame("r", frame(150))
         assert frames_of(await other.next()) == [150]
 
     asyncio.run(main())
@@ -85,8 +119,31 @@ def test_publishing_to_a_vanished_loop_does_not_raise() -> None:
     bus = EventBus()
     sub = bus.subscribe("r", loop)
     loop.close()
-    bus.publish_frame("r", {"type": "frame", "index": 0})
-    bus.publish_frame("r", {"type": "frame", "index": 1})
+    bus.publish_frame("r", frame(0))
+    bus.publish_frame("r", frame(1))
     assert sub.closed
     bus.unsubscribe(sub)
     assert not bus.has_subscribers("r")
+
+
+def test_every_text_sent_is_the_json_of_its_message_and_a_batch_is_a_frames_message() -> None:
+    """The texts the bus writes (a batch's by concatenation) parse back, as the schemas of
+    messages.py, into the very messages published."""
+
+    async def main() -> None:
+        bus = EventBus()
+        sub = bus.subscribe("r", asyncio.get_running_loop())
+        bus.publish_state("r", STATE)
+        for i in range(3):
+            bus.publish_frame("r", frame(i))
+        bus.publish_preview("r", preview(2), b"jpeg")
+        bus.publish_end("r", END)
+        batch = await sub.next()
+        texts = [b.text for b in batch if b.text is not None]
+        parsed = [parse_message(t) for t in texts]
+        assert parsed == [STATE, FramesMessage(frames=[frame(0), frame(1), frame(2)]),
+                          preview(2), END]
+        assert [json.loads(t) for t in texts] == [b.json for b in batch if b.json is not None]
+        assert texts[1] == FramesMessage(frames=[frame(i) for i in range(3)]).model_dump_json()
+
+    asyncio.run(main())

@@ -17,9 +17,9 @@ from typing import Any
 import pytest
 from plyfile import PlyData
 
-from stripescan.scan import ScanConfig, run_scan
+from stripescan.scan import ScanConfig, read_frames_csv, run_scan
 from stripescan.scan.engine import write_outputs
-from stripescan.store import RUN_FILES, Store, read_frames_csv
+from stripescan.store import RUN_FILES, Store
 
 CONFIG = ScanConfig(part="plate_matt_ceramic", start_mm=10.0, stop_mm=12.0, step_mm=0.5)
 

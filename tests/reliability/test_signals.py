@@ -17,7 +17,8 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 from stripescan.api.manager import SHUTDOWN_ERROR
-from stripescan.store import RunState, Store, read_frames_csv
+from stripescan.scan import read_frames_csv
+from stripescan.store import RunState, Store
 
 
 def test_sigterm_aborts_the_scan_marks_it_and_exits_0(spawn: Any, server_log: IO[bytes],

@@ -18,7 +18,7 @@ from stripescan.store import (
     check_transition,
     is_run_id,
     new_run_id,
-    read_frames_csv,
+    read_csv_rows,
     to_jsonable,
 )
 
@@ -112,13 +112,22 @@ def test_delete_refuses_active_runs(store: Store) -> None:
     assert store.get(rid) is None and not store.run_dir(rid).exists()
 
 
-def test_frames_csv_reader_skips_a_half_written_line() -> None:
-    text = (b"index,time_s,stage_mm,exposure_ms,asw_px,valid,effective_columns,points,"
-            b"next_exposure_ms,in_band\n0,0.0,1.0,2.0,,0,0,0,2.6,0\n1,0.1,1.2,2.6,9.0,1,5,5,2.6,1\n"
-            b"2,0.2,1.4")
-    records = read_frames_csv(text)
-    assert [r["index"] for r in records] == [0, 1]
-    assert records[0]["asw_px"] is None and records[1]["valid"] and records[1]["in_band"]
+def test_csv_reader_skips_a_half_written_line() -> None:
+    text = b"index,points\n0,3\n1,5\n2,"
+    assert read_csv_rows(text) == [{"index": "0", "points": "3"}, {"index": "1", "points": "5"}]
+    assert read_csv_rows(b"index,points\n") == [] and read_csv_rows(b"ind") == []
+
+
+def test_an_interrupted_run_is_recounted_from_its_complete_frame_rows(store: Store) -> None:
+    rid = _new(store)
+    store.transition(rid, RunState.RUNNING)
+    store.run_dir(rid).mkdir(parents=True, exist_ok=True)
+    (store.run_dir(rid) / "frames.csv").write_bytes(
+        b"index,time_s,points\n0,0.0,3\n1,0.1,x\n2,0.2,5\n3,0.3,7"
+    )
+    assert store.mark_interrupted("crash") == [rid]
+    row = store.get(rid)
+    assert row is not None and (row.frames, row.points) == (2, 8)  # rows 0 and 2
 
 
 def test_to_jsonable() -> None:

@@ -34,7 +34,7 @@ from stripescan.api.errors import InvalidRequest, NotFound, Unavailable
 from stripescan.api.events import EventBus
 from stripescan.api.limits import BodyLimitMiddleware
 from stripescan.api.manager import CRASH_ERROR, ScanManager, Viewer
-from stripescan.api.routes import asw, compare, health, parts, scans, setpoint, viewer
+from stripescan.api.routes import asw, compare, config, health, parts, scans, setpoint, viewer
 from stripescan.api.ws import router as ws_router
 from stripescan.settings import Settings
 from stripescan.store import Store, TransitionError
@@ -202,7 +202,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes)
     _install_error_handlers(app)
-    for module in (health, parts, scans, compare, setpoint, asw, viewer):
+    for module in (health, config, parts, scans, compare, setpoint, asw, viewer):
         app.include_router(module.router)
     app.include_router(ws_router)
     app.include_router(viewer_proxy.router)

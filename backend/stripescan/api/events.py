@@ -10,18 +10,29 @@ mailbox, drained by its websocket in the event loop.
 - A preview replaces the one not yet sent: slow clients see fewer pictures.
 - ``state`` and ``end`` messages are kept and sent in order around the frames.
 
-Each message is encoded to JSON text once, however many subscribers send it
-(twenty viewers of one scan cost one encoding per message, not twenty), and
-outside the mailbox lock, so the worker never waits on an encoding.
+Messages are the models of :mod:`stripescan.api.messages`. Each is encoded to
+JSON text once, however many subscribers send it (twenty viewers of one scan
+cost one encoding per message, not twenty), and outside the mailbox lock, so
+the worker never waits on an encoding; a batch of frames is written around the
+frames' own texts.
 """
 
 from __future__ import annotations
 
 import asyncio
-import json
 import threading
 from dataclasses import dataclass
 from typing import Any
+
+from pydantic import BaseModel
+
+from stripescan.api.messages import (
+    EndMessage,
+    FrameMessage,
+    FramesMessage,
+    PreviewMessage,
+    StateMessage,
+)
 
 Json = dict[str, Any]
 
@@ -29,45 +40,57 @@ DEFAULT_MAX_FRAMES = 50_000
 """Pending frame messages a subscriber may hold before it is cut off."""
 
 
-def encode(message: Json) -> str:
-    """JSON text of a message, as compact as Starlette's ``send_json`` writes it."""
-    return json.dumps(message, separators=(",", ":"), ensure_ascii=False)
+def _frames_envelope() -> tuple[str, str]:
+    """The text of a FramesMessage before and after its frames' texts."""
+    head, tail = FramesMessage(frames=[]).model_dump_json().split("[]")
+    return head + "[", "]" + tail
+
+
+_FRAMES_HEAD, _FRAMES_TAIL = _frames_envelope()
 
 
 class Message:
     """One published message, shared by every subscriber; its text is encoded once,
     by the first reader that needs it (all readers run in the one event loop)."""
 
-    __slots__ = ("data", "_text")
+    __slots__ = ("model", "_text")
 
-    def __init__(self, data: Json) -> None:
-        self.data = data
+    def __init__(self, model: BaseModel) -> None:
+        self.model = model
         self._text: str | None = None
 
     @property
     def text(self) -> str:
         if self._text is None:
-            self._text = encode(self.data)
+            self._text = self.model.model_dump_json()
         return self._text
 
 
 @dataclass(frozen=True)
 class Outgoing:
-    """One websocket message: JSON (``json``, and ``text`` its encoding) or binary bytes."""
+    """One websocket message: a model (``message``, and ``text`` its JSON) or binary bytes."""
 
-    json: Json | None = None
+    message: BaseModel | None = None
     text: str | None = None
     binary: bytes | None = None
 
+    @property
+    def json(self) -> Json | None:
+        """The message as JSON data (None for binary)."""
+        return None if self.message is None else self.message.model_dump(mode="json")
+
     @classmethod
     def of(cls, message: Message) -> Outgoing:
-        return cls(json=message.data, text=message.text)
+        return cls(message=message.model, text=message.text)
 
     @classmethod
     def batch(cls, frames: list[Message]) -> Outgoing:
-        """Frames that queued up, as one ``frames`` message."""
-        text = '{"type":"frames","frames":[' + ",".join(m.text for m in frames) + "]}"
-        return cls(json={"type": "frames", "frames": [m.data for m in frames]}, text=text)
+        """Frames that queued up, as one FramesMessage; its text is the frames' texts in
+        the message's envelope (what ``model_dump_json`` of it writes, without encoding
+        each frame again)."""
+        text = _FRAMES_HEAD + ",".join(m.text for m in frames) + _FRAMES_TAIL
+        batch = FramesMessage.model_construct(frames=[m.model for m in frames])
+        return cls(message=batch, text=text)
 
 
 class Subscription:
@@ -201,22 +224,22 @@ class EventBus:
         with self._lock:
             return bool(self._subs.get(run_id))
 
-    def publish_state(self, run_id: str, message: Json) -> None:
+    def publish_state(self, run_id: str, message: StateMessage) -> None:
         shared = Message(message)
         for sub in self._of(run_id):
             sub.put_state(shared)
 
-    def publish_frame(self, run_id: str, message: Json) -> None:
+    def publish_frame(self, run_id: str, message: FrameMessage) -> None:
         shared = Message(message)
         for sub in self._of(run_id):
             sub.put_frame(shared)
 
-    def publish_preview(self, run_id: str, message: Json, jpeg: bytes) -> None:
+    def publish_preview(self, run_id: str, message: PreviewMessage, jpeg: bytes) -> None:
         shared = Message(message)
         for sub in self._of(run_id):
             sub.put_preview(shared, jpeg)
 
-    def publish_end(self, run_id: str, message: Json) -> None:
+    def publish_end(self, run_id: str, message: EndMessage) -> None:
         shared = Message(message)
         for sub in self._of(run_id):
             sub.put_end(shared)

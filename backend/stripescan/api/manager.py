@@ -34,6 +34,7 @@ from plyfile import PlyData
 from stripescan.api import catalog
 from stripescan.api.errors import InvalidRequest, NotFound, Unavailable
 from stripescan.api.events import EventBus, Subscription
+from stripescan.api.messages import EndMessage, FrameMessage, PreviewMessage, StateMessage
 from stripescan.api.preview import encode_preview
 from stripescan.api.schemas import (
     CompactFrame,
@@ -41,20 +42,23 @@ from stripescan.api.schemas import (
     ComparePublic,
     CompareRun,
     ComparisonPublic,
-    EndMessage,
-    FrameMessage,
     FramePublic,
-    PreviewMessage,
     ScanCreate,
     ScanPublic,
     ScansPublic,
     SetPointCreate,
     SetPointPublic,
-    StateMessage,
 )
 from stripescan.hardware import Faults, Rig, SimulatedRig
 from stripescan.parts import Part, PartError, list_parts
-from stripescan.scan import FrameEvent, ScanConfig, ScanResult, find_ta_tb, run_scan
+from stripescan.scan import (
+    FrameEvent,
+    ScanConfig,
+    ScanResult,
+    find_ta_tb,
+    read_frames_csv,
+    run_scan,
+)
 from stripescan.scan.setpoint import default_stages_mm, find_set_point
 from stripescan.settings import Settings
 from stripescan.store import (
@@ -64,7 +68,6 @@ from stripescan.store import (
     Store,
     TransitionError,
     new_run_id,
-    read_frames_csv,
     to_jsonable,
     utc_now,
 )
@@ -136,13 +139,7 @@ class _ActiveRun:
 
 
 def _compact(record: dict[str, Any]) -> CompactFrame:
-    return CompactFrame(
-        index=record["index"],
-        stage_mm=record["stage_mm"],
-        exposure_ms=record["exposure_ms"],
-        asw_px=record["asw_px"],
-        valid=record["valid"],
-    )
+    return CompactFrame(**{k: record[k] for k in CompactFrame.model_fields})
 
 
 def _rig(config: ScanConfig, faults: dict[str, Any] | None) -> Rig | None:
@@ -542,8 +539,8 @@ class ScanManager:
 
     # -- the worker ------------------------------------------------------------------------
 
-    def _end_message(self, row: RunRow) -> dict[str, Any]:
-        return EndMessage(scan=self.public(row)).model_dump(mode="json")
+    def _end_message(self, row: RunRow) -> EndMessage:
+        return EndMessage(scan=self.public(row))
 
     def _work(self) -> None:
         while True:
@@ -566,9 +563,7 @@ class ScanManager:
                 return  # aborted or deleted while it waited
             active = _ActiveRun(id=run_id)
             self._active = active
-            self.bus.publish_state(
-                run_id, StateMessage(scan=self.public(row), trace=[]).model_dump(mode="json")
-            )
+            self.bus.publish_state(run_id, StateMessage(scan=self.public(row), trace=[]))
         label = row.label or f"{row.mode} {row.exposure_ms:g} ms"
         self._viewer("begin_run", run_id, label, row.part)
         result: ScanResult | None = None
@@ -619,9 +614,7 @@ class ScanManager:
 
     def _on_frame(self, active: _ActiveRun, event: FrameEvent) -> None:
         record = _record_dict(event)
-        message = FrameMessage(
-            **record, total_points=event.total_points, progress=event.progress
-        ).model_dump(mode="json")
+        message = FrameMessage(**record, total_points=event.total_points, progress=event.progress)
         with self._lock:
             active.trace.append(record)
             active.progress = float(event.progress)
@@ -648,7 +641,7 @@ class ScanManager:
             else:
                 meta = PreviewMessage(
                     index=event.record.index, width=width, height=height, centers=centers
-                ).model_dump(mode="json")
+                )
                 self.bus.publish_preview(active.id, meta, jpeg)
         if now - active.last_saved >= PROGRESS_SAVE_S:
             active.last_saved = now

@@ -1,4 +1,4 @@
-"""Every body the API reads or writes, and every websocket message: one model each.
+"""Every body the API reads or writes: one model each (websocket messages: messages.py).
 
 docs/api.md is the contract written out for people; these models are the same
 contract for the machine (``/openapi.json``).
@@ -6,8 +6,9 @@ contract for the machine (``/openapi.json``).
 
 from __future__ import annotations
 
+import dataclasses
 from datetime import datetime
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal, get_type_hints
 
 from pydantic import (
     BaseModel,
@@ -16,12 +17,18 @@ from pydantic import (
     Field,
     StrictFloat,
     ValidationInfo,
+    create_model,
     field_validator,
 )
 
-from stripescan.control import ControlConfig, ControllerName
+from stripescan.control import (
+    DEFAULT_BAND_PX,
+    DEFAULT_TARGET_PX,
+    ControlConfig,
+    ControllerName,
+)
 from stripescan.hardware.sensor import SensorModel
-from stripescan.scan.records import AswMethod, Mode
+from stripescan.scan.records import AswMethod, FrameRecord, Mode
 from stripescan.store import RunState
 from stripescan.stripe import THETA_W_PX
 
@@ -33,6 +40,10 @@ controllers treat a wider ASW as over-exposed."""
 BAND_MIN_PX = ControlConfig().prior_offset_px
 """The band must start above 3 px: the width the secant controller assumes for a
 stripe that has just become visible (``ControlConfig.prior_offset_px``)."""
+STEP_LIMITS_MM: tuple[float, float] = (0.02, 5.0)
+"""Shortest and longest profile spacing a run may ask for, mm."""
+SPEED_LIMITS_MM_S: tuple[float, float] = (0.5, 100.0)
+"""Slowest and fastest continuous stage motion a run may ask for, mm/s."""
 PART_NAME_PATTERN = r"^[a-z0-9_]{1,64}$"
 MAX_LABEL_CHARS = 80
 
@@ -78,7 +89,9 @@ Int = Annotated[int, BeforeValidator(_no_bool)]
 as 1/0)."""
 
 
-BAND_FIELD_DESCRIPTION = "ASW band of a valid frame, px, ordered, 3 < lo < hi < 25 (theta_w)"
+BAND_FIELD_DESCRIPTION = (
+    f"ASW band of a valid frame, px, ordered, {BAND_MIN_PX:g} < lo < hi < {BAND_MAX_PX:g} (theta_w)"
+)
 TARGET_FIELD_DESCRIPTION = "C_set, px, strictly inside band_px"
 
 
@@ -142,18 +155,19 @@ class ScanCreate(_RunRequest):
         default="linear", description="adaptive runs: linear (paper eq. 13) or secant"
     )
     step_mm: float | None = Field(
-        default=None, ge=0.02, le=5.0, description="profile spacing, mm (null: the part's)"
+        default=None, ge=STEP_LIMITS_MM[0], le=STEP_LIMITS_MM[1],
+        description="profile spacing, mm (null: the part's)",
     )
     speed_mm_s: float | None = Field(
         default=None,
-        ge=0.5,
-        le=100.0,
+        ge=SPEED_LIMITS_MM_S[0],
+        le=SPEED_LIMITS_MM_S[1],
         description="continuous motion at this speed, mm/s (null: step mode)",
     )
-    band_px: tuple[float, float] = Field(default=(8.0, 12.0), description=BAND_FIELD_DESCRIPTION)
+    band_px: tuple[float, float] = Field(default=DEFAULT_BAND_PX, description=BAND_FIELD_DESCRIPTION)
     target_px: float = Field(
-        # validated when left out too: a band given alone must still hold the 10 px
-        default=10.0, validate_default=True, description=TARGET_FIELD_DESCRIPTION,
+        # validated when left out too: a band given alone must still hold the default
+        default=DEFAULT_TARGET_PX, validate_default=True, description=TARGET_FIELD_DESCRIPTION,
     )
     asw_method: AswMethod = Field(default="bpnn", description="ASW by the BPNN or Gaussian fits")
     interval: Int = Field(default=10, ge=1, le=64, description="control sampling interval, px")
@@ -195,6 +209,33 @@ class ValidationErrorPublic(ErrorPublic):
     )
 
 
+def frame_model(
+    name: str,
+    *,
+    doc: str,
+    only: tuple[str, ...] | None = None,
+    base: type[BaseModel] = BaseModel,
+    **extra: Any,
+) -> type[BaseModel]:
+    """A model of FrameRecord's fields (all, or ``only`` these, in the record's order),
+    with its field types and descriptions, after ``base``'s fields and before ``extra``'s
+    (pydantic field definitions: ``name=(type, Field(...))``).
+
+    Raises:
+        KeyError: a name in ``only`` is not a FrameRecord field.
+    """
+    hints = get_type_hints(FrameRecord)
+    by_name = {f.name: f for f in dataclasses.fields(FrameRecord)}
+    unknown = set(only or ()) - set(by_name)
+    if unknown:
+        raise KeyError(f"not FrameRecord fields: {sorted(unknown)}")
+    names = [n for n in FrameRecord.CSV_FIELDS if only is None or n in only]
+    definitions: dict[str, Any] = {
+        n: (hints[n], Field(description=by_name[n].metadata["description"])) for n in names
+    }
+    return create_model(name, __base__=base, __doc__=doc, **definitions, **extra)
+
+
 class ScanPublic(BaseModel):
     """A run as the API shows it."""
 
@@ -223,33 +264,23 @@ class ScansPublic(BaseModel):
     count: int = Field(description="runs matching the filters in all (not only this page)")
 
 
-class FramePublic(BaseModel):
-    """One frame's record (a row of frames.csv)."""
+COMPACT_FRAME_FIELDS = ("index", "stage_mm", "exposure_ms", "asw_px", "valid")
+"""The fields of a frame that plots need (FrameRecord's, in its order)."""
 
-    index: int
-    time_s: float = Field(description="rig clock since the run's start, s")
-    stage_mm: float
-    exposure_ms: float
-    asw_px: float | None = Field(description="average stripe width, px; null: no column")
-    valid: bool = Field(description="its centres became points")
-    effective_columns: int
-    points: int = Field(description="points this frame added")
-    next_exposure_ms: float
-    in_band: bool = Field(description="its ASW lay within the band")
+if TYPE_CHECKING:  # mypy sees plain models: generated fields are known at run time only
+    FramePublic = BaseModel
+    CompactFrame = BaseModel
+else:
+    FramePublic = frame_model(
+        "FramePublic", doc="One frame's record (a row of frames.csv): FrameRecord's fields."
+    )
+    CompactFrame = frame_model(
+        "CompactFrame", doc="The numbers of a frame that plots need.", only=COMPACT_FRAME_FIELDS
+    )
 
 
 class TracePublic(BaseModel):
     frames: list[FramePublic]
-
-
-class CompactFrame(BaseModel):
-    """The numbers of a frame that plots need."""
-
-    index: int
-    stage_mm: float
-    exposure_ms: float
-    asw_px: float | None
-    valid: bool
 
 
 class PartPublic(BaseModel):
@@ -286,17 +317,17 @@ class CompareCreate(_RunRequest):
         pattern=PART_NAME_PATTERN, description="sample part name", examples=["plate_matt_ceramic"]
     )
     controller: ControllerName = Field(default="linear", description="of the adaptive run")
-    step_mm: float | None = Field(default=None, ge=0.02, le=5.0)
+    step_mm: float | None = Field(default=None, ge=STEP_LIMITS_MM[0], le=STEP_LIMITS_MM[1])
     start_mm: float | None = Field(default=None, ge=0.0)
     stop_mm: float | None = Field(default=None, ge=0.0)
     band_px: tuple[float, float] = Field(
-        default=(8.0, 12.0),
+        default=DEFAULT_BAND_PX,
         description=f"{BAND_FIELD_DESCRIPTION}; Ta and Tb are settled into it, every run is "
         "judged by it",
     )
     target_px: float = Field(
-        # validated when left out too: a band given alone must still hold the 10 px
-        default=10.0, validate_default=True, description=TARGET_FIELD_DESCRIPTION,
+        # validated when left out too: a band given alone must still hold the default
+        default=DEFAULT_TARGET_PX, validate_default=True, description=TARGET_FIELD_DESCRIPTION,
     )
     asw_method: AswMethod = "bpnn"
     seed: Int = Field(default=0, ge=0, le=2**31 - 1)
@@ -376,57 +407,38 @@ class AswPublic(BaseModel):
     reason: str | None = Field(description="why there is no ASW")
 
 
-# -- websocket messages -----------------------------------------------------------------
+class ConfigDefaultsPublic(BaseModel):
+    """What a ScanCreate left out takes."""
+
+    band_px: tuple[float, float] = Field(description="ASW band of a valid frame, px")
+    target_px: float = Field(description="C_set, px")
+    exposure_ms: float = Field(description="the (first) exposure, ms")
+    controller: ControllerName
+    asw_method: AswMethod
+    interval: int = Field(description="control sampling interval, px")
 
 
-class StateMessage(BaseModel):
-    """Sent on connect, and again when a queued run starts."""
+class ConfigLimitsPublic(BaseModel):
+    """The ranges ScanCreate and CompareCreate accept."""
 
-    type: Literal["state"] = "state"
-    scan: ScanPublic
-    trace: list[CompactFrame] = Field(description="frames so far")
-
-
-class FrameMessage(BaseModel):
-    """One frame of the running scan."""
-
-    type: Literal["frame"] = "frame"
-    index: int
-    stage_mm: float
-    exposure_ms: float
-    asw_px: float | None
-    valid: bool
-    effective_columns: int
-    points: int = Field(description="points this frame added")
-    total_points: int
-    progress: float
-    time_s: float
-    next_exposure_ms: float
-    in_band: bool
+    exposure_ms: tuple[float, float] = Field(description="the camera's, inclusive, ms")
+    step_mm: tuple[float, float] = Field(description="inclusive, mm")
+    speed_mm_s: tuple[float, float] = Field(description="inclusive, mm/s")
+    band_px: tuple[float, float] = Field(
+        description="exclusive: lo > the secant's prior width, hi < theta_w, px"
+    )
+    label_chars: int = Field(description="longest label, characters")
 
 
-class FramesMessage(BaseModel):
-    """Frames that queued up while the client was slow, in order."""
+class ConfigPublic(BaseModel):
+    """The workstation's defaults, limits and choices, for forms (``GET /api/config``)."""
 
-    type: Literal["frames"] = "frames"
-    frames: list[FrameMessage]
-
-
-class PreviewMessage(BaseModel):
-    """Announces the binary JPEG message that follows it."""
-
-    type: Literal["preview"] = "preview"
-    index: int = Field(description="frame index of the picture")
-    width: int = Field(description="JPEG width, px")
-    height: int = Field(description="JPEG height, px")
-    centers: list[tuple[float, float]] = Field(description="[col, row] in JPEG pixels")
-
-
-class EndMessage(BaseModel):
-    """The run ended (any final status); the server closes the socket next."""
-
-    type: Literal["end"] = "end"
-    scan: ScanPublic
+    defaults: ConfigDefaultsPublic
+    limits: ConfigLimitsPublic
+    controllers: list[str] = Field(description="the exposure controllers, by registry name")
+    asw_methods: list[AswMethod] = Field(description="how the ASW is measured")
+    theta_g: int = Field(description="grey level a column's maximum must reach for a centre")
+    theta_w_px: float = Field(description="widest profile that gives a centre, px")
 
 
 class ViewerShow(BaseModel):
@@ -443,3 +455,4 @@ class ViewerShown(BaseModel):
 
     shown: list[str]
     missing: list[str] = Field(description="runs that have no point cloud yet")
+

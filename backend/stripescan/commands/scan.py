@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from stripescan.commands import UsageError, emit
-from stripescan.control import CONTROLLERS, ControlConfig
+from stripescan.control import CONTROLLERS, DEFAULT_BAND_PX, DEFAULT_TARGET_PX, ControlConfig
 from stripescan.parts import PartError, load_part
 from stripescan.scan import FrameEvent, ScanConfig, report, run_scan
 from stripescan.stripe import THETA_W_PX
@@ -25,10 +25,10 @@ def add_scan_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--asw-method", choices=["bpnn", "gf"], default="bpnn")
     p.add_argument("--adapt-speed", action="store_true",
                    help="hold or slow the stage on invalid frames (profile spacing kept)")
-    p.add_argument("--target-px", type=float, default=10.0,
+    p.add_argument("--target-px", type=float, default=DEFAULT_TARGET_PX,
                    help="C_set, the ASW the control aims at, px (the paper's 10; "
                         "`stripescan setpoint` measures this sensor's)")
-    p.add_argument("--band-px", type=float, nargs=2, default=(8.0, 12.0), metavar=("LO", "HI"),
+    p.add_argument("--band-px", type=float, nargs=2, default=DEFAULT_BAND_PX, metavar=("LO", "HI"),
                    help="ASW band of a valid frame, px (the paper's 8 12)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True, help="output directory")

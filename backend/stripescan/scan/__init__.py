@@ -2,7 +2,14 @@
 
 from stripescan.scan.engine import measure_frame, report, run_scan, write_outputs
 from stripescan.scan.metrics import r_eff, r_in, run_metrics, truth_errors
-from stripescan.scan.records import FrameEvent, FrameRecord, Mode, ScanConfig, ScanResult
+from stripescan.scan.records import (
+    FrameEvent,
+    FrameRecord,
+    Mode,
+    ScanConfig,
+    ScanResult,
+    read_frames_csv,
+)
 from stripescan.scan.settle import find_ta_tb, settle_exposure
 
 __all__ = [
@@ -15,6 +22,7 @@ __all__ = [
     "measure_frame",
     "r_eff",
     "r_in",
+    "read_frames_csv",
     "report",
     "run_metrics",
     "run_scan",

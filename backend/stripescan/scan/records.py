@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Literal
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import MISSING, dataclass, field, fields
+from typing import Any, ClassVar, Literal, get_type_hints
 
 import numpy as np
 import numpy.typing as npt
+
+from stripescan.control import DEFAULT_BAND_PX, DEFAULT_TARGET_PX
+from stripescan.store import read_csv_rows
 
 Mode = Literal["adaptive", "fixed"]
 AswMethod = Literal["bpnn", "gf"]
@@ -43,8 +48,8 @@ class ScanConfig:
     controller: str = "linear"
     step_mm: float | None = None
     speed_mm_s: float | None = None
-    band_px: tuple[float, float] = (8.0, 12.0)
-    target_px: float = 10.0
+    band_px: tuple[float, float] = DEFAULT_BAND_PX
+    target_px: float = DEFAULT_TARGET_PX
     asw_method: AswMethod = "bpnn"
     interval: int = 10
     start_mm: float | None = None
@@ -55,47 +60,126 @@ class ScanConfig:
     max_frames: int = 20000
 
 
+def _doc(description: str) -> dict[str, str]:
+    """A field's metadata: its description, for people and for the API's schemas."""
+    return {"description": description}
+
+
 @dataclass(frozen=True)
 class FrameRecord:
-    """One frame of a run (a row of frames.csv).
+    """One frame of a run: a row of frames.csv, a frame of ``/trace``, the numbers of a
+    websocket ``frame`` message.
 
-    Attributes:
-        index: frame number in the run, from 0.
-        time_s: rig clock time since the run's start, s.
-        stage_mm: stage position, mm.
-        exposure_ms: exposure the frame was taken with, ms.
-        asw_px: its average stripe width, px (None: no effective column).
-        valid: the frame's centres became points: for adaptive runs, its ASW was
-            within the band (an effective image, paper sec. 6.5); for fixed runs,
-            every frame with centres (the traditional scan uses them all).
-        effective_columns: columns with a centre (max >= theta_g, width <= theta_w).
-        points: points this frame added.
-        next_exposure_ms: exposure the controller chose for the next frame, ms.
-        in_band: the ASW lies in the band (for fixed runs too, where every frame
-            with centres is used).
+    The one declaration of a frame's fields: the CSV columns (:attr:`CSV_FIELDS`), the
+    frames.csv reader (:meth:`from_csv_row`) and the API's frame schemas
+    (``stripescan.api.schemas``) all derive from these dataclass fields; each field's
+    description is its ``metadata["description"]``.
     """
 
-    index: int
-    time_s: float
-    stage_mm: float
-    exposure_ms: float
-    asw_px: float | None
-    valid: bool
-    effective_columns: int
-    points: int
-    next_exposure_ms: float
-    in_band: bool = False
+    index: int = field(metadata=_doc("frame number in the run, from 0"))
+    time_s: float = field(metadata=_doc("rig clock time since the run's start, s"))
+    stage_mm: float = field(metadata=_doc("stage position, mm"))
+    exposure_ms: float = field(metadata=_doc("exposure the frame was taken with, ms"))
+    asw_px: float | None = field(
+        metadata=_doc("average stripe width, px; null: no effective column")
+    )
+    valid: bool = field(metadata=_doc(
+        "its centres became points: for adaptive runs, its ASW was within the band (an "
+        "effective image, paper sec. 6.5); for fixed runs, every frame with centres"
+    ))
+    effective_columns: int = field(
+        metadata=_doc("columns with a centre (max >= theta_g, width <= theta_w)")
+    )
+    points: int = field(metadata=_doc("points this frame added"))
+    next_exposure_ms: float = field(
+        metadata=_doc("exposure the controller chose for the next frame, ms")
+    )
+    in_band: bool = field(default=False, metadata=_doc(
+        "its ASW lay within the band (for fixed runs too, where every frame with centres "
+        "is used)"
+    ))
 
-    CSV_FIELDS = ("index", "time_s", "stage_mm", "exposure_ms", "asw_px", "valid",
-                  "effective_columns", "points", "next_exposure_ms", "in_band")
+    CSV_FIELDS: ClassVar[tuple[str, ...]]
+    """The frames.csv columns, in order: the dataclass fields (set below the class)."""
 
     def to_dict(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in self.CSV_FIELDS}
 
     def csv_row(self) -> list[Any]:
-        """The frames.csv row: booleans as 0/1, a missing ASW as an empty cell."""
+        """The frames.csv row: booleans as 0/1, a missing value as an empty cell."""
         return [("" if v is None else (int(v) if isinstance(v, bool) else v))
                 for v in (getattr(self, k) for k in self.CSV_FIELDS)]
+
+    @classmethod
+    def from_csv_row(cls, row: Mapping[str, str | None]) -> FrameRecord:
+        """The record of a frames.csv row (what :meth:`csv_row` wrote, as text).
+
+        A column missing from an older file takes the field's default.
+
+        Raises:
+            KeyError: a column without a default is missing.
+            ValueError: a cell does not parse as its field's type.
+        """
+        values: dict[str, Any] = {}
+        for f in fields(cls):
+            text = row.get(f.name)
+            if text is None:
+                if f.default is MISSING:
+                    raise KeyError(f.name)
+                continue
+            values[f.name] = _CSV_PARSERS[f.name](text)
+        return cls(**values)
+
+
+FrameRecord.CSV_FIELDS = tuple(f.name for f in fields(FrameRecord))
+
+
+def _csv_optional_float(text: str) -> float | None:
+    if text.strip() in ("", "None", "nan", "NaN"):
+        return None
+    value = float(text)
+    return value if math.isfinite(value) else None
+
+
+def _csv_bool(text: str) -> bool:
+    return text.strip().lower() in ("1", "true", "yes")
+
+
+_PARSERS_BY_TYPE: dict[Any, Callable[[str], Any]] = {
+    int: int,
+    float: float,
+    bool: _csv_bool,
+    float | None: _csv_optional_float,
+}
+"""How a frames.csv cell of each field type is read back (the inverse of csv_row)."""
+
+
+def _csv_parsers() -> dict[str, Callable[[str], Any]]:
+    hints = get_type_hints(FrameRecord)
+    parsers = {}
+    for f in fields(FrameRecord):
+        if hints[f.name] not in _PARSERS_BY_TYPE:
+            raise TypeError(f"FrameRecord.{f.name}: no frames.csv parser for {hints[f.name]}")
+        parsers[f.name] = _PARSERS_BY_TYPE[hints[f.name]]
+    return parsers
+
+
+_CSV_PARSERS = _csv_parsers()
+
+
+def read_frames_csv(data: bytes) -> list[dict[str, Any]]:
+    """The frame records (as dicts) of a (possibly still growing) ``frames.csv``.
+
+    A last line without its newline is being written and is left out; so is any
+    row that does not parse.
+    """
+    records: list[dict[str, Any]] = []
+    for row in read_csv_rows(data):
+        try:
+            records.append(FrameRecord.from_csv_row(row).to_dict())
+        except (KeyError, TypeError, ValueError):
+            continue
+    return records
 
 
 @dataclass(frozen=True)

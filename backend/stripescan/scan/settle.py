@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stripescan.control import ControlConfig, make_controller
+from stripescan.control import DEFAULT_BAND_PX, DEFAULT_TARGET_PX, ControlConfig, make_controller
 from stripescan.hardware.devices import Rig
 from stripescan.hardware.rig import SimulatedRig
 from stripescan.parts import load_part
@@ -35,8 +35,8 @@ def settle_exposure(rig: Rig, stage_mm: float, *, start_ms: float = 2.0,
 
 
 def find_ta_tb(part_name: str, *, controller: str = "linear", seed: int = 0,
-               profiles: int = 9, target_px: float = 10.0,
-               band_px: tuple[float, float] = (8.0, 12.0)) -> tuple[float, float]:
+               profiles: int = 9, target_px: float = DEFAULT_TARGET_PX,
+               band_px: tuple[float, float] = DEFAULT_BAND_PX) -> tuple[float, float]:
     """Ta (most reflective profile: shortest settled exposure) and Tb (least
     reflective: longest), from ``profiles`` positions spread over the scan range,
     settled to ``band_px`` around ``target_px``."""

@@ -8,7 +8,7 @@ from stripescan.store.db import (
     StoreInUse,
     is_run_id,
     new_run_id,
-    read_frames_csv,
+    read_csv_rows,
     to_jsonable,
     utc_now,
 )
@@ -35,7 +35,7 @@ __all__ = [
     "check_transition",
     "is_run_id",
     "new_run_id",
-    "read_frames_csv",
+    "read_csv_rows",
     "to_jsonable",
     "utc_now",
 ]

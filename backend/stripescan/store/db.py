@@ -433,48 +433,24 @@ class Store:
         path = self.file_path(run_id, "frames.csv")
         if path is None:
             return None, 0
-        records = read_frames_csv(path.read_bytes())
-        return len(records), sum(int(r["points"]) for r in records)
+        frames, points = 0, 0
+        for row in read_csv_rows(path.read_bytes()):
+            try:  # a row without a readable point count is not a frame
+                frame_points = int(row["points"] or "")
+            except (KeyError, TypeError, ValueError):
+                continue
+            frames, points = frames + 1, points + frame_points
+        return frames, points
 
 
-def _csv_float(text: str) -> float | None:
-    if text.strip() in ("", "None", "nan", "NaN"):
-        return None
-    value = float(text)
-    return value if math.isfinite(value) else None
+def read_csv_rows(data: bytes) -> list[dict[str, str]]:
+    """The complete rows of a (possibly still growing) CSV file with a header, as text.
 
-
-def _csv_bool(text: str) -> bool:
-    return text.strip().lower() in ("1", "true", "yes")
-
-
-def read_frames_csv(data: bytes) -> list[dict[str, Any]]:
-    """The frame records of a (possibly still growing) ``frames.csv``.
-
-    A last line without its newline is being written and is left out; so is any
-    row that does not parse.
+    A last line without its newline is being written and is left out. Typed records
+    are the caller's: ``stripescan.scan.read_frames_csv`` reads frames.csv by the
+    fields of its ``FrameRecord``.
     """
     text = data.decode("utf-8", errors="replace")
     if not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
-    records: list[dict[str, Any]] = []
-    for row in csv.DictReader(io.StringIO(text)):
-        try:
-            asw = _csv_float(row["asw_px"])
-            records.append(
-                {
-                    "index": int(row["index"]),
-                    "time_s": float(row["time_s"]),
-                    "stage_mm": float(row["stage_mm"]),
-                    "exposure_ms": float(row["exposure_ms"]),
-                    "asw_px": asw,
-                    "valid": _csv_bool(row["valid"]),
-                    "effective_columns": int(row["effective_columns"]),
-                    "points": int(row["points"]),
-                    "next_exposure_ms": float(row["next_exposure_ms"]),
-                    "in_band": _csv_bool(row.get("in_band") or "0"),
-                }
-            )
-        except (KeyError, TypeError, ValueError):
-            continue
-    return records
+    return list(csv.DictReader(io.StringIO(text)))
