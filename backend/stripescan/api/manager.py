@@ -20,6 +20,7 @@ import numpy as np
 from stripescan.api import catalog
 from stripescan.api.errors import InvalidRequest, NotFound, Unavailable
 from stripescan.api.events import EventBus, Subscription
+from stripescan.api.messages import EndMessage, StateMessage
 from stripescan.api.publisher import RunPublisher, Viewer, compact
 from stripescan.api.queue import (
     CRASH_ERROR,
@@ -33,23 +34,21 @@ from stripescan.api.schemas import (
     ComparePublic,
     CompareRun,
     ComparisonPublic,
-    EndMessage,
     FramePublic,
     ScanCreate,
     ScanPublic,
     ScansPublic,
     SetPointCreate,
     SetPointPublic,
-    StateMessage,
 )
 from stripescan.geometry.ply import read_ply_mesh, read_ply_points
 from stripescan.hardware import RigFactory, rig_factory
 from stripescan.parts import Part, PartError, list_parts
-from stripescan.scan import ScanConfig, find_ta_tb
+from stripescan.scan import ScanConfig, find_ta_tb, read_frames_csv
 from stripescan.scan.compare import comparison_runs
 from stripescan.scan.setpoint import default_stages_mm, find_set_point
 from stripescan.settings import Settings
-from stripescan.store import FINAL, RunRow, RunState, Store, read_frames_csv
+from stripescan.store import FINAL, RunRow, RunState, Store
 
 __all__ = ["CRASH_ERROR", "NOT_STARTED_ERROR", "SHUTDOWN_ERROR", "ScanManager", "Viewer",
            "storage_error"]

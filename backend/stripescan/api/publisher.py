@@ -22,8 +22,9 @@ import numpy as np
 import numpy.typing as npt
 
 from stripescan.api.events import EventBus, Subscription
+from stripescan.api.messages import EndMessage, FrameMessage, PreviewMessage, StateMessage
 from stripescan.api.preview import encode_preview
-from stripescan.api.schemas import CompactFrame, FrameMessage, PreviewMessage
+from stripescan.api.schemas import CompactFrame
 from stripescan.scan import FrameEvent, ScanResult
 from stripescan.store import RunRow, Store, to_jsonable
 
@@ -70,9 +71,7 @@ class LiveRun:
 
 def compact(record: dict[str, Any]) -> CompactFrame:
     """A frame record as the trace of a state message carries it."""
-    return CompactFrame(index=record["index"], stage_mm=record["stage_mm"],
-                        exposure_ms=record["exposure_ms"], asw_px=record["asw_px"],
-                        valid=record["valid"])
+    return CompactFrame(**{k: record[k] for k in CompactFrame.model_fields})
 
 
 class RunPublisher:
@@ -116,7 +115,7 @@ class RunPublisher:
             sub = self.bus.subscribe(run_id, loop)
         return sub, [compact(r) for r in records]
 
-    def run_started(self, run_id: str, state: dict[str, Any]) -> LiveRun:
+    def run_started(self, run_id: str, state: StateMessage) -> LiveRun:
         """A run takes the rig: it becomes the live run, with its state message."""
         live = LiveRun(id=run_id)
         with self._lock:
@@ -133,7 +132,7 @@ class RunPublisher:
         """One frame of the running scan (called from the worker, never waits)."""
         record: dict[str, Any] = to_jsonable(event.record.to_dict())
         message = FrameMessage(**record, total_points=event.total_points,
-                               progress=event.progress).model_dump(mode="json")
+                               progress=event.progress)
         with self._lock:
             live.trace.append(record)
             live.progress = float(event.progress)
@@ -160,10 +159,10 @@ class RunPublisher:
             log.exception("scan %s: no preview of frame %d", live.id, event.record.index)
             return
         meta = PreviewMessage(index=event.record.index, width=width, height=height,
-                              centers=centers).model_dump(mode="json")
+                              centers=centers)
         self.bus.publish_preview(live.id, meta, jpeg)
 
-    def run_ended(self, run_id: str, end: dict[str, Any]) -> None:
+    def run_ended(self, run_id: str, end: EndMessage) -> None:
         """The run left the rig: it is no longer live; its end message."""
         with self._lock:
             if self._live is not None and self._live.id == run_id:
@@ -180,7 +179,7 @@ class RunPublisher:
                          surface.faces)
         self._safely("end_run", self.viewer.end_run, run_id)
 
-    def publish_end(self, run_id: str, end: dict[str, Any]) -> None:
+    def publish_end(self, run_id: str, end: EndMessage) -> None:
         """The end of a run that never took the rig (aborted or interrupted in the queue)."""
         self.bus.publish_end(run_id, end)
 

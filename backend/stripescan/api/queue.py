@@ -25,8 +25,9 @@ from typing import Any
 
 from stripescan.api import catalog
 from stripescan.api.errors import Unavailable
+from stripescan.api.messages import EndMessage, StateMessage
 from stripescan.api.publisher import LiveRun, RunPublisher
-from stripescan.api.schemas import EndMessage, ScanPublic, StateMessage
+from stripescan.api.schemas import ScanPublic
 from stripescan.hardware import Faults, Rig, RigFactory
 from stripescan.scan import ScanConfig, ScanResult, run_scan
 from stripescan.store import RunRow, RunState, Store, TransitionError, to_jsonable, utc_now
@@ -256,11 +257,11 @@ class RunQueue:
             self.publisher.run_ended(run_id, self._end_message(row))
         self.publisher.show_result(run_id, result)
 
-    def _end_message(self, row: RunRow) -> dict[str, Any]:
-        return EndMessage(scan=self._public(row)).model_dump(mode="json")
+    def _end_message(self, row: RunRow) -> EndMessage:
+        return EndMessage(scan=self._public(row))
 
-    def _state_message(self, row: RunRow) -> dict[str, Any]:
-        return StateMessage(scan=self._public(row), trace=[]).model_dump(mode="json")
+    def _state_message(self, row: RunRow) -> StateMessage:
+        return StateMessage(scan=self._public(row), trace=[])
 
     def _rig(self, config: ScanConfig, faults: dict[str, Any] | None) -> Rig:
         return self.rig_factory(catalog.load(config.part), config.seed,

@@ -15,7 +15,14 @@ from stripescan.scan.pipeline import (
     measure_frame,
     process_frame,
 )
-from stripescan.scan.records import FrameEvent, FrameRecord, Mode, ScanConfig, ScanResult
+from stripescan.scan.records import (
+    FrameEvent,
+    FrameRecord,
+    Mode,
+    ScanConfig,
+    ScanResult,
+    read_frames_csv,
+)
 from stripescan.scan.settle import find_ta_tb, settle_exposure
 
 __all__ = [
@@ -38,6 +45,7 @@ __all__ = [
     "process_frame",
     "r_eff",
     "r_in",
+    "read_frames_csv",
     "report",
     "run_metrics",
     "run_scan",
