@@ -23,11 +23,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from stripescan.stripe import load_model, measure_asw  # noqa: E402
+from stripescan.stripe import default_model, measure_asw  # noqa: E402
 from stripescan.stripe.benchmark import run_stripe_benchmarks  # noqa: E402
 from stripescan.stripe.gaussfit import column_background, gaussian_fit  # noqa: E402
 from stripescan.stripe.profiles import extract_profiles  # noqa: E402
-from stripescan.stripe.simdata import verification_frames  # noqa: E402
+from stripescan.training.simdata import verification_frames  # noqa: E402
 
 INTERVALS = (1, 5, 10, 15, 20)
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,7 +63,7 @@ def main() -> None:
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     fast, slow = (5, 2) if args.quick else (200, 7)
-    model = load_model()
+    model = default_model()
     frames = verification_frames(seed=0)
 
     rows = []

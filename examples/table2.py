@@ -22,8 +22,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from stripescan.hardware import SimulatedRig  # noqa: E402
 from stripescan.parts import load_part  # noqa: E402
+from stripescan.scan.exposure import find_exposure_ms  # noqa: E402
 from stripescan.stripe import extract_centers, smoothness  # noqa: E402
-from stripescan.stripe.simdata import find_exposure_ms  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PARTS = (("pink_concave", "concave (Fig. 12a)"), ("brown_convex", "convex (Fig. 12c)"))

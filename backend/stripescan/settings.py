@@ -14,6 +14,8 @@ from pathlib import Path
 from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from stripescan import resources
+
 MIB = 1024 * 1024
 
 
@@ -45,6 +47,12 @@ class Settings(BaseSettings):
             (none by default: the UI is served from the same origin).
         preview_fps: most stripe previews per second sent to each websocket.
         viewer: start the 3D viewer (tests may turn it off).
+        models_dir: directory of the trained BPNN (``bpnn.npz``), loaded once at
+            start-up; the model shipped with the package by default.
+        parts_dir: directory of the part manifests the workstation offers; the sample
+            parts shipped with the package by default.
+        frontend_dir: the operator UI served at ``/``; the one shipped with the package
+            by default.
         allow_fault_injection: accept a scan's ``faults`` (dropped, corrupted frames, a
             stalled stage in the simulated devices) for reliability tests; off by
             default, when a scan asking for faults is refused (422).
@@ -62,6 +70,9 @@ class Settings(BaseSettings):
     cors_origins: list[str] = Field(default_factory=list)
     preview_fps: float = Field(default=20.0, gt=0.0, le=60.0)
     viewer: bool = True
+    models_dir: Path = Field(default_factory=resources.models_dir)
+    parts_dir: Path = Field(default_factory=resources.parts_dir)
+    frontend_dir: Path = Field(default_factory=resources.frontend_dir)
     allow_fault_injection: bool = False
 
     @model_validator(mode="after")
@@ -73,6 +84,8 @@ class Settings(BaseSettings):
                 f"host {self.host!r} is reachable from other machines: set a token "
                 "(--token or STRIPESCAN_TOKEN) or bind 127.0.0.1"
             )
+        if not self.parts_dir.is_dir():
+            raise ValueError(f"parts_dir {str(self.parts_dir)!r} is not a directory")
         if self.port == self.viser_port:
             raise ValueError(f"port and viser_port are both {self.port}: give two ports")
         return self

@@ -43,11 +43,9 @@ def test_cors_is_closed_by_default(client: TestClient) -> None:
 
 
 def test_the_operator_ui_is_served_at_the_root(client: TestClient) -> None:
-    from stripescan.api import FRONTEND_DIR
+    from stripescan.resources import frontend_dir
 
     r = client.get("/")
-    if (FRONTEND_DIR / "index.html").is_file():
-        assert r.status_code == 200
-        assert r.headers["content-type"].startswith("text/html")
-    else:
-        assert r.status_code == 404
+    assert r.status_code == 200
+    assert r.headers["content-type"].startswith("text/html")
+    assert r.text == (frontend_dir() / "index.html").read_text()

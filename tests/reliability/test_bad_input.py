@@ -102,6 +102,8 @@ def broken_parts(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     broken = good.replace('name = "plate_matt_ceramic"', 'name = "broken_plate"')
     (parts / "broken_plate.toml").write_text(
         broken.replace("size_mm = [100.0, 70.0]", 'size_mm = "big"'))
+    # The workstation is given the folder (Settings.parts_dir); the default is patched
+    # too, for code that looks parts up without a folder.
     monkeypatch.setattr(manifest, "SAMPLE_PARTS_DIR", parts)
     return parts
 
@@ -109,7 +111,8 @@ def broken_parts(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 def test_a_malformed_part_manifest_is_one_message_naming_the_field(
     broken_parts: Path, tmp_path: Path
 ) -> None:
-    with TestClient(create_app(make_settings(tmp_path / "data"))) as client:
+    settings = make_settings(tmp_path / "data", parts_dir=broken_parts)
+    with TestClient(create_app(settings)) as client:
         r = client.post("/api/scans", json={"part": "broken_plate"})
         assert r.status_code == 422
         detail = r.json()["detail"]

@@ -46,7 +46,7 @@ def test_edge_columns_are_counted(gaussian_frame) -> None:
 
 def test_sampling_interval_changes_asw_by_under_2_percent() -> None:
     """Acceptance 3, paper Fig. 11: ASW at intervals 5-20 stays within 2% of interval 1."""
-    from stripescan.stripe.simdata import verification_frames
+    from stripescan.training.simdata import verification_frames
 
     frames = verification_frames(seed=0)
     for vf in (frames[0], frames[2], frames[5]):  # normal, over, under

@@ -1,4 +1,4 @@
-"""The BPNN: shipped weights, numpy vs torch, accuracy against GF (Table 1), training."""
+"""The BPNN: shipped weights and accuracy against GF (Table 1); torch is in tests/training."""
 
 from __future__ import annotations
 
@@ -8,34 +8,23 @@ import numpy as np
 import pytest
 
 from stripescan.stripe import measure_asw
-from stripescan.stripe.bpnn import DEFAULT_MODEL_PATH, N_HIDDEN, N_INPUT, load_model, read_model
-from stripescan.stripe.profiles import extract_profiles
+from stripescan.stripe.bpnn import (
+    N_HIDDEN,
+    N_INPUT,
+    default_model,
+    default_model_path,
+    read_model,
+)
 
 
 def test_shipped_model_is_the_papers_31_13_1() -> None:
-    model = load_model()
-    assert DEFAULT_MODEL_PATH.is_file()
+    model = default_model()
+    assert default_model_path().is_file()
+    assert default_model() is model  # read once
     assert model.W.shape == (N_HIDDEN, N_INPUT) == (13, 31)
     assert model.H.shape == (13,)
     assert model.n == 31.0
-    assert (DEFAULT_MODEL_PATH.parent / "MODEL_CARD.md").is_file()
-
-
-def test_numpy_inference_agrees_with_torch(gaussian_frame) -> None:
-    torch = pytest.importorskip("torch")
-    from stripescan.stripe.train import TorchBpnn
-
-    model = load_model()
-    frame = gaussian_frame(sigma_px=np.linspace(0.8, 6.0, 240),
-                           amplitude=np.geomspace(70, 5000, 240))
-    windows = extract_profiles(frame.image).windows
-    rng = np.random.default_rng(0)
-    windows = np.concatenate([windows, rng.integers(0, 256, (100, 31)).astype(np.uint8)])
-    net = TorchBpnn.from_model(model).double()
-    with torch.no_grad():
-        expected = net(torch.as_tensor(windows, dtype=torch.float64)).numpy()
-    np.testing.assert_allclose(model.widths(windows), expected, atol=1e-5, rtol=0)
-    assert isinstance(model.widths(windows), np.ndarray)
+    assert (default_model_path().parent / "MODEL_CARD.md").is_file()
 
 
 def test_bpnn_follows_gf_on_gaussian_frames(gaussian_frame) -> None:
@@ -50,7 +39,7 @@ def test_bpnn_follows_gf_on_gaussian_frames(gaussian_frame) -> None:
 
 def test_table1_bpnn_within_2_percent_of_gf_on_held_out_stripes() -> None:
     """Acceptance 2: the six verification stripes of the paper's Fig. 9 / Table 1."""
-    from stripescan.stripe.simdata import verification_frames
+    from stripescan.training.simdata import verification_frames
 
     for vf in verification_frames(seed=0):
         gf = measure_asw(vf.image, method="gf")
@@ -65,7 +54,7 @@ def test_bpnn_follows_gf_on_glow_pedestals_it_never_saw() -> None:
     network follows it, on the columns within theta_w, within 1.5% (measured: 0.2%;
     the model trained without such profiles missed by 2-3%)."""
     from stripescan.stripe import THETA_W_PX
-    from stripescan.stripe.simdata import pedestal_frame
+    from stripescan.training.simdata import pedestal_frame
 
     for seed in (123, 456):
         image = pedestal_frame(seed=seed, cols=400)
@@ -85,38 +74,12 @@ def test_output_range_stops_at_n(gaussian_frame) -> None:
 
 
 def test_empty_and_malformed_windows() -> None:
-    model = load_model()
+    model = default_model()
     assert model.widths(np.zeros((0, 31), np.uint8)).shape == (0,)
     with pytest.raises(ValueError, match=r"expected \(V, 31\) windows"):
         model.widths(np.zeros((4, 30), np.uint8))
     with pytest.raises(FileNotFoundError, match="stripescan train"):
         read_model(Path("/nonexistent/bpnn.npz"))
-
-
-def test_training_reduces_the_error_and_round_trips(tmp_path: Path) -> None:
-    torch = pytest.importorskip("torch")
-    torch.set_num_threads(1)
-    from stripescan.stripe.bpnn import save_model
-    from stripescan.stripe.gaussfit import gaussian_fit
-    from stripescan.stripe.train import TorchBpnn, train_bpnn
-
-    rng = np.random.default_rng(0)
-    p = np.arange(31.0)
-    sigma = rng.uniform(0.8, 4.0, 3000)
-    amp = rng.uniform(80, 600, 3000)
-    windows = np.clip(np.round(3 + amp[:, None] * np.exp(
-        -0.5 * ((p - 15 - rng.uniform(-0.5, 0.5, (3000, 1))) / sigma[:, None]) ** 2)), 0, 255)
-    widths = gaussian_fit(windows, background=3.0).width_px
-    model, report = train_bpnn(windows, widths, epochs=6, log_every=2, seed=1)
-    assert report.epochs == 6 and report.stopped == "epoch cap"
-    assert report.history[-1][1] < report.history[0][1]
-    assert report.val_rmse_px < 2.0
-    path = tmp_path / "m.npz"
-    save_model(model, path)
-    again = read_model(path)
-    np.testing.assert_array_equal(again.W, model.W)
-    back = TorchBpnn.from_model(again).to_model()
-    np.testing.assert_array_equal(back.H, model.H)
 
 
 def test_the_hot_path_does_not_import_torch() -> None:

@@ -121,18 +121,3 @@ def test_centers_bad_input(stripescan, files, capsys) -> None:
     assert captured.err.startswith(f"stripescan centers: error: {files['text']}: not an image")
     assert stripescan(["centers", str(files["good"]), str(files["dark"]), "--overlay", "o.png"]) == 2
     assert "--overlay takes one IMAGE, got 2" in capsys.readouterr().err
-
-
-def test_train_quick_writes_model_and_card(monkeypatch, tmp_path, capsys) -> None:
-    pytest.importorskip("torch")
-    monkeypatch.setattr(cli, "COMMANDS", {"train": cli.COMMANDS["train"]})
-    assert cli.main(["train", "--quick", "--out", str(tmp_path), "--json"]) == 0
-    summary = json.loads(capsys.readouterr().out)
-    assert summary["quick"] is True and summary["training"]["epochs"] == 3
-    assert len(summary["verification"]) == 6
-    from stripescan.stripe import read_model
-
-    assert read_model(tmp_path / "bpnn.npz").W.shape == (13, 31)
-    card = (tmp_path / "MODEL_CARD.md").read_text()
-    assert "--quick" in card and "theta_w = 25 px" in card
-    assert cli.main(["train", "--epochs", "0", "--out", str(tmp_path)]) == 2

@@ -51,7 +51,7 @@ def test_over_exposed_stripes_are_roughest(part_name: str) -> None:
     both: docs/table2.md.)"""
     from stripescan.hardware import SimulatedRig
     from stripescan.parts import load_part
-    from stripescan.stripe.simdata import find_exposure_ms
+    from stripescan.scan.exposure import find_exposure_ms
 
     part = load_part(part_name)
     lo, hi = part.scan_range_mm
@@ -79,7 +79,7 @@ def test_well_exposed_at_the_sensors_set_point_is_smoothest(part_name: str) -> N
     convex part's under-exposed line is as smooth (docs/table2.md)."""
     from stripescan.hardware import SimulatedRig
     from stripescan.parts import load_part
-    from stripescan.stripe.simdata import find_exposure_ms
+    from stripescan.scan.exposure import find_exposure_ms
 
     part = load_part(part_name)
     stage_mm = 0.5 * sum(part.scan_range_mm)

@@ -3,8 +3,10 @@
 ``create_app(settings)`` builds the app; its lifespan opens the store (runs a
 crash left queued or running are marked interrupted), starts the 3D viewer on
 exactly ``settings.viser_port`` and the scan worker, and on shutdown aborts the
-running scan (it ends as aborted) and stops the viewer. The operator UI
-(``frontend/``) is served at ``/``; it never claims an ``/api`` or ``/ws`` path, so a
+running scan (it ends as aborted) and stops the viewer. The BPNN is read once,
+from ``settings.models_dir``, into ``app.state.model`` (None, and /api/asw answers
+503, when the folder has none). The operator UI (``settings.frontend_dir``) is
+served at ``/``; it never claims an ``/api`` or ``/ws`` path, so a
 wrong method there is a 405 listing the allowed ones and an unknown one a JSON 404.
 """
 
@@ -15,7 +17,6 @@ import logging
 import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -38,13 +39,12 @@ from stripescan.api.routes import asw, compare, health, parts, scans, setpoint, 
 from stripescan.api.ws import router as ws_router
 from stripescan.settings import Settings
 from stripescan.store import Store, TransitionError
+from stripescan.stripe import BpnnModel, read_model
+from stripescan.stripe.bpnn import MODEL_FILE
 
 log = logging.getLogger(__name__)
 
-FRONTEND_DIR = Path(__file__).resolve().parents[3] / "frontend"
-"""The operator UI, served at ``/``."""
-
-__all__ = ["FRONTEND_DIR", "create_app"]
+__all__ = ["create_app"]
 
 
 def _start_viewer(settings: Settings) -> Viewer:
@@ -52,7 +52,8 @@ def _start_viewer(settings: Settings) -> Viewer:
 
     # Loopback only: browsers reach it through the workstation's /viewer (with the
     # token), never directly (api/viewer_proxy.py).
-    viewer = SceneViewer(host="127.0.0.1", port=settings.viser_port)
+    viewer = SceneViewer(host="127.0.0.1", port=settings.viser_port,
+                         parts_dir=settings.parts_dir)
     viewer.start()
     if viewer.port != settings.viser_port:
         viewer.stop()
@@ -84,6 +85,7 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
         # Not left running at interpreter exit: a daemon thread still inside numpy or
         # trimesh when Python finalises can abort the process.
         warmer = threading.Thread(target=catalog.warm, args=(warm_stop,),
+                                  kwargs={"parts_dir": settings.parts_dir},
                                   name="stripescan-parts", daemon=True)
         warmer.start()
         yield
@@ -181,6 +183,15 @@ def _install_error_handlers(app: FastAPI) -> None:
         return await http_exception_handler(request, exc)
 
 
+def _read_model(settings: Settings) -> tuple[BpnnModel | None, str]:
+    """The workstation's BPNN from ``settings.models_dir``, or None and why not."""
+    try:
+        return read_model(settings.models_dir / MODEL_FILE), ""
+    except FileNotFoundError as exc:
+        log.warning("%s: /api/asw answers 503 until a model is there", exc)
+        return None, str(exc)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The workstation's ASGI app (run it with uvicorn; its lifespan does the rest)."""
     settings = settings if settings is not None else Settings()
@@ -193,6 +204,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.viewer = None
+    app.state.model, app.state.model_missing = _read_model(settings)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,
@@ -206,6 +218,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(module.router)
     app.include_router(ws_router)
     app.include_router(viewer_proxy.router)
-    ui = StaticFiles(directory=FRONTEND_DIR, html=True, check_dir=False)
+    ui = StaticFiles(directory=settings.frontend_dir, html=True, check_dir=False)
     app.router.routes.append(_UiMount("/", app=ui, name="ui"))  # what app.mount does
     return app

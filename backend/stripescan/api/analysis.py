@@ -2,29 +2,30 @@
 
 from __future__ import annotations
 
-from stripescan.api.errors import InvalidRequest, Unavailable
+from stripescan.api.errors import InvalidRequest
 from stripescan.api.schemas import AswPublic, CentersPublic
 from stripescan.imageio import Channel, ImageReadError, read_stripe_image
-from stripescan.stripe import WidthMethod, extract_centers, load_model, measure_asw
+from stripescan.stripe import BpnnModel, WidthMethod, extract_centers, measure_asw
 
 
 def measure_upload(
-    data: bytes, *, method: WidthMethod, interval: int, channel: Channel, vertical: bool
+    data: bytes,
+    *,
+    model: BpnnModel,
+    method: WidthMethod,
+    interval: int,
+    channel: Channel,
+    vertical: bool,
 ) -> AswPublic:
-    """Decode an uploaded stripe image and measure it.
+    """Decode an uploaded stripe image and measure it with the workstation's ``model``.
 
     Raises:
         InvalidRequest: the bytes are not a usable image (the message says why).
-        Unavailable: the BPNN model is missing.
     """
     try:
         image = read_stripe_image(data, channel=channel, vertical=vertical)
     except ImageReadError as exc:
         raise InvalidRequest("file", str(exc)) from None
-    try:
-        model = load_model()
-    except FileNotFoundError as exc:
-        raise Unavailable(str(exc)) from None
     asw = measure_asw(image, method=method, interval=interval, model=model)
     centers = extract_centers(image, interval=interval, model=model)
     return AswPublic(

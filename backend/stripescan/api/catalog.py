@@ -1,4 +1,8 @@
-"""The sample parts as the API lists them, and their pictures (hill-shaded height maps)."""
+"""The parts as the API lists them, and their pictures (hill-shaded height maps).
+
+Every function takes ``parts_dir``, the workstation's ``Settings.parts_dir``; None
+means the sample parts shipped with the package.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,7 @@ import functools
 import logging
 import re
 import threading
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -19,11 +24,11 @@ _NAME = re.compile(PART_NAME_PATTERN)
 _LOADING = threading.Lock()
 
 
-def load(name: str) -> Part:
+def load(name: str, *, parts_dir: Path | None = None) -> Part:
     """:func:`load_part`, one load at a time: a mesh part takes seconds to rasterise,
     and two threads asking for it at once should pay that once (the parts cache it)."""
     with _LOADING:
-        return load_part(name)
+        return load_part(name, parts_dir=parts_dir)
 
 
 THUMBNAIL_PX = 192
@@ -61,14 +66,17 @@ def render_thumbnail(part: Part, *, size_px: int = THUMBNAIL_PX) -> bytes:
 
 
 def part_thumbnail(part: Part) -> bytes:
-    """:func:`render_thumbnail` of a part, rendered once per part and manifest version."""
-    mtime_ns = part.source.stat().st_mtime_ns if part.source is not None else 0
-    return _cached(part.name, mtime_ns)
+    """:func:`render_thumbnail` of a part, rendered once per manifest file and version."""
+    if part.source is None:
+        return render_thumbnail(part)
+    return _cached(str(part.source.resolve()), part.source.stat().st_mtime_ns)
 
 
 @functools.lru_cache(maxsize=64)
-def _cached(name: str, mtime_ns: int) -> bytes:
-    return render_thumbnail(load(name))
+def _cached(manifest: str, mtime_ns: int) -> bytes:
+    with _LOADING:
+        part = load_part(manifest)
+    return render_thumbnail(part)
 
 
 def part_public(part: Part) -> PartPublic:
@@ -77,40 +85,40 @@ def part_public(part: Part) -> PartPublic:
     )
 
 
-def find_part(name: str) -> Part:
-    """A sample part by name.
+def find_part(name: str, *, parts_dir: Path | None = None) -> Part:
+    """A part by name.
 
     Raises:
-        NotFound: no sample part of that name (or a broken manifest).
+        NotFound: no part of that name in ``parts_dir`` (or a broken manifest).
     """
-    if not _NAME.match(name) or name not in list_parts():
+    if not _NAME.match(name) or name not in list_parts(parts_dir=parts_dir):
         raise NotFound(f"unknown part {name!r}")
     try:
-        return load(name)
+        return load(name, parts_dir=parts_dir)
     except PartError as exc:
         raise NotFound(f"part {name!r} cannot be loaded: {exc}") from None
 
 
-def warm(stop: threading.Event | None = None) -> None:
-    """Load every sample part once (a mesh part takes seconds), so the first list is quick.
+def warm(stop: threading.Event | None = None, *, parts_dir: Path | None = None) -> None:
+    """Load every part once (a mesh part takes seconds), so the first list is quick.
 
     Checks ``stop`` between parts, so a shutdown waits for one part at most.
     """
-    for name in list_parts():
+    for name in list_parts(parts_dir=parts_dir):
         if stop is not None and stop.is_set():
             return
         try:
-            load(name)
+            load(name, parts_dir=parts_dir)
         except PartError:
             continue
 
 
-def read_parts() -> PartsPublic:
-    """Every sample part that loads (a broken manifest is logged and left out)."""
+def read_parts(*, parts_dir: Path | None = None) -> PartsPublic:
+    """Every part that loads (a broken manifest is logged and left out)."""
     data = []
-    for name in list_parts():
+    for name in list_parts(parts_dir=parts_dir):
         try:
-            data.append(part_public(load(name)))
+            data.append(part_public(load(name, parts_dir=parts_dir)))
         except PartError as exc:
             log.warning("part %s left out: %s", name, exc)
     return PartsPublic(data=data, count=len(data))

@@ -1,4 +1,4 @@
-"""Typed dependencies of the routes: the settings, the manager, the token check."""
+"""Typed dependencies of the routes: the settings, the manager, the model, the token check."""
 
 from __future__ import annotations
 
@@ -8,8 +8,10 @@ from typing import Annotated
 from fastapi import Depends, HTTPException, status
 from starlette.requests import HTTPConnection
 
+from stripescan.api.errors import Unavailable
 from stripescan.api.manager import ScanManager, Viewer
 from stripescan.settings import Settings
+from stripescan.stripe import BpnnModel
 
 TOKEN_HEADER = "X-Stripescan-Token"
 TOKEN_QUERY = "token"
@@ -30,9 +32,22 @@ def get_viewer(conn: HTTPConnection) -> Viewer | None:
     return viewer
 
 
+def get_model(conn: HTTPConnection) -> BpnnModel:
+    """The BPNN read at start-up from ``Settings.models_dir``.
+
+    Raises:
+        Unavailable: the models directory has no model (503).
+    """
+    model: BpnnModel | None = conn.app.state.model
+    if model is None:
+        raise Unavailable(conn.app.state.model_missing)
+    return model
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 ManagerDep = Annotated[ScanManager, Depends(get_manager)]
 ViewerDep = Annotated[Viewer | None, Depends(get_viewer)]
+ModelDep = Annotated[BpnnModel, Depends(get_model)]
 
 
 def presented_token(conn: HTTPConnection) -> str | None:

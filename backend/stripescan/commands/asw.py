@@ -93,9 +93,9 @@ def run(args: argparse.Namespace) -> int:
 
     check_image_arguments(args)
     try:
-        from stripescan.stripe.bpnn import load_model
+        from stripescan.stripe.bpnn import default_model
 
-        model = load_model() if args.method == "bpnn" else None
+        model = default_model() if args.method == "bpnn" else None
     except FileNotFoundError as exc:
         raise UsageError(str(exc)) from None
     records: list[dict[str, Any]] = []

@@ -63,7 +63,7 @@ def draw_centers(
 
 def run(args: argparse.Namespace) -> int:
     from stripescan.stripe import extract_centers
-    from stripescan.stripe.bpnn import load_model
+    from stripescan.stripe.bpnn import default_model
 
     check_image_arguments(args)
     if args.theta_w <= 0:
@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     if args.overlay and Path(args.overlay).suffix.lower() not in (".png", ".bmp", ".jpg", ".tif"):
         raise UsageError(f"--overlay {args.overlay}: give a .png (or .bmp, .jpg, .tif) file")
     try:
-        model = load_model()
+        model = default_model()
     except FileNotFoundError as exc:
         raise UsageError(str(exc)) from None
     records: list[dict[str, Any]] = []

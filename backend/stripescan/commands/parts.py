@@ -10,16 +10,17 @@ from stripescan.parts import PartError, list_parts, load_part
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--dir", type=Path, default=None, help="a directory of part manifests")
+    p.add_argument("--parts-dir", "--dir", dest="dir", type=Path, default=None,
+                   help="a directory of part manifests (default: the shipped sample parts)")
 
 
 def run(args: argparse.Namespace) -> int:
     if args.dir is not None and not args.dir.is_dir():
-        raise UsageError(f"--dir {args.dir}: not a directory")
+        raise UsageError(f"--parts-dir {args.dir}: not a directory")
     rows = []
-    for name in list_parts(args.dir):
+    for name in list_parts(parts_dir=args.dir):
         try:
-            rows.append(load_part(name, args.dir).summary())
+            rows.append(load_part(name, parts_dir=args.dir).summary())
         except PartError as exc:
             rows.append({"name": name, "error": str(exc)})
     lines = [f"{'name':22s} {'kind':9s} {'material':22s} {'size mm':>13s} {'scan mm':>13s}"]

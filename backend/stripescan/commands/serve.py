@@ -34,6 +34,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--viser-port", type=int, help="3D viewer port (default 8080)")
     parser.add_argument("--data-dir", type=Path, help="where runs are kept (default ./data)")
     parser.add_argument(
+        "--parts-dir", type=Path, help="part manifests offered (default: the shipped samples)"
+    )
+    parser.add_argument(
+        "--models-dir", type=Path, help="where bpnn.npz is read (default: the shipped model)"
+    )
+    parser.add_argument(
         "--token", help="secret that mutating requests and websockets must carry"
     )
     parser.add_argument(
@@ -56,6 +62,8 @@ def settings_from_args(args: argparse.Namespace) -> Any:
             ("port", args.port),
             ("viser_port", args.viser_port),
             ("data_dir", args.data_dir),
+            ("parts_dir", args.parts_dir),
+            ("models_dir", args.models_dir),
             ("token", args.token),
         )
         if value is not None

@@ -2,9 +2,10 @@
 
 Renders the training frames with the simulator, computes their GF reference
 widths, trains the 31-13-1 network (torch, one thread) and writes
-``bpnn.npz``, ``bpnn_training.json`` and ``MODEL_CARD.md`` to ``--out``
-(``models/`` by default). The held-out verification stripes are measured with
-the new model and their ASW deviations go into the card.
+``bpnn.npz``, ``bpnn_training.json`` and ``MODEL_CARD.md`` to ``--out`` (the
+package's models directory by default: ``models/`` in a source tree). The
+held-out verification stripes are measured with the new model and their ASW
+deviations go into the card.
 """
 
 from __future__ import annotations
@@ -20,13 +21,16 @@ from typing import Any
 
 import numpy as np
 
+from stripescan import resources
 from stripescan.commands import UsageError, emit
-from stripescan.stripe.bpnn import MODELS_DIR, BpnnModel, save_model
+from stripescan.stripe.bpnn import BpnnModel, save_model
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    default = resources.models_dir()
     parser.add_argument(
-        "--out", default=str(MODELS_DIR), help=f"output directory (default {MODELS_DIR})"
+        "--out", "--models-dir", dest="out", default=str(default),
+        help=f"output directory (default {default})",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of data and training")
     parser.add_argument("--epochs", type=int, default=300, help="epoch cap (default 300)")
@@ -47,8 +51,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from stripescan.stripe.simdata import MATERIAL_PLATES, TRAINING_PARTS, training_set
-    from stripescan.stripe.train import train_bpnn
+    from stripescan.training.simdata import MATERIAL_PLATES, TRAINING_PARTS, training_set
+    from stripescan.training.train import train_bpnn
 
     if args.epochs < 1:
         raise UsageError(f"--epochs must be >= 1, got {args.epochs}")
@@ -139,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
 def verify_model(model: BpnnModel, *, seed: int = 0) -> list[dict[str, Any]]:
     """GF vs BPNN ASW of ``model`` on the held-out verification stripes (Table 1)."""
     from stripescan.stripe.asw import measure_asw
-    from stripescan.stripe.simdata import verification_frames
+    from stripescan.training.simdata import verification_frames
 
     rows: list[dict[str, Any]] = []
     for vf in verification_frames(seed=seed):
@@ -197,7 +201,7 @@ inference in `stripescan.stripe.bpnn`, torch only for training.
 
 ## Data
 
-- Simulated frames (`stripescan.stripe.simdata`), as the paper trains on
+- Simulated frames (`stripescan.training.simdata`), as the paper trains on
   real ones: the six material plates and the four scanned parts
   ({', '.join(d['parts'])}), each swept in exposure over the camera's range
   ({d['exposures_per_sweep']} log-spaced steps, until far beyond saturation) at

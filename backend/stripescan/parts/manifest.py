@@ -35,6 +35,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
+from stripescan import resources
 from stripescan.parts.heightfield import grid_from_image, grid_from_mesh
 from stripescan.parts.material import Material, material_from_spec
 from stripescan.parts.shapes import RECIPES
@@ -42,7 +43,8 @@ from stripescan.parts.shapes import RECIPES
 Array = npt.NDArray[np.float64]
 GeometryKind = Literal["analytic", "heightmap", "mesh"]
 
-SAMPLE_PARTS_DIR = Path(__file__).resolve().parents[3] / "sample_parts"
+SAMPLE_PARTS_DIR = resources.parts_dir()
+"""The sample parts shipped with the package: the default ``parts_dir``."""
 _NAME_RE = re.compile(r"^[a-z0-9_]{1,64}$")
 
 
@@ -244,9 +246,9 @@ def read_manifest(path: str | Path) -> Part:
         raise PartError(f"{path.name}: {exc}") from exc
 
 
-def list_parts(directory: Path | None = None) -> list[str]:
-    """Names of the parts in a directory (the bundled sample parts by default)."""
-    directory = directory or SAMPLE_PARTS_DIR
+def list_parts(*, parts_dir: Path | None = None) -> list[str]:
+    """Names of the parts in ``parts_dir`` (the shipped sample parts by default)."""
+    directory = SAMPLE_PARTS_DIR if parts_dir is None else Path(parts_dir)
     return sorted(p.stem for p in directory.glob("*.toml"))
 
 
@@ -255,8 +257,12 @@ def _load_cached(path: str, mtime: float) -> Part:
     return read_manifest(path)
 
 
-def load_part(name_or_path: str | Path, directory: Path | None = None) -> Part:
-    """A part by sample name (``"plate_aluminum"``) or manifest path.
+def load_part(name_or_path: str | Path, *, parts_dir: Path | None = None) -> Part:
+    """A part by name (``"plate_aluminum"``, a manifest in ``parts_dir``) or manifest path.
+
+    Args:
+        name_or_path: a part name, or the path of a ``.toml`` manifest.
+        parts_dir: where named parts are looked up; the shipped sample parts by default.
 
     Raises:
         PartError: unknown name, unreadable file, or a wrong field (named).
@@ -268,9 +274,11 @@ def load_part(name_or_path: str | Path, directory: Path | None = None) -> Part:
         name = str(name_or_path)
         if not _NAME_RE.match(name):
             raise PartError(f"unknown part {name!r}")
-        path = (directory or SAMPLE_PARTS_DIR) / f"{name}.toml"
+        directory = SAMPLE_PARTS_DIR if parts_dir is None else Path(parts_dir)
+        path = directory / f"{name}.toml"
         if not path.is_file():
-            raise PartError(f"unknown part {name!r} (known: {', '.join(list_parts(directory))})")
+            known = ", ".join(list_parts(parts_dir=directory))
+            raise PartError(f"unknown part {name!r} (known: {known})")
     if not path.is_file():
         raise PartError(f"{path}: no such part manifest")
     return _load_cached(str(path.resolve()), path.stat().st_mtime)

@@ -27,8 +27,8 @@ import numpy as np
 from stripescan.control import ControlConfig
 from stripescan.hardware.devices import Rig
 from stripescan.scan.engine import measure_frame
+from stripescan.scan.exposure import find_exposure_ms
 from stripescan.stripe import extract_centers, smoothness
-from stripescan.stripe.simdata import find_exposure_ms
 
 WIDTHS_PX: tuple[float, ...] = (5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 14.0)
 """Target widths of the sweep, px: under-exposed to the paper's band and past it."""

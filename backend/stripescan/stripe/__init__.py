@@ -8,8 +8,10 @@ Pure functions over (H, W) gray images whose stripe runs across the columns:
 - :func:`smoothness`: AVR and RMSE of a centre line about its moving least
   squares fit (Table 2).
 
-Training (torch) lives in :mod:`stripescan.stripe.train` and the simulated data
-sets in :mod:`stripescan.stripe.simdata`; neither is imported here.
+Functions that use the BPNN take ``model=`` (a :class:`BpnnModel` loaded once by
+the caller); without it they use :func:`default_model`, the shipped weights read
+once. Training (torch) and its simulated data sets live in
+:mod:`stripescan.training`, which this package never imports.
 """
 
 from stripescan.stripe.asw import (
@@ -19,7 +21,7 @@ from stripescan.stripe.asw import (
     measure_wide_asw,
     profile_widths,
 )
-from stripescan.stripe.bpnn import BpnnModel, load_model, read_model, save_model
+from stripescan.stripe.bpnn import BpnnModel, default_model, read_model, save_model
 from stripescan.stripe.centers import (
     THETA_W_PX,
     CenterMethod,
@@ -48,7 +50,7 @@ __all__ = [
     "extract_profiles",
     "gaussian_fit",
     "gravity_rows",
-    "load_model",
+    "default_model",
     "measure_asw",
     "measure_wide_asw",
     "mls_fit",

@@ -8,7 +8,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from stripescan.stripe.bpnn import BpnnModel, load_model
+from stripescan.stripe.bpnn import BpnnModel, default_model
 from stripescan.stripe.gaussfit import column_background, gaussian_fit
 from stripescan.stripe.profiles import HALF_WINDOW, THETA_G, Profiles, check_image, extract_profiles
 
@@ -61,13 +61,13 @@ def profile_widths(
         profiles: the frame's effective profiles.
         image: (H, W) the frame they come from (GF reads its background there).
         method: "bpnn" or "gf".
-        model: BPNN weights; the shipped model by default.
+        model: BPNN weights; :func:`~stripescan.stripe.bpnn.default_model` when None.
 
     Returns:
         (V,) float64 widths, px.
     """
     if method == "bpnn":
-        net = model if model is not None else load_model()
+        net = model if model is not None else default_model()
         return net.widths(profiles.windows, peak=profiles.peak_gray).astype(np.float64)
     if method == "gf":
         background = column_background(image, profiles.columns)
@@ -91,7 +91,7 @@ def measure_asw(
         method: "bpnn" (real time) or "gf" (the Gaussian-fit reference).
         interval: sampling interval, px (the paper controls at 10).
         theta_g: minimum peak gray of an effective column, DN.
-        model: BPNN weights; the shipped model by default.
+        model: BPNN weights; :func:`~stripescan.stripe.bpnn.default_model` when None.
 
     Returns:
         The :class:`AswResult`; ``asw`` is None with a ``reason`` when no column

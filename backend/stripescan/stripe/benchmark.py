@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from stripescan.stripe.asw import measure_asw
-from stripescan.stripe.bpnn import BpnnModel, load_model
+from stripescan.stripe.bpnn import BpnnModel, default_model
 from stripescan.stripe.centers import extract_centers
 from stripescan.stripe.profiles import extract_profiles
 
@@ -55,14 +55,14 @@ def run_stripe_benchmarks(
 
     Args:
         repeats: calls per fast figure; the slow ones (GF, Steger) use a twentieth.
-        model: BPNN weights; the shipped model by default.
+        model: BPNN weights; :func:`~stripescan.stripe.bpnn.default_model` when None.
 
     Returns:
         Milliseconds per frame, by name (``*_ms``), the GF / BPNN time ratio at
         interval 1, and the number of effective columns of the frame.
     """
     image = benchmark_frame()
-    net = model if model is not None else load_model()
+    net = model if model is not None else default_model()
     slow = max(3, repeats // 20)
     bpnn_1 = _median_ms(lambda: measure_asw(image, interval=1, model=net), repeats)
     bpnn_10 = _median_ms(lambda: measure_asw(image, interval=10, model=net), repeats)

@@ -16,7 +16,12 @@ widens the fit.
 
 Torch is not imported here: a frame's widths are one (V, 31) @ (31, 13)
 float32 product, a row scaling and two sigmoids. Training lives in
-:mod:`stripescan.stripe.train`.
+:mod:`stripescan.training.train`.
+
+The model is loaded once and passed (``model=``) to the functions that need it;
+:func:`default_model`, the shipped weights read once, is the fallback when none
+is given: a convenience for the CLI, examples and notebooks. The workstation
+reads its model from ``Settings.models_dir`` at start-up.
 """
 
 from __future__ import annotations
@@ -29,14 +34,15 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from stripescan import resources
+
 N_INPUT = 31
 """n: input neurons, the window length; also the output scale (px)."""
 N_HIDDEN = 13
 """m: hidden neurons."""
 
-MODELS_DIR = Path(__file__).resolve().parents[3] / "models"
-"""The repository's ``models/`` directory, where the trained weights ship."""
-DEFAULT_MODEL_PATH = MODELS_DIR / "bpnn.npz"
+MODEL_FILE = "bpnn.npz"
+"""File name of the weights in a models directory."""
 
 
 @dataclass(frozen=True)
@@ -123,13 +129,16 @@ def read_model(path: str | Path) -> BpnnModel:
         )
 
 
-@functools.lru_cache(maxsize=4)
-def _cached_model(path: str, mtime_ns: int) -> BpnnModel:
-    return read_model(path)
+def default_model_path() -> Path:
+    """The shipped weights: ``bpnn.npz`` in the package's models directory."""
+    return resources.models_dir() / MODEL_FILE
 
 
-def load_model(path: str | Path | None = None) -> BpnnModel:
-    """The BPNN from ``path`` (default ``models/bpnn.npz``), cached while the file is unchanged."""
-    p = Path(path) if path is not None else DEFAULT_MODEL_PATH
-    mtime = p.stat().st_mtime_ns if p.is_file() else -1
-    return _cached_model(str(p), mtime)
+@functools.lru_cache(maxsize=1)
+def default_model() -> BpnnModel:
+    """The shipped BPNN, read once per process (the fallback of every ``model=None``).
+
+    Raises:
+        FileNotFoundError: the package ships no model (run ``stripescan train``).
+    """
+    return read_model(default_model_path())

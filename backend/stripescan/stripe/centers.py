@@ -25,7 +25,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from stripescan.stripe.bpnn import BpnnModel, load_model
+from stripescan.stripe.bpnn import BpnnModel, default_model
 from stripescan.stripe.profiles import THETA_G, Profiles, extract_profiles
 
 THETA_W_PX = 25.0
@@ -205,14 +205,14 @@ def extract_centers(
         theta_g: minimum peak gray of an effective column, DN.
         theta_w: maximum width C_v (BPNN) of a column that gives a centre, px.
         interval: sampling interval, px (1: every column).
-        model: BPNN weights for C_v; the shipped model by default.
+        model: BPNN weights for C_v; :func:`~stripescan.stripe.bpnn.default_model` when None.
 
     Returns:
         The :class:`Centers`.
     """
     img = np.asarray(image)
     profiles = extract_profiles(img, theta_g=theta_g, interval=interval)
-    net = model if model is not None else load_model()
+    net = model if model is not None else default_model()
     widths = net.widths(profiles.windows, peak=profiles.peak_gray).astype(np.float64)
     keep = np.flatnonzero(widths <= theta_w)
     columns = profiles.columns[keep]

@@ -140,6 +140,7 @@ class SceneViewer:
             that render WebGL in software; the run's files keep every point.
         max_surface_faces: a larger surface is thinned by vertex clustering for display.
         verbose: let viser print its connection log.
+        parts_dir: where the runs' parts are looked up (the shipped sample parts by default).
     """
 
     def __init__(
@@ -153,6 +154,7 @@ class SceneViewer:
         max_points_shown: int = 200_000,
         max_surface_faces: int = 100_000,
         verbose: bool = False,
+        parts_dir: Path | None = None,
     ) -> None:
         if not 0 <= port <= 65535:
             raise ValueError(f"port: must be within 0..65535, got {port}")
@@ -163,6 +165,7 @@ class SceneViewer:
         if max_points_shown < 1 or max_surface_faces < 1:
             raise ValueError("max_points_shown and max_surface_faces: must be >= 1")
         self.host = host
+        self._parts_dir = parts_dir
         self._requested_port = port
         self._min_interval_s = min_update_interval_s
         self._max_runs = max_runs
@@ -266,7 +269,7 @@ class SceneViewer:
         Raises:
             stripescan.parts.PartError: unknown part.
         """
-        part = load_part(part_name)
+        part = load_part(part_name, parts_dir=self._parts_dir)
         server = self._need_server()
         with self._lock:
             if run_id in self._runs:
@@ -519,7 +522,7 @@ class SceneViewer:
     ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint32]]:
         cached = self._references.get(part_name)
         if cached is None:
-            part = load_part(part_name)
+            part = load_part(part_name, parts_dir=self._parts_dir)
             vertices, faces = grid_mesh(part.height, part.size_mm, cell_mm=REFERENCE_CELL_MM)
             cached = ((vertices * MM).astype(np.float32), faces.astype(np.uint32))
             self._references[part_name] = cached

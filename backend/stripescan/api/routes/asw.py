@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, File, HTTPException, Query, UploadFile, status
 
 from stripescan.api.analysis import measure_upload
-from stripescan.api.deps import SettingsDep, TokenDep
+from stripescan.api.deps import ModelDep, SettingsDep, TokenDep
 from stripescan.api.responses import INVALID, MALFORMED, TOO_LARGE, UNAUTHORIZED, errors
 from stripescan.api.schemas import AswPublic
 from stripescan.imageio import Channel
@@ -28,6 +28,7 @@ def measure_image(
     file: Annotated[UploadFile, File(description="a stripe image: PNG, BMP, JPEG or TIFF")],
     settings: SettingsDep,
     _: TokenDep,
+    model: ModelDep,
     method: WidthMethod = "bpnn",
     interval: Annotated[int, Query(ge=1, le=64)] = 1,
     channel: Channel = "red",
@@ -41,5 +42,5 @@ def measure_image(
             detail=f"file: larger than the {settings.max_upload_bytes} bytes accepted",
         )
     return measure_upload(
-        data, method=method, interval=interval, channel=channel, vertical=vertical
+        data, model=model, method=method, interval=interval, channel=channel, vertical=vertical
     )

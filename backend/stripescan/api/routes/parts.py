@@ -1,4 +1,4 @@
-"""``/api/parts``: the sample parts and their pictures."""
+"""``/api/parts``: the parts of ``Settings.parts_dir`` and their pictures."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ from fastapi import APIRouter
 from fastapi.responses import Response
 
 from stripescan.api import catalog
+from stripescan.api.deps import SettingsDep
 from stripescan.api.responses import INVALID, Responses, errors
 from stripescan.api.schemas import PartPublic, PartsPublic
 
@@ -15,13 +16,13 @@ _NOT_FOUND: Responses = errors({404: "unknown part", 422: INVALID})
 
 
 @router.get("")
-def read_parts() -> PartsPublic:
-    return catalog.read_parts()
+def read_parts(settings: SettingsDep) -> PartsPublic:
+    return catalog.read_parts(parts_dir=settings.parts_dir)
 
 
 @router.get("/{name}", responses=_NOT_FOUND)
-def read_part(name: str) -> PartPublic:
-    return catalog.part_public(catalog.find_part(name))
+def read_part(name: str, settings: SettingsDep) -> PartPublic:
+    return catalog.part_public(catalog.find_part(name, parts_dir=settings.parts_dir))
 
 
 @router.get(
@@ -29,9 +30,10 @@ def read_part(name: str) -> PartPublic:
     response_class=Response,
     responses={200: {"content": {"image/png": {}}}, **_NOT_FOUND},
 )
-def read_part_thumbnail(name: str) -> Response:
+def read_part_thumbnail(name: str, settings: SettingsDep) -> Response:
+    part = catalog.find_part(name, parts_dir=settings.parts_dir)
     return Response(
-        content=catalog.part_thumbnail(catalog.find_part(name)),
+        content=catalog.part_thumbnail(part),
         media_type="image/png",
         headers={"Cache-Control": "max-age=3600"},
     )

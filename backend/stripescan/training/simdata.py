@@ -1,8 +1,8 @@
 """Simulated stripe frames for training and verifying the BPNN (paper sec. 6.1, Fig. 9).
 
-The one module of :mod:`stripescan.stripe` that drives the simulator; it is
-used by ``stripescan train`` and the examples, never by the measuring
-pipeline (``stripescan.stripe`` does not import it).
+It drives the simulator; it is used by ``stripescan train`` and the examples,
+never by the measuring pipeline (no package but ``commands`` imports
+:mod:`stripescan.training`).
 
 - Training: the six material plates and the four scanned parts, each swept in
   exposure from the first effective frame to far beyond saturation, at three
@@ -25,8 +25,8 @@ import numpy as np
 import numpy.typing as npt
 
 from stripescan.hardware import SimulatedRig
-from stripescan.hardware.devices import Rig
 from stripescan.parts import load_part
+from stripescan.scan.exposure import find_exposure_ms
 from stripescan.stripe.asw import measure_asw
 from stripescan.stripe.gaussfit import column_background, gaussian_fit
 from stripescan.stripe.profiles import Profiles, extract_profiles
@@ -284,37 +284,6 @@ class VerificationFrame:
     exposure_ms: float
     stage_mm: float
     image: npt.NDArray[np.uint8]
-
-
-def find_exposure_ms(
-    rig: Rig,
-    stage_mm: float,
-    target_asw_px: float,
-    *,
-    steps: int = 14,
-    min_effective: float = 0.5,
-) -> float:
-    """Exposure giving a GF ASW (interval 10) of ``target_asw_px``, by bisection on log T.
-
-    The ASW grows monotonically with exposure (paper sec. 4) once the stripe
-    is lit along its length, so bisection on the camera's exposure range finds
-    it. Near the threshold it is not monotonic (the first columns to light up
-    are the brightest and widest), so frames with fewer than ``min_effective``
-    of their columns effective count as too dark.
-    """
-    lo, hi = (float(np.log(v)) for v in rig.camera.exposure_limits_ms)
-    for _ in range(steps):
-        mid = 0.5 * (lo + hi)
-        image = rig.capture(exposure_ms=float(np.exp(mid)), stage_mm=stage_mm).image
-        result = measure_asw(image, method="gf", interval=10)
-        asw = result.asw
-        if result.effective_columns < min_effective * result.sampled:
-            asw = None
-        if asw is None or asw < target_asw_px:
-            lo = mid
-        else:
-            hi = mid
-    return float(np.exp(0.5 * (lo + hi)))
 
 
 def verification_frames(*, seed: int = 0) -> list[VerificationFrame]:
