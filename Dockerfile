@@ -16,13 +16,14 @@ WORKDIR /app
 # torch first, pinned, from the CPU wheel index: the package's own pin allows it.
 RUN pip install torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu
 
-COPY pyproject.toml README.md ./
+COPY pyproject.toml setup.py MANIFEST.in README.md ./
 COPY backend ./backend
 COPY frontend ./frontend
 COPY models ./models
 COPY sample_parts ./sample_parts
-# Editable, so the package finds frontend/, models/ and sample_parts/ beside backend/.
-RUN pip install -e .
+# Not editable: the wheel carries frontend/, models/ and sample_parts/ as package data
+# (setup.py), so the source copy is removed once installed.
+RUN pip install . && rm -rf /app/*
 
 RUN useradd --create-home --uid 1000 stripescan \
     && mkdir -p /data && chown stripescan:stripescan /data

@@ -42,11 +42,23 @@ def test_ports_volume_and_environment(service: dict[str, Any]) -> None:
 def test_dockerfile_installs_torch_first_and_serves_on_all_interfaces() -> None:
     text = (REPO / "Dockerfile").read_text()
     assert text.startswith("#") and "FROM python:3.11-slim" in text
-    assert text.index("torch==2.13.0") < text.index("pip install -e .")
+    assert text.index("torch==2.13.0") < text.index("pip install .")
+    assert "pip install -e" not in text  # the wheel carries the UI, model and parts
     assert 'CMD ["stripescan", "serve", "--host", "0.0.0.0"]' in text
     assert "ENV STRIPESCAN_DATA_DIR=/data" in text
     assert "EXPOSE 8000\n" in text and f"EXPOSE {PORT} {VISER_PORT}" not in text
     assert f"http://127.0.0.1:{PORT}/api/health" in text
+
+
+def test_dockerfile_copies_everything_the_build_reads() -> None:
+    """setup.py and MANIFEST.in build the wheel; the three folders become its package data."""
+    text = (REPO / "Dockerfile").read_text()
+    copied = [line.split()[1:-1] for line in text.splitlines() if line.startswith("COPY ")]
+    names = {name for names in copied for name in names}
+    assert {"pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "backend", "frontend",
+            "models", "sample_parts"} <= names
+    setup = (REPO / "setup.py").read_text()
+    assert 'SHIPPED = ("frontend", "models", "sample_parts")' in setup
 
 
 def test_the_healthcheck_command_passes_against_a_live_server(

@@ -49,10 +49,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
-
     from stripescan.training.simdata import MATERIAL_PLATES, TRAINING_PARTS, training_set
-    from stripescan.training.train import train_bpnn
+    from stripescan.training.train import train_bpnn, use_threads
 
     if args.epochs < 1:
         raise UsageError(f"--epochs must be >= 1, got {args.epochs}")
@@ -62,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: not a directory")
     out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(args.threads)
+    torch_version = use_threads(args.threads)
     quiet = getattr(args, "json", False)
 
     def say(text: str) -> None:
@@ -123,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
         "environment": {
             "python": platform.python_version(),
             "numpy": np.__version__,
-            "torch": torch.__version__,
+            "torch": torch_version,
             "threads": args.threads,
         },
     }

@@ -90,6 +90,12 @@ class TrainReport:
     history: list[tuple[int, float]] = field(default_factory=list)
 
 
+def use_threads(threads: int) -> str:
+    """Let torch train on ``threads`` CPU threads; returns torch's version (for the record)."""
+    torch.set_num_threads(threads)
+    return str(torch.__version__)
+
+
 def train_bpnn(
     windows: npt.NDArray[Any],
     widths_px: npt.NDArray[np.float64],
