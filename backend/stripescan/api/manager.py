@@ -49,6 +49,7 @@ from stripescan.scan.compare import comparison_runs
 from stripescan.scan.setpoint import default_stages_mm, find_set_point
 from stripescan.settings import Settings
 from stripescan.store import FINAL, RunRow, RunState, Store
+from stripescan.stripe import BpnnModel
 
 __all__ = ["CRASH_ERROR", "NOT_STARTED_ERROR", "SHUTDOWN_ERROR", "ScanManager", "Viewer",
            "storage_error"]
@@ -66,19 +67,23 @@ class ScanManager:
         settings: the workstation settings (``realtime``, ``preview_fps``, ``rig``).
         viewer: the 3D view, or None.
         rigs: the rig factory (default: the one ``settings.rig`` names).
+        model: the BPNN, loaded once at start-up (None: the shipped weights).
     """
 
     def __init__(self, *, store: Store, bus: EventBus, settings: Settings,
-                 viewer: Viewer | None = None, rigs: RigFactory | None = None) -> None:
+                 viewer: Viewer | None = None, rigs: RigFactory | None = None,
+                 model: BpnnModel | None = None) -> None:
         self.store = store
         self.bus = bus
         self.settings = settings
         self.viewer = viewer
         self.rigs = rigs if rigs is not None else rig_factory(settings.rig)
+        self.model = model
         self.publisher = RunPublisher(store=store, bus=bus, preview_fps=settings.preview_fps,
                                       viewer=viewer)
         self.queue = RunQueue(store=store, publisher=self.publisher, rig_factory=self.rigs,
-                              realtime=settings.realtime, public=self.public)
+                              realtime=settings.realtime, public=self.public, model=model,
+                              parts_dir=settings.parts_dir)
         self._sweeping = threading.Lock()
         """Held while a set-point sweep runs: one at a time, the others are 503."""
 
@@ -223,10 +228,11 @@ class ScanManager:
     # -- acting ---------------------------------------------------------------------------
 
     def _part(self, name: str) -> Part:
-        if name not in list_parts():
-            raise NotFound(f"unknown part {name!r} (known: {', '.join(list_parts())})")
+        known = list_parts(parts_dir=self.settings.parts_dir)
+        if name not in known:
+            raise NotFound(f"unknown part {name!r} (known: {', '.join(known)})")
         try:
-            return catalog.load(name)
+            return catalog.load(name, parts_dir=self.settings.parts_dir)
         except PartError as exc:
             raise InvalidRequest("part", str(exc)) from None
 
@@ -271,9 +277,9 @@ class ScanManager:
         part = self._part(body.part)
         self._check_range(part, body.start_mm, body.stop_mm)
         try:
-            ta, tb = find_ta_tb(body.part, controller=body.controller, seed=body.seed,
+            ta, tb = find_ta_tb(part, controller=body.controller, seed=body.seed,
                                 target_px=body.target_px, band_px=body.band_px,
-                                rig_factory=self.rigs)
+                                rig_factory=self.rigs, model=self.model)
         except RuntimeError as exc:
             raise InvalidRequest("part", str(exc)) from None
         except ValueError as exc:  # the models check band and set point first; a safety net
@@ -301,7 +307,8 @@ class ScanManager:
         if not self._sweeping.acquire(blocking=False):
             raise Unavailable(SWEEP_BUSY)
         try:
-            study = find_set_point(self.rigs(part, body.seed, None), stages, frames=body.frames)
+            study = find_set_point(self.rigs(part, body.seed, None), stages, frames=body.frames,
+                                   model=self.model)
         except ValueError as exc:
             raise InvalidRequest("part", f"{part.name}: {exc}") from None
         finally:

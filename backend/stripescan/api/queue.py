@@ -21,6 +21,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from functools import partial
+from pathlib import Path
 from typing import Any
 
 from stripescan.api import catalog
@@ -28,9 +29,10 @@ from stripescan.api.errors import Unavailable
 from stripescan.api.messages import EndMessage, StateMessage
 from stripescan.api.publisher import LiveRun, RunPublisher
 from stripescan.api.schemas import ScanPublic
-from stripescan.hardware import Faults, Rig, RigFactory
+from stripescan.hardware import Faults, RigFactory
 from stripescan.scan import ScanConfig, ScanResult, run_scan
 from stripescan.store import RunRow, RunState, Store, TransitionError, to_jsonable, utc_now
+from stripescan.stripe import BpnnModel
 
 log = logging.getLogger(__name__)
 
@@ -90,18 +92,23 @@ class RunQueue:
         rig_factory: makes the rig of each run.
         realtime: pace frames at the camera's rate.
         public: the API's view of a stored run (for the state and end messages).
+        model: the BPNN of the scans, loaded once (None: the shipped weights).
+        parts_dir: where the parts are (None: the shipped sample parts).
 
     ``lock`` is held around every status change and its message; a reader that takes
     it (then the publisher's) sees a run and its messages consistently.
     """
 
     def __init__(self, *, store: Store, publisher: RunPublisher, rig_factory: RigFactory,
-                 realtime: bool, public: Callable[[RunRow], ScanPublic]) -> None:
+                 realtime: bool, public: Callable[[RunRow], ScanPublic],
+                 model: BpnnModel | None = None, parts_dir: Path | None = None) -> None:
         self.store = store
         self.publisher = publisher
         self.rig_factory = rig_factory
         self.realtime = realtime
         self._public = public
+        self._model = model
+        self._parts_dir = parts_dir
         self.lock = threading.RLock()
         self._lock = self.lock
         self._queue: queue.Queue[str | None] = queue.Queue()
@@ -263,9 +270,6 @@ class RunQueue:
     def _state_message(self, row: RunRow) -> StateMessage:
         return StateMessage(scan=self._public(row), trace=[])
 
-    def _rig(self, config: ScanConfig, faults: dict[str, Any] | None) -> Rig:
-        return self.rig_factory(catalog.load(config.part), config.seed,
-                                Faults(**faults) if faults else None)
 
     def _scan(self, row: RunRow, active: _Active,
               live: LiveRun) -> tuple[ScanResult | None, _End]:
@@ -273,8 +277,11 @@ class RunQueue:
         result: ScanResult | None = None
         try:
             config = config_from_json(row.config)
+            part = catalog.load(config.part, parts_dir=self._parts_dir)
+            faults = row.config.get("faults")
             result = run_scan(
-                config, rig=self._rig(config, row.config.get("faults")),
+                config, part=part, model=self._model,
+                rig=self.rig_factory(part, config.seed, Faults(**faults) if faults else None),
                 on_frame=partial(self.publisher.frame, live), should_abort=active.abort.is_set,
                 out_dir=self.store.run_dir(row.id), realtime=self.realtime,
                 abort_reason=lambda: SHUTDOWN_ERROR if active.shutdown else None)

@@ -41,6 +41,7 @@ from stripescan.scan.pipeline import (
     process_frame,
 )
 from stripescan.scan.records import FrameEvent, FrameRecord, ScanConfig, ScanResult
+from stripescan.stripe import BpnnModel
 
 __all__ = ["is_corrupt", "measure_frame", "report", "run_scan", "write_json_atomic",
            "write_outputs"]
@@ -72,7 +73,8 @@ class _Run:
 
 
 def run_scan(config: ScanConfig, *, rig: Rig | None = None,
-             rig_factory: RigFactory | None = None, on_frame: FrameCallback | None = None,
+             rig_factory: RigFactory | None = None, part: Part | None = None,
+             model: BpnnModel | None = None, on_frame: FrameCallback | None = None,
              should_abort: Callable[[], bool] | None = None, out_dir: Path | None = None,
              realtime: bool = False,
              abort_reason: Callable[[], str | None] | None = None) -> ScanResult:
@@ -82,6 +84,8 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
         config: the run's settings.
         rig: the sensor and stage; None: ``rig_factory(part, config.seed, None)``.
         rig_factory: makes the rig when none is given (the simulator by default).
+        part: the part, already loaded (None: ``load_part(config.part)``).
+        model: the BPNN, loaded once by the caller (None: the shipped weights).
         on_frame: called after every frame with its :class:`FrameEvent`.
         should_abort: polled before every frame and between surface strips; True
             ends the run as "aborted".
@@ -98,10 +102,10 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
         stripescan.parts.PartError: unknown or broken part (before anything runs).
         ValueError: a scan range outside the part.
     """
-    part = load_part(config.part)
+    part = part if part is not None else load_part(config.part)
     make_rig = rig_factory or simulated_rig
     device = rig if rig is not None else make_rig(part, config.seed, None)
-    run = _start(config, part, device, out_dir)
+    run = _start(config, part, device, out_dir, model)
     abort = should_abort or (lambda: False)
     status, error = _acquire(run, on_frame, abort, realtime)
     reason = abort_reason or (lambda: None)
@@ -110,7 +114,8 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
     return _finish(run, status, error, abort=abort, reason=reason)
 
 
-def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None) -> _Run:
+def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None,
+           model: BpnnModel | None) -> _Run:
     """Everything a run needs before its first frame."""
     cc = ControlConfig(target_px=config.target_px, band_px=config.band_px,
                        exposure_limits_ms=rig.camera.exposure_limits_ms)
@@ -118,7 +123,7 @@ def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None) -> _R
                          max_holds=cc.max_iterations)
     controller = make_controller(config.controller, cc)
     pipeline = PipelineConfig(mode=config.mode, control=cc, asw_method=config.asw_method,
-                              interval=config.interval)
+                              interval=config.interval, model=model)
     return _Run(config=config, part=part, rig=rig, controller=controller, pipeline=pipeline,
                 state=initial_state(controller, config.exposure_ms), motion=motion,
                 recorder=Recorder(out_dir) if out_dir is not None else None)

@@ -26,7 +26,14 @@ from stripescan.control import ControlConfig, Controller, ControlState, Measurem
 from stripescan.geometry import Calibration, triangulate
 from stripescan.hardware.devices import Frame
 from stripescan.scan.records import FrameRecord, Mode
-from stripescan.stripe import THETA_G, WidthMethod, extract_centers, measure_asw, measure_wide_asw
+from stripescan.stripe import (
+    THETA_G,
+    BpnnModel,
+    WidthMethod,
+    extract_centers,
+    measure_asw,
+    measure_wide_asw,
+)
 from stripescan.stripe.smoothness import Smoothness, smoothness
 
 MAX_LIT_FRACTION = 0.5
@@ -54,6 +61,7 @@ class PipelineConfig:
             on every n-th effective frame (0: never).
         triangulate: turn centres into points (False for sweeps that need only
             the image measurements).
+        model: the BPNN, loaded once by the caller (None: the shipped weights).
     """
 
     mode: Mode = "adaptive"
@@ -62,6 +70,7 @@ class PipelineConfig:
     interval: int = 10
     smooth_every: int = 4
     triangulate: bool = True
+    model: BpnnModel | None = None
 
 
 @dataclass(frozen=True)
@@ -117,7 +126,7 @@ def initial_state(controller: Controller, exposure_ms: float) -> PipelineState:
 
 def measure_frame(image: npt.NDArray[np.uint8], exposure_ms: float, *, config: ControlConfig,
                   method: WidthMethod = "bpnn", interval: int = 10,
-                  wide: bool = True) -> Measurement:
+                  wide: bool = True, model: BpnnModel | None = None) -> Measurement:
     """What the controller learns from one frame.
 
     The ASW at the sampling interval (BPNN by default), the share of the lit
@@ -125,9 +134,9 @@ def measure_frame(image: npt.NDArray[np.uint8], exposure_ms: float, *, config: C
     controller would call the frame "bright" (its ASW above theta_w), the ASW on
     a window wide enough for the whole stripe
     (:func:`stripescan.stripe.measure_wide_asw`, a few ms). Pass
-    ``wide=controller.uses_wide_asw``.
+    ``wide=controller.uses_wide_asw``. ``model``: the BPNN (None: the shipped one).
     """
-    asw = measure_asw(image, method=method, interval=interval).asw
+    asw = measure_asw(image, method=method, interval=interval, model=model).asw
     peaks = image.max(axis=0)[::interval]
     lit = peaks >= THETA_G
     sat = float(np.mean(peaks[lit] >= 255)) if lit.any() else 0.0
@@ -171,7 +180,7 @@ def process_frame(frame: Frame, state: PipelineState, *, controller: Controller,
     use = in_band if config.mode == "adaptive" else asw_px is not None
     cols, rows, points, smooth = _NO_COLUMNS, _NO_ROWS, _NO_POINTS, None
     if use:
-        cols, rows, points = _centres(frame, calibration, config.triangulate)
+        cols, rows, points = _centres(frame, calibration, config)
         every = config.smooth_every
         if every and cols.size >= 10 and state.index % every == 0:
             s = smoothness(cols, rows)
@@ -198,19 +207,19 @@ def _measure(frame: Frame, state: PipelineState, controller: Controller, config:
     adaptive = config.mode == "adaptive"
     m = measure_frame(frame.image, frame.exposure_ms, config=config.control,
                       method=config.asw_method, interval=config.interval,
-                      wide=adaptive and controller.uses_wide_asw)
+                      wide=adaptive and controller.uses_wide_asw, model=config.model)
     if not adaptive:
         return m, m.asw_px, state.control, state.exposure_ms
     control_state, next_ms = controller.step(state.control, m)
     return m, m.asw_px, control_state, next_ms
 
 
-def _centres(frame: Frame, calibration: Calibration, to_points: bool,
+def _centres(frame: Frame, calibration: Calibration, config: PipelineConfig,
              ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Centres of an effective frame and their finite points (columns, rows, points)."""
-    centers = extract_centers(frame.image)
+    centers = extract_centers(frame.image, model=config.model)
     cols, rows = centers.columns, centers.rows
-    if not to_points or not cols.size:
+    if not config.triangulate or not cols.size:
         return cols, rows, _NO_POINTS
     points = triangulate(cols, rows, calibration, frame.stage_mm)
     keep = np.all(np.isfinite(points), axis=1)

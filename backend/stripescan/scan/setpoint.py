@@ -26,8 +26,9 @@ import numpy as np
 
 from stripescan.control import ControlConfig, make_controller
 from stripescan.hardware.devices import Rig
+from stripescan.scan.exposure import find_exposure_ms
 from stripescan.scan.pipeline import PipelineConfig, initial_state, process_frame
-from stripescan.stripe.simdata import find_exposure_ms
+from stripescan.stripe import BpnnModel
 
 WIDTHS_PX: tuple[float, ...] = (5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 14.0)
 """Target widths of the sweep, px: under-exposed to the paper's band and past it."""
@@ -87,7 +88,8 @@ def default_stages_mm(scan_range_mm: tuple[float, float]) -> list[float]:
 
 
 def find_set_point(rig: Rig, stages_mm: Sequence[float], *,
-                   widths_px: Sequence[float] = WIDTHS_PX, frames: int = 4) -> SetPointStudy:
+                   widths_px: Sequence[float] = WIDTHS_PX, frames: int = 4,
+                   model: BpnnModel | None = None) -> SetPointStudy:
     """Sweep the stripe width on ``stages_mm`` and pick the smoothest (see the module doc).
 
     Raises:
@@ -99,7 +101,7 @@ def find_set_point(rig: Rig, stages_mm: Sequence[float], *,
         raise ValueError("find_set_point needs at least one profile")
     if frames < 2 or len(widths_px) < 3:
         raise ValueError(f"need at least 2 frames and 3 widths, got {frames} and {len(widths_px)}")
-    found = (_sweep_width(rig, stages, float(w), frames) for w in widths_px)
+    found = (_sweep_width(rig, stages, float(w), frames, model) for w in widths_px)
     rows = [row for row in found if row is not None]
     if not rows:
         raise ValueError("no stripe width gave a measurable centre line on these profiles")
@@ -114,14 +116,14 @@ def find_set_point(rig: Rig, stages_mm: Sequence[float], *,
 
 
 def _sweep_width(rig: Rig, stages: tuple[float, ...], target_px: float,
-                 frames: int) -> SetPointRow | None:
+                 frames: int, model: BpnnModel | None) -> SetPointRow | None:
     """The sweep's row at one target width (None: fewer than two measurable frames).
 
     Each frame goes through the frame pipeline as a fixed-exposure frame: its ASW,
     saturated share, centres and their smoothness on every frame."""
     config = PipelineConfig(mode="fixed",
                             control=ControlConfig(exposure_limits_ms=rig.camera.exposure_limits_ms),
-                            smooth_every=1, triangulate=False)
+                            smooth_every=1, triangulate=False, model=model)
     controller = make_controller("linear", config.control)
     kept: list[tuple[float, float, float, float, int, float]] = []
     for stage in stages:

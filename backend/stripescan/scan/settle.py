@@ -8,13 +8,15 @@ import numpy as np
 from stripescan.control import DEFAULT_BAND_PX, DEFAULT_TARGET_PX, ControlConfig, make_controller
 from stripescan.hardware.devices import Rig
 from stripescan.hardware.factory import RigFactory, simulated_rig
-from stripescan.parts import load_part
+from stripescan.parts import Part, load_part
 from stripescan.scan.pipeline import PipelineConfig, initial_state, process_frame
+from stripescan.stripe import BpnnModel
 
 
 def settle_exposure(rig: Rig, stage_mm: float, *, start_ms: float = 2.0,
                     controller: str = "linear", max_frames: int = 12,
-                    config: ControlConfig | None = None) -> float | None:
+                    config: ControlConfig | None = None,
+                    model: BpnnModel | None = None) -> float | None:
     """Iterate the controller on one profile until its ASW is in band.
 
     Returns:
@@ -22,7 +24,8 @@ def settle_exposure(rig: Rig, stage_mm: float, *, start_ms: float = 2.0,
     """
     cc = config or ControlConfig(exposure_limits_ms=rig.camera.exposure_limits_ms)
     ctrl = make_controller(controller, cc)
-    pipeline = PipelineConfig(mode="adaptive", control=cc, smooth_every=0, triangulate=False)
+    pipeline = PipelineConfig(mode="adaptive", control=cc, smooth_every=0, triangulate=False,
+                              model=model)
     state = initial_state(ctrl, start_ms)
     for _ in range(max_frames):
         frame = rig.capture(state.exposure_ms, stage_mm)
@@ -33,25 +36,27 @@ def settle_exposure(rig: Rig, stage_mm: float, *, start_ms: float = 2.0,
     return None
 
 
-def find_ta_tb(part_name: str, *, controller: str = "linear", seed: int = 0,
+def find_ta_tb(part_name: str | Part, *, controller: str = "linear", seed: int = 0,
                profiles: int = 9, target_px: float = DEFAULT_TARGET_PX,
                band_px: tuple[float, float] = DEFAULT_BAND_PX,
-               rig_factory: RigFactory | None = None) -> tuple[float, float]:
+               rig_factory: RigFactory | None = None,
+               model: BpnnModel | None = None) -> tuple[float, float]:
     """Ta (most reflective profile: shortest settled exposure) and Tb (least
     reflective: longest), from ``profiles`` positions spread over the scan range,
-    settled to ``band_px`` around ``target_px``, on a rig of ``rig_factory``.
+    settled to ``band_px`` around ``target_px``, on a rig of ``rig_factory``
+    (``part_name``: a part's name or manifest path, or the loaded part).
 
     Raises:
         RuntimeError: the band was reached on no profile.
     """
-    part = load_part(part_name)
+    part = part_name if isinstance(part_name, Part) else load_part(part_name)
     rig = (rig_factory or simulated_rig)(part, seed, None)
     cc = ControlConfig(target_px=target_px, band_px=band_px,
                        exposure_limits_ms=rig.camera.exposure_limits_ms)
     lo, hi = part.scan_range_mm
-    settled = [settle_exposure(rig, float(y), controller=controller, config=cc)
+    settled = [settle_exposure(rig, float(y), controller=controller, config=cc, model=model)
                for y in np.linspace(lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo), profiles)]
     found = [t for t in settled if t is not None]
     if not found:
-        raise RuntimeError(f"{part_name}: adaptive control reached the band on no profile")
+        raise RuntimeError(f"{part.name}: adaptive control reached the band on no profile")
     return float(min(found)), float(max(found))
