@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from stripescan.hardware import SimulatedRig
+from stripescan.hardware import simulated_rig
 from stripescan.parts import load_part
 from stripescan.scan.exposure import find_exposure_ms
 from stripescan.stripe.asw import measure_asw
@@ -120,7 +120,7 @@ def training_frames(
     """
     for k, name in enumerate(parts):
         part = load_part(name)
-        rig = SimulatedRig(part, seed=seed + 1000 * k)
+        rig = simulated_rig(part, seed + 1000 * k)
         lo, hi = rig.camera.exposure_limits_ms
         start, stop = part.scan_range_mm
         positions = np.linspace(start, stop, stages + 2)[1:-1]
@@ -293,7 +293,7 @@ def verification_frames(*, seed: int = 0) -> list[VerificationFrame]:
         part = load_part(stripe.part)
         start, stop = part.scan_range_mm
         stage_mm = 0.5 * (start + stop)
-        rig = SimulatedRig(part, seed=seed + 7 + k)
+        rig = simulated_rig(part, seed + 7 + k)
         exposure_ms = find_exposure_ms(rig, stage_mm, stripe.target_asw_px)
         image = rig.capture(exposure_ms=exposure_ms, stage_mm=stage_mm).image
         out.append(VerificationFrame(stripe, exposure_ms, stage_mm, np.asarray(image)))
