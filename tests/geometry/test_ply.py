@@ -35,7 +35,7 @@ def test_points_round_trip_plyfile(tmp_path: Path, cloud, binary: bool) -> None:
                             comments=("stripescan test",))
     ply = plyfile.PlyData.read(str(path))
     assert ply.text is (not binary)
-    assert ply.comments == ["stripescan test"]
+    assert ply.comments == ["units mm", "stripescan test"]
     v = ply["vertex"]
     assert v.count == len(points)
     assert [p.name for p in v.properties] == ["x", "y", "z", *props]

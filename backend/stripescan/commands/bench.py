@@ -81,7 +81,7 @@ def run_benchmarks(frames: int, repeats: int) -> dict[str, float]:
     out["scan_total_s"] = dt
     # The 3D view's growing surface: one strip, triangulated on the viewer's thread
     # (27 profiles: a strip at the camera's 54 fps; 80: the most one strip takes).
-    from stripescan.viewer import live_grid_mm, strip_surface
+    from stripescan.geometry import live_grid_mm, strip_surface
 
     frame_of = result.point_props["frame"]
     order = np.argsort(frame_of, kind="stable")

@@ -12,7 +12,7 @@ cells over the scanned rectangle.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -39,7 +39,9 @@ class Surface:
             faces around each vertex, +z side.
         face_normals: (M, 3) float64 unit face normals, +z side.
         point_index: (N,) int64 index of each vertex in the points given to
-            :func:`delaunay_surface`, to carry per-point properties over.
+            the function that built the surface (:func:`delaunay_surface`,
+            :func:`~stripescan.geometry.strips.profile_surface`), to carry per-point
+            properties over.
         max_edge_mm: the longest edge a kept triangle may have, mm (NaN when no
             triangulation was possible).
     """
@@ -141,7 +143,36 @@ def delaunay_surface(
     if not max_edge_mm > 0:
         raise ValueError(f"the edge limit must be positive, got {max_edge_mm} mm")
 
-    # Orient every triangle counter-clockwise in (x, y): its normal then points to +z.
+    surface = surface_from_triangles(xyz, simplices, max_edge_mm=float(max_edge_mm),
+                                     edge_check=edge_check)
+    return replace(surface, point_index=finite[surface.point_index].astype(np.int64))
+
+
+def surface_from_triangles(
+    points: FloatArray,
+    triangles: IndexArray,
+    *,
+    max_edge_mm: float,
+    edge_check: EdgeCheck = "2d",
+) -> Surface:
+    """The surface of candidate triangles, with the edge rule of :func:`delaunay_surface`.
+
+    Every triangle is oriented counter-clockwise seen from +z; one with an edge longer
+    than ``max_edge_mm`` (in the scan plane, or in space with ``edge_check="3d"``) or
+    with no area is dropped.
+
+    Args:
+        points: (N, 3) finite points, part frame, mm.
+        triangles: (M, 3) int64 indices into ``points``.
+        max_edge_mm: the longest edge a kept triangle may have, mm.
+        edge_check: measure edges in the scan plane ("2d") or in space ("3d").
+
+    Returns:
+        The kept triangles; ``point_index`` indexes ``points``.
+    """
+    xyz = points
+    xy = xyz[:, :2]
+    simplices = np.array(triangles, dtype=np.int64).reshape(-1, 3)
     a, b, c = (xy[simplices[:, k]] for k in range(3))
     area2 = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
     flip = area2 < 0
@@ -172,7 +203,7 @@ def delaunay_surface(
         faces=faces,
         vertex_normals=vertex_normals,
         face_normals=face_normals,
-        point_index=finite[used].astype(np.int64),
+        point_index=used.astype(np.int64),
         max_edge_mm=float(max_edge_mm),
     )
 

@@ -25,7 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from stripescan.control import ControlConfig, Measurement, classify, make_controller
-from stripescan.geometry import delaunay_surface, triangulate, write_ply_mesh, write_ply_points
+from stripescan.geometry import final_surface, triangulate, write_ply_mesh, write_ply_points
 from stripescan.geometry.surface import Surface
 from stripescan.hardware.devices import DeviceError, Rig
 from stripescan.hardware.rig import SimulatedRig
@@ -303,7 +303,8 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None, on_frame: FrameCallb
     surface: Surface | None = None
     try:
         spacing = config.speed_mm_s / fps if continuous and config.speed_mm_s else step
-        surface = delaunay_surface(points, step_y_mm=spacing) if len(points) >= 3 else None
+        surface = (final_surface(points, pprops["frame"], step_y_mm=spacing)
+                   if len(points) >= 3 else None)
     except (ValueError, MemoryError) as exc:  # a degenerate cloud gives no surface
         error = error or f"surface: {exc}"
     scanned = (start, min(stop, max((r.stage_mm for r in records), default=start)))
@@ -357,7 +358,7 @@ def write_outputs(result: ScanResult, out_dir: Path, *, surface: Surface | None 
                      binary=binary)
     surface = surface if surface is not None else result.surface
     if surface is None and len(result.points) >= 3:
-        surface = delaunay_surface(result.points)
+        surface = final_surface(result.points, result.point_props["frame"])
     if surface is not None:
         write_ply_mesh(paths["mesh.ply"], surface.vertices, surface.faces,
                        normals=surface.vertex_normals, binary=binary)

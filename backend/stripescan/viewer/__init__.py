@@ -15,7 +15,6 @@ This is the only module that imports viser. Use::
 """
 
 from stripescan.viewer._colors import height_colors, run_color, width_colors
-from stripescan.viewer._reference import cluster_mesh, grid_mesh
 from stripescan.viewer._scene_viewer import (
     CHUNK_POINTS,
     MM,
@@ -24,8 +23,6 @@ from stripescan.viewer._scene_viewer import (
     Layout,
     SceneViewer,
     client_index_path,
-    live_grid_mm,
-    strip_surface,
 )
 
 __all__ = [
@@ -36,11 +33,7 @@ __all__ = [
     "Layout",
     "SceneViewer",
     "client_index_path",
-    "cluster_mesh",
-    "grid_mesh",
     "height_colors",
-    "live_grid_mm",
     "run_color",
-    "strip_surface",
     "width_colors",
 ]

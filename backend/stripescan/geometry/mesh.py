@@ -1,11 +1,19 @@
-"""The part's true surface as a coarse triangle mesh (the view's reference)."""
+"""Meshes the 3D view draws: the part's true surface, a thinned mesh, growing strips.
+
+Pure functions over arrays (no viewer here): :func:`grid_mesh` triangulates the
+part's height function (the view's reference), :func:`cluster_mesh` thins a large
+surface for display, and :func:`strip_surface` triangulates one strip of the surface
+that grows during a run, on the grid :func:`live_grid_mm` sets for a face budget.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
+
+from stripescan.geometry.surface import delaunay_surface
 
 HeightFn = Callable[[npt.NDArray[np.float64], npt.NDArray[np.float64]], npt.ArrayLike]
 
@@ -94,3 +102,37 @@ def cluster_mesh(
     # Keep the first of faces with the same corners (in any order), in their own order.
     _, first = np.unique(np.sort(g, axis=1), axis=0, return_index=True)
     return new_vertices, g[np.sort(first)]
+
+
+def live_grid_mm(size_mm: tuple[float, float], max_faces: int = 100_000) -> float:
+    """The grid of the growing surface on a part of this footprint (mm): coarse enough
+    that strips over the whole part hold at most ``max_faces`` (2 faces a cell)."""
+    return float(np.sqrt(2.0 * size_mm[0] * size_mm[1] / max_faces))
+
+
+def strip_surface(
+    profiles: Sequence[npt.NDArray[np.float64]], grid_mm: float
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]] | None:
+    """One strip of the growing surface: the profiles (mm) thinned to an even grid of at
+    least ``grid_mm`` and at least the profile step, triangulated with the edge rule of
+    mesh.ply (three grid steps). The first and last profiles are always kept: they are
+    shared with the neighbouring strips. None: nothing to draw."""
+    y = np.array([float(np.median(p[:, 1])) for p in profiles])
+    gaps = np.abs(np.diff(y))
+    step_y = float(np.median(gaps[gaps > 0])) if np.any(gaps > 0) else grid_mm
+    along = [np.abs(np.diff(p[:, 0])) for p in profiles if len(p) > 1]
+    dx = float(np.median(np.concatenate(along))) if along else grid_mm
+    dx = dx if dx > 0 else grid_mm
+    grid = max(grid_mm, step_y, dx)
+    # Evenly spaced profiles from the first to the last, about one grid step apart.
+    rows = max(1, round(abs(y[-1] - y[0]) / grid))
+    keep = np.unique(np.round(np.linspace(0, len(profiles) - 1, rows + 1)).astype(int))
+    # The nominal spacing (profiles kept x the step): a gap of missing profiles (invalid
+    # frames) must not widen the edge limit and get bridged.
+    spacing_y = float(np.max(np.diff(keep))) * step_y if len(keep) > 1 else step_y
+    stride = max(1, round(grid / dx))
+    points = np.concatenate([profiles[i][::stride] for i in keep])
+    surface = delaunay_surface(points, step_x_mm=dx * stride, step_y_mm=max(spacing_y, step_y))
+    if not len(surface.faces):
+        return None
+    return surface.vertices, surface.faces
