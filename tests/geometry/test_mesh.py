@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stripescan.geometry import cluster_mesh, grid_mesh
+from stripescan.geometry import cluster_mesh, grid_mesh, live_grid_mm, strip_surface
 from stripescan.parts import load_part
 
 
@@ -72,3 +72,20 @@ def test_cluster_mesh_with_cells_finer_than_the_mesh_changes_nothing() -> None:
 def test_cluster_mesh_refuses_a_bad_cell() -> None:
     with pytest.raises(ValueError, match="cell_mm: must be > 0"):
         cluster_mesh(np.zeros((3, 3)), np.array([[0, 1, 2]]), cell_mm=-1.0)
+
+
+def test_strip_surface_thins_to_its_grid_and_leaves_a_gap_of_profiles_open() -> None:
+    # Profiles 0.1 mm apart with 0.1 mm between points; those from 8 to 10 mm missing.
+    ys = [y for y in np.round(np.arange(0.0, 20.01, 0.1), 6) if not 8.0 < y < 10.0]
+    profiles = [np.c_[np.linspace(0.0, 40.0, 401), np.full(401, y), np.zeros(401)] for y in ys]
+    strip = strip_surface(profiles, grid_mm=0.5)
+    assert strip is not None
+    vertices, faces = strip
+    # Thinned to the 0.5 mm grid both ways: 81 points a kept profile.
+    assert len(np.unique(vertices[:, 0])) == 81
+    assert 0.45 <= np.median(np.diff(np.unique(vertices[:, 1]))) <= 0.55
+    y = vertices[faces][:, :, 1]
+    assert not ((y.min(axis=1) < 8.0) & (y.max(axis=1) > 10.0)).any()
+    assert y.min() == 0.0 and y.max() == 20.0  # the end profiles are kept (shared)
+    assert strip_surface(profiles[:1], grid_mm=0.5) is None
+    assert live_grid_mm((100.0, 50.0), max_faces=10_000) == pytest.approx(1.0)
