@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from stripescan.parts import PartError, load_part
-from stripescan.viewer import CHUNK_POINTS, SIDE_BY_SIDE_GAP_MM, SceneViewer
+from stripescan.viewer import CHUNK_POINTS, SIDE_BY_SIDE_GAP_MM, SceneViewer, width_colors
 
 
 def _free_port() -> int:
@@ -372,3 +372,38 @@ def test_missing_profiles_leave_a_gap_in_the_growing_surface(viewer: SceneViewer
     _, centroid = _triangle_areas_and_centroids(vertices, faces)
     assert not ((centroid[:, 1] > 11.85) & (centroid[:, 1] < 13.35)).any()
     assert (centroid[:, 1] < 11.8).any() and (centroid[:, 1] > 13.4).any()
+
+
+def test_a_run_is_coloured_and_labelled_by_its_own_band(viewer: SceneViewer) -> None:
+    """Band (5.6, 8.4), the set point `stripescan setpoint` finds for this sensor: 8.0 px
+    lies inside it and 9.0 px above it (a point the default 8-12 band calls in band)."""
+    band = (5.6, 8.4)
+    viewer.begin_run("r", "r", "plate_matt_ceramic", band_px=band)
+    assert viewer.stats()["runs"]["r"]["band_px"] == band
+    inside, above = 8.0, 9.0
+    assert band[0] <= inside <= band[1] and above > band[1]  # the classification, from the band
+    viewer.add_points("r", np.c_[[0.0, 1.0], [10.0, 10.0], [4.0, 4.0]], [inside, above])
+    viewer.end_run("r")
+    viewer._color_dropdown.value = "Stripe width (ASW)"  # the panel's own widget
+    sent = np.asarray(viewer._runs["r"].cloud_nodes[0].colors)
+    assert np.array_equal(sent, width_colors([inside, above], band_px=band))
+    # In band the colour map is green-dominant, above the band it is not (and the
+    # default band would have called both in band).
+    in_rgb, out_rgb = sent
+    assert in_rgb[1] > max(in_rgb[0], in_rgb[2]) and out_rgb[1] <= out_rgb[0]
+    assert not np.array_equal(sent, width_colors([inside, above]))
+    legend = viewer._legend.content
+    assert "in band 5.6-8.4 px" in legend and "narrow &lt; 5.6 px" in legend
+    assert "wide &gt; 8.4 px" in legend and "8-12" not in legend
+
+
+def test_the_legend_gives_each_shown_band(viewer: SceneViewer) -> None:
+    viewer.begin_run("a", "paper band", "plate_matt_ceramic")
+    viewer.begin_run("b", "own band", "plate_matt_ceramic", band_px=(5.6, 8.4))
+    viewer._color_dropdown.value = "Stripe width (ASW)"
+    viewer.show_runs(["a", "b"], "side_by_side")
+    legend = viewer._legend.content
+    assert "paper band:<br>" in legend and "in band 8-12 px" in legend
+    assert "own band:<br>" in legend and "in band 5.6-8.4 px" in legend
+    with pytest.raises(ValueError, match=r"band_px: must be \(lo, hi\) with lo < hi"):
+        viewer.begin_run("c", "c", "plate_matt_ceramic", band_px=(9.0, 8.0))

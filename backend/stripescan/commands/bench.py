@@ -19,6 +19,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frames", type=int, default=500, help="frames of the headless scan")
     p.add_argument("--repeats", type=int, default=200, help="repeats of the fast timings")
     p.add_argument("--out", type=Path, default=None, help="write a markdown table here")
+    p.add_argument("--surface-only", action="store_true",
+                   help="only the headless scan and its final surface (strips vs Delaunay)")
 
 
 def _time(fn: Any, repeats: int) -> float:
@@ -32,12 +34,19 @@ def _time(fn: Any, repeats: int) -> float:
     return min(best) * 1e3
 
 
-def run_benchmarks(frames: int, repeats: int) -> dict[str, float]:
+def run_benchmarks(frames: int, repeats: int, *, surface_only: bool = False) -> dict[str, float]:
+    """Every timing by name (ms unless the name says otherwise)."""
+    out: dict[str, float] = {} if surface_only else _frame_benchmarks(repeats)
+    out.update(_scan_benchmarks(frames, surface_only=surface_only))
+    return out
+
+
+def _frame_benchmarks(repeats: int) -> dict[str, float]:
     from stripescan.control import ControlConfig, make_controller
     from stripescan.geometry import triangulate
     from stripescan.hardware import SimulatedRig
     from stripescan.parts import load_part
-    from stripescan.scan import ScanConfig, measure_frame, run_scan
+    from stripescan.scan import measure_frame
     from stripescan.stripe import extract_centers
     from stripescan.stripe.benchmark import run_stripe_benchmarks
 
@@ -64,6 +73,13 @@ def run_benchmarks(frames: int, repeats: int) -> dict[str, float]:
     out["bright_frame_measurement_ms"] = _time(
         lambda: measure_frame(bright.image, bright.exposure_ms, config=ctrl.config, wide=True),
         max(repeats // 10, 10))
+    return out
+
+
+def _scan_benchmarks(frames: int, *, surface_only: bool) -> dict[str, float]:
+    from stripescan.parts import load_part
+    from stripescan.scan import ScanConfig, run_scan
+
     part = load_part("plate_matt_ceramic")
     lo = part.scan_range_mm[0]
     cfg = ScanConfig(part="plate_matt_ceramic", mode="adaptive", exposure_ms=2.5,
@@ -71,18 +87,49 @@ def run_benchmarks(frames: int, repeats: int) -> dict[str, float]:
     t = time.perf_counter()
     result = run_scan(cfg)
     dt = time.perf_counter() - t
+    out: dict[str, float] = {}
     out["scan_frames"] = float(len(result.records))
     out["scan_points"] = float(result.points.shape[0])
     # The scan's frame rate: capture (rendering) + ASW + control + centres +
     # triangulation + frames.csv, frame after frame.
     out["scan_fps"] = float(result.metrics["loop_fps"])
-    # After the last frame: the Delaunay surface of all points, metrics, files.
+    # After the last frame: the final surface of all points, metrics, files.
     out["scan_surface_s"] = float(result.metrics["surface_s"])
     out["scan_total_s"] = dt
-    # The 3D view's growing surface: one strip, triangulated on the viewer's thread
-    # (27 profiles: a strip at the camera's 54 fps; 80: the most one strip takes).
+    out.update(_final_surface_benchmarks(result, part, step_mm=0.1))
+    if not surface_only:
+        out.update(_live_strip_benchmarks(result, part))
+    return out
+
+
+def _final_surface_benchmarks(result: Any, part: Any, *, step_mm: float) -> dict[str, float]:
+    """The final surface of the scan's points by profiles and by one Delaunay of the
+    whole cloud, on the same points: seconds and coverage (as the run's metrics)."""
+    from stripescan.geometry import coverage, final_surface
+
+    out: dict[str, float] = {}
+    frame_of = result.point_props["frame"]
+    x_range = (-part.size_mm[0] / 2, part.size_mm[0] / 2)
+    stages = [r.stage_mm for r in result.records]
+    y_range = (min(stages), max(stages))
+    for method in ("strips", "delaunay"):
+        t = time.perf_counter()
+        surface = final_surface(result.points, frame_of, step_y_mm=step_mm, method=method)
+        out[f"final_surface_s[{method}]"] = time.perf_counter() - t
+        out[f"final_surface_faces[{method}]"] = float(surface.n_faces)
+        out[f"final_surface_coverage_pct[{method}]"] = 100.0 * coverage(
+            surface, x_range, y_range, 0.5)
+    out["final_surface_speedup"] = (out["final_surface_s[delaunay]"]
+                                    / out["final_surface_s[strips]"])
+    return out
+
+
+def _live_strip_benchmarks(result: Any, part: Any) -> dict[str, float]:
+    """The 3D view's growing surface: one strip, triangulated on the viewer's thread
+    (27 profiles: a strip at the camera's 54 fps; 80: the most one strip takes)."""
     from stripescan.geometry import live_grid_mm, strip_surface
 
+    out: dict[str, float] = {}
     frame_of = result.point_props["frame"]
     order = np.argsort(frame_of, kind="stable")
     cuts = np.flatnonzero(np.diff(frame_of[order])) + 1
@@ -98,7 +145,7 @@ def run_benchmarks(frames: int, repeats: int) -> dict[str, float]:
 def run(args: argparse.Namespace) -> int:
     if args.frames < 10 or args.repeats < 1:
         raise UsageError("--frames must be at least 10 and --repeats at least 1")
-    res = run_benchmarks(args.frames, args.repeats)
+    res = run_benchmarks(args.frames, args.repeats, surface_only=args.surface_only)
     lines = ["| benchmark | value |", "| --- | --- |"]
     lines += [f"| {k} | {v:.4g} |" for k, v in res.items()]
     head = (f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "

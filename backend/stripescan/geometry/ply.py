@@ -25,7 +25,7 @@ import os
 import tempfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -368,7 +368,7 @@ class PlyPointAppender:
         blob = (header + "\n").encode("ascii")
         self._count_offset = len(header[:at].encode("ascii"))
         self._data_offset = len(blob)
-        _atomic_write(self.path, lambda f: f.write(blob))
+        _atomic_write(self.path, lambda f: _write_all(f, blob))
         self._fd: int | None = os.open(self.path, os.O_RDWR)
         self._written = 0
         self._count = 0
@@ -463,8 +463,12 @@ def _appender_dtype(properties: Mapping[str, npt.DTypeLike],
     return np.dtype(fields)
 
 
+def _write_all(f: IO[bytes], data: bytes) -> None:
+    f.write(data)
+
+
 def _fitted(name: str, values: npt.NDArray[np.generic],
-            target: np.dtype[np.generic]) -> npt.NDArray[np.generic]:
+            target: np.dtype[Any]) -> npt.NDArray[np.generic]:
     """Values cast to a declared type; ValueError when they would change."""
     if target.kind in "iu":
         if values.dtype.kind not in "iu":

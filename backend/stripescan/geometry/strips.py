@@ -66,7 +66,7 @@ def profile_surface(
     """
     pts, prof = _checked(points, profile_index, max_edge_factor, edge_check)
     finite = np.flatnonzero(np.isfinite(pts).all(axis=1))
-    order = finite[np.lexsort((pts[finite, 0], prof[finite]))]
+    order = finite[_grouped_order(prof[finite], pts[finite, 0])]
     if len(order) < 3:
         return Surface.empty()
     xyz = pts[order]
@@ -141,7 +141,10 @@ def zipper_triangles(x_mm: FloatArray, starts: IndexArray) -> IndexArray:
     point = np.r_[lower, upper]
     pair = np.r_[rank[lower], rank[upper] - 1]
     side = np.r_[np.zeros(len(lower), np.int8), np.ones(len(upper), np.int8)]
-    merged = np.lexsort((side, x_mm[point], pair))
+    # Stable: on equal x the lower profile's point comes first. The keys are two
+    # sorted runs (the lower sides, then the upper ones), which a stable sort merges
+    # in linear time.
+    merged = _grouped_order(pair, x_mm[point])
     point, pair, side = point[merged], pair[merged], side[merged]
     k = np.arange(len(point))
     group_start = np.r_[0, np.flatnonzero(np.diff(pair)) + 1]
@@ -156,6 +159,17 @@ def zipper_triangles(x_mm: FloatArray, starts: IndexArray) -> IndexArray:
     other = np.where(other_last >= first, other_last, other_next)
     make = own_prev >= first
     return np.stack([point[own_prev[make]], point[k[make]], point[other[make]]], axis=1)
+
+
+def _grouped_order(group: npt.NDArray[np.int64], x_mm: FloatArray) -> IndexArray:
+    """Indices that sort by group, then by x (stable): one key, so input that is
+    sorted already, or a few sorted runs of it, sorts in linear time."""
+    if not len(group):
+        return np.zeros(0, dtype=np.int64)
+    x0 = float(x_mm.min())
+    span = float(x_mm.max()) - x0 + 1.0
+    key = (group - group.min()).astype(np.float64) * span + (x_mm - x0)
+    return np.argsort(key, kind="stable").astype(np.int64)
 
 
 def _checked(

@@ -170,36 +170,33 @@ def surface_from_triangles(
     Returns:
         The kept triangles; ``point_index`` indexes ``points``.
     """
-    xyz = points
-    xy = xyz[:, :2]
     simplices = np.array(triangles, dtype=np.int64).reshape(-1, 3)
-    a, b, c = (xy[simplices[:, k]] for k in range(3))
-    area2 = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-    flip = area2 < 0
-    simplices[flip] = simplices[flip][:, [0, 2, 1]]
-    area2 = np.abs(area2)
-
-    coords = xyz if edge_check == "3d" else xy
-    e01 = coords[simplices[:, 1]] - coords[simplices[:, 0]]
-    e12 = coords[simplices[:, 2]] - coords[simplices[:, 1]]
-    e20 = coords[simplices[:, 0]] - coords[simplices[:, 2]]
-    longest2 = np.maximum(
-        np.einsum("ij,ij->i", e01, e01),
-        np.maximum(np.einsum("ij,ij->i", e12, e12), np.einsum("ij,ij->i", e20, e20)),
-    )
-    keep = (longest2 <= max_edge_mm**2) & (area2 > 1e-12 * max_edge_mm**2)
+    corner = [points[simplices[:, k]] for k in range(3)]  # (M, 3) each
+    u, v = corner[1] - corner[0], corner[2] - corner[0]
+    area2 = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]  # > 0: counter-clockwise seen from +z
+    dims = 3 if edge_check == "3d" else 2
+    w = corner[2] - corner[1]
+    longest2 = np.maximum(np.maximum((u[:, :dims] ** 2).sum(axis=1),
+                                     (v[:, :dims] ** 2).sum(axis=1)),
+                          (w[:, :dims] ** 2).sum(axis=1))
+    keep = (longest2 <= max_edge_mm**2) & (np.abs(area2) > 1e-12 * max_edge_mm**2)
     faces_in = simplices[keep]
     if faces_in.shape[0] == 0:
         return Surface.empty(max_edge_mm)
+    flip = area2[keep] < 0
+    faces_in[flip] = faces_in[flip][:, [0, 2, 1]]
+    # Orienting a face flips its cross product: the normal then points to +z.
+    cross = np.cross(u[keep], v[keep]) * np.where(flip, -1.0, 1.0)[:, None]
 
-    used = np.unique(faces_in)
-    remap = np.full(xyz.shape[0], -1, dtype=np.int64)
+    used_mask = np.zeros(points.shape[0], dtype=bool)
+    used_mask[faces_in.ravel()] = True
+    used = np.flatnonzero(used_mask)
+    remap = np.full(points.shape[0], -1, dtype=np.int64)
     remap[used] = np.arange(used.shape[0], dtype=np.int64)
     faces = remap[faces_in]
-    vertices = xyz[used]
-    face_normals, vertex_normals = _normals(vertices, faces)
+    face_normals, vertex_normals = _normals(cross, faces, used.shape[0])
     return Surface(
-        vertices=vertices,
+        vertices=points[used],
         faces=faces,
         vertex_normals=vertex_normals,
         face_normals=face_normals,
@@ -232,18 +229,22 @@ def _steps_from_edges(xy: FloatArray, simplices: IndexArray) -> tuple[float, flo
     return step_x, step_y
 
 
-def _normals(vertices: FloatArray, faces: IndexArray) -> tuple[FloatArray, FloatArray]:
-    """Unit face normals (M, 3) and area-weighted unit vertex normals (N, 3)."""
-    v0, v1, v2 = (vertices[faces[:, k]] for k in range(3))
-    cross = np.cross(v1 - v0, v2 - v0)  # length: twice the face area; z >= 0 (CCW faces)
-    face_normals = cross / np.linalg.norm(cross, axis=1, keepdims=True)
-    n = vertices.shape[0]
+def _normals(cross: FloatArray, faces: IndexArray, n: int) -> tuple[FloatArray, FloatArray]:
+    """Unit face normals (M, 3) and area-weighted unit vertex normals (n, 3).
+
+    Args:
+        cross: (M, 3) cross products of the faces' edges (length: twice the area,
+            z >= 0 for counter-clockwise faces).
+        faces: (M, 3) vertex indices.
+        n: the number of vertices.
+    """
+    face_normals = cross / np.sqrt((cross**2).sum(axis=1))[:, None]
     flat = faces.ravel()
     summed = np.stack(
         [np.bincount(flat, weights=np.repeat(cross[:, k], 3), minlength=n) for k in range(3)],
         axis=1,
     )
-    vertex_normals = summed / np.linalg.norm(summed, axis=1, keepdims=True)
+    vertex_normals = summed / np.sqrt((summed**2).sum(axis=1))[:, None]
     return face_normals, vertex_normals
 
 

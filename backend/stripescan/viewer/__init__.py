@@ -6,7 +6,7 @@ This is the only module that imports viser. Use::
 
     viewer = SceneViewer(host="127.0.0.1", port=8080)
     viewer.start()
-    viewer.begin_run(run_id, label, part_name)
+    viewer.begin_run(run_id, label, part_name, band_px=(8.0, 12.0))
     viewer.add_points(run_id, points_mm, asw_px)  # from the scan thread, any rate
     viewer.set_surface(run_id, vertices_mm, faces)
     viewer.end_run(run_id)
@@ -15,15 +15,8 @@ This is the only module that imports viser. Use::
 """
 
 from stripescan.viewer._colors import height_colors, run_color, width_colors
-from stripescan.viewer._scene_viewer import (
-    CHUNK_POINTS,
-    MM,
-    SIDE_BY_SIDE_GAP_MM,
-    ColorBy,
-    Layout,
-    SceneViewer,
-    client_index_path,
-)
+from stripescan.viewer._run import CHUNK_POINTS, MM, SIDE_BY_SIDE_GAP_MM, ColorBy, Layout
+from stripescan.viewer._scene_viewer import SceneViewer, client_index_path
 
 __all__ = [
     "CHUNK_POINTS",

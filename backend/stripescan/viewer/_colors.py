@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from stripescan.control import DEFAULT_BAND_PX
+
 FloatArray = npt.NDArray[np.float64]
 Rgb = npt.NDArray[np.uint8]
 
@@ -28,15 +30,22 @@ _VIRIDIS = np.array(
     dtype=np.float64,
 )
 
+NARROW_RGB = (40, 70, 200)
+"""Colour of a width far below the band (the legend's "narrow")."""
+IN_BAND_RGB = (60, 200, 90)
+"""Colour of the band's target (the legend's "in band")."""
+WIDE_RGB = (220, 40, 40)
+"""Colour of a width far above the band (the legend's "wide")."""
+
 # Width map: narrow (blue) -> in band (green) -> wide (red). The band's edges sit at
 # the 2nd and 4th stops, so every colour inside the band is a green.
 _WIDTH_STOPS = np.array(
     [
-        [40, 70, 200],  # far below the band
+        NARROW_RGB,  # far below the band
         [90, 170, 240],  # lower band edge
-        [60, 200, 90],  # target
+        IN_BAND_RGB,  # target
         [240, 200, 60],  # upper band edge
-        [220, 40, 40],  # far above the band
+        WIDE_RGB,  # far above the band
     ],
     dtype=np.float64,
 )
@@ -88,13 +97,13 @@ def height_colors(z_mm: npt.ArrayLike, *, z_range_mm: tuple[float, float]) -> Rg
 
 
 def width_colors(
-    asw_px: npt.ArrayLike, *, band_px: tuple[float, float] = (8.0, 12.0)
+    asw_px: npt.ArrayLike, *, band_px: tuple[float, float] = DEFAULT_BAND_PX
 ) -> Rgb:
     """Colours of stripe widths: blue below the band, greens inside, red above.
 
     Args:
         asw_px: (N,) widths, px; NaN for unknown.
-        band_px: (low, high) the valid band, px (the paper's [8, 12]).
+        band_px: (low, high) the valid band, px (default: the paper's [8, 12]).
 
     Returns:
         (N, 3) uint8 RGB.

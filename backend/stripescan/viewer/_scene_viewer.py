@@ -32,99 +32,30 @@ replaces the strips.
 
 from __future__ import annotations
 
-import html
-import logging
-import re
 import threading
-import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, get_args
+from typing import Any, get_args
 
 import numpy as np
 import numpy.typing as npt
 import viser
 
-from stripescan.geometry import cluster_mesh, grid_mesh, live_grid_mm, strip_surface
+from stripescan.control import DEFAULT_BAND_PX
+from stripescan.geometry import cluster_mesh, live_grid_mm
 from stripescan.parts import load_part
-from stripescan.viewer._colors import height_colors, run_color, width_colors
-
-log = logging.getLogger(__name__)
-
-Layout = Literal["overlay", "side_by_side"]
-ColorBy = Literal["height", "asw", "run"]
-
-CHUNK_POINTS = 65_536
-"""Points per scene node; an update re-sends only the chunks that changed."""
-MM = 1e-3
-"""Scene units (m) per part unit (mm)."""
-SIDE_BY_SIDE_GAP_MM = 20.0
-"""Gap between runs in the side-by-side layout, mm."""
-REFERENCE_CELL_MM = 2.0
-"""Grid spacing of the reference mesh, mm."""
-SURFACE_CELL_MM = 0.5
-"""First cell size of the vertex clustering that thins a large surface for display, mm."""
-LIVE_PATCH_PROFILES = 20
-"""New profiles that make a strip of the growing surface."""
-LIVE_PATCH_MAX_PROFILES = 80
-"""Most profiles in one strip (a fast scan is caught up with in several)."""
-LIVE_PATCH_INTERVAL_S = 0.5
-"""Least time between two strips of one run, s."""
-
-_LAYOUT_LABELS: dict[str, Layout] = {"Overlay": "overlay", "Side by side": "side_by_side"}
-_COLOR_LABELS: dict[str, ColorBy] = {
-    "Height": "height",
-    "Stripe width (ASW)": "asw",
-    "Run": "run",
-}
-_NODE_NAME_RE = re.compile(r"[^A-Za-z0-9_.-]")
-_SURFACE_RGB = (196, 204, 214)
-_REFERENCE_RGB = (150, 150, 150)
+from stripescan.viewer._gui import ViewerGui
+from stripescan.viewer._run import (
+    MM,
+    REFERENCE_RGB,
+    SURFACE_CELL_MM,
+    Layout,
+    RunState,
+    node_name,
+)
 
 
-@dataclass
-class _Run:
-    """One run's data and its scene nodes (guarded by the viewer's lock)."""
-
-    run_id: str
-    label: str
-    part_name: str
-    node: str
-    color_index: int
-    size_mm: tuple[float, float]
-    z_range_mm: tuple[float, float]
-    frame: Any
-    label_node: Any
-    reference: Any = None
-    # Chunks of points (float32 metres) and their widths (float64 px); the last one is open.
-    chunks_m: list[npt.NDArray[np.float32]] = field(default_factory=list)
-    chunks_asw: list[npt.NDArray[np.float64]] = field(default_factory=list)
-    pending_m: list[npt.NDArray[np.float32]] = field(default_factory=list)
-    pending_asw: list[npt.NDArray[np.float64]] = field(default_factory=list)
-    cloud_nodes: list[Any] = field(default_factory=list)
-    dirty_from: int | None = None
-    n_points: int = 0
-    stride: int = 1
-    updates: int = 0
-    last_sent_s: float = float("-inf")
-    surface_m: tuple[npt.NDArray[np.float32], npt.NDArray[np.uint32]] | None = None
-    surface_faces_in: int = 0
-    surface: Any = None
-    # The growing surface: thinned profiles not yet triangulated (the first one is the
-    # last profile of the previous strip), and the strips sent (node, vertices m, faces).
-    live_profiles: list[npt.NDArray[np.float64]] = field(default_factory=list)
-    live_grid_mm: float = 0.0
-    live_new: int = 0
-    live_busy: bool = False
-    live_last_s: float = float("-inf")
-    live_patches: list[tuple[Any, npt.NDArray[np.float32], npt.NDArray[np.uint32]]] = field(
-        default_factory=list)
-    checkbox: Any = None
-    ended: bool = False
-
-
-class SceneViewer:
+class SceneViewer(ViewerGui):
     """The 3D view of the workstation, served by viser's own web client.
 
     Args:
@@ -140,67 +71,6 @@ class SceneViewer:
         max_surface_faces: a larger surface is thinned by vertex clustering for display.
         verbose: let viser print its connection log.
     """
-
-    def __init__(
-        self,
-        host: str = "127.0.0.1",
-        port: int = 8080,
-        *,
-        min_update_interval_s: float = 0.2,
-        max_runs: int = 16,
-        point_size_mm: float = 0.4,
-        max_points_shown: int = 200_000,
-        max_surface_faces: int = 100_000,
-        verbose: bool = False,
-    ) -> None:
-        if not 0 <= port <= 65535:
-            raise ValueError(f"port: must be within 0..65535, got {port}")
-        if min_update_interval_s < 0:
-            raise ValueError(f"min_update_interval_s: must be >= 0, got {min_update_interval_s}")
-        if max_runs < 1:
-            raise ValueError(f"max_runs: must be >= 1, got {max_runs}")
-        if max_points_shown < 1 or max_surface_faces < 1:
-            raise ValueError("max_points_shown and max_surface_faces: must be >= 1")
-        self.host = host
-        self._requested_port = port
-        self._min_interval_s = min_update_interval_s
-        self._max_runs = max_runs
-        self._point_size_mm = point_size_mm
-        self._max_points_shown = max_points_shown
-        self._max_surface_faces = max_surface_faces
-        self._verbose = verbose
-        self._lock = threading.RLock()
-        self._server: viser.ViserServer | None = None
-        self._runs: dict[str, _Run] = {}
-        self._shown: list[str] = []
-        self._layout: Layout = "overlay"
-        self._color_by: ColorBy = "height"
-        self._show_points = True
-        self._show_surface = True
-        self._show_reference = True
-        self._references: dict[str, tuple[npt.NDArray[np.float32], npt.NDArray[np.uint32]]] = {}
-        self._next_color = 0
-        self._stop_event = threading.Event()
-        self._flusher: threading.Thread | None = None
-        self._legend: Any = None
-        self._stage: Any = None
-        self._runs_folder: Any = None
-        self._layout_dropdown: Any = None
-        self._syncing_gui = False
-
-    # ------------------------------------------------------------------ lifecycle
-
-    @property
-    def port(self) -> int:
-        """The port the viewer listens on (the requested one until started)."""
-        if self._server is not None:
-            return self._server.get_port()
-        return self._requested_port
-
-    @property
-    def running(self) -> bool:
-        """Whether the viser server is up."""
-        return self._server is not None
 
     def start(self) -> None:
         """Start the viser server and the update thread.
@@ -244,6 +114,7 @@ class SceneViewer:
             self._stage = None
             self._runs_folder = None
             self._layout_dropdown = None
+            self._color_dropdown = None
         if server is not None:
             server.stop()
 
@@ -254,27 +125,37 @@ class SceneViewer:
     def __exit__(self, *exc: object) -> None:
         self.stop()
 
-    # ------------------------------------------------------------------ runs
-
-    def begin_run(self, run_id: str, label: str, part_name: str) -> None:
+    def begin_run(self, run_id: str, label: str, part_name: str, *,
+                  band_px: tuple[float, float] = DEFAULT_BAND_PX) -> None:
         """Add a run: an empty cloud and the part's true surface as reference.
 
         The new run is shown alone (overlay layout) and the camera frames it.
         A run already in the scene under the same id is replaced.
 
+        Args:
+            run_id: the run's id.
+            label: its label in the panel and the side-by-side layout.
+            part_name: the part scanned (its true surface is the reference).
+            band_px: the run's ASW band (lo, hi), px: colouring by width and the
+                legend use it.
+
         Raises:
             stripescan.parts.PartError: unknown part.
+            ValueError: a band that is not lo < hi.
         """
+        lo, hi = (float(v) for v in band_px)
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise ValueError(f"band_px: must be (lo, hi) with lo < hi, got {tuple(band_px)}")
         part = load_part(part_name)
         server = self._need_server()
         with self._lock:
             if run_id in self._runs:
                 self._drop_run(run_id)
             self._evict()
-            node = f"/runs/{_node_name(run_id)}"
+            node = f"/runs/{node_name(run_id)}"
             z_lo = 0.0
             z_hi = max(float(part.z_max_mm), z_lo + 1.0)
-            run = _Run(
+            run = RunState(
                 run_id=run_id,
                 label=label or run_id,
                 part_name=part_name,
@@ -282,6 +163,7 @@ class SceneViewer:
                 color_index=self._next_color,
                 size_mm=(float(part.size_mm[0]), float(part.size_mm[1])),
                 z_range_mm=(z_lo, z_hi),
+                band_px=(lo, hi),
                 frame=server.scene.add_frame(node, show_axes=False, visible=False),
                 label_node=server.scene.add_label(
                     f"{node}/label", label or run_id,
@@ -293,7 +175,7 @@ class SceneViewer:
             self._next_color += 1
             vertices_m, faces = self._reference_mesh(part_name)
             run.reference = server.scene.add_mesh_simple(
-                f"{node}/reference", vertices_m, faces, color=_REFERENCE_RGB, opacity=0.25,
+                f"{node}/reference", vertices_m, faces, color=REFERENCE_RGB, opacity=0.25,
                 side="double", cast_shadow=False, receive_shadow=False,
                 visible=self._show_reference,
             )
@@ -447,7 +329,8 @@ class SceneViewer:
     def stats(self) -> dict[str, Any]:
         """What the view holds: port, connected clients, shown runs, and per run its
         points (received and drawn), chunks, updates sent, whether it ended, its
-        surface's faces (given and drawn), and its x offset (mm) in the layout."""
+        surface's faces (given and drawn), its x offset (mm) in the layout and its
+        ASW band (px)."""
         with self._lock:
             server = self._server
             return {
@@ -470,6 +353,7 @@ class SceneViewer:
                         "surface_live_patches": len(r.live_patches),
                         "surface_live_faces": sum(len(p[2]) for p in r.live_patches),
                         "offset_mm": float(r.frame.position[0]) / MM,
+                        "band_px": r.band_px,
                     }
                     for r in self._runs.values()
                 },
@@ -499,395 +383,8 @@ class SceneViewer:
             return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
         return np.concatenate(vertices), np.concatenate(faces)
 
-    # ------------------------------------------------------------------ internals
-
-    def _need_server(self) -> viser.ViserServer:
-        server = self._server
-        if server is None:
-            raise RuntimeError("the 3D viewer is not running: call start() first")
-        return server
-
-    def _need_run(self, run_id: str) -> _Run:
-        try:
-            return self._runs[run_id]
-        except KeyError:
-            raise KeyError(f"run {run_id!r} is not in the 3D view: call begin_run first") from None
-
-    def _reference_mesh(
-        self, part_name: str
-    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint32]]:
-        cached = self._references.get(part_name)
-        if cached is None:
-            part = load_part(part_name)
-            vertices, faces = grid_mesh(part.height, part.size_mm, cell_mm=REFERENCE_CELL_MM)
-            cached = ((vertices * MM).astype(np.float32), faces.astype(np.uint32))
-            self._references[part_name] = cached
-        return cached
-
-    def _setup_scene(self, server: viser.ViserServer) -> None:
-        server.scene.set_up_direction("+z")
-        # No shadows: nothing here needs them, and each costs a render pass.
-        server.scene.configure_default_lights(enabled=True, cast_shadow=False)
-        server.initial_camera.near = 0.001
-        server.initial_camera.far = 50.0
-        server.initial_camera.fov = float(np.deg2rad(45.0))
-        self._frame_camera(server, (-0.05, 0.05), (0.0, 0.07), (0.0, 0.02))
-
-    def _setup_gui(self, server: viser.ViserServer) -> None:
-        server.gui.configure_theme(dark_mode=True, show_logo=False, show_share_button=False,
-                                   control_width="small")
-        server.gui.set_panel_label("stripescan 3D view")
-        color_by = server.gui.add_dropdown(
-            "Colour by", tuple(_COLOR_LABELS), initial_value="Height",
-            hint="Colour the points by height, by the stripe width of their frame, or by run",
-        )
-        show_points = server.gui.add_checkbox("Points", True)
-        show_surface = server.gui.add_checkbox("Surface mesh", True)
-        show_reference = server.gui.add_checkbox(
-            "Reference (true part)", True, hint="The part's true surface, faint",
-        )
-        point_size = server.gui.add_slider(
-            "Point size (mm)", min=0.1, max=2.0, step=0.1, initial_value=self._point_size_mm,
-        )
-        max_shown = server.gui.add_slider(
-            "Max points (k)", min=50, max=2000, step=50,
-            initial_value=int(min(max(round(self._max_points_shown / 50_000) * 50, 50), 2000)),
-            hint="Most points drawn per run; beyond it every k-th point is drawn",
-        )
-        self._legend = server.gui.add_html(self._legend_html())
-
-        @max_shown.on_update
-        def _(_: Any) -> None:
-            with self._lock:
-                self._max_points_shown = int(max_shown.value) * 1000
-                if self._server is not None:
-                    for run in self._runs.values():
-                        self._flush(self._server, run)
-        self._layout_dropdown = server.gui.add_dropdown(
-            "Layout", tuple(_LAYOUT_LABELS), initial_value="Overlay",
-            hint="Overlay the shown runs, or place them side by side along x",
-        )
-        self._runs_folder = server.gui.add_folder("Runs shown")
-        layout = self._layout_dropdown
-        # Start as a bar: the view is small inside the operator UI; a click opens the panel.
-        server.gui.main_panel.minimize()
-
-        @layout.on_update
-        def _(_: Any) -> None:
-            with self._lock:
-                if self._syncing_gui or self._server is None:
-                    return
-                self._show(self._server, list(self._shown), _LAYOUT_LABELS[layout.value])
-
-        @color_by.on_update
-        def _(_: Any) -> None:
-            with self._lock:
-                self._color_by = _COLOR_LABELS[color_by.value]
-                self._recolor_all()
-
-        @show_points.on_update
-        def _(_: Any) -> None:
-            with self._lock:
-                self._show_points = show_points.value
-                for run in self._runs.values():
-                    for node in run.cloud_nodes:
-                        node.visible = self._show_points
-
-        @show_surface.on_update
-        def _(_: Any) -> None:
-            with self._lock:
-                self._show_surface = show_surface.value
-                for run in self._runs.values():
-                    if run.surface is not None:
-                        run.surface.visible = self._show_surface
-                    for node, _, _ in run.live_patches:
-                        node.visible = self._show_surface
-
-        @show_reference.on_update
-        def _(_: Any) -> None:
-            with self._lock:
-                self._show_reference = show_reference.value
-                for run in self._runs.values():
-                    if run.reference is not None:
-                        run.reference.visible = self._show_reference
-
-        @point_size.on_update
-        def _(_: Any) -> None:
-            with self._lock:
-                self._point_size_mm = float(point_size.value)
-                for run in self._runs.values():
-                    for node in run.cloud_nodes:
-                        node.point_size = self._point_size_mm * MM
-
-    def _on_run_toggled(self) -> None:
-        """A run's checkbox in the viewer's own panel changed: show the checked runs."""
-        with self._lock:
-            if self._syncing_gui or self._server is None:
-                return
-            shown = [r.run_id for r in self._runs.values() if r.checkbox.value]
-            self._show(self._server, shown, self._layout)
-
-    def _sync_gui(self) -> None:
-        """Make the run checkboxes and the layout dropdown match what is shown."""
-        self._syncing_gui = True
-        try:
-            for run in self._runs.values():
-                want = run.run_id in self._shown
-                if run.checkbox is not None and run.checkbox.value != want:
-                    run.checkbox.value = want
-            if self._layout_dropdown is not None:
-                label = next(k for k, v in _LAYOUT_LABELS.items() if v == self._layout)
-                if self._layout_dropdown.value != label:
-                    self._layout_dropdown.value = label
-        finally:
-            self._syncing_gui = False
-
-    def _legend_html(self) -> str:
-        def swatch(rgb: tuple[int, int, int]) -> str:
-            return (f'<span style="display:inline-block;width:10px;height:10px;'
-                    f'margin-right:4px;background:rgb{rgb}"></span>')
-
-        style = 'style="font-size:12px;line-height:1.5;padding:2px 0"'
-        if self._color_by == "height":
-            runs = [self._runs[r] for r in self._shown if r in self._runs]
-            lo, hi = runs[0].z_range_mm if runs else (0.0, 1.0)
-            return (f'<div {style}>Height {lo:.1f} mm '
-                    f'<span style="display:inline-block;width:90px;height:10px;vertical-align:middle;'
-                    f'background:linear-gradient(90deg,#440154,#3b518b,#21908d,#5cc863,#fde725)">'
-                    f'</span> {hi:.1f} mm</div>')
-        if self._color_by == "asw":
-            return (f'<div {style}>{swatch((40, 70, 200))}narrow &lt; 8 px<br>'
-                    f'{swatch((60, 200, 90))}in band 8-12 px<br>'
-                    f'{swatch((220, 40, 40))}wide &gt; 12 px<br>'
-                    f'{swatch((128, 128, 128))}unknown</div>')
-        rows = [f"{swatch(run_color(self._runs[r].color_index))}{html.escape(self._runs[r].label)}"
-                for r in self._shown if r in self._runs]
-        return f'<div {style}>{"<br>".join(rows) or "no run shown"}</div>'
-
-    def _update_legend(self) -> None:
-        if self._legend is not None:
-            self._legend.content = self._legend_html()
-
-    def _colors(self, run: _Run, k: int) -> npt.NDArray[np.uint8]:
-        """Colours of the drawn points (every ``run.stride``-th) of chunk k."""
-        pts = run.chunks_m[k][:: run.stride]
-        if self._color_by == "height":
-            return height_colors(pts[:, 2] / MM, z_range_mm=run.z_range_mm)
-        if self._color_by == "asw":
-            return width_colors(run.chunks_asw[k][:: run.stride])
-        rgb = np.array(run_color(run.color_index), dtype=np.uint8)
-        return np.broadcast_to(rgb, (len(pts), 3)).copy()
-
-    def _flush_loop(self) -> None:
-        tick = max(min(self._min_interval_s / 4.0, 0.05), 0.01)
-        while not self._stop_event.wait(tick):
-            jobs: list[tuple[_Run, list[npt.NDArray[np.float64]]]] = []
-            with self._lock:
-                server = self._server
-                if server is None:
-                    continue
-                now = time.monotonic()
-                for run in list(self._runs.values()):
-                    if run.pending_m and now - run.last_sent_s >= self._min_interval_s:
-                        self._flush(server, run)
-                    profiles = self._take_live_job(run, now)
-                    if profiles is not None:
-                        jobs.append((run, profiles))
-            for run, profiles in jobs:
-                self._grow_surface(run, profiles)
-
-    def _flush(self, server: viser.ViserServer, run: _Run) -> None:
-        """Move queued points into chunks and send the chunks that changed."""
-        if run.pending_m:
-            pieces_m, pieces_asw = run.pending_m, run.pending_asw
-            if run.chunks_m and len(run.chunks_m[-1]) < CHUNK_POINTS:
-                # Reopen the last chunk: it is re-sent with the new points.
-                pieces_m = [run.chunks_m.pop(), *pieces_m]
-                pieces_asw = [run.chunks_asw.pop(), *pieces_asw]
-            start = len(run.chunks_m)
-            merged_m = np.concatenate(pieces_m)
-            merged_asw = np.concatenate(pieces_asw)
-            for i in range(0, len(merged_m), CHUNK_POINTS):
-                run.chunks_m.append(merged_m[i:i + CHUNK_POINTS])
-                run.chunks_asw.append(merged_asw[i:i + CHUNK_POINTS])
-            run.pending_m, run.pending_asw = [], []
-            run.dirty_from = start if run.dirty_from is None else min(run.dirty_from, start)
-        stride = max(1, -(-run.n_points // self._max_points_shown))
-        if stride != run.stride:
-            run.stride = stride
-            run.dirty_from = 0
-        if run.dirty_from is None:
-            return
-        for k in range(run.dirty_from, len(run.chunks_m)):
-            handle = server.scene.add_point_cloud(
-                f"{run.node}/cloud/{k}", run.chunks_m[k][:: run.stride], self._colors(run, k),
-                point_size=self._point_size_mm * MM, point_shape="rounded",
-                precision="float32", point_shading="flat", visible=self._show_points,
-            )
-            if k < len(run.cloud_nodes):
-                run.cloud_nodes[k] = handle
-            else:
-                run.cloud_nodes.append(handle)
-        run.dirty_from = None
-        run.updates += 1
-        run.last_sent_s = time.monotonic()
-
-    def _recolor_all(self) -> None:
-        server = self._server
-        if server is None:
-            return
-        for run in self._runs.values():
-            if run.chunks_m:
-                run.dirty_from = 0
-                self._flush(server, run)
-            if run.surface_m is not None:
-                self._send_surface(server, run)
-            run.live_patches = [(self._send_live_patch(server, run, k, v, f), v, f)
-                                for k, (_, v, f) in enumerate(run.live_patches)]
-        self._update_legend()
-
-    def _surface_color(self, run: _Run) -> tuple[int, int, int]:
-        return run_color(run.color_index) if self._color_by == "run" else _SURFACE_RGB
-
-    def _add_surface_mesh(self, server: viser.ViserServer, run: _Run, name: str,
-                          vertices_m: npt.NDArray[np.float32],
-                          faces: npt.NDArray[np.uint32]) -> Any:
-        return server.scene.add_mesh_simple(
-            f"{run.node}/{name}", vertices_m, faces, color=self._surface_color(run),
-            side="double", cast_shadow=False, receive_shadow=False, visible=self._show_surface,
-        )
-
-    def _send_surface(self, server: viser.ViserServer, run: _Run) -> None:
-        assert run.surface_m is not None
-        run.surface = self._add_surface_mesh(server, run, "surface", *run.surface_m)
-
-    def _send_live_patch(self, server: viser.ViserServer, run: _Run, k: int,
-                         vertices_m: npt.NDArray[np.float32],
-                         faces: npt.NDArray[np.uint32]) -> Any:
-        return self._add_surface_mesh(server, run, f"surface_live/{k}", vertices_m, faces)
-
-    def _take_live_job(self, run: _Run, now: float) -> list[npt.NDArray[np.float64]] | None:
-        """The profiles of the run's next strip, if one is due (called under the lock)."""
-        if run.live_busy or run.surface_m is not None or run.live_new == 0:
-            return None
-        if run.live_new < LIVE_PATCH_PROFILES and not run.ended:
-            return None
-        if now - run.live_last_s < LIVE_PATCH_INTERVAL_S or len(run.live_profiles) < 2:
-            return None
-        taken = run.live_profiles[: LIVE_PATCH_MAX_PROFILES + 1]
-        run.live_profiles = run.live_profiles[len(taken) - 1:]
-        run.live_new = len(run.live_profiles) - 1
-        run.live_busy = True
-        run.live_last_s = now
-        return taken
-
-    def _grow_surface(self, run: _Run, profiles: list[npt.NDArray[np.float64]]) -> None:
-        """Triangulate one strip (outside the lock) and add it to the scene."""
-        try:
-            try:
-                strip = strip_surface(profiles, run.live_grid_mm)
-            except (ValueError, RuntimeError, MemoryError):
-                strip = None  # a degenerate strip (e.g. one line of points) draws nothing
-            with self._lock:
-                server = self._server
-                if (strip is None or server is None or self._runs.get(run.run_id) is not run
-                        or run.surface_m is not None):
-                    return
-                vertices_m = (strip[0] * MM).astype(np.float32)
-                faces = strip[1].astype(np.uint32)
-                node = self._send_live_patch(server, run, len(run.live_patches), vertices_m,
-                                             faces)
-                run.live_patches.append((node, vertices_m, faces))
-        except Exception:  # the flusher must live on: it also sends every run's points
-            log.exception("3D viewer: a strip of the growing surface of run %s failed",
-                          run.run_id)
-        finally:
-            with self._lock:
-                run.live_busy = False
-
-    def _drop_run(self, run_id: str) -> None:
-        run = self._runs.pop(run_id)
-        run.frame.remove()  # removes the run's whole subtree
-        if run.checkbox is not None:
-            run.checkbox.remove()
-
-    def _evict(self) -> None:
-        """Drop the oldest ended runs not shown until there is room for one more."""
-        while len(self._runs) >= self._max_runs:
-            victim = next((r for r in self._runs.values()
-                           if r.ended and r.run_id not in self._shown), None)
-            if victim is None:
-                victim = next((r for r in self._runs.values() if r.run_id not in self._shown),
-                              next(iter(self._runs.values())))
-            self._drop_run(victim.run_id)
-            self._shown = [r for r in self._shown if r != victim.run_id]
-
-    def _show(self, server: viser.ViserServer, shown: list[str], layout: Layout) -> None:
-        self._shown = shown
-        self._layout = layout
-        x_mm = 0.0
-        x_lo_mm, x_hi_mm, y_hi_mm, z_hi_mm = 0.0, 0.0, 0.0, 0.0
-        for i, run_id in enumerate(shown):
-            run = self._runs[run_id]
-            half = run.size_mm[0] / 2.0
-            if layout == "side_by_side" and i > 0:
-                x_mm += half
-            run.frame.position = (x_mm * MM, 0.0, 0.0)
-            x_lo_mm = min(x_lo_mm, x_mm - half)
-            x_hi_mm = max(x_hi_mm, x_mm + half)
-            y_hi_mm = max(y_hi_mm, run.size_mm[1])
-            z_hi_mm = max(z_hi_mm, run.z_range_mm[1])
-            if layout == "side_by_side":
-                x_mm += half + SIDE_BY_SIDE_GAP_MM
-            run.label_node.visible = layout == "side_by_side" and len(shown) > 1
-        for run_id, run in self._runs.items():
-            run.frame.visible = run_id in shown
-        if shown:
-            x_range = (x_lo_mm * MM, x_hi_mm * MM)
-            y_range = (0.0, y_hi_mm * MM)
-            self._stage = server.scene.add_grid(
-                "/stage", width=(x_hi_mm - x_lo_mm + 20.0) * MM, height=(y_hi_mm + 20.0) * MM,
-                plane="xy", cell_size=10.0 * MM, section_size=50.0 * MM,
-                cell_color=(70, 70, 70), section_color=(110, 110, 110),
-                position=(sum(x_range) / 2.0, y_hi_mm / 2.0 * MM, -0.05 * MM),
-                shadow_opacity=0.0,
-            )
-            self._frame_camera(server, x_range, y_range, (0.0, z_hi_mm * MM))
-        self._update_legend()
-        self._sync_gui()
-
-    def _frame_camera(
-        self,
-        server: viser.ViserServer,
-        x_range: tuple[float, float],
-        y_range: tuple[float, float],
-        z_range: tuple[float, float],
-    ) -> None:
-        """Point the initial and every connected client's camera at a box (metres)."""
-        center = np.array([sum(x_range) / 2.0, sum(y_range) / 2.0, sum(z_range) / 2.0])
-        extent = max(x_range[1] - x_range[0], y_range[1] - y_range[0], 1e-3)
-        # From in front of the part (low y), above it: 45 deg vertical field of view.
-        distance = 1.25 * extent
-        direction = np.array([0.0, -0.75, 0.66])
-        position = center + distance * direction / np.linalg.norm(direction)
-        server.initial_camera.look_at = tuple(center)
-        server.initial_camera.position = tuple(position)
-        for client in server.get_clients().values():
-            try:
-                client.camera.position = tuple(position)
-                client.camera.look_at = tuple(center)
-            except (AssertionError, ValueError):
-                # The client has not reported its camera yet; the initial camera applies.
-                continue
-
 
 def client_index_path() -> Path:
     """viser's own web client (one self-contained HTML file), for a server that serves
     it itself and passes its websocket through (the workstation's ``/viewer/``)."""
     return Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
-
-
-def _node_name(run_id: str) -> str:
-    """A run id as one scene-tree path component."""
-    name = _NODE_NAME_RE.sub("_", run_id)
-    return name or "_"
