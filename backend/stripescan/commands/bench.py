@@ -113,14 +113,17 @@ def _final_surface_benchmarks(result: Any, part: Any, *, step_mm: float) -> dict
     stages = [r.stage_mm for r in result.records]
     y_range = (min(stages), max(stages))
     for method in ("strips", "delaunay"):
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         surface = final_surface(result.points, frame_of, step_y_mm=step_mm, method=method)
         out[f"final_surface_s[{method}]"] = time.perf_counter() - t
+        # CPU time too: on a shared machine it varies less with the others' load.
+        out[f"final_surface_cpu_s[{method}]"] = time.process_time() - cpu
         out[f"final_surface_faces[{method}]"] = float(surface.n_faces)
         out[f"final_surface_coverage_pct[{method}]"] = 100.0 * coverage(
             surface, x_range, y_range, 0.5)
-    out["final_surface_speedup"] = (out["final_surface_s[delaunay]"]
-                                    / out["final_surface_s[strips]"])
+    for kind in ("s", "cpu_s"):
+        out[f"final_surface_speedup[{kind}]"] = (out[f"final_surface_{kind}[delaunay]"]
+                                                 / out[f"final_surface_{kind}[strips]"])
     return out
 
 

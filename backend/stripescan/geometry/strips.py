@@ -123,6 +123,11 @@ def final_surface(
 def zipper_triangles(x_mm: FloatArray, starts: IndexArray) -> IndexArray:
     """Candidate triangles between each profile and the next, by a zipper over x.
 
+    Walking the points of profiles j and j + 1 merged by x (on equal x the point of
+    profile j first), every point but the first of its profile closes a triangle
+    with its predecessor and with the last point of the other profile before it (the
+    other profile's first point, while none came yet).
+
     Args:
         x_mm: (N,) x of the points, grouped by profile (in scan order) and sorted by
             x within each profile, mm.
@@ -133,32 +138,26 @@ def zipper_triangles(x_mm: FloatArray, starts: IndexArray) -> IndexArray:
         profiles j, j + 1; orientation is not fixed.
     """
     n = len(x_mm)
-    counts = np.diff(np.r_[starts, n])
-    rank = np.repeat(np.arange(len(starts)), counts)
-    # Elements of pair j: profile j's points (side 0), then profile j + 1's (side 1).
-    lower = np.arange(starts[-1])
-    upper = np.arange(starts[1], n)
-    point = np.r_[lower, upper]
-    pair = np.r_[rank[lower], rank[upper] - 1]
-    side = np.r_[np.zeros(len(lower), np.int8), np.ones(len(upper), np.int8)]
-    # Stable: on equal x the lower profile's point comes first. The keys are two
-    # sorted runs (the lower sides, then the upper ones), which a stable sort merges
-    # in linear time.
-    merged = _grouped_order(pair, x_mm[point])
-    point, pair, side = point[merged], pair[merged], side[merged]
-    k = np.arange(len(point))
-    group_start = np.r_[0, np.flatnonzero(np.diff(pair)) + 1]
-    first = np.repeat(group_start, np.diff(np.r_[group_start, len(point)]))
-    last = [np.maximum.accumulate(np.where(side == s, k, -1)) for s in (0, 1)]
-    upcoming = [np.minimum.accumulate(np.where(side == s, k, len(k))[::-1])[::-1]
-                for s in (0, 1)]
-    own_prev = np.where(side == 0, np.r_[-1, last[0][:-1]], np.r_[-1, last[1][:-1]])
-    other_last = np.where(side == 0, last[1], last[0])
-    other_next = np.where(side == 0, upcoming[1], upcoming[0])
-    # Before the other profile's first point the zipper fans from that first point.
-    other = np.where(other_last >= first, other_last, other_next)
-    make = own_prev >= first
-    return np.stack([point[own_prev[make]], point[k[make]], point[other[make]]], axis=1)
+    rank = np.repeat(np.arange(len(starts)), np.diff(np.r_[starts, n]))
+    # One increasing key per side of each pair: pair index * span + x.
+    x0 = float(x_mm.min())
+    span = float(x_mm.max()) - x0 + 1.0
+    key = rank * span + (x_mm - x0)
+    lower = slice(0, int(starts[-1]))  # profiles 0..P-2: pair j's first profile
+    upper = slice(int(starts[1]), n)  # profiles 1..P-1: pair j's second profile
+    key_lo, key_up = key[lower], key[upper] - span
+    first = np.zeros(n, dtype=bool)
+    first[starts] = True
+    # A lower point: the last upper point strictly before it, else the pair's first.
+    i = np.flatnonzero(~first[lower])
+    other_up = np.maximum(np.searchsorted(key_up, key_lo[i], side="left") - 1,
+                          starts[rank[i] + 1] - starts[1]) + starts[1]
+    # An upper point: the last lower point at or before it, else the pair's first.
+    u = np.flatnonzero(~first[upper]) + starts[1]
+    other_lo = np.maximum(np.searchsorted(key_lo, key_up[u - starts[1]], side="right") - 1,
+                          starts[rank[u] - 1])
+    return np.concatenate([np.stack([i - 1, i, other_up], axis=1),
+                           np.stack([u - 1, u, other_lo], axis=1)]).astype(np.int64)
 
 
 def _grouped_order(group: npt.NDArray[np.int64], x_mm: FloatArray) -> IndexArray:

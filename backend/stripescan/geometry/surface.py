@@ -170,34 +170,45 @@ def surface_from_triangles(
     Returns:
         The kept triangles; ``point_index`` indexes ``points``.
     """
-    simplices = np.array(triangles, dtype=np.int64).reshape(-1, 3)
-    corner = [points[simplices[:, k]] for k in range(3)]  # (M, 3) each
-    u, v = corner[1] - corner[0], corner[2] - corner[0]
-    area2 = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]  # > 0: counter-clockwise seen from +z
-    dims = 3 if edge_check == "3d" else 2
-    w = corner[2] - corner[1]
-    longest2 = np.maximum(np.maximum((u[:, :dims] ** 2).sum(axis=1),
-                                     (v[:, :dims] ** 2).sum(axis=1)),
-                          (w[:, :dims] ** 2).sum(axis=1))
-    keep = (longest2 <= max_edge_mm**2) & (np.abs(area2) > 1e-12 * max_edge_mm**2)
-    faces_in = simplices[keep]
-    if faces_in.shape[0] == 0:
+    simplices = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    # Work on contiguous columns: one gather per coordinate and corner.
+    cols = [np.ascontiguousarray(points[:, k]) for k in range(3)]
+    ends = [np.ascontiguousarray(simplices[:, k]) for k in range(3)]
+    ab, ac, bc = [], [], []  # edge vectors a->b, a->c, b->c per coordinate
+    for col in cols[: 3 if edge_check == "3d" else 2]:
+        a, b, c = col[ends[0]], col[ends[1]], col[ends[2]]
+        ab.append(b - a)
+        ac.append(c - a)
+        bc.append(c - b)
+    area2 = ab[0] * ac[1] - ab[1] * ac[0]  # > 0: counter-clockwise seen from +z
+    longest2 = np.maximum(np.maximum(sum(e * e for e in ab), sum(e * e for e in ac)),
+                          sum(e * e for e in bc))
+    keep = np.flatnonzero((longest2 <= max_edge_mm**2)
+                          & (np.abs(area2) > 1e-12 * max_edge_mm**2))
+    if keep.shape[0] == 0:
         return Surface.empty(max_edge_mm)
+    # Orient each kept face counter-clockwise (swap b and c), so its normal is +z.
     flip = area2[keep] < 0
-    faces_in[flip] = faces_in[flip][:, [0, 2, 1]]
-    # Orienting a face flips its cross product: the normal then points to +z.
-    cross = np.cross(u[keep], v[keep]) * np.where(flip, -1.0, 1.0)[:, None]
+    i0, i1, i2 = (e[keep] for e in ends)
+    i1, i2 = np.where(flip, i2, i1), np.where(flip, i1, i2)
+    sign = np.where(flip, -1.0, 1.0)
+    ab_x, ab_y, ac_x, ac_y = ab[0][keep], ab[1][keep], ac[0][keep], ac[1][keep]
+    z = cols[2]
+    dz_ab, dz_ac = z[ends[1][keep]] - z[i0], z[ends[2][keep]] - z[i0]
+    cross = ((ab_y * dz_ac - dz_ab * ac_y) * sign, (dz_ab * ac_x - ab_x * dz_ac) * sign,
+             np.abs(area2[keep]))
 
     used_mask = np.zeros(points.shape[0], dtype=bool)
-    used_mask[faces_in.ravel()] = True
+    for i in (i0, i1, i2):
+        used_mask[i] = True
     used = np.flatnonzero(used_mask)
     remap = np.full(points.shape[0], -1, dtype=np.int64)
     remap[used] = np.arange(used.shape[0], dtype=np.int64)
-    faces = remap[faces_in]
-    face_normals, vertex_normals = _normals(cross, faces, used.shape[0])
+    corners = (remap[i0], remap[i1], remap[i2])
+    face_normals, vertex_normals = _normals(cross, corners, used.shape[0])
     return Surface(
         vertices=points[used],
-        faces=faces,
+        faces=np.stack(corners, axis=1),
         vertex_normals=vertex_normals,
         face_normals=face_normals,
         point_index=used.astype(np.int64),
@@ -229,22 +240,24 @@ def _steps_from_edges(xy: FloatArray, simplices: IndexArray) -> tuple[float, flo
     return step_x, step_y
 
 
-def _normals(cross: FloatArray, faces: IndexArray, n: int) -> tuple[FloatArray, FloatArray]:
+def _normals(
+    cross: tuple[FloatArray, FloatArray, FloatArray],
+    corners: tuple[IndexArray, IndexArray, IndexArray],
+    n: int,
+) -> tuple[FloatArray, FloatArray]:
     """Unit face normals (M, 3) and area-weighted unit vertex normals (n, 3).
 
     Args:
-        cross: (M, 3) cross products of the faces' edges (length: twice the area,
-            z >= 0 for counter-clockwise faces).
-        faces: (M, 3) vertex indices.
+        cross: x, y, z (M,) each of the faces' edge cross products (length: twice
+            the area, z > 0 for counter-clockwise faces).
+        corners: the faces' three vertex indices, (M,) each.
         n: the number of vertices.
     """
-    face_normals = cross / np.sqrt((cross**2).sum(axis=1))[:, None]
-    flat = faces.ravel()
-    summed = np.stack(
-        [np.bincount(flat, weights=np.repeat(cross[:, k], 3), minlength=n) for k in range(3)],
-        axis=1,
-    )
-    vertex_normals = summed / np.sqrt((summed**2).sum(axis=1))[:, None]
+    length = np.sqrt(cross[0] ** 2 + cross[1] ** 2 + cross[2] ** 2)
+    face_normals = np.stack([c / length for c in cross], axis=1)
+    summed = [sum(np.bincount(i, weights=c, minlength=n) for i in corners) for c in cross]
+    length_v = np.sqrt(summed[0] ** 2 + summed[1] ** 2 + summed[2] ** 2)
+    vertex_normals = np.stack([c / length_v for c in summed], axis=1)
     return face_normals, vertex_normals
 
 
