@@ -131,3 +131,24 @@ def test_bad_input(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="faces index vertices outside 0..2"):
         write_ply_mesh(tmp_path / "m.ply", np.zeros((3, 3)), [[0, 1, 3]])
     assert not list(tmp_path.iterdir())
+
+
+def test_binary_files_are_what_plyfile_writes(tmp_path: Path, cloud) -> None:
+    """The mesh's face list is packed with numpy for speed: the same bytes as plyfile's."""
+    points, props = cloud
+    faces = np.random.default_rng(0).integers(0, len(points), (300, 3))
+    ours = write_ply_mesh(tmp_path / "m.ply", points, faces, normals=points,
+                          properties={"asw_px": props["asw_px"]}, comments=("c",))
+    vertex = np.empty(len(points), dtype=[(n, "<f8") for n in ("x", "y", "z", "nx", "ny", "nz",
+                                                                "asw_px")])
+    for k, n in enumerate("xyz"):
+        vertex[n] = points[:, k]
+        vertex["n" + n] = points[:, k]
+    vertex["asw_px"] = props["asw_px"]
+    face = np.empty(len(faces), dtype=[("vertex_indices", "<i4", (3,))])
+    face["vertex_indices"] = faces
+    theirs = tmp_path / "theirs.ply"
+    plyfile.PlyData([plyfile.PlyElement.describe(vertex, "vertex"),
+                     plyfile.PlyElement.describe(face, "face")],
+                    byte_order="<", comments=["units mm", "c"]).write(str(theirs))
+    assert ours.read_bytes() == theirs.read_bytes()

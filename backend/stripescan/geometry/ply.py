@@ -2,9 +2,10 @@
 
 Every header is plyfile's (``PlyData.header``) and starts with ``comment units mm``;
 plyfile writes the binary point clouds whole. Bodies that plyfile writes record by
-record in Python are packed with numpy instead, byte for byte what plyfile would
-write (docs/benchmarks.md: a 1.04 M-face binary mesh takes plyfile 5.3 s and numpy
-0.25 s; 50 k ASCII points 5.0 s and 0.63 s). Every file is written atomically: to a
+record in Python are written with numpy instead: a binary mesh byte for byte as
+plyfile writes it, ASCII with exact round-trip formats (docs/benchmarks.md: a
+1.04 M-face binary mesh takes plyfile 5.3 s and numpy 0.25 s; 50 k ASCII points
+5.0 s and 0.63 s). Every file is written atomically: to a
 temporary file beside the target, flushed and fsynced, then renamed over it; a
 reader never sees half a file. :class:`PlyPointAppender` grows one binary cloud in
 place instead (a scan's cloud.ply), so each flush costs only the new points.

@@ -187,17 +187,9 @@ def surface_from_triangles(
                           & (np.abs(area2) > 1e-12 * max_edge_mm**2))
     if keep.shape[0] == 0:
         return Surface.empty(max_edge_mm)
-    # Orient each kept face counter-clockwise (swap b and c), so its normal is +z.
-    flip = area2[keep] < 0
-    i0, i1, i2 = (e[keep] for e in ends)
-    i1, i2 = np.where(flip, i2, i1), np.where(flip, i1, i2)
-    sign = np.where(flip, -1.0, 1.0)
-    ab_x, ab_y, ac_x, ac_y = ab[0][keep], ab[1][keep], ac[0][keep], ac[1][keep]
-    z = cols[2]
-    dz_ab, dz_ac = z[ends[1][keep]] - z[i0], z[ends[2][keep]] - z[i0]
-    cross = ((ab_y * dz_ac - dz_ab * ac_y) * sign, (dz_ab * ac_x - ab_x * dz_ac) * sign,
-             np.abs(area2[keep]))
-
+    (i0, i1, i2), cross = _oriented(cols[2], [e[keep] for e in ends],
+                                    [ab[0][keep], ab[1][keep]], [ac[0][keep], ac[1][keep]],
+                                    area2[keep])
     used_mask = np.zeros(points.shape[0], dtype=bool)
     for i in (i0, i1, i2):
         used_mask[i] = True
@@ -214,6 +206,28 @@ def surface_from_triangles(
         point_index=used.astype(np.int64),
         max_edge_mm=float(max_edge_mm),
     )
+
+
+def _oriented(
+    z: FloatArray, ends: list[IndexArray], ab_xy: list[FloatArray], ac_xy: list[FloatArray],
+    area2: FloatArray,
+) -> tuple[tuple[IndexArray, IndexArray, IndexArray], tuple[FloatArray, FloatArray, FloatArray]]:
+    """Faces turned counter-clockwise (b and c swapped where needed) and their cross
+    products (x, y, z columns), which then point to +z.
+
+    Args:
+        z: (N,) z of the points, mm.
+        ends: the corners a, b, c of the faces, (M,) each.
+        ab_xy, ac_xy: x and y of the edges a->b and a->c, (M,) each, mm.
+        area2: (M,) twice the signed area in (x, y), mm^2.
+    """
+    flip = area2 < 0
+    i0, i1, i2 = ends[0], np.where(flip, ends[2], ends[1]), np.where(flip, ends[1], ends[2])
+    sign = np.where(flip, -1.0, 1.0)
+    dz_ab, dz_ac = z[ends[1]] - z[ends[0]], z[ends[2]] - z[ends[0]]
+    cross = ((ab_xy[1] * dz_ac - dz_ab * ac_xy[1]) * sign,
+             (dz_ab * ac_xy[0] - ab_xy[0] * dz_ac) * sign, np.abs(area2))
+    return (i0, i1, i2), cross
 
 
 def _steps_from_edges(xy: FloatArray, simplices: IndexArray) -> tuple[float, float]:

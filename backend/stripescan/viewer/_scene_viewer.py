@@ -133,11 +133,9 @@ class SceneViewer(ViewerGui):
         A run already in the scene under the same id is replaced.
 
         Args:
-            run_id: the run's id.
-            label: its label in the panel and the side-by-side layout.
+            run_id: the run's id; label: its name in the panel and the layout.
             part_name: the part scanned (its true surface is the reference).
-            band_px: the run's ASW band (lo, hi), px: colouring by width and the
-                legend use it.
+            band_px: the run's ASW band (lo, hi), px, for the colours by width.
 
         Raises:
             stripescan.parts.PartError: unknown part.
@@ -173,20 +171,24 @@ class SceneViewer(ViewerGui):
             )
             run.live_grid_mm = live_grid_mm(run.size_mm, self._max_surface_faces)
             self._next_color += 1
-            vertices_m, faces = self._reference_mesh(part_name)
-            run.reference = server.scene.add_mesh_simple(
-                f"{node}/reference", vertices_m, faces, color=REFERENCE_RGB, opacity=0.25,
-                side="double", cast_shadow=False, receive_shadow=False,
-                visible=self._show_reference,
-            )
-            with self._runs_folder:
-                run.checkbox = server.gui.add_checkbox(
-                    f"{run.label} ({run_id[:8]})", False,
-                    hint=f"run {run_id}, part {part_name}",
-                )
-            run.checkbox.on_update(lambda _: self._on_run_toggled())
+            self._add_reference_and_checkbox(server, run)
             self._runs[run_id] = run
             self._show(server, [run_id], "overlay")
+
+    def _add_reference_and_checkbox(self, server: viser.ViserServer, run: RunState) -> None:
+        """The run's faint true surface and its checkbox in the panel (under the lock)."""
+        vertices_m, faces = self._reference_mesh(run.part_name)
+        run.reference = server.scene.add_mesh_simple(
+            f"{run.node}/reference", vertices_m, faces, color=REFERENCE_RGB, opacity=0.25,
+            side="double", cast_shadow=False, receive_shadow=False,
+            visible=self._show_reference,
+        )
+        with self._runs_folder:
+            run.checkbox = server.gui.add_checkbox(
+                f"{run.label} ({run.run_id[:8]})", False,
+                hint=f"run {run.run_id}, part {run.part_name}",
+            )
+        run.checkbox.on_update(lambda _: self._on_run_toggled())
 
     def add_points(
         self, run_id: str, points: npt.ArrayLike, asw_px: npt.ArrayLike
