@@ -394,7 +394,7 @@ class PlyPointAppender:
 
         Raises:
             ValueError: wrong shapes, missing or unknown properties, values that do
-                not fit the declared type; the appender is closed.
+                not fit the declared type (nothing is written), or a closed appender.
         """
         fd = self._need_open()
         columns = _vertex_columns(points, None, properties)
