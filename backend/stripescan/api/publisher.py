@@ -15,6 +15,7 @@ import logging
 import threading
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any, Literal, Protocol
 
 import cv2
@@ -25,6 +26,7 @@ from stripescan.api.events import EventBus, Subscription
 from stripescan.api.messages import EndMessage, FrameMessage, PreviewMessage, StateMessage
 from stripescan.api.preview import encode_preview
 from stripescan.api.schemas import CompactFrame
+from stripescan.control import DEFAULT_BAND_PX
 from stripescan.scan import FrameEvent, ScanResult
 from stripescan.store import RunRow, Store, to_jsonable
 
@@ -37,7 +39,8 @@ PROGRESS_SAVE_S = 0.5
 class Viewer(Protocol):
     """The 3D view the publisher feeds (:class:`stripescan.viewer.SceneViewer`)."""
 
-    def begin_run(self, run_id: str, label: str, part_name: str) -> None: ...
+    def begin_run(self, run_id: str, label: str, part_name: str, *,
+                  band_px: tuple[float, float] = ...) -> None: ...
 
     def add_points(
         self, run_id: str, points: npt.NDArray[np.float64], asw_px: npt.NDArray[np.float64]
@@ -123,10 +126,12 @@ class RunPublisher:
             self.bus.publish_state(run_id, state)
         return live
 
-    def show_start(self, run_id: str, label: str, part: str) -> None:
-        """A new run in the 3D view."""
+    def show_start(self, run_id: str, label: str, part: str,
+                   band_px: tuple[float, float]) -> None:
+        """A new run in the 3D view, its points coloured against the run's band."""
         if self.viewer is not None:
-            self._safely("begin_run", self.viewer.begin_run, run_id, label, part)
+            self._safely("begin_run", partial(self.viewer.begin_run, band_px=band_px), run_id,
+                         label, part)
 
     def frame(self, live: LiveRun, event: FrameEvent) -> None:
         """One frame of the running scan (called from the worker, never waits)."""
@@ -191,7 +196,9 @@ class RunPublisher:
         """Put a stored run back into the 3D view."""
         if self.viewer is None:
             return
-        self.viewer.begin_run(row.id, row.label or row.id[:8], row.part)
+        band = tuple(row.config.get("band_px", DEFAULT_BAND_PX))
+        self.viewer.begin_run(row.id, row.label or row.id[:8], row.part,
+                              band_px=(float(band[0]), float(band[1])))
         self.viewer.add_points(row.id, points, asw_px)
         if mesh is not None and mesh[1].shape[0]:
             self.viewer.set_surface(row.id, *mesh)

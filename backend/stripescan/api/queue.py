@@ -29,6 +29,7 @@ from stripescan.api.errors import Unavailable
 from stripescan.api.messages import EndMessage, StateMessage
 from stripescan.api.publisher import LiveRun, RunPublisher
 from stripescan.api.schemas import ScanPublic
+from stripescan.control import DEFAULT_BAND_PX
 from stripescan.hardware import Faults, RigFactory
 from stripescan.scan import ScanConfig, ScanResult, run_scan
 from stripescan.store import RunRow, RunState, Store, TransitionError, to_jsonable, utc_now
@@ -248,7 +249,8 @@ class RunQueue:
         label = row.label or f"{row.mode} {row.exposure_ms:g} ms"
         with self._lock:
             live = self.publisher.run_started(run_id, self._state_message(row))
-        self.publisher.show_start(run_id, label, row.part)
+        band = row.config.get("band_px", DEFAULT_BAND_PX)
+        self.publisher.show_start(run_id, label, row.part, (float(band[0]), float(band[1])))
         result, end = self._scan(row, active, live)
         with self._lock:
             try:

@@ -12,7 +12,7 @@ cells over the scanned rectangle.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -39,7 +39,9 @@ class Surface:
             faces around each vertex, +z side.
         face_normals: (M, 3) float64 unit face normals, +z side.
         point_index: (N,) int64 index of each vertex in the points given to
-            :func:`delaunay_surface`, to carry per-point properties over.
+            the function that built the surface (:func:`delaunay_surface`,
+            :func:`~stripescan.geometry.strips.profile_surface`), to carry per-point
+            properties over.
         max_edge_mm: the longest edge a kept triangle may have, mm (NaN when no
             triangulation was possible).
     """
@@ -141,40 +143,91 @@ def delaunay_surface(
     if not max_edge_mm > 0:
         raise ValueError(f"the edge limit must be positive, got {max_edge_mm} mm")
 
-    # Orient every triangle counter-clockwise in (x, y): its normal then points to +z.
-    a, b, c = (xy[simplices[:, k]] for k in range(3))
-    area2 = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-    flip = area2 < 0
-    simplices[flip] = simplices[flip][:, [0, 2, 1]]
-    area2 = np.abs(area2)
+    surface = surface_from_triangles(xyz, simplices, max_edge_mm=float(max_edge_mm),
+                                     edge_check=edge_check)
+    return replace(surface, point_index=finite[surface.point_index].astype(np.int64))
 
-    coords = xyz if edge_check == "3d" else xy
-    e01 = coords[simplices[:, 1]] - coords[simplices[:, 0]]
-    e12 = coords[simplices[:, 2]] - coords[simplices[:, 1]]
-    e20 = coords[simplices[:, 0]] - coords[simplices[:, 2]]
-    longest2 = np.maximum(
-        np.einsum("ij,ij->i", e01, e01),
-        np.maximum(np.einsum("ij,ij->i", e12, e12), np.einsum("ij,ij->i", e20, e20)),
-    )
-    keep = (longest2 <= max_edge_mm**2) & (area2 > 1e-12 * max_edge_mm**2)
-    faces_in = simplices[keep]
-    if faces_in.shape[0] == 0:
+
+def surface_from_triangles(
+    points: FloatArray,
+    triangles: IndexArray,
+    *,
+    max_edge_mm: float,
+    edge_check: EdgeCheck = "2d",
+) -> Surface:
+    """The surface of candidate triangles, with the edge rule of :func:`delaunay_surface`.
+
+    Every triangle is oriented counter-clockwise seen from +z; one with an edge longer
+    than ``max_edge_mm`` (in the scan plane, or in space with ``edge_check="3d"``) or
+    with no area is dropped.
+
+    Args:
+        points: (N, 3) finite points, part frame, mm.
+        triangles: (M, 3) int64 indices into ``points``.
+        max_edge_mm: the longest edge a kept triangle may have, mm.
+        edge_check: measure edges in the scan plane ("2d") or in space ("3d").
+
+    Returns:
+        The kept triangles; ``point_index`` indexes ``points``.
+    """
+    simplices = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    # Work on contiguous columns: one gather per coordinate and corner.
+    cols = [np.ascontiguousarray(points[:, k]) for k in range(3)]
+    ends = [np.ascontiguousarray(simplices[:, k]) for k in range(3)]
+    ab, ac, bc = [], [], []  # edge vectors a->b, a->c, b->c per coordinate
+    for col in cols[: 3 if edge_check == "3d" else 2]:
+        a, b, c = col[ends[0]], col[ends[1]], col[ends[2]]
+        ab.append(b - a)
+        ac.append(c - a)
+        bc.append(c - b)
+    area2 = ab[0] * ac[1] - ab[1] * ac[0]  # > 0: counter-clockwise seen from +z
+    longest2 = np.maximum(np.maximum(sum(e * e for e in ab), sum(e * e for e in ac)),
+                          sum(e * e for e in bc))
+    keep = np.flatnonzero((longest2 <= max_edge_mm**2)
+                          & (np.abs(area2) > 1e-12 * max_edge_mm**2))
+    if keep.shape[0] == 0:
         return Surface.empty(max_edge_mm)
-
-    used = np.unique(faces_in)
-    remap = np.full(xyz.shape[0], -1, dtype=np.int64)
+    (i0, i1, i2), cross = _oriented(cols[2], [e[keep] for e in ends],
+                                    [ab[0][keep], ab[1][keep]], [ac[0][keep], ac[1][keep]],
+                                    area2[keep])
+    used_mask = np.zeros(points.shape[0], dtype=bool)
+    for i in (i0, i1, i2):
+        used_mask[i] = True
+    used = np.flatnonzero(used_mask)
+    remap = np.full(points.shape[0], -1, dtype=np.int64)
     remap[used] = np.arange(used.shape[0], dtype=np.int64)
-    faces = remap[faces_in]
-    vertices = xyz[used]
-    face_normals, vertex_normals = _normals(vertices, faces)
+    corners = (remap[i0], remap[i1], remap[i2])
+    face_normals, vertex_normals = _normals(cross, corners, used.shape[0])
     return Surface(
-        vertices=vertices,
-        faces=faces,
+        vertices=points[used],
+        faces=np.stack(corners, axis=1),
         vertex_normals=vertex_normals,
         face_normals=face_normals,
-        point_index=finite[used].astype(np.int64),
+        point_index=used.astype(np.int64),
         max_edge_mm=float(max_edge_mm),
     )
+
+
+def _oriented(
+    z: FloatArray, ends: list[IndexArray], ab_xy: list[FloatArray], ac_xy: list[FloatArray],
+    area2: FloatArray,
+) -> tuple[tuple[IndexArray, IndexArray, IndexArray], tuple[FloatArray, FloatArray, FloatArray]]:
+    """Faces turned counter-clockwise (b and c swapped where needed) and their cross
+    products (x, y, z columns), which then point to +z.
+
+    Args:
+        z: (N,) z of the points, mm.
+        ends: the corners a, b, c of the faces, (M,) each.
+        ab_xy, ac_xy: x and y of the edges a->b and a->c, (M,) each, mm.
+        area2: (M,) twice the signed area in (x, y), mm^2.
+    """
+    flip = area2 < 0
+    i0, i1, i2 = ends[0], np.where(flip, ends[2], ends[1]), np.where(flip, ends[1], ends[2])
+    sign = np.where(flip, -1.0, 1.0)
+    dz_ab, dz_ac = z[ends[1]] - z[ends[0]], z[ends[2]] - z[ends[0]]
+    cross = ((ab_xy[1] * dz_ac - dz_ab * ac_xy[1]) * sign,
+             (dz_ab * ac_xy[0] - ab_xy[0] * dz_ac) * sign, np.abs(area2))
+    return (i0, i1, i2), cross
 
 
 def _steps_from_edges(xy: FloatArray, simplices: IndexArray) -> tuple[float, float]:
@@ -201,18 +254,24 @@ def _steps_from_edges(xy: FloatArray, simplices: IndexArray) -> tuple[float, flo
     return step_x, step_y
 
 
-def _normals(vertices: FloatArray, faces: IndexArray) -> tuple[FloatArray, FloatArray]:
-    """Unit face normals (M, 3) and area-weighted unit vertex normals (N, 3)."""
-    v0, v1, v2 = (vertices[faces[:, k]] for k in range(3))
-    cross = np.cross(v1 - v0, v2 - v0)  # length: twice the face area; z >= 0 (CCW faces)
-    face_normals = cross / np.linalg.norm(cross, axis=1, keepdims=True)
-    n = vertices.shape[0]
-    flat = faces.ravel()
-    summed = np.stack(
-        [np.bincount(flat, weights=np.repeat(cross[:, k], 3), minlength=n) for k in range(3)],
-        axis=1,
-    )
-    vertex_normals = summed / np.linalg.norm(summed, axis=1, keepdims=True)
+def _normals(
+    cross: tuple[FloatArray, FloatArray, FloatArray],
+    corners: tuple[IndexArray, IndexArray, IndexArray],
+    n: int,
+) -> tuple[FloatArray, FloatArray]:
+    """Unit face normals (M, 3) and area-weighted unit vertex normals (n, 3).
+
+    Args:
+        cross: x, y, z (M,) each of the faces' edge cross products (length: twice
+            the area, z > 0 for counter-clockwise faces).
+        corners: the faces' three vertex indices, (M,) each.
+        n: the number of vertices.
+    """
+    length = np.sqrt(cross[0] ** 2 + cross[1] ** 2 + cross[2] ** 2)
+    face_normals = np.stack([c / length for c in cross], axis=1)
+    summed = [sum(np.bincount(i, weights=c, minlength=n) for i in corners) for c in cross]
+    length_v = np.sqrt(summed[0] ** 2 + summed[1] ** 2 + summed[2] ** 2)
+    vertex_normals = np.stack([c / length_v for c in summed], axis=1)
     return face_normals, vertex_normals
 
 

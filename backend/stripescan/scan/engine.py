@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from stripescan.control import ControlConfig, Controller, make_controller
-from stripescan.geometry import delaunay_surface
+from stripescan.geometry import final_surface
 from stripescan.geometry.surface import Surface
 from stripescan.hardware.devices import DeviceError, Rig
 from stripescan.hardware.factory import RigFactory, simulated_rig
@@ -174,8 +174,7 @@ def _keep(run: _Run, outcome: Any) -> None:
         run.smooth_rmse.append(float(outcome.smoothness.rmse_px))
     if run.recorder is not None:
         run.recorder.frame(outcome.record)
-        if outcome.points.shape[0]:
-            run.recorder.maybe_cloud(lambda: (run.cloud.points(), run.cloud.properties()))
+        run.recorder.points(outcome.points, run.cloud.last_properties())
 
 
 def _finish(run: _Run, status: str, error: str | None, *, abort: Callable[[], bool],
@@ -191,8 +190,8 @@ def _finish(run: _Run, status: str, error: str | None, *, abort: Callable[[], bo
                         records=run.records, points=points, point_props=props,
                         metrics=_metrics(run, points, None))
     if run.recorder is not None:
-        run.recorder.close()
-        write_outputs(result, run.recorder.dir, mesh=False)
+        run.recorder.close()  # frames.csv and cloud.ply complete
+        write_outputs(result, run.recorder.dir, points=False, mesh=False, frames=False)
     t_surface = time.monotonic()
     note = _build_surface(result, run, abort, reason)
     result.metrics = _metrics(run, points, result.surface)
@@ -217,7 +216,8 @@ def _build_surface(result: ScanResult, run: _Run, abort: Callable[[], bool],
     if len(result.points) < 3:
         return None
     try:
-        result.surface = _surface(result.points, run.motion.spacing_mm, abort)
+        result.surface = final_surface(result.points, result.point_props["frame"],
+                                       step_y_mm=run.motion.spacing_mm)
     except (ValueError, MemoryError) as exc:  # a degenerate cloud gives no surface
         result.error = result.error or f"surface: {exc}"
         return f"failed: {exc}"
@@ -226,11 +226,6 @@ def _build_surface(result: ScanResult, run: _Run, abort: Callable[[], bool],
         result.error = reason() or SURFACE_ABORTED
         return SURFACE_ABORTED
     return "built" if result.surface is not None else None
-
-
-def _surface(points: Any, spacing_mm: float, should_stop: Callable[[], bool]) -> Surface | None:
-    """The run's final surface (None: nothing to mesh)."""
-    return delaunay_surface(points, step_y_mm=spacing_mm)
 
 
 def _metrics(run: _Run, points: Any, surface: Surface | None) -> dict[str, Any]:

@@ -7,21 +7,28 @@ import io
 import json
 import os
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from stripescan.geometry import delaunay_surface, write_ply_mesh, write_ply_points
+from stripescan.geometry import final_surface, write_ply_mesh, write_ply_points
+from stripescan.geometry.ply import PlyPointAppender
 from stripescan.geometry.surface import Surface
 from stripescan.scan.records import FrameRecord, ScanResult
 
+CLOUD_PROPERTIES: dict[str, npt.DTypeLike] = {
+    "asw_px": np.float32, "exposure_ms": np.float32, "intensity": np.uint8, "frame": np.int32}
+"""cloud.ply's per-point properties and their types (:class:`stripescan.scan.PointCloud`)."""
+
 
 class Recorder:
-    """Writes a run's files as it goes: frames.csv every frame, cloud.ply every
-    ``cloud_every_s`` seconds (atomically)."""
+    """Writes a run's files as it goes: frames.csv every frame, cloud.ply grown in
+    place (:class:`~stripescan.geometry.ply.PlyPointAppender`) and made durable every
+    ``cloud_every_s`` seconds, so a run's cost is linear in its points and a crash
+    keeps what was flushed. cloud.ply appears with the run's first points (flushed at
+    once), or empty at the end of a run that had none."""
 
     def __init__(self, out_dir: Path, cloud_every_s: float = 1.0) -> None:
         self.dir = out_dir
@@ -30,6 +37,7 @@ class Recorder:
         self._writer = csv.writer(self._csv)
         self._writer.writerow(FrameRecord.CSV_FIELDS)
         self._csv.flush()
+        self._cloud: PlyPointAppender | None = None
         self._last_cloud = time.monotonic()
         self._every = cloud_every_s
 
@@ -37,21 +45,31 @@ class Recorder:
         self._writer.writerow(record.csv_row())
         self._csv.flush()
 
-    def maybe_cloud(
-        self, cloud: Callable[[], tuple[npt.NDArray[np.float64], dict[str, Any]]]
-    ) -> None:
-        """Rewrite cloud.ply when ``cloud_every_s`` has passed; ``cloud`` builds the
-        points only then."""
+    def points(self, points: npt.NDArray[np.float64],
+               properties: dict[str, npt.NDArray[Any]]) -> None:
+        """Append a frame's points to cloud.ply; flush when ``cloud_every_s`` has passed."""
+        if not points.shape[0]:
+            return
+        first = self._cloud is None
+        cloud = self._open_cloud()
+        cloud.append(points, properties)
         now = time.monotonic()
-        if now - self._last_cloud >= self._every:
+        if first or now - self._last_cloud >= self._every:
             self._last_cloud = now
-            points, props = cloud()
-            write_ply_points(self.dir / "cloud.ply", points, properties=props)
+            cloud.flush()
+
+    def _open_cloud(self) -> PlyPointAppender:
+        if self._cloud is None:
+            self._cloud = PlyPointAppender(self.dir / "cloud.ply", CLOUD_PROPERTIES,
+                                           points_dtype=np.float64)
+        return self._cloud
 
     def close(self) -> None:
+        """Flush and close frames.csv and cloud.ply."""
         self._csv.flush()
         os.fsync(self._csv.fileno())
         self._csv.close()
+        self._open_cloud().close()
 
 
 def write_json_atomic(path: Path, payload: Any) -> None:
@@ -106,8 +124,8 @@ def write_outputs(result: ScanResult, out_dir: Path, *, surface: Surface | None 
     Args:
         result: the run.
         out_dir: its folder.
-        surface: the mesh to write (default: the run's; a whole-cloud Delaunay when
-            the run has none).
+        surface: the mesh to write (default: the run's; the final surface of its
+            points when it has none).
         binary: binary PLY (else ASCII).
         points, mesh, frames: write cloud.ply, mesh.ply, frames.csv.
 
@@ -131,7 +149,7 @@ def write_outputs(result: ScanResult, out_dir: Path, *, surface: Surface | None 
 def _write_mesh(path: Path, result: ScanResult, surface: Surface | None, binary: bool) -> None:
     surface = surface if surface is not None else result.surface
     if surface is None and len(result.points) >= 3 and result.metrics.get("surface") is None:
-        surface = delaunay_surface(result.points)
+        surface = final_surface(result.points, result.point_props["frame"])
     if surface is not None:
         write_ply_mesh(path, surface.vertices, surface.faces, normals=surface.vertex_normals,
                        binary=binary)

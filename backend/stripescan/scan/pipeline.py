@@ -255,6 +255,13 @@ class PointCloud:
         self._props["frame"].append(np.full(n, r.index, dtype=np.int32))
         self.count += n
 
+    def last_properties(self) -> dict[str, npt.NDArray[Any]]:
+        """The properties of the points the last :meth:`add` added (empty arrays when
+        it added none)."""
+        if not self._points:
+            return {k: np.zeros(0) for k in self.PROPERTIES}
+        return {k: v[-1] for k, v in self._props.items()}
+
     def points(self) -> npt.NDArray[np.float64]:
         """(N, 3) float64 all points so far, part frame, mm."""
         return np.concatenate(self._points) if self._points else np.zeros((0, 3))

@@ -1,35 +1,12 @@
-"""Colour maps and the reference mesh of the 3D view."""
+"""Meshes of the 3D view: the reference grid mesh, vertex clustering, growing strips."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from stripescan.geometry import cluster_mesh, grid_mesh, live_grid_mm, strip_surface
 from stripescan.parts import load_part
-from stripescan.viewer import cluster_mesh, grid_mesh, height_colors, run_color, width_colors
-from stripescan.viewer._colors import NO_VALUE_RGB
-
-
-def test_height_colors_span_viridis_and_clip() -> None:
-    rgb = height_colors([0.0, 10.0, -5.0, 20.0], z_range_mm=(0.0, 10.0))
-    assert rgb.dtype == np.uint8 and rgb.shape == (4, 3)
-    assert tuple(rgb[0]) == (68, 1, 84)
-    assert tuple(rgb[1]) == (253, 231, 37)
-    assert tuple(rgb[2]) == tuple(rgb[0]) and tuple(rgb[3]) == tuple(rgb[1])
-
-
-def test_width_colors_are_green_in_band_and_grey_when_unknown() -> None:
-    inside = width_colors(np.linspace(8.2, 11.8, 9))
-    assert (inside[:, 1] >= inside[:, 0]).sum() >= 6
-    narrow, wide, unknown = width_colors([2.0, 30.0, np.nan])
-    assert narrow[2] > narrow[0]  # blue
-    assert wide[0] > wide[2]  # red
-    assert tuple(unknown) == tuple(NO_VALUE_RGB)
-
-
-def test_run_colors_are_distinct_and_cycle() -> None:
-    assert len({run_color(i) for i in range(10)}) == 10
-    assert run_color(10) == run_color(0)
 
 
 def test_grid_mesh_of_a_plate() -> None:
@@ -95,3 +72,20 @@ def test_cluster_mesh_with_cells_finer_than_the_mesh_changes_nothing() -> None:
 def test_cluster_mesh_refuses_a_bad_cell() -> None:
     with pytest.raises(ValueError, match="cell_mm: must be > 0"):
         cluster_mesh(np.zeros((3, 3)), np.array([[0, 1, 2]]), cell_mm=-1.0)
+
+
+def test_strip_surface_thins_to_its_grid_and_leaves_a_gap_of_profiles_open() -> None:
+    # Profiles 0.1 mm apart with 0.1 mm between points; those from 8 to 10 mm missing.
+    ys = [y for y in np.round(np.arange(0.0, 20.01, 0.1), 6) if not 8.0 < y < 10.0]
+    profiles = [np.c_[np.linspace(0.0, 40.0, 401), np.full(401, y), np.zeros(401)] for y in ys]
+    strip = strip_surface(profiles, grid_mm=0.5)
+    assert strip is not None
+    vertices, faces = strip
+    # Thinned to the 0.5 mm grid both ways: 81 points a kept profile.
+    assert len(np.unique(vertices[:, 0])) == 81
+    assert 0.45 <= np.median(np.diff(np.unique(vertices[:, 1]))) <= 0.55
+    y = vertices[faces][:, :, 1]
+    assert not ((y.min(axis=1) < 8.0) & (y.max(axis=1) > 10.0)).any()
+    assert y.min() == 0.0 and y.max() == 20.0  # the end profiles are kept (shared)
+    assert strip_surface(profiles[:1], grid_mm=0.5) is None
+    assert live_grid_mm((100.0, 50.0), max_faces=10_000) == pytest.approx(1.0)
