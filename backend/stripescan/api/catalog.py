@@ -21,13 +21,21 @@ from stripescan.parts import Part, PartError, list_parts, load_part
 
 log = logging.getLogger(__name__)
 _NAME = re.compile(PART_NAME_PATTERN)
-_LOADING = threading.Lock()
+_LOCKS_GUARD = threading.Lock()
+_LOCKS: dict[tuple[str, str], threading.Lock] = {}
+
+
+def _lock_of(name: str, parts_dir: Path | None) -> threading.Lock:
+    with _LOCKS_GUARD:
+        return _LOCKS.setdefault((str(parts_dir), name), threading.Lock())
 
 
 def load(name: str, *, parts_dir: Path | None = None) -> Part:
-    """:func:`load_part`, one load at a time: a mesh part takes seconds to rasterise,
-    and two threads asking for it at once should pay that once (the parts cache it)."""
-    with _LOADING:
+    """:func:`load_part`, one load of a part at a time: a mesh part takes seconds to
+    rasterise, and two threads asking for it at once should pay that once (the parts
+    cache it). Other parts load meanwhile: a scan of a plate never waits for the
+    start-up warming of a mesh part."""
+    with _lock_of(name, parts_dir):
         return load_part(name, parts_dir=parts_dir)
 
 
@@ -74,7 +82,7 @@ def part_thumbnail(part: Part) -> bytes:
 
 @functools.lru_cache(maxsize=64)
 def _cached(manifest: str, mtime_ns: int) -> bytes:
-    with _LOADING:
+    with _lock_of(manifest, None):
         part = load_part(manifest)
     return render_thumbnail(part)
 
