@@ -15,6 +15,8 @@ from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 MIB = 1024 * 1024
+MIN_OPEN_TOKEN_CHARS = 16
+"""Shortest token accepted for a host other machines can reach."""
 
 
 def is_loopback(host: str) -> bool:
@@ -25,6 +27,16 @@ def is_loopback(host: str) -> bool:
         return ipaddress.ip_address(host.strip("[]")).is_loopback
     except ValueError:
         return False
+
+
+def _check_open_token(token: str) -> None:
+    """Refuse a token too weak to guard a host other machines reach (ValueError)."""
+    if len(token) < MIN_OPEN_TOKEN_CHARS or any(c.isspace() for c in token):
+        raise ValueError(
+            f"token: the token for an open host must be at least {MIN_OPEN_TOKEN_CHARS} characters "
+            f"without spaces (got {len(token)}): e.g. python -c 'import secrets; "
+            "print(secrets.token_urlsafe(24))'"
+        )
 
 
 class Settings(BaseSettings):
@@ -48,6 +60,19 @@ class Settings(BaseSettings):
         allow_fault_injection: accept a scan's ``faults`` (dropped, corrupted frames, a
             stalled stage in the simulated devices) for reliability tests; off by
             default, when a scan asking for faults is refused (422).
+        allowed_hosts: host names (``Host`` header, without port) served besides
+            ``localhost``, IP addresses and the bind host: the workstation's LAN name or a
+            reverse proxy's public name. Any other name is refused (400): DNS rebinding.
+        allowed_origins: browser origins (``https://scanner.lab``) allowed to open
+            websockets and send POST/PUT/PATCH/DELETE besides the workstation's own
+            origin and ``cors_origins``; any other is refused (403).
+        header_timeout_s: time a connection has to send a request's headers (from its
+            first byte, or from the connection while it sends nothing), s.
+        keep_alive_timeout_s: time an idle keep-alive connection is kept, s.
+        max_connections: open connections (and tasks) served at once; requests over it
+            are answered 503 (uvicorn's ``limit_concurrency``).
+        ws_send_timeout_s: time one websocket message may wait for a client that does
+            not read before the client is dropped, s.
     """
 
     model_config = SettingsConfigDict(env_prefix="STRIPESCAN_", extra="ignore")
@@ -63,6 +88,12 @@ class Settings(BaseSettings):
     preview_fps: float = Field(default=20.0, gt=0.0, le=60.0)
     viewer: bool = True
     allow_fault_injection: bool = False
+    allowed_hosts: list[str] = Field(default_factory=list)
+    allowed_origins: list[str] = Field(default_factory=list)
+    header_timeout_s: float = Field(default=10.0, gt=0.0, le=300.0)
+    keep_alive_timeout_s: int = Field(default=5, ge=1, le=300)
+    max_connections: int = Field(default=1000, ge=10)
+    ws_send_timeout_s: float = Field(default=10.0, gt=0.0, le=300.0)
 
     @model_validator(mode="after")
     def _refuse_open_host_without_token(self) -> Settings:
@@ -73,6 +104,8 @@ class Settings(BaseSettings):
                 f"host {self.host!r} is reachable from other machines: set a token "
                 "(--token or STRIPESCAN_TOKEN) or bind 127.0.0.1"
             )
+        if not is_loopback(self.host) and self.token is not None:
+            _check_open_token(self.token.get_secret_value())
         if self.port == self.viser_port:
             raise ValueError(f"port and viser_port are both {self.port}: give two ports")
         return self

@@ -37,6 +37,8 @@ def make_settings(data_dir: Path, **overrides: Any) -> Settings:
     values: dict[str, Any] = {
         "data_dir": data_dir, "realtime": False, "viewer": False,
         "port": free_port(), "viser_port": free_port(),
+        # TestClient's requests name the host "testserver".
+        "allowed_hosts": ["testserver"],
     }
     values.update(overrides)
     return Settings(**values)

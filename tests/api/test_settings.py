@@ -36,7 +36,7 @@ def test_open_host_without_token_is_refused(host: str) -> None:
         Settings(host=host)
     assert (f"host {host!r} is reachable from other machines: set a token (--token or "
             "STRIPESCAN_TOKEN) or bind 127.0.0.1") in str(err.value)
-    assert Settings(host=host, token=SecretStr("t")).host == host
+    assert Settings(host=host, token=SecretStr("t" * 16)).host == host
     with pytest.raises(ValidationError):
         Settings(host=host, token=SecretStr(""))
 

@@ -14,7 +14,7 @@ from tests.api.conftest import make_settings
 from stripescan.api import create_app
 from stripescan.viewer import client_index_path
 
-TOKEN = "s3cret-token"
+TOKEN = "s3cret-token-of-22-chars"
 PROTOCOL = f"viser-v{viser.__version__}"
 
 

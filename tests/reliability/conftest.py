@@ -19,6 +19,8 @@ import uvicorn
 from fastapi import FastAPI
 from tests.api.conftest import free_port, wait_for
 
+from stripescan.api.serving import uvicorn_config
+
 REPO = Path(__file__).resolve().parents[2]
 ARTIFACTS = REPO / "test-artifacts" / "reliability"
 
@@ -35,9 +37,9 @@ def serving(app: FastAPI) -> Iterator[str]:
     """``app`` under uvicorn in a thread on its settings' port; its base URL. Stopped on
     exit (the port is free again)."""
     port = app.state.settings.port
-    server = uvicorn.Server(uvicorn.Config(
-        app, host="127.0.0.1", port=port, log_level="warning", ws_per_message_deflate=False,
-    ))
+    # As `stripescan serve` builds it: its timeouts, limits and protocols.
+    server = uvicorn.Server(uvicorn_config(app, app.state.settings, host="127.0.0.1",
+                                           log_level="warning"))
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
     try:

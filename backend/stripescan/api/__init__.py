@@ -32,6 +32,7 @@ from stripescan import __version__
 from stripescan.api import catalog, viewer_proxy
 from stripescan.api.errors import InvalidRequest, NotFound, Unavailable
 from stripescan.api.events import EventBus
+from stripescan.api.guard import BrowserGuardMiddleware
 from stripescan.api.limits import BodyLimitMiddleware
 from stripescan.api.manager import CRASH_ERROR, ScanManager, Viewer
 from stripescan.api.routes import asw, compare, health, parts, scans, setpoint, viewer
@@ -201,6 +202,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_headers=["Authorization", "Content-Type", "X-Stripescan-Token"],
         )
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes)
+    app.add_middleware(BrowserGuardMiddleware, settings=settings)  # outermost
     _install_error_handlers(app)
     for module in (health, parts, scans, compare, setpoint, asw, viewer):
         app.include_router(module.router)

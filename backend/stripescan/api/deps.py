@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import base64
+import binascii
 import hmac
 from typing import Annotated
 
@@ -13,6 +15,13 @@ from stripescan.settings import Settings
 
 TOKEN_HEADER = "X-Stripescan-Token"
 TOKEN_QUERY = "token"
+TOKEN_SUBPROTOCOL = "stripescan-token."
+"""A websocket may offer the token as the subprotocol ``stripescan-token.<base64url of
+the token, unpadded>`` (the operator UI does: no token in its URLs); the server then
+selects :data:`WS_SUBPROTOCOL`, which the client offers beside it."""
+WS_SUBPROTOCOL = "stripescan"
+AMBIGUOUS = object()
+"""The request carries the token more than once in its query: refused."""
 
 
 def get_settings(conn: HTTPConnection) -> Settings:
@@ -35,21 +44,40 @@ ManagerDep = Annotated[ScanManager, Depends(get_manager)]
 ViewerDep = Annotated[Viewer | None, Depends(get_viewer)]
 
 
-def presented_token(conn: HTTPConnection) -> str | None:
-    """The token a request carries: ``Authorization: Bearer``, the X header, or ``?token=``."""
+def _subprotocol_token(conn: HTTPConnection) -> str | None:
+    offered = conn.scope.get("subprotocols") or []
+    for protocol in offered:
+        if protocol.startswith(TOKEN_SUBPROTOCOL):
+            encoded = protocol[len(TOKEN_SUBPROTOCOL):]
+            try:
+                return base64.urlsafe_b64decode(encoded + "=" * (-len(encoded) % 4)).decode()
+            except (binascii.Error, UnicodeDecodeError):
+                return ""
+    return None
+
+
+def presented_token(conn: HTTPConnection) -> str | object | None:
+    """The token a request carries: ``Authorization: Bearer``, the X header, the websocket
+    subprotocol or ``?token=`` (:data:`AMBIGUOUS` when the query repeats it)."""
     auth = conn.headers.get("authorization", "")
     scheme, _, value = auth.partition(" ")
     if scheme.lower() == "bearer" and value.strip():
         return value.strip()
-    return conn.headers.get(TOKEN_HEADER) or conn.query_params.get(TOKEN_QUERY)
+    header = conn.headers.get(TOKEN_HEADER) or _subprotocol_token(conn)
+    if header:
+        return header
+    queried = conn.query_params.getlist(TOKEN_QUERY)
+    if len(queried) > 1:
+        return AMBIGUOUS
+    return queried[0] if queried else None
 
 
 def token_ok(conn: HTTPConnection, settings: Settings) -> bool:
-    """True when no token is set or the request carries the right one."""
+    """True when no token is set or the request carries the right one, once."""
     if settings.token is None:
         return True
     given = presented_token(conn)
-    if given is None:
+    if not isinstance(given, str):
         return False
     return hmac.compare_digest(given.encode(), settings.token.get_secret_value().encode())
 

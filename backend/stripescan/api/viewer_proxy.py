@@ -4,8 +4,14 @@ listens on loopback only. So the 3D view needs the workstation's token like ever
 other websocket, and a workstation on a network exposes one port.
 
 The page is opened as ``/viewer/?websocket=ws://<host>/viewer?token=<token>`` (the
-operator UI does it); viser's client otherwise derives its websocket address from
-the page's, without the query.
+operator UI does it, with the token only when the workstation has one); viser's client
+otherwise derives its websocket address from the page's, without the query. It offers
+no subprotocol but its own, so this is the one websocket whose token rides in the URL
+(kept out of the access log, see :mod:`stripescan.api.serving`).
+
+The proxy's own connection to viser carries the secret viser demands of it
+(``viewer.proxy_headers``, :mod:`stripescan.viewer._guard`). A browser that stops
+reading is dropped after ``ws_send_timeout_s``.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ from websockets.asyncio.client import ClientConnection, connect
 from websockets.typing import Subprotocol
 
 from stripescan.api.deps import TOKEN_REQUIRED, SettingsDep, token_ok
-from stripescan.api.ws import deny
+from stripescan.api.ws import SlowClient, deny, within
 
 log = logging.getLogger(__name__)
 
@@ -32,6 +38,11 @@ VISER_MAX_MESSAGE = 64 * 1024 * 1024
 """Largest message taken from the viser server (it sends point clouds in chunks of a
 few MB; its own limit is 50 MB)."""
 VIEWER_OFF = "the 3D viewer is off (the workstation was started without it)"
+
+
+def _proxy_headers(websocket: WebSocket) -> dict[str, str]:
+    headers: dict[str, str] = getattr(websocket.app.state.viewer, "proxy_headers", {})
+    return headers
 
 
 def _viewer_port(request: Request | WebSocket) -> int | None:
@@ -54,12 +65,16 @@ def viewer_page(request: Request) -> FileResponse:
                         headers={"Cache-Control": "no-cache"})
 
 
-async def _to_browser(upstream: ClientConnection, websocket: WebSocket) -> None:
-    async for message in upstream:
-        if isinstance(message, bytes):
-            await websocket.send_bytes(message)
-        else:
-            await websocket.send_text(message)
+async def _to_browser(upstream: ClientConnection, websocket: WebSocket,
+                      timeout_s: float) -> None:
+    try:
+        async for message in upstream:
+            if isinstance(message, bytes):
+                await within(websocket.send_bytes(message), timeout_s)
+            else:
+                await within(websocket.send_text(message), timeout_s)
+    except SlowClient:
+        log.info("3D viewer: a browser stopped reading; dropped")
 
 
 async def _to_viser(websocket: WebSocket, upstream: ClientConnection) -> None:
@@ -86,6 +101,7 @@ async def viewer_socket(websocket: WebSocket, settings: SettingsDep) -> None:
     protocols = [Subprotocol(p) for p in offered if p.startswith("viser-v")]
     try:
         upstream = await connect(f"ws://127.0.0.1:{port}/", subprotocols=protocols or None,
+                                 additional_headers=_proxy_headers(websocket),
                                  max_size=VISER_MAX_MESSAGE, compression=None,
                                  open_timeout=5)
     except (OSError, TimeoutError, websockets.exceptions.WebSocketException) as exc:
@@ -95,7 +111,8 @@ async def viewer_socket(websocket: WebSocket, settings: SettingsDep) -> None:
         return
     async with upstream:
         await websocket.accept(subprotocol=upstream.subprotocol)
-        tasks = [asyncio.create_task(_to_browser(upstream, websocket)),
+        tasks = [asyncio.create_task(_to_browser(upstream, websocket,
+                                                 settings.ws_send_timeout_s)),
                  asyncio.create_task(_to_viser(websocket, upstream))]
         try:
             await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)

@@ -4,6 +4,10 @@ On connect: ``state`` (the run and its compact trace so far); then ``frame`` (or
 batched ``frames``) messages, ``preview`` + one binary JPEG at most
 ``preview_fps`` a second, ``state`` again when a queued run starts, and ``end``,
 after which the server closes the socket. See docs/api.md.
+
+A client that stops reading is dropped: a message that waits longer than
+``ws_send_timeout_s`` to be sent ends the stream (the server then drops the
+connection, see :mod:`stripescan.api.serving`).
 """
 
 from __future__ import annotations
@@ -11,13 +15,20 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+from collections.abc import Awaitable
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from fastapi.responses import JSONResponse
 
-from stripescan.api.deps import TOKEN_REQUIRED, ManagerDep, SettingsDep, token_ok
+from stripescan.api.deps import (
+    TOKEN_REQUIRED,
+    WS_SUBPROTOCOL,
+    ManagerDep,
+    SettingsDep,
+    token_ok,
+)
 from stripescan.api.errors import NotFound
-from stripescan.api.events import Subscription
+from stripescan.api.events import Outgoing, Subscription
 
 log = logging.getLogger(__name__)
 
@@ -38,6 +49,30 @@ async def deny(websocket: WebSocket, status_code: int, detail: str) -> None:
         )
     except RuntimeError:
         await websocket.close(code=CLOSE_POLICY, reason=detail[:120])
+
+
+class SlowClient(Exception):
+    """A websocket message waited longer than the send timeout: the client does not read."""
+
+
+async def within(send: Awaitable[None], timeout_s: float) -> None:
+    """Await one websocket send, at most ``timeout_s`` (SlowClient after it)."""
+    try:
+        await asyncio.wait_for(send, timeout_s)
+    except TimeoutError:
+        raise SlowClient from None
+
+
+def _send(websocket: WebSocket, item: Outgoing) -> Awaitable[None]:
+    if item.binary is not None:
+        return websocket.send_bytes(item.binary)
+    return websocket.send_text(item.text or "")
+
+
+def accept_subprotocol(websocket: WebSocket) -> str | None:
+    """``stripescan`` when the client offered it (it offers its token beside it)."""
+    offered = websocket.scope.get("subprotocols") or []
+    return WS_SUBPROTOCOL if WS_SUBPROTOCOL in offered else None
 
 
 async def _watch_disconnect(websocket: WebSocket, sub: Subscription) -> None:
@@ -67,12 +102,13 @@ async def stream_scan(
         await deny(websocket, 404, str(exc))
         return
     watcher: asyncio.Task[None] | None = None
+    timeout_s = settings.ws_send_timeout_s
     try:
-        await websocket.accept()
-        await websocket.send_json(state.model_dump(mode="json"))
+        await websocket.accept(subprotocol=accept_subprotocol(websocket))
+        await within(websocket.send_json(state.model_dump(mode="json")), timeout_s)
         if end is not None:
-            await websocket.send_json(end.model_dump(mode="json"))
-            await websocket.close(code=CLOSE_NORMAL)
+            await within(websocket.send_json(end.model_dump(mode="json")), timeout_s)
+            await within(websocket.close(code=CLOSE_NORMAL), timeout_s)
             return
         watcher = asyncio.create_task(_watch_disconnect(websocket, sub))
         while True:
@@ -80,18 +116,20 @@ async def stream_scan(
             if not batch:
                 break
             for item in batch:
-                if item.binary is not None:
-                    await websocket.send_bytes(item.binary)
-                elif item.text is not None:
-                    await websocket.send_text(item.text)
+                await within(_send(websocket, item), timeout_s)
             if sub.ended:
                 break
         if sub.overflowed:
-            await websocket.close(code=CLOSE_TRY_AGAIN, reason="client too slow: reconnect")
+            close = websocket.close(code=CLOSE_TRY_AGAIN, reason="client too slow: reconnect")
         elif sub.ended:
-            await websocket.close(code=CLOSE_NORMAL)
+            close = websocket.close(code=CLOSE_NORMAL)
         elif not watcher.done():
-            await websocket.close(code=CLOSE_GOING_AWAY, reason="server shutting down")
+            close = websocket.close(code=CLOSE_GOING_AWAY, reason="server shutting down")
+        else:
+            return
+        await within(close, timeout_s)
+    except SlowClient:
+        log.info("websocket of run %s: the client stopped reading; dropped", scan_id)
     except (WebSocketDisconnect, RuntimeError):
         pass  # the client went away while we sent
     finally:

@@ -2,7 +2,8 @@
 
 Settings come from the environment (``STRIPESCAN_*``, see
 :mod:`stripescan.settings`); the options given here win. A host other than
-127.0.0.1 needs a token. Both ports and the data directory (a writable directory
+127.0.0.1 needs a token of at least 16 characters. Connection timeouts and limits
+are in :mod:`stripescan.api.serving`. Both ports and the data directory (a writable directory
 whose run database opens) are checked before anything starts; a problem ends the
 command with exit code 2 and one line.
 
@@ -119,6 +120,7 @@ def run(args: argparse.Namespace) -> int:
     import uvicorn
 
     from stripescan.api import create_app
+    from stripescan.api.serving import uvicorn_config
 
     settings = settings_from_args(args)
     check_port_free(settings.host, settings.port, "port")
@@ -126,13 +128,7 @@ def run(args: argparse.Namespace) -> int:
         check_port_free(settings.host, settings.viser_port, "viser_port")
     check_data_dir(settings.data_dir)
     app = create_app(settings)
-    config = uvicorn.Config(
-        app, host=settings.host, port=settings.port, log_level=args.log_level,
-        timeout_graceful_shutdown=10,
-        # Previews are JPEG: compressing them again for every viewer costs CPU, saves nothing.
-        ws_per_message_deflate=False,
-    )
-    server = uvicorn.Server(config)
+    server = uvicorn.Server(uvicorn_config(app, settings, log_level=args.log_level))
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         server.run()

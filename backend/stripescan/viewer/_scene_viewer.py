@@ -49,6 +49,7 @@ import viser
 from stripescan.geometry import delaunay_surface
 from stripescan.parts import load_part
 from stripescan.viewer._colors import height_colors, run_color, width_colors
+from stripescan.viewer._guard import guard_viser
 from stripescan.viewer._reference import cluster_mesh, grid_mesh
 
 log = logging.getLogger(__name__)
@@ -223,6 +224,7 @@ class SceneViewer:
                     f"(viser would have moved to {bound}); free it or choose another viser port"
                 )
             self._server = server
+            self.proxy_headers = guard_viser(server)  # only the workstation's proxy is served
             self._setup_scene(server)
             self._setup_gui(server)
             self._stop_event.clear()
