@@ -36,12 +36,27 @@ export function setToken(token) {
   else sessionStorage.removeItem(TOKEN_KEY);
 }
 
-/** The websocket address of a path on this workstation (with the token, if any). */
+/** The websocket address of a path on this workstation (no token: see wsProtocols). */
 export function wsUrl(path) {
   const proto = location.protocol === "https:" ? "wss:" : "ws:";
+  return `${proto}//${location.host}${path}`;
+}
+
+/** The subprotocols a websocket offers: "stripescan", and the token (if any) as
+ * "stripescan-token.<base64url>", so that it never appears in an address or a log. */
+export function wsProtocols() {
   const token = getToken();
-  const query = token ? `?token=${encodeURIComponent(token)}` : "";
-  return `${proto}//${location.host}${path}${query}`;
+  if (!token) return ["stripescan"];
+  const bytes = new TextEncoder().encode(token);
+  const b64 = btoa(String.fromCharCode(...bytes)).replace(/\+/g, "-").replace(/\//g, "_").replace(/=+$/, "");
+  return ["stripescan", `stripescan-token.${b64}`];
+}
+
+/** The 3D view's websocket address for viser's client, which offers no subprotocol of
+ * ours: the token rides in its query (the workstation keeps it out of its log). */
+export function viewerWsUrl() {
+  const token = getToken();
+  return wsUrl("/viewer") + (token ? `?token=${encodeURIComponent(token)}` : "");
 }
 
 /** Called with the error when the API answers 401 (set by the app). */
@@ -149,6 +164,7 @@ export function el(tag, attrs = {}, ...children) {
   for (const [k, v] of Object.entries(attrs)) {
     if (v === null || v === undefined || v === false) continue;
     if (k === "class") node.className = v;
+    else if (k === "style") node.style.cssText = v; // CSSOM: allowed by the page's CSP
     else if (k === "dataset") Object.assign(node.dataset, v);
     else if (k.startsWith("on")) node.addEventListener(k.slice(2), v);
     else if (v === true) node.setAttribute(k, "");

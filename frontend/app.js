@@ -1,7 +1,7 @@
 // stripescan operator UI: wires the part chooser, run setup, live view, 3D view,
 // history and compare views to the workstation's API (docs/api.md).
 
-import { ACTIVE, api, el, fmt, hideMessage, hooks, setToken, showError, showMessage, wsUrl } from "./api.js";
+import { ACTIVE, api, el, fmt, hideMessage, hooks, setToken, showError, showMessage, viewerWsUrl } from "./api.js";
 import { CompareView } from "./compare.js";
 import { HistoryView } from "./history.js";
 import { LiveView, runName } from "./live.js";
@@ -259,7 +259,7 @@ function setViewer(health) {
   }
   // viser's client from this workstation, its websocket through /viewer (with the
   // token, if any): the viser server itself listens on the workstation's loopback only.
-  const src = `/viewer/?websocket=${encodeURIComponent(wsUrl("/viewer"))}`;
+  const src = `/viewer/?websocket=${encodeURIComponent(viewerWsUrl())}`;
   if (state.viewerSrc !== src) {
     state.viewerSrc = src;
     frame.src = src;

@@ -1,7 +1,7 @@
 // The live view of one scan over its websocket (/ws/scans/{id}): the stripe image with
 // its centres, ASW / exposure / R_eff and R_in over frames, progress and time left.
 
-import { ACTIVE, api, fmt, fmtDuration, fmtInt, wsUrl } from "./api.js";
+import { ACTIVE, api, fmt, fmtDuration, fmtInt, wsProtocols, wsUrl } from "./api.js";
 import { LineChart } from "./charts.js";
 
 /** Camera columns at full resolution: V_c of R_eff = N_eff / (V_c * N_val). */
@@ -115,7 +115,7 @@ export class LiveView {
 
   _connect() {
     const id = this.scan.id;
-    const ws = new WebSocket(wsUrl(`/ws/scans/${encodeURIComponent(id)}`));
+    const ws = new WebSocket(wsUrl(`/ws/scans/${encodeURIComponent(id)}`), wsProtocols());
     ws.binaryType = "blob";
     this.ws = ws;
     ws.addEventListener("message", (ev) => {

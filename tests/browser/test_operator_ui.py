@@ -2,6 +2,10 @@
 
 One server and one page serve the module; the tests run in file order, as an operator
 would: look at the parts, make mistakes, scan, download, compare, clean up.
+
+Polled predicates are arrow functions (``"() => ..."``): Playwright evaluates a bare
+expression string it polls with ``eval``, which the UI's Content-Security-Policy
+forbids, as it should.
 """
 
 from __future__ import annotations
@@ -59,7 +63,7 @@ def test_parts_and_the_3d_view_load(
     assert page.locator("#part-list [data-part]").count() == parts["count"]
     # Thumbnails are the API's pictures and they decode.
     page.wait_for_function(
-        "[...document.querySelectorAll('#part-list img')].slice(0, 4)"
+        "() => [...document.querySelectorAll('#part-list img')].slice(0, 4)"
         ".every(i => i.complete && i.naturalWidth > 0)"
     )
     src = page.locator('[data-part="plate_matt_ceramic"] img').get_attribute("src")
@@ -167,7 +171,7 @@ def test_measure_the_set_point_of_a_part(
     sent = answer.value.request.post_data_json
     assert sent == {"part": PART}
     measured = answer.value.json()
-    page.wait_for_function("!document.getElementById('setpoint-btn').disabled")
+    page.wait_for_function("() => !document.getElementById('setpoint-btn').disabled")
     lo, hi = measured["band_px"]
     assert float(page.input_value("#target-px")) == measured["favourite_px"]
     assert (float(page.input_value("#band-lo")), float(page.input_value("#band-hi"))) == (lo, hi)
@@ -213,16 +217,16 @@ def test_adaptive_scan_live_then_download_cloud(
     bytes_before = browser.viser_bytes[0]
 
     page.click("#start")
-    page.wait_for_function("window.stripescan.live.scanId !== null")
+    page.wait_for_function("() => window.stripescan.live.scanId !== null")
     scan_id = page.evaluate("window.stripescan.live.scanId")
     assert page.locator("#run-name").inner_text() == SCAN_LABEL
 
     # The stripe preview is drawn (with the centres) and the ASW chart grows.
     page.wait_for_function(
-        "Number(document.getElementById('preview-canvas').dataset.frames) >= 1", timeout=60_000
+        "() => Number(document.getElementById('preview-canvas').dataset.frames) >= 1", timeout=60_000
     )
     page.wait_for_function(
-        "Number(document.getElementById('asw-chart').dataset.frames) >= 3", timeout=60_000
+        "() => Number(document.getElementById('asw-chart').dataset.frames) >= 3", timeout=60_000
     )
     lit = page.evaluate(
         """() => {
@@ -239,7 +243,7 @@ def test_adaptive_scan_live_then_download_cloud(
     page.screenshot(path=str(artifacts / "02-scanning.png"))
 
     page.wait_for_function(
-        "document.getElementById('run-status').dataset.status === 'finished'", timeout=120_000
+        "() => document.getElementById('run-status').dataset.status === 'finished'", timeout=120_000
     )
     scan = workstation.get(f"/api/scans/{scan_id}")
     assert scan["status"] == "finished" and scan["points"] > 0
@@ -294,7 +298,7 @@ def test_compare_fixed_vs_adaptive(
     assert (sent["part"], sent["band_px"], sent["target_px"]) == (PART, [8, 12], 10)
     view = page.locator("#compare-view")
     page.wait_for_function(
-        "document.getElementById('compare-view').dataset.runs === '3'", timeout=90_000
+        "() => document.getElementById('compare-view').dataset.runs === '3'", timeout=90_000
     )
     assert page.locator("#tab-compare").get_attribute("aria-selected") == "true"
     legend = page.locator("#compare-legend .legend-item")
@@ -304,7 +308,7 @@ def test_compare_fixed_vs_adaptive(
     assert labels[2].startswith("adaptive")
 
     page.wait_for_function(
-        "document.querySelectorAll('#compare-legend .legend-item[data-status=finished]')"
+        "() => document.querySelectorAll('#compare-legend .legend-item[data-status=finished]')"
         ".length === 3",
         timeout=180_000,
     )
@@ -342,7 +346,7 @@ def test_compare_fixed_vs_adaptive(
         page.locator(f'#history tr[data-scan-id="{scan_id}"] input[type=checkbox]').check()
     assert page.locator("#compare-selected").inner_text() == "Compare selected (2)"
     page.click("#compare-selected")
-    page.wait_for_function("document.getElementById('compare-view').dataset.runs === '2'")
+    page.wait_for_function("() => document.getElementById('compare-view').dataset.runs === '2'")
     assert page.locator("#compare-legend .legend-item").count() == 2
 
 

@@ -15,7 +15,7 @@ import httpx
 from tests.api.conftest import LONG
 from tests.reliability.conftest import wait_frames
 
-from stripescan.api.serving import CLOSE_GRACE_S
+from stripescan.api.serving import CLOSE_GRACE_S, MAX_HEADER_BYTES
 
 HEADER_TIMEOUT_S = 1.0
 SEND_TIMEOUT_S = 1.0
@@ -40,7 +40,7 @@ def _closed_within(sock: socket.socket, timeout_s: float) -> float | None:
     return None
 
 
-def test_half_sent_headers_and_silent_sockets_are_closed(spawn: Any) -> None:
+def test_slow_silent_or_oversized_headers_are_closed(spawn: Any) -> None:
     server = spawn(**SHORT_TIMEOUTS)
     socks = []
     for payload in (b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\n", b"", b"GE"):
@@ -53,6 +53,12 @@ def test_half_sent_headers_and_silent_sockets_are_closed(spawn: Any) -> None:
             assert took is not None, "the half-sent request is still open"
         with httpx.Client(base_url=server.base_url, timeout=5) as http:
             assert http.get("/api/health").status_code == 200
+        big = socket.create_connection(("127.0.0.1", server.port), timeout=5)
+        socks.append(big)
+        big.sendall(b"GET /api/health HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Big: "
+                    + b"a" * (MAX_HEADER_BYTES + 1024))
+        assert big.recv(64).startswith(b"HTTP/1.1 431 ")
+        assert _closed_within(big, 5) is not None
     finally:
         for sock in socks:
             sock.close()

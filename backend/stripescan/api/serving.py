@@ -7,6 +7,8 @@ What holds (settings in :class:`stripescan.settings.Settings`):
   (or of the request's first byte on a kept-alive connection); else it is answered 408
   and closed. uvicorn has no such timeout (its ``timeout_keep_alive`` runs only between
   requests): :func:`guarded_http_protocol` adds it to uvicorn's httptools protocol.
+- A request may send at most :data:`MAX_HEADER_BYTES` before its headers are complete;
+  beyond: 431 and the connection is closed.
 - An idle kept-alive connection is closed after ``keep_alive_timeout_s``.
 - At most ``max_connections`` connections (and tasks) are served; requests beyond are
   answered 503 (uvicorn's ``limit_concurrency``).
@@ -36,6 +38,11 @@ from stripescan.settings import Settings
 
 CLOSE_GRACE_S = 5.0
 """A closed connection whose send buffer does not shrink for this long is aborted, s."""
+MAX_HEADER_BYTES = 64 * 1024
+"""Most bytes a request may send before its headers are complete (uvicorn's httptools
+protocol has no limit); over it: 431 and the connection is closed."""
+TOO_LARGE = (b"HTTP/1.1 431 Request Header Fields Too Large\r\ncontent-type: text/plain\r\n"
+             b"content-length: 0\r\nconnection: close\r\n\r\n")
 REQUEST_TIMEOUT = (b"HTTP/1.1 408 Request Timeout\r\ncontent-type: text/plain\r\n"
                    b"content-length: 0\r\nconnection: close\r\n\r\n")
 _TOKEN_RE = re.compile(r"(?i)((?:^|[?&;])token=)[^&;\s\"]*|((?:%3F|%26)token%3D)(?:(?!%26)[^&\s\"])*")
@@ -109,10 +116,21 @@ class _AbortingTransport:
 
 def guarded_http_protocol(header_timeout_s: float, close_grace_s: float = CLOSE_GRACE_S
                           ) -> type[asyncio.Protocol]:
-    """uvicorn's httptools protocol with a header timeout and aborting closes."""
+    """uvicorn's httptools protocol with a header timeout, a header size limit and
+    closes that reset a connection whose client does not read."""
 
     class GuardedHttpProtocol(HttpToolsProtocol):
         _header_timer: asyncio.TimerHandle | None = None
+        _header_bytes = 0
+
+        def data_received(self, data: bytes) -> None:
+            if self._header_timer is not None:
+                self._header_bytes += len(data)
+                if self._header_bytes > MAX_HEADER_BYTES:
+                    self._disarm()
+                    self._refuse(TOO_LARGE)
+                    return
+            super().data_received(data)
 
         def connection_made(self, transport: asyncio.BaseTransport) -> None:  # type: ignore[override]
             wrapped = _AbortingTransport(cast(asyncio.Transport, transport), self.loop,
@@ -134,6 +152,7 @@ def guarded_http_protocol(header_timeout_s: float, close_grace_s: float = CLOSE_
 
         def _arm(self) -> None:
             if self._header_timer is None:
+                self._header_bytes = 0
                 self._header_timer = self.loop.call_later(header_timeout_s, self._timed_out)
 
         def _disarm(self) -> None:
@@ -143,10 +162,14 @@ def guarded_http_protocol(header_timeout_s: float, close_grace_s: float = CLOSE_
 
         def _timed_out(self) -> None:
             self._header_timer = None
+            self._refuse(REQUEST_TIMEOUT)
+
+        def _refuse(self, response: bytes) -> None:
+            """Answer ``response`` (unless another is under way) and close."""
             if self.transport.is_closing():
                 return
             if self.cycle is None or self.cycle.response_complete:
-                self.transport.write(REQUEST_TIMEOUT)
+                self.transport.write(response)
             self.transport.close()
 
     return GuardedHttpProtocol
