@@ -58,7 +58,8 @@ class SlowClient(Exception):
 async def within(send: Awaitable[None], timeout_s: float) -> None:
     """Await one websocket send, at most ``timeout_s`` (SlowClient after it)."""
     try:
-        await asyncio.wait_for(send, timeout_s)
+        async with asyncio.timeout(timeout_s):  # a timer, not a task per message
+            await send
     except TimeoutError:
         raise SlowClient from None
 
