@@ -46,7 +46,7 @@ ALLOWED: dict[str, Allowed] = {
     "hardware": allow("geometry parts", "numpy scipy serial"),
     # Side effects each in their own place.
     "store": allow("", "numpy sqlite3"),
-    "viewer": allow("geometry parts", "numpy viser"),
+    "viewer": allow("control geometry parts", "numpy viser"),
     # The scan drives a rig and uses everything pure; training drives the simulator
     # and is the only place torch is imported.
     "scan": allow("control geometry hardware parts store stripe viewer", "numpy matplotlib"),
@@ -55,7 +55,8 @@ ALLOWED: dict[str, Allowed] = {
     "rigs": allow("hardware parts settings", ""),
     # The shell.
     "api": allow(f"{INWARD} __init__ imageio settings",
-                 "numpy cv2 plyfile fastapi starlette pydantic websockets sqlite3"),
+                 "numpy cv2 plyfile fastapi starlette pydantic websockets sqlite3 uvicorn socket "
+                 "urllib"),
     "commands": allow(f"{INWARD} api imageio resources settings training",
                       "numpy cv2 pydantic uvicorn sqlite3 socket signal"),
     "cli": allow("commands"),

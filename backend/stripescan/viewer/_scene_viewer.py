@@ -44,6 +44,7 @@ import viser
 from stripescan.control import DEFAULT_BAND_PX
 from stripescan.geometry import cluster_mesh, live_grid_mm
 from stripescan.parts import load_part
+from stripescan.viewer._guard import guard_viser
 from stripescan.viewer._gui import ViewerGui
 from stripescan.viewer._run import (
     MM,
@@ -92,6 +93,7 @@ class SceneViewer(ViewerGui):
                     f"(viser would have moved to {bound}); free it or choose another viser port"
                 )
             self._server = server
+            self.proxy_headers = guard_viser(server)  # only the workstation's proxy is served
             self._setup_scene(server)
             self._setup_gui(server)
             self._stop_event.clear()
