@@ -114,65 +114,72 @@ class _AbortingTransport:
         return getattr(self._transport, name)
 
 
+class GuardedHttpProtocol(HttpToolsProtocol):
+    """uvicorn's httptools protocol with a header timeout, a header size limit and
+    closes that reset a connection whose client does not read (the limits: the class
+    attributes, set by :func:`guarded_http_protocol`)."""
+
+    header_timeout_s: float = 10.0
+    close_grace_s: float = CLOSE_GRACE_S
+    _header_timer: asyncio.TimerHandle | None = None
+    _header_bytes = 0
+
+    def data_received(self, data: bytes) -> None:
+        if self._header_timer is not None:
+            self._header_bytes += len(data)
+            if self._header_bytes > MAX_HEADER_BYTES:
+                self._disarm()
+                self._refuse(TOO_LARGE)
+                return
+        super().data_received(data)
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:  # type: ignore[override]
+        wrapped = _AbortingTransport(cast(asyncio.Transport, transport), self.loop,
+                                     self.close_grace_s)
+        super().connection_made(cast(asyncio.Transport, wrapped))
+        self._arm()
+
+    def on_message_begin(self) -> None:
+        super().on_message_begin()
+        self._arm()
+
+    def on_headers_complete(self) -> None:
+        self._disarm()
+        super().on_headers_complete()
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._disarm()
+        super().connection_lost(exc)
+
+    def _arm(self) -> None:
+        if self._header_timer is None:
+            self._header_bytes = 0
+            self._header_timer = self.loop.call_later(self.header_timeout_s, self._timed_out)
+
+    def _disarm(self) -> None:
+        if self._header_timer is not None:
+            self._header_timer.cancel()
+            self._header_timer = None
+
+    def _timed_out(self) -> None:
+        self._header_timer = None
+        self._refuse(REQUEST_TIMEOUT)
+
+    def _refuse(self, response: bytes) -> None:
+        """Answer ``response`` (unless another is under way) and close."""
+        if self.transport.is_closing():
+            return
+        if self.cycle is None or self.cycle.response_complete:
+            self.transport.write(response)
+        self.transport.close()
+
+
+
 def guarded_http_protocol(header_timeout_s: float, close_grace_s: float = CLOSE_GRACE_S
                           ) -> type[asyncio.Protocol]:
-    """uvicorn's httptools protocol with a header timeout, a header size limit and
-    closes that reset a connection whose client does not read."""
-
-    class GuardedHttpProtocol(HttpToolsProtocol):
-        _header_timer: asyncio.TimerHandle | None = None
-        _header_bytes = 0
-
-        def data_received(self, data: bytes) -> None:
-            if self._header_timer is not None:
-                self._header_bytes += len(data)
-                if self._header_bytes > MAX_HEADER_BYTES:
-                    self._disarm()
-                    self._refuse(TOO_LARGE)
-                    return
-            super().data_received(data)
-
-        def connection_made(self, transport: asyncio.BaseTransport) -> None:  # type: ignore[override]
-            wrapped = _AbortingTransport(cast(asyncio.Transport, transport), self.loop,
-                                         close_grace_s)
-            super().connection_made(cast(asyncio.Transport, wrapped))
-            self._arm()
-
-        def on_message_begin(self) -> None:
-            super().on_message_begin()
-            self._arm()
-
-        def on_headers_complete(self) -> None:
-            self._disarm()
-            super().on_headers_complete()
-
-        def connection_lost(self, exc: Exception | None) -> None:
-            self._disarm()
-            super().connection_lost(exc)
-
-        def _arm(self) -> None:
-            if self._header_timer is None:
-                self._header_bytes = 0
-                self._header_timer = self.loop.call_later(header_timeout_s, self._timed_out)
-
-        def _disarm(self) -> None:
-            if self._header_timer is not None:
-                self._header_timer.cancel()
-                self._header_timer = None
-
-        def _timed_out(self) -> None:
-            self._header_timer = None
-            self._refuse(REQUEST_TIMEOUT)
-
-        def _refuse(self, response: bytes) -> None:
-            """Answer ``response`` (unless another is under way) and close."""
-            if self.transport.is_closing():
-                return
-            if self.cycle is None or self.cycle.response_complete:
-                self.transport.write(response)
-            self.transport.close()
-
-    return GuardedHttpProtocol
+    """:class:`GuardedHttpProtocol` with these limits (uvicorn's ``http`` option)."""
+    return type("GuardedHttpProtocol", (GuardedHttpProtocol,),
+                {"header_timeout_s": header_timeout_s, "close_grace_s": close_grace_s})
 
 
 def uvicorn_config(app: Any, settings: Settings, **options: Any) -> uvicorn.Config:

@@ -112,23 +112,8 @@ async def stream_scan(
             await within(websocket.close(code=CLOSE_NORMAL), timeout_s)
             return
         watcher = asyncio.create_task(_watch_disconnect(websocket, sub))
-        while True:
-            batch = await sub.next()
-            if not batch:
-                break
-            for item in batch:
-                await within(_send(websocket, item), timeout_s)
-            if sub.ended:
-                break
-        if sub.overflowed:
-            close = websocket.close(code=CLOSE_TRY_AGAIN, reason="client too slow: reconnect")
-        elif sub.ended:
-            close = websocket.close(code=CLOSE_NORMAL)
-        elif not watcher.done():
-            close = websocket.close(code=CLOSE_GOING_AWAY, reason="server shutting down")
-        else:
-            return
-        await within(close, timeout_s)
+        await _stream(websocket, sub, timeout_s)
+        await _close(websocket, sub, watcher, timeout_s)
     except SlowClient:
         log.info("websocket of run %s: the client stopped reading; dropped", scan_id)
     except (WebSocketDisconnect, RuntimeError):
@@ -139,3 +124,30 @@ async def stream_scan(
             watcher.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await watcher
+
+
+async def _stream(websocket: WebSocket, sub: Subscription, timeout_s: float) -> None:
+    """Send what the subscription gets until the run ends or the stream is cut."""
+    while True:
+        batch = await sub.next()
+        if not batch:
+            return
+        for item in batch:
+            await within(_send(websocket, item), timeout_s)
+        if sub.ended:
+            return
+
+
+async def _close(websocket: WebSocket, sub: Subscription, watcher: asyncio.Task[None],
+                 timeout_s: float) -> None:
+    """Close the socket with the code that says why the stream ended (nothing to do when
+    the client already went away)."""
+    if sub.overflowed:
+        close = websocket.close(code=CLOSE_TRY_AGAIN, reason="client too slow: reconnect")
+    elif sub.ended:
+        close = websocket.close(code=CLOSE_NORMAL)
+    elif not watcher.done():
+        close = websocket.close(code=CLOSE_GOING_AWAY, reason="server shutting down")
+    else:
+        return
+    await within(close, timeout_s)
