@@ -51,8 +51,6 @@ ALLOWED: dict[str, Allowed] = {
     # and is the only place torch is imported.
     "scan": allow("control geometry hardware parts store stripe viewer", "numpy matplotlib"),
     "training": allow("hardware parts scan stripe", "numpy torch"),
-    # The rig factory (to come): builds devices from the settings.
-    "rigs": allow("hardware parts settings", ""),
     # The shell.
     "api": allow(f"{INWARD} __init__ imageio settings",
                  "numpy cv2 plyfile fastapi starlette pydantic websockets sqlite3 uvicorn socket "
