@@ -64,7 +64,7 @@ def schemas() -> dict[str, Any]:
     for key in [k for k in os.environ if k.startswith("STRIPESCAN_")]:
         os.environ.pop(key)
     with tempfile.TemporaryDirectory() as tmp, TestClient(
-        create_app(Settings(viewer=False, data_dir=Path(tmp)))
+        create_app(Settings(viewer=False, data_dir=Path(tmp), allowed_hosts=["testserver"]))
     ) as client:
         spec = client.get("/openapi.json").json()
         messages = client.get("/api/schema/messages").json()

@@ -27,7 +27,7 @@ from stripescan.api import create_app
 from stripescan.hardware import Faults, SimulatedRig
 from stripescan.hardware.rig import SimulatedStage
 from stripescan.parts import load_part
-from stripescan.scan import ScanConfig, run_scan
+from stripescan.scan import FrameRecord, ScanConfig, run_scan
 from stripescan.scan.pipeline import is_corrupt
 
 
@@ -175,3 +175,19 @@ def test_bad_faults_are_422_naming_the_field(client: TestClient, faults: dict[st
     r = client.post("/api/scans", json={**SHORT, "faults": faults})
     assert r.status_code == 422
     assert r.json()["detail"].startswith(f"{field}: ")
+
+
+def test_a_stage_that_stalls_before_the_first_frame_fails_the_run_with_its_files(
+        client: TestClient) -> None:
+    """The rig fails while it is set up (the stage cannot reach the first profile):
+    the run fails with the device's own message, and its files say so."""
+    done = wait_status(client, start(client, {**SHORT, "faults": {"stage_stall_at_mm": 0.0}})["id"])
+    assert (done["status"], done["error"]) == ("failed", "stage: stalled at 0.000 mm")
+    assert done["frames"] == 0 and done["points"] == 0
+    assert done["files"] == ["cloud.ply", "report.json", "frames.csv"]
+    files = _files(client, done)
+    report = json.loads(files["report.json"])
+    assert (report["status"], report["error"]) == ("failed", "stage: stalled at 0.000 mm")
+    assert files["frames.csv"].decode().splitlines() == [",".join(FrameRecord.CSV_FIELDS)]
+    assert PlyData.read(io.BytesIO(files["cloud.ply"]))["vertex"].count == 0
+    _next_scan_runs(client)

@@ -280,10 +280,10 @@ class RunQueue:
         try:
             config = config_from_json(row.config)
             part = catalog.load(config.part, parts_dir=self._parts_dir)
-            faults = row.config.get("faults")
+            faults = Faults(**row.config["faults"]) if row.config.get("faults") else None
             result = run_scan(
                 config, part=part, model=self._model,
-                rig=self.rig_factory(part, config.seed, Faults(**faults) if faults else None),
+                rig_factory=lambda p, seed, _: self.rig_factory(p, seed, faults),
                 on_frame=partial(self.publisher.frame, live), should_abort=active.abort.is_set,
                 out_dir=self.store.run_dir(row.id), realtime=self.realtime,
                 abort_reason=lambda: SHUTDOWN_ERROR if active.shutdown else None)

@@ -104,7 +104,10 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
     """
     part = part if part is not None else load_part(config.part)
     make_rig = rig_factory or simulated_rig
-    device = rig if rig is not None else make_rig(part, config.seed, None)
+    try:
+        device = rig if rig is not None else make_rig(part, config.seed, None)
+    except DeviceError as exc:  # the rig could not even be set up: a run of no frame
+        return _failed_at_start(config, part, str(exc), out_dir)
     run = _start(config, part, device, out_dir, model)
     abort = should_abort or (lambda: False)
     status, error = _acquire(run, on_frame, abort, realtime)
@@ -112,6 +115,22 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
     if status == "aborted":
         error = reason()
     return _finish(run, status, error, abort=abort, reason=reason)
+
+
+def _failed_at_start(config: ScanConfig, part: Part, error: str,
+                     out_dir: Path | None) -> ScanResult:
+    """The result (and files) of a run whose rig failed before its first frame."""
+    lo, hi = part.scan_range_mm
+    scan_range = (config.start_mm if config.start_mm is not None else lo,
+                  config.stop_mm if config.stop_mm is not None else hi)
+    metrics = run_metrics([], np.zeros((0, 3)), part, columns=0, surface=None,
+                          scan_range_mm=scan_range, band_px=config.band_px)
+    result = ScanResult(config=config, status="failed", error=error, records=[],
+                        points=np.zeros((0, 3)), point_props=PointCloud().properties(),
+                        metrics={**metrics, "corrupt_frames": 0, "surface": None})
+    if out_dir is not None:
+        write_outputs(result, out_dir, mesh=False)
+    return result
 
 
 def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None,
