@@ -85,7 +85,9 @@ def _tcp_state(sock: socket.socket) -> int:
 def test_a_websocket_that_never_reads_is_dropped(spawn: Any) -> None:
     server = spawn(fast=False, STRIPESCAN_PREVIEW_FPS="60", **SHORT_TIMEOUTS)
     with httpx.Client(base_url=server.base_url, timeout=30) as http:
-        scan = http.post("/api/scans", json=LONG).json()
+        # 3000 frames: still running when the socket is dropped, however slow the machine
+        # (the run is aborted at the end).
+        scan = http.post("/api/scans", json={**LONG, "step_mm": 0.02}).json()
         wait_frames(http, scan["id"], 1)
         sock = _raw_websocket(server.port, f"/ws/scans/{scan['id']}")
         try:
