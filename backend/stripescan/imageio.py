@@ -1,14 +1,15 @@
 """Reading stripe image files for the CLI and the web API.
 
 A thin layer over OpenCV's decoder: PNG, BMP, JPEG and TIFF, 8- or 16-bit,
-gray or color. The result is always an (H, W) uint8 gray image with the
+gray or color, each handed to the decoder only once its header
+(:mod:`stripescan.imageheader`) has shown it within the size accepted; other formats
+are refused by their signature. The result is always an (H, W) uint8 gray image with the
 stripe running across the columns, which is what :mod:`stripescan.stripe`
 expects.
 """
 
 from __future__ import annotations
 
-import struct
 from pathlib import Path
 from typing import Any, Literal
 
@@ -16,12 +17,26 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from stripescan.imageheader import (
+    ACCEPTED,
+    MAX_DECODED_BYTES,
+    MAX_PIXELS,
+    MAX_SIDE_PX,
+    DecodedSize,
+    HeaderError,
+    accepted_kind,
+    decoded_size,
+    refused_kind,
+)
+
 Channel = Literal["red", "green", "blue", "gray"]
 CHANNELS: tuple[Channel, ...] = ("red", "green", "blue", "gray")
 
-MAX_PIXELS = 64_000_000
-"""Largest image accepted (rows x cols); a 1280 x 960 frame has 1.2 M."""
-MAX_SIDE_PX = 20_000
+__all__ = [
+    "CHANNELS", "MAX_DECODED_BYTES", "MAX_PIXELS", "MAX_SIDE_PX", "Channel", "ImageReadError",
+    "read_stripe_image",
+]
+NOT_AN_IMAGE = f"not an image (no {', '.join(ACCEPTED[:-1])} or {ACCEPTED[-1]} signature)"
 
 _BGR_INDEX = {"blue": 0, "green": 1, "red": 2}
 
@@ -101,21 +116,38 @@ def _read_bytes(source: Source) -> bytes:
 
 
 def _decode(data: bytes) -> npt.NDArray[Any]:
-    size = _header_size(data)
-    if size is not None:
-        _check_size(*size)
+    size = _size(data)
     buf = np.frombuffer(data, dtype=np.uint8)
     try:
         image = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     except cv2.error:
         image = None
     if image is None or image.size == 0:
-        kind = _kind(data)
-        if kind is None:
-            raise ImageReadError("not an image (no PNG, BMP, JPEG or TIFF signature)")
-        raise ImageReadError(f"corrupt or truncated {kind} file")
+        raise ImageReadError(f"corrupt or truncated {size.kind} file")
     _check_size(image.shape[0], image.shape[1])
     return np.asarray(image)
+
+
+def _size(data: bytes) -> DecodedSize:
+    """The image's size from its header, refusing what must not reach a decoder."""
+    refused = refused_kind(data)
+    if refused is not None:
+        accepted = f"{', '.join(ACCEPTED[:-1])} or {ACCEPTED[-1]}"
+        raise ImageReadError(f"{refused} images are not accepted: send {accepted}")
+    if accepted_kind(data) is None:
+        raise ImageReadError(NOT_AN_IMAGE)
+    try:
+        size = decoded_size(data)
+    except HeaderError as exc:
+        raise ImageReadError(str(exc)) from None
+    _check_size(size.rows, size.cols)
+    decoded = size.rows * size.cols * size.bytes_per_px
+    if decoded > MAX_DECODED_BYTES:
+        raise ImageReadError(
+            f"image of {size.rows} x {size.cols} px with up to {size.bytes_per_px} bytes a "
+            f"pixel decodes to more than the {MAX_DECODED_BYTES // 1_000_000} MB accepted"
+        )
+    return size
 
 
 def _check_size(rows: int, cols: int) -> None:
@@ -157,49 +189,3 @@ def _scale(image: npt.NDArray[Any]) -> npt.NDArray[np.uint8]:
         scale = 255.0 if top <= 1.0 else 1.0
         return np.clip(np.round(finite * scale), 0, 255).astype(np.uint8)
     raise ImageReadError(f"unsupported pixel type {image.dtype}")
-
-
-def _kind(data: bytes) -> str | None:
-    if data.startswith(b"\x89PNG\r\n\x1a\n"):
-        return "PNG"
-    if data.startswith(b"BM"):
-        return "BMP"
-    if data.startswith(b"\xff\xd8"):
-        return "JPEG"
-    if data[:4] in (b"II*\x00", b"MM\x00*"):
-        return "TIFF"
-    return None
-
-
-def _header_size(data: bytes) -> tuple[int, int] | None:
-    """(rows, cols) from a PNG, BMP or JPEG header, before decoding; None if unknown."""
-    kind = _kind(data)
-    try:
-        if kind == "PNG" and data[12:16] == b"IHDR":
-            cols, rows = struct.unpack(">II", data[16:24])
-            return rows, cols
-        if kind == "BMP":
-            cols, rows = struct.unpack("<ii", data[18:26])
-            return abs(rows), cols
-        if kind == "JPEG":
-            return _jpeg_size(data)
-    except struct.error:
-        return None
-    return None
-
-
-def _jpeg_size(data: bytes) -> tuple[int, int] | None:
-    i = 2
-    while i + 9 < len(data):
-        if data[i] != 0xFF:
-            return None
-        marker = data[i + 1]
-        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
-            i += 2
-            continue
-        (length,) = struct.unpack(">H", data[i + 2 : i + 4])
-        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
-            rows, cols = struct.unpack(">HH", data[i + 5 : i + 9])
-            return (rows, cols) if rows else None  # height 0: given later (DNL)
-        i += 2 + length
-    return None

@@ -53,7 +53,7 @@ LARGE = "px is larger than the 64 Mpx (and 20000 px a side) accepted"
         (_png_header(30_000, 10), f"file: image of 30000 x 10 {LARGE}"),
         (_bmp_header(-90_000, 90_000), f"file: image of 90000 x 90000 {LARGE}"),
         (_jpeg_header(65_000, 65_000), f"file: image of 65000 x 65000 {LARGE}"),
-        (_tiff_header(30_000, 30_000), "file: corrupt or truncated TIFF file"),
+        (_tiff_header(30_000, 30_000), f"file: image of 30000 x 30000 {LARGE}"),
         (_png_header(0, 0), "file: image has no pixels (0 x 0)"),
         (b"\x89PNG\r\n\x1a\n" + bytes(200), "file: corrupt or truncated PNG file"),
         (b"", "file: empty file"),

@@ -1,11 +1,23 @@
-"""ASW and centres of an uploaded stripe image (the /api/asw route)."""
+"""ASW and centres of an uploaded stripe image (the /api/asw route).
+
+One image is decoded and measured at a time: an image up to the 64 Mpx limit takes
+hundreds of MB and seconds, so a second upload meanwhile is refused (503, Retry-After)
+rather than doubling both.
+"""
 
 from __future__ import annotations
+
+import threading
 
 from stripescan.api.errors import InvalidRequest, Unavailable
 from stripescan.api.schemas import AswPublic, CentersPublic
 from stripescan.imageio import Channel, ImageReadError, read_stripe_image
 from stripescan.stripe import WidthMethod, extract_centers, load_model, measure_asw
+
+
+BUSY = "an image is being measured: try again in a moment"
+BUSY_RETRY_S = 1
+_measuring = threading.Lock()
 
 
 def measure_upload(
@@ -15,8 +27,20 @@ def measure_upload(
 
     Raises:
         InvalidRequest: the bytes are not a usable image (the message says why).
-        Unavailable: the BPNN model is missing.
+        Unavailable: the BPNN model is missing, or another image is being measured.
     """
+    if not _measuring.acquire(blocking=False):
+        raise Unavailable(BUSY, retry_after_s=BUSY_RETRY_S)
+    try:
+        return _measure(data, method=method, interval=interval, channel=channel,
+                        vertical=vertical)
+    finally:
+        _measuring.release()
+
+
+def _measure(
+    data: bytes, *, method: WidthMethod, interval: int, channel: Channel, vertical: bool
+) -> AswPublic:
     try:
         image = read_stripe_image(data, channel=channel, vertical=vertical)
     except ImageReadError as exc:

@@ -16,4 +16,13 @@ class InvalidRequest(ValueError):
 
 
 class Unavailable(RuntimeError):
-    """The workstation cannot do it now (shutting down, model missing): 503."""
+    """The workstation cannot do it now (shutting down, model missing): 503.
+
+    Args:
+        message: why, one line.
+        retry_after_s: when to try again (a ``Retry-After`` header), if it is known.
+    """
+
+    def __init__(self, message: str, *, retry_after_s: int | None = None) -> None:
+        super().__init__(message)
+        self.retry_after_s = retry_after_s

@@ -21,7 +21,7 @@ router = APIRouter(prefix="/api", tags=["asw"])
     responses=errors({
         400: MALFORMED, 401: UNAUTHORIZED, 413: TOO_LARGE,
         422: f"not a usable image, or {INVALID}",
-        503: "the BPNN model is missing",
+        503: "the BPNN model is missing, or another image is being measured (Retry-After)",
     }),
 )
 def measure_image(
