@@ -40,7 +40,9 @@ class Settings(BaseSettings):
             required when ``host`` is not a loopback address.
         realtime: the simulated camera delivers frames at its frame rate; False runs
             scans as fast as the machine allows.
-        max_upload_bytes: largest request body accepted (the /api/asw image upload).
+        max_upload_bytes: largest image upload accepted (the /api/asw request body).
+        max_json_bytes: largest body of every other request (JSON), refused (413)
+            before it is read.
         cors_origins: browser origins allowed to call the API from other pages
             (none by default: the UI is served from the same origin).
         preview_fps: most stripe previews per second sent to each websocket.
@@ -58,7 +60,9 @@ class Settings(BaseSettings):
     data_dir: Path = Path("data")
     token: SecretStr | None = None
     realtime: bool = True
+    # -- request limits (issue 14) --
     max_upload_bytes: int = Field(default=20 * MIB, ge=1024)
+    max_json_bytes: int = Field(default=32 * 1024, ge=1024)
     cors_origins: list[str] = Field(default_factory=list)
     preview_fps: float = Field(default=20.0, gt=0.0, le=60.0)
     viewer: bool = True

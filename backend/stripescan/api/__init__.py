@@ -32,7 +32,7 @@ from stripescan import __version__
 from stripescan.api import catalog, viewer_proxy
 from stripescan.api.errors import InvalidRequest, NotFound, Unavailable
 from stripescan.api.events import EventBus
-from stripescan.api.limits import BodyLimitMiddleware
+from stripescan.api.limits import add_limits
 from stripescan.api.manager import CRASH_ERROR, ScanManager, Viewer
 from stripescan.api.routes import asw, compare, health, parts, scans, setpoint, viewer
 from stripescan.api.ws import router as ws_router
@@ -117,6 +117,8 @@ class _UiMount(Mount):
         return super().matches(scope)
 
 
+MAX_ERRORS = 20
+"""A 422 lists the first 20 invalid fields and counts the others."""
 HTTP_METHODS = frozenset({"get", "put", "post", "delete", "options", "head", "patch", "trace"})
 
 
@@ -151,11 +153,15 @@ def _error(status_code: int, detail: str, **extra: Any) -> JSONResponse:
 def _install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(RequestValidationError)
     async def _invalid(_: Request, exc: RequestValidationError) -> JSONResponse:
+        found = exc.errors()
         errors = [
             {"loc": list(e.get("loc", ())), "msg": e.get("msg"), "type": e.get("type")}
-            for e in exc.errors()
+            for e in found[:MAX_ERRORS]
         ]
-        return _error(422, _message(errors), errors=errors)
+        detail = _message(errors)
+        if len(found) > MAX_ERRORS:
+            detail += f"; and {len(found) - MAX_ERRORS} more errors"
+        return _error(422, detail, errors=errors)
 
     @app.exception_handler(InvalidRequest)
     async def _refused(_: Request, exc: InvalidRequest) -> JSONResponse:
@@ -196,14 +202,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.viewer = None
-    if settings.cors_origins:
+    add_limits(app, settings)  # the token, then the body size, before any body is read
+    if settings.cors_origins:  # outside the limits: their 401 and 413 carry its headers
         app.add_middleware(
             CORSMiddleware,
             allow_origins=settings.cors_origins,
             allow_methods=["GET", "POST", "DELETE"],
             allow_headers=["Authorization", "Content-Type", "X-Stripescan-Token"],
         )
-    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes)
     _install_error_handlers(app)
     for module in (health, parts, scans, compare, setpoint, asw, viewer):
         app.include_router(module.router)
