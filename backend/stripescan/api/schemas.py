@@ -14,7 +14,6 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
-    StrictFloat,
     ValidationInfo,
     field_validator,
 )
@@ -78,6 +77,18 @@ Int = Annotated[int, BeforeValidator(_no_bool)]
 as 1/0)."""
 
 
+def _number(value: Any) -> Any:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        kind = "a boolean" if isinstance(value, bool) else type(value).__name__
+        raise ValueError(f"must be a number, not {kind}")
+    return value
+
+
+Float = Annotated[float, BeforeValidator(_number)]
+"""A number field of a request: takes 2 or 2.0, but not true/false or "2" (which pydantic
+would read as 1/0 and 2)."""
+
+
 BAND_FIELD_DESCRIPTION = "ASW band of a valid frame, px, ordered, 3 < lo < hi < 25 (theta_w)"
 TARGET_FIELD_DESCRIPTION = "C_set, px, strictly inside band_px"
 
@@ -119,7 +130,7 @@ class FaultsCreate(_Strict):
         default=0, ge=0, le=100_000,
         description="every n-th capture is random noise (not used: the run goes on); 0: never",
     )
-    stage_stall_at_mm: float | None = Field(
+    stage_stall_at_mm: Float | None = Field(
         default=None, ge=0.0, le=10_000.0,
         description="the stage stalls at this position, mm (the run fails there); null: never",
     )
@@ -132,7 +143,7 @@ class ScanCreate(_RunRequest):
         pattern=PART_NAME_PATTERN, description="sample part name", examples=["plate_matt_ceramic"]
     )
     mode: Mode = Field(default="adaptive", description="adaptive exposure or one fixed exposure")
-    exposure_ms: float = Field(
+    exposure_ms: Float = Field(
         default=2.0,
         ge=EXPOSURE_LIMITS_MS[0],
         le=EXPOSURE_LIMITS_MS[1],
@@ -141,26 +152,26 @@ class ScanCreate(_RunRequest):
     controller: ControllerName = Field(
         default="linear", description="adaptive runs: linear (paper eq. 13) or secant"
     )
-    step_mm: float | None = Field(
+    step_mm: Float | None = Field(
         default=None, ge=0.02, le=5.0, description="profile spacing, mm (null: the part's)"
     )
-    speed_mm_s: float | None = Field(
+    speed_mm_s: Float | None = Field(
         default=None,
         ge=0.5,
         le=100.0,
         description="continuous motion at this speed, mm/s (null: step mode)",
     )
-    band_px: tuple[float, float] = Field(default=(8.0, 12.0), description=BAND_FIELD_DESCRIPTION)
-    target_px: float = Field(
+    band_px: tuple[Float, Float] = Field(default=(8.0, 12.0), description=BAND_FIELD_DESCRIPTION)
+    target_px: Float = Field(
         # validated when left out too: a band given alone must still hold the 10 px
         default=10.0, validate_default=True, description=TARGET_FIELD_DESCRIPTION,
     )
     asw_method: AswMethod = Field(default="bpnn", description="ASW by the BPNN or Gaussian fits")
     interval: Int = Field(default=10, ge=1, le=64, description="control sampling interval, px")
-    start_mm: float | None = Field(
+    start_mm: Float | None = Field(
         default=None, ge=0.0, description="first stage position, mm (null: the part's)"
     )
-    stop_mm: float | None = Field(
+    stop_mm: Float | None = Field(
         default=None, ge=0.0, description="last stage position, mm (null: the part's)"
     )
     adapt_speed: bool = Field(
@@ -286,15 +297,15 @@ class CompareCreate(_RunRequest):
         pattern=PART_NAME_PATTERN, description="sample part name", examples=["plate_matt_ceramic"]
     )
     controller: ControllerName = Field(default="linear", description="of the adaptive run")
-    step_mm: float | None = Field(default=None, ge=0.02, le=5.0)
-    start_mm: float | None = Field(default=None, ge=0.0)
-    stop_mm: float | None = Field(default=None, ge=0.0)
-    band_px: tuple[float, float] = Field(
+    step_mm: Float | None = Field(default=None, ge=0.02, le=5.0)
+    start_mm: Float | None = Field(default=None, ge=0.0)
+    stop_mm: Float | None = Field(default=None, ge=0.0)
+    band_px: tuple[Float, Float] = Field(
         default=(8.0, 12.0),
         description=f"{BAND_FIELD_DESCRIPTION}; Ta and Tb are settled into it, every run is "
         "judged by it",
     )
-    target_px: float = Field(
+    target_px: Float = Field(
         # validated when left out too: a band given alone must still hold the 10 px
         default=10.0, validate_default=True, description=TARGET_FIELD_DESCRIPTION,
     )
@@ -315,7 +326,7 @@ class SetPointCreate(_Strict):
     part: str = Field(
         pattern=PART_NAME_PATTERN, description="sample part name", examples=["pink_concave"]
     )
-    stages_mm: list[StrictFloat] | None = Field(
+    stages_mm: list[Float] | None = Field(
         default=None, min_length=1, max_length=5,
         description="profiles to sweep, stage positions, mm (null: 30, 50 and 70 % of the "
         "part's scan range)",

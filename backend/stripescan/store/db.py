@@ -33,6 +33,13 @@ RUN_ID_RE = re.compile(r"^[0-9a-f]{32}$")
 RUN_FILES: tuple[str, ...] = ("cloud.ply", "mesh.ply", "report.json", "frames.csv")
 """The files a run may have, in the order the API lists them."""
 
+TEMP_FILE_RE = re.compile(
+    r"^\.(cloud\.ply|mesh\.ply|report\.json|frames\.csv)(\.[a-z0-9_]{8})?\.tmp$"
+)
+"""The temporary files the writers of the run files make beside them (geometry.ply's
+``.cloud.ply.<8 characters>.tmp``, the engine's ``.frames.csv.tmp``); a killed server
+may leave them."""
+
 DB_NAME = "stripescan.db"
 LOCK_NAME = "stripescan.lock"
 
@@ -225,6 +232,21 @@ class Store:
             self._db.close()
             self._lock_file.close()
             raise
+        self.remove_temp_files()
+
+    def remove_temp_files(self) -> list[Path]:
+        """Remove the temporary files a killed server left in the run folders (only
+        names of :data:`TEMP_FILE_RE`; nobody else writes there while this store holds
+        the data directory). Returns what was removed."""
+        removed = []
+        for path in self.runs_dir.glob("*/.*.tmp"):
+            if is_run_id(path.parent.name) and TEMP_FILE_RE.match(path.name):
+                try:
+                    path.unlink()
+                except OSError:
+                    continue
+                removed.append(path)
+        return removed
 
     def close(self) -> None:
         with self._lock:
@@ -395,21 +417,27 @@ class Store:
         return _row(record)
 
     def delete(self, run_id: str) -> None:
-        """Remove a run that has ended, with its files.
+        """Remove a run that has ended, with its files (the files first: a full disk
+        then has room to record the deletion; if it still has none, the run stays listed
+        without its files and the call raises).
 
         Raises:
             KeyError: no such run.
             TransitionError: the run is queued or running.
         """
-        with self._transaction() as db:
-            record = db.execute("SELECT status FROM runs WHERE id = ?", (run_id,)).fetchone()
+        with self._lock:
+            record = self._db.execute(
+                "SELECT status FROM runs WHERE id = ?", (run_id,)
+            ).fetchone()
             if record is None:
                 raise KeyError(run_id)
             state = RunState(record["status"])
             if state not in FINAL:
                 raise TransitionError(f"scan {run_id} is {state.value}: abort it before deleting")
-            db.execute("DELETE FROM runs WHERE id = ?", (run_id,))
-        shutil.rmtree(self.run_dir(run_id), ignore_errors=True)
+            # The files first: on a full disk they free the room the database needs.
+            shutil.rmtree(self.run_dir(run_id), ignore_errors=True)
+            with self._transaction() as db:
+                db.execute("DELETE FROM runs WHERE id = ?", (run_id,))
 
     def mark_interrupted(self, reason: str) -> list[str]:
         """Mark every queued or running run interrupted (after a crash); their ids.

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+import os
+from collections.abc import Iterator
+from typing import Annotated, BinaryIO
 
 from fastapi import APIRouter, Query, status
-from fastapi.responses import FileResponse, Response
+from fastapi.responses import Response, StreamingResponse
 
 from stripescan.api.deps import ManagerDep, TokenDep
+from stripescan.api.errors import NotFound
 from stripescan.api.responses import (
     INVALID,
     MALFORMED,
@@ -28,6 +31,9 @@ _ACT: Responses = errors({
     401: UNAUTHORIZED, 404: "unknown scan", 409: "the scan's state forbids it", 422: INVALID,
     503: UNAVAILABLE,
 })
+
+MAX_OFFSET = 2**31 - 1
+"""Largest page offset (SQLite takes 64-bit integers; a larger one would be a 500)."""
 
 MEDIA_TYPES = {
     "cloud.ply": "application/octet-stream",
@@ -58,7 +64,7 @@ def read_scans(
     mode: Mode | None = None,
     comparison_id: str | None = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 100,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,
 ) -> ScansPublic:
     """Runs, newest first."""
     return manager.list_scans(
@@ -112,15 +118,28 @@ def read_scan_file(scan_id: str, name: str, manager: ManagerDep) -> Response:
     row, path = manager.file(scan_id, name)
     media_type = MEDIA_TYPES[name]
     filename = f"{scan_id[:8]}-{name}"
+    # Opened before the answer starts: a DELETE racing this GET either comes first (a
+    # clean 404) or the open file is sent whole (its data stays until it is closed).
+    try:
+        file = path.open("rb")
+    except FileNotFoundError:
+        raise NotFound(f"scan {scan_id} has no file {name!r} (it was deleted)") from None
+    disposition = {"Content-Disposition": f'attachment; filename="{filename}"'}
     if row.status in FINAL:
-        return FileResponse(path, media_type=media_type, filename=filename)
+        size = os.fstat(file.fileno()).st_size
+        return StreamingResponse(_chunks(file), media_type=media_type,
+                                 headers={**disposition, "Content-Length": str(size)})
     # Still being written: one read of the file as it is now (cloud.ply is replaced
     # atomically; frames.csv grows, so its unfinished last line is cut).
-    data = path.read_bytes()
+    with file:
+        data = file.read()
     if name == "frames.csv" and not data.endswith(b"\n"):
         data = data[: data.rfind(b"\n") + 1]
-    return Response(
-        content=data,
-        media_type=media_type,
-        headers={"Content-Disposition": f'attachment; filename="{filename}"'},
-    )
+    return Response(content=data, media_type=media_type, headers=disposition)
+
+
+def _chunks(file: BinaryIO, size: int = 256 * 1024) -> Iterator[bytes]:
+    """The open file's bytes, then it is closed (also when the client goes away)."""
+    with file:
+        while chunk := file.read(size):
+            yield chunk

@@ -1,0 +1,135 @@
+"""Smaller holes an outside red team found (issue 14): paging numbers SQLite cannot
+hold, numbers given as booleans or strings, deleting on a full disk, temporary files
+a kill leaves, a file read racing its deletion."""
+
+from __future__ import annotations
+
+import sqlite3
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+from tests.api.conftest import SHORT, make_settings, start, wait_status
+
+from stripescan.api import create_app
+from stripescan.store import Store
+
+
+@pytest.fixture
+def client(tmp_path: Path) -> Iterator[TestClient]:
+    with TestClient(create_app(make_settings(tmp_path / "data")), raise_server_exceptions=False) as c:
+        yield c
+
+
+@pytest.mark.parametrize("query", ["offset=9223372036854775808", "offset=2147483648",
+                                   "limit=9223372036854775808", "offset=-1"])
+def test_paging_numbers_out_of_range_are_422(client: TestClient, query: str) -> None:
+    r = client.get(f"/api/scans?{query}")
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"].startswith(query.split("=")[0] + ": ")
+
+
+def test_the_largest_offset_is_answered(client: TestClient) -> None:
+    r = client.get("/api/scans?offset=2147483647")
+    assert (r.status_code, r.json()) == (200, {"data": [], "count": 0})
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("exposure_ms", True), ("exposure_ms", "2"), ("target_px", "10"), ("band_px", [True, 12]),
+     ("band_px", ["8", 12]), ("step_mm", False), ("start_mm", "10")],
+)
+def test_numbers_must_be_numbers(client: TestClient, field: str, value: Any) -> None:
+    r = client.post("/api/scans", json={**SHORT, field: value})
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"].startswith(f"{field}"), r.json()
+    assert "number" in r.json()["detail"]
+    assert client.get("/api/scans").json()["count"] == 0
+
+
+def test_integers_are_still_numbers(client: TestClient) -> None:
+    body = {**SHORT, "mode": "fixed", "exposure_ms": 2, "band_px": [8, 12], "target_px": 10,
+            "start_mm": 10, "stop_mm": 14}
+    r = client.post("/api/scans", json=body)
+    assert r.status_code == 202, r.text
+    assert (r.json()["exposure_ms"], r.json()["config"]["band_px"]) == (2.0, [8.0, 12.0])
+    wait_status(client, r.json()["id"])
+
+
+def test_compare_faults_and_setpoint_numbers_are_strict(tmp_path: Path) -> None:
+    settings = make_settings(tmp_path / "data", allow_fault_injection=True)
+    with TestClient(create_app(settings)) as client:
+        r = client.post("/api/compare", json={"part": "sphere", "target_px": True})
+        assert (r.status_code, r.json()["detail"][:10]) == (422, "target_px:")
+        r = client.post("/api/scans", json={**SHORT, "faults": {"stage_stall_at_mm": "12"}})
+        assert (r.status_code, r.json()["detail"][:25]) == (422, "faults.stage_stall_at_mm:")
+        r = client.post("/api/setpoint", json={"part": "sphere", "stages_mm": [True]})
+        assert (r.status_code, r.json()["detail"][:12]) == (422, "stages_mm.0:")
+
+
+class _FullDisk:
+    """The run database on a disk that is full while ``run_dir`` holds files: every
+    write fails as SQLite's does (``database or disk is full``)."""
+
+    def __init__(self, db: sqlite3.Connection, run_dir: Path) -> None:
+        self._db, self._run_dir = db, run_dir
+
+    def execute(self, sql: str, *args: Any) -> Any:
+        writes = sql.lstrip().split(" ", 1)[0].upper() in ("INSERT", "UPDATE", "DELETE")
+        if writes and self._run_dir.exists():
+            raise sqlite3.OperationalError("database or disk is full")
+        return self._db.execute(sql, *args)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._db, name)
+
+
+def test_a_run_can_be_deleted_while_the_disk_is_full(client: TestClient,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """Deleting frees the run's files first, so the database has room to forget it."""
+    scan = wait_status(client, start(client, SHORT)["id"])
+    store: Store = client.app.state.manager.store  # type: ignore[attr-defined]
+    run_dir = store.run_dir(scan["id"])
+    assert (run_dir / "cloud.ply").is_file()
+    monkeypatch.setattr(store, "_db", _FullDisk(store._db, run_dir))
+    assert client.post("/api/scans", json=SHORT).status_code == 503  # the disk is full
+    r = client.delete(f"/api/scans/{scan['id']}")
+    assert r.status_code == 204, r.text
+    assert not run_dir.exists()
+    assert client.get(f"/api/scans/{scan['id']}").status_code == 404
+
+
+def test_temporary_files_a_kill_left_are_removed_at_start(tmp_path: Path) -> None:
+    data_dir = tmp_path / "data"
+    run = data_dir / "runs" / ("a" * 32)
+    run.mkdir(parents=True)
+    stale = [".cloud.ply.k2x_9qzt.tmp", ".mesh.ply.abcd1234.tmp", ".frames.csv.tmp",
+             ".report.json.tmp", ".cloud.ply.tmp"]
+    kept = ["cloud.ply", "notes.tmp", ".other.ply.abcd1234.tmp", ".cloud.ply.x.tmp.keep"]
+    for name in stale + kept:
+        (run / name).write_text("x")
+    (data_dir / ".cloud.ply.abcd1234.tmp").write_text("not in a run folder")
+    Store(data_dir).close()
+    assert sorted(p.name for p in run.iterdir()) == sorted(kept)
+    assert (data_dir / ".cloud.ply.abcd1234.tmp").exists()
+
+
+def test_a_file_deleted_as_it_is_asked_for_is_404(client: TestClient,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """A GET racing a DELETE of the same run: the DELETE wins between the lookup and the
+    read; the GET is a clean 404, not a dropped connection."""
+    scan = wait_status(client, start(client, SHORT)["id"])
+    manager = client.app.state.manager  # type: ignore[attr-defined]
+    lookup = manager.file
+
+    def racing(run_id: str, name: str) -> Any:
+        found = lookup(run_id, name)
+        manager.delete(run_id)
+        return found
+
+    monkeypatch.setattr(manager, "file", racing)
+    r = client.get(f"/api/scans/{scan['id']}/files/cloud.ply")
+    assert r.status_code == 404, r.text
+    assert r.json() == {"detail": f"scan {scan['id']} has no file 'cloud.ply' (it was deleted)"}
