@@ -2,10 +2,10 @@
 5xx, every answer conforms to the schema (status codes, bodies, content types, the
 Allow header of a 405), and what the schema forbids is refused.
 
-A real server as deployed (3D viewer on) on free loopback ports, fault injection
-allowed, scans cut to 3 frames and set-point sweeps to one profile and three widths,
-so what the fuzzer starts stays short.
-Deterministic (derandomized), at most 20 examples an operation.
+The app as deployed (3D viewer on), called in-process (ASGI, its lifespan run once),
+fault injection allowed, scans cut to 3 frames, Ta and Tb found on 2 profiles, set-point sweeps
+to one profile and three widths (each swept once), so what the fuzzer starts stays short. Deterministic (derandomized), 50
+examples an operation (``SCHEMA_EXAMPLES``); docs/reliability.md gives the longer run.
 
 One check is left out: ``positive_data_acceptance`` (schema-valid input must be
 accepted). The API refuses, with a 422 naming the field, what JSON Schema cannot
@@ -15,6 +15,7 @@ an image.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
@@ -22,13 +23,17 @@ from typing import Any
 
 import pytest
 import schemathesis
+from fastapi import FastAPI
 from hypothesis import HealthCheck, settings
 from schemathesis.checks import positive_data_acceptance
+from schemathesis.python import asgi
 from tests.api.conftest import make_settings
-from tests.reliability.conftest import serving
 
 from stripescan.api import create_app, manager
 from stripescan.settings import Settings
+
+EXAMPLES = int(os.environ.get("SCHEMA_EXAMPLES", "50"))
+"""Examples an operation; a longer run sets SCHEMA_EXAMPLES (docs/reliability.md)."""
 
 schema = schemathesis.openapi.from_dict(
     create_app(Settings(host="127.0.0.1", data_dir=Path("unused"))).openapi()
@@ -36,29 +41,43 @@ schema = schemathesis.openapi.from_dict(
 
 
 @pytest.fixture(scope="module")
-def base_url(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[FastAPI]:
+    """The app every case is sent to, in-process (schemathesis runs its lifespan once)."""
     run_scan = manager.run_scan
-
     find_set_point = manager.find_set_point
+    find_ta_tb = manager.find_ta_tb
 
     def short_scan(config: Any, **kwargs: Any) -> Any:
         return run_scan(replace(config, max_frames=3), **kwargs)
 
+    swept: dict[tuple[str, float], Any] = {}
+
     def short_sweep(rig: Any, stages_mm: Any, **kwargs: Any) -> Any:
-        return find_set_point(rig, list(stages_mm)[:1], widths_px=(6.0, 8.0, 10.0), frames=2)
+        """One profile, three widths, two frames; each part and profile swept once (the
+        fuzzer asks for the same ones again and again)."""
+        key = (rig.part.name, float(list(stages_mm)[0]))
+        if key not in swept:
+            swept[key] = find_set_point(rig, [key[1]], widths_px=(6.0, 8.0, 10.0), frames=2)
+        return swept[key]
+
+    def short_settle(part_name: str, **kwargs: Any) -> Any:
+        return find_ta_tb(part_name, **kwargs, profiles=2)
 
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(manager, "run_scan", short_scan)
+        patch.setattr(manager, "find_ta_tb", short_settle)
         patch.setattr(manager, "find_set_point", short_sweep)
         settings_ = make_settings(tmp_path_factory.mktemp("schema"), allow_fault_injection=True,
                                   viewer=True)
-        with serving(create_app(settings_)) as url:
-            yield url
+        app = create_app(settings_)
+        try:
+            yield app
+        finally:
+            asgi.shutdown_lifespans()  # the scan worker and the viewer stop, ports free
 
 
 @schema.parametrize()
-@settings(max_examples=20, derandomize=True, database=None, deadline=None,
+@settings(max_examples=EXAMPLES, derandomize=True, database=None, deadline=None,
           suppress_health_check=list(HealthCheck))
-def test_the_api_keeps_to_its_schema(case: schemathesis.Case, base_url: str) -> None:
-    case.call_and_validate(base_url=base_url, timeout=30,
-                           excluded_checks=[positive_data_acceptance])
+def test_the_api_keeps_to_its_schema(case: schemathesis.Case, app: FastAPI) -> None:
+    case.call_and_validate(app=app, excluded_checks=[positive_data_acceptance])

@@ -14,6 +14,7 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    StrictBool,
     ValidationInfo,
     field_validator,
 )
@@ -174,7 +175,7 @@ class ScanCreate(_RunRequest):
     stop_mm: Float | None = Field(
         default=None, ge=0.0, description="last stage position, mm (null: the part's)"
     )
-    adapt_speed: bool = Field(
+    adapt_speed: StrictBool = Field(
         default=False, description="hold the profile while the exposure settles (beyond the paper)"
     )
     label: str | None = Field(default=None, max_length=MAX_LABEL_CHARS, description="free text")
