@@ -80,4 +80,4 @@ def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[FastAPI]:
 @settings(max_examples=EXAMPLES, derandomize=True, database=None, deadline=None,
           suppress_health_check=list(HealthCheck))
 def test_the_api_keeps_to_its_schema(case: schemathesis.Case, app: FastAPI) -> None:
-    case.call_and_validate(app=app, excluded_checks=[positive_data_acceptance])
+    case.call_and_validate(app=app, timeout=60, excluded_checks=[positive_data_acceptance])

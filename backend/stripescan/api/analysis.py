@@ -14,7 +14,6 @@ from stripescan.api.schemas import AswPublic, CentersPublic
 from stripescan.imageio import Channel, ImageReadError, read_stripe_image
 from stripescan.stripe import WidthMethod, extract_centers, load_model, measure_asw
 
-
 BUSY = "an image is being measured: try again in a moment"
 BUSY_RETRY_S = 1
 _measuring = threading.Lock()
