@@ -33,7 +33,8 @@ from stripescan.api import analysis, create_app
 from stripescan.cli import main
 
 REFUSE_S = 0.1
-"""A refusal from the header takes well under this (a decode of the bombs takes seconds)."""
+"""A refusal from the header takes well under this much CPU time (a decode of the bombs
+takes seconds)."""
 API_REFUSE_S = 0.5
 """The same through HTTP and multipart parsing, on a shared 2-core machine."""
 PEAK_RSS_MB = 300
@@ -116,19 +117,22 @@ import json, resource, sys, time
 from pathlib import Path
 from stripescan.imageio import ImageReadError, read_stripe_image
 data = Path(sys.argv[1]).read_bytes()
-start = time.perf_counter()
+start, cpu_start = time.perf_counter(), time.process_time()
 try:
     shape, error = list(read_stripe_image(data).shape), None
 except ImageReadError as exc:
     shape, error = None, str(exc)
-elapsed_s = time.perf_counter() - start
+elapsed_s, cpu_s = time.perf_counter() - start, time.process_time() - cpu_start
 peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-print(json.dumps({"error": error, "shape": shape, "elapsed_s": elapsed_s, "peak_mb": peak_mb}))
+print(json.dumps({"error": error, "shape": shape, "elapsed_s": elapsed_s, "cpu_s": cpu_s,
+                  "peak_mb": peak_mb}))
 """
 
 
 def read_in_child(path: Path) -> dict[str, Any]:
-    """read_stripe_image(path) in a fresh interpreter: its error, time and peak RSS."""
+    """read_stripe_image(path) in a fresh interpreter: its error, wall and CPU time, and
+    peak RSS (the child's own: RUSAGE_CHILDREN of this process would be the largest of
+    every child the test session started)."""
     env = {**os.environ, "PYTHONPATH": str(REPO / "backend")}
     done = subprocess.run([sys.executable, "-c", _CHILD, str(path)], env=env, cwd=REPO,
                           capture_output=True, text=True, timeout=300, check=True)
@@ -145,7 +149,7 @@ def test_a_bomb_is_refused_from_its_header_at_once_and_without_memory(
     assert path.stat().st_size < 2_000
     got = read_in_child(path)
     assert (got["error"], got["shape"]) == (message, None), got
-    assert got["elapsed_s"] < REFUSE_S, got
+    assert got["cpu_s"] < REFUSE_S, got  # CPU: on a loaded machine wall time includes waits
     assert got["peak_mb"] < PEAK_RSS_MB, got
 
 
@@ -154,8 +158,8 @@ def test_just_over_the_limit_is_refused_and_within_it_decoded(tmp_path: Path) ->
     path.write_bytes(jpeg_stray_byte(8_001, 8_000))
     assert read_in_child(path)["error"] == f"image of 8001 x 8000 {LARGE}"
     path.write_bytes(jpeg_stray_byte(30, 40))
-    assert read_in_child(path) | {"elapsed_s": 0, "peak_mb": 0} == {
-        "error": None, "shape": [30, 40], "elapsed_s": 0, "peak_mb": 0}
+    got = read_in_child(path)
+    assert (got["error"], got["shape"]) == (None, [30, 40])
 
 
 def test_opencv_refuses_more_than_the_limit_itself() -> None:
