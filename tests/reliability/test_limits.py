@@ -127,7 +127,8 @@ def test_large_bodies_do_not_disturb_a_running_scan(spawn: Any) -> None:
                         answers.append(0)  # the server closed the unread body's connection
                     stop.wait(PACE_S)
 
-    with httpx.Client(base_url=server.base_url, timeout=30) as http:
+    # The first request waits for the part catalogue (20 s on a loaded 2-core machine).
+    with httpx.Client(base_url=server.base_url, timeout=120) as http:
         _fps(http, scan)  # warm up: parts, model
         before = _fps(http, scan)
         thread = threading.Thread(target=pester)
