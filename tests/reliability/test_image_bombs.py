@@ -113,7 +113,7 @@ BOMBS: dict[str, tuple[Callable[[int, int], bytes], int, int, str]] = {
 }
 
 _CHILD = """
-import json, resource, sys, time
+import json, sys, time
 from pathlib import Path
 from stripescan.imageio import ImageReadError, read_stripe_image
 data = Path(sys.argv[1]).read_bytes()
@@ -123,7 +123,8 @@ try:
 except ImageReadError as exc:
     shape, error = None, str(exc)
 elapsed_s, cpu_s = time.perf_counter() - start, time.process_time() - cpu_start
-peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+status = Path("/proc/self/status").read_text()
+peak_mb = int(status.split("VmHWM:")[1].split()[0]) / 1024
 print(json.dumps({"error": error, "shape": shape, "elapsed_s": elapsed_s, "cpu_s": cpu_s,
                   "peak_mb": peak_mb}))
 """
@@ -131,9 +132,13 @@ print(json.dumps({"error": error, "shape": shape, "elapsed_s": elapsed_s, "cpu_s
 
 def read_in_child(path: Path) -> dict[str, Any]:
     """read_stripe_image(path) in a fresh interpreter: its error, wall and CPU time, and
-    peak RSS (the child's own: RUSAGE_CHILDREN of this process would be the largest of
-    every child the test session started)."""
-    env = {**os.environ, "PYTHONPATH": str(REPO / "backend")}
+    peak RSS. The peak is the child's VmHWM: its ``ru_maxrss`` would start from this
+    (large) test process's, which Linux carries over the fork and exec, and
+    RUSAGE_CHILDREN is the largest of every child the session started."""
+    # Not OpenCV's limits that importing stripescan set in this process: the child sets
+    # its own, as `stripescan serve` does (and code without them shows without them).
+    env = {k: v for k, v in os.environ.items() if not k.startswith("OPENCV_IO_")}
+    env["PYTHONPATH"] = str(REPO / "backend")
     done = subprocess.run([sys.executable, "-c", _CHILD, str(path)], env=env, cwd=REPO,
                           capture_output=True, text=True, timeout=300, check=True)
     return json.loads(done.stdout.strip().splitlines()[-1])  # type: ignore[no-any-return]
