@@ -61,9 +61,10 @@ ALLOWED: dict[str, Allowed] = {
     "__main__": allow("cli"),
     # Top-level modules under everything.
     "settings": allow("resources", "pydantic pydantic_settings"),
-    "imageio": allow("", "numpy cv2"),
+    "imageio": allow("imageheader", "numpy cv2"),
+    "imageheader": allow(),
     "resources": allow(),
-    "__init__": allow(),
+    "__init__": allow("imageheader"),
 }
 
 

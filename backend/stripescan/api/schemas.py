@@ -15,7 +15,7 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
-    StrictFloat,
+    StrictBool,
     ValidationInfo,
     create_model,
     field_validator,
@@ -89,6 +89,18 @@ Int = Annotated[int, BeforeValidator(_no_bool)]
 as 1/0)."""
 
 
+def _number(value: Any) -> Any:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        kind = "a boolean" if isinstance(value, bool) else type(value).__name__
+        raise ValueError(f"must be a number, not {kind}")
+    return value
+
+
+Float = Annotated[float, BeforeValidator(_number)]
+"""A number field of a request: takes 2 or 2.0, but not true/false or "2" (which pydantic
+would read as 1/0 and 2)."""
+
+
 BAND_FIELD_DESCRIPTION = (
     f"ASW band of a valid frame, px, ordered, {BAND_MIN_PX:g} < lo < hi < {BAND_MAX_PX:g} (theta_w)"
 )
@@ -132,7 +144,7 @@ class FaultsCreate(_Strict):
         default=0, ge=0, le=100_000,
         description="every n-th capture is random noise (not used: the run goes on); 0: never",
     )
-    stage_stall_at_mm: float | None = Field(
+    stage_stall_at_mm: Float | None = Field(
         default=None, ge=0.0, le=10_000.0,
         description="the stage stalls at this position, mm (the run fails there); null: never",
     )
@@ -145,7 +157,7 @@ class ScanCreate(_RunRequest):
         pattern=PART_NAME_PATTERN, description="sample part name", examples=["plate_matt_ceramic"]
     )
     mode: Mode = Field(default="adaptive", description="adaptive exposure or one fixed exposure")
-    exposure_ms: float = Field(
+    exposure_ms: Float = Field(
         default=2.0,
         ge=EXPOSURE_LIMITS_MS[0],
         le=EXPOSURE_LIMITS_MS[1],
@@ -154,30 +166,30 @@ class ScanCreate(_RunRequest):
     controller: ControllerName = Field(
         default="linear", description="adaptive runs: linear (paper eq. 13) or secant"
     )
-    step_mm: float | None = Field(
+    step_mm: Float | None = Field(
         default=None, ge=STEP_LIMITS_MM[0], le=STEP_LIMITS_MM[1],
         description="profile spacing, mm (null: the part's)",
     )
-    speed_mm_s: float | None = Field(
+    speed_mm_s: Float | None = Field(
         default=None,
         ge=SPEED_LIMITS_MM_S[0],
         le=SPEED_LIMITS_MM_S[1],
         description="continuous motion at this speed, mm/s (null: step mode)",
     )
-    band_px: tuple[float, float] = Field(default=DEFAULT_BAND_PX, description=BAND_FIELD_DESCRIPTION)
-    target_px: float = Field(
+    band_px: tuple[Float, Float] = Field(default=DEFAULT_BAND_PX, description=BAND_FIELD_DESCRIPTION)
+    target_px: Float = Field(
         # validated when left out too: a band given alone must still hold the default
         default=DEFAULT_TARGET_PX, validate_default=True, description=TARGET_FIELD_DESCRIPTION,
     )
     asw_method: AswMethod = Field(default="bpnn", description="ASW by the BPNN or Gaussian fits")
     interval: Int = Field(default=10, ge=1, le=64, description="control sampling interval, px")
-    start_mm: float | None = Field(
+    start_mm: Float | None = Field(
         default=None, ge=0.0, description="first stage position, mm (null: the part's)"
     )
-    stop_mm: float | None = Field(
+    stop_mm: Float | None = Field(
         default=None, ge=0.0, description="last stage position, mm (null: the part's)"
     )
-    adapt_speed: bool = Field(
+    adapt_speed: StrictBool = Field(
         default=False, description="hold the profile while the exposure settles (beyond the paper)"
     )
     label: str | None = Field(default=None, max_length=MAX_LABEL_CHARS, description="free text")
@@ -317,15 +329,15 @@ class CompareCreate(_RunRequest):
         pattern=PART_NAME_PATTERN, description="sample part name", examples=["plate_matt_ceramic"]
     )
     controller: ControllerName = Field(default="linear", description="of the adaptive run")
-    step_mm: float | None = Field(default=None, ge=STEP_LIMITS_MM[0], le=STEP_LIMITS_MM[1])
-    start_mm: float | None = Field(default=None, ge=0.0)
-    stop_mm: float | None = Field(default=None, ge=0.0)
-    band_px: tuple[float, float] = Field(
+    step_mm: Float | None = Field(default=None, ge=STEP_LIMITS_MM[0], le=STEP_LIMITS_MM[1])
+    start_mm: Float | None = Field(default=None, ge=0.0)
+    stop_mm: Float | None = Field(default=None, ge=0.0)
+    band_px: tuple[Float, Float] = Field(
         default=DEFAULT_BAND_PX,
         description=f"{BAND_FIELD_DESCRIPTION}; Ta and Tb are settled into it, every run is "
         "judged by it",
     )
-    target_px: float = Field(
+    target_px: Float = Field(
         # validated when left out too: a band given alone must still hold the default
         default=DEFAULT_TARGET_PX, validate_default=True, description=TARGET_FIELD_DESCRIPTION,
     )
@@ -346,7 +358,7 @@ class SetPointCreate(_Strict):
     part: str = Field(
         pattern=PART_NAME_PATTERN, description="sample part name", examples=["pink_concave"]
     )
-    stages_mm: list[StrictFloat] | None = Field(
+    stages_mm: list[Float] | None = Field(
         default=None, min_length=1, max_length=5,
         description="profiles to sweep, stage positions, mm (null: 30, 50 and 70 % of the "
         "part's scan range)",
