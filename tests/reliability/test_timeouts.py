@@ -104,3 +104,21 @@ def test_a_websocket_that_never_reads_is_dropped(spawn: Any) -> None:
         finally:
             sock.close()
             http.post(f"/api/scans/{scan['id']}/abort")
+
+
+def test_a_large_body_is_not_taken_for_large_headers(spawn: Any) -> None:
+    """Small headers with a body of 200 kB sent in one piece (as a browser uploads an
+    image): the header limit counts the headers only, so the answer is the body's own
+    (422 for bytes that are no image), never 431."""
+    server = spawn(**SHORT_TIMEOUTS)
+    boundary = "x" * 16
+    body = (f"--{boundary}\r\nContent-Disposition: form-data; name=\"file\"; "
+            f"filename=\"s.png\"\r\nContent-Type: image/png\r\n\r\n").encode() + \
+        b"\x00" * 200_000 + f"\r\n--{boundary}--\r\n".encode()
+    head = (f"POST /api/asw HTTP/1.1\r\nHost: 127.0.0.1:{server.port}\r\n"
+            f"Content-Type: multipart/form-data; boundary={boundary}\r\n"
+            f"Content-Length: {len(body)}\r\nConnection: close\r\n\r\n").encode()
+    with socket.create_connection(("127.0.0.1", server.port), timeout=30) as sock:
+        sock.sendall(head + body)
+        answer = sock.recv(64)
+    assert answer.startswith(b"HTTP/1.1 422 "), answer

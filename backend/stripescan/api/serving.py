@@ -114,6 +114,14 @@ class _AbortingTransport:
         return getattr(self._transport, name)
 
 
+def _header_part(data: bytes) -> int:
+    """How many bytes of ``data`` belong to the request's headers: up to and including
+    the blank line that ends them, or all of it while they go on (a body sent with the
+    headers is not counted against the header limit)."""
+    end = data.find(b"\r\n\r\n")
+    return len(data) if end < 0 else end + 4
+
+
 class GuardedHttpProtocol(HttpToolsProtocol):
     """uvicorn's httptools protocol with a header timeout, a header size limit and
     closes that reset a connection whose client does not read (the limits: the class
@@ -123,10 +131,12 @@ class GuardedHttpProtocol(HttpToolsProtocol):
     close_grace_s: float = CLOSE_GRACE_S
     _header_timer: asyncio.TimerHandle | None = None
     _header_bytes = 0
+    _header_tail = b""
 
     def data_received(self, data: bytes) -> None:
         if self._header_timer is not None:
-            self._header_bytes += len(data)
+            self._header_bytes += _header_part(self._header_tail + data) - len(self._header_tail)
+            self._header_tail = data[-3:]
             if self._header_bytes > MAX_HEADER_BYTES:
                 self._disarm()
                 self._refuse(TOO_LARGE)
@@ -154,6 +164,7 @@ class GuardedHttpProtocol(HttpToolsProtocol):
     def _arm(self) -> None:
         if self._header_timer is None:
             self._header_bytes = 0
+            self._header_tail = b""
             self._header_timer = self.loop.call_later(self.header_timeout_s, self._timed_out)
 
     def _disarm(self) -> None:
