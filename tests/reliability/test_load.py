@@ -18,11 +18,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import httpx
+import pytest
 from tests.reliability.conftest import wait_ended, write_artifact
 from websockets.sync.client import connect
 
+from stripescan.hardware import SensorModel
+
 VIEWERS = 20
 MAX_DROP = 0.20
+CAMERA_FPS = SensorModel().frame_rate_hz
+"""The simulated camera's frame rate: the rate a scan at the camera's pace should hold."""
 SCAN: dict[str, Any] = {
     "part": "plate_matt_ceramic", "start_mm": 10.0, "stop_mm": 22.0, "step_mm": 0.2,
 }
@@ -138,4 +143,11 @@ def test_twenty_viewers_cost_the_scan_under_a_fifth_of_its_frame_rate(spawn: Any
     write_artifact("load.json", json.dumps(
         {"frames": FRAMES, "viewers": VIEWERS, "base_fps": base, "loaded_fps": loaded,
          "drop": round(drop, 3), "runs": runs}, indent=2) + "\n")
+    # Every viewer got every frame and the end (one_run asserts it). The frame-rate
+    # promise is about a scan at the camera's pace: on a machine that cannot keep that
+    # pace without any viewer, the scan is CPU bound and the viewers share its cores,
+    # which measures the machine, not the workstation (docs/benchmarks.md, "Load").
+    if base < 0.9 * CAMERA_FPS:
+        pytest.skip(f"the scan is CPU bound on this machine ({base:.1f} fps without viewers, "
+                    f"camera {CAMERA_FPS:g}): {VIEWERS} viewers {loaded:.1f} fps, not judged")
     assert drop < MAX_DROP, f"{VIEWERS} viewers: {loaded:.1f} fps against {base:.1f} ({runs})"
