@@ -6,6 +6,7 @@ import csv
 import io
 import json
 import os
+import secrets
 import time
 from pathlib import Path
 from typing import Any
@@ -50,26 +51,34 @@ class Recorder:
         """Append a frame's points to cloud.ply; flush when ``cloud_every_s`` has passed."""
         if not points.shape[0]:
             return
-        first = self._cloud is None
-        cloud = self._open_cloud()
-        cloud.append(points, properties)
-        now = time.monotonic()
-        if first or now - self._last_cloud >= self._every:
-            self._last_cloud = now
-            cloud.flush()
-
-    def _open_cloud(self) -> PlyPointAppender:
         if self._cloud is None:
-            self._cloud = PlyPointAppender(self.dir / "cloud.ply", CLOUD_PROPERTIES,
-                                           points_dtype=np.float64)
-        return self._cloud
+            self._cloud = self._new_cloud(points, properties)
+            return
+        self._cloud.append(points, properties)
+        now = time.monotonic()
+        if now - self._last_cloud >= self._every:
+            self._last_cloud = now
+            self._cloud.flush()
+
+    def _new_cloud(self, points: npt.NDArray[np.float64] | None,
+                   properties: dict[str, npt.NDArray[Any]] | None) -> PlyPointAppender:
+        """cloud.ply with its first points (or none), made whole beside it and renamed
+        into place: it never appears without them."""
+        tmp = self.dir / f".cloud.ply.{secrets.token_hex(4)}.tmp"
+        cloud = PlyPointAppender(tmp, CLOUD_PROPERTIES, points_dtype=np.float64)
+        if points is not None:
+            cloud.append(points, properties)
+        cloud.flush()
+        os.replace(tmp, self.dir / "cloud.ply")  # the open descriptor follows the file
+        self._last_cloud = time.monotonic()
+        return cloud
 
     def close(self) -> None:
         """Flush and close frames.csv and cloud.ply."""
         self._csv.flush()
         os.fsync(self._csv.fileno())
         self._csv.close()
-        self._open_cloud().close()
+        (self._cloud or self._new_cloud(None, None)).close()
 
 
 def write_json_atomic(path: Path, payload: Any) -> None:
