@@ -111,7 +111,6 @@ class RunQueue:
         self._model = model
         self._parts_dir = parts_dir
         self.lock = threading.RLock()
-        self._lock = self.lock
         self._queue: queue.Queue[str | None] = queue.Queue()
         self._active: _Active | None = None
         self._stopping = False
@@ -129,7 +128,7 @@ class RunQueue:
 
     def stop(self, timeout_s: float) -> None:
         """Abort the running scan (it ends as aborted), drop the queue, join the worker."""
-        with self._lock:
+        with self.lock:
             self._stopping = True
             if self._active is not None:
                 self._active.shutdown = True
@@ -150,25 +149,25 @@ class RunQueue:
 
     @property
     def stopping(self) -> bool:
-        with self._lock:
+        with self.lock:
             return self._stopping
 
     @property
     def active_id(self) -> str | None:
-        with self._lock:
+        with self.lock:
             return self._active.id if self._active is not None else None
 
     # -- ends the database has not taken yet ----------------------------------------------
 
     def with_end(self, row: RunRow) -> RunRow:
         """The stored run, with its end if the database could not record it yet."""
-        with self._lock:
+        with self.lock:
             end = self._unrecorded.get(row.id)
         return row if end is None else replace(row, status=end.status, **end.fields)
 
     def record_ends(self) -> None:
         """Write the ends the database refused (a disk that has room again)."""
-        with self._lock:
+        with self.lock:
             for run_id, end in list(self._unrecorded.items()):
                 try:
                     self.store.transition(run_id, end.status, **end.fields)
@@ -182,7 +181,7 @@ class RunQueue:
 
     def enqueue(self, create: Callable[[], RunRow]) -> RunRow:
         """Store a new run with ``create()`` and queue it (503 while shutting down)."""
-        with self._lock:
+        with self.lock:
             if self._stopping:
                 raise Unavailable("the workstation is shutting down")
             with writing():
@@ -196,7 +195,7 @@ class RunQueue:
         Raises:
             TransitionError: the run has already ended.
         """
-        with self._lock:
+        with self.lock:
             if row.status is RunState.QUEUED:
                 with writing():
                     row = self.store.transition(run_id, RunState.ABORTED, ended_at=utc_now())
@@ -211,7 +210,7 @@ class RunQueue:
 
     def delete(self, run_id: str) -> None:
         """Delete an ended run with its files (KeyError: no such run)."""
-        with self._lock:
+        with self.lock:
             self.record_ends()
             with writing():
                 self.store.delete(run_id)
@@ -230,7 +229,7 @@ class RunQueue:
 
     def _take(self, run_id: str) -> tuple[RunRow, _Active] | None:
         """Mark a queued run running (None: it was aborted or deleted while it waited)."""
-        with self._lock:
+        with self.lock:
             if self._stopping:
                 return None
             self.record_ends()
@@ -247,12 +246,12 @@ class RunQueue:
             return
         row, active = taken
         label = row.label or f"{row.mode} {row.exposure_ms:g} ms"
-        with self._lock:
+        with self.lock:
             live = self.publisher.run_started(run_id, self._state_message(row))
         band = row.config.get("band_px", DEFAULT_BAND_PX)
         self.publisher.show_start(run_id, label, row.part, (float(band[0]), float(band[1])))
         result, end = self._scan(row, active, live)
-        with self._lock:
+        with self.lock:
             try:
                 row = self.store.transition(run_id, end.status, **end.fields)
             except (OSError, sqlite3.Error) as exc:
