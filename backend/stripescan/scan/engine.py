@@ -110,7 +110,12 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
         return _failed_at_start(config, part, str(exc), out_dir)
     run = _start(config, part, device, out_dir, model)
     abort = should_abort or (lambda: False)
-    status, error = _acquire(run, on_frame, abort, realtime)
+    try:
+        status, error = _acquire(run, on_frame, abort, realtime)
+    except BaseException:  # e.g. a full disk: the caller records the failure
+        if run.recorder is not None:
+            run.recorder.abandon()  # what was queued before it is on disk
+        raise
     reason = abort_reason or (lambda: None)
     if status == "aborted":
         error = reason()

@@ -6,8 +6,11 @@ import csv
 import io
 import json
 import os
+import queue
 import secrets
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -24,33 +27,106 @@ CLOUD_PROPERTIES: dict[str, npt.DTypeLike] = {
 """cloud.ply's per-point properties and their types (:class:`stripescan.scan.PointCloud`)."""
 
 
+class _Writer:
+    """One thread that does a run's file writes in the order they were asked for.
+
+    The frame loop only queues work; the writes (and the fsyncs, which release the
+    GIL) run beside it on the other core. The queue is bounded, so a slow disk slows
+    the loop instead of filling memory. The first error a write raises is raised
+    again by the next :meth:`submit` or by :meth:`close`; the work queued after it
+    is dropped.
+    """
+
+    _STOP = object()
+
+    def __init__(self, name: str, depth: int = 256) -> None:
+        self._queue: queue.Queue[Any] = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, fn: Callable[..., None], *args: Any) -> None:
+        self._raise()
+        self._queue.put((fn, args))
+
+    def close(self) -> None:
+        """Wait for everything queued; raise the first error a write raised."""
+        if self._thread.is_alive():
+            self._queue.put(self._STOP)
+            self._thread.join()
+        self._raise()
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+    def _work(self) -> None:
+        while (item := self._queue.get()) is not self._STOP:
+            if self._error is None:
+                fn, args = item
+                try:
+                    fn(*args)
+                except BaseException as exc:  # raised again in the loop's thread
+                    self._error = exc
+
+
 class Recorder:
     """Writes a run's files as it goes: frames.csv every frame, cloud.ply grown in
     place (:class:`~stripescan.geometry.ply.PlyPointAppender`) and made durable every
     ``cloud_every_s`` seconds, so a run's cost is linear in its points and a crash
     keeps what was flushed. cloud.ply appears with the run's first points (flushed at
-    once), or empty at the end of a run that had none."""
+    once), or empty at the end of a run that had none.
+
+    The writes run on a writer thread (:class:`_Writer`), in order: a write error
+    (a full disk) is raised by the next :meth:`frame`, :meth:`points` or :meth:`close`.
+    """
 
     def __init__(self, out_dir: Path, cloud_every_s: float = 1.0) -> None:
         self.dir = out_dir
         out_dir.mkdir(parents=True, exist_ok=True)
         self._csv = open(out_dir / "frames.csv", "w", newline="", buffering=1)  # noqa: SIM115
-        self._writer = csv.writer(self._csv)
-        self._writer.writerow(FrameRecord.CSV_FIELDS)
+        self._rows = csv.writer(self._csv)
+        self._rows.writerow(FrameRecord.CSV_FIELDS)
         self._csv.flush()
         self._cloud: PlyPointAppender | None = None
         self._last_cloud = time.monotonic()
         self._every = cloud_every_s
+        self._thread = _Writer(f"recorder {out_dir.name}")
 
     def frame(self, record: FrameRecord) -> None:
-        self._writer.writerow(record.csv_row())
-        self._csv.flush()
+        """Queue a frame's row of frames.csv."""
+        self._thread.submit(self._write_row, record.csv_row())
 
     def points(self, points: npt.NDArray[np.float64],
                properties: dict[str, npt.NDArray[Any]]) -> None:
-        """Append a frame's points to cloud.ply; flush when ``cloud_every_s`` has passed."""
-        if not points.shape[0]:
-            return
+        """Queue a frame's points for cloud.ply (flushed when ``cloud_every_s`` has passed)."""
+        if points.shape[0]:
+            self._thread.submit(self._append, points, properties)
+
+    def close(self) -> None:
+        """Write what is queued, flush and close frames.csv and cloud.ply."""
+        try:
+            self._thread.close()
+        finally:
+            self._csv.flush()
+            os.fsync(self._csv.fileno())
+            self._csv.close()
+            (self._cloud or self._new_cloud(None, None)).close()
+
+    def abandon(self) -> None:
+        """Close after a failure elsewhere: keep what can be written, raise nothing."""
+        try:
+            self.close()
+        except (OSError, ValueError):
+            pass
+
+    def _write_row(self, row: list[Any]) -> None:
+        self._rows.writerow(row)
+        self._csv.flush()
+
+    def _append(self, points: npt.NDArray[np.float64],
+                properties: dict[str, npt.NDArray[Any]]) -> None:
         if self._cloud is None:
             self._cloud = self._new_cloud(points, properties)
             return
@@ -72,13 +148,6 @@ class Recorder:
         os.replace(tmp, self.dir / "cloud.ply")  # the open descriptor follows the file
         self._last_cloud = time.monotonic()
         return cloud
-
-    def close(self) -> None:
-        """Flush and close frames.csv and cloud.ply."""
-        self._csv.flush()
-        os.fsync(self._csv.fileno())
-        self._csv.close()
-        (self._cloud or self._new_cloud(None, None)).close()
 
 
 def write_json_atomic(path: Path, payload: Any) -> None:
