@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import ipaddress
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -18,6 +18,10 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from stripescan import resources
 
 MIB = 1024 * 1024
+DEVICE_FIELDS = ("serial_port", "serial_baud", "stage_axis", "stage_feed_mm_min",
+                 "stage_limits_mm", "stage_home", "stage_mm_per_unit", "camera_device",
+                 "camera_discard_frames", "laser_channel", "calibration_path")
+"""The settings of the real devices (``device_options``)."""
 MIN_OPEN_TOKEN_CHARS = 16
 """Shortest token accepted for a host other machines can reach."""
 
@@ -73,7 +77,24 @@ class Settings(BaseSettings):
             rest less 2 s to record the running scan's end. docker-compose.yml's
             ``stop_grace_period`` is the same value (``STRIPESCAN_SHUTDOWN_GRACE_S``).
         rig: the sensor and stage the workstation drives (``simulated``: the physical
-            simulator; see ``stripescan.hardware.RIG_KINDS``).
+            simulator; ``grbl_simulated``: a GRBL stage carrying the simulated part;
+            ``v4l2_grbl``: a V4L2 camera and a GRBL stage; see docs/hardware.md).
+        serial_port: the GRBL controller's serial device (``STRIPESCAN_SERIAL_PORT``).
+        serial_baud: its speed, baud (GRBL 1.1: 115200; ``STRIPESCAN_SERIAL_BAUD``).
+        stage_axis: the GRBL axis that carries the part, X, Y or Z (``STRIPESCAN_STAGE_AXIS``).
+        stage_feed_mm_min: feed rate of the stage's moves, mm/min (``STRIPESCAN_STAGE_FEED_MM_MIN``).
+        stage_limits_mm: soft limits of the stage in GRBL work coordinates, mm; a move
+            outside is refused before it is sent (``STRIPESCAN_STAGE_LIMITS_MM='[0, 200]'``).
+        stage_home: home the stage (``$H``) before every run (``STRIPESCAN_STAGE_HOME``).
+        stage_mm_per_unit: stage mm per GRBL unit; negative reverses the direction
+            (``STRIPESCAN_STAGE_MM_PER_UNIT``).
+        camera_device: the V4L2 camera, ``/dev/video0`` or its index (``STRIPESCAN_CAMERA_DEVICE``).
+        camera_discard_frames: frames dropped after an exposure change until it shows;
+            None: 2 + the one queued (``STRIPESCAN_CAMERA_DISCARD_FRAMES``).
+        laser_channel: the channel of a colour camera the stripe is read from, red,
+            green or gray (``STRIPESCAN_LASER_CHANNEL``).
+        calibration_path: the sensor's calibration.json; required by ``v4l2_grbl``; for
+            ``grbl_simulated`` None uses the simulator's truth (``STRIPESCAN_CALIBRATION_PATH``).
         allow_fault_injection: accept a scan's ``faults`` (dropped, corrupted frames, a
             stalled stage in the simulated devices) for reliability tests; off by
             default, when a scan asking for faults is refused (422).
@@ -110,7 +131,19 @@ class Settings(BaseSettings):
     parts_dir: Path = Field(default_factory=resources.parts_dir)
     frontend_dir: Path = Field(default_factory=resources.frontend_dir)
     allow_fault_injection: bool = False
-    rig: Literal["simulated"] = "simulated"
+    rig: Literal["simulated", "grbl_simulated", "v4l2_grbl"] = "simulated"
+    # -- real devices (issue 12, docs/hardware.md) --
+    serial_port: str = "/dev/ttyUSB0"
+    serial_baud: int = Field(default=115200, ge=300)
+    stage_axis: Literal["X", "Y", "Z"] = "X"
+    stage_feed_mm_min: float = Field(default=600.0, gt=0.0, le=100_000.0)
+    stage_limits_mm: tuple[float, float] = (0.0, 200.0)
+    stage_home: bool = False
+    stage_mm_per_unit: float = 1.0
+    camera_device: int | str = 0
+    camera_discard_frames: int | None = Field(default=None, ge=0, le=100)
+    laser_channel: Literal["red", "green", "gray"] = "red"
+    calibration_path: Path | None = None
     shutdown_grace_s: float = Field(default=30.0, ge=5.0, le=600.0)
     allowed_hosts: list[str] = Field(default_factory=list)
     allowed_origins: list[str] = Field(default_factory=list)
@@ -132,9 +165,27 @@ class Settings(BaseSettings):
             raise ValueError(f"parts_dir {str(self.parts_dir)!r} is not a directory")
         if not is_loopback(self.host) and self.token is not None:
             _check_open_token(self.token.get_secret_value())
+        self._check_devices()
         if self.port == self.viser_port:
             raise ValueError(f"port and viser_port are both {self.port}: give two ports")
         return self
+
+    def _check_devices(self) -> None:
+        """Refuse device settings no rig could use (ValueError)."""
+        if isinstance(self.camera_device, str) and self.camera_device.isdigit():
+            self.camera_device = int(self.camera_device)
+        lo, hi = self.stage_limits_mm
+        if not lo < hi:
+            raise ValueError(f"stage_limits_mm: need lo < hi, got [{lo}, {hi}]")
+        if self.stage_mm_per_unit == 0:
+            raise ValueError("stage_mm_per_unit must not be 0")
+        if self.rig == "v4l2_grbl" and self.calibration_path is None:
+            raise ValueError("rig v4l2_grbl needs a calibration file: set calibration_path "
+                             "(STRIPESCAN_CALIBRATION_PATH) to a calibration.json")
+
+    def device_options(self) -> dict[str, Any]:
+        """The device settings, as ``stripescan.hardware.DeviceConfig`` takes them."""
+        return {name: getattr(self, name) for name in DEVICE_FIELDS}
 
     @property
     def connections_grace_s(self) -> float:

@@ -70,7 +70,9 @@ class FakeCapture:
         if self.fail_read_after is not None and self.frames >= self.fail_read_after:
             return False, None
         exposure = self._next()
-        gray = np.full((4, 6), exposure, dtype=np.uint8)
+        shape = (int(self.props[cv2.CAP_PROP_FRAME_HEIGHT]),
+                 int(self.props[cv2.CAP_PROP_FRAME_WIDTH]))
+        gray = np.full(shape, exposure, dtype=np.uint8)
         if not self.colour:
             return True, gray
         return True, np.dstack([np.full_like(gray, 10), np.full_like(gray, 20), gray])

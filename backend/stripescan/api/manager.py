@@ -42,7 +42,7 @@ from stripescan.api.schemas import (
     SetPointPublic,
 )
 from stripescan.geometry.ply import read_ply_mesh, read_ply_points
-from stripescan.hardware import RigFactory, rig_factory
+from stripescan.hardware import DeviceConfig, RigFactory, rig_factory
 from stripescan.parts import Part, PartError, list_parts
 from stripescan.scan import ScanConfig, find_ta_tb, read_frames_csv
 from stripescan.scan.compare import comparison_runs
@@ -77,7 +77,8 @@ class ScanManager:
         self.bus = bus
         self.settings = settings
         self.viewer = viewer
-        self.rigs = rigs if rigs is not None else rig_factory(settings.rig)
+        self.rigs = rigs if rigs is not None else rig_factory(
+            settings.rig, DeviceConfig(**settings.device_options()))
         self.model = model
         self.publisher = RunPublisher(store=store, bus=bus, preview_fps=settings.preview_fps,
                                       viewer=viewer)

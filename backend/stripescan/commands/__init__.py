@@ -39,10 +39,20 @@ def add_rig_option(p: Any) -> None:
 
 
 def rigs_of(args: Any) -> Any:
-    """The rig factory ``--rig`` names (a :data:`stripescan.hardware.RigFactory`)."""
-    from stripescan.hardware import rig_factory
+    """The rig factory ``--rig`` names (a :data:`stripescan.hardware.RigFactory`); a real
+    rig's devices come from the settings' environment (``STRIPESCAN_SERIAL_PORT``, ...)."""
+    from pydantic import ValidationError
 
+    from stripescan.hardware import DeviceConfig, rig_factory
+    from stripescan.settings import Settings
+
+    kind: Any = getattr(args, "rig", "simulated")
     try:
-        return rig_factory(getattr(args, "rig", "simulated"))
+        devices = None
+        if kind != "simulated":
+            devices = DeviceConfig(**Settings(rig=kind).device_options())
+        return rig_factory(kind, devices)
+    except ValidationError as exc:
+        raise UsageError(f"--rig {kind}: {exc.errors()[0]['msg']}") from exc
     except ValueError as exc:
         raise UsageError(str(exc)) from exc

@@ -108,9 +108,15 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
         device = rig if rig is not None else make_rig(part, config.seed, None)
     except DeviceError as exc:  # the rig could not even be set up: a run of no frame
         return _failed_at_start(config, part, str(exc), out_dir)
-    run = _start(config, part, device, out_dir, model)
-    abort = should_abort or (lambda: False)
-    status, error = _acquire(run, on_frame, abort, realtime)
+    try:
+        run = _start(config, part, device, out_dir, model)
+        abort = should_abort or (lambda: False)
+        status, error = _acquire(run, on_frame, abort, realtime)
+    finally:
+        if rig is None:  # the rig this run made: release its devices (a serial port)
+            close = getattr(device, "close", None)
+            if callable(close):
+                close()
     reason = abort_reason or (lambda: None)
     if status == "aborted":
         error = reason()
