@@ -116,6 +116,11 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
         if run.recorder is not None:
             run.recorder.abandon()  # what was queued before it is on disk
         raise
+    finally:
+        if rig is None:  # the rig this run made: release its devices (a serial port)
+            close = getattr(device, "close", None)
+            if callable(close):
+                close()
     reason = abort_reason or (lambda: None)
     if status == "aborted":
         error = reason()
