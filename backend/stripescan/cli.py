@@ -19,6 +19,7 @@ from stripescan.commands import UsageError
 COMMANDS: dict[str, str] = {
     "serve": "run the workstation (API, operator UI, 3D view) on 127.0.0.1",
     "scan": "run one headless scan and write cloud.ply, mesh.ply, report.json, frames.csv",
+    "reprocess": "replay a recorded run's kept frames with other settings into a new run folder",
     "compare": "run Ta, Tb and adaptive scans of one part and write compare.json and plots",
     "setpoint": "measure this sensor's favourite stripe width (set point and band) on a part",
     "asw": "average stripe width of stripe image files (simulated or real)",

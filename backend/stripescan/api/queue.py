@@ -32,6 +32,7 @@ from stripescan.api.schemas import ScanPublic
 from stripescan.control import DEFAULT_BAND_PX
 from stripescan.hardware import Faults, RigFactory
 from stripescan.scan import ScanConfig, ScanResult, run_scan
+from stripescan.scan.records import scan_config_from_dict
 from stripescan.store import RunRow, RunState, Store, TransitionError, to_jsonable, utc_now
 from stripescan.stripe import BpnnModel
 
@@ -61,10 +62,7 @@ def writing() -> Iterator[None]:
 
 def config_from_json(data: dict[str, Any]) -> ScanConfig:
     """The ScanConfig of a stored run (unknown keys, e.g. ``faults``, left out)."""
-    fields = {k: v for k, v in data.items() if k in ScanConfig.__dataclass_fields__}
-    if "band_px" in fields:
-        fields["band_px"] = tuple(fields["band_px"])
-    return ScanConfig(**fields)
+    return scan_config_from_dict(data)
 
 
 @dataclass

@@ -42,6 +42,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--exposure-ms", type=float, default=2.0,
                    help="fixed exposure, or the adaptive run's first exposure, ms")
     p.add_argument("--ascii", action="store_true", help="write ASCII PLY instead of binary")
+    p.add_argument("--centres", choices=["gravity", "steger"], default="gravity",
+                   help="centre extraction of effective frames")
+    p.add_argument("--keep-frames", action="store_true",
+                   help="keep every raw frame (frames/ in --out) for `stripescan reprocess`")
 
 
 def base_config(args: argparse.Namespace, **extra: Any) -> ScanConfig:
@@ -91,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--exposure-ms must be within the camera's [0.05, 50] ms, "
                          f"got {args.exposure_ms}")
     config = base_config(args, mode=args.mode, controller=args.controller,
-                         exposure_ms=args.exposure_ms)
+                         exposure_ms=args.exposure_ms, centres=args.centres,
+                         keep_frames=args.keep_frames)
     if args.out.exists() and not args.out.is_dir():
         raise UsageError(f"--out {args.out}: exists and is not a directory")
     tty = sys.stderr.isatty() and not args.json

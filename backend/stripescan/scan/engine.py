@@ -15,8 +15,9 @@ on shutdown, with the report saying so.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from itertools import islice
 from pathlib import Path
 from typing import Any
 
@@ -25,13 +26,14 @@ import numpy as np
 from stripescan.control import ControlConfig, Controller, make_controller
 from stripescan.geometry import final_surface
 from stripescan.geometry.surface import Surface
-from stripescan.hardware.devices import DeviceError, Rig
+from stripescan.hardware.devices import DeviceError, Frame, Rig
 from stripescan.hardware.factory import RigFactory, simulated_rig
 from stripescan.parts import Part, load_part
 from stripescan.scan.metrics import run_metrics
 from stripescan.scan.motion import Motion, motion_plan, next_position
 from stripescan.scan.outputs import Recorder, report, write_json_atomic, write_outputs
 from stripescan.scan.pipeline import (
+    FrameOutcome,
     PipelineConfig,
     PipelineState,
     PointCloud,
@@ -43,8 +45,8 @@ from stripescan.scan.pipeline import (
 from stripescan.scan.records import FrameEvent, FrameRecord, ScanConfig, ScanResult
 from stripescan.stripe import BpnnModel
 
-__all__ = ["is_corrupt", "measure_frame", "report", "run_scan", "write_json_atomic",
-           "write_outputs"]
+__all__ = ["is_corrupt", "measure_frame", "replay_scan", "report", "run_scan",
+           "write_json_atomic", "write_outputs"]
 
 FrameCallback = Callable[[FrameEvent], None]
 
@@ -142,10 +144,12 @@ def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None,
                          max_holds=cc.max_iterations)
     controller = make_controller(config.controller, cc)
     pipeline = PipelineConfig(mode=config.mode, control=cc, asw_method=config.asw_method,
-                              interval=config.interval, model=model)
+                              interval=config.interval, centres=config.centres, model=model)
+    recorder = (Recorder(out_dir, rig=rig, keep_frames=config.keep_frames)
+                if out_dir is not None else None)
     return _Run(config=config, part=part, rig=rig, controller=controller, pipeline=pipeline,
                 state=initial_state(controller, config.exposure_ms), motion=motion,
-                recorder=Recorder(out_dir) if out_dir is not None else None)
+                recorder=recorder)
 
 
 def _acquire(run: _Run, on_frame: FrameCallback | None, should_abort: Callable[[], bool],
@@ -160,20 +164,7 @@ def _acquire(run: _Run, on_frame: FrameCallback | None, should_abort: Callable[[
             if should_abort():
                 return "aborted", None
             frame = run.rig.capture(run.state.exposure_ms, position)
-            outcome, run.state = process_frame(frame, run.state, controller=run.controller,
-                                               calibration=run.rig.calibration,
-                                               config=run.pipeline)
-            if realtime:
-                lag = outcome.record.time_s - (time.monotonic() - t0_wall)
-                if lag > 0:
-                    time.sleep(lag)
-            _keep(run, outcome)
-            if on_frame is not None:
-                on_frame(FrameEvent(record=outcome.record, image=frame.image,
-                                    center_cols=outcome.center_cols,
-                                    center_rows=outcome.center_rows, new_points=outcome.points,
-                                    progress=run.motion.progress(position),
-                                    total_points=run.cloud.count))
+            outcome = _step(run, frame, position, on_frame, t0_wall if realtime else None)
             position, holds = next_position(position, holds, used=outcome.record.valid,
                                             motion=run.motion)
     except DeviceError as exc:
@@ -183,7 +174,64 @@ def _acquire(run: _Run, on_frame: FrameCallback | None, should_abort: Callable[[
     return "finished", None
 
 
-def _keep(run: _Run, outcome: Any) -> None:
+def _step(run: _Run, frame: Frame, position_mm: float, on_frame: FrameCallback | None,
+          t0_wall: float | None) -> FrameOutcome:
+    """One captured frame through the pipeline, recorded and published (its progress at
+    ``position_mm``); paced at the camera's rate from ``t0_wall`` (None: not paced)."""
+    outcome, run.state = process_frame(frame, run.state, controller=run.controller,
+                                       calibration=run.rig.calibration, config=run.pipeline)
+    if t0_wall is not None:
+        lag = outcome.record.time_s - (time.monotonic() - t0_wall)
+        if lag > 0:
+            time.sleep(lag)
+    _keep(run, outcome, frame)
+    if on_frame is not None:
+        on_frame(FrameEvent(record=outcome.record, image=frame.image,
+                            center_cols=outcome.center_cols,
+                            center_rows=outcome.center_rows, new_points=outcome.points,
+                            progress=run.motion.progress(position_mm),
+                            total_points=run.cloud.count))
+    return outcome
+
+
+def replay_scan(config: ScanConfig, frames: Iterable[Frame], *, rig: Rig, part: Part | None = None,
+                model: BpnnModel | None = None, on_frame: FrameCallback | None = None,
+                should_abort: Callable[[], bool] | None = None,
+                out_dir: Path | None = None) -> ScanResult:
+    """A run over given frames, in their order, instead of captures: every frame goes
+    through the same pipeline, records, files, surface and metrics as in
+    :func:`run_scan`; the controller runs but the frames do not follow it (a recorded
+    run reprocessed, :mod:`stripescan.scan.reprocess`).
+
+    Args:
+        config: the run's settings (``keep_frames`` is honoured).
+        frames: the frames (e.g. :meth:`stripescan.hardware.replay.ReplayRig.recorded`);
+            at most ``config.max_frames`` are taken.
+        rig: the rig they belong to (calibration, camera limits, stage).
+        part, model, on_frame, should_abort, out_dir: as for :func:`run_scan`.
+
+    Returns:
+        The :class:`ScanResult`; a frame that cannot be read ends it "failed".
+    """
+    part = part if part is not None else load_part(config.part)
+    run = _start(config, part, rig, out_dir, model)
+    abort = should_abort or (lambda: False)
+    status, error = "finished", None
+    t0_wall = time.monotonic()
+    try:
+        for frame in islice(frames, config.max_frames):
+            if abort():
+                status = "aborted"
+                break
+            _step(run, frame, frame.stage_mm, on_frame, None)
+    except DeviceError as exc:
+        status, error = "failed", str(exc)
+    finally:
+        run.loop_s = time.monotonic() - t0_wall
+    return _finish(run, status, error, abort=abort, reason=lambda: None)
+
+
+def _keep(run: _Run, outcome: FrameOutcome, frame: Frame) -> None:
     """Record one frame's outcome: its record, its points, its smoothness."""
     run.records.append(outcome.record)
     run.cloud.add(outcome)
@@ -192,7 +240,7 @@ def _keep(run: _Run, outcome: Any) -> None:
         run.smooth_avr.append(float(outcome.smoothness.avr_px))
         run.smooth_rmse.append(float(outcome.smoothness.rmse_px))
     if run.recorder is not None:
-        run.recorder.frame(outcome.record)
+        run.recorder.frame(outcome.record, frame)
         run.recorder.points(outcome.points, run.cloud.last_properties())
 
 
@@ -260,6 +308,11 @@ def _metrics(run: _Run, points: Any, surface: Surface | None) -> dict[str, Any]:
                                                                                  m.stop_mm),
                           band_px=run.config.band_px, smooth=smooth)
     metrics["corrupt_frames"] = run.corrupt
+    if run.recorder is not None and run.recorder.frames_kept is not None:
+        metrics["frames_kept"] = run.recorder.frames_kept
+    replay_log = getattr(run.rig, "replay_log", None)  # a rig that plays recorded frames
+    if replay_log is not None:
+        metrics["replay"] = dict(replay_log)
     metrics["loop_s"] = run.loop_s
     metrics["loop_fps"] = len(run.records) / run.loop_s if run.loop_s > 0 else None
     return metrics

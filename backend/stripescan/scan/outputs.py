@@ -1,4 +1,5 @@
-"""A run's files: frames.csv as it goes, cloud.ply every second, the rest at the end."""
+"""A run's files: calibration.json first, frames.csv (and the raw frames of a run that
+keeps them) as it goes, cloud.ply every second, the rest at the end."""
 
 from __future__ import annotations
 
@@ -17,6 +18,8 @@ import numpy.typing as npt
 from stripescan.geometry import final_surface, write_ply_mesh, write_ply_points
 from stripescan.geometry.ply import PlyPointAppender
 from stripescan.geometry.surface import Surface
+from stripescan.hardware.devices import Frame, Rig
+from stripescan.hardware.replay import CALIBRATION_NAME, FrameWriter
 from stripescan.scan.records import FrameRecord, ScanResult
 
 CLOUD_PROPERTIES: dict[str, npt.DTypeLike] = {
@@ -29,11 +32,20 @@ class Recorder:
     place (:class:`~stripescan.geometry.ply.PlyPointAppender`) and made durable every
     ``cloud_every_s`` seconds, so a run's cost is linear in its points and a crash
     keeps what was flushed. cloud.ply appears with the run's first points (flushed at
-    once), or empty at the end of a run that had none."""
+    once), or empty at the end of a run that had none.
 
-    def __init__(self, out_dir: Path, cloud_every_s: float = 1.0) -> None:
+    With a ``rig``, the rig's calibration.json is written first; with
+    ``keep_frames`` too, every frame goes to frames/ as it comes
+    (:class:`~stripescan.hardware.replay.FrameWriter`, flushed per frame like
+    frames.csv)."""
+
+    def __init__(self, out_dir: Path, cloud_every_s: float = 1.0, *, rig: Rig | None = None,
+                 keep_frames: bool = False) -> None:
         self.dir = out_dir
         out_dir.mkdir(parents=True, exist_ok=True)
+        if rig is not None:
+            write_json_atomic(out_dir / CALIBRATION_NAME, rig.calibration.to_dict())
+        self._frames = FrameWriter(out_dir, rig) if rig is not None and keep_frames else None
         self._csv = open(out_dir / "frames.csv", "w", newline="", buffering=1)  # noqa: SIM115
         self._writer = csv.writer(self._csv)
         self._writer.writerow(FrameRecord.CSV_FIELDS)
@@ -42,7 +54,16 @@ class Recorder:
         self._last_cloud = time.monotonic()
         self._every = cloud_every_s
 
-    def frame(self, record: FrameRecord) -> None:
+    @property
+    def frames_kept(self) -> int | None:
+        """Raw frames kept so far (None: the run keeps none)."""
+        return self._frames.count if self._frames is not None else None
+
+    def frame(self, record: FrameRecord, image: Frame | None = None) -> None:
+        """Append the frame's row to frames.csv and, when frames are kept, its image."""
+        if self._frames is not None and image is not None:
+            self._frames.write(image, index=record.index, asw_px=record.asw_px,
+                               valid=record.valid, effective_columns=record.effective_columns)
         self._writer.writerow(record.csv_row())
         self._csv.flush()
 
@@ -74,7 +95,9 @@ class Recorder:
         return cloud
 
     def close(self) -> None:
-        """Flush and close frames.csv and cloud.ply."""
+        """Flush and close frames.csv, the frame index and cloud.ply."""
+        if self._frames is not None:
+            self._frames.close()
         self._csv.flush()
         os.fsync(self._csv.fileno())
         self._csv.close()
@@ -120,6 +143,8 @@ def report(result: ScanResult) -> dict[str, Any]:
         "truth_rmse_mm": m.get("truth_rmse_mm"),
         "points": m.get("points"),
         "surface": m.get("surface"),
+        "frames_kept": bool(c.keep_frames),
+        "frames_kept_count": int(m.get("frames_kept") or 0),
         "config": {k: getattr(c, k) for k in c.__dataclass_fields__},
         "metrics": m,
     }

@@ -29,6 +29,7 @@ from stripescan.scan.records import FrameRecord, Mode
 from stripescan.stripe import (
     THETA_G,
     BpnnModel,
+    CenterMethod,
     WidthMethod,
     extract_centers,
     measure_asw,
@@ -57,6 +58,8 @@ class PipelineConfig:
         control: the controller's band, set point and limits.
         asw_method: ASW by the BPNN or by Gaussian fitting.
         interval: column sampling interval of the control's ASW, px.
+        centres: how the centres of an effective frame are found (centre of
+            gravity, or Steger's Hessian method).
         smooth_every: measure the centre line's smoothness (MLS AVR, paper Table 2)
             on every n-th effective frame (0: never).
         triangulate: turn centres into points (False for sweeps that need only
@@ -68,6 +71,7 @@ class PipelineConfig:
     control: ControlConfig = field(default_factory=ControlConfig)
     asw_method: WidthMethod = "bpnn"
     interval: int = 10
+    centres: CenterMethod = "gravity"
     smooth_every: int = 4
     triangulate: bool = True
     model: BpnnModel | None = None
@@ -217,7 +221,7 @@ def _measure(frame: Frame, state: PipelineState, controller: Controller, config:
 def _centres(frame: Frame, calibration: Calibration, config: PipelineConfig,
              ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Centres of an effective frame and their finite points (columns, rows, points)."""
-    centers = extract_centers(frame.image, model=config.model)
+    centers = extract_centers(frame.image, method=config.centres, model=config.model)
     cols, rows = centers.columns, centers.rows
     if not config.triangulate or not cols.size:
         return cols, rows, _NO_POINTS

@@ -12,6 +12,7 @@ import numpy.typing as npt
 
 from stripescan.control import DEFAULT_BAND_PX, DEFAULT_TARGET_PX
 from stripescan.store import read_csv_rows
+from stripescan.stripe import CenterMethod
 
 Mode = Literal["adaptive", "fixed"]
 AswMethod = Literal["bpnn", "gf"]
@@ -34,12 +35,16 @@ class ScanConfig:
         target_px: C_set, px.
         asw_method: ASW by the BPNN or by Gaussian fitting.
         interval: column sampling interval for the control's ASW, px.
+        centres: centre extraction of effective frames ("gravity" or "steger").
         start_mm, stop_mm: scan range (None: the part's).
         adapt_speed: slow the stage for frames that need extra iterations, so that
             profile spacing stays near the set step (beyond the paper).
         label: free text for people.
         seed: noise seed of the simulated rig.
         max_frames: hard cap on frames.
+        keep_frames: keep every raw frame (``frames/NNNNNN.png`` and
+            ``frames/index.csv`` in the run folder) so the run can be replayed and
+            reprocessed (:mod:`stripescan.scan.reprocess`).
     """
 
     part: str
@@ -58,6 +63,21 @@ class ScanConfig:
     label: str | None = None
     seed: int = 0
     max_frames: int = 20000
+    centres: CenterMethod = "gravity"
+    keep_frames: bool = False
+
+
+def scan_config_from_dict(data: Mapping[str, Any]) -> ScanConfig:
+    """The ScanConfig of a stored run's config (report.json's ``config``, the API's
+    stored config): unknown keys (e.g. ``faults``) left out, ``band_px`` as a tuple.
+
+    Raises:
+        TypeError: ``part`` is missing.
+    """
+    values = {k: v for k, v in data.items() if k in ScanConfig.__dataclass_fields__}
+    if "band_px" in values:
+        values["band_px"] = tuple(values["band_px"])
+    return ScanConfig(**values)
 
 
 def _doc(description: str) -> dict[str, str]:
