@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import threading
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -27,14 +27,17 @@ from stripescan.api.queue import (
     NOT_STARTED_ERROR,
     SHUTDOWN_ERROR,
     RunQueue,
+    config_from_json,
     storage_error,
 )
 from stripescan.api.schemas import (
+    MAX_LABEL_CHARS,
     CompareCreate,
     ComparePublic,
     CompareRun,
     ComparisonPublic,
     FramePublic,
+    ReprocessCreate,
     ScanCreate,
     ScanPublic,
     ScansPublic,
@@ -43,12 +46,13 @@ from stripescan.api.schemas import (
 )
 from stripescan.geometry.ply import read_ply_mesh, read_ply_points
 from stripescan.hardware import RigFactory, rig_factory
+from stripescan.hardware.replay import has_frames
 from stripescan.parts import Part, PartError, list_parts
 from stripescan.scan import ScanConfig, find_ta_tb, read_frames_csv
 from stripescan.scan.compare import comparison_runs
 from stripescan.scan.setpoint import default_stages_mm, find_set_point
 from stripescan.settings import Settings
-from stripescan.store import FINAL, RunRow, RunState, Store
+from stripescan.store import FINAL, RunRow, RunState, Store, TransitionError
 from stripescan.stripe import BpnnModel
 
 __all__ = ["CRASH_ERROR", "NOT_STARTED_ERROR", "SHUTDOWN_ERROR", "ScanManager", "Viewer",
@@ -260,15 +264,40 @@ class ScanManager:
                              comparison_id)
 
     def _enqueue(self, config: ScanConfig, faults: dict[str, Any] | None,
-                 comparison_id: str | None) -> ScanPublic:
+                 comparison_id: str | None,
+                 reprocess: dict[str, Any] | None = None) -> ScanPublic:
         stored = asdict(config)
         if faults is not None:
             stored["faults"] = faults
+        if reprocess is not None:  # the run replays this one's frames (RunQueue)
+            stored["reprocess"] = reprocess
         row = self.queue.enqueue(lambda: self.store.create(
             part=config.part, mode=config.mode, controller=config.controller,
             exposure_ms=config.exposure_ms, label=config.label, config=stored,
             comparison_id=comparison_id))
         return self.public(row)
+
+    def reprocess(self, run_id: str, body: ReprocessCreate) -> ScanPublic:
+        """Queue a run that replays an ended run's kept frames with other settings.
+
+        Raises:
+            NotFound: no such run.
+            TransitionError: the run has not ended, or kept no frames (409).
+        """
+        row = self._row(run_id)
+        if row.status not in FINAL:
+            raise TransitionError(f"scan {run_id} is {row.status.value}: only ended scans can "
+                                  "be reprocessed")
+        if not has_frames(self.store.run_dir(run_id)):
+            raise TransitionError(f"scan {run_id} kept no frames: only scans started with "
+                                  "keep_frames can be reprocessed")
+        source = config_from_json(row.config)
+        asw = body.asw_method or source.asw_method
+        centres = body.centres or source.centres
+        label = f"reprocess {run_id[:8]} · {asw} · {centres}"
+        config = replace(source, asw_method=asw, centres=centres, keep_frames=False,
+                         label=label[:MAX_LABEL_CHARS])
+        return self._enqueue(config, None, None, reprocess={"source_id": run_id, "source_label": row.label})
 
     def compare(self, body: CompareCreate) -> ComparisonPublic:
         """Find Ta and Tb of the part, then queue Ta-fixed, Tb-fixed and adaptive runs."""

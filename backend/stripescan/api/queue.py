@@ -33,6 +33,7 @@ from stripescan.control import DEFAULT_BAND_PX
 from stripescan.hardware import Faults, RigFactory
 from stripescan.scan import ScanConfig, ScanResult, run_scan
 from stripescan.scan.records import scan_config_from_dict
+from stripescan.scan.reprocess import ReplayError, reprocess_run
 from stripescan.store import RunRow, RunState, Store, TransitionError, to_jsonable, utc_now
 from stripescan.stripe import BpnnModel
 
@@ -270,26 +271,42 @@ class RunQueue:
         return StateMessage(scan=self._public(row), trace=[])
 
 
+    def _execute(self, row: RunRow, active: _Active, live: LiveRun) -> ScanResult:
+        """Scan ``row`` on a rig of the factory, or, for a run that reprocesses another
+        (``config["reprocess"]``), replay that run's kept frames with its settings."""
+        config = config_from_json(row.config)
+        part = catalog.load(config.part, parts_dir=self._parts_dir)
+        on_frame = partial(self.publisher.frame, live)
+        source = row.config.get("reprocess")
+        if source:
+            return reprocess_run(
+                self.store.run_dir(source["source_id"]), asw_method=config.asw_method,
+                centres=config.centres, out_dir=self.store.run_dir(row.id), part=part,
+                label=config.label, model=self._model, on_frame=on_frame,
+                should_abort=active.abort.is_set)
+        faults = Faults(**row.config["faults"]) if row.config.get("faults") else None
+        return run_scan(
+            config, part=part, model=self._model,
+            rig_factory=lambda p, seed, _: self.rig_factory(p, seed, faults),
+            on_frame=on_frame, should_abort=active.abort.is_set,
+            out_dir=self.store.run_dir(row.id), realtime=self.realtime,
+            abort_reason=lambda: SHUTDOWN_ERROR if active.shutdown else None)
+
     def _scan(self, row: RunRow, active: _Active,
               live: LiveRun) -> tuple[ScanResult | None, _End]:
         """Run the scan of ``row``; its result and how it ended."""
         result: ScanResult | None = None
         try:
-            config = config_from_json(row.config)
-            part = catalog.load(config.part, parts_dir=self._parts_dir)
-            faults = Faults(**row.config["faults"]) if row.config.get("faults") else None
-            result = run_scan(
-                config, part=part, model=self._model,
-                rig_factory=lambda p, seed, _: self.rig_factory(p, seed, faults),
-                on_frame=partial(self.publisher.frame, live), should_abort=active.abort.is_set,
-                out_dir=self.store.run_dir(row.id), realtime=self.realtime,
-                abort_reason=lambda: SHUTDOWN_ERROR if active.shutdown else None)
+            result = self._execute(row, active, live)
             status, error = RunState(result.status), result.error
             metrics = to_jsonable(result.metrics)
             frames, points = len(result.records), int(result.points.shape[0])
         except (OSError, sqlite3.Error) as exc:
             log.error("scan %s failed: %s", row.id, storage_error(exc))
             status, error, metrics = RunState.FAILED, storage_error(exc), {}
+            frames, points = len(live.trace), live.points
+        except ReplayError as exc:  # the frames a reprocessing run replays are gone or broken
+            status, error, metrics = RunState.FAILED, str(exc), {}
             frames, points = len(live.trace), live.points
         except Exception as exc:
             log.exception("scan %s failed", row.id)

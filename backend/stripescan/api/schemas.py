@@ -30,7 +30,7 @@ from stripescan.control import (
 from stripescan.hardware.sensor import SensorModel
 from stripescan.scan.records import AswMethod, FrameRecord, Mode
 from stripescan.store import RunState
-from stripescan.stripe import THETA_W_PX
+from stripescan.stripe import THETA_W_PX, CenterMethod
 
 EXPOSURE_LIMITS_MS: tuple[float, float] = SensorModel().exposure_limits_ms
 """The simulated camera's (shortest, longest) exposure, ms."""
@@ -194,11 +194,24 @@ class ScanCreate(_RunRequest):
     )
     label: str | None = Field(default=None, max_length=MAX_LABEL_CHARS, description="free text")
     seed: Int = Field(default=0, ge=0, le=2**31 - 1, description="noise seed of the rig")
+    keep_frames: StrictBool = Field(
+        default=False,
+        description="keep every raw frame (PNG) so the run can be reprocessed later",
+    )
     faults: FaultsCreate | None = Field(
         default=None,
         description="fault injection into the simulated devices; refused (422) unless the "
         "workstation allows it (allow_fault_injection)",
     )
+
+
+class ReprocessCreate(_Strict):
+    """Reprocess a run that kept its frames with other processing settings."""
+
+    asw_method: AswMethod | None = Field(
+        default=None, description="ASW by the BPNN or Gaussian fits (null: the run's)")
+    centres: CenterMethod | None = Field(
+        default=None, description="centre extraction, gravity or steger (null: the run's)")
 
 
 class ErrorPublic(BaseModel):

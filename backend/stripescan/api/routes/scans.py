@@ -20,7 +20,13 @@ from stripescan.api.responses import (
     Responses,
     errors,
 )
-from stripescan.api.schemas import ScanCreate, ScanPublic, ScansPublic, TracePublic
+from stripescan.api.schemas import (
+    ReprocessCreate,
+    ScanCreate,
+    ScanPublic,
+    ScansPublic,
+    TracePublic,
+)
 from stripescan.scan.records import Mode
 from stripescan.store import FINAL, RunState
 
@@ -86,6 +92,22 @@ def read_scan(scan_id: str, manager: ManagerDep) -> ScanPublic:
 def abort_scan(scan_id: str, manager: ManagerDep, _: TokenDep) -> ScanPublic:
     """Abort a queued run at once, or a running one after its current frame."""
     return manager.abort(scan_id)
+
+
+@router.post(
+    "/{scan_id}/reprocess",
+    status_code=status.HTTP_202_ACCEPTED,
+    responses=errors({
+        400: MALFORMED, 401: UNAUTHORIZED, 404: "unknown scan",
+        409: "the scan has not ended or kept no frames", 413: TOO_LARGE, 422: INVALID,
+        503: UNAVAILABLE,
+    }),
+)
+def reprocess_scan(scan_id: str, body: ReprocessCreate, manager: ManagerDep,
+                   _: TokenDep) -> ScanPublic:
+    """Queue a new run that replays this run's kept frames with other processing settings;
+    its config names the source (``reprocess.source_id``)."""
+    return manager.reprocess(scan_id, body)
 
 
 @router.delete(
