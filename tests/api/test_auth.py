@@ -27,6 +27,7 @@ def test_mutating_routes_need_the_token(guarded: TestClient) -> None:
     for method, url, kwargs in (
         ("POST", "/api/scans", {"json": SHORT}),
         ("POST", f"/api/scans/{sid}/abort", {}),
+        ("POST", f"/api/scans/{sid}/reprocess", {"json": {"asw_method": "gf"}}),
         ("DELETE", f"/api/scans/{sid}", {}),
         ("POST", "/api/compare", {"json": {"part": "sphere"}}),
         ("POST", "/api/asw", {"files": {"file": ("a.png", b"x", "image/png")}}),
