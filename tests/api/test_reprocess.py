@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 from fastapi.testclient import TestClient
+from tests.api.conftest import SHORT, start, wait_status
 
 from stripescan.geometry.ply import read_ply_points
-from tests.api.conftest import SHORT, start, wait_status
 
 
 def test_reprocess_queues_a_new_run_naming_its_source(client: TestClient,
