@@ -146,6 +146,7 @@ export class HistoryView {
     if (active) {
       actions.append(el("button", { type: "button", class: "btn small danger", dataset: { action: "abort" }, onclick: () => this._abort(s) }, "Abort"));
     } else {
+      if (s.config?.keep_frames) actions.append(this._reprocessSelect(s));
       actions.append(this._deleteButton(s));
     }
     const status = el("span", { class: "badge", dataset: { status: s.status } }, s.status);
@@ -157,7 +158,10 @@ export class HistoryView {
       { dataset: { scanId: s.id, status: s.status }, class: selected ? "selected" : null },
       el("td", { class: "sel" }, check),
       el("td", { class: "run-cell", title: `run ${s.id}` }, runName(s), el("br"),
-        el("span", { class: "id" }, s.label ? `${s.id.slice(0, 8)} · ${s.part} · ${modeText(s)}` : s.id.slice(0, 8))),
+        el("span", { class: "id" }, s.label ? `${s.id.slice(0, 8)} · ${s.part} · ${modeText(s)}` : s.id.slice(0, 8)),
+        s.config?.reprocess
+          ? el("span", { class: "id", dataset: { source: s.config.reprocess.source_id } }, ` · reprocessed from ${s.config.reprocess.source_id.slice(0, 8)}`)
+          : null),
       statusCell,
       el("td", {}, when(s.started_at ?? s.created_at)),
       el("td", { class: "num" }, fmtInt(s.frames)),
@@ -210,6 +214,35 @@ export class HistoryView {
       },
     }, armed() ? "Confirm delete" : "Delete");
     return button;
+  }
+
+  // A run that kept its frames can be replayed with other settings: a new run in the list.
+  _reprocessSelect(s) {
+    const choices = [
+      ["", "Reprocess…"],
+      ["gf/gravity", "GF widths"],
+      ["bpnn/steger", "Steger centres"],
+      ["gf/steger", "GF + Steger"],
+      ["bpnn/gravity", "BPNN + gravity"],
+    ];
+    return el("select", {
+      class: "btn small",
+      "aria-label": `reprocess run ${runName(s)}`,
+      title: "replay this run's kept frames with other processing settings (a new run)",
+      dataset: { action: "reprocess" },
+      onchange: async (ev) => {
+        const [asw_method, centres] = ev.target.value.split("/");
+        ev.target.value = "";
+        if (!asw_method) return;
+        try {
+          await api.post(`/api/scans/${encodeURIComponent(s.id)}/reprocess`, { asw_method, centres });
+          showMessage(`Reprocessing run ${runName(s)} (${asw_method}, ${centres})`, "info");
+          await this.refresh();
+        } catch (err) {
+          showError(`Reprocessing run ${runName(s)} failed`, err);
+        }
+      },
+    }, ...choices.map(([value, text]) => el("option", { value }, text)));
   }
 
   async _abort(s) {

@@ -192,6 +192,7 @@ export class SetupForm {
       target_px,
       asw_method: this._input("asw-method").value,
       adapt_speed: adaptive && continuous && this._input("adapt-speed").checked,
+      keep_frames: this._input("keep-frames").checked,
       label: label || null,
       ...this.range(),
     };

@@ -47,9 +47,12 @@ frames/), the exposure (ms), stage position (mm) and rig-clock time (s) it was t
 and what the run's pipeline measured on it (ASW px, empty when none; whether its
 centres became points, 0/1; columns with a centre)."""
 
-PNG_COMPRESSION = 1
-"""zlib level of the kept PNGs: 1 is the cheapest that still compresses a dark
-stripe image well (docs/benchmarks.md, "Keeping raw frames")."""
+PNG_PARAMS = (cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY,
+              cv2.IMWRITE_PNG_STRATEGY_RLE, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE)
+"""How kept PNGs are written (lossless whatever the settings): zlib level 1, run-length
+strategy, no row filter. libpng's adaptive row filters, not zlib, are what cost: with
+them a 1280x960 frame takes ~100 ms, without ~10-20 ms, and a dark stripe image
+still shrinks ~150x (docs/benchmarks.md, "Keeping raw frames")."""
 
 _EPS = 1e-9
 
@@ -109,8 +112,7 @@ class FrameWriter:
             OSError: the image could not be written.
         """
         name = f"{index:06d}.png"
-        if not cv2.imwrite(str(self.dir / name), frame.image,
-                           [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION]):
+        if not cv2.imwrite(str(self.dir / name), frame.image, list(PNG_PARAMS)):
             raise OSError(f"could not write {self.dir / name}")
         self._writer.writerow([index, name, repr(float(frame.exposure_ms)),
                                repr(float(frame.stage_mm)), repr(float(frame.timestamp_s)),
