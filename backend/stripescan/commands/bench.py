@@ -74,7 +74,21 @@ def _frame_benchmarks(repeats: int) -> dict[str, float]:
     out["bright_frame_measurement_ms"] = _time(
         lambda: measure_frame(bright.image, bright.exposure_ms, config=ctrl.config, wide=True),
         max(repeats // 10, 10))
+    out["kept_frame_png_ms"] = _kept_frame_ms(frame.image, max(repeats // 10, 10))
     return out
+
+
+def _kept_frame_ms(image: Any, repeats: int) -> float:
+    """Writing one kept frame (keep_frames) as its PNG, ms."""
+    import tempfile
+
+    import cv2
+
+    from stripescan.hardware.replay import PNG_PARAMS
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = str(Path(tmp) / "frame.png")
+        return _time(lambda: cv2.imwrite(path, image, list(PNG_PARAMS)), repeats)
 
 
 def _scan_benchmarks(frames: int, *, surface_only: bool) -> dict[str, float]:
