@@ -178,6 +178,7 @@ def test_a_killed_run_keeps_what_it_had(tmp_path: Path) -> None:
         recorder.frame(FrameRecord(index=i, time_s=0.0, stage_mm=frame.stage_mm,
                                    exposure_ms=1.0, asw_px=None, valid=False,
                                    effective_columns=0, points=0, next_exposure_ms=1.0), frame)
+    recorder.drain()  # the writes have landed; a kill now loses nothing
     rows = read_index(tmp_path)  # read while the recorder still holds the files open
     assert len(rows) == 3
     for row, frame in zip(rows, frames, strict=True):

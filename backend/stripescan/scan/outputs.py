@@ -52,6 +52,11 @@ class _Writer:
         self._raise()
         self._queue.put((fn, args))
 
+    def drain(self) -> None:
+        """Wait until everything queued so far is written (the thread goes on)."""
+        self._queue.join()
+        self._raise()
+
     def close(self) -> None:
         """Wait for everything queued; raise the first error a write raised."""
         if self._thread.is_alive():
@@ -72,6 +77,7 @@ class _Writer:
                     fn(*args)
                 except BaseException as exc:  # raised again in the loop's thread
                     self._error = exc
+            self._queue.task_done()
 
 
 class Recorder:
@@ -134,6 +140,10 @@ class Recorder:
             os.fsync(self._csv.fileno())
             self._csv.close()
             (self._cloud or self._new_cloud(None, None)).close()
+
+    def drain(self) -> None:
+        """Wait until the files hold everything asked for so far (the run goes on)."""
+        self._thread.drain()
 
     def abandon(self) -> None:
         """Close after a failure elsewhere: keep what can be written, raise nothing."""
