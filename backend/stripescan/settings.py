@@ -20,7 +20,7 @@ from stripescan import resources
 MIB = 1024 * 1024
 DEVICE_FIELDS = ("serial_port", "serial_baud", "stage_axis", "stage_feed_mm_min",
                  "stage_limits_mm", "stage_home", "stage_mm_per_unit", "camera_device",
-                 "camera_discard_frames", "laser_channel", "calibration_path")
+                 "camera_discard_frames", "laser_channel", "calibration_path", "replay_dir")
 """The settings of the real devices (``device_options``)."""
 MIN_OPEN_TOKEN_CHARS = 16
 """Shortest token accepted for a host other machines can reach."""
@@ -95,6 +95,9 @@ class Settings(BaseSettings):
             green or gray (``STRIPESCAN_LASER_CHANNEL``).
         calibration_path: the sensor's calibration.json; required by ``v4l2_grbl``; for
             ``grbl_simulated`` None uses the simulator's truth (``STRIPESCAN_CALIBRATION_PATH``).
+        replay_dir: the run folder (with kept frames) that the ``replay`` rig plays
+            back (``STRIPESCAN_REPLAY_DIR``); its own calibration.json unless
+            calibration_path is set.
         allow_fault_injection: accept a scan's ``faults`` (dropped, corrupted frames, a
             stalled stage in the simulated devices) for reliability tests; off by
             default, when a scan asking for faults is refused (422).
@@ -131,7 +134,7 @@ class Settings(BaseSettings):
     parts_dir: Path = Field(default_factory=resources.parts_dir)
     frontend_dir: Path = Field(default_factory=resources.frontend_dir)
     allow_fault_injection: bool = False
-    rig: Literal["simulated", "grbl_simulated", "v4l2_grbl"] = "simulated"
+    rig: Literal["simulated", "grbl_simulated", "v4l2_grbl", "replay"] = "simulated"
     # -- real devices (issue 12, docs/hardware.md) --
     serial_port: str = "/dev/ttyUSB0"
     serial_baud: int = Field(default=115200, ge=300)
@@ -144,6 +147,7 @@ class Settings(BaseSettings):
     camera_discard_frames: int | None = Field(default=None, ge=0, le=100)
     laser_channel: Literal["red", "green", "gray"] = "red"
     calibration_path: Path | None = None
+    replay_dir: Path | None = None
     shutdown_grace_s: float = Field(default=30.0, ge=5.0, le=600.0)
     allowed_hosts: list[str] = Field(default_factory=list)
     allowed_origins: list[str] = Field(default_factory=list)
@@ -179,6 +183,9 @@ class Settings(BaseSettings):
             raise ValueError(f"stage_limits_mm: need lo < hi, got [{lo}, {hi}]")
         if self.stage_mm_per_unit == 0:
             raise ValueError("stage_mm_per_unit must not be 0")
+        if self.rig == "replay" and self.replay_dir is None:
+            raise ValueError("rig replay needs a recorded run: set replay_dir "
+                             "(STRIPESCAN_REPLAY_DIR) to a run folder that kept its frames")
         if self.rig == "v4l2_grbl" and self.calibration_path is None:
             raise ValueError("rig v4l2_grbl needs a calibration file: set calibration_path "
                              "(STRIPESCAN_CALIBRATION_PATH) to a calibration.json")

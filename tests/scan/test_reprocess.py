@@ -184,3 +184,32 @@ def test_a_killed_run_keeps_what_it_had(tmp_path: Path) -> None:
     for row, frame in zip(rows, frames, strict=True):
         assert np.array_equal(read_frame_image(tmp_path / "frames" / row.file), frame.image)
     recorder.close()
+
+
+def test_the_replay_rig_kind_scans_a_recording_again(
+        recorded: tuple[Path, list[np.ndarray]], tmp_path: Path) -> None:
+    """``--rig replay``: the same run on its own recording gives its own points; a run
+    on another part is refused at its start; asking for other exposures is answered
+    with the nearest recorded frame and said so."""
+    from stripescan.hardware import DeviceConfig, rig_factory
+
+    run, _ = recorded
+    factory = rig_factory("replay", DeviceConfig(replay_dir=run))
+    again = run_scan(CONFIG, rig_factory=factory, out_dir=tmp_path / "again")
+    original, _ = _cloud(run / "cloud.ply")
+    assert np.array_equal(again.points, original)
+    assert again.metrics["replay"]["answered_with_nearest"] == 0
+
+    other = ScanConfig(part="plate_matt_ceramic", mode="fixed", exposure_ms=1.0,
+                       start_mm=10.0, stop_mm=11.0, step_mm=0.5)
+    refused = run_scan(other, rig_factory=factory)
+    assert refused.status == "failed" and "recorded 'step_block'" in (refused.error or "")
+
+    brighter = ScanConfig(part="step_block", mode="fixed", exposure_ms=4.0, start_mm=10.0,
+                          stop_mm=12.5, step_mm=0.5)
+    replayed = run_scan(brighter, rig_factory=factory)
+    log = replayed.metrics["replay"]
+    assert log["answered_with_nearest"] == len(replayed.records) > 0
+    recorded_ms = np.array([row.exposure_ms for row in read_index(run)])
+    for r in replayed.records:  # each frame carries a recorded exposure, not the one asked
+        assert np.min(np.abs(recorded_ms - r.exposure_ms)) < 1e-6

@@ -10,6 +10,9 @@ Kinds (:data:`RIG_KINDS`):
 - ``grbl_simulated``: a GRBL stage on a serial port carries the (simulated) part;
   the simulator renders each frame at the position the stage confirmed.
 - ``v4l2_grbl``: a V4L2 camera and a GRBL stage, with a measured calibration.
+- ``replay``: a recorded run folder (kept frames) played back
+  (:class:`~stripescan.hardware.replay.ReplayRig`): each request is answered with
+  the nearest recorded frame, and the run's report says how near.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from stripescan.geometry.calibration import Calibration
 from stripescan.hardware.devicerig import DeviceRig, SimulatorCamera
 from stripescan.hardware.devices import DeviceError, Rig
 from stripescan.hardware.grbl import GrblStage, GrblTimeouts
+from stripescan.hardware.replay import ReplayError, ReplayRig, recorded_part
 from stripescan.hardware.rig import Faults, SimulatedRig
 from stripescan.hardware.v4l2 import LaserChannel, V4l2Camera
 from stripescan.parts.manifest import Part
@@ -30,7 +34,7 @@ RigFactory = Callable[[Part, int, Faults | None], Rig]
 """``factory(part, seed, faults) -> Rig``: the sensor and stage for a run on ``part``
 (``seed``: noise seed of a simulated rig; ``faults``: fault injection, simulator only)."""
 
-RIG_KINDS = ("simulated", "grbl_simulated", "v4l2_grbl")
+RIG_KINDS = ("simulated", "grbl_simulated", "v4l2_grbl", "replay")
 """The rigs this workstation can drive."""
 
 
@@ -52,6 +56,7 @@ class DeviceConfig:
         calibration_path: the sensor's calibration.json (needed by v4l2_grbl; for
             grbl_simulated, None uses the simulator's true calibration).
         grbl_timeouts: the GRBL driver's waiting times (None: its defaults).
+        replay_dir: the recorded run the ``replay`` rig plays back.
     """
 
     serial_port: str = "/dev/ttyUSB0"
@@ -66,6 +71,7 @@ class DeviceConfig:
     laser_channel: LaserChannel = "red"
     calibration_path: Path | None = None
     grbl_timeouts: GrblTimeouts | None = None
+    replay_dir: Path | None = None
 
 
 def simulated_rig(part: Part, seed: int = 0, faults: Faults | None = None) -> Rig:
@@ -141,6 +147,28 @@ def v4l2_grbl_factory(cfg: DeviceConfig) -> RigFactory:
     return make
 
 
+def replay_factory(cfg: DeviceConfig) -> RigFactory:
+    """Rigs that play back the recorded run ``cfg.replay_dir`` (its own calibration,
+    or ``cfg.calibration_path``'s: a recording triangulated with another calibration)."""
+    if cfg.replay_dir is None:
+        raise ValueError("rig replay needs a recorded run: set replay_dir "
+                         "(STRIPESCAN_REPLAY_DIR) to a run folder that kept its frames")
+    calibration = load_calibration(cfg.calibration_path) if cfg.calibration_path else None
+    run_dir = cfg.replay_dir
+
+    def make(part: Part, seed: int, faults: Faults | None) -> Rig:
+        _refuse_faults("replay", faults)
+        recorded = recorded_part(run_dir)
+        if recorded is not None and recorded != part.name:
+            raise DeviceError(f"rig replay: {run_dir} recorded {recorded!r}, not {part.name!r}")
+        try:
+            return ReplayRig(run_dir, calibration)
+        except ReplayError as exc:
+            raise DeviceError(f"rig replay: {exc}") from None
+
+    return make
+
+
 def rig_factory(kind: str = "simulated", devices: DeviceConfig | None = None) -> RigFactory:
     """The factory of a rig kind (one of :data:`RIG_KINDS`).
 
@@ -158,4 +186,6 @@ def rig_factory(kind: str = "simulated", devices: DeviceConfig | None = None) ->
         return grbl_simulated_factory(cfg)
     if kind == "v4l2_grbl":
         return v4l2_grbl_factory(cfg)
+    if kind == "replay":
+        return replay_factory(cfg)
     raise ValueError(f"unknown rig {kind!r} (known: {', '.join(RIG_KINDS)})")

@@ -422,3 +422,13 @@ def _rig_json(run_dir: Path) -> dict[str, Any]:
     except (OSError, ValueError):
         return {}
     return data if isinstance(data, dict) else {}
+
+
+def recorded_part(run_dir: Path) -> str | None:
+    """The part a run folder recorded (its report.json's config), None when unknown."""
+    try:
+        data = json.loads((run_dir / "report.json").read_text())
+        part = data["config"]["part"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return part if isinstance(part, str) else None
