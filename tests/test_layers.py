@@ -43,7 +43,7 @@ ALLOWED: dict[str, Allowed] = {
     "geometry": allow("", "numpy scipy plyfile"),
     # Parts read manifests and meshes; the devices (simulated or, later, serial) render them.
     "parts": allow("resources", "numpy cv2 trimesh"),
-    "hardware": allow("geometry parts", "numpy scipy serial"),
+    "hardware": allow("geometry parts", "numpy scipy serial cv2"),
     # Side effects each in their own place.
     "store": allow("", "numpy sqlite3"),
     "viewer": allow("control geometry parts", "numpy viser"),

@@ -147,7 +147,7 @@ class _SurfaceColumns:
 
 
 @dataclass(frozen=True)
-class _LitColumns:
+class LitColumns:
     """The columns whose surface faces both the laser and the camera (step 5).
 
     Attributes:
@@ -172,7 +172,7 @@ class _LitColumns:
 
 
 @dataclass(frozen=True)
-class _StripeShape:
+class StripeShape:
     """Cross-section of the stripe in the image, per lit column (step 6).
 
     Attributes:
@@ -293,7 +293,7 @@ def _surface_columns(scene: Scene, profile: _Profile, stage_mm: float) -> tuple[
 
 
 def _facing_columns(scene: Scene, surface: _SurfaceColumns, stage_mm: float, apex: Array,
-                    reason: npt.NDArray[np.uint8]) -> tuple[_LitColumns, npt.NDArray[np.uint8]]:
+                    reason: npt.NDArray[np.uint8]) -> tuple[LitColumns, npt.NDArray[np.uint8]]:
     """Step 5a: keep the points whose surface faces both the laser and the camera.
 
     Args:
@@ -320,13 +320,13 @@ def _facing_columns(scene: Scene, surface: _SurfaceColumns, stage_mm: float, ape
     reason = reason.copy()
     reason[ci[~facing & (nl <= 1e-3)]] = LASER_SHADOW
     reason[ci[~facing & (nl > 1e-3)]] = CAMERA_OCCLUDED
-    lit = _LitColumns(columns=ci[facing], point_s=Ps[facing], row_px=r0[facing],
+    lit = LitColumns(columns=ci[facing], point_s=Ps[facing], row_px=r0[facing],
                       normal=n[facing], l_dir=l_dir[facing], v_dir=v_dir[facing],
                       cos_in=nl[facing], d_laser_mm=d_laser[facing])
     return lit, reason
 
 
-def _expected_electrons(scene: Scene, lit: _LitColumns, exposure_ms: float) -> tuple[
+def _expected_electrons(scene: Scene, lit: LitColumns, exposure_ms: float) -> tuple[
         Array, Array]:
     """Step 5b: radiometry, from the laser's line power to electrons at the stripe peak.
 
@@ -352,7 +352,7 @@ def _expected_electrons(scene: Scene, lit: _LitColumns, exposure_ms: float) -> t
     return sigma_u, e0
 
 
-def _stripe_shape(scene: Scene, lit: _LitColumns, sigma_u_mm: Array) -> _StripeShape:
+def _stripe_shape(scene: Scene, lit: LitColumns, sigma_u_mm: Array) -> StripeShape:
     """Step 6: the stripe's thickness in the image, from a small step across the line.
 
     Args:
@@ -370,10 +370,10 @@ def _stripe_shape(scene: Scene, lit: _LitColumns, sigma_u_mm: Array) -> _StripeS
     sigma_row = sigma_u_mm / t_u * drow_ds
     sigma_tot = np.sqrt(sigma_row**2 + scene.optics.blur_px**2 + 1.0 / 12.0)
     length_row = np.maximum(scene.part.material.scatter_length_mm * drow_ds, 0.05)
-    return _StripeShape(sigma_row_px=sigma_row, sigma_px=sigma_tot, length_px=length_row)
+    return StripeShape(sigma_row_px=sigma_row, sigma_px=sigma_tot, length_px=length_row)
 
 
-def _band_electrons(scene: Scene, row_px: Array, amp_e: Array, shape: _StripeShape) -> tuple[
+def band_electrons(scene: Scene, row_px: Array, amp_e: Array, shape: StripeShape) -> tuple[
         npt.NDArray[np.int64], npt.NDArray[np.float32]]:
     """Step 7a: expected electrons in the band of rows around the stripe (no noise).
 
@@ -397,8 +397,8 @@ def _band_electrons(scene: Scene, row_px: Array, amp_e: Array, shape: _StripeSha
     return rows, signal.astype(np.float32)
 
 
-def _expose_band(scene: Scene, background: npt.NDArray[np.uint8], lit: _LitColumns,
-                 e0: Array, shape: _StripeShape, exposure_ms: float,
+def _expose_band(scene: Scene, background: npt.NDArray[np.uint8], lit: LitColumns,
+                 e0: Array, shape: StripeShape, exposure_ms: float,
                  rng: np.random.Generator) -> tuple[npt.NDArray[np.uint8], Array]:
     """Step 7: the band of rows around the stripe, through speckle and the sensor.
 
@@ -420,7 +420,7 @@ def _expose_band(scene: Scene, background: npt.NDArray[np.uint8], lit: _LitColum
     sensor, ci, r0 = scene.sensor, lit.columns, lit.row_px
     image = background.copy()
     amp = e0 * shape.sigma_row_px / shape.sigma_px
-    rows, signal = _band_electrons(scene, r0, amp, shape)
+    rows, signal = band_electrons(scene, r0, amp, shape)
     contrast = scene.part.material.speckle_contrast
     if contrast > 0:
         speckle = rng.standard_normal(signal.shape, dtype=np.float32)
@@ -435,7 +435,7 @@ def _expose_band(scene: Scene, background: npt.NDArray[np.uint8], lit: _LitColum
     return image, peak_e
 
 
-def _frame_truth(scene: Scene, lit: _LitColumns, sigma_px: Array, peak_e: Array,
+def _frame_truth(scene: Scene, lit: LitColumns, sigma_px: Array, peak_e: Array,
                  reason: npt.NDArray[np.uint8], stage_mm: float) -> FrameTruth:
     """The ground truth of the frame: the lit columns spread over all W columns.
 
@@ -479,12 +479,20 @@ def render(scene: Scene, *, exposure_ms: float, stage_mm: float, rng: np.random.
     Returns:
         (image (H, W) uint8, truth).
     """
-    apex = np.asarray(scene.laser.position_s, dtype=np.float64)
-    profile = _laser_profile(scene, stage_mm, apex)
-    surface, reason = _surface_columns(scene, profile, stage_mm)
-    lit, reason = _facing_columns(scene, surface, stage_mm, apex, reason)
-    sigma_u_mm, e0 = _expected_electrons(scene, lit, exposure_ms)
-    shape = _stripe_shape(scene, lit, sigma_u_mm)
+    lit, shape, e0, reason = lit_stripe(scene, exposure_ms=exposure_ms, stage_mm=stage_mm)
     image, peak_e = _expose_band(scene, background, lit, e0, shape, exposure_ms, rng)
     truth = _frame_truth(scene, lit, shape.sigma_px, peak_e, reason, stage_mm)
     return image, truth
+
+
+def lit_stripe(scene: Scene, *, exposure_ms: float, stage_mm: float) -> tuple[
+        LitColumns, StripeShape, Array, npt.NDArray[np.uint8]]:
+    """Steps 1-6 (no noise): the lit columns, the stripe's shape, e0 (K,) electrons at
+    the peak of a pixel-sized line (e-) and reason (W,) uint8 codes per column.
+
+    For callers that expose the frame themselves (the calibration targets)."""
+    apex = np.asarray(scene.laser.position_s, dtype=np.float64)
+    surface, reason = _surface_columns(scene, _laser_profile(scene, stage_mm, apex), stage_mm)
+    lit, reason = _facing_columns(scene, surface, stage_mm, apex, reason)
+    sigma_u_mm, e0 = _expected_electrons(scene, lit, exposure_ms)
+    return lit, _stripe_shape(scene, lit, sigma_u_mm), e0, reason
