@@ -1,4 +1,5 @@
-"""`stripescan render`: one frame of a part to a PNG (and its simulated truth)."""
+"""`stripescan render`: one frame of a part to a PNG (and its simulated truth), or a
+simulated calibration set (``--calibration-set OUT_DIR``)."""
 
 from __future__ import annotations
 
@@ -11,23 +12,56 @@ import numpy as np
 
 from stripescan.commands import UsageError, add_rig_option, emit, rigs_of
 from stripescan.hardware import DeviceError
+from stripescan.hardware.target import render_calibration_set
 from stripescan.parts import PartError, load_part
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--part", required=True, help="sample part name or manifest path")
-    p.add_argument("--exposure-ms", type=float, required=True, help="exposure time, ms")
+    p.add_argument("--part", help="sample part name or manifest path")
+    p.add_argument("--exposure-ms", type=float, help="exposure time, ms")
     p.add_argument("--stage-mm", type=float, default=None,
                    help="stage position (part y under the laser), mm; default: mid-scan")
     p.add_argument("--seed", type=int, default=0)
     add_rig_option(p)
-    p.add_argument("--out", type=Path, required=True, help="output PNG")
+    p.add_argument("--out", type=Path, help="output PNG")
     p.add_argument("--truth", type=Path, default=None, help="write the frame's ground truth JSON")
     p.add_argument("--calibration", type=Path, default=None,
                    help="write the sensor's calibration JSON")
+    p.add_argument("--calibration-set", type=Path, default=None, metavar="OUT_DIR",
+                   help="instead of one frame: chessboard views, laser on/off pairs, "
+                        "manifest.json and truth.json of the simulated rig")
+    p.add_argument("--board-views", type=int, default=12, help="with --calibration-set")
+    p.add_argument("--laser-views", type=int, default=6, help="with --calibration-set (even)")
+
+
+def _calibration_set(args: argparse.Namespace) -> int:
+    """Render a calibration set of the simulated rig into ``--calibration-set``."""
+    extra = [flag for flag, value in (("--part", args.part), ("--exposure-ms", args.exposure_ms),
+                                      ("--out", args.out), ("--stage-mm", args.stage_mm))
+             if value is not None]
+    if extra:
+        raise UsageError(f"--calibration-set renders its own views: drop {', '.join(extra)}")
+    if args.rig != "simulated":
+        raise UsageError(f"--calibration-set: renders the simulated rig only, not --rig {args.rig}")
+    try:
+        manifest = render_calibration_set(args.calibration_set, seed=args.seed,
+                                          board_views=args.board_views,
+                                          laser_views=args.laser_views)
+    except (ValueError, OSError) as exc:
+        raise UsageError(str(exc)) from exc
+    views = len(json.loads(manifest.read_text())["views"])
+    emit(args, {"manifest": str(manifest), "views": views},
+         f"{manifest}: {views} views ({args.board_views} board, {args.laser_views} laser)")
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.calibration_set is not None:
+        return _calibration_set(args)
+    missing = [flag for flag, value in (("--part", args.part), ("--exposure-ms", args.exposure_ms),
+                                        ("--out", args.out)) if value is None]
+    if missing:
+        raise UsageError(f"the following arguments are required: {', '.join(missing)}")
     try:
         part = load_part(args.part)
     except PartError as exc:
