@@ -177,7 +177,10 @@ def _true_stripe_rows(truth: dict[str, Any], pose: dict[str, Any], cols: np.ndar
 def test_stripe_lies_where_the_laser_plane_meets_the_board(calib_set: dict[str, Any]) -> None:
     out, truth = calib_set["dir"], calib_set["truth"]
     for v in (v for v in calib_set["manifest"]["views"] if "laser" in v):
-        diff = _read(out, v["laser"]).astype(np.int32) - _read(out, v["laser_off"])
+        off = _read(out, v["laser_off"])
+        diff = _read(out, v["laser"]).astype(np.int32) - off
+        # The lamp lights the board in the pair too (its white squares), under the stripe.
+        assert (off > SensorModel().black_level_dn + 10).sum() > 20000
         cols = np.nonzero(diff.max(axis=0) > 60)[0]
         assert cols.size > 300, f"{v['laser']}: stripe in {cols.size} columns"
         offset = diff[:, cols].argmax(axis=0) - _true_stripe_rows(truth, calib_set["poses"][v["board"]], cols)
@@ -186,12 +189,16 @@ def test_stripe_lies_where_the_laser_plane_meets_the_board(calib_set: dict[str, 
         assert abs(np.median(offset)) < 0.5
         assert np.percentile(np.abs(offset), 95) <= 1.0
         # Sub-pixel: a parabola through the peak and its neighbours, unbiased on average.
+        # (Where a square's edge runs inside the stripe the peak leans to the white side,
+        # by up to ~1.5 px, as on a real board: the tail, not the bulk.)
         peak = diff[:, cols].argmax(axis=0)
         y0, y1, y2 = (diff[peak + k, cols].astype(np.float64) for k in (-1, 0, 1))
         sub = peak + 0.5 * (y0 - y2) / np.minimum(y0 - 2 * y1 + y2, -1.0)
         err = sub - _true_stripe_rows(truth, calib_set["poses"][v["board"]], cols)
-        print(f"  sub-pixel peak - truth: mean {err.mean():+.3f}, rms {np.sqrt(np.mean(err**2)):.3f} px")
-        assert abs(err.mean()) < 0.1 and np.sqrt(np.mean(err**2)) < 0.35
+        p50, p90 = np.percentile(np.abs(err), [50, 90])
+        print(f"  sub-pixel peak - truth: mean {err.mean():+.3f}, rms {np.sqrt(np.mean(err**2)):.3f}, "
+              f"|.| median {p50:.3f}, 90 % {p90:.3f} px")
+        assert abs(err.mean()) < 0.1 and p50 < 0.15 and p90 < 0.35
         # Away from the stripe the lamp's light cancels: laser-on minus laser-off is noise.
         assert np.abs(diff[:, cols][np.abs(np.arange(960)[:, None] - diff[:, cols].argmax(0)) > 30]).max() < 30
 

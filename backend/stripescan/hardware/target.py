@@ -32,10 +32,12 @@ from stripescan.hardware.sensor import SensorModel
 
 Array = npt.NDArray[np.float64]
 
-LAMP_W_M2 = 4.0
-"""Uniform irradiance of the lab lamp on the board, W/m^2 (in band)."""
+LAMP_W_M2 = 40.0
+"""Uniform irradiance of the lamp on the board, W/m^2 in band (an LED panel near the
+board): bright enough that the board shows in the laser pairs too, under the stripe."""
 BOARD_WHITE_DN = 180.0
-LASER_PEAK_DN = 170.0
+LASER_PEAK_DN = 130.0
+"""The stripe's own share on white paper; the lamp adds about 25 DN there."""
 CORNER_MARGIN_PX = 40.0
 """Every inner corner of a view lies at least this far inside the image."""
 FIELD_MARGIN_PX = 12.0
