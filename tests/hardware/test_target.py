@@ -246,7 +246,7 @@ def test_squares_follow_the_camera_equation(calib_set: dict[str, Any]) -> None:
 
 
 def test_albedo_ratio_reaches_the_image_without_the_clamp() -> None:
-    rig = target._Rig.default()
+    rig = target.TargetRig.default()
     board = bd.Chessboard()
     R_sb, t_sb = target.board_view_pose(rig.calibration, board, 2)
     scene = rig.scene(None)
@@ -269,7 +269,7 @@ def test_albedo_ratio_reaches_the_image_without_the_clamp() -> None:
 
 
 def test_homography_matches_the_calibrations_rays() -> None:
-    rig = target._Rig.default()
+    rig = target.TargetRig.default()
     cal, board = rig.calibration, bd.Chessboard()
     R_sb, t_sb = target.board_view_pose(cal, board, 5)
     rows, cols = np.array([0.0, 480.3, 959.0, 100.7]), np.array([0.0, 640.2, 1279.0, 1000.1])
@@ -303,13 +303,28 @@ def test_same_seed_same_files(tmp_path: Path, calib_set: dict[str, Any]) -> None
         tmp_path / "a" / "board_00.png").read_bytes()
 
 
+def test_generated_board_poses_are_seen_and_varied() -> None:
+    rig, board = target.TargetRig.default(), bd.Chessboard()
+    cal = rig.calibration
+    normals = []
+    for k in range(target.MAX_BOARD_VIEWS):
+        R_sb, t_sb = target.board_view_pose(cal, board, k)
+        target.check_board_view(cal, board, R_sb, t_sb, f"view {k}")
+        normals.append(cal.R.T @ R_sb[:, 2])  # board normal, camera frame
+    tilt = np.degrees(np.arccos([n[2] for n in normals]))
+    assert 19.0 <= tilt.min() and tilt.max() <= 35.0
+    # The first 12 views are tilted about axes all around: no gap of 60 deg in azimuth.
+    azimuth = np.sort(np.degrees(np.arctan2([n[1] for n in normals[:12]], [n[0] for n in normals[:12]])))
+    assert np.diff(np.append(azimuth, azimuth[0] + 360.0)).max() < 60.0
+
+
 def test_bad_requests_and_poses_are_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="laser_views must be even"):
         target.render_calibration_set(tmp_path / "x", laser_views=3)
-    with pytest.raises(ValueError, match="board_views must be within"):
-        target.render_calibration_set(tmp_path / "x", board_views=-1)
+    with pytest.raises(ValueError, match=r"board_views must be within \[0, 16\], got 17"):
+        target.render_calibration_set(tmp_path / "x", board_views=17)
     assert not (tmp_path / "x").exists()
-    rig, board = target._Rig.default(), bd.Chessboard()
+    rig, board = target.TargetRig.default(), bd.Chessboard()
     cal = rig.calibration
     R_sb, t_sb = target.board_view_pose(cal, board, 0)
     with pytest.raises(ValueError, match="board_x: an inner corner falls within 40 px"):

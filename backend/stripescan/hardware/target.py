@@ -70,6 +70,8 @@ PLACEMENTS = (
     Placement("wedge_b", 18.0, 70.0, 12.0, (4.0, 50.0, 16.0)),
     Placement("wedge_c", 24.0, -55.0, -4.0, (0.0, 50.0, 18.0)),
 )
+MAX_BOARD_VIEWS = 16
+"""The generated board-only poses that all pass :func:`check_board_view`."""
 STAGE_OFFSETS_MM = (-10.0, 10.0)
 """Stage positions of each placement around its centre's y: the laser crosses there."""
 
@@ -152,7 +154,7 @@ def laser_crossing_mm(board: bd.Chessboard, R_sb: Array, t_sb: Array) -> float:
 
 
 @dataclass(frozen=True)
-class _Rig:
+class TargetRig:
     """The simulated rig's models (hardware.rig defaults) and its true calibration."""
 
     sensor: SensorModel
@@ -161,7 +163,7 @@ class _Rig:
     calibration: Calibration
 
     @classmethod
-    def default(cls) -> _Rig:
+    def default(cls) -> TargetRig:
         sensor, optics = SensorModel(), Optics()
         return cls(sensor, LaserModel(), optics, make_calibration(sensor, optics, RigGeometry()))
 
@@ -198,7 +200,7 @@ def _write_png(path: Path, image: npt.NDArray[np.uint8]) -> None:
         raise OSError(f"{path}: cannot write")
 
 
-def _board_views(out: Path, rig: _Rig, board: bd.Chessboard, count: int,
+def _board_views(out: Path, rig: TargetRig, board: bd.Chessboard, count: int,
                  rng: np.random.Generator) -> tuple[list[dict[str, Any]], list[dict[str, Any]], float]:
     """Render the board-only views: (manifest views, truth views, exposure ms)."""
     cal = rig.calibration
@@ -218,7 +220,7 @@ def _board_views(out: Path, rig: _Rig, board: bd.Chessboard, count: int,
     return views, truths, exposure
 
 
-def _laser_poses(rig: _Rig, board: bd.Chessboard, count: int) -> list[
+def _laser_poses(rig: TargetRig, board: bd.Chessboard, count: int) -> list[
         tuple[Placement, float, Array, Array]]:
     """(placement, stage_mm, R_pb, t_pb) of each laser view, checked; 2 stage positions each."""
     if count % 2 or not 0 <= count <= 2 * len(PLACEMENTS):
@@ -239,7 +241,7 @@ def _laser_poses(rig: _Rig, board: bd.Chessboard, count: int) -> list[
     return poses
 
 
-def _laser_views(out: Path, rig: _Rig, board: bd.Chessboard, count: int, board_exposure_ms: float,
+def _laser_views(out: Path, rig: TargetRig, board: bd.Chessboard, count: int, board_exposure_ms: float,
                  rng: np.random.Generator) -> tuple[list[dict[str, Any]], list[dict[str, Any]], float]:
     """Render the laser views (board, laser on, laser off): manifest views, truth views, exposure."""
     cal, poses = rig.calibration, _laser_poses(rig, board, count)
@@ -297,7 +299,7 @@ def render_calibration_set(out_dir: Path, *, seed: int = 0, board_views: int = 1
     Args:
         out_dir: folder to write into (created).
         seed: noise seed; the same seed writes identical files.
-        board_views: board-only views (>= 0).
+        board_views: board-only views, at most :data:`MAX_BOARD_VIEWS`.
         laser_views: laser views, even: 2 stage positions per placement, the first
             placement flat on the stage (its first view is the reference), at most 8.
 
@@ -307,9 +309,9 @@ def render_calibration_set(out_dir: Path, *, seed: int = 0, board_views: int = 1
     Raises:
         ValueError: a count out of range, or a pose the camera or laser would miss.
     """
-    if not 0 <= board_views <= 64:
-        raise ValueError(f"board_views must be within [0, 64], got {board_views}")
-    rig, board = _Rig.default(), bd.Chessboard()
+    if not 0 <= board_views <= MAX_BOARD_VIEWS:
+        raise ValueError(f"board_views must be within [0, {MAX_BOARD_VIEWS}], got {board_views}")
+    rig, board = TargetRig.default(), bd.Chessboard()
     _laser_poses(rig, board, laser_views)  # refuse bad counts or poses before writing
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
