@@ -67,7 +67,7 @@ class Placement:
 PLACEMENTS = (
     Placement("flat", 0.0, 0.0, 6.0, (2.0, 50.0, bd.Chessboard().thickness_mm)),
     Placement("wedge_a", 20.0, 0.0, -8.0, (-3.0, 50.0, 16.0)),
-    Placement("wedge_b", 18.0, 70.0, 12.0, (4.0, 50.0, 16.0)),
+    Placement("wedge_b", 18.0, 70.0, 12.0, (4.0, 50.0, 32.0)),
     Placement("wedge_c", 24.0, -55.0, -4.0, (0.0, 50.0, 18.0)),
 )
 MAX_BOARD_VIEWS = 16
