@@ -316,6 +316,8 @@ def test_generated_board_poses_are_seen_and_varied() -> None:
     # The first 12 views are tilted about axes all around: no gap of 60 deg in azimuth.
     azimuth = np.sort(np.degrees(np.arctan2([n[1] for n in normals[:12]], [n[0] for n in normals[:12]])))
     assert np.diff(np.append(azimuth, azimuth[0] + 360.0)).max() < 60.0
+    # All four placements (8 laser views) are seen and crossed by the laser.
+    assert len(target.laser_poses(rig, board, 2 * len(target.PLACEMENTS))) == 8
 
 
 def test_bad_requests_and_poses_are_refused(tmp_path: Path) -> None:

@@ -68,7 +68,7 @@ PLACEMENTS = (
     Placement("flat", 0.0, 0.0, 6.0, (2.0, 50.0, bd.Chessboard().thickness_mm)),
     Placement("wedge_a", 20.0, 0.0, -8.0, (-3.0, 50.0, 16.0)),
     Placement("wedge_b", 18.0, 70.0, 12.0, (4.0, 50.0, 32.0)),
-    Placement("wedge_c", 24.0, -55.0, -4.0, (0.0, 50.0, 18.0)),
+    Placement("wedge_c", 24.0, -55.0, -4.0, (0.0, 50.0, 22.0)),
 )
 MAX_BOARD_VIEWS = 16
 """The generated board-only poses that all pass :func:`check_board_view`."""
@@ -220,7 +220,7 @@ def _board_views(out: Path, rig: TargetRig, board: bd.Chessboard, count: int,
     return views, truths, exposure
 
 
-def _laser_poses(rig: TargetRig, board: bd.Chessboard, count: int) -> list[
+def laser_poses(rig: TargetRig, board: bd.Chessboard, count: int) -> list[
         tuple[Placement, float, Array, Array]]:
     """(placement, stage_mm, R_pb, t_pb) of each laser view, checked; 2 stage positions each."""
     if count % 2 or not 0 <= count <= 2 * len(PLACEMENTS):
@@ -244,7 +244,7 @@ def _laser_poses(rig: TargetRig, board: bd.Chessboard, count: int) -> list[
 def _laser_views(out: Path, rig: TargetRig, board: bd.Chessboard, count: int, board_exposure_ms: float,
                  rng: np.random.Generator) -> tuple[list[dict[str, Any]], list[dict[str, Any]], float]:
     """Render the laser views (board, laser on, laser off): manifest views, truth views, exposure."""
-    cal, poses = rig.calibration, _laser_poses(rig, board, count)
+    cal, poses = rig.calibration, laser_poses(rig, board, count)
     views: list[dict[str, Any]] = []
     truths: list[dict[str, Any]] = []
     exposure = 0.0
@@ -312,7 +312,10 @@ def render_calibration_set(out_dir: Path, *, seed: int = 0, board_views: int = 1
     if not 0 <= board_views <= MAX_BOARD_VIEWS:
         raise ValueError(f"board_views must be within [0, {MAX_BOARD_VIEWS}], got {board_views}")
     rig, board = TargetRig.default(), bd.Chessboard()
-    _laser_poses(rig, board, laser_views)  # refuse bad counts or poses before writing
+    for k in range(board_views):  # refuse bad counts or poses before writing anything
+        check_board_view(rig.calibration, board, *board_view_pose(rig.calibration, board, k),
+                         f"board_{k:02d}.png")
+    laser_poses(rig, board, laser_views)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
