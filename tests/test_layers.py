@@ -40,7 +40,7 @@ ALLOWED: dict[str, Allowed] = {
     # The pure core: arrays in, arrays out; stripe reads its default model's path.
     "stripe": allow("resources", "numpy"),
     "control": allow("", "numpy"),
-    "geometry": allow("", "numpy scipy plyfile"),
+    "geometry": allow("", "numpy scipy plyfile cv2"),
     # Parts read manifests and meshes; the devices (simulated or, later, serial) render them.
     "parts": allow("resources", "numpy cv2 trimesh"),
     "hardware": allow("geometry parts", "numpy scipy serial"),
@@ -50,12 +50,14 @@ ALLOWED: dict[str, Allowed] = {
     # The scan drives a rig and uses everything pure; training drives the simulator
     # and is the only place torch is imported.
     "scan": allow("control geometry hardware parts store stripe viewer", "numpy matplotlib"),
+    # Calibration from target images: the workflow around geometry's maths.
+    "calibrate": allow("geometry hardware parts stripe imageio", "numpy cv2"),
     "training": allow("hardware parts scan stripe", "numpy torch"),
     # The shell.
-    "api": allow(f"{INWARD} __init__ imageio settings",
+    "api": allow(f"{INWARD} __init__ calibrate imageio settings",
                  "numpy cv2 plyfile fastapi starlette pydantic websockets sqlite3 uvicorn socket "
                  "urllib"),
-    "commands": allow(f"{INWARD} api imageio resources settings training",
+    "commands": allow(f"{INWARD} api calibrate imageio resources settings training",
                       "numpy cv2 pydantic uvicorn sqlite3 socket signal"),
     "cli": allow("commands"),
     "__main__": allow("cli"),

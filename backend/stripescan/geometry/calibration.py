@@ -101,13 +101,22 @@ class Calibration:
             row, col: pixel coordinates (sub-pixel allowed), same shape (...).
 
         Returns:
-            (..., 3) unit directions from the camera centre, sensor frame.
+            (..., 3) unit directions from the camera centre, sensor frame; pixels
+            are undistorted first (``cv2.undistortPoints``) when any of
+            ``dist_coeffs`` is non-zero, the plain pinhole formula otherwise.
         """
         row = np.asarray(row, dtype=np.float64)
         col = np.asarray(col, dtype=np.float64)
-        d_c = np.stack(
-            [(col - self.cx) / self.fx, (row - self.cy) / self.fy, np.ones_like(col)], axis=-1
-        )
+        if any(self.dist_coeffs):
+            from stripescan.geometry.chessboard import normalized_rays
+
+            d_c = normalized_rays(col, row, self.K, np.asarray(self.dist_coeffs))
+            d_c = d_c.reshape(*np.broadcast(row, col).shape, 3)
+        else:
+            d_c = np.stack(
+                [(col - self.cx) / self.fx, (row - self.cy) / self.fy, np.ones_like(col)],
+                axis=-1,
+            )
         d_s = d_c @ self.R.T
         return d_s / np.linalg.norm(d_s, axis=-1, keepdims=True)
 
@@ -154,11 +163,20 @@ class Calibration:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Calibration:
+        """A calibration from :meth:`to_dict`'s dict, or from a measured
+        calibration.json (``stripescan calibrate``), whose ``camera`` also has ``dist``.
+
+        Raises:
+            ValueError: a camera-only calibration (no laser plane): it cannot triangulate.
+        """
         cam = data["camera"]
+        if "R_sensor_camera" not in data and data.get("laser_plane_camera", 0) is None:
+            raise ValueError("a camera-only calibration (no laser plane) cannot triangulate")
+        dist = cam.get("dist_coeffs", cam.get("dist", [0.0] * 5))
         return cls(
             fx=float(cam["fx"]), fy=float(cam["fy"]), cx=float(cam["cx"]), cy=float(cam["cy"]),
             width=int(cam["width"]), height=int(cam["height"]),
-            dist_coeffs=tuple(float(v) for v in cam.get("dist_coeffs", [0.0] * 5)),
+            dist_coeffs=tuple(float(v) for v in dist),
             R_sensor_camera=tuple(_vec3(r) for r in data["R_sensor_camera"]),
             t_sensor_camera=_vec3(data["t_sensor_camera_mm"]),
             laser_normal_s=_vec3(data["laser_plane"]["normal_s"]),

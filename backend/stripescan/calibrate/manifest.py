@@ -1,0 +1,183 @@
+"""The calibration manifest: which images show the board, the laser and the stage.
+
+```json
+{"pattern": {"columns": 11, "rows": 6, "square_mm": 13.0, "board_thickness_mm": 0.0},
+ "laser_channel": "red",
+ "views": [{"board": "frame0.jpg"},
+           {"board": "p3.png", "laser": "l3.png", "laser_off": "b3.png",
+            "stage_mm": 12.0, "reference": false, "placement": "A"}]}
+```
+
+Paths are relative to the manifest's folder. ``columns`` x ``rows`` are inner corners.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+LaserChannel = Literal["red", "gray"]
+LASER_CHANNELS: tuple[LaserChannel, ...] = ("red", "gray")
+_VIEW_KEYS = frozenset({"board", "laser", "laser_off", "stage_mm", "reference", "placement"})
+_PATTERN_KEYS = frozenset({"columns", "rows", "square_mm", "board_thickness_mm"})
+_TOP_KEYS = frozenset({"pattern", "laser_channel", "views"})
+
+
+class CalibrationError(ValueError):
+    """A calibration that cannot be made; the message says why, in one line."""
+
+
+@dataclass(frozen=True)
+class Pattern:
+    """The chessboard: inner corners, square size and thickness (mm)."""
+
+    columns: int
+    rows: int
+    square_mm: float
+    board_thickness_mm: float = 0.0
+
+
+@dataclass(frozen=True)
+class ViewSpec:
+    """One view of the manifest, its paths resolved.
+
+    Attributes:
+        name: the board image's path as the manifest gives it.
+        board: the board image (laser off).
+        laser: the laser-on image of the same pose, or None (a board view only).
+        laser_off: the laser-off frame subtracted from ``laser``, or None.
+        stage_mm: the stage position of the view, mm, or None.
+        reference: the board lies flat on the stage (its plane is the stage top).
+        placement: views of one placement differ by the stage's motion only.
+    """
+
+    name: str
+    board: Path
+    laser: Path | None
+    laser_off: Path | None
+    stage_mm: float | None
+    reference: bool
+    placement: str
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """A parsed calibration manifest."""
+
+    path: Path
+    pattern: Pattern
+    laser_channel: LaserChannel
+    views: tuple[ViewSpec, ...]
+
+
+def read_manifest(path: str | Path) -> Manifest:
+    """Parse and check a manifest file; every named image must exist.
+
+    Raises:
+        CalibrationError: the file is missing, not JSON, or breaks the schema.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CalibrationError(f"{path}: no such manifest file")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CalibrationError(f"{path.name}: cannot read: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise CalibrationError(f"{path.name}: not JSON ({exc.msg} at line {exc.lineno})") from None
+    try:
+        return _manifest(path, data)
+    except CalibrationError as exc:
+        raise CalibrationError(f"{path.name}: {exc}") from None
+
+
+def _manifest(path: Path, data: Any) -> Manifest:
+    _check_keys("the manifest", data, _TOP_KEYS, required=("pattern", "views"))
+    pattern = _pattern(data["pattern"])
+    channel = data.get("laser_channel", "red")
+    if channel not in LASER_CHANNELS:
+        raise CalibrationError(f"laser_channel must be 'red' or 'gray', got {channel!r}")
+    views = data["views"]
+    if not isinstance(views, list) or not views:
+        raise CalibrationError("views must be a non-empty list")
+    specs = tuple(_view(path.parent, i, v) for i, v in enumerate(views))
+    references = [s.name for s in specs if s.reference]
+    if len(references) > 1:
+        raise CalibrationError(f"{len(references)} views say reference: true; at most one may")
+    return Manifest(path=path, pattern=pattern, laser_channel=channel, views=specs)
+
+
+def _check_keys(where: str, data: Any, allowed: frozenset[str], *, required: tuple[str, ...]
+                ) -> None:
+    if not isinstance(data, dict):
+        raise CalibrationError(f"{where} must be a JSON object")
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise CalibrationError(f"{where}: unknown field {unknown[0]!r}")
+    for key in required:
+        if key not in data:
+            raise CalibrationError(f"{where}: missing field {key!r}")
+
+
+def _number(where: str, value: Any, *, minimum: float, strict: bool) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise CalibrationError(f"{where} must be a number, got {value!r}")
+    if value < minimum or (strict and value == minimum) or value != value:
+        raise CalibrationError(f"{where} must be {'>' if strict else '>='} {minimum:g}, "
+                               f"got {value!r}")
+    return float(value)
+
+
+def _pattern(data: Any) -> Pattern:
+    _check_keys("pattern", data, _PATTERN_KEYS, required=("columns", "rows", "square_mm"))
+    sides = []
+    for key in ("columns", "rows"):
+        value = data[key]
+        if isinstance(value, bool) or not isinstance(value, int) or not 2 <= value <= 100:
+            raise CalibrationError(f"pattern.{key} must be an integer 2..100, got {value!r}")
+        sides.append(value)
+    return Pattern(
+        columns=sides[0], rows=sides[1],
+        square_mm=_number("pattern.square_mm", data["square_mm"], minimum=0.0, strict=True),
+        board_thickness_mm=_number("pattern.board_thickness_mm",
+                                   data.get("board_thickness_mm", 0.0), minimum=0.0, strict=False),
+    )
+
+
+def _image(folder: Path, where: str, value: Any) -> Path:
+    if not isinstance(value, str) or not value:
+        raise CalibrationError(f"{where} must be a file name, got {value!r}")
+    file = folder / value
+    if not file.is_file():
+        raise CalibrationError(f"{where}: {value}: no such file")
+    return file
+
+
+def _view(folder: Path, i: int, data: Any) -> ViewSpec:
+    where = f"views[{i}]"
+    _check_keys(where, data, _VIEW_KEYS, required=("board",))
+    laser = data.get("laser")
+    laser_off = data.get("laser_off")
+    if laser is None and laser_off is not None:
+        raise CalibrationError(f"{where}: laser_off without laser")
+    stage = data.get("stage_mm")
+    reference = data.get("reference", False)
+    if not isinstance(reference, bool):
+        raise CalibrationError(f"{where}.reference must be true or false, got {reference!r}")
+    if reference and laser is None:
+        raise CalibrationError(f"{where}: a reference view needs a laser image")
+    placement = data.get("placement", "stage")
+    if not isinstance(placement, str) or not placement:
+        raise CalibrationError(f"{where}.placement must be a non-empty string")
+    return ViewSpec(
+        name=str(data["board"]) if isinstance(data["board"], str) else "",
+        board=_image(folder, f"{where}.board", data["board"]),
+        laser=None if laser is None else _image(folder, f"{where}.laser", laser),
+        laser_off=None if laser_off is None else _image(folder, f"{where}.laser_off", laser_off),
+        stage_mm=None if stage is None else _number(f"{where}.stage_mm", stage,
+                                                    minimum=-1e6, strict=False),
+        reference=reference,
+        placement=placement,
+    )

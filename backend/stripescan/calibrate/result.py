@@ -1,0 +1,129 @@
+"""A measured calibration and its calibration.json file."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from stripescan.geometry.calibration import Calibration
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ViewReport:
+    """What one view of the manifest gave.
+
+    Attributes:
+        image: the board image's name in the manifest.
+        rms_px: RMS reprojection error of its corners, px (None: board not found).
+        used: the intrinsics fit used it.
+        reason: why it was not used ("" when used).
+        laser_points: board points of its laser line (None: no laser image).
+        stripe: "horizontal" or "vertical" (how the stripe ran), or None.
+    """
+
+    image: str
+    rms_px: float | None
+    used: bool
+    reason: str = ""
+    laser_points: int | None = None
+    stripe: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"image": self.image, "rms_px": self.rms_px, "used": self.used,
+                               "reason": self.reason}
+        if self.laser_points is not None:
+            out["laser_points"] = self.laser_points
+            out["stripe"] = self.stripe
+        return out
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """A calibration measured from a manifest's images.
+
+    Attributes:
+        calibration: the sensor calibration, None for a camera-only manifest.
+        K: (3, 3) camera matrix; dist: (5,) OpenCV distortion.
+        size_wh: image (width, height), px.
+        std_intrinsics: (4,) standard deviations of fx, fy, cx, cy, px.
+        rms_px: RMS reprojection error over the used views' corners, px.
+        views: one :class:`ViewReport` per manifest view, in order.
+        laser_plane_camera: (normal (3,), d_mm) in the camera frame, or None.
+        plane_sigma_mm: RMS distance of the laser points from the plane, mm.
+        laser_points: (N, 3) camera-frame laser points the plane used, mm.
+        scan_dir_camera: (3,) scan direction in the camera frame, or None.
+        stage_top: "reference view" or "first laser view" (None: camera only).
+        manifest: the manifest's file name.
+        created: ISO 8601 date and time (UTC) of the calibration.
+    """
+
+    calibration: Calibration | None
+    K: FloatArray
+    dist: FloatArray
+    size_wh: tuple[int, int]
+    std_intrinsics: FloatArray
+    rms_px: float
+    views: tuple[ViewReport, ...]
+    laser_plane_camera: tuple[FloatArray, float] | None
+    plane_sigma_mm: float | None
+    laser_points: FloatArray = field(repr=False)
+    scan_dir_camera: FloatArray | None
+    stage_top: str | None
+    manifest: str
+    created: str
+
+    @property
+    def views_used(self) -> int:
+        return sum(v.used for v in self.views)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The calibration.json dict: :meth:`Calibration.to_dict`'s fields and the rest."""
+        out: dict[str, Any] = (self.calibration.to_dict() if self.calibration is not None
+                               else {"format": "stripescan-calibration/1"})
+        fx, fy, cx, cy = (float(self.K[0, 0]), float(self.K[1, 1]), float(self.K[0, 2]),
+                          float(self.K[1, 2]))
+        dist = [float(v) for v in self.dist]
+        out["camera"] = {"fx": fx, "fy": fy, "cx": cx, "cy": cy, "width": self.size_wh[0],
+                         "height": self.size_wh[1], "dist": dist, "dist_coeffs": dist}
+        plane = self.laser_plane_camera
+        out["laser_plane_camera"] = (None if plane is None else
+                                     {"normal": [float(v) for v in plane[0]],
+                                      "d_mm": float(plane[1])})
+        out["scan_dir_camera"] = (None if self.scan_dir_camera is None
+                                  else [float(v) for v in self.scan_dir_camera])
+        out["stage_top"] = self.stage_top
+        out["rms_px"] = self.rms_px
+        out["per_view"] = [v.to_dict() for v in self.views]
+        out["plane_sigma_mm"] = self.plane_sigma_mm
+        out["laser_point_count"] = int(self.laser_points.shape[0])
+        out["views_used"] = self.views_used
+        out["uncertainties"] = {f"{k}_std_px": float(v) for k, v in
+                                zip(("fx", "fy", "cx", "cy"), self.std_intrinsics, strict=True)}
+        out["created"] = self.created
+        out["manifest"] = self.manifest
+        return out
+
+
+def write_calibration(result: CalibrationResult, path: str | Path) -> None:
+    """Write ``result.to_dict()`` as JSON, atomically (a temporary file renamed over it)."""
+    path = Path(path)
+    text = json.dumps(result.to_dict(), indent=2) + "\n"
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

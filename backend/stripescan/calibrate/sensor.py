@@ -1,0 +1,174 @@
+"""The laser plane, the stage top and the scan direction, in the camera frame."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from stripescan.calibrate.manifest import CalibrationError, Manifest, ViewSpec
+from stripescan.calibrate.stripes import board_stripe
+from stripescan.geometry.chessboard import (
+    board_plane_camera,
+    board_points_mm,
+    board_pose,
+    normalized_rays,
+)
+from stripescan.geometry.planefit import fit_motion, fit_plane_ransac, intersect_rays_plane
+from stripescan.imageio import ImageReadError, read_stripe_image
+
+if TYPE_CHECKING:
+    from stripescan.calibrate.workflow import CalibrationLimits
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def read_image(file: Path, what: str, **kwargs: object) -> npt.NDArray[np.uint8]:
+    try:
+        return read_stripe_image(file, **kwargs)  # type: ignore[arg-type]
+    except ImageReadError as exc:
+        raise CalibrationError(f"{what} {file.name}: {exc}") from None
+
+
+
+
+def laser_image(m: Manifest, view: ViewSpec) -> npt.NDArray[np.uint8]:
+    """The view's laser image in the manifest's channel, minus its laser-off frame."""
+    assert view.laser is not None
+    background = None
+    if view.laser_off is not None:
+        background = read_image(view.laser_off, "laser-off image", channel=m.laser_channel)
+    image = read_image(view.laser, "laser image", channel=m.laser_channel)
+    if background is None:
+        return image
+    if background.shape != image.shape:
+        raise CalibrationError(f"laser-off image {view.laser_off.name} does not match the "
+                               f"size of {view.laser.name}")  # type: ignore[union-attr]
+    return np.clip(image.astype(np.int16) - background, 0, 255).astype(np.uint8)
+
+
+def laser_points_c(m: Manifest, view: ViewSpec, corners: FloatArray, K: FloatArray,
+                   dist: FloatArray, limits: CalibrationLimits) -> tuple[FloatArray, str]:
+    """(N, 3) camera-frame points of the view's laser line on its board, and the
+    stripe orientation."""
+    stripe = board_stripe(laser_image(m, view), corners, K, dist)
+    if stripe.count < limits.min_line_points:
+        raise CalibrationError(
+            f"laser view {view.name}: {stripe.count} stripe centres on the board "
+            f"(at least {limits.min_line_points} needed): is the laser line on the board?")
+    obj = board_points_mm(m.pattern.columns, m.pattern.rows, m.pattern.square_mm)
+    rvec, tvec = board_pose(obj, corners, K, dist)
+    n, d = board_plane_camera(rvec, tvec)
+    rays = normalized_rays(stripe.cols, stripe.rows, K, dist)
+    return intersect_rays_plane(rays, n, d), stripe.orientation
+
+
+
+
+@dataclass(frozen=True)
+class SensorFit:
+    """The laser views' results, camera frame.
+
+    Attributes:
+        plane: (normal (3,), d_mm) of the laser plane, d > 0.
+        sigma_mm: RMS distance of the inlier points from the plane, mm.
+        points: (N, 3) inlier laser points, mm.
+        counts: view index -> (laser points, stripe orientation).
+        stage_up_c, stage_height_mm: the stage top ``n . X_c = h``, n toward the camera.
+        stage_top: "reference view" or "first laser view".
+        scan_dir_c: (3,) unit scan direction (``X_s = X_p - stage_mm * scan_dir``), or None.
+    """
+
+    plane: tuple[FloatArray, float]
+    sigma_mm: float
+    points: FloatArray
+    counts: dict[int, tuple[int, str]]
+    stage_up_c: FloatArray
+    stage_height_mm: float
+    stage_top: str
+    scan_dir_c: FloatArray | None
+
+
+def _poses(m: Manifest, corners: list[FloatArray | None], K: FloatArray, dist: FloatArray
+           ) -> dict[int, tuple[FloatArray, FloatArray]]:
+    obj = board_points_mm(m.pattern.columns, m.pattern.rows, m.pattern.square_mm)
+    return {i: board_pose(obj, c, K, dist) for i, c in enumerate(corners) if c is not None}
+
+
+def _check_spread(views: list[int], poses: dict[int, tuple[FloatArray, FloatArray]],
+                  limits: CalibrationLimits) -> None:
+    normals = np.array([board_plane_camera(*poses[i])[0] for i in views])
+    cos = np.clip(np.abs(normals @ normals.T), 0.0, 1.0)
+    spread = float(np.degrees(np.arccos(cos.min())))
+    if spread < limits.min_spread_deg:
+        raise CalibrationError(
+            f"the {len(views)} laser views' boards are parallel (normals within {spread:.1f} "
+            f"deg; at least {limits.min_spread_deg:g} needed): the laser lines do not span a "
+            "plane; tilt the board between placements")
+
+
+def _scan_direction(m: Manifest, poses: dict[int, tuple[FloatArray, FloatArray]],
+                    limits: CalibrationLimits) -> FloatArray | None:
+    """The scan direction from each placement's board origins against stage_mm."""
+    groups: dict[str, list[int]] = {}
+    for i, view in enumerate(m.views):
+        if view.stage_mm is not None and i in poses:
+            groups.setdefault(view.placement, []).append(i)
+    series = []
+    for name, views in groups.items():
+        if len({m.views[i].stage_mm for i in views}) < 2:
+            continue
+        R0, _ = cv2.Rodrigues(poses[views[0]][0])
+        for i in views[1:]:
+            Ri, _ = cv2.Rodrigues(poses[i][0])
+            angle = float(np.degrees(np.arccos(np.clip((np.trace(R0.T @ Ri) - 1) / 2, -1, 1))))
+            if angle > limits.max_placement_rotation_deg:
+                raise CalibrationError(
+                    f"placement {name!r}: the board turned {angle:.2f} deg between "
+                    f"{m.views[views[0]].name} and {m.views[i].name} (at most "
+                    f"{limits.max_placement_rotation_deg:g}); the stage must only translate it")
+        series.append((np.array([poses[i][1] for i in views]),
+                       np.array([m.views[i].stage_mm for i in views], dtype=np.float64)))
+    if not series:
+        return None
+    # A point on the stage moves by -stage_mm * scan_dir (geometry.calibration).
+    return -fit_motion(series).direction
+
+
+def laser_and_stage(m: Manifest, corners: list[FloatArray | None], K: FloatArray,
+                    dist: FloatArray, laser: list[int], limits: CalibrationLimits) -> SensorFit:
+    """Fit the laser plane over the laser views and find the stage top and scan direction."""
+    if len(laser) < limits.min_laser_views:
+        raise CalibrationError(
+            f"{len(laser)} laser view{'s' if len(laser) != 1 else ''}; the laser plane needs "
+            f"at least {limits.min_laser_views} at different board tilts")
+    poses = _poses(m, corners, K, dist)
+    _check_spread(laser, poses, limits)
+    chunks, counts = [], {}
+    for i in laser:
+        corner = corners[i]
+        assert corner is not None
+        pts, orientation = laser_points_c(m, m.views[i], corner, K, dist, limits)
+        chunks.append(pts)
+        counts[i] = (int(pts.shape[0]), orientation)
+    points = np.concatenate(chunks)
+    points = points[np.isfinite(points).all(axis=1)]
+    fit = fit_plane_ransac(points, threshold_mm=limits.ransac_threshold_mm)
+    if fit.sigma_mm > limits.max_plane_sigma_mm:
+        raise CalibrationError(f"the laser plane's residual sigma is {fit.sigma_mm:.3f} mm, "
+                               f"above the {limits.max_plane_sigma_mm:g} mm accepted")
+    refs = [i for i in laser if m.views[i].reference]
+    ref = refs[0] if refs else laser[0]
+    n_away, d = board_plane_camera(*poses[ref])
+    up = -n_away  # toward the camera: up from the stage; the plane is up . X = -d
+    height = -d - m.pattern.board_thickness_mm
+    return SensorFit(
+        plane=(fit.normal, fit.d_mm), sigma_mm=fit.sigma_mm, points=points[fit.inliers],
+        counts=counts, stage_up_c=up, stage_height_mm=height,
+        stage_top="reference view" if refs else "first laser view",
+        scan_dir_c=_scan_direction(m, poses, limits),
+    )

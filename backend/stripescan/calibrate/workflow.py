@@ -1,0 +1,179 @@
+"""``run_calibration``: intrinsics, laser plane and scan direction from a manifest.
+
+Steps: the chessboard in every board image (``geometry.chessboard``); the camera
+from all boards found, outlier views dropped; the laser views' board poses
+(solvePnP); their stripe centres on the board (:mod:`.stripes`) as undistorted
+rays meeting the board plane; the laser plane through all those points
+(RANSAC, then least squares); the scan direction from the board origins of each
+placement against stage_mm; the sensor frame (``geometry.sensorframe``).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from stripescan.calibrate.manifest import CalibrationError, Manifest, read_manifest
+from stripescan.calibrate.result import CalibrationResult, ViewReport
+from stripescan.calibrate.sensor import laser_and_stage, read_image
+from stripescan.geometry.chessboard import (
+    CameraFit,
+    board_points_mm,
+    calibrate_camera,
+    find_corners,
+)
+from stripescan.geometry.sensorframe import measured_calibration
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CalibrationLimits:
+    """What a calibration needs, and what it refuses.
+
+    Attributes:
+        min_board_views: fewest views with a chessboard found, for the intrinsics.
+        min_laser_views: fewest laser views, for the laser plane.
+        min_spread_deg: the board normals must spread over at least this angle.
+        max_plane_sigma_mm: largest accepted RMS residual of the laser plane, mm.
+        ransac_threshold_mm: inlier distance of the laser-plane RANSAC, mm.
+        min_line_points: fewest stripe centres on the board of a laser view.
+        outlier_factor, outlier_floor_px: a view is dropped when its RMS error is
+            above max(factor x median, floor).
+        max_placement_rotation_deg: views of one placement may differ in rotation
+            by at most this much (the stage translates the board only).
+    """
+
+    min_board_views: int = 3
+    min_laser_views: int = 2
+    min_spread_deg: float = 3.0
+    max_plane_sigma_mm: float = 0.5
+    ransac_threshold_mm: float = 1.0
+    min_line_points: int = 20
+    outlier_factor: float = 3.0
+    outlier_floor_px: float = 0.5
+    max_placement_rotation_deg: float = 1.0
+
+
+def _boards(m: Manifest) -> tuple[list[FloatArray | None], tuple[int, int]]:
+    """Corners of each view's board (None: not found) and the image size (w, h)."""
+    corners: list[FloatArray | None] = []
+    size: tuple[int, int] | None = None
+    for view in m.views:
+        gray = read_image(view.board, "board image")
+        wh = (gray.shape[1], gray.shape[0])
+        if size is not None and wh != size:
+            raise CalibrationError(f"board image {view.board.name} is {wh[0]} x {wh[1]} px, "
+                                   f"the first one {size[0]} x {size[1]} px")
+        size = wh
+        corners.append(find_corners(gray, m.pattern.columns, m.pattern.rows))
+    assert size is not None
+    p = m.pattern
+    found = [c for c in corners if c is not None]
+    if not found:
+        raise CalibrationError(f"no chessboard of {p.columns} x {p.rows} inner corners found "
+                               f"in any of the {len(corners)} views")
+    for view, c in zip(m.views, corners, strict=True):
+        if c is None and view.laser is not None:
+            raise CalibrationError(f"laser view {view.name}: no chessboard of {p.columns} x "
+                                   f"{p.rows} inner corners found in its board image")
+    return corners, size
+
+
+def _spread_deg(normals: FloatArray) -> float:
+    """Largest angle between two of the (V, 3) unit normals, deg."""
+    cos = np.clip(np.abs(normals @ normals.T), -1.0, 1.0)
+    return float(np.degrees(np.arccos(cos.min())))
+
+
+def _normal(rvec: FloatArray) -> FloatArray:
+    R, _ = cv2.Rodrigues(rvec)
+    return np.asarray(R[:, 2], dtype=np.float64)
+
+
+def _camera(m: Manifest, corners: list[FloatArray | None], size: tuple[int, int],
+            limits: CalibrationLimits) -> tuple[CameraFit, list[int]]:
+    idx = [i for i, c in enumerate(corners) if c is not None]
+    if len(idx) < limits.min_board_views:
+        raise CalibrationError(
+            f"only {len(idx)} board view{'s' if len(idx) != 1 else ''} with a chessboard "
+            f"found; the intrinsics need at least {limits.min_board_views}")
+    obj = board_points_mm(m.pattern.columns, m.pattern.rows, m.pattern.square_mm)
+    image = [c for c in corners if c is not None]
+    try:
+        fit = calibrate_camera([obj] * len(idx), image, size,
+                               outlier_factor=limits.outlier_factor,
+                               outlier_floor_px=limits.outlier_floor_px,
+                               min_views=limits.min_board_views)
+    except (ValueError, cv2.error) as exc:
+        raise CalibrationError(f"camera calibration failed: {exc}") from None
+    spread = _spread_deg(np.array([_normal(r) for r in fit.rvecs[fit.used]]))
+    if spread < limits.min_spread_deg:
+        raise CalibrationError(
+            f"all {int(fit.used.sum())} board views are parallel (normals within "
+            f"{spread:.1f} deg; at least {limits.min_spread_deg:g} needed): tilt the board")
+    return fit, idx
+
+
+def _view_reports(m: Manifest, corners: list[FloatArray | None], fit: CameraFit,
+                  idx: list[int], limits: CalibrationLimits) -> list[ViewReport]:
+    median = float(np.median(fit.view_rms_px[fit.used]))
+    limit = max(limits.outlier_factor * median, limits.outlier_floor_px)
+    reports: list[ViewReport] = []
+    k = {v: j for j, v in enumerate(idx)}
+    for i, view in enumerate(m.views):
+        if corners[i] is None:
+            reports.append(ViewReport(view.name, None, False, "board not found"))
+            continue
+        rms = float(fit.view_rms_px[k[i]])
+        used = bool(fit.used[k[i]])
+        reason = "" if used else (f"outlier: rms {rms:.3f} px > {limit:.3f} px "
+                                  f"(max of {limits.outlier_factor:g} x median, "
+                                  f"{limits.outlier_floor_px:g} px)")
+        reports.append(ViewReport(view.name, rms, used, reason))
+    return reports
+
+
+def run_calibration(
+    manifest_path: str | Path, *, limits: CalibrationLimits | None = None
+) -> CalibrationResult:
+    """Calibrate the camera (and, with laser views, the sensor) from a manifest.
+
+    Raises:
+        CalibrationError: bad manifest, missing or corrupt image, board not found,
+            too few views, degenerate poses, or a laser plane above the sigma limit.
+    """
+    limits = limits or CalibrationLimits()
+    m = read_manifest(manifest_path)
+    corners, size = _boards(m)
+    fit, idx = _camera(m, corners, size, limits)
+    reports = _view_reports(m, corners, fit, idx, limits)
+    laser = [i for i, v in enumerate(m.views) if v.laser is not None]
+    plane = sigma = scan_dir = stage_top = calibration = None
+    points = np.zeros((0, 3))
+    if laser:
+        sensor = laser_and_stage(m, corners, fit.K, fit.dist, laser, limits)
+        reports = [r if i not in sensor.counts else ViewReport(
+            r.image, r.rms_px, r.used, r.reason, sensor.counts[i][0], sensor.counts[i][1])
+            for i, r in enumerate(reports)]
+        plane, sigma, points = sensor.plane, sensor.sigma_mm, sensor.points
+        scan_dir, stage_top = sensor.scan_dir_c, sensor.stage_top
+        try:
+            calibration = measured_calibration(
+                fit.K, fit.dist, size, laser_normal_c=plane[0], laser_d_mm=plane[1],
+                stage_up_c=sensor.stage_up_c, stage_height_mm=sensor.stage_height_mm,
+                scan_dir_c=scan_dir)
+        except ValueError as exc:
+            raise CalibrationError(str(exc)) from None
+    return CalibrationResult(
+        calibration=calibration, K=fit.K, dist=fit.dist, size_wh=size,
+        std_intrinsics=fit.std_intrinsics, rms_px=fit.rms_px, views=tuple(reports),
+        laser_plane_camera=plane, plane_sigma_mm=sigma, laser_points=points,
+        scan_dir_camera=scan_dir, stage_top=stage_top, manifest=m.path.name,
+        created=dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+    )
