@@ -23,6 +23,7 @@ COMMANDS: dict[str, str] = {
     "setpoint": "measure this sensor's favourite stripe width (set point and band) on a part",
     "asw": "average stripe width of stripe image files (simulated or real)",
     "centers": "sub-pixel stripe centres of stripe image files",
+    "calibrate": "calibrate camera, laser plane and scan direction from a manifest of images",
     "render": "render one simulated frame of a sample part to a PNG",
     "parts": "list the sample parts",
     "train": "regenerate the BPNN training data and retrain the model in models/",

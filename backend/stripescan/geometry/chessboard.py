@@ -201,6 +201,7 @@ def normalized_rays(
         x, y = (c - K[0, 2]) / K[0, 0], (r - K[1, 2]) / K[1, 1]
     else:
         src = np.stack([c, r], axis=-1).reshape(-1, 1, 2)
-        und = cv2.undistortPointsIter(src, K, d, None, None, _UNDISTORT_CRITERIA).reshape(-1, 2)
+        und = cv2.undistortPoints(src, K, d, None, None, None,
+                                  _UNDISTORT_CRITERIA).reshape(-1, 2)
         x, y = und[:, 0], und[:, 1]
     return np.stack([x, y, np.ones_like(x)], axis=-1)
