@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +22,7 @@ COLUMNS, ROWS, SQUARE_MM = 9, 6, 10.0
 WIDTH, HEIGHT = 800, 600
 K_TRUE = np.array([[900.0, 0.0, 401.5], [0.0, 905.0, 298.0], [0.0, 0.0, 1.0]])
 LASER_N = np.array([1.0, 0.0, -0.25]) / np.linalg.norm([1.0, 0.0, -0.25])
-LASER_D = float(LASER_N @ np.array([5.0, 0.0, 300.0]))  # through (5, 0, 300) mm
+LASER_D = float(LASER_N @ np.array([5.0, 0.0, 210.0]))  # through (5, 0, 210) mm
 VELOCITY = np.array([0.0, 0.8, 0.6])  # a stage point moves this way per stage mm
 
 
@@ -72,10 +72,24 @@ STAGE_MM = (0.0, 10.0)
 
 @dataclass(frozen=True)
 class Synthetic:
-    """A rendered calibration set: its manifest and the truth."""
+    """A rendered calibration set: its manifest and the truth.
+
+    Attributes:
+        manifest: the manifest.json written.
+        poses: board image name -> (R (3, 3), t (3,) mm), board -> camera.
+        K: (3, 3) camera matrix (no distortion).
+        laser_n, laser_d_mm: the laser plane ``n . X_c = d``, camera frame.
+        velocity: (3,) unit direction a stage point moves as stage_mm grows, camera frame.
+        pattern: (columns, rows, square_mm).
+    """
 
     manifest: Path
     poses: dict[str, tuple[np.ndarray, np.ndarray]]
+    K: np.ndarray = field(default_factory=lambda: K_TRUE.copy())
+    laser_n: np.ndarray = field(default_factory=lambda: LASER_N.copy())
+    laser_d_mm: float = LASER_D
+    velocity: np.ndarray = field(default_factory=lambda: VELOCITY / np.linalg.norm(VELOCITY))
+    pattern: tuple[int, int, float] = (COLUMNS, ROWS, SQUARE_MM)
 
 
 def _write(folder: Path, name: str, image: np.ndarray) -> str:
@@ -88,13 +102,13 @@ def make_synthetic(folder: Path, *, laser_views: bool = True) -> Synthetic:
     views: list[dict[str, Any]] = []
     poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for k, (rx, ry) in enumerate(BOARD_TILTS):
-        R, t = pose(rotation(rx, ry), np.array([(k % 3 - 1) * 8.0, (k % 2) * 6.0, 310.0]))
+        R, t = pose(rotation(rx, ry), np.array([(k % 3 - 1) * 25.0, (k % 2 - 0.5) * 30.0, 200.0]))
         poses[_write(folder, f"b{k}.png", render(R, t, laser=False, seed=k))] = (R, t)
         views.append({"board": f"b{k}.png"})
     if laser_views:
         for p, (rx, ry, rz) in PLACEMENTS.items():
             for s in STAGE_MM:
-                R, t0 = pose(rotation(rx, ry, rz), np.array([0.0, -4.0, 300.0]))
+                R, t0 = pose(rotation(rx, ry, rz), np.array([0.0, -4.0, 210.0]))
                 t = t0 + s * VELOCITY / np.linalg.norm(VELOCITY)
                 seed = 100 + int(s) + (0 if p == "A" else 50)
                 board = _write(folder, f"{p}{s:g}.png", render(R, t, laser=False, seed=seed))
@@ -107,6 +121,12 @@ def make_synthetic(folder: Path, *, laser_views: bool = True) -> Synthetic:
         "pattern": {"columns": COLUMNS, "rows": ROWS, "square_mm": SQUARE_MM},
         "laser_channel": "gray", "views": views}))
     return Synthetic(manifest=manifest, poses=poses)
+
+
+@pytest.fixture(scope="session")
+def render_synthetic() -> Callable[..., Synthetic]:
+    """:func:`make_synthetic`, for tests that render their own set."""
+    return make_synthetic
 
 
 @pytest.fixture(scope="module")
