@@ -147,3 +147,16 @@ def write_manifest(tmp_path: Path) -> Callable[..., Path]:
         return path
 
     return write
+
+
+@pytest.fixture
+def render_board(tmp_path: Path) -> Callable[..., str]:
+    """Render one board view into tmp_path: ``(name, tilt_deg (rx, ry, rz), centre_mm,
+    *, laser=False) -> name``."""
+
+    def draw(name: str, tilt_deg: tuple[float, float, float], centre_mm: tuple[float, ...],
+             *, laser: bool = False) -> str:
+        R, t = pose(rotation(*tilt_deg), np.asarray(centre_mm, dtype=float))
+        return _write(tmp_path, name, render(R, t, laser=laser, seed=len(name)))
+
+    return draw
