@@ -39,15 +39,13 @@ def read_image(file: Path, what: str, **kwargs: object) -> npt.NDArray[np.uint8]
 def laser_image(m: Manifest, view: ViewSpec) -> npt.NDArray[np.uint8]:
     """The view's laser image in the manifest's channel, minus its laser-off frame."""
     assert view.laser is not None
-    background = None
-    if view.laser_off is not None:
-        background = read_image(view.laser_off, "laser-off image", channel=m.laser_channel)
     image = read_image(view.laser, "laser image", channel=m.laser_channel)
-    if background is None:
+    if view.laser_off is None:
         return image
+    background = read_image(view.laser_off, "laser-off image", channel=m.laser_channel)
     if background.shape != image.shape:
         raise CalibrationError(f"laser-off image {view.laser_off.name} does not match the "
-                               f"size of {view.laser.name}")  # type: ignore[union-attr]
+                               f"size of {view.laser.name}")
     return np.clip(image.astype(np.int16) - background, 0, 255).astype(np.uint8)
 
 

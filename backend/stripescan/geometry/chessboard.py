@@ -93,8 +93,9 @@ def _calibrate(
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     obj = [np.asarray(o, dtype=np.float32) for o in object_mm]
     img = [np.asarray(p, dtype=np.float32).reshape(-1, 1, 2) for p in image_px]
+    # the initial K and dist are ignored without CALIB_USE_INTRINSIC_GUESS
     _, K, dist, rvecs, tvecs, std_in, _, _ = cv2.calibrateCameraExtended(
-        obj, img, size_wh, None, None)
+        obj, img, size_wh, np.eye(3), np.zeros(5))
     return (np.asarray(K, dtype=np.float64), np.asarray(dist, dtype=np.float64).ravel()[:5],
             np.asarray(std_in, dtype=np.float64).ravel()[:4],
             np.asarray(rvecs, dtype=np.float64).reshape(-1, 3),
@@ -127,26 +128,27 @@ def calibrate_camera(
         The :class:`CameraFit`; per-view errors are true RMS distances
         (``cv2.projectPoints``), not only OpenCV's summary.
     """
-    if len(object_mm) < min_views:
-        raise ValueError(f"{len(object_mm)} board views; intrinsics need at least {min_views}")
-    used = np.ones(len(object_mm), dtype=bool)
+    obj, img = list(object_mm), list(image_px)
+    if len(obj) < min_views:
+        raise ValueError(f"{len(obj)} board views; intrinsics need at least {min_views}")
+    used = np.ones(len(obj), dtype=bool)
     while True:
-        keep = np.flatnonzero(used)
-        K, dist, std_in, rv, tv = _calibrate([object_mm[i] for i in keep],
-                                             [image_px[i] for i in keep], size_wh)
+        keep = [int(i) for i in np.flatnonzero(used)]
+        K, dist, std_in, rv, tv = _calibrate([obj[i] for i in keep], [img[i] for i in keep],
+                                             size_wh)
         rvecs, tvecs = np.zeros((used.size, 3)), np.zeros((used.size, 3))
         rvecs[keep], tvecs[keep] = rv, tv
         for i in np.flatnonzero(~used):
-            rvecs[i], tvecs[i] = board_pose(object_mm[i], image_px[i], K, dist)
-        view_rms = np.array([reprojection_rms_px(object_mm[i], image_px[i], rvecs[i],
-                                                 tvecs[i], K, dist) for i in range(used.size)])
+            rvecs[i], tvecs[i] = board_pose(obj[int(i)], img[int(i)], K, dist)
+        view_rms = np.array([reprojection_rms_px(obj[i], img[i], rvecs[i], tvecs[i], K, dist)
+                             for i in range(used.size)])
         limit = max(outlier_factor * float(np.median(view_rms[used])), outlier_floor_px)
         worse = used & (view_rms > limit)
         if not worse.any() or used.sum() - worse.sum() < min_views:
             break
         used &= ~worse
-    sq = sum(view_rms[i] ** 2 * len(image_px[i]) for i in keep)
-    rms = float(np.sqrt(sq / sum(len(image_px[i]) for i in keep)))
+    sq = sum(float(view_rms[i]) ** 2 * len(img[i]) for i in keep)
+    rms = float(np.sqrt(sq / sum(len(img[i]) for i in keep)))
     return CameraFit(K=K, dist=dist, rms_px=rms, view_rms_px=view_rms, used=used,
                      std_intrinsics=std_in, rvecs=rvecs, tvecs=tvecs)
 
@@ -171,7 +173,7 @@ def board_plane_camera(rvec: FloatArray, tvec: FloatArray) -> tuple[FloatArray, 
         optical centre, ``d_mm`` the distance from the optical centre to the plane.
     """
     R, _ = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))
-    n = R[:, 2]
+    n = np.asarray(R[:, 2], dtype=np.float64)
     d = float(n @ tvec)
     return (n, d) if d > 0 else (-n, -d)
 
