@@ -99,3 +99,43 @@ def test_a_camera_only_manifest_has_no_laser_plane(
     assert data["laser_plane_camera"] is None and data["plane_sigma_mm"] is None
     with pytest.raises(ValueError, match="camera-only"):
         Calibration.from_dict(data)
+
+
+def _variant(synthetic: Any, tmp_path: Path, edit: Callable[[dict[str, Any]], None]) -> Path:
+    """A copy of the synthetic manifest (images by absolute path), edited."""
+    data = json.loads(synthetic.manifest.read_text())
+    folder = synthetic.manifest.parent
+    for view in data["views"]:
+        for key in ("board", "laser", "laser_off"):
+            if key in view:
+                view[key] = str(folder / view[key])
+    edit(data)
+    path = tmp_path / "variant.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_board_thickness_lowers_the_stage_top_and_no_reference_takes_the_first(
+        synthetic: Any, result: CalibrationResult, tmp_path: Path) -> None:
+    def edit(data: dict[str, Any]) -> None:
+        data["pattern"]["board_thickness_mm"] = 2.0
+        for view in data["views"]:
+            view.pop("reference", None)
+
+    thick = run_calibration(_variant(synthetic, tmp_path, edit))
+    assert thick.stage_top == "first laser view"  # A0, the reference view above
+    assert thick.calibration is not None and result.calibration is not None
+    # the camera is 2 mm higher above the stage top; the laser plane is the same
+    rise = thick.calibration.t_sensor_camera[2] - result.calibration.t_sensor_camera[2]
+    assert rise == pytest.approx(2.0, abs=1e-6)
+    np.testing.assert_allclose(thick.laser_plane_camera[0], result.laser_plane_camera[0])
+
+
+def test_a_placement_whose_board_turned_is_refused(synthetic: Any, tmp_path: Path) -> None:
+    def edit(data: dict[str, Any]) -> None:
+        data["views"][-1]["placement"] = "A"  # B's second view claimed for placement A
+
+    from stripescan.calibrate import CalibrationError
+
+    with pytest.raises(CalibrationError, match=r"placement 'A': the board turned \d+\.\d+ deg"):
+        run_calibration(_variant(synthetic, tmp_path, edit))
