@@ -109,3 +109,21 @@ def test_the_cli_calibrates_the_real_camera(tmp_path: Path, write_manifest: Call
     assert printed["views_used"] == 8 and printed["rms_px"] < 0.4
     assert len(printed["per_view"]) == 8 and printed["manifest"] == "manifest.json"
     assert 1400 < printed["camera"]["fx"] < 1460
+
+
+def test_a_warped_view_is_dropped_with_its_reason(tmp_path: Path,
+                                                  write_manifest: Callable[..., Path]) -> None:
+    """A real frame bent by a 2-px ripple no lens makes: its corners still found, the view
+    dropped, and the others calibrate as before."""
+    image = cv2.imread(FRAMES[5])
+    rows, cols = np.indices(image.shape[:2], dtype=np.float32)
+    map_x = cols + 2.0 * np.sin(rows / 40.0)
+    map_y = rows + 2.0 * np.cos(cols / 55.0)
+    cv2.imwrite(str(tmp_path / "warped.png"), cv2.remap(image, map_x, map_y, cv2.INTER_CUBIC))
+    views = [{"board": f} for f in FRAMES[:5] + FRAMES[6:10]] + [{"board": "warped.png"}]
+    res = run_calibration(write_manifest(views))
+    warped = res.views[-1]
+    assert warped.rms_px is not None and not warped.used
+    assert warped.reason.startswith("outlier: rms ") and "x median" in warped.reason
+    assert res.views_used == 9 and all(v.used and v.reason == "" for v in res.views[:-1])
+    assert res.rms_px < 0.4 and 1420.0 < res.K[0, 0] < 1440.0
