@@ -127,3 +127,17 @@ def test_a_warped_view_is_dropped_with_its_reason(tmp_path: Path,
     assert warped.reason.startswith("outlier: rms ") and "x median" in warped.reason
     assert res.views_used == 9 and all(v.used and v.reason == "" for v in res.views[:-1])
     assert res.rms_px < 0.4 and 1420.0 < res.K[0, 0] < 1440.0
+
+
+def test_the_cli_summary_names_the_numbers(tmp_path: Path, write_manifest: Callable[..., Path],
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    from stripescan.cli import main
+
+    manifest = write_manifest([{"board": f} for f in FRAMES[:4]])
+    out = tmp_path / "calibration.json"
+    assert main(["calibrate", str(manifest), "--out", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("reprojection rms 0.") and lines[0].endswith("over 4 of 4 views")
+    assert lines[1].startswith("fx 14") and " fy 14" in lines[1] and " +- " in lines[1]
+    assert lines[2] == "camera only (no laser views): no laser plane"
+    assert lines[-1] == f"wrote {out}"

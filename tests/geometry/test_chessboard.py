@@ -65,6 +65,8 @@ def test_an_outlier_view_is_dropped_and_the_rest_recalibrated() -> None:
     images[4] = images[4] + rng.normal(0, 3.0, images[4].shape)  # a smeared detection
     fit = calibrate_camera([OBJ] * 10, images, SIZE)
     assert list(np.flatnonzero(~fit.used)) == [4]
+    assert np.isnan(fit.drop_limit_px[fit.used]).all()
+    assert fit.view_rms_px[4] > fit.drop_limit_px[4] >= 0.5
     assert fit.view_rms_px[4] > 3.0 * np.median(fit.view_rms_px[fit.used])
     assert fit.rms_px < 0.2
     np.testing.assert_allclose(fit.K[0, 0], K[0, 0], rtol=3e-3)

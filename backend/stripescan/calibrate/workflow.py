@@ -122,8 +122,6 @@ def _camera(m: Manifest, corners: list[FloatArray | None], size: tuple[int, int]
 
 def _view_reports(m: Manifest, corners: list[FloatArray | None], fit: CameraFit,
                   idx: list[int], limits: CalibrationLimits) -> list[ViewReport]:
-    median = float(np.median(fit.view_rms_px[fit.used]))
-    limit = max(limits.outlier_factor * median, limits.outlier_floor_px)
     reports: list[ViewReport] = []
     k = {v: j for j, v in enumerate(idx)}
     for i, view in enumerate(m.views):
@@ -132,6 +130,7 @@ def _view_reports(m: Manifest, corners: list[FloatArray | None], fit: CameraFit,
             continue
         rms = float(fit.view_rms_px[k[i]])
         used = bool(fit.used[k[i]])
+        limit = float(fit.drop_limit_px[k[i]])
         reason = "" if used else (f"outlier: rms {rms:.3f} px > {limit:.3f} px "
                                   f"(max of {limits.outlier_factor:g} x median, "
                                   f"{limits.outlier_floor_px:g} px)")

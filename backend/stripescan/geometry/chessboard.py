@@ -64,6 +64,8 @@ class CameraFit:
         view_rms_px: (V,) RMS reprojection error of each view, px (dropped views
             measured against the final intrinsics with their own solvePnP pose).
         used: (V,) bool, the views the final fit used.
+        drop_limit_px: (V,) the RMS limit a dropped view exceeded when it was
+            dropped, px; NaN for the views used.
         std_intrinsics: (4,) standard deviations of fx, fy, cx, cy, px.
         rvecs, tvecs: (V, 3) board -> camera poses (Rodrigues vector, mm).
     """
@@ -73,6 +75,7 @@ class CameraFit:
     rms_px: float
     view_rms_px: FloatArray
     used: npt.NDArray[np.bool_]
+    drop_limit_px: FloatArray
     std_intrinsics: FloatArray
     rvecs: FloatArray
     tvecs: FloatArray
@@ -132,6 +135,7 @@ def calibrate_camera(
     if len(obj) < min_views:
         raise ValueError(f"{len(obj)} board views; intrinsics need at least {min_views}")
     used = np.ones(len(obj), dtype=bool)
+    drop_limit = np.full(len(obj), np.nan)
     while True:
         keep = [int(i) for i in np.flatnonzero(used)]
         K, dist, std_in, rv, tv = _calibrate([obj[i] for i in keep], [img[i] for i in keep],
@@ -147,10 +151,11 @@ def calibrate_camera(
         if not worse.any() or used.sum() - worse.sum() < min_views:
             break
         used &= ~worse
+        drop_limit[worse] = limit
     sq = sum(float(view_rms[i]) ** 2 * len(img[i]) for i in keep)
     rms = float(np.sqrt(sq / sum(len(img[i]) for i in keep)))
     return CameraFit(K=K, dist=dist, rms_px=rms, view_rms_px=view_rms, used=used,
-                     std_intrinsics=std_in, rvecs=rvecs, tvecs=tvecs)
+                     drop_limit_px=drop_limit, std_intrinsics=std_in, rvecs=rvecs, tvecs=tvecs)
 
 
 def board_pose(
