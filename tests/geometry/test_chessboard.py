@@ -130,5 +130,7 @@ def test_rays_sensor_with_distortion_points_at_the_true_points() -> None:
     truth = X_c @ cal.R.T
     truth /= np.linalg.norm(truth, axis=-1, keepdims=True)
     np.testing.assert_allclose(rays, truth, atol=1e-9)
+    one_row = cal.rays_sensor(px[0, 0, 1], px[0, :, 0])  # a scalar row broadcasts
+    assert one_row.shape == (6, 3) and np.allclose(one_row[0], truth[0, 0], atol=1e-9)
     plain = _calibration((0.0,) * 5).rays_sensor(px[..., 1], px[..., 0])
     assert np.abs(plain - truth).max() > 1e-3  # the distortion matters at this size

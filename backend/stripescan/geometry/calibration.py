@@ -110,8 +110,9 @@ class Calibration:
         if any(self.dist_coeffs):
             from stripescan.geometry.chessboard import normalized_rays
 
+            row, col = np.broadcast_arrays(row, col)
             d_c = normalized_rays(col, row, self.K, np.asarray(self.dist_coeffs))
-            d_c = d_c.reshape(*np.broadcast(row, col).shape, 3)
+            d_c = d_c.reshape(*row.shape, 3)
         else:
             d_c = np.stack(
                 [(col - self.cx) / self.fx, (row - self.cy) / self.fy, np.ones_like(col)],
