@@ -183,3 +183,27 @@ def test_the_workstation_scans_compares_and_sweeps_on_the_injected_rig(
     # One rig a run, one for Ta/Tb, one for the sweep; every frame served by a playback rig.
     assert len(playback.made) == 1 + 1 + 3 + 1
     assert served and set(served) <= set(EXPOSURES_MS)
+
+
+
+def test_a_rig_triangulates_with_the_calibration_it_is_given() -> None:
+    """with_calibration: the simulator's own calibration changes nothing; one with the
+    camera moved 0.5 mm along the sensor's x moves every point 0.5 mm along x (a ray
+    from a translated centre meets the laser plane y = 0 translated by the same x)."""
+    from dataclasses import replace
+
+    from stripescan.hardware import simulated_rig, with_calibration
+    from stripescan.parts import load_part
+
+    cfg = ScanConfig(part="step_block", mode="fixed", exposure_ms=1.0, start_mm=10.0,
+                     stop_mm=11.0, step_mm=0.5)
+    truth = simulated_rig(load_part("step_block")).calibration
+    plain = run_scan(cfg)
+    same = run_scan(cfg, rig_factory=with_calibration(simulated_rig, truth))
+    assert np.array_equal(same.points, plain.points)
+    t = truth.t_sensor_camera
+    moved = replace(truth, t_sensor_camera=(t[0] + 0.5, t[1], t[2]))
+    shifted = run_scan(cfg, rig_factory=with_calibration(simulated_rig, moved))
+    assert shifted.points.shape == plain.points.shape
+    np.testing.assert_allclose(shifted.points - plain.points,
+                               np.broadcast_to([0.5, 0.0, 0.0], plain.points.shape), atol=1e-9)

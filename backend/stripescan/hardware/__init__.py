@@ -5,10 +5,12 @@ from stripescan.hardware.devicerig import DeviceRig, FrameSource, Laser, Simulat
 from stripescan.hardware.devices import Camera, DeviceError, Frame, FrameTruth, Rig, Stage
 from stripescan.hardware.factory import (
     RIG_KINDS,
+    CalibratedRig,
     DeviceConfig,
     RigFactory,
     rig_factory,
     simulated_rig,
+    with_calibration,
 )
 from stripescan.hardware.laser import LaserModel
 from stripescan.hardware.render import Optics
@@ -18,6 +20,7 @@ from stripescan.hardware.sensor import SensorModel
 __all__ = [
     "RIG_KINDS",
     "RigFactory",
+    "CalibratedRig",
     "Camera",
     "DeviceConfig",
     "DeviceError",
@@ -38,4 +41,5 @@ __all__ = [
     "make_calibration",
     "rig_factory",
     "simulated_rig",
+    "with_calibration",
 ]

@@ -20,10 +20,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from stripescan.geometry.calibration import Calibration
 from stripescan.hardware.devicerig import DeviceRig, SimulatorCamera
-from stripescan.hardware.devices import DeviceError, Rig
+from stripescan.hardware.devices import DeviceError, Frame, Rig
 from stripescan.hardware.grbl import GrblStage, GrblTimeouts
 from stripescan.hardware.replay import ReplayError, ReplayRig, recorded_part
 from stripescan.hardware.rig import Faults, SimulatedRig
@@ -189,3 +190,58 @@ def rig_factory(kind: str = "simulated", devices: DeviceConfig | None = None) ->
     if kind == "replay":
         return replay_factory(cfg)
     raise ValueError(f"unknown rig {kind!r} (known: {', '.join(RIG_KINDS)})")
+
+
+class CalibratedRig:
+    """A rig that triangulates with another calibration than its own: a measured
+    one on the simulator (which renders with its truth), or a newer file for a
+    real sensor. Everything else is the wrapped rig's (the Rig protocol).
+
+    Args:
+        rig: the rig.
+        calibration: what the pipeline triangulates with.
+    """
+
+    def __init__(self, rig: Rig, calibration: Calibration) -> None:
+        self.rig = rig
+        self.calibration = calibration
+        height, width = rig.camera.resolution
+        if (calibration.height, calibration.width) != (height, width):
+            raise DeviceError(f"calibration for {calibration.width}x{calibration.height} px, "
+                              f"the camera gives {width}x{height} px")
+
+    @property
+    def camera(self) -> Any:
+        return self.rig.camera
+
+    @property
+    def stage(self) -> Any:
+        return self.rig.stage
+
+    def capture(self, exposure_ms: float, stage_mm: float | None = None) -> Frame:
+        return self.rig.capture(exposure_ms, stage_mm)
+
+    def truth(self, frame: Frame) -> Any:
+        """The wrapped simulator's ground truth of a frame (AttributeError on a real rig)."""
+        return self.rig.truth(frame)  # type: ignore[attr-defined]
+
+    def close(self) -> None:
+        close = getattr(self.rig, "close", None)
+        if callable(close):
+            close()
+
+
+def with_calibration(factory: RigFactory, calibration: Calibration) -> RigFactory:
+    """Rigs of ``factory`` that triangulate with ``calibration`` (:class:`CalibratedRig`)."""
+
+    def make(part: Part, seed: int, faults: Faults | None) -> Rig:
+        rig = factory(part, seed, faults)
+        try:
+            return CalibratedRig(rig, calibration)
+        except BaseException:
+            close = getattr(rig, "close", None)
+            if callable(close):
+                close()
+            raise
+
+    return make
