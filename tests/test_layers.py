@@ -58,7 +58,8 @@ ALLOWED: dict[str, Allowed] = {
                  "numpy cv2 plyfile fastapi starlette pydantic websockets sqlite3 uvicorn socket "
                  "urllib"),
     "commands": allow(f"{INWARD} api calibrate imageio resources settings training",
-                      "numpy cv2 pydantic uvicorn sqlite3 socket signal"),
+                      "numpy cv2 pydantic uvicorn sqlite3 socket signal subprocess urllib "
+                      "websockets"),
     "cli": allow("commands"),
     "__main__": allow("cli"),
     # Top-level modules under everything.

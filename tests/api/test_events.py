@@ -147,3 +147,32 @@ def test_every_text_sent_is_the_json_of_its_message_and_a_batch_is_a_frames_mess
         assert texts[1] == FramesMessage(frames=[frame(i) for i in range(3)]).model_dump_json()
 
     asyncio.run(main())
+
+
+def test_frames_that_come_faster_than_the_batch_interval_go_out_together() -> None:
+    """A quick reader of a scan at 200 fps (5 ms a frame) gets at most one send per
+    50 ms batch interval: 40 frames in 0.2 s arrive in about 4-6 sends, in order."""
+    async def main() -> None:
+        bus = EventBus(batch_s=0.05)
+        sub = bus.subscribe("r", asyncio.get_running_loop())
+
+        def worker() -> None:
+            for i in range(40):
+                bus.publish_frame("r", frame(i))
+                time.sleep(0.005)
+            bus.publish_end("r", END)
+
+        thread = threading.Thread(target=worker)
+        thread.start()
+        sends: list[list[Outgoing]] = []
+        t_sends: list[float] = []
+        while not sub.ended:
+            sends.append(await sub.next())
+            t_sends.append(time.monotonic())
+        thread.join()
+        assert [i for batch in sends for i in frames_of(batch)] == list(range(40))
+        assert 2 <= len(sends) <= 8, [frames_of(b) for b in sends]
+        gaps = [b - a for a, b in zip(t_sends, t_sends[1:-1], strict=False)]
+        assert all(g >= 0.045 for g in gaps), gaps  # the end itself is not held back
+
+    asyncio.run(main())

@@ -38,6 +38,10 @@ Json = dict[str, Any]
 
 DEFAULT_MAX_FRAMES = 50_000
 """Pending frame messages a subscriber may hold before it is cut off."""
+DEFAULT_BATCH_S = 0.05
+"""Least time between two sends to one subscriber: frames that come meanwhile go out
+as one ``frames`` batch (at the camera's 54 fps, 2-3 frames per send instead of one
+send each; with 50 viewers that is 50 wake-ups and sends per batch, not per frame)."""
 
 
 def _frames_envelope() -> tuple[str, str]:
@@ -97,11 +101,14 @@ class Subscription:
     """One websocket's mailbox for one run. Written from any thread, read in its loop."""
 
     def __init__(
-        self, run_id: str, loop: asyncio.AbstractEventLoop, *, max_frames: int = DEFAULT_MAX_FRAMES
+        self, run_id: str, loop: asyncio.AbstractEventLoop, *, max_frames: int = DEFAULT_MAX_FRAMES,
+        batch_s: float = DEFAULT_BATCH_S,
     ) -> None:
         self.run_id = run_id
         self._loop = loop
         self._max_frames = max_frames
+        self._batch_s = batch_s
+        self._last_drain = -float("inf")
         self._wake = asyncio.Event()
         self._lock = threading.Lock()
         self._states: list[Message] = []
@@ -188,6 +195,10 @@ class Subscription:
             if self.closed or self.ended:
                 return self.drain() if not self.overflowed else []
             await self._wake.wait()
+            wait_s = self._last_drain + self._batch_s - self._loop.time()
+            if wait_s > 0 and not (self.closed or self._end is not None):
+                await asyncio.sleep(wait_s)  # let the frames of this interval gather
+            self._last_drain = self._loop.time()
             out = self.drain()
             if out:
                 return out
@@ -196,13 +207,15 @@ class Subscription:
 class EventBus:
     """Subscriptions per run; publishing never blocks on a subscriber."""
 
-    def __init__(self, *, max_frames: int = DEFAULT_MAX_FRAMES) -> None:
+    def __init__(self, *, max_frames: int = DEFAULT_MAX_FRAMES,
+                 batch_s: float = DEFAULT_BATCH_S) -> None:
         self._lock = threading.Lock()
         self._subs: dict[str, set[Subscription]] = {}
         self._max_frames = max_frames
+        self._batch_s = batch_s
 
     def subscribe(self, run_id: str, loop: asyncio.AbstractEventLoop) -> Subscription:
-        sub = Subscription(run_id, loop, max_frames=self._max_frames)
+        sub = Subscription(run_id, loop, max_frames=self._max_frames, batch_s=self._batch_s)
         with self._lock:
             self._subs.setdefault(run_id, set()).add(sub)
         return sub

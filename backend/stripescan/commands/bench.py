@@ -19,6 +19,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frames", type=int, default=500, help="frames of the headless scan")
     p.add_argument("--repeats", type=int, default=200, help="repeats of the fast timings")
     p.add_argument("--out", type=Path, default=None, help="write a markdown table here")
+    p.add_argument("--viewers", type=int, default=0,
+                   help="instead: the frame rate of a served scan watched by this many "
+                        "websocket viewers against none (docs/benchmarks.md, Load)")
     p.add_argument("--surface-only", action="store_true",
                    help="only the headless scan and its final surface (strips vs Delaunay)")
 
@@ -163,6 +166,17 @@ def _live_strip_benchmarks(result: Any, part: Any) -> dict[str, float]:
 def run(args: argparse.Namespace) -> int:
     if args.frames < 10 or args.repeats < 1:
         raise UsageError("--frames must be at least 10 and --repeats at least 1")
+    if args.viewers < 0 or args.viewers > 500:
+        raise UsageError("--viewers must be between 0 and 500")
+    if args.viewers:
+        from stripescan.commands.loadbench import load_benchmark
+
+        load = load_benchmark(args.viewers)
+        text = (f"{args.viewers} viewers: {load['fps_watched_median']:.1f} fps (median of 3) "
+                f"against {load['fps_alone_median']:.1f} fps alone: {100 * load['kept']:.0f} % "
+                "kept")
+        emit(args, load, text)
+        return 0
     res = run_benchmarks(args.frames, args.repeats, surface_only=args.surface_only)
     lines = ["| benchmark | value |", "| --- | --- |"]
     lines += [f"| {k} | {v:.4g} |" for k, v in res.items()]
