@@ -70,6 +70,17 @@ def make_calibration(sensor: SensorModel, optics: Optics, geometry: RigGeometry)
     )
 
 
+def line_samples(cal: Calibration) -> np.ndarray:
+    """(2W + 1,) sensor x of the laser line's samples, mm: the line across the image's
+    width (the plane's points seen by the image's side columns) with a 10 % margin."""
+    rows = np.array([0.0, cal.height / 2, cal.height - 1.0] * 2)
+    cols = np.array([-2.0] * 3 + [cal.width + 1.0] * 3)
+    pts = cal.pixel_to_laser_plane(rows, cols)
+    x0, x1 = float(np.nanmin(pts[:, 0])), float(np.nanmax(pts[:, 0]))
+    pad = 0.1 * (x1 - x0)
+    return np.linspace(x0 - pad, x1 + pad, 2 * cal.width + 1)
+
+
 class SimulatedStage:
     """A linear stage: position, speed, soft limits; moves are instantaneous in
     wall time but advance the rig's clock by distance / speed."""
@@ -160,17 +171,9 @@ class SimulatedRig:
         self._index = 0
         self._truths: OrderedDict[int, FrameTruth] = OrderedDict()
         self._scene = Scene(part, self.calibration, self.laser, self.sensor, self.optics,
-                            self._line_samples())
+                            line_samples(self.calibration))
         self._backgrounds = self._dark_frames(3)
 
-    def _line_samples(self) -> np.ndarray:
-        cal = self.calibration
-        rows = np.array([0.0, cal.height / 2, cal.height - 1.0] * 2)
-        cols = np.array([-2.0] * 3 + [cal.width + 1.0] * 3)
-        pts = cal.pixel_to_laser_plane(rows, cols)
-        x0, x1 = float(np.nanmin(pts[:, 0])), float(np.nanmax(pts[:, 0]))
-        pad = 0.1 * (x1 - x0)
-        return np.linspace(x0 - pad, x1 + pad, 2 * cal.width + 1)
 
     def _dark_frames(self, count: int) -> list[np.ndarray]:
         """Dark frames with the sensor's noise, reused (with a random pick) as the base

@@ -27,7 +27,7 @@ from stripescan.geometry.calibration import Calibration
 from stripescan.hardware import board as bd
 from stripescan.hardware.laser import LaserModel
 from stripescan.hardware.render import Optics, Scene, band_electrons, lit_stripe
-from stripescan.hardware.rig import RigGeometry, make_calibration
+from stripescan.hardware.rig import RigGeometry, line_samples, make_calibration
 from stripescan.hardware.sensor import SensorModel
 
 Array = npt.NDArray[np.float64]
@@ -169,14 +169,8 @@ class TargetRig:
 
     def scene(self, part: Any) -> Scene:
         """A scene with the laser line sampled as SimulatedRig samples it."""
-        cal = self.calibration
-        rows = np.array([0.0, cal.height / 2, cal.height - 1.0] * 2)
-        cols = np.array([-2.0] * 3 + [cal.width + 1.0] * 3)
-        pts = cal.pixel_to_laser_plane(rows, cols)
-        x0, x1 = float(np.nanmin(pts[:, 0])), float(np.nanmax(pts[:, 0]))
-        pad = 0.1 * (x1 - x0)
-        xs = np.linspace(x0 - pad, x1 + pad, 2 * cal.width + 1)
-        return Scene(part, cal, self.laser, self.sensor, self.optics, xs)
+        return Scene(part, self.calibration, self.laser, self.sensor, self.optics,
+                     line_samples(self.calibration))
 
 
 def laser_exposure_ms(scene: Scene, *, stage_mm: float, peak_dn: float) -> float:
