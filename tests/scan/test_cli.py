@@ -7,6 +7,7 @@ import csv
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from plyfile import PlyData
 
@@ -96,3 +97,34 @@ def test_setpoint_bad_input_exits_2(capsys, extra: list[str], message: str) -> N
     assert cli.main(["setpoint", *extra]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("stripescan setpoint: error: ") and message in err, err
+
+
+def test_scan_triangulates_with_the_calibration_file_it_is_given(tmp_path: Path,
+                                                                 capsys) -> None:
+    """--calibration FILE: the camera moved 1 mm along x in the file moves every point
+    1 mm along x (the laser plane y = 0 holds x); a missing file is exit 2, one line."""
+    from stripescan.hardware import SimulatedRig
+    from stripescan.parts import load_part
+
+    truth = SimulatedRig(load_part("plate_matt_ceramic")).calibration.to_dict()
+    truth["t_sensor_camera_mm"][0] += 1.0
+    moved = tmp_path / "moved.json"
+    moved.write_text(json.dumps(truth))
+
+    def cloud(*extra: str) -> np.ndarray:
+        out = tmp_path / f"run{len(extra)}"
+        assert cli.main(["scan", *SHORT, "--out", str(out), *extra]) == 0
+        v = PlyData.read(str(out / "cloud.ply"))["vertex"]
+        return np.stack([v["x"], v["y"], v["z"]], axis=1)
+
+    plain, shifted = cloud(), cloud("--calibration", str(moved))
+    assert plain.shape == shifted.shape and plain.shape[0] > 0
+    np.testing.assert_allclose(shifted - plain, np.broadcast_to([1.0, 0, 0], plain.shape),
+                               atol=1e-9)
+    capsys.readouterr()
+    missing = tmp_path / "nope.json"
+    assert cli.main(["scan", *SHORT, "--out", str(tmp_path / "x"), "--calibration",
+                     str(missing)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"stripescan scan: error: calibration {missing}: no such file"
+    assert not (tmp_path / "x").exists()

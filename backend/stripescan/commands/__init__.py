@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 
@@ -30,12 +31,19 @@ def _default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
-def add_rig_option(p: Any) -> None:
-    """``--rig``: which sensor and stage a command drives (the simulator by default)."""
+def add_rig_option(p: Any, *, calibration: bool = True) -> None:
+    """``--rig``: which sensor and stage a command drives (the simulator by default), and
+    ``--calibration`` (unless ``calibration`` is False): the calibration it triangulates with."""
     from stripescan.hardware import RIG_KINDS
 
     p.add_argument("--rig", choices=RIG_KINDS, default="simulated",
                    help="the sensor and stage to drive (default: the physical simulator)")
+    if not calibration:
+        return
+    p.add_argument("--calibration", dest="use_calibration", type=Path, default=None,
+                   metavar="CALIBRATION_JSON",
+                   help="triangulate with this calibration.json (stripescan calibrate) "
+                        "instead of the rig's own; the simulator still renders with its truth")
 
 
 def rigs_of(args: Any) -> Any:
@@ -43,7 +51,8 @@ def rigs_of(args: Any) -> Any:
     rig's devices come from the settings' environment (``STRIPESCAN_SERIAL_PORT``, ...)."""
     from pydantic import ValidationError
 
-    from stripescan.hardware import DeviceConfig, rig_factory
+    from stripescan.hardware import DeviceConfig, rig_factory, with_calibration
+    from stripescan.hardware.factory import load_calibration
     from stripescan.settings import Settings
 
     kind: Any = getattr(args, "rig", "simulated")
@@ -51,7 +60,11 @@ def rigs_of(args: Any) -> Any:
         devices = None
         if kind != "simulated":
             devices = DeviceConfig(**Settings(rig=kind).device_options())
-        return rig_factory(kind, devices)
+        factory = rig_factory(kind, devices)
+        path = getattr(args, "use_calibration", None)
+        if path is None:
+            return factory
+        return with_calibration(factory, load_calibration(path))
     except ValidationError as exc:
         raise UsageError(f"--rig {kind}: {exc.errors()[0]['msg']}") from exc
     except ValueError as exc:

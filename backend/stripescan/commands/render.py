@@ -22,7 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stage-mm", type=float, default=None,
                    help="stage position (part y under the laser), mm; default: mid-scan")
     p.add_argument("--seed", type=int, default=0)
-    add_rig_option(p)
+    add_rig_option(p, calibration=False)  # --calibration writes the rig's own here
     p.add_argument("--out", type=Path, help="output PNG")
     p.add_argument("--truth", type=Path, default=None, help="write the frame's ground truth JSON")
     p.add_argument("--calibration", type=Path, default=None,
