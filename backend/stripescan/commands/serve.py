@@ -124,6 +124,22 @@ def _terminate(signum: int, frame: FrameType | None) -> None:
     raise _Terminated
 
 
+def operator_banner(settings: Any) -> str:
+    """The lines ``serve`` starts with: where the operator opens the workstation."""
+    host = settings.host
+    shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
+    url = f"http://{'[' + shown + ']' if ':' in shown else shown}:{settings.port}/"
+    lines = [f"stripescan workstation: open {url} in a browser"]
+    if host in ("0.0.0.0", "::"):
+        lines.append(f"  (listening on every interface, {host}: use this machine's name or "
+                     "address from other machines)")
+    if settings.token is not None:
+        lines.append("  a token is required: open the page with ?token=... or enter it when asked")
+    lines.append(f"  rig {settings.rig}, data in {settings.data_dir}"
+                 + ("; the 3D view is served through /viewer" if settings.viewer else ""))
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
     import uvicorn
 
@@ -137,6 +153,7 @@ def run(args: argparse.Namespace) -> int:
     check_data_dir(settings.data_dir)
     app = create_app(settings)
     server = uvicorn.Server(uvicorn_config(app, settings, log_level=args.log_level))
+    print(operator_banner(settings), flush=True)
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         server.run()

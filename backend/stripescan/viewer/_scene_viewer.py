@@ -32,6 +32,9 @@ replaces the strips.
 
 from __future__ import annotations
 
+import contextlib
+import io
+import sys
 import threading
 from collections.abc import Sequence
 from pathlib import Path
@@ -83,8 +86,12 @@ class SceneViewer(ViewerGui):
         with self._lock:
             if self._server is not None:
                 raise RuntimeError(f"the 3D viewer is already running on port {self.port}")
-            server = viser.ViserServer(host=self.host, port=self._requested_port,
-                                       verbose=self._verbose)
+            banner = io.StringIO()
+            with contextlib.redirect_stdout(banner):  # viser prints its own URLs in a box:
+                server = viser.ViserServer(host=self.host, port=self._requested_port,
+                                           verbose=self._verbose)  # internal, behind /viewer
+            if self._verbose:
+                sys.stdout.write(banner.getvalue())
             bound = server.get_port()
             if self._requested_port != 0 and bound != self._requested_port:
                 server.stop()
