@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import threading
+from collections.abc import Iterator
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -44,6 +45,7 @@ from stripescan.api.schemas import (
     SetPointCreate,
     SetPointPublic,
 )
+from stripescan.geometry.export import points_csv, stl_bytes
 from stripescan.geometry.ply import read_ply_mesh, read_ply_points
 from stripescan.hardware import DeviceConfig, RigFactory, rig_factory
 from stripescan.hardware.replay import has_frames
@@ -174,6 +176,19 @@ class ScanManager:
         if path is None:
             raise NotFound(f"scan {run_id} has no file {name!r} (yet)")
         return row, path
+
+    def export(self, run_id: str, source: str, name: str) -> bytes | Iterator[str]:
+        """``mesh.stl`` (bytes) or ``cloud.csv`` (text chunks) made from the run's
+        ``source`` PLY (404 when the run has none yet)."""
+        _, path = self.file(run_id, source)
+        try:
+            if name == "mesh.stl":
+                vertices, faces = read_ply_mesh(path)
+                return stl_bytes(vertices, faces)
+            points, props = read_ply_points(path)
+        except FileNotFoundError:
+            raise NotFound(f"scan {run_id} has no file {source!r} (it was deleted)") from None
+        return points_csv(points, props)
 
     def subscribe(self, run_id: str, loop: asyncio.AbstractEventLoop,
                   ) -> tuple[Subscription, StateMessage, EndMessage | None]:

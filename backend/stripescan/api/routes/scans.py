@@ -165,3 +165,26 @@ def _chunks(file: BinaryIO, size: int = 256 * 1024) -> Iterator[bytes]:
     with file:
         while chunk := file.read(size):
             yield chunk
+
+
+EXPORTS = {"mesh.stl": ("mesh.ply", "model/stl"), "cloud.csv": ("cloud.ply", "text/csv")}
+"""Exports made on request from the run's PLY files: name -> (source file, media type)."""
+
+
+@router.get(
+    "/{scan_id}/export/{name}",
+    response_class=Response,
+    responses={200: {"content": {t: {} for _, t in sorted(EXPORTS.values())}}, **_READ},
+)
+def export_scan_file(scan_id: str, name: str, manager: ManagerDep) -> Response:
+    """The run's mesh as binary STL (``mesh.stl``) or its cloud as CSV (``cloud.csv``),
+    in mm, made from mesh.ply / cloud.ply (units in the STL header and the CSV's first
+    line)."""
+    if name not in EXPORTS:
+        raise NotFound(f"no export {name!r}: one of {', '.join(sorted(EXPORTS))}")
+    source, media_type = EXPORTS[name]
+    body = manager.export(scan_id, source, name)
+    disposition = {"Content-Disposition": f'attachment; filename="{scan_id[:8]}-{name}"'}
+    if isinstance(body, bytes):
+        return Response(content=body, media_type=media_type, headers=disposition)
+    return StreamingResponse(body, media_type=media_type, headers=disposition)
