@@ -174,7 +174,8 @@ def run(args: argparse.Namespace) -> int:
         load = load_benchmark(args.viewers)
         text = (f"{args.viewers} viewers: {load['fps_watched_median']:.1f} fps (median of 3) "
                 f"against {load['fps_alone_median']:.1f} fps alone: {100 * load['kept']:.0f} % "
-                "kept")
+                f"kept; the workstation's CPU per frame {load['server_cpu_ms_per_frame_watched']}"
+                f" ms against {load['server_cpu_ms_per_frame_alone']} ms")
         emit(args, load, text)
         return 0
     res = run_benchmarks(args.frames, args.repeats, surface_only=args.surface_only)

@@ -51,6 +51,14 @@ class _Server:
         with urllib.request.urlopen(req, timeout=30) as resp:  # noqa: S310 (loopback)
             return json.loads(resp.read() or b"null")
 
+    def cpu_s(self) -> float | None:
+        """CPU time the workstation's process has used so far (Linux /proc), s."""
+        try:
+            fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            return None
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
     def stop(self) -> None:
         if self.proc.poll() is None:
             self.proc.terminate()
@@ -130,13 +138,17 @@ def _one_run(server: _Server, viewers: int) -> dict[str, Any]:
     if viewers:
         connected.wait(60)
     server.request("POST", f"/api/scans/{blocker['id']}/abort")  # the watched scan starts
+    cpu0 = server.cpu_s()
     _wait_ended(server, scan["id"])
+    cpu1 = server.cpu_s()
     for c in clients:
         c.join(60)
     report = server.request("GET", f"/api/scans/{scan['id']}/files/report.json")
     errors = [c.error for c in clients if c.error]
+    frames = scan_frames(server, scan["id"])
+    cpu_ms = None if cpu0 is None or cpu1 is None else round(1e3 * (cpu1 - cpu0) / frames, 2)
     return {"viewers": viewers, "loop_fps": round(float(report["metrics"]["loop_fps"]), 2),
-            "frames": int(scan_frames(server, scan["id"])),
+            "frames": frames, "server_cpu_ms_per_frame": cpu_ms,
             "messages_per_viewer": round(sum(c.messages for c in clients) / viewers, 1)
             if viewers else 0, "viewer_errors": errors[:3]}
 
@@ -157,6 +169,10 @@ def load_benchmark(viewers: int, pairs: int = 3) -> dict[str, Any]:
     alone = sorted(r["loop_fps"] for r in runs if r["viewers"] == 0)
     watched = sorted(r["loop_fps"] for r in runs if r["viewers"] == viewers)
     median = lambda xs: xs[len(xs) // 2]  # noqa: E731
+    cpu = lambda n: median(sorted(r["server_cpu_ms_per_frame"] or 0.0  # noqa: E731
+                                  for r in runs if r["viewers"] == n))
     return {"viewers": viewers, "fps_alone_median": median(alone), "fps_alone_best": alone[-1],
+            "server_cpu_ms_per_frame_alone": cpu(0),
+            "server_cpu_ms_per_frame_watched": cpu(viewers),
             "fps_watched_median": median(watched), "fps_watched_best": watched[-1],
             "kept": round(median(watched) / median(alone), 3), "runs": runs}
