@@ -60,6 +60,8 @@ class Settings(BaseSettings):
         realtime: the simulated camera delivers frames at its frame rate; False runs
             scans as fast as the machine allows.
         max_upload_bytes: largest image upload accepted (the /api/asw request body).
+        max_calibration_bytes: largest calibration upload (a manifest and all its
+            images, ``POST /api/calibrations``); each image is held to max_upload_bytes.
         max_json_bytes: largest body of every other request (JSON), refused (413)
             before it is read.
         cors_origins: browser origins allowed to call the API from other pages
@@ -127,6 +129,7 @@ class Settings(BaseSettings):
     # -- request limits (issue 14) --
     max_upload_bytes: int = Field(default=20 * MIB, ge=1024)
     max_json_bytes: int = Field(default=32 * 1024, ge=1024)
+    max_calibration_bytes: int = Field(default=400 * MIB, ge=1024)
     cors_origins: list[str] = Field(default_factory=list)
     preview_fps: float = Field(default=20.0, gt=0.0, le=60.0)
     viewer: bool = True

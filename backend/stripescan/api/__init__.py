@@ -36,7 +36,17 @@ from stripescan.api.events import EventBus
 from stripescan.api.guard import BrowserGuardMiddleware
 from stripescan.api.limits import add_limits
 from stripescan.api.manager import CRASH_ERROR, ScanManager, Viewer
-from stripescan.api.routes import asw, compare, config, health, parts, scans, setpoint, viewer
+from stripescan.api.routes import (
+    asw,
+    calibrations,
+    compare,
+    config,
+    health,
+    parts,
+    scans,
+    setpoint,
+    viewer,
+)
 from stripescan.api.ws import router as ws_router
 from stripescan.hardware import RigFactory
 from stripescan.settings import Settings
@@ -233,7 +243,7 @@ def create_app(settings: Settings | None = None, *, rigs: RigFactory | None = No
         )
     app.add_middleware(BrowserGuardMiddleware, settings=settings)  # outermost
     _install_error_handlers(app)
-    for module in (health, config, parts, scans, compare, setpoint, asw, viewer):
+    for module in (health, config, parts, scans, compare, setpoint, asw, calibrations, viewer):
         app.include_router(module.router)
     app.include_router(ws_router)
     app.include_router(viewer_proxy.router)

@@ -96,6 +96,9 @@ class BodyLimitMiddleware:
 UPLOAD_PATHS = ("/api/asw",)
 """Paths that take a file upload (multipart) and so ``max_upload_bytes``; every other
 body is JSON, held to ``max_json_bytes``."""
+CALIBRATION_PATH = "/api/calibrations"
+"""Takes a manifest and its images at once: ``max_calibration_bytes`` (each image is
+held to ``max_upload_bytes``)."""
 
 
 def add_limits(app: FastAPI, settings: Settings) -> None:
@@ -103,6 +106,7 @@ def add_limits(app: FastAPI, settings: Settings) -> None:
     middleware that must answer first, such as CORS)."""
     app.add_middleware(
         BodyLimitMiddleware, max_bytes=settings.max_json_bytes,
-        per_path={path: settings.max_upload_bytes for path in UPLOAD_PATHS},
+        per_path={**{path: settings.max_upload_bytes for path in UPLOAD_PATHS},
+                  CALIBRATION_PATH: settings.max_calibration_bytes},
     )
     app.add_middleware(TokenMiddleware, settings=settings)  # added last: it runs first

@@ -18,6 +18,7 @@ from typing import Any, Literal
 import numpy as np
 
 from stripescan.api import catalog
+from stripescan.api.calibrations import RIG, CalibrationStore
 from stripescan.api.errors import InvalidRequest, NotFound, Unavailable
 from stripescan.api.events import EventBus, Subscription
 from stripescan.api.messages import EndMessage, StateMessage
@@ -45,7 +46,7 @@ from stripescan.api.schemas import (
     SetPointPublic,
 )
 from stripescan.geometry.ply import read_ply_mesh, read_ply_points
-from stripescan.hardware import DeviceConfig, RigFactory, rig_factory
+from stripescan.hardware import DeviceConfig, RigFactory, rig_factory, with_calibration
 from stripescan.hardware.replay import has_frames
 from stripescan.parts import Part, PartError, list_parts
 from stripescan.scan import ScanConfig, find_ta_tb, read_frames_csv
@@ -84,11 +85,12 @@ class ScanManager:
         self.rigs = rigs if rigs is not None else rig_factory(
             settings.rig, DeviceConfig(**settings.device_options()))
         self.model = model
+        self.calibrations = CalibrationStore(settings.data_dir)
         self.publisher = RunPublisher(store=store, bus=bus, preview_fps=settings.preview_fps,
                                       viewer=viewer)
         self.queue = RunQueue(store=store, publisher=self.publisher, rig_factory=self.rigs,
                               realtime=settings.realtime, public=self.public, model=model,
-                              parts_dir=settings.parts_dir)
+                              parts_dir=settings.parts_dir, rigs_for=self.rigs_for)
         self._sweeping = threading.Lock()
         """Held while a set-point sweep runs: one at a time, the others are 503."""
 
@@ -230,6 +232,59 @@ class ScanManager:
                 mesh = None
         self.publisher.show_stored(row, points, asw, mesh)
 
+    # -- calibrations ---------------------------------------------------------------------
+
+    def resolve_calibration(self, name: str | None) -> str:
+        """The calibration a new run uses: an id, or ``"rig"`` for the rig's own.
+
+        Args:
+            name: None (the active one, else the rig's own), ``"rig"``, or an id.
+
+        Raises:
+            InvalidRequest: an unknown id, or a camera-only calibration (422).
+        """
+        if name is None:
+            return self.calibrations.active_id or RIG
+        if name == RIG:
+            return RIG
+        try:
+            calibration = self.calibrations.calibration(name)
+        except NotFound:
+            known = [*self.calibrations.ids()[:5], RIG]
+            raise InvalidRequest("calibration", f"unknown calibration {name!r} (known: "
+                                 f"{', '.join(known)})") from None
+        if calibration is None:
+            raise InvalidRequest("calibration", f"calibration {name} has no laser plane (a "
+                                 "camera-only manifest): scans cannot use it")
+        return name
+
+    def rigs_for(self, calibration: str | None) -> RigFactory:
+        """The rig factory of a run that uses ``calibration`` (None or "rig": the rig's
+        own; an id: rigs that triangulate with it, ``with_calibration``).
+
+        Raises:
+            NotFound: the calibration was deleted.
+        """
+        if calibration is None or calibration == RIG:
+            return self.rigs
+        measured = self.calibrations.calibration(calibration)
+        if measured is None:
+            raise NotFound(f"calibration {calibration} has no laser plane")
+        return with_calibration(self.rigs, measured,
+                                name=self.calibrations.ref(calibration))
+
+    def delete_calibration(self, cal_id: str) -> None:
+        """Delete a calibration (409: the active one, or one a queued or running run uses)."""
+        from stripescan.store import ACTIVE
+
+        with self.queue.lock:
+            in_use = []
+            for run_id in self.store.ids_in(ACTIVE):
+                row = self.store.get(run_id)
+                if row is not None and row.config.get("calibration") == cal_id:
+                    in_use.append(run_id)
+            self.calibrations.delete(cal_id, in_use=in_use)
+
     # -- acting ---------------------------------------------------------------------------
 
     def _part(self, name: str) -> Part:
@@ -260,7 +315,8 @@ class ScanManager:
         part = self._part(body.part)
         self._check_range(part, body.start_mm, body.stop_mm)
         config = ScanConfig(**{**body.model_dump(exclude={"faults"}),
-                               "band_px": tuple(body.band_px)})
+                               "band_px": tuple(body.band_px),
+                               "calibration": self.resolve_calibration(body.calibration)})
         return self._enqueue(config, body.faults.model_dump() if body.faults else None,
                              comparison_id)
 
@@ -306,17 +362,19 @@ class ScanManager:
 
         part = self._part(body.part)
         self._check_range(part, body.start_mm, body.stop_mm)
+        calibration = self.resolve_calibration(None)
         try:
             ta, tb = find_ta_tb(part, controller=body.controller, seed=body.seed,
                                 target_px=body.target_px, band_px=body.band_px,
-                                rig_factory=self.rigs, model=self.model)
+                                rig_factory=self.rigs_for(calibration), model=self.model)
         except RuntimeError as exc:
             raise InvalidRequest("part", str(exc)) from None
         except ValueError as exc:  # the models check band and set point first; a safety net
             raise InvalidRequest("band_px", str(exc)) from None
         base = ScanConfig(part=body.part, step_mm=body.step_mm, start_mm=body.start_mm,
                           stop_mm=body.stop_mm, asw_method=body.asw_method, seed=body.seed,
-                          band_px=tuple(body.band_px), target_px=body.target_px)  # type: ignore[arg-type]
+                          band_px=tuple(body.band_px), target_px=body.target_px,  # type: ignore[arg-type]
+                          calibration=calibration)
         comparison_id = new_run_id()
         scans = [self._enqueue(cfg, None, comparison_id)
                  for _, cfg in comparison_runs(base, ta, tb, (body.controller,))]
@@ -337,7 +395,8 @@ class ScanManager:
         if not self._sweeping.acquire(blocking=False):
             raise Unavailable(SWEEP_BUSY)
         try:
-            study = find_set_point(self.rigs(part, body.seed, None), stages, frames=body.frames,
+            rigs = self.rigs_for(self.resolve_calibration(None))
+            study = find_set_point(rigs(part, body.seed, None), stages, frames=body.frames,
                                    model=self.model)
         except ValueError as exc:
             raise InvalidRequest("part", f"{part.name}: {exc}") from None

@@ -94,6 +94,8 @@ class RunQueue:
         public: the API's view of a stored run (for the state and end messages).
         model: the BPNN of the scans, loaded once (None: the shipped weights).
         parts_dir: where the parts are (None: the shipped sample parts).
+        rigs_for: the rig factory of a run by its config's ``calibration`` (None: always
+            ``rig_factory``).
 
     ``lock`` is held around every status change and its message; a reader that takes
     it (then the publisher's) sees a run and its messages consistently.
@@ -101,7 +103,8 @@ class RunQueue:
 
     def __init__(self, *, store: Store, publisher: RunPublisher, rig_factory: RigFactory,
                  realtime: bool, public: Callable[[RunRow], ScanPublic],
-                 model: BpnnModel | None = None, parts_dir: Path | None = None) -> None:
+                 model: BpnnModel | None = None, parts_dir: Path | None = None,
+                 rigs_for: Callable[[str | None], RigFactory] | None = None) -> None:
         self.store = store
         self.publisher = publisher
         self.rig_factory = rig_factory
@@ -109,6 +112,7 @@ class RunQueue:
         self._public = public
         self._model = model
         self._parts_dir = parts_dir
+        self._rigs_for = rigs_for or (lambda _: self.rig_factory)
         self.lock = threading.RLock()
         self._queue: queue.Queue[str | None] = queue.Queue()
         self._active: _Active | None = None
@@ -285,9 +289,10 @@ class RunQueue:
                 label=config.label, model=self._model, on_frame=on_frame,
                 should_abort=active.abort.is_set)
         faults = Faults(**row.config["faults"]) if row.config.get("faults") else None
+        rigs = self._rigs_for(config.calibration)
         return run_scan(
             config, part=part, model=self._model,
-            rig_factory=lambda p, seed, _: self.rig_factory(p, seed, faults),
+            rig_factory=lambda p, seed, _: rigs(p, seed, faults),
             on_frame=on_frame, should_abort=active.abort.is_set,
             out_dir=self.store.run_dir(row.id), realtime=self.realtime,
             abort_reason=lambda: SHUTDOWN_ERROR if active.shutdown else None)

@@ -203,6 +203,11 @@ class ScanCreate(_RunRequest):
         description="fault injection into the simulated devices; refused (422) unless the "
         "workstation allows it (allow_fault_injection)",
     )
+    calibration: str | None = Field(
+        default=None, pattern=r"^([0-9a-f]{32}|rig)$",
+        description="the calibration to triangulate with: a calibration id, 'rig' (the "
+        "rig's own), or null (the active one, else the rig's own); unknown ids are 422",
+    )
 
 
 class ReprocessCreate(_Strict):

@@ -64,6 +64,10 @@ class CalibrationResult:
         stage_top: "reference view" or "first laser view" (None: camera only).
         manifest: the manifest's file name.
         created: ISO 8601 date and time (UTC) of the calibration.
+        corners_px: per manifest view, (columns x rows, 2) pixel (col, row) corners
+            of its board (None: not found); not in :meth:`to_dict`.
+        stripes_px: laser view index -> (N, 2) pixel (col, row) stripe centres on its
+            board; not in :meth:`to_dict`.
     """
 
     calibration: Calibration | None
@@ -80,6 +84,8 @@ class CalibrationResult:
     stage_top: str | None
     manifest: str
     created: str
+    corners_px: tuple[FloatArray | None, ...] = field(default=(), repr=False)
+    stripes_px: dict[int, FloatArray] = field(default_factory=dict, repr=False)
 
     @property
     def views_used(self) -> int:

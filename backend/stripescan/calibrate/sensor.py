@@ -50,9 +50,10 @@ def laser_image(m: Manifest, view: ViewSpec) -> npt.NDArray[np.uint8]:
 
 
 def laser_points_c(m: Manifest, view: ViewSpec, corners: FloatArray, K: FloatArray,
-                   dist: FloatArray, limits: CalibrationLimits) -> tuple[FloatArray, str]:
-    """(N, 3) camera-frame points of the view's laser line on its board, and the
-    stripe orientation."""
+                   dist: FloatArray, limits: CalibrationLimits
+                   ) -> tuple[FloatArray, str, FloatArray]:
+    """(N, 3) camera-frame points of the view's laser line on its board, the stripe
+    orientation and the (N, 2) pixel (col, row) centres they came from."""
     stripe = board_stripe(laser_image(m, view), corners, K, dist)
     if stripe.count < limits.min_line_points:
         raise CalibrationError(
@@ -62,7 +63,8 @@ def laser_points_c(m: Manifest, view: ViewSpec, corners: FloatArray, K: FloatArr
     rvec, tvec = board_pose(obj, corners, K, dist)
     n, d = board_plane_camera(rvec, tvec)
     rays = normalized_rays(stripe.cols, stripe.rows, K, dist)
-    return intersect_rays_plane(rays, n, d), stripe.orientation
+    centres_px = np.stack([stripe.cols, stripe.rows], axis=1)
+    return intersect_rays_plane(rays, n, d), stripe.orientation, centres_px
 
 
 
@@ -76,6 +78,7 @@ class SensorFit:
         sigma_mm: RMS distance of the inlier points from the plane, mm.
         points: (N, 3) inlier laser points, mm.
         counts: view index -> (laser points, stripe orientation).
+        stripes_px: view index -> (N, 2) pixel (col, row) stripe centres on its board.
         stage_up_c, stage_height_mm: the stage top ``n . X_c = h``, n toward the camera.
         stage_top: "reference view" or "first laser view".
         scan_dir_c: (3,) unit scan direction (``X_s = X_p - stage_mm * scan_dir``), or None.
@@ -85,6 +88,7 @@ class SensorFit:
     sigma_mm: float
     points: FloatArray
     counts: dict[int, tuple[int, str]]
+    stripes_px: dict[int, FloatArray]
     stage_up_c: FloatArray
     stage_height_mm: float
     stage_top: str
@@ -146,11 +150,11 @@ def laser_and_stage(m: Manifest, corners: list[FloatArray | None], K: FloatArray
             f"at least {limits.min_laser_views} at different board tilts")
     poses = _poses(m, corners, K, dist)
     _check_spread(laser, poses, limits)
-    chunks, counts = [], {}
+    chunks, counts, stripes = [], {}, {}
     for i in laser:
         corner = corners[i]
         assert corner is not None
-        pts, orientation = laser_points_c(m, m.views[i], corner, K, dist, limits)
+        pts, orientation, stripes[i] = laser_points_c(m, m.views[i], corner, K, dist, limits)
         chunks.append(pts)
         counts[i] = (int(pts.shape[0]), orientation)
     points = np.concatenate(chunks)
@@ -166,7 +170,7 @@ def laser_and_stage(m: Manifest, corners: list[FloatArray | None], K: FloatArray
     height = -d - m.pattern.board_thickness_mm
     return SensorFit(
         plane=(fit.normal, fit.d_mm), sigma_mm=fit.sigma_mm, points=points[fit.inliers],
-        counts=counts, stage_up_c=up, stage_height_mm=height,
+        counts=counts, stripes_px=stripes, stage_up_c=up, stage_height_mm=height,
         stage_top="reference view" if refs else "first laser view",
         scan_dir_c=_scan_direction(m, poses, limits),
     )

@@ -155,12 +155,14 @@ def run_calibration(
     laser = [i for i, v in enumerate(m.views) if v.laser is not None]
     plane = sigma = scan_dir = stage_top = calibration = None
     points = np.zeros((0, 3))
+    stripes: dict[int, FloatArray] = {}
     if laser:
         sensor = laser_and_stage(m, corners, fit.K, fit.dist, laser, limits)
         reports = [r if i not in sensor.counts else ViewReport(
             r.image, r.rms_px, r.used, r.reason, sensor.counts[i][0], sensor.counts[i][1])
             for i, r in enumerate(reports)]
         plane, sigma, points = sensor.plane, sensor.sigma_mm, sensor.points
+        stripes = sensor.stripes_px
         scan_dir, stage_top = sensor.scan_dir_c, sensor.stage_top
         try:
             calibration = measured_calibration(
@@ -175,4 +177,5 @@ def run_calibration(
         laser_plane_camera=plane, plane_sigma_mm=sigma, laser_points=points,
         scan_dir_camera=scan_dir, stage_top=stage_top, manifest=m.path.name,
         created=dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        corners_px=tuple(corners), stripes_px=stripes,
     )

@@ -200,11 +200,13 @@ class CalibratedRig:
     Args:
         rig: the rig.
         calibration: what the pipeline triangulates with.
+        name: how the run's report names it (``calibration_used``; None: "rig").
     """
 
-    def __init__(self, rig: Rig, calibration: Calibration) -> None:
+    def __init__(self, rig: Rig, calibration: Calibration, *, name: Any = None) -> None:
         self.rig = rig
         self.calibration = calibration
+        self.calibration_used = name
         height, width = rig.camera.resolution
         if (calibration.height, calibration.width) != (height, width):
             raise DeviceError(f"calibration for {calibration.width}x{calibration.height} px, "
@@ -231,13 +233,15 @@ class CalibratedRig:
             close()
 
 
-def with_calibration(factory: RigFactory, calibration: Calibration) -> RigFactory:
-    """Rigs of ``factory`` that triangulate with ``calibration`` (:class:`CalibratedRig`)."""
+def with_calibration(factory: RigFactory, calibration: Calibration, *,
+                     name: Any = None) -> RigFactory:
+    """Rigs of ``factory`` that triangulate with ``calibration`` (:class:`CalibratedRig`);
+    ``name`` is how their runs' reports name it (e.g. ``{"id", "rms_px", ...}``)."""
 
     def make(part: Part, seed: int, faults: Faults | None) -> Rig:
         rig = factory(part, seed, faults)
         try:
-            return CalibratedRig(rig, calibration)
+            return CalibratedRig(rig, calibration, name=name)
         except BaseException:
             close = getattr(rig, "close", None)
             if callable(close):

@@ -321,6 +321,8 @@ def _metrics(run: _Run, points: Any, surface: Surface | None) -> dict[str, Any]:
     metrics["corrupt_frames"] = run.corrupt
     if run.recorder is not None and run.recorder.frames_kept is not None:
         metrics["frames_kept"] = run.recorder.frames_kept
+    used = getattr(run.rig, "calibration_used", None)  # a rig given another calibration
+    metrics["calibration"] = used if used is not None else "rig"
     replay_log = getattr(run.rig, "replay_log", None)  # a rig that plays recorded frames
     if replay_log is not None:
         metrics["replay"] = dict(replay_log)

@@ -225,6 +225,7 @@ def report(result: ScanResult) -> dict[str, Any]:
         "truth_rmse_mm": m.get("truth_rmse_mm"),
         "points": m.get("points"),
         "surface": m.get("surface"),
+        "calibration": m.get("calibration", "rig"),
         "frames_kept": bool(c.keep_frames),
         "frames_kept_count": int(m.get("frames_kept") or 0),
         "config": {k: getattr(c, k) for k in c.__dataclass_fields__},

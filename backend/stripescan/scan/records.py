@@ -45,6 +45,10 @@ class ScanConfig:
         keep_frames: keep every raw frame (``frames/NNNNNN.png`` and
             ``frames/index.csv`` in the run folder) so the run can be replayed and
             reprocessed (:mod:`stripescan.scan.reprocess`).
+        calibration: the calibration the run triangulates with, as the workstation
+            names it: a calibration id, "rig" (the rig's own), or None (the rig's own
+            when run outside the workstation; the workstation resolves None to its
+            active calibration when it queues the run).
     """
 
     part: str
@@ -65,6 +69,7 @@ class ScanConfig:
     max_frames: int = 20000
     centres: CenterMethod = "gravity"
     keep_frames: bool = False
+    calibration: str | None = None
 
 
 def scan_config_from_dict(data: Mapping[str, Any]) -> ScanConfig:
