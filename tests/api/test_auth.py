@@ -31,6 +31,11 @@ def test_mutating_routes_need_the_token(guarded: TestClient) -> None:
         ("DELETE", f"/api/scans/{sid}", {}),
         ("POST", "/api/compare", {"json": {"part": "sphere"}}),
         ("POST", "/api/asw", {"files": {"file": ("a.png", b"x", "image/png")}}),
+        ("POST", "/api/calibrations", {"json": {"simulated": {}}}),
+        ("POST", "/api/calibrations", {"files": {"manifest": ("m.json", b"{}", "text/plain")}}),
+        ("POST", f"/api/calibrations/{sid}/activate", {}),
+        ("POST", "/api/calibrations/rig/activate", {}),
+        ("DELETE", f"/api/calibrations/{sid}", {}),
     ):
         for headers in ({}, {"Authorization": "Bearer wrong"}, {"X-Stripescan-Token": "wrong"},
                         {"Authorization": f"Basic {TOKEN}"}):
@@ -39,6 +44,7 @@ def test_mutating_routes_need_the_token(guarded: TestClient) -> None:
             assert r.json() == {"detail": DETAIL}
             assert r.headers["www-authenticate"] == "Bearer"
     assert guarded.get("/api/scans").json()["count"] == 0
+    assert guarded.get("/api/calibrations").json()["count"] == 0
 
 
 @pytest.mark.parametrize(
@@ -57,7 +63,8 @@ def test_the_token_opens_them(guarded: TestClient, headers: dict[str, str],
 
 
 def test_reading_needs_no_token(guarded: TestClient) -> None:
-    for url in ("/api/health", "/api/parts", "/api/scans", "/api/parts/sphere/thumbnail.png"):
+    for url in ("/api/health", "/api/parts", "/api/scans", "/api/parts/sphere/thumbnail.png",
+                "/api/calibrations"):
         assert guarded.get(url).status_code == 200, url
 
 
