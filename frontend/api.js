@@ -66,7 +66,9 @@ async function request(method, path, body) {
   const init = { method, headers: {} };
   const token = getToken();
   if (token) init.headers["X-Stripescan-Token"] = token;
-  if (body !== undefined) {
+  if (body instanceof FormData) {
+    init.body = body; // multipart: the browser sets the Content-Type with its boundary
+  } else if (body !== undefined) {
     init.headers["Content-Type"] = "application/json";
     init.body = JSON.stringify(body);
   }
@@ -99,6 +101,7 @@ export const api = {
   get: (path) => request("GET", path),
   post: (path, body) => request("POST", path, body ?? {}),
   del: (path) => request("DELETE", path),
+  upload: (path, form) => request("POST", path, form),
 };
 
 let cfg = null;

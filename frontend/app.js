@@ -2,6 +2,7 @@
 // history and compare views to the workstation's API (docs/api.md).
 
 import { ACTIVE, api, config, el, fmt, hideMessage, hooks, loadConfig, setToken, showError, showMessage, viewerWsUrl } from "./api.js";
+import { CalibrationView } from "./calibration.js";
 import { CompareView } from "./compare.js";
 import { HistoryView } from "./history.js";
 import { LiveView, runName } from "./live.js";
@@ -53,11 +54,12 @@ function switchTab(name) {
   for (const b of document.querySelectorAll(".tabs [data-tab]")) {
     b.setAttribute("aria-selected", String(b.dataset.tab === name));
   }
-  for (const v of ["scan", "history", "compare"]) {
+  for (const v of ["scan", "history", "compare", "calibration"]) {
     document.getElementById(`view-${v}`).hidden = v !== name;
   }
   if (name === "history") history_.refresh();
   if (name === "compare") compare.refresh();
+  if (name === "calibration") calibration.refresh();
 }
 
 for (const b of document.querySelectorAll(".tabs [data-tab]")) {
@@ -102,6 +104,8 @@ const history_ = new HistoryView({
 });
 
 let compare = null;
+
+const calibration = new CalibrationView({ line: document.getElementById("calibration-line") });
 
 // The 3D view's own layouts (overlay / side by side of chosen runs) need the workstation's
 // POST /api/viewer/show; the UI offers them only where the OpenAPI schema lists it.
@@ -364,9 +368,10 @@ async function main() {
     if (state.tab === "history" || history_.hasActive) history_.refresh();
   }, HISTORY_MS);
   history_.refresh();
+  calibration.refresh();
 }
 
 main();
 
 // Exposed for people debugging at the console and for the browser tests.
-window.stripescan = { live, setup, history: history_, get compare() { return compare; }, parts, state, ACTIVE };
+window.stripescan = { live, setup, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration };

@@ -4,7 +4,8 @@ Allow header of a 405), and what the schema forbids is refused.
 
 The app as deployed (3D viewer on), called in-process (ASGI, its lifespan run once),
 fault injection allowed, scans cut to 3 frames, Ta and Tb found on 2 profiles, set-point sweeps
-to one profile and three widths (each swept once), so what the fuzzer starts stays short. Deterministic (derandomized), 50
+to one profile and three widths (each swept once), simulated calibrations rendered and
+calibrated once, so what the fuzzer starts stays short. Deterministic (derandomized), 50
 examples an operation (``SCHEMA_EXAMPLES``); docs/reliability.md gives the longer run.
 
 One check is left out: ``positive_data_acceptance`` (schema-valid input must be
@@ -16,6 +17,7 @@ an image.
 from __future__ import annotations
 
 import os
+import shutil
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
@@ -29,7 +31,8 @@ from schemathesis.checks import positive_data_acceptance
 from schemathesis.python import asgi
 from tests.api.conftest import make_settings
 
-from stripescan.api import create_app, manager, queue
+from stripescan.api import calibrating, create_app, manager, queue
+from stripescan.hardware.target import render_calibration_set as render
 from stripescan.settings import Settings
 
 EXAMPLES = int(os.environ.get("SCHEMA_EXAMPLES", "50"))
@@ -63,10 +66,30 @@ def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[FastAPI]:
     def short_settle(part_name: str, **kwargs: Any) -> Any:
         return find_ta_tb(part_name, **kwargs, profiles=2)
 
+    rendered = tmp_path_factory.mktemp("targets")
+    run_calibration = calibrating.run_calibration
+    calibrated: dict[bytes, Any] = {}
+
+    def cached_targets(out_dir: Path, **kwargs: Any) -> Path:
+        """The simulator's default targets, rendered once and copied (seconds each)."""
+        if not (rendered / "manifest.json").exists():
+            render(rendered)
+        shutil.copytree(rendered, out_dir, dirs_exist_ok=True)
+        return out_dir / "manifest.json"
+
+    def cached_calibration(manifest: Path) -> Any:
+        """One calibration per distinct manifest (the fuzzer repeats itself)."""
+        key = Path(manifest).read_bytes()
+        if key not in calibrated:
+            calibrated[key] = run_calibration(manifest)
+        return calibrated[key]
+
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(queue, "run_scan", short_scan)
         patch.setattr(manager, "find_ta_tb", short_settle)
         patch.setattr(manager, "find_set_point", short_sweep)
+        patch.setattr(calibrating, "render_simulated_set", cached_targets)
+        patch.setattr(calibrating, "run_calibration", cached_calibration)
         settings_ = make_settings(tmp_path_factory.mktemp("schema"), allow_fault_injection=True,
                                   viewer=True)
         app = create_app(settings_)

@@ -1,0 +1,100 @@
+"""The Calibration page in Debian's chromium against the real workstation (``serve --fast``):
+calibrate the simulated rig, read its per-view errors and plane sigma, activate it, and
+start a scan whose report names it (acceptance 6 of issue 12).
+
+Polled predicates are arrow functions (the UI's Content-Security-Policy forbids eval).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+from tests.browser.conftest import Browser, Workstation
+
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(400)]
+
+PART = "sphere"
+SCAN_MM = (30.0, 32.0)
+CALIBRATION_TIMEOUT_MS = 300_000
+"""A simulated capture renders 30 images and calibrates: seconds, minutes on a loaded box."""
+
+
+def _open(browser: Browser, workstation: Workstation) -> Any:
+    page = browser.page
+    if not page.url.startswith(workstation.base_url):
+        page.goto(f"{workstation.base_url}/")
+    page.wait_for_selector(f'#part-list [data-part="{PART}"]')
+    return page
+
+
+def test_calibrate_the_simulated_rig(workstation: Workstation, browser: Browser,
+                                     artifacts: Path) -> None:
+    page = _open(browser, workstation)
+    assert page.locator("#calibration-line").inner_text() == "Calibration: the rig's own"
+    page.click("#tab-calibration")
+    assert page.locator("#cal-empty").is_visible()
+    page.fill("#cal-seed", "1")
+    page.click("#cal-sim")
+    page.wait_for_function("() => !document.getElementById('cal-detail').hidden",
+                           timeout=CALIBRATION_TIMEOUT_MS)
+    (cal,) = workstation.get("/api/calibrations")["data"]
+    detail = workstation.get(f"/api/calibrations/{cal['id']}")
+    # the per-view errors: one row per view, the numbers the API gives
+    rows = page.locator("#cal-views tbody tr")
+    assert rows.count() == detail["views"] == 18
+    first = rows.nth(0).locator("td")
+    assert first.nth(2).inner_text() == f"{detail['per_view'][0]['rms_px']:.3f}"
+    assert first.nth(3).inner_text() == "used"
+    assert rows.nth(17).locator("td").nth(5).inner_text() == str(
+        detail["per_view"][17]["stripe_points"])
+    # the plane sigma and the residual histogram
+    sigma = page.locator("#cal-sigma").inner_text()
+    assert sigma == (f"σ {detail['plane_sigma_mm']:.4f} mm over "
+                     f"{len(detail['residuals_mm'])} points")
+    assert page.locator("#cal-residuals rect").count() > 5
+    assert page.locator("#cal-points circle").count() == len(detail["laser_points_mm"])
+    # every view's image (corners drawn) loads
+    page.locator("#cal-gallery img").last.scroll_into_view_if_needed()
+    page.wait_for_function(
+        "() => [...document.querySelectorAll('#cal-gallery img')].every(i => i.complete && "
+        "i.naturalWidth === 1280)", timeout=60_000)
+    page.screenshot(path=str(artifacts / "calibration.png"), full_page=True)
+    # not active yet: the scan form still says the rig's own
+    assert page.locator("#calibration-line").inner_text() == "Calibration: the rig's own"
+
+
+def test_activate_it_and_scan_with_it(workstation: Workstation, browser: Browser) -> None:
+    page = _open(browser, workstation)
+    (cal,) = workstation.get("/api/calibrations")["data"]
+    page.click("#tab-calibration")
+    page.click(f'#cal-table tr[data-id="{cal["id"]}"] button:has-text("Activate")')
+    line = (f"Calibration: {cal['id'][:6]}… ({cal['rms_px']:.3f} px, plane "
+            f"{cal['plane_sigma_mm']:.3f} mm)")
+    page.wait_for_function(
+        "(text) => document.getElementById('calibration-line').textContent === text", arg=line)
+    assert page.locator(f'#cal-table tr[data-id="{cal["id"]}"] .badge').inner_text() == "active"
+    assert workstation.get("/api/calibrations")["active"]["id"] == cal["id"]
+
+    page.click("#tab-scan")
+    page.click(f'[data-part="{PART}"]')
+    if not page.locator("details.advanced").evaluate("d => d.open"):
+        page.click("details.advanced summary")
+    page.fill("#start-mm", f"{SCAN_MM[0]:g}")
+    page.fill("#stop-mm", f"{SCAN_MM[1]:g}")
+    page.click("#start")
+    page.wait_for_function("() => window.stripescan.live.scanId !== null")
+    scan_id = page.evaluate("window.stripescan.live.scanId")
+    page.wait_for_function(
+        "() => document.getElementById('run-status').dataset.status === 'finished'",
+        timeout=120_000)
+    report = workstation.get(f"/api/scans/{scan_id}/files/report.json")
+    assert report["calibration"] == {"id": cal["id"], "rms_px": cal["rms_px"],
+                                     "plane_sigma_mm": cal["plane_sigma_mm"]}
+    assert workstation.get(f"/api/scans/{scan_id}")["config"]["calibration"] == cal["id"]
+
+
+def test_no_script_errors(browser: Browser) -> None:
+    unexpected = [e for e in browser.errors if "Failed to load resource" not in e]
+    assert unexpected == []
