@@ -213,3 +213,27 @@ def test_the_replay_rig_kind_scans_a_recording_again(
     recorded_ms = np.array([row.exposure_ms for row in read_index(run)])
     for r in replayed.records:  # each frame carries a recorded exposure, not the one asked
         assert np.min(np.abs(recorded_ms - r.exposure_ms)) < 1e-6
+
+
+def test_a_reprocessed_run_names_the_calibration_its_recording_used(tmp_path: Path) -> None:
+    """A run recorded with a measured calibration (here: the truth with the camera 0.3 mm
+    along x, named as the workstation names it) reprocesses with that calibration: the
+    same cloud, and its report names it, not "rig"."""
+    from dataclasses import replace
+
+    from stripescan.hardware import SimulatedRig, simulated_rig, with_calibration
+    from stripescan.parts import load_part
+
+    truth = SimulatedRig(load_part("step_block")).calibration
+    t = truth.t_sensor_camera
+    moved = replace(truth, t_sensor_camera=(t[0] + 0.3, t[1], t[2]))
+    name = {"id": "f" * 32, "rms_px": 0.05, "plane_sigma_mm": 0.02}
+    source = tmp_path / "measured"
+    run = run_scan(CONFIG, out_dir=source,
+                   rig_factory=with_calibration(simulated_rig, moved, name=name))
+    assert _report(source)["calibration"] == name
+    out = tmp_path / "again"
+    reprocess_run(source, out_dir=out)
+    assert _report(out)["calibration"] == name
+    xyz, _ = _cloud(out / "cloud.ply")
+    assert np.array_equal(xyz, run.points)

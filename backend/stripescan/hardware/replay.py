@@ -292,6 +292,9 @@ class ReplayRig:
         if not self.frames:
             raise ReplayError(f"{self.dir}: the run kept no frames (its frame index is empty)")
         self._calibration = calibration if calibration is not None else run_calibration(self.dir)
+        # what the recording triangulated with, when it was not its rig's own (a report
+        # names it); a calibration given here is the caller's to name
+        self.calibration_used = recorded_calibration(self.dir) if calibration is None else None
         rig = _rig_json(self.dir)
         self._stage_mm = np.array([f.stage_mm for f in self.frames])
         self._exposure_ms = np.array([f.exposure_ms for f in self.frames])
@@ -432,3 +435,13 @@ def recorded_part(run_dir: Path) -> str | None:
     except (OSError, ValueError, KeyError, TypeError):
         return None
     return part if isinstance(part, str) else None
+
+
+def recorded_calibration(run_dir: Path) -> Any:
+    """How a run folder's report.json names the calibration it used (None: the rig's
+    own, or unknown)."""
+    try:
+        used = json.loads((run_dir / "report.json").read_text()).get("calibration")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return None if used in (None, "rig") else used
