@@ -21,6 +21,8 @@ from stripescan.scan.compare import compare_part
 from stripescan.scan.setpoint import find_set_point
 
 PARTS = ["aluminum_stamped", "mickey_mouse", "brown_convex", "pink_concave"]
+CALIBRATION_SECTION = "## Calibration error"
+"""The section examples/calibration_error.py writes: kept when this script rewrites the file."""
 
 
 def pct(v: float | None) -> str:
@@ -263,7 +265,8 @@ band, Fig. 13b), `results_<part>_r_eff.png` (Fig. 16), `results_<part>_r_in.png`
 holes in red, Fig. 14/15).
 """
     path = out / "results.md"
-    path.write_text(text)
+    kept = path.read_text().partition(CALIBRATION_SECTION) if path.exists() else ("", "", "")
+    path.write_text(text + (f"\n{kept[1]}{kept[2]}" if kept[1] else ""))
     return path
 
 
