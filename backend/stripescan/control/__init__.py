@@ -1,9 +1,7 @@
 """Exposure control (paper sec. 5): pure controller steps over frozen state."""
 
 from stripescan.control.controllers import (
-    CONTROLLERS,
     DEFAULT_BAND_PX,
-    DEFAULT_CONTROLLER,
     DEFAULT_TARGET_PX,
     Action,
     ControlConfig,
@@ -17,8 +15,9 @@ from stripescan.control.controllers import (
     clamp_exposure,
     classify,
     in_band,
-    make_controller,
+    start_state,
 )
+from stripescan.control.intensity import IntensityController, peak_statistics
 from stripescan.control.plants import (
     AffinePlant,
     DriftingPlant,
@@ -29,8 +28,15 @@ from stripescan.control.plants import (
     measure,
     simulate,
 )
+from stripescan.control.registry import (
+    ASW_CONTROLLERS,
+    CONTROLLERS,
+    DEFAULT_CONTROLLER,
+    make_controller,
+)
 
 __all__ = [
+    "ASW_CONTROLLERS",
     "CONTROLLERS",
     "DEFAULT_BAND_PX",
     "DEFAULT_CONTROLLER",
@@ -43,6 +49,7 @@ __all__ = [
     "ControllerName",
     "DriftingPlant",
     "FrameKind",
+    "IntensityController",
     "LinearIteration",
     "Measurement",
     "NoisyPlant",
@@ -55,5 +62,7 @@ __all__ = [
     "in_band",
     "make_controller",
     "measure",
+    "peak_statistics",
     "simulate",
+    "start_state",
 ]

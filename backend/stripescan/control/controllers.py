@@ -1,5 +1,8 @@
 """Exposure controllers: the paper's linear iteration (eq. 13) and a secant controller.
 
+(The intensity auto-exposure baseline is in :mod:`stripescan.control.intensity`, the
+registry of all of them in :mod:`stripescan.control.registry`.)
+
 A controller is a pure step ``step(state, measurement) -> (state, next_exposure_ms)``
 over frozen dataclasses: the scan loop keeps the state, captures the next frame at
 ``next_exposure_ms`` and measures its average stripe width (ASW).
@@ -29,11 +32,13 @@ these holds as frames on which the iteration did not converge.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Literal, Protocol
 
-ControllerName = Literal["linear", "secant"]
+import numpy as np
+import numpy.typing as npt
+
+ControllerName = Literal["linear", "secant", "intensity"]
 Action = Literal["start", "hold", "correct", "iterate", "secant", "recover_up", "recover_down",
                  "cap_hold"]
 FrameKind = Literal["in_band", "out_of_band", "dark", "bright"]
@@ -77,6 +82,21 @@ class ControlConfig:
             before two frames have measured it, px. A stripe that has just become
             visible is a few pixels wide, not zero (the measured curves of
             docs/physics.md cross T = 0 at 3 to 4 px), so 3 px is a safe prior.
+        target_dn: intensity only: the gray level the high percentile of the
+            column peaks is held at, DN.
+        peak_percentile: intensity only: which percentile of the lit columns'
+            peaks is held at ``target_dn`` (90: a camera's "high percentile").
+        spot_threshold_dn: intensity only: a column is a spot when its peak
+            reaches this, DN (theta_g of the centre extraction: 70).
+        min_spot_fraction: intensity only: below this share of the columns
+            being spots the exposure steps up by ``recover_up_factor``.
+        intensity_gain: intensity only: the damping, the exponent of the step
+            ``(target_dn / p) ** intensity_gain`` (1: one full multiplicative step).
+        tolerance_dn: intensity only: no correction while the percentile is
+            within this of ``target_dn``, DN.
+        saturated_step: intensity only: the exposure factor when the percentile
+            is clipped at ``saturation_dn`` (how far over is unknown).
+        saturation_dn: intensity only: the sensor's clipping level, DN.
     """
 
     target_px: float = DEFAULT_TARGET_PX
@@ -95,6 +115,14 @@ class ControlConfig:
     min_elasticity: float = 0.05
     offset_max_frac: float = 0.7
     prior_offset_px: float = 3.0
+    target_dn: float = 220.0
+    peak_percentile: float = 90.0
+    spot_threshold_dn: float = 70.0
+    min_spot_fraction: float = 0.2
+    intensity_gain: float = 0.8
+    tolerance_dn: float = 10.0
+    saturated_step: float = 0.5
+    saturation_dn: float = 255.0
 
     def __post_init__(self) -> None:
         lo, hi = self.band_px
@@ -118,6 +146,18 @@ class ControlConfig:
             raise ValueError(f"prior_offset_px must be in [0, band_px[0]), got {self.prior_offset_px}")
         if not 0 < self.offset_max_frac < 1:
             raise ValueError(f"offset_max_frac must be in (0, 1), got {self.offset_max_frac}")
+        self._check_intensity()
+
+    def _check_intensity(self) -> None:
+        if not 0 < self.spot_threshold_dn < self.target_dn < self.saturation_dn:
+            raise ValueError(f"need 0 < spot_threshold_dn < target_dn < saturation_dn, got "
+                             f"{self.spot_threshold_dn}, {self.target_dn}, {self.saturation_dn}")
+        if not 0 < self.peak_percentile <= 100 or not 0 <= self.min_spot_fraction <= 1:
+            raise ValueError("peak_percentile must be in (0, 100] and min_spot_fraction in [0, 1]")
+        if not 0 < self.intensity_gain <= 1 or not 0 < self.saturated_step < 1:
+            raise ValueError("intensity_gain must be in (0, 1] and saturated_step in (0, 1)")
+        if self.tolerance_dn < 0:
+            raise ValueError(f"tolerance_dn must not be negative, got {self.tolerance_dn}")
 
 
 @dataclass(frozen=True)
@@ -132,12 +172,16 @@ class Measurement:
         wide_asw_px: the ASW by GF on a window that holds the whole stripe
             (:func:`stripescan.stripe.measure_wide_asw`), px; measured only for
             "bright" frames, whose ``asw_px`` tops out near 31 px; else None.
+        column_peaks_dn: (W,) uint8 the brightest gray of every image column, DN;
+            what the intensity controller reads (None: not measured).
     """
 
     asw_px: float | None
     exposure_ms: float
     saturated_fraction: float = 0.0
     wide_asw_px: float | None = None
+    column_peaks_dn: npt.NDArray[np.uint8] | None = field(default=None, compare=False,
+                                                           repr=False)
 
 
 @dataclass(frozen=True)
@@ -172,6 +216,12 @@ class Controller(Protocol):
     def uses_wide_asw(self) -> bool:
         """Whether :meth:`step` reads ``Measurement.wide_asw_px`` (the scan loop
         measures it only then: a GF of a few ms on each bright frame)."""
+        ...
+
+    @property
+    def selects_by_band(self) -> bool:
+        """Whether only frames with their ASW in the band give points (the ASW
+        controllers, paper sec. 6.5); False: every frame with centres does."""
         ...
 
     def initial_state(self, exposure_ms: float) -> ControlState:
@@ -230,7 +280,12 @@ def _recover(kind: FrameKind, measurement: Measurement, config: ControlConfig) -
     return t * ratio, "recover_down"
 
 
-def _initial(exposure_ms: float, config: ControlConfig) -> ControlState:
+def start_state(exposure_ms: float, config: ControlConfig) -> ControlState:
+    """The state before a first frame taken at ``exposure_ms`` (clamped to the limits).
+
+    Raises:
+        ValueError: the exposure is not positive and finite.
+    """
     if not (math.isfinite(exposure_ms) and exposure_ms > 0):
         raise ValueError(f"exposure_ms must be positive and finite, got {exposure_ms}")
     return ControlState(exposure_ms=clamp_exposure(exposure_ms, config))
@@ -254,8 +309,12 @@ class LinearIteration:
     def uses_wide_asw(self) -> bool:
         return False
 
+    @property
+    def selects_by_band(self) -> bool:
+        return True
+
     def initial_state(self, exposure_ms: float) -> ControlState:
-        return _initial(exposure_ms, self.config)
+        return start_state(exposure_ms, self.config)
 
     def step(self, state: ControlState, measurement: Measurement) -> tuple[ControlState, float]:
         cfg = self.config
@@ -315,8 +374,12 @@ class SecantController:
     def uses_wide_asw(self) -> bool:
         return True
 
+    @property
+    def selects_by_band(self) -> bool:
+        return True
+
     def initial_state(self, exposure_ms: float) -> ControlState:
-        return replace(_initial(exposure_ms, self.config), offset_px=self.config.prior_offset_px)
+        return replace(start_state(exposure_ms, self.config), offset_px=self.config.prior_offset_px)
 
     def step(self, state: ControlState, measurement: Measurement) -> tuple[ControlState, float]:
         cfg = self.config
@@ -382,29 +445,3 @@ class SecantController:
             return state.offset_px
         a = asw_px - slope * exposure_ms
         return max(min(a, cfg.offset_max_frac * cfg.target_px), -cfg.target_px)
-
-
-# -- registry ---------------------------------------------------------------------------
-
-CONTROLLERS: dict[str, Callable[[ControlConfig], Controller]] = {
-    "linear": LinearIteration,
-    "secant": SecantController,
-}
-"""Controllers by name; "linear" (the paper's eq. 13) is the default."""
-
-DEFAULT_CONTROLLER: ControllerName = "linear"
-
-
-def make_controller(name: str = DEFAULT_CONTROLLER, config: ControlConfig | None = None) -> Controller:
-    """A controller by its registry name (a ``ControllerName``), with ``config``.
-
-    Raises:
-        ValueError: the name is not in ``CONTROLLERS``.
-    """
-    try:
-        factory = CONTROLLERS[name]
-    except KeyError:
-        raise ValueError(
-            f"unknown controller {name!r}; choose one of {', '.join(sorted(CONTROLLERS))}"
-        ) from None
-    return factory(config if config is not None else ControlConfig())

@@ -4,6 +4,11 @@ Per frame (paper sec. 5 and 6.5): capture at the exposure the pipeline asks for,
 run :func:`stripescan.scan.pipeline.process_frame` on it (ASW, control step,
 validity, centres, points, the frame's record), record, publish, move the stage.
 Fixed runs use every frame that has centres, as a traditional scan.
+Multi-exposure runs capture N frames per profile at the exposures of
+:func:`stripescan.scan.multiexposure.multi_exposures_ms` (all at the profile's stage
+position in step mode, at consecutive positions in continuous motion), run each
+through the pipeline, keep each column's best-exposed centre
+(:func:`stripescan.scan.multiexposure.merge_profile`), then record all N frames.
 
 A run ends in a recorded state before any long post-processing: when
 acquisition stops, frames.csv, cloud.ply and a report.json with the run's status
@@ -16,7 +21,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import islice
 from pathlib import Path
 from typing import Any
@@ -29,8 +34,9 @@ from stripescan.geometry.surface import Surface
 from stripescan.hardware.devices import DeviceError, Frame, Rig
 from stripescan.hardware.factory import RigFactory, simulated_rig
 from stripescan.parts import Part, load_part
-from stripescan.scan.metrics import run_metrics
+from stripescan.scan.metrics import run_metrics, scan_time_s
 from stripescan.scan.motion import Motion, motion_plan, next_position
+from stripescan.scan.multiexposure import merge_profile, multi_exposures_ms
 from stripescan.scan.outputs import Recorder, report, write_json_atomic, write_outputs
 from stripescan.scan.pipeline import (
     FrameOutcome,
@@ -72,6 +78,12 @@ class _Run:
     smooth_rmse: list[float] = field(default_factory=list)
     corrupt: int = 0
     loop_s: float = 0.0
+    exposures_ms: tuple[float, ...] = ()
+
+    @property
+    def frames_per_profile(self) -> int:
+        """N of a multi-exposure run, else 1."""
+        return len(self.exposures_ms) or 1
 
 
 def run_scan(config: ScanConfig, *, rig: Rig | None = None,
@@ -136,7 +148,7 @@ def _failed_at_start(config: ScanConfig, part: Part, error: str,
     scan_range = (config.start_mm if config.start_mm is not None else lo,
                   config.stop_mm if config.stop_mm is not None else hi)
     metrics = run_metrics([], np.zeros((0, 3)), part, columns=0, surface=None,
-                          scan_range_mm=scan_range, band_px=config.band_px)
+                          scan_range_mm=scan_range, band_px=config.band_px, scan_time=0.0)
     result = ScanResult(config=config, status="failed", error=error, records=[],
                         points=np.zeros((0, 3)), point_props=PointCloud().properties(),
                         metrics={**metrics, "corrupt_frames": 0, "surface": None})
@@ -155,17 +167,22 @@ def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None,
     controller = make_controller(config.controller, cc)
     pipeline = PipelineConfig(mode=config.mode, control=cc, asw_method=config.asw_method,
                               interval=config.interval, centres=config.centres, model=model)
+    exposures = (multi_exposures_ms(config.exposure_ms, config.exposures, config.exposure_ratio,
+                                    cc.exposure_limits_ms)
+                 if config.mode == "multi_exposure" else ())
     recorder = (Recorder(out_dir, rig=rig, keep_frames=config.keep_frames)
                 if out_dir is not None else None)
     return _Run(config=config, part=part, rig=rig, controller=controller, pipeline=pipeline,
                 state=initial_state(controller, config.exposure_ms), motion=motion,
-                recorder=recorder)
+                recorder=recorder, exposures_ms=exposures)
 
 
 def _acquire(run: _Run, on_frame: FrameCallback | None, should_abort: Callable[[], bool],
              realtime: bool) -> tuple[str, str | None]:
     """The frame loop; returns the run's (status, error) when acquisition stops."""
     t0_wall = time.monotonic()
+    if run.exposures_ms:
+        return _acquire_profiles(run, on_frame, should_abort, t0_wall, realtime)
     position, holds = run.motion.start_mm, 0
     try:
         for _ in range(run.config.max_frames):
@@ -184,12 +201,59 @@ def _acquire(run: _Run, on_frame: FrameCallback | None, should_abort: Callable[[
     return "finished", None
 
 
+def _acquire_profiles(run: _Run, on_frame: FrameCallback | None,
+                      should_abort: Callable[[], bool], t0_wall: float, realtime: bool,
+                      ) -> tuple[str, str | None]:
+    """The frame loop of a multi-exposure run: N captures per profile (module doc)."""
+    m, n = run.motion, run.frames_per_profile
+    pace = t0_wall if realtime else None
+    dy = m.speed_mm_s / m.frame_rate_hz if m.speed_mm_s else 0.0
+    position = m.start_mm
+    try:
+        for _ in range(run.config.max_frames // n):
+            if position > m.stop_mm + 1e-9:
+                break
+            if should_abort():
+                return "aborted", None
+            frames = [run.rig.capture(t, position + k * dy)
+                      for k, t in enumerate(run.exposures_ms)]
+            _step_profile(run, frames, position, on_frame, pace)
+            position = position + n * dy if m.speed_mm_s else position + m.step_mm
+    except DeviceError as exc:
+        return "failed", str(exc)
+    finally:
+        run.loop_s = time.monotonic() - t0_wall
+    return "finished", None
+
+
+def _step_profile(run: _Run, frames: list[Frame], position_mm: float,
+                  on_frame: FrameCallback | None, t0_wall: float | None) -> None:
+    """One profile's N frames through the pipeline, merged, recorded and published."""
+    outcomes = []
+    for frame, exposure_ms in zip(frames, run.exposures_ms, strict=False):
+        run.state = replace(run.state, exposure_ms=exposure_ms)
+        outcome, run.state = process_frame(frame, run.state, controller=run.controller,
+                                           calibration=run.rig.calibration, config=run.pipeline)
+        outcomes.append(outcome)
+    merged = merge_profile(outcomes, target_px=run.config.target_px,
+                           exposures_ms=run.exposures_ms)
+    for outcome, frame in zip(merged, frames, strict=True):
+        _publish(run, outcome, frame, position_mm, on_frame, t0_wall)
+
+
 def _step(run: _Run, frame: Frame, position_mm: float, on_frame: FrameCallback | None,
           t0_wall: float | None) -> FrameOutcome:
     """One captured frame through the pipeline, recorded and published (its progress at
     ``position_mm``); paced at the camera's rate from ``t0_wall`` (None: not paced)."""
     outcome, run.state = process_frame(frame, run.state, controller=run.controller,
                                        calibration=run.rig.calibration, config=run.pipeline)
+    _publish(run, outcome, frame, position_mm, on_frame, t0_wall)
+    return outcome
+
+
+def _publish(run: _Run, outcome: FrameOutcome, frame: Frame, position_mm: float,
+             on_frame: FrameCallback | None, t0_wall: float | None) -> None:
+    """Pace, record and publish one processed frame (see :func:`_step`)."""
     if t0_wall is not None:
         lag = outcome.record.time_s - (time.monotonic() - t0_wall)
         if lag > 0:
@@ -201,7 +265,6 @@ def _step(run: _Run, frame: Frame, position_mm: float, on_frame: FrameCallback |
                             center_rows=outcome.center_rows, new_points=outcome.points,
                             progress=run.motion.progress(position_mm),
                             total_points=run.cloud.count))
-    return outcome
 
 
 def replay_scan(config: ScanConfig, frames: Iterable[Frame], *, rig: Rig, part: Part | None = None,
@@ -228,12 +291,19 @@ def replay_scan(config: ScanConfig, frames: Iterable[Frame], *, rig: Rig, part: 
     abort = should_abort or (lambda: False)
     status, error = "finished", None
     t0_wall = time.monotonic()
+    profile: list[Frame] = []  # a multi-exposure run's frames come N to a profile
     try:
         for frame in islice(frames, config.max_frames):
             if abort():
                 status = "aborted"
                 break
-            _step(run, frame, frame.stage_mm, on_frame, None)
+            if not run.exposures_ms:
+                _step(run, frame, frame.stage_mm, on_frame, None)
+                continue
+            profile.append(frame)
+            if len(profile) == run.frames_per_profile:
+                _step_profile(run, profile, profile[0].stage_mm, on_frame, None)
+                profile = []
     except DeviceError as exc:
         status, error = "failed", str(exc)
     finally:
@@ -294,8 +364,10 @@ def _build_surface(result: ScanResult, run: _Run, abort: Callable[[], bool],
     if len(result.points) < 3:
         return None
     try:
-        result.surface = final_surface(result.points, result.point_props["frame"],
-                                       step_y_mm=run.motion.spacing_mm)
+        n = run.frames_per_profile  # a multi-exposure profile's points share one id
+        continuous = run.motion.speed_mm_s is not None
+        result.surface = final_surface(result.points, result.point_props["frame"] // n,
+                                       step_y_mm=run.motion.spacing_mm * (n if continuous else 1))
     except (ValueError, MemoryError) as exc:  # a degenerate cloud gives no surface
         result.error = result.error or f"surface: {exc}"
         return f"failed: {exc}"
@@ -317,7 +389,11 @@ def _metrics(run: _Run, points: Any, surface: Surface | None) -> dict[str, Any]:
                           surface=surface,
                           scan_range_mm=scanned if scanned[1] > scanned[0] else (m.start_mm,
                                                                                  m.stop_mm),
-                          band_px=run.config.band_px, smooth=smooth)
+                          band_px=run.config.band_px, smooth=smooth,
+                          frames_per_profile=run.frames_per_profile,
+                          scan_time=_scan_time(run))
+    if run.exposures_ms:
+        metrics["exposures_ms"] = list(run.exposures_ms)
     metrics["corrupt_frames"] = run.corrupt
     if run.recorder is not None and run.recorder.frames_kept is not None:
         metrics["frames_kept"] = run.recorder.frames_kept
@@ -327,3 +403,11 @@ def _metrics(run: _Run, points: Any, surface: Surface | None) -> dict[str, Any]:
     metrics["loop_s"] = run.loop_s
     metrics["loop_fps"] = len(run.records) / run.loop_s if run.loop_s > 0 else None
     return metrics
+
+
+def _scan_time(run: _Run) -> float:
+    """The run's frames on the rig's clock, s (:func:`stripescan.scan.metrics.scan_time_s`)."""
+    stage = run.rig.stage
+    speed = getattr(stage, "speed_mm_s", None) or stage.max_speed_mm_s
+    return scan_time_s([r.exposure_ms for r in run.records], [r.stage_mm for r in run.records],
+                       frame_rate_hz=run.rig.camera.frame_rate_hz, stage_speed_mm_s=speed)

@@ -1,5 +1,17 @@
-"""Run metrics: the paper's R_eff (eq. 14) and R_in (eq. 15), and what the paper
-could not measure without ground truth: point errors, coverage and holes."""
+"""Run metrics: the paper's R_eff (eq. 14) and R_in (eq. 15), what a run cost (frames,
+points per frame, scan time at the camera's rate), and what the paper could not
+measure without ground truth: point errors, coverage and holes.
+
+Truth errors are normal distances to the part's true surface z = h(x, y): for a
+point p, ``d = (z - h(x, y)) / sqrt(1 + |grad h(x, y)|^2)``, the vertical offset
+times the z component of the unit normal (:meth:`stripescan.parts.Part.normal`,
+central differences). It is exact on a plane and first order on a curved surface
+(off by about ``d^2 |grad h|^2 / (2 R)`` for a radius of curvature R: under
+0.1 nm for a 50 um error on a 20 mm sphere). Signed: positive above the surface.
+``truth_rmse_mm``, ``truth_bias_mm`` (mean d), ``truth_std_mm`` (its scatter),
+``truth_p95_mm`` and ``truth_max_mm`` (of |d|) are of d; the vertical RMSE of
+|z - h| is kept as ``truth_vertical_rmse_mm``.
+"""
 
 from __future__ import annotations
 
@@ -27,11 +39,51 @@ def r_in(n_invalid_frames: int, n_total_frames: int) -> float:
 
 
 def truth_errors(points: npt.NDArray[np.float64], part: Part) -> npt.NDArray[np.float64]:
-    """Height error of each point against the part's true surface, mm (|z - h(x, y)|);
-    NaN for points off the part."""
+    """Vertical error of each (N, 3) point against the part's true surface, (N,) mm
+    (|z - h(x, y)|); NaN for points off the part."""
     if points.size == 0:
         return np.zeros(0)
     return np.abs(points[:, 2] - part.height(points[:, 0], points[:, 1]))
+
+
+def truth_normal_errors(points: npt.NDArray[np.float64], part: Part) -> npt.NDArray[np.float64]:
+    """Signed normal distance of each (N, 3) point to the part's true surface, (N,) mm
+    (module doc: positive above it); NaN for points off the part."""
+    if points.size == 0:
+        return np.zeros(0)
+    x, y = points[:, 0], points[:, 1]
+    dz = points[:, 2] - part.height(x, y)
+    return dz * part.normal(x, y)[:, 2]
+
+
+def error_summary(errors_mm: npt.NDArray[np.float64]) -> dict[str, float | None]:
+    """RMSE, bias (mean), scatter (std), 95th percentile and max of |d| of the finite
+    signed (N,) errors, mm (None for each without any)."""
+    d = errors_mm[np.isfinite(errors_mm)]
+    if not d.size:
+        return {k: None for k in ("truth_rmse_mm", "truth_bias_mm", "truth_std_mm",
+                                  "truth_p95_mm", "truth_max_mm")}
+    a = np.abs(d)
+    return {"truth_rmse_mm": float(np.sqrt(np.mean(d**2))), "truth_bias_mm": float(d.mean()),
+            "truth_std_mm": float(d.std()), "truth_p95_mm": float(np.percentile(a, 95)),
+            "truth_max_mm": float(a.max())}
+
+
+def scan_time_s(exposures_ms: Sequence[float], stages_mm: Sequence[float], *,
+                frame_rate_hz: float, stage_speed_mm_s: float | None = None) -> float:
+    """How long the frames take on the rig's clock, s.
+
+    Each frame takes the longest of the camera's frame period, its exposure and the
+    stage travel from the previous frame's position at ``stage_speed_mm_s`` (None:
+    no travel time): the rule of :class:`stripescan.hardware.SimulatedRig`'s clock.
+    """
+    t = np.asarray(exposures_ms, dtype=np.float64) * 1e-3
+    if not t.size:
+        return 0.0
+    y = np.asarray(stages_mm, dtype=np.float64)
+    travel = np.abs(np.diff(y, prepend=y[0]))
+    move = travel / stage_speed_mm_s if stage_speed_mm_s else np.zeros_like(t)
+    return float(np.sum(np.maximum(np.maximum(1.0 / frame_rate_hz, t), move)))
 
 
 def profile_spacing(records: Sequence[FrameRecord]) -> dict[str, float]:
@@ -44,11 +96,25 @@ def profile_spacing(records: Sequence[FrameRecord]) -> dict[str, float]:
             "spacing_p95_mm": float(np.percentile(d, 95))}
 
 
+def valid_profiles(records: Sequence[FrameRecord], frames_per_profile: int = 1) -> int:
+    """Profiles that gave points: groups of ``frames_per_profile`` consecutive records
+    with at least one valid frame (valid frames when 1)."""
+    n = max(int(frames_per_profile), 1)
+    valid = [r.valid for r in records]
+    return sum(1 for i in range(0, len(valid), n) if any(valid[i:i + n]))
+
+
 def run_metrics(records: Sequence[FrameRecord], points: npt.NDArray[np.float64], part: Part, *,
                 columns: int, surface: Surface | None, scan_range_mm: tuple[float, float],
                 band_px: tuple[float, float], smooth: tuple[float, float] | None = None,
-                cell_mm: float = 0.5) -> dict[str, Any]:
-    """All metrics of one run (ratios as fractions 0..1, lengths in mm)."""
+                cell_mm: float = 0.5, frames_per_profile: int = 1,
+                scan_time: float | None = None) -> dict[str, Any]:
+    """All metrics of one run (ratios as fractions 0..1, lengths in mm, times in s).
+
+    R_eff's N_val counts valid profiles (:func:`valid_profiles`): the valid frames of
+    a single-exposure run, the profiles of a multi-exposure run; ``points_per_frame``
+    divides by every frame captured. ``scan_time``: the run's :func:`scan_time_s`.
+    """
     n_total = len(records)
     n_valid = sum(1 for r in records if r.valid)
     in_band = sum(1 for r in records if r.in_band)
@@ -61,15 +127,17 @@ def run_metrics(records: Sequence[FrameRecord], points: npt.NDArray[np.float64],
         "valid_frames": n_valid,
         "invalid_frames": n_total - n_valid,
         "points": int(points.shape[0]),
-        "R_eff": r_eff(n_eff, columns, n_valid),
+        "frames_per_profile": max(int(frames_per_profile), 1),
+        "points_per_frame": n_eff / n_total if n_total else 0.0,
+        "scan_time_s": scan_time,
+        "R_eff": r_eff(n_eff, columns, valid_profiles(records, frames_per_profile)),
         "R_in": r_in(n_total - in_band, n_total),
         "in_band_fraction": in_band / n_total if n_total else 0.0,
         "asw_mean_px": float(asws.mean()) if asws.size else None,
         "asw_std_px": float(asws.std()) if asws.size else None,
         "band_px": list(band_px),
-        "truth_rmse_mm": float(np.sqrt(np.mean(finite**2))) if finite.size else None,
-        "truth_p95_mm": float(np.percentile(finite, 95)) if finite.size else None,
-        "truth_max_mm": float(finite.max()) if finite.size else None,
+        **error_summary(truth_normal_errors(points, part)),
+        "truth_vertical_rmse_mm": float(np.sqrt(np.mean(finite**2))) if finite.size else None,
         "off_part_points": int(errors.size - finite.size),
     }
     out.update(profile_spacing(records))

@@ -52,9 +52,11 @@ class PipelineConfig:
     """How frames are processed.
 
     Attributes:
-        mode: "adaptive" (the controller sets the next exposure; only frames with
-            their ASW in the band give points) or "fixed" (every frame with centres
-            gives points).
+        mode: "adaptive" (the controller sets the next exposure; under an ASW
+            controller only frames with their ASW in the band give points, under the
+            intensity controller every frame with centres), "fixed" (every frame
+            with centres gives points) or "multi_exposure" (each frame as in "fixed";
+            :mod:`stripescan.scan.multiexposure` then merges a profile's frames).
         control: the controller's band, set point and limits.
         asw_method: ASW by the BPNN or by Gaussian fitting.
         interval: column sampling interval of the control's ASW, px.
@@ -108,6 +110,8 @@ class FrameOutcome:
         points: (K, 3) float64 their points, part frame, mm.
         intensity: (K,) uint8 the image's gray level at each centre.
         smoothness: the centre line's smoothness, when it was measured.
+        center_widths_px: (K,) float64 the BPNN width C_v of each centre's column, px.
+        center_peaks_dn: (K,) uint8 the brightest gray of each centre's column, DN.
     """
 
     record: FrameRecord
@@ -118,6 +122,9 @@ class FrameOutcome:
     points: npt.NDArray[np.float64]
     intensity: npt.NDArray[np.uint8]
     smoothness: Smoothness | None = None
+    center_widths_px: npt.NDArray[np.float64] = field(default_factory=lambda: _NO_ROWS)
+    center_peaks_dn: npt.NDArray[np.uint8] = field(
+        default_factory=lambda: np.zeros(0, dtype=np.uint8))
 
 
 def initial_state(controller: Controller, exposure_ms: float) -> PipelineState:
@@ -134,17 +141,20 @@ def measure_frame(image: npt.NDArray[np.uint8], exposure_ms: float, *, config: C
     """What the controller learns from one frame.
 
     The ASW at the sampling interval (BPNN by default), the share of the lit
-    sampled columns whose peak is saturated, and, when ``wide`` and the
+    sampled columns whose peak is saturated, every column's peak (what the
+    intensity controller reads), and, when ``wide`` and the
     controller would call the frame "bright" (its ASW above theta_w), the ASW on
     a window wide enough for the whole stripe
     (:func:`stripescan.stripe.measure_wide_asw`, a few ms). Pass
     ``wide=controller.uses_wide_asw``. ``model``: the BPNN (None: the shipped one).
     """
     asw = measure_asw(image, method=method, interval=interval, model=model).asw
-    peaks = image.max(axis=0)[::interval]
+    column_peaks = image.max(axis=0)
+    peaks = column_peaks[::interval]
     lit = peaks >= THETA_G
     sat = float(np.mean(peaks[lit] >= 255)) if lit.any() else 0.0
-    m = Measurement(asw_px=asw, exposure_ms=exposure_ms, saturated_fraction=sat)
+    m = Measurement(asw_px=asw, exposure_ms=exposure_ms, saturated_fraction=sat,
+                    column_peaks_dn=column_peaks)
     if wide and classify(m, config) == "bright":
         m = replace(m, wide_asw_px=measure_wide_asw(image, interval=interval).asw)
     return m
@@ -181,10 +191,11 @@ def process_frame(frame: Frame, state: PipelineState, *, controller: Controller,
         else _measure(frame, state, controller, config))
     lo, hi = config.control.band_px
     in_band = asw_px is not None and lo <= asw_px <= hi
-    use = in_band if config.mode == "adaptive" else asw_px is not None
-    cols, rows, points, smooth = _NO_COLUMNS, _NO_ROWS, _NO_POINTS, None
+    by_band = config.mode == "adaptive" and controller.selects_by_band
+    use = in_band if by_band else asw_px is not None
+    cols, rows, points, widths, smooth = _NO_COLUMNS, _NO_ROWS, _NO_POINTS, _NO_ROWS, None
     if use:
-        cols, rows, points = _centres(frame, calibration, config)
+        cols, rows, points, widths = _centres(frame, calibration, config)
         every = config.smooth_every
         if every and cols.size >= 10 and state.index % every == 0:
             s = smoothness(cols, rows)
@@ -199,7 +210,8 @@ def process_frame(frame: Frame, state: PipelineState, *, controller: Controller,
         next_exposure_ms=round(float(next_ms), 6), in_band=bool(in_band))
     outcome = FrameOutcome(record=record, measurement=measurement, corrupt=corrupt,
                            center_cols=cols, center_rows=rows, points=points,
-                           intensity=intensity, smoothness=smooth)
+                           intensity=intensity, smoothness=smooth, center_widths_px=widths,
+                           center_peaks_dn=frame.image.max(axis=0)[cols])
     return outcome, PipelineState(control=control_state, exposure_ms=float(next_ms),
                                   index=state.index + 1, t0_s=t0)
 
@@ -219,15 +231,17 @@ def _measure(frame: Frame, state: PipelineState, controller: Controller, config:
 
 
 def _centres(frame: Frame, calibration: Calibration, config: PipelineConfig,
-             ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """Centres of an effective frame and their finite points (columns, rows, points)."""
+             ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.float64],
+                        npt.NDArray[np.float64]]:
+    """Centres of an effective frame and their finite points (columns, rows, points,
+    widths)."""
     centers = extract_centers(frame.image, method=config.centres, model=config.model)
-    cols, rows = centers.columns, centers.rows
+    cols, rows, widths = centers.columns, centers.rows, centers.widths
     if not config.triangulate or not cols.size:
-        return cols, rows, _NO_POINTS
+        return cols, rows, _NO_POINTS, widths
     points = triangulate(cols, rows, calibration, frame.stage_mm)
     keep = np.all(np.isfinite(points), axis=1)
-    return cols[keep], rows[keep], points[keep]
+    return cols[keep], rows[keep], points[keep], widths[keep]
 
 
 class PointCloud:

@@ -14,7 +14,7 @@ from stripescan.control import DEFAULT_BAND_PX, DEFAULT_TARGET_PX
 from stripescan.store import read_csv_rows
 from stripescan.stripe import CenterMethod
 
-Mode = Literal["adaptive", "fixed"]
+Mode = Literal["adaptive", "fixed", "multi_exposure"]
 AswMethod = Literal["bpnn", "gf"]
 RunStatus = Literal["finished", "aborted", "failed"]
 
@@ -25,9 +25,12 @@ class ScanConfig:
 
     Attributes:
         part: sample part name or manifest path.
-        mode: "fixed" exposure or "adaptive" control.
-        exposure_ms: the fixed exposure, or the adaptive run's starting exposure, ms.
-        controller: controller name for adaptive runs ("linear" is the paper's eq. 13).
+        mode: "fixed" exposure, "adaptive" control, or "multi_exposure" (HDR: ``exposures``
+            frames per profile, each column's point from its best-exposed frame).
+        exposure_ms: the fixed exposure, the adaptive run's starting exposure, or the
+            geometric centre of a multi-exposure run's exposures, ms.
+        controller: controller name for adaptive runs ("linear" is the paper's eq. 13,
+            "intensity" the auto-exposure baseline).
         step_mm: profile spacing in step mode (None: the part's default).
         speed_mm_s: continuous motion at this speed instead of steps (frames at the
             camera's rate); None for step mode.
@@ -45,6 +48,11 @@ class ScanConfig:
         keep_frames: keep every raw frame (``frames/NNNNNN.png`` and
             ``frames/index.csv`` in the run folder) so the run can be replayed and
             reprocessed (:mod:`stripescan.scan.reprocess`).
+        exposures: multi_exposure only: frames (exposures) per profile, 2 to 5.
+        exposure_ratio: multi_exposure only: the factor between consecutive exposures
+            (log-spaced around ``exposure_ms``), at least 1.
+        target_dn: the intensity controller's target gray level of the 90th
+            percentile of the column peaks, DN.
     """
 
     part: str
@@ -65,6 +73,9 @@ class ScanConfig:
     max_frames: int = 20000
     centres: CenterMethod = "gravity"
     keep_frames: bool = False
+    exposures: int = 3
+    exposure_ratio: float = 4.0
+    target_dn: float = 220.0
 
 
 def scan_config_from_dict(data: Mapping[str, Any]) -> ScanConfig:
@@ -104,8 +115,10 @@ class FrameRecord:
         metadata=_doc("average stripe width, px; null: no effective column")
     )
     valid: bool = field(metadata=_doc(
-        "its centres became points: for adaptive runs, its ASW was within the band (an "
-        "effective image, paper sec. 6.5); for fixed runs, every frame with centres"
+        "its centres became points: for adaptive runs under an ASW controller (linear, "
+        "secant), its ASW was within the band (an effective image, paper sec. 6.5); for "
+        "fixed and intensity-controlled runs, every frame with centres; for multi-exposure "
+        "runs, it gave at least one of its profile's points"
     ))
     effective_columns: int = field(
         metadata=_doc("columns with a centre (max >= theta_g, width <= theta_w)")
