@@ -37,10 +37,20 @@ def add_scan_options(p: argparse.ArgumentParser) -> None:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_scan_options(p)
-    p.add_argument("--mode", choices=["adaptive", "fixed"], default="adaptive")
-    p.add_argument("--controller", choices=sorted(CONTROLLERS), default="linear")
+    p.add_argument("--mode", choices=["adaptive", "fixed", "multi_exposure"], default="adaptive")
+    p.add_argument("--controller", choices=sorted(CONTROLLERS), default="linear",
+                   help="adaptive runs: linear (paper eq. 13), secant, or intensity (the "
+                        "auto-exposure baseline)")
     p.add_argument("--exposure-ms", type=float, default=2.0,
-                   help="fixed exposure, or the adaptive run's first exposure, ms")
+                   help="fixed exposure, the adaptive run's first exposure, or the centre of "
+                        "a multi-exposure run's exposures, ms")
+    p.add_argument("--exposures", type=int, default=3,
+                   help="multi_exposure: frames (exposures) per profile, 2 to 5")
+    p.add_argument("--exposure-ratio", type=float, default=4.0,
+                   help="multi_exposure: factor between consecutive exposures (>= 1)")
+    p.add_argument("--target-dn", type=float, default=220.0,
+                   help="intensity controller: gray level of the 90th percentile of the "
+                        "column peaks, DN")
     p.add_argument("--ascii", action="store_true", help="write ASCII PLY instead of binary")
     p.add_argument("--centres", choices=["gravity", "steger"], default="gravity",
                    help="centre extraction of effective frames")
@@ -90,12 +100,28 @@ def _progress(stream: Any) -> Any:
     return show
 
 
+def _check_baseline_options(args: argparse.Namespace) -> None:
+    """--exposures, --exposure-ratio and --target-dn within their ranges (UsageError)."""
+    if not 2 <= args.exposures <= 5:
+        raise UsageError(f"--exposures must be 2 to 5, got {args.exposures}")
+    if not (math.isfinite(args.exposure_ratio) and 1 <= args.exposure_ratio <= 100):
+        raise UsageError(f"--exposure-ratio must be within [1, 100], got {args.exposure_ratio}")
+    cc = ControlConfig()
+    if not (math.isfinite(args.target_dn)
+            and cc.spot_threshold_dn < args.target_dn < cc.saturation_dn):
+        raise UsageError(f"--target-dn must lie strictly between {cc.spot_threshold_dn:g} and "
+                         f"{cc.saturation_dn:g} DN, got {args.target_dn}")
+
+
 def run(args: argparse.Namespace) -> int:
     if not math.isfinite(args.exposure_ms) or not 0.05 <= args.exposure_ms <= 50:
         raise UsageError(f"--exposure-ms must be within the camera's [0.05, 50] ms, "
                          f"got {args.exposure_ms}")
+    _check_baseline_options(args)
     config = base_config(args, mode=args.mode, controller=args.controller,
                          exposure_ms=args.exposure_ms, centres=args.centres,
+                         exposures=args.exposures, exposure_ratio=args.exposure_ratio,
+                         target_dn=args.target_dn,
                          keep_frames=args.keep_frames)
     if args.out.exists() and not args.out.is_dir():
         raise UsageError(f"--out {args.out}: exists and is not a directory")

@@ -161,7 +161,8 @@ def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None,
            model: BpnnModel | None) -> _Run:
     """Everything a run needs before its first frame."""
     cc = ControlConfig(target_px=config.target_px, band_px=config.band_px,
-                       exposure_limits_ms=rig.camera.exposure_limits_ms)
+                       exposure_limits_ms=rig.camera.exposure_limits_ms,
+                       target_dn=config.target_dn)
     motion = motion_plan(config, part, frame_rate_hz=rig.camera.frame_rate_hz,
                          max_holds=cc.max_iterations)
     controller = make_controller(config.controller, cc)
