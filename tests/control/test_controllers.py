@@ -10,6 +10,7 @@ import pytest
 from scipy.optimize import brentq
 
 from stripescan.control import (
+    ASW_CONTROLLERS,
     CONTROLLERS,
     AffinePlant,
     ControlConfig,
@@ -113,7 +114,7 @@ def test_offset_plant_fewer_invalid_frames() -> None:
     plant = AffinePlant(3.0, 0.8)
     for factor in (10.0, 0.1):
         runs = {name: simulate(make_controller(name), plant, t_star(plant) * factor, n_frames=50)
-                for name in CONTROLLERS}
+                for name in ASW_CONTROLLERS}
         assert runs["secant"].invalid_fraction() <= runs["linear"].invalid_fraction()
     start = t_star(plant) / 10
     assert (simulate(SecantController(), plant, start, n_frames=50).invalid_fraction()
@@ -128,7 +129,7 @@ def test_offset_plant_fewer_invalid_frames() -> None:
 )
 def test_drifting_plant_secant_fewer_invalid_frames(plant: Plant) -> None:
     r_in = {name: simulate(make_controller(name), plant, 8.0, n_frames=300).invalid_fraction()
-            for name in CONTROLLERS}
+            for name in ASW_CONTROLLERS}
     assert r_in["linear"] > 0.05  # the held exposure drifts out of band, again and again
     assert r_in["secant"] < 0.5 * r_in["linear"]
 
@@ -136,14 +137,14 @@ def test_drifting_plant_secant_fewer_invalid_frames(plant: Plant) -> None:
 # -- recovery, clamping, the cap Q ---------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", list(CONTROLLERS))
+@pytest.mark.parametrize("name", ASW_CONTROLLERS)
 def test_unmeasurable_frame_steps_up(name: str) -> None:
     ctl = make_controller(name)
     state, nxt = ctl.step(ctl.initial_state(1.0), Measurement(asw_px=None, exposure_ms=1.0))
     assert nxt == pytest.approx(CFG.recover_up_factor) and state.action == "recover_up"
 
 
-@pytest.mark.parametrize("name", list(CONTROLLERS))
+@pytest.mark.parametrize("name", ASW_CONTROLLERS)
 @pytest.mark.parametrize("asw", [0.0, -3.0, math.nan, math.inf])
 def test_meaningless_width_is_unmeasurable_never_a_division(name: str, asw: float) -> None:
     ctl = make_controller(name)
@@ -151,7 +152,7 @@ def test_meaningless_width_is_unmeasurable_never_a_division(name: str, asw: floa
     assert nxt == pytest.approx(4.0) and state.action == "recover_up"
 
 
-@pytest.mark.parametrize("name", list(CONTROLLERS))
+@pytest.mark.parametrize("name", ASW_CONTROLLERS)
 def test_saturated_or_too_wide_frame_steps_down(name: str) -> None:
     ctl = make_controller(name)
     s0 = ctl.initial_state(20.0)
@@ -198,7 +199,7 @@ def test_classify() -> None:
     assert classify(Measurement(25.5, 1.0), CFG) == "bright"
 
 
-@pytest.mark.parametrize("name", list(CONTROLLERS))
+@pytest.mark.parametrize("name", ASW_CONTROLLERS)
 def test_exposure_is_clamped_to_the_camera_limits(name: str) -> None:
     cfg = ControlConfig(exposure_limits_ms=(0.1, 20.0))
     ctl = make_controller(name, cfg)
@@ -215,7 +216,7 @@ def test_exposure_is_clamped_to_the_camera_limits(name: str) -> None:
     assert trace.exposure_ms.max() == 20.0 and trace.frames_to_band() is None
 
 
-@pytest.mark.parametrize("name", list(CONTROLLERS))
+@pytest.mark.parametrize("name", ASW_CONTROLLERS)
 def test_cap_q_holds_one_frame_then_restarts(name: str) -> None:
     cfg = ControlConfig(max_iterations=3)
     ctl = make_controller(name, cfg)
@@ -237,7 +238,7 @@ def test_cap_q_holds_one_frame_then_restarts(name: str) -> None:
 # -- purity and the registry ---------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", list(CONTROLLERS))
+@pytest.mark.parametrize("name", ASW_CONTROLLERS)
 def test_step_is_pure(name: str) -> None:
     ctl = make_controller(name)
     state = ControlState(exposure_ms=3.0, iterations=2, previous=(2.0, 6.0), offset_px=1.5)
@@ -271,12 +272,13 @@ def test_secant_corrects_in_band_and_holds_near_the_target() -> None:
 
 
 def test_registry() -> None:
-    assert set(CONTROLLERS) == {"linear", "secant"}
+    assert set(CONTROLLERS) == {"linear", "secant", "intensity"}
+    assert ASW_CONTROLLERS == ("linear", "secant")
     assert isinstance(make_controller(), LinearIteration)  # the paper's method is the default
     assert isinstance(make_controller("secant"), SecantController)
     cfg = ControlConfig(target_px=9.0)
     assert make_controller("linear", cfg).config is cfg
-    with pytest.raises(ValueError, match="unknown controller 'pid'; choose one of linear, secant"):
+    with pytest.raises(ValueError, match="unknown controller 'pid'; choose one of intensity, linear, secant"):
         make_controller("pid")
 
 

@@ -36,6 +36,7 @@ from stripescan.api.schemas import (
     ComparePublic,
     CompareRun,
     ComparisonPublic,
+    FixedSweepPublic,
     FramePublic,
     ReprocessCreate,
     ScanCreate,
@@ -49,7 +50,8 @@ from stripescan.hardware import DeviceConfig, RigFactory, rig_factory
 from stripescan.hardware.replay import has_frames
 from stripescan.parts import Part, PartError, list_parts
 from stripescan.scan import ScanConfig, find_ta_tb, read_frames_csv
-from stripescan.scan.compare import comparison_runs
+from stripescan.scan.baselines import find_best_fixed
+from stripescan.scan.compare import best_fixed_sweep_ms, check_labels, comparison_runs
 from stripescan.scan.setpoint import default_stages_mm, find_set_point
 from stripescan.settings import Settings
 from stripescan.store import FINAL, RunRow, RunState, Store, TransitionError
@@ -317,10 +319,18 @@ class ScanManager:
         base = ScanConfig(part=body.part, step_mm=body.step_mm, start_mm=body.start_mm,
                           stop_mm=body.stop_mm, asw_method=body.asw_method, seed=body.seed,
                           band_px=tuple(body.band_px), target_px=body.target_px)  # type: ignore[arg-type]
+        sweep = None
+        if body.runs is not None and "best_fixed" in body.runs:
+            sweep = find_best_fixed(part, seed=body.seed, exposures_ms=best_fixed_sweep_ms(ta, tb),
+                                    rig_factory=self.rigs, model=self.model)
+        runs = comparison_runs(base, ta, tb, (body.controller,),
+                               labels=None if body.runs is None else check_labels(body.runs),
+                               best_fixed_ms=None if sweep is None else sweep.best_points_ms)
         comparison_id = new_run_id()
-        scans = [self._enqueue(cfg, None, comparison_id)
-                 for _, cfg in comparison_runs(base, ta, tb, (body.controller,))]
-        return ComparisonPublic(comparison_id=comparison_id, ta_ms=ta, tb_ms=tb, scans=scans)
+        scans = [self._enqueue(cfg, None, comparison_id) for _, cfg in runs]
+        return ComparisonPublic(comparison_id=comparison_id, ta_ms=ta, tb_ms=tb, scans=scans,
+                                labels=[label for label, _ in runs],
+                                best_fixed_sweep=None if sweep is None else FixedSweepPublic.model_validate(asdict(sweep)))
 
     def set_point(self, body: SetPointCreate) -> SetPointPublic:
         """Measure the sensor's favourite stripe width on a part (about 4 s).

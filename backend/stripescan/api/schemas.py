@@ -28,6 +28,7 @@ from stripescan.control import (
     ControllerName,
 )
 from stripescan.hardware.sensor import SensorModel
+from stripescan.scan.compare import RunLabel
 from stripescan.scan.records import AswMethod, FrameRecord, Mode
 from stripescan.store import RunState
 from stripescan.stripe import THETA_W_PX, CenterMethod
@@ -156,15 +157,34 @@ class ScanCreate(_RunRequest):
     part: str = Field(
         pattern=PART_NAME_PATTERN, description="sample part name", examples=["plate_matt_ceramic"]
     )
-    mode: Mode = Field(default="adaptive", description="adaptive exposure or one fixed exposure")
+    mode: Mode = Field(
+        default="adaptive",
+        description="adaptive exposure, one fixed exposure, or multi_exposure (HDR: `exposures` "
+        "frames per profile, each column's point from its best-exposed frame)",
+    )
     exposure_ms: Float = Field(
         default=2.0,
         ge=EXPOSURE_LIMITS_MS[0],
         le=EXPOSURE_LIMITS_MS[1],
-        description="fixed exposure, or the adaptive run's first exposure, ms",
+        description="fixed exposure, the adaptive run's first exposure, or the geometric "
+        "centre of a multi-exposure run's exposures, ms",
     )
     controller: ControllerName = Field(
-        default="linear", description="adaptive runs: linear (paper eq. 13) or secant"
+        default="linear",
+        description="adaptive runs: linear (paper eq. 13), secant, or intensity (auto-exposure "
+        "on the 90th percentile of the column peaks)",
+    )
+    exposures: Int = Field(default=3, ge=2, le=5,
+                           description="multi_exposure: frames (exposures) per profile")
+    exposure_ratio: Float = Field(
+        default=4.0, ge=1.0, le=100.0,
+        description="multi_exposure: factor between consecutive exposures, log-spaced around "
+        "exposure_ms",
+    )
+    target_dn: Float = Field(
+        default=220.0, gt=70.0, lt=255.0,
+        description="intensity controller: gray level of the 90th percentile of the column "
+        "peaks, DN",
     )
     step_mm: Float | None = Field(
         default=None, ge=STEP_LIMITS_MM[0], le=STEP_LIMITS_MM[1],
@@ -341,7 +361,16 @@ class CompareCreate(_RunRequest):
     part: str = Field(
         pattern=PART_NAME_PATTERN, description="sample part name", examples=["plate_matt_ceramic"]
     )
-    controller: ControllerName = Field(default="linear", description="of the adaptive run")
+    controller: ControllerName = Field(
+        default="linear", description="of the adaptive run when `runs` is left out"
+    )
+    runs: list[RunLabel] | None = Field(
+        default=None, min_length=1, max_length=7,
+        description="the runs to queue, by label: Ta, Tb, best_fixed (fixed at the exposure "
+        "with the most points per frame over a sweep), intensity (auto-exposure), adaptive "
+        "(linear), adaptive_secant, multi_exposure (3 exposures Ta..Tb); null: Ta, Tb and an "
+        "adaptive run under `controller`",
+    )
     step_mm: Float | None = Field(default=None, ge=STEP_LIMITS_MM[0], le=STEP_LIMITS_MM[1])
     start_mm: Float | None = Field(default=None, ge=0.0)
     stop_mm: Float | None = Field(default=None, ge=0.0)
@@ -358,11 +387,29 @@ class CompareCreate(_RunRequest):
     seed: Int = Field(default=0, ge=0, le=2**31 - 1)
 
 
+class FixedSweepPublic(BaseModel):
+    """The fixed-exposure sweep of best_fixed (an oracle: its frames are not a run's)."""
+
+    exposures_ms: list[float] = Field(description="the exposures swept, ms")
+    stages_mm: list[float] = Field(description="the profiles, stage positions, mm")
+    points_per_frame: list[float] = Field(description="mean points per frame at each exposure")
+    truth_rmse_mm: list[float | None] = Field(
+        description="RMSE of the normal distance to the true surface at each exposure, mm")
+    best_points_ms: float = Field(description="the exposure with the most points per frame, ms")
+    best_rmse_ms: float | None = Field(description="the exposure with the lowest truth RMSE, ms")
+    frames: int = Field(description="frames the sweep took")
+    time_s: float = Field(description="their time on the rig's clock, s")
+
+
 class ComparisonPublic(BaseModel):
     comparison_id: str
     ta_ms: float = Field(description="Ta: settled exposure of the most reflective profile, ms")
     tb_ms: float = Field(description="Tb: settled exposure of the least reflective profile, ms")
-    scans: list[ScanPublic] = Field(description="Ta-fixed, Tb-fixed and adaptive, queued")
+    scans: list[ScanPublic] = Field(description="the runs queued, in the order of `labels`")
+    labels: list[str] = Field(default_factory=list, description="each queued run's label")
+    best_fixed_sweep: FixedSweepPublic | None = Field(
+        default=None, description="the sweep that chose best_fixed's exposure (when it ran)"
+    )
 
 
 class SetPointCreate(_Strict):

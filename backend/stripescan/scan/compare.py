@@ -22,7 +22,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 
@@ -33,8 +33,10 @@ from stripescan.scan.outputs import report, write_json_atomic
 from stripescan.scan.records import ScanConfig, ScanResult
 from stripescan.scan.settle import find_ta_tb
 
-RUN_LABELS: tuple[str, ...] = ("Ta", "Tb", "best_fixed", "intensity", "adaptive",
-                               "adaptive_secant", "multi_exposure")
+RunLabel = Literal["Ta", "Tb", "best_fixed", "intensity", "adaptive", "adaptive_secant",
+                   "multi_exposure"]
+
+RUN_LABELS: tuple[str, ...] = get_args(RunLabel)
 """Every run a comparison offers, in the order it runs them."""
 
 MULTI_EXPOSURES = 3
