@@ -76,3 +76,32 @@ def test_compare_refuses_a_bad_band(client: TestClient) -> None:
     assert r.status_code == 422
     assert r.json()["detail"] == "target_px: must lie strictly inside band_px [5.6, 8.4], got 10"
     assert client.get("/api/scans").json()["count"] == 0  # nothing was queued
+
+
+def test_compare_queues_the_runs_asked_for_by_label(client: TestClient) -> None:
+    from stripescan.scan.baselines import find_best_fixed
+    from stripescan.scan.compare import best_fixed_sweep_ms
+
+    r = client.post("/api/compare", json={**SHORT, "runs": ["multi_exposure", "best_fixed",
+                                                            "intensity"]})
+    assert r.status_code == 202, r.text
+    body = r.json()
+    assert body["labels"] == ["best_fixed", "intensity", "multi_exposure"]
+    ta, tb = body["ta_ms"], body["tb_ms"]
+    sweep = find_best_fixed("plate_matt_ceramic", exposures_ms=best_fixed_sweep_ms(ta, tb))
+    assert body["best_fixed_sweep"]["best_points_ms"] == sweep.best_points_ms
+    assert body["best_fixed_sweep"]["frames"] == 40
+    fixed, intensity, multi = body["scans"]
+    assert (fixed["mode"], fixed["exposure_ms"]) == ("fixed", sweep.best_points_ms)
+    assert (intensity["mode"], intensity["controller"]) == ("adaptive", "intensity")
+    assert multi["mode"] == "multi_exposure" and multi["config"]["exposures"] == 3
+    done = [wait_status(client, s["id"]) for s in body["scans"]]
+    assert [d["status"] for d in done] == ["finished"] * 3
+    runs = client.get("/api/compare", params={"ids": ",".join(s["id"] for s in done)}).json()["runs"]
+    assert runs[2]["metrics"]["frames"] == 3 * runs[0]["metrics"]["frames"]
+    for run in runs:
+        for key in ("points_per_frame", "scan_time_s", "truth_rmse_mm", "truth_bias_mm",
+                    "truth_p95_mm"):
+            assert run["metrics"][key] is not None, key
+    r = client.post("/api/compare", json={**SHORT, "runs": ["Ta", "hdr"]})
+    assert r.status_code == 422 and "runs" in r.json()["detail"]

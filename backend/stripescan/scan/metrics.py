@@ -6,8 +6,9 @@ Truth errors are normal distances to the part's true surface z = h(x, y): for a
 point p, ``d = (z - h(x, y)) / sqrt(1 + |grad h(x, y)|^2)``, the vertical offset
 times the z component of the unit normal (:meth:`stripescan.parts.Part.normal`,
 central differences). It is exact on a plane and first order on a curved surface
-(off by about ``d^2 |grad h|^2 / (2 R)`` for a radius of curvature R: under
-0.1 nm for a 50 um error on a 20 mm sphere). Signed: positive above the surface.
+(off by about ``d^2 |grad h|^2 / (2 R)`` for a radius of curvature R: 0.2 um for a
+50 um error at a 60 degree slope of a 20 mm sphere, 0.4 %; tests/scan/test_baselines.py
+checks both). Signed: positive above the surface.
 ``truth_rmse_mm``, ``truth_bias_mm`` (mean d), ``truth_std_mm`` (its scatter),
 ``truth_p95_mm`` and ``truth_max_mm`` (of |d|) are of d; the vertical RMSE of
 |z - h| is kept as ``truth_vertical_rmse_mm``.
