@@ -1,5 +1,6 @@
 // Compare: any selection of runs (GET /api/compare?ids=...): overlaid ASW traces with the
-// band, R_eff / R_in / points / holes / truth error bars, and a table of the metrics.
+// band, R_eff / R_in / points / holes / truth error bars, and a table of the metrics side
+// by side, the cost of each run (frames, points per frame, scan time) among them.
 
 import { ACTIVE, api, el, fmt, fmtInt, showError } from "./api.js";
 import { BarChart, LineChart, RUN_COLORS } from "./charts.js";
@@ -14,13 +15,25 @@ const METRIC_ROWS = [
   ["in_band_fraction", "frames with ASW in the band", 3],
   ["points", "points", 0],
   ["frames", "frames", 0],
+  ["frames_per_profile", "frames per profile", 0],
+  ["points_per_frame", "points per captured frame", 1],
+  ["scan_time_s", "scan time at the camera's rate (s)", 2],
   ["holes", "holes", 0],
   ["coverage", "coverage of the footprint", 3],
-  ["truth_rmse_mm", "truth RMSE (mm)", 4],
-  ["truth_p95_mm", "truth p95 error (mm)", 4],
+  ["truth_rmse_mm", "truth RMSE, normal distance (mm)", 4],
+  ["truth_bias_mm", "truth bias, mean signed (mm)", 4],
+  ["truth_std_mm", "truth scatter, std (mm)", 4],
+  ["truth_p95_mm", "truth p95 |error| (mm)", 4],
   ["avr_px", "AVR (px)", 3],
   ["rmse_px", "ASW RMSE to target (px)", 3],
 ];
+
+/** How a run's exposure mode reads in the table. */
+function modeText(r) {
+  if (r.mode === "fixed") return `fixed ${fmt(r.exposure_ms, 3)} ms`;
+  if (r.mode === "multi_exposure") return `multi-exposure · ${r.config?.exposures ?? "?"} × around ${fmt(r.exposure_ms, 3)} ms`;
+  return `adaptive · ${r.controller}`;
+}
 
 export class CompareView {
   /** @param {{show3d?: ((ids: string[], layout: string) => Promise<void>) | null}} opts */
@@ -149,7 +162,7 @@ export class CompareView {
     );
     const rows = [
       el("tr", {}, el("td", {}, "mode"), ...this.runs.map((r) =>
-        el("td", { class: "num" }, r.mode === "fixed" ? `fixed ${fmt(r.exposure_ms, 3)} ms` : `adaptive · ${r.controller}`))),
+        el("td", { class: "num" }, modeText(r)))),
       el("tr", {}, el("td", {}, "status"), ...this.runs.map((r) =>
         el("td", { class: "num" }, el("span", { class: "badge", dataset: { status: r.status } }, r.status)))),
       ...METRIC_ROWS.map(([key, label, digits]) =>

@@ -13,7 +13,7 @@ export class FormError extends Error {
 
 // How the choices read for people; a choice not named here shows its API name.
 const CHOICE_TEXT = {
-  controller: { linear: "linear (paper)", secant: "secant (ours)" },
+  controller: { linear: "linear (paper)", secant: "secant (ours)", intensity: "intensity (auto-exposure)" },
   "asw-method": { bpnn: "BPNN", gf: "Gaussian fit" },
 };
 
@@ -106,8 +106,11 @@ export class SetupForm {
   _sync() {
     const adaptive = this.mode === "adaptive";
     const continuous = this.motion === "continuous";
+    const multi = this.mode === "multi_exposure";
     this._input("controller").disabled = !adaptive;
-    document.getElementById("exposure-label").textContent = adaptive ? "Start exposure (ms)" : "Exposure (ms)";
+    document.getElementById("exposures-field").hidden = !multi;
+    document.getElementById("exposure-label").textContent = adaptive
+      ? "Start exposure (ms)" : multi ? "Centre exposure (ms)" : "Exposure (ms)";
     this._input("step-mm").disabled = continuous;
     this._input("speed-mm-s").disabled = !continuous;
     this._input("adapt-speed").disabled = !(adaptive && continuous);
@@ -183,8 +186,9 @@ export class SetupForm {
     }
     return {
       part: this.part.name,
-      mode: adaptive ? "adaptive" : "fixed",
+      mode: this.mode,
       exposure_ms: exposure,
+      exposures: Number(this._input("exposures").value),
       controller: this._input("controller").value,
       step_mm: step,
       speed_mm_s: speed,
