@@ -18,7 +18,8 @@ rigid flat backing. It goes through the same physics as the parts
 3. The laser: the board is a planar part (a tilted plane is a height field),
    rendered by :func:`stripescan.hardware.render.lit_stripe` with the white
    paper as its material; each pixel of the stripe's band is scaled by the
-   local albedo over the white one (black squares dim the stripe), then speckle.
+   local albedo over the white one (black squares dim the stripe), then the
+   sheet's static speckle field.
 4. The sensor: dark current, blooming of the band, shot and read noise, black
    clamp, gain and 8-bit quantisation (:meth:`SensorModel.digitize`), once for
    the sum of ambient and laser light.
@@ -34,7 +35,7 @@ import numpy.typing as npt
 from scipy.ndimage import gaussian_filter
 
 from stripescan.geometry.calibration import Calibration
-from stripescan.hardware.render import Scene, band_electrons, lit_stripe
+from stripescan.hardware.render import Scene, band_electrons, band_speckle, lit_stripe
 from stripescan.hardware.sensor import SensorModel
 from stripescan.parts.manifest import Part
 from stripescan.parts.material import Material
@@ -286,12 +287,12 @@ class StripeBand:
     row_px: Array
 
 
-def stripe_on_board(scene: Scene, albedo: Image32, *, exposure_ms: float, stage_mm: float,
-                    rng: np.random.Generator) -> StripeBand:
+def stripe_on_board(scene: Scene, albedo: Image32, *, exposure_ms: float,
+                    stage_mm: float) -> StripeBand:
     """The laser stripe on the board (scene.part from :func:`board_part`), render steps 1-7a.
 
     Each band pixel is scaled by its albedo over the paper's (``albedo`` (H, W)), then
-    speckle multiplies it (one draw from ``rng``).
+    the sheet's static speckle field multiplies it (:func:`render.band_speckle`).
     """
     lit, shape, e0, _ = lit_stripe(scene, exposure_ms=exposure_ms, stage_mm=stage_mm)
     amp = e0 * shape.sigma_row_px / shape.sigma_px
@@ -300,10 +301,11 @@ def stripe_on_board(scene: Scene, albedo: Image32, *, exposure_ms: float, stage_
     cols = np.broadcast_to(lit.columns[None, :], rows.shape)
     local = albedo[np.clip(rows, 0, scene.sensor.height - 1), cols]
     signal = np.where(inside, signal * local / np.float32(scene.part.material.albedo), 0.0)
-    contrast = np.float32(scene.part.material.speckle_contrast)
-    speckle = rng.standard_normal(signal.shape, dtype=np.float32)
-    signal = (signal * np.maximum(1.0 + contrast * speckle, 0.0)).astype(np.float32)
-    return StripeBand(columns=lit.columns, rows=rows, electrons=signal, row_px=lit.row_px)
+    speckle = band_speckle(scene, lit, shape, rows, stage_mm)
+    if speckle is not None:
+        signal = signal * speckle
+    return StripeBand(columns=lit.columns, rows=rows, electrons=signal.astype(np.float32),
+                      row_px=lit.row_px)
 
 
 def expose(sensor: SensorModel, ambient_e: Image32, stripe: StripeBand | None, *,

@@ -23,7 +23,9 @@ Physics, per image column (all columns at once, vectorised):
    quadrature.
 7. The scattering tail (subsurface in resin, haze on metal) is the core
    convolved with exp(-|d|/l)/(2l), in closed form (an exponentially modified
-   Gaussian on both sides); speckle multiplies the signal.
+   Gaussian on both sides); the part's static speckle field
+   (:mod:`stripescan.hardware.speckle`) multiplies the signal, sampled at the
+   surface point each pixel of the band sees.
 8. The sensor: dark current, shot and read noise, blooming, full well, gain,
    black level, 8-bit quantisation (:mod:`stripescan.hardware.sensor`).
 
@@ -41,8 +43,10 @@ import numpy.typing as npt
 from stripescan.geometry.calibration import Calibration
 from stripescan.hardware.devices import FrameTruth
 from stripescan.hardware.laser import LaserModel
+from stripescan.hardware.occlusion import camera_visible, laser_lit
 from stripescan.hardware.radiometry import band_half_rows, brdf, scatter_profile
 from stripescan.hardware.sensor import SensorModel
+from stripescan.hardware.speckle import SpeckleField
 from stripescan.parts.manifest import Part
 
 Array = npt.NDArray[np.float64]
@@ -75,41 +79,7 @@ class Scene:
     sensor: SensorModel
     optics: Optics
     x_samples_mm: Array  # (M,) sample positions along the laser line, sensor x
-
-
-def _laser_lit(x: Array, z: Array, apex: Array) -> npt.NDArray[np.bool_]:
-    """Samples of the in-plane profile that the fan's apex sees (no shadow).
-
-    ``x`` ascends. Walking outward from the apex on each side, a sample is lit
-    when its angle from the apex's downward axis is not smaller than that of any
-    sample before it: an earlier, larger angle means a surface in between.
-    """
-    lit = np.zeros(x.shape, dtype=bool)
-    finite = np.isfinite(z)
-    dz = np.where(finite, apex[2] - z, 1.0)
-    right = np.nonzero(x >= apex[0])[0]
-    left = np.nonzero(x < apex[0])[0][::-1]
-    for idx in (right, left):
-        if idx.size == 0:
-            continue
-        ang = np.where(finite[idx], np.arctan2(np.abs(x[idx] - apex[0]), dz[idx]), -np.inf)
-        lit[idx] = finite[idx] & (ang >= np.maximum.accumulate(ang) - 1e-12)
-    return lit
-
-
-def _camera_visible(scene: Scene, P_s: Array, stage_mm: float) -> npt.NDArray[np.bool_]:
-    """Samples whose ray to the camera centre stays above the part (no self-block)."""
-    C = scene.calibration.t
-    z_top = scene.part.z_max_mm + 0.05
-    dz = C[2] - P_s[:, 2]
-    t_top = np.clip((z_top - P_s[:, 2]) / dz, 0.0, 1.0)
-    # Geometric spacing: dense next to the point, where grazing rays decide.
-    frac = np.geomspace(0.004, 1.0, 24)
-    t = frac[:, None] * t_top[None, :]
-    ray = P_s[None, :, :] + t[..., None] * (C - P_s)[None, :, :]
-    h = scene.part.height(ray[..., 0], ray[..., 1] + stage_mm)
-    blocked = np.any(np.nan_to_num(h, nan=-np.inf) > ray[..., 2] + 1e-3, axis=0)
-    return ~blocked
+    speckle: SpeckleField | None = None  # the part's speckle; None: none
 
 
 @dataclass(frozen=True)
@@ -179,11 +149,14 @@ class StripeShape:
         sigma_row_px: (K,) sigma of the projected laser line alone, px.
         sigma_px: (K,) total sigma of the core (with lens blur and pixel area), px.
         length_px: (K,) scattering length in the image, px (>= 0.05).
+        across_mm_per_px: (K, 3) step on the surface, sensor frame, that moves the
+            image one row down across the line, mm.
     """
 
     sigma_row_px: Array
     sigma_px: Array
     length_px: Array
+    across_mm_per_px: Array
 
 
 def _laser_profile(scene: Scene, stage_mm: float, apex: Array) -> _Profile:
@@ -196,11 +169,11 @@ def _laser_profile(scene: Scene, stage_mm: float, apex: Array) -> _Profile:
     xs = scene.x_samples_mm
     zs = scene.part.height(xs, np.full_like(xs, stage_mm))
     on_part = np.isfinite(zs)
-    lit = _laser_lit(xs, zs, apex)
+    lit = laser_lit(xs, zs, apex)
     P = np.stack([xs, np.zeros_like(xs), np.nan_to_num(zs)], axis=-1)
     seen = np.zeros_like(lit)
     if lit.any():
-        seen[lit] = _camera_visible(scene, P[lit], stage_mm)
+        seen[lit] = camera_visible(scene.part, scene.calibration, P[lit], stage_mm)
     rows_s, cols_s, _ = scene.calibration.project_sensor(P)
     good = on_part & lit & seen
     status = np.where(~on_part, OFF_PART, np.where(~lit, LASER_SHADOW,
@@ -365,12 +338,15 @@ def _stripe_shape(scene: Scene, lit: LitColumns, sigma_u_mm: Array) -> StripeSha
     across /= np.linalg.norm(across, axis=-1, keepdims=True)
     eps = 1e-3
     r1, _, _ = scene.calibration.project_sensor(lit.point_s + eps * across)
-    drow_ds = np.abs(r1 - lit.row_px) / eps  # px per mm along the surface, across the line
+    drow_ds_signed = (r1 - lit.row_px) / eps  # rows per mm along the surface, across the line
+    drow_ds = np.abs(drow_ds_signed)
     t_u = np.maximum(np.abs(across[:, 1]), 1e-3)
     sigma_row = sigma_u_mm / t_u * drow_ds
     sigma_tot = np.sqrt(sigma_row**2 + scene.optics.blur_px**2 + 1.0 / 12.0)
     length_row = np.maximum(scene.part.material.scatter_length_mm * drow_ds, 0.05)
-    return StripeShape(sigma_row_px=sigma_row, sigma_px=sigma_tot, length_px=length_row)
+    step = across / np.where(np.abs(drow_ds_signed) > 1e-9, drow_ds_signed, 1e-9)[:, None]
+    return StripeShape(sigma_row_px=sigma_row, sigma_px=sigma_tot, length_px=length_row,
+                       across_mm_per_px=step)
 
 
 def band_electrons(scene: Scene, row_px: Array, amp_e: Array, shape: StripeShape) -> tuple[
@@ -397,13 +373,35 @@ def band_electrons(scene: Scene, row_px: Array, amp_e: Array, shape: StripeShape
     return rows, signal.astype(np.float32)
 
 
+def band_speckle(scene: Scene, lit: LitColumns, shape: StripeShape, rows: npt.NDArray[np.int64],
+                 stage_mm: float) -> npt.NDArray[np.float32] | None:
+    """The part's speckle at the surface point each band pixel sees, (2B+1, K) float32.
+
+    A band pixel ``dr`` rows from the stripe's centre sees the surface point
+    ``dr`` steps of ``across_mm_per_px`` away; the field is sampled at its part
+    (x, y). None when the scene has no speckle.
+
+    Args:
+        lit: the facing columns.
+        shape: the stripe's cross-section.
+        rows: (2B+1, K) image rows of the band.
+        stage_mm: stage position, mm.
+    """
+    if scene.speckle is None:
+        return None
+    dr = rows - lit.row_px[None, :]
+    p_part = scene.calibration.sensor_to_part(lit.point_s, stage_mm)
+    step = shape.across_mm_per_px
+    return scene.speckle.sample(p_part[None, :, 0] + dr * step[None, :, 0],
+                                p_part[None, :, 1] + dr * step[None, :, 1])
+
+
 def _expose_band(scene: Scene, background: npt.NDArray[np.uint8], lit: LitColumns,
-                 e0: Array, shape: StripeShape, exposure_ms: float,
+                 e0: Array, shape: StripeShape, exposure_ms: float, stage_mm: float,
                  rng: np.random.Generator) -> tuple[npt.NDArray[np.uint8], Array]:
     """Step 7: the band of rows around the stripe, through speckle and the sensor.
 
-    Draws from ``rng`` in a fixed order: the speckle (when the material has
-    any), then the sensor's noise.
+    The speckle is the part's static field (no draw); ``rng`` gives the sensor's noise.
 
     Args:
         background: (H, W) uint8 dark frame, copied as the base.
@@ -411,6 +409,7 @@ def _expose_band(scene: Scene, background: npt.NDArray[np.uint8], lit: LitColumn
         e0: (K,) electrons at the peak of a pixel-sized line, e-.
         shape: the stripe's cross-section.
         exposure_ms: exposure time, ms.
+        stage_mm: stage position, mm.
         rng: noise source.
 
     Returns:
@@ -421,10 +420,9 @@ def _expose_band(scene: Scene, background: npt.NDArray[np.uint8], lit: LitColumn
     image = background.copy()
     amp = e0 * shape.sigma_row_px / shape.sigma_px
     rows, signal = band_electrons(scene, r0, amp, shape)
-    contrast = scene.part.material.speckle_contrast
-    if contrast > 0:
-        speckle = rng.standard_normal(signal.shape, dtype=np.float32)
-        signal *= np.maximum(1.0 + np.float32(contrast) * speckle, 0.0)
+    speckle = band_speckle(scene, lit, shape, rows, stage_mm)
+    if speckle is not None:
+        signal *= speckle
     signal += np.float32(sensor.dark_current_e_s * exposure_ms * 1e-3)
     peak_e = signal.max(axis=0) if signal.size else np.zeros(0)
     signal = sensor.bloom(signal, r0 - np.rint(r0).astype(np.int64))
@@ -480,7 +478,8 @@ def render(scene: Scene, *, exposure_ms: float, stage_mm: float, rng: np.random.
         (image (H, W) uint8, truth).
     """
     lit, shape, e0, reason = lit_stripe(scene, exposure_ms=exposure_ms, stage_mm=stage_mm)
-    image, peak_e = _expose_band(scene, background, lit, e0, shape, exposure_ms, rng)
+    image, peak_e = _expose_band(scene, background, lit, e0, shape, exposure_ms, stage_mm,
+                                 rng)
     truth = _frame_truth(scene, lit, shape.sigma_px, peak_e, reason, stage_mm)
     return image, truth
 

@@ -18,6 +18,7 @@ from stripescan.hardware.devices import DeviceError, Frame, FrameTruth
 from stripescan.hardware.laser import LaserModel
 from stripescan.hardware.render import Optics, Scene, render
 from stripescan.hardware.sensor import SensorModel
+from stripescan.hardware.speckle import part_seed, rig_speckle
 from stripescan.parts.manifest import Part
 
 
@@ -137,7 +138,8 @@ class SimulatedRig:
 
     Args:
         part: the part on the stage.
-        seed: noise seed; the same seed and calls give the same frames.
+        seed: noise seed; the same seed and calls give the same frames. With the
+            part's name it also seeds the part's static speckle field.
         sensor, laser, optics, geometry: device models (defaults: see their modules).
         faults: fault injection.
     """
@@ -159,8 +161,14 @@ class SimulatedRig:
         self._clock = _Clock()
         self._index = 0
         self._truths: OrderedDict[int, FrameTruth] = OrderedDict()
+        speckle = rig_speckle(part.material.speckle_contrast,
+                              wavelength_nm=self.laser.wavelength_nm,
+                              f_number=self.optics.f_number, focal_mm=self.optics.focal_mm,
+                              standoff_mm=self.geometry.standoff_mm,
+                              view_deg=self.geometry.triangulation_deg,
+                              seed=part_seed(part.name, seed))
         self._scene = Scene(part, self.calibration, self.laser, self.sensor, self.optics,
-                            self._line_samples())
+                            self._line_samples(), speckle)
         self._backgrounds = self._dark_frames(3)
 
     def _line_samples(self) -> np.ndarray:

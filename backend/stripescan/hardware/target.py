@@ -29,6 +29,7 @@ from stripescan.hardware.laser import LaserModel
 from stripescan.hardware.render import Optics, Scene, band_electrons, lit_stripe
 from stripescan.hardware.rig import RigGeometry, make_calibration
 from stripescan.hardware.sensor import SensorModel
+from stripescan.hardware.speckle import part_seed, rig_speckle
 
 Array = npt.NDArray[np.float64]
 
@@ -168,7 +169,8 @@ class TargetRig:
         return cls(sensor, LaserModel(), optics, make_calibration(sensor, optics, RigGeometry()))
 
     def scene(self, part: Any) -> Scene:
-        """A scene with the laser line sampled as SimulatedRig samples it."""
+        """A scene with the laser line sampled as SimulatedRig samples it, and the
+        part's static speckle (the same sheet: seed 0)."""
         cal = self.calibration
         rows = np.array([0.0, cal.height / 2, cal.height - 1.0] * 2)
         cols = np.array([-2.0] * 3 + [cal.width + 1.0] * 3)
@@ -176,7 +178,13 @@ class TargetRig:
         x0, x1 = float(np.nanmin(pts[:, 0])), float(np.nanmax(pts[:, 0]))
         pad = 0.1 * (x1 - x0)
         xs = np.linspace(x0 - pad, x1 + pad, 2 * cal.width + 1)
-        return Scene(part, cal, self.laser, self.sensor, self.optics, xs)
+        geometry = RigGeometry()
+        speckle = rig_speckle(part.material.speckle_contrast,
+                              wavelength_nm=self.laser.wavelength_nm,
+                              f_number=self.optics.f_number, focal_mm=self.optics.focal_mm,
+                              standoff_mm=geometry.standoff_mm,
+                              view_deg=geometry.triangulation_deg, seed=part_seed(part.name, 0))
+        return Scene(part, cal, self.laser, self.sensor, self.optics, xs, speckle)
 
 
 def laser_exposure_ms(scene: Scene, *, stage_mm: float, peak_dn: float) -> float:
@@ -260,7 +268,7 @@ def _laser_views(out: Path, rig: TargetRig, board: bd.Chessboard, count: int, bo
         _write_png(out / names[0], bd.expose(rig.sensor, lamp, None, exposure_ms=board_exposure_ms,
                                              rng=rng))
         lamp = bd.ambient_electrons(scene, albedo, irradiance_w_m2=LAMP_W_M2, exposure_ms=exposure)
-        stripe = bd.stripe_on_board(scene, albedo, exposure_ms=exposure, stage_mm=stage, rng=rng)
+        stripe = bd.stripe_on_board(scene, albedo, exposure_ms=exposure, stage_mm=stage)
         if stripe.columns.size < 100:
             raise ValueError(f"{names[1]}: the laser line shows in {stripe.columns.size} columns only")
         _write_png(out / names[1], bd.expose(rig.sensor, lamp, stripe, exposure_ms=exposure, rng=rng))

@@ -68,19 +68,19 @@ class Material:
 
 PRESETS: dict[str, Material] = {
     "matt_ceramic": Material("matt ceramic", albedo=0.80, specular_f0=0.03, roughness=0.6,
-                             scatter_fraction=0.35, scatter_length_mm=0.12),
+                             scatter_fraction=0.35, scatter_length_mm=0.12, speckle_contrast=0.54),
     "aluminum": Material("stamped aluminium", albedo=0.06, specular_f0=0.91, roughness=0.15,
-                         scatter_fraction=0.30, scatter_length_mm=0.15, speckle_contrast=0.15),
+                         scatter_fraction=0.30, scatter_length_mm=0.15, speckle_contrast=0.83),
     "stainless": Material("stainless steel", albedo=0.04, specular_f0=0.60, roughness=0.15,
-                          scatter_fraction=0.25, scatter_length_mm=0.12, speckle_contrast=0.15),
+                          scatter_fraction=0.25, scatter_length_mm=0.12, speckle_contrast=0.83),
     "pink_resin": Material("pink resin", albedo=0.55, specular_f0=0.045, roughness=0.08,
-                           scatter_fraction=0.60, scatter_length_mm=0.35),
+                           scatter_fraction=0.60, scatter_length_mm=0.35, speckle_contrast=0.33),
     "brown_resin": Material("brown resin", albedo=0.25, specular_f0=0.045, roughness=0.08,
-                            scatter_fraction=0.50, scatter_length_mm=0.25),
+                            scatter_fraction=0.50, scatter_length_mm=0.25, speckle_contrast=0.42),
     "black_plastic": Material("black plastic", albedo=0.009, specular_f0=0.04, roughness=0.35,
-                              scatter_fraction=0.05, scatter_length_mm=0.05),
+                              scatter_fraction=0.05, scatter_length_mm=0.05, speckle_contrast=0.79),
     "white_plastic": Material("glossy white plastic", albedo=0.70, specular_f0=0.05, roughness=0.1,
-                              scatter_fraction=0.45, scatter_length_mm=0.25),
+                              scatter_fraction=0.45, scatter_length_mm=0.25, speckle_contrast=0.46),
 }
 
 MATERIAL_FIELDS = tuple(f.name for f in fields(Material))
