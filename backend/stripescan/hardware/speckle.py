@@ -61,17 +61,21 @@ class SpeckleField:
             float32 array of their shape.
         """
         n = self.intensity.shape[0]
-        u = np.asarray(x_mm, dtype=np.float64) / self.cell_mm
-        v = np.asarray(y_mm, dtype=np.float64) / self.cell_mm
+        mask = np.int32(n - 1)  # n is a power of two: wrapping is a bit mask
+        u = (np.asarray(x_mm) * (1.0 / self.cell_mm)).astype(np.float32)
+        v = (np.asarray(y_mm) * (1.0 / self.cell_mm)).astype(np.float32)
         u0, v0 = np.floor(u), np.floor(v)
-        fu, fv = (u - u0).astype(np.float32), (v - v0).astype(np.float32)
-        i0 = u0.astype(np.int64) % n
-        j0 = v0.astype(np.int64) % n
-        i1, j1 = (i0 + 1) % n, (j0 + 1) % n
+        fu, fv = u - u0, v - v0
+        i0 = u0.astype(np.int32) & mask
+        j0 = v0.astype(np.int32) & mask
+        i1 = (i0 + 1) & mask
+        r0 = j0 * np.int32(n)
+        r1 = ((j0 + 1) & mask) * np.int32(n)
         flat = self.intensity.ravel()
-        top = flat[j0 * n + i0] * (1 - fu) + flat[j0 * n + i1] * fu
-        bottom = flat[j1 * n + i0] * (1 - fu) + flat[j1 * n + i1] * fu
-        return (top * (1 - fv) + bottom * fv).astype(np.float32)
+        a, b = np.take(flat, r0 + i0), np.take(flat, r0 + i1)
+        c, d = np.take(flat, r1 + i0), np.take(flat, r1 + i1)
+        top = a + fu * (b - a)
+        return top + fv * (c + fu * (d - c) - top)
 
 
 def image_grain_um(wavelength_nm: float, f_number: float, magnification: float) -> float:
@@ -93,8 +97,11 @@ def speckle_field(*, grain_x_mm: float, grain_y_mm: float, contrast: float,
             part x and y, mm (the pupil's cut-off is 1 / (2 grain) cycles/mm).
         contrast: std / mean of the intensity, 0..1 (0: no speckle, None returned).
         seed: from :func:`part_seed`.
-        cells: tile size, cells per side (a quarter of the finer grain each).
+        cells: tile size, cells per side, a power of two (a quarter of the finer
+            grain each).
     """
+    if cells < 2 or cells & (cells - 1):
+        raise ValueError(f"speckle tile: cells must be a power of two, got {cells}")
     if contrast <= 0.0:
         return None
     return _field(float(grain_x_mm), float(grain_y_mm), float(contrast), seed, int(cells))
