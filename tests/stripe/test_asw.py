@@ -65,10 +65,10 @@ def test_wide_window_measures_stripes_wider_than_31_px(gaussian_frame) -> None:
     wide = measure_wide_asw(f.image, interval=10)
     assert wide.method == "gf" and wide.effective_columns == 24
     assert wide.asw == pytest.approx(48.0, rel=0.02)
-    # In the 31-px window's range it is the ordinary GF.
+    # In the 31-px window's range both windows give the true 6 sigma = 9 px.
     narrow = gaussian_frame(sigma_px=1.5, amplitude=180.0)
-    assert measure_wide_asw(narrow.image).asw == pytest.approx(
-        measure_asw(narrow.image, method="gf", interval=10).asw, rel=1e-6)
+    assert measure_wide_asw(narrow.image).asw == pytest.approx(9.0, rel=0.02)
+    assert measure_asw(narrow.image, method="gf", interval=10).asw == pytest.approx(9.0, rel=0.02)
     with pytest.raises(ValueError):
         measure_wide_asw(f.image, max_half_window=10)
 
@@ -76,16 +76,21 @@ def test_wide_window_measures_stripes_wider_than_31_px(gaussian_frame) -> None:
 def test_wide_window_holds_a_saturated_stripe(gaussian_frame) -> None:
     """Clipped at 255, GF's width is wider than the core's 6 sigma (paper Fig. 3b):
     the 31-px window cuts the flanks off and misjudges it; the widened window holds
-    the whole stripe, so widening it further changes nothing."""
-    from stripescan.stripe import extract_profiles, profile_widths
+    the whole stripe. The reference is an independent least-squares fit (scipy's
+    curve_fit) of a Gaussian to the exact clipped profile, over all 300 rows."""
+    from scipy.optimize import curve_fit
 
     f = gaussian_frame(rows=300, sigma_px=8.0, amplitude=600.0, offset_dn=3.0)
+    r = np.arange(-150.0, 150.0)
+    clipped = np.minimum(600.0 * np.exp(-0.5 * (r / 8.0) ** 2), 255.0 - 3.0)
+    (_, _, sigma_ref), _ = curve_fit(
+        lambda p, a, mu, s: a * np.exp(-0.5 * ((p - mu) / s) ** 2), r, clipped, p0=(300.0, 0.0, 8.0))
+    reference = 6.0 * abs(sigma_ref)
+    assert reference > 50.0  # wider than the core's 48 px
     wide = measure_wide_asw(f.image, interval=10).asw
-    widest = profile_widths(extract_profiles(f.image, interval=10, half_window=100), f.image,
-                            method="gf").mean()
     cut = measure_asw(f.image, method="gf", interval=10).asw
-    assert wide > 50.0 and wide == pytest.approx(widest, rel=0.01)
-    assert abs(cut - widest) > 0.1 * widest
+    assert wide == pytest.approx(reference, rel=0.02)
+    assert abs(cut - reference) > 0.1 * reference
 
 
 def test_wide_window_width_keeps_growing_with_the_exposure() -> None:
