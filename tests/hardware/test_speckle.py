@@ -19,7 +19,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from stripescan.hardware import SensorModel, SimulatedRig
+from stripescan.hardware import Optics, SensorModel, SimulatedRig
 from stripescan.parts import load_part
 
 WAVELENGTH_UM = 0.650
@@ -29,7 +29,7 @@ STANDOFF_MM = 300.0
 PIXEL_UM = 3.75
 VIEW_DEG = 30.0  # camera's angle from the plate's normal
 MAGNIFICATION = FOCAL_MM / (STANDOFF_MM - FOCAL_MM)
-GRAIN_PX = WAVELENGTH_UM * F_NUMBER * (1.0 + MAGNIFICATION) / PIXEL_UM
+GRAIN_PX = WAVELENGTH_UM * F_NUMBER * (1.0 + MAGNIFICATION) / PIXEL_UM  # 1.44 px
 # One grain on the plate across the line: back through the pinhole scale, stretched
 # by the oblique view.
 GRAIN_Y_MM = GRAIN_PX * PIXEL_UM * 1e-3 * STANDOFF_MM / FOCAL_MM / np.cos(np.radians(VIEW_DEG))
@@ -38,12 +38,13 @@ ENVELOPE_COLS = 61
 LINEAR_SENSOR = SensorModel(black_clamp_dn=0.0, blooming=0.0)
 
 
-def _plate_rig(contrast: float | None = None, seed: int = 3) -> SimulatedRig:
+def _plate_rig(contrast: float | None = None, seed: int = 3,
+               f_number: float = F_NUMBER) -> SimulatedRig:
     part = load_part("plate_matt_ceramic")
     if contrast is not None:
         part = dataclasses.replace(
             part, material=dataclasses.replace(part.material, speckle_contrast=contrast))
-    return SimulatedRig(part, seed=seed, sensor=LINEAR_SENSOR)
+    return SimulatedRig(part, seed=seed, sensor=LINEAR_SENSOR, optics=Optics(f_number=f_number))
 
 
 def _pattern(rig: SimulatedRig, exposure_ms: float, stage_mm: float) -> tuple[
@@ -72,16 +73,19 @@ def _fwhm_px(a: np.ndarray, b: np.ndarray) -> float:
     return float(2.0 * (k - 1 + (acf[k - 1] - 0.5) / (acf[k - 1] - acf[k])))
 
 
-@pytest.mark.parametrize("contrast", [None, 0.25])
-def test_grain_and_contrast_on_a_matt_plate(contrast: float | None) -> None:
-    rig = _plate_rig(contrast)
+@pytest.mark.parametrize(("contrast", "f_number"), [(None, 8.0), (0.25, 8.0), (None, 16.0)])
+def test_grain_and_contrast_on_a_matt_plate(contrast: float | None, f_number: float) -> None:
+    """At f/16 the grain, 2.9 px, is well resolved by the pixels (a grain under
+    ~1.4 px cannot be told from 1 px by lags of whole pixels)."""
+    rig = _plate_rig(contrast, f_number=f_number)
     expected_c = rig.part.material.speckle_contrast
-    cols_a, a = _pattern(rig, 0.15, 30.0)
-    cols_b, b = _pattern(rig, 0.2, 30.0)  # same profile, another exposure
+    light = (f_number / F_NUMBER) ** 2  # the camera equation's 1 / N^2
+    cols_a, a = _pattern(rig, 0.15 * light, 30.0)
+    cols_b, b = _pattern(rig, 0.2 * light, 30.0)  # same profile, another exposure
     assert (cols_a == cols_b).all() and cols_a.size > 800
     measured_c = np.sqrt(np.mean(a * b))
     assert measured_c == pytest.approx(expected_c, abs=0.1)
-    assert _fwhm_px(a, b) == pytest.approx(GRAIN_PX, rel=0.3)
+    assert _fwhm_px(a, b) == pytest.approx(GRAIN_PX * f_number / F_NUMBER, rel=0.3)
 
 
 def test_same_point_same_speckle_one_grain_away_another() -> None:
