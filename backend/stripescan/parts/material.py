@@ -22,6 +22,17 @@ simulator's job is the right trends, not one laboratory's sample):
 - glossy white plastic (injection-moulded, painted): albedo ~0.7, F0 0.05, roughness 0.1.
 - black plastic (carbon-black ABS): diffuse ~0.01-0.03 (0.009 here), gloss lobe F0 0.04 with
   roughness ~0.35, no useful subsurface light.
+
+Speckle contrast (what this camera records, std / mean of the intensity;
+docs/physics.md "Speckle"): the speckled share of the returned light times 0.83,
+the pixel integration of a 1.44 px grain (3.75 um pixels, f/8). Surfaces rough
+on the wavelength scale (RMS height above ~0.15 um: ground ceramic, stamped
+aluminium, machined stainless, textured black plastic) scatter fully developed
+speckle; light from the volume (``scatter_fraction``) spreads its paths beyond
+the diode's ~0.3 mm coherence length and is not speckled, so dielectrics have
+a share of 1 - scatter_fraction, metals (haze is surface scatter) 1:
+ceramic 0.54, metals 0.83, black plastic 0.79, white plastic 0.46, brown resin
+0.42, pink resin 0.33.
 """
 
 from __future__ import annotations
@@ -42,7 +53,8 @@ class Material:
         scatter_fraction: fraction of the diffusely returned light that leaves the
             surface through the scattering tail instead of at the entry point, 0..1.
         scatter_length_mm: mean distance l of the tail's kernel exp(-|d|/l)/(2l), mm.
-        speckle_contrast: contrast (std/mean) of the laser speckle on this surface, 0..1.
+        speckle_contrast: contrast (std/mean) of the laser speckle this camera records
+            on the surface, 0..1 (1: fully developed, exponential statistics).
     """
 
     name: str
