@@ -170,7 +170,8 @@ class TargetRig:
 
     def scene(self, part: Any) -> Scene:
         """A scene with the laser line sampled as SimulatedRig samples it, and the
-        part's static speckle (the same sheet: seed 0)."""
+        part's static speckle (the same sheet: seed 0); ``part`` None for the
+        lamp-only views."""
         cal = self.calibration
         rows = np.array([0.0, cal.height / 2, cal.height - 1.0] * 2)
         cols = np.array([-2.0] * 3 + [cal.width + 1.0] * 3)
@@ -179,7 +180,7 @@ class TargetRig:
         pad = 0.1 * (x1 - x0)
         xs = np.linspace(x0 - pad, x1 + pad, 2 * cal.width + 1)
         geometry = RigGeometry()
-        speckle = rig_speckle(part.material.speckle_contrast,
+        speckle = None if part is None else rig_speckle(part.material.speckle_contrast,
                               wavelength_nm=self.laser.wavelength_nm,
                               f_number=self.optics.f_number, focal_mm=self.optics.focal_mm,
                               standoff_mm=geometry.standoff_mm,
