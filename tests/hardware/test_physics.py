@@ -71,7 +71,13 @@ def test_black_plastic_rises_fast_then_slows(curves) -> None:
     t, w = curves["plate_black_plastic"]
     first = int(np.argmax(np.isfinite(w)))
     t_lin = np.linspace(t[first], 50.0, 15)
-    wl = sweep(SimulatedRig(load_part("plate_black_plastic"), seed=3), t_lin)
+    wl = sweep(SimulatedRig(load_part("plate_black_plastic"), seed=1), t_lin)
+    # The same surface as the curve that found the threshold exposure (seed 1): the
+    # speckle is static on the part and its pattern is the rig seed's, so another seed
+    # may not see the stripe at that exposure yet (seed 3: not until 7.5 ms).
+    seen = np.flatnonzero(np.isfinite(wl))
+    assert seen.size >= 12 and np.all(np.diff(seen) == 1), np.round(wl, 3)
+    t_lin, wl = t_lin[seen], wl[seen]
     third = len(t_lin) // 3
     early = (wl[third] - wl[0]) / (t_lin[third] - t_lin[0])
     late = (wl[-1] - wl[-1 - third]) / (t_lin[-1] - t_lin[-1 - third])

@@ -90,7 +90,7 @@ def test_grain_and_contrast_on_a_matt_plate(contrast: float | None, f_number: fl
 
 
 def test_same_point_same_speckle_one_grain_away_another() -> None:
-    rig = _plate_rig()
+    rig = _plate_rig(0.54)  # a contrast the sensor noise does not hide
     _, a = _pattern(rig, 0.15, 30.0)
     _, again = _pattern(rig, 0.2, 30.0)
     _, shifted = _pattern(rig, 0.15, 30.0 + GRAIN_Y_MM)
@@ -101,8 +101,8 @@ def test_same_point_same_speckle_one_grain_away_another() -> None:
 def test_the_pattern_moves_with_the_part() -> None:
     """The field belongs to the part and the rig's seed, not to the frame: a second rig
     with the same seed sees the same surface, one with another seed another one."""
-    _, a = _pattern(_plate_rig(seed=3), 0.15, 30.0)
-    _, same = _pattern(_plate_rig(seed=3), 0.15, 30.0)
-    _, other = _pattern(_plate_rig(seed=4), 0.15, 30.0)
+    _, a = _pattern(_plate_rig(0.54, seed=3), 0.15, 30.0)
+    _, same = _pattern(_plate_rig(0.54, seed=3), 0.15, 30.0)
+    _, other = _pattern(_plate_rig(0.54, seed=4), 0.15, 30.0)
     assert np.corrcoef(a, same)[0, 1] > 0.9
     assert abs(np.corrcoef(a, other)[0, 1]) < 0.2
