@@ -49,7 +49,8 @@ ALLOWED: dict[str, Allowed] = {
     "viewer": allow("control geometry parts", "numpy viser"),
     # The scan drives a rig and uses everything pure; training drives the simulator
     # and is the only place torch is imported.
-    "scan": allow("control geometry hardware parts store stripe viewer", "numpy matplotlib"),
+    "scan": allow("control geometry hardware parts store stripe viewer",
+                  "numpy scipy matplotlib dask distributed"),
     # Calibration from target images: the workflow around geometry's maths.
     "calibrate": allow("geometry hardware parts stripe imageio", "numpy cv2"),
     "training": allow("hardware parts scan stripe", "numpy torch"),

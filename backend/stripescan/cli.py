@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "scan": "run one headless scan and write cloud.ply, mesh.ply, report.json, frames.csv",
     "reprocess": "replay a recorded run's kept frames with other settings into a new run folder",
     "compare": "run Ta, Tb and adaptive scans of one part and write compare.json and plots",
+    "study": "run a grid of scans (parts x runs x seeds) on Dask and summarise it with intervals",
     "setpoint": "measure this sensor's favourite stripe width (set point and band) on a part",
     "asw": "average stripe width of stripe image files (simulated or real)",
     "centers": "sub-pixel stripe centres of stripe image files",
