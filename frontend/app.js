@@ -219,7 +219,8 @@ setPointBtn.addEventListener("click", async () => {
   setPointBtn.disabled = true;
   setPointResult.textContent = `measuring on ${part}…`;
   try {
-    const res = await api.post("/api/setpoint", { part });
+    // The smoothness sweep: its rows are the table below (the API's default is the paper's method).
+    const res = await api.post("/api/setpoint", { part, method: "smoothness" });
     if (setup.part?.name !== part) {
       // The operator chose another part meanwhile: this set point is not that part's.
       setPointResult.textContent = "";

@@ -169,7 +169,7 @@ def test_measure_the_set_point_of_a_part(
         page.click("#setpoint-btn")
     assert answer.value.status == 200
     sent = answer.value.request.post_data_json
-    assert sent == {"part": PART}
+    assert sent == {"part": PART, "method": "smoothness"}
     measured = answer.value.json()
     page.wait_for_function("() => !document.getElementById('setpoint-btn').disabled")
     lo, hi = measured["band_px"]

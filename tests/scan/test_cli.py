@@ -64,19 +64,43 @@ def test_compare_refuses_an_unknown_part_and_controller(tmp_path: Path, capsys) 
     assert "--controllers: unknown pid" in capsys.readouterr().err
 
 
-def test_setpoint_finds_this_sensors_favourite_width(capsys) -> None:
-    """On the simulated sensor the smoothest centre lines come from stripes of about
-    6-8 px (docs/table2.md), narrower than the paper's 10 px; the recommended band is
-    +-20 % around it and satisfies the scan command's own rules."""
-    assert cli.main(["setpoint", "--part", "pink_concave", "--frames", "3", "--json"]) == 0
+def test_setpoint_finds_this_sensors_favourite_width(capsys, paper_width) -> None:
+    """The default method is the paper's criterion (sec. 6.2): the median GF width of the
+    brightest unsaturated profiles over an exposure sweep. Its answer is the width the
+    test computes itself from the same rendered frames (``paper_width``: its own column
+    selection and a scipy curve_fit per column); the band is +-20 % around it."""
+    assert cli.main(["setpoint", "--part", "pink_concave", "--stage-mm", "35", "--json"]) == 0
     study = json.loads(capsys.readouterr().out)
-    assert study["part"] == "pink_concave" and len(study["stages_mm"]) == 3
-    assert 6.0 <= study["favourite_px"] <= 8.5
+    assert study["part"] == "pink_concave" and study["method"] == "paper"
+    assert study["stages_mm"] == [35.0] and study["frames"] == 2 and study["rows"] == []
+    assert study["favourite_px"] == pytest.approx(paper_width("pink_concave", 35.0), abs=0.15)
     lo, hi = study["band_px"]
     assert lo == pytest.approx(0.8 * study["favourite_px"], abs=0.06)
     assert hi == pytest.approx(1.2 * study["favourite_px"], abs=0.06)
+    # the sweep runs from dark frames to fully saturated ones; the brightest
+    # unsaturated columns come from the frames in between
+    sweep = study["sweep"]
+    assert sweep[0]["effective_columns"] == 0 and sweep[-1]["saturated_fraction"] == 1.0
+    assert all(r["brightest"] == 0 for r in sweep
+               if r["effective_columns"] == 0 or r["saturated_fraction"] == 1.0)
+    assert sum(r["brightest"] for r in sweep) > 20
+
+
+def test_setpoint_by_smoothness_sweeps_under_to_over_exposure(capsys) -> None:
+    """``--method smoothness`` (our extension): one row per target width; the smoothest
+    centre lines are smoother than every line of 9.5 px or more, the favourite is one
+    of the rows and the band +-20 % around it."""
+    assert cli.main(["setpoint", "--part", "pink_concave", "--method", "smoothness",
+                     "--frames", "3", "--json"]) == 0
+    study = json.loads(capsys.readouterr().out)
+    assert study["method"] == "smoothness" and len(study["stages_mm"]) == 3
+    assert study["sweep"] == [] and study["peak_threshold_dn"] is None
     rows = study["rows"]
     assert len(rows) >= 8
+    assert study["favourite_px"] in [round(r["asw_px"], 1) for r in rows]
+    lo, hi = study["band_px"]
+    assert lo == pytest.approx(0.8 * study["favourite_px"], abs=0.06)
+    assert hi == pytest.approx(1.2 * study["favourite_px"], abs=0.06)
     smoothest = min(rows, key=lambda r: r["avr_px"])
     assert smoothest["avr_px"] < min(r["avr_px"] for r in rows if r["asw_px"] >= 9.5)
     # wider stripes are more saturated: the sweep really covers under to over exposure

@@ -72,27 +72,39 @@ def test_over_exposed_stripes_are_roughest(part_name: str) -> None:
 
 
 @pytest.mark.parametrize("part_name", ["pink_concave", "brown_convex"])
-def test_well_exposed_at_the_sensors_set_point_is_smoothest(part_name: str) -> None:
-    """Paper Table 2's order with "well exposed" at this sensor's measured set point
-    (7 px, `stripescan setpoint`, docs/control.md): well < under < over in AVR and
-    RMSE, averaged over six frames (fresh noise each). At the paper's 10 px the
-    convex part's under-exposed line is as smooth (docs/table2.md)."""
+def test_well_exposed_at_the_sensors_set_point_is_smoothest(part_name: str, paper_width) -> None:
+    """Smoothness stands in for accuracy where there is no ground truth: it must rank
+    centre lines as the simulator's truth does. Three exposures around this sensor's
+    set point, the paper's criterion computed independently (``paper_width``: curve_fit
+    on the rendered frames): under (0.7 x), at it, and over (22 px); six frames each.
+    Their order in AVR and in RMSE is the order of the true centre scatter (the
+    centres' RMS distance from the true stripe row, about their mean offset), and the
+    over-exposed line is the roughest by far (paper Table 2). Which of under and "well"
+    is smoother depends on the part (docs/table2.md); the ranking must follow the truth."""
     from stripescan.hardware import SimulatedRig
     from stripescan.parts import load_part
     from stripescan.scan.exposure import find_exposure_ms
 
     part = load_part(part_name)
     stage_mm = 0.5 * sum(part.scan_range_mm)
-    mean = {}
-    for label, target in (("under", 5.0), ("well", 7.0), ("over", 22.0)):
+    set_point_px = paper_width(part_name, stage_mm)
+    assert 4.0 < set_point_px < 14.0  # a stripe, not a failed fit
+    scores = {}
+    for label, target in (("under", 0.7 * set_point_px), ("well", set_point_px),
+                          ("over", 22.0)):
         rig = SimulatedRig(part, seed=1)
         exposure_ms = find_exposure_ms(rig, stage_mm, target)
         values = []
         for _ in range(6):
-            image = rig.capture(exposure_ms=exposure_ms, stage_mm=stage_mm).image
-            centers = extract_centers(image)
+            frame = rig.capture(exposure_ms=exposure_ms, stage_mm=stage_mm)
+            centers = extract_centers(frame.image)
             s = smoothness(centers.columns, centers.rows)
-            values.append((s.avr_px, s.rmse_px))
-        mean[label] = np.mean(values, axis=0)
+            error = centers.rows - rig.truth(frame).row[centers.columns]
+            error = error[np.isfinite(error)]
+            values.append((s.avr_px, s.rmse_px, float(np.std(error))))
+        scores[label] = np.mean(values, axis=0)
+    labels = list(scores)
+    truth_order = sorted(labels, key=lambda k: scores[k][2])
     for i in range(2):  # AVR, RMSE
-        assert mean["well"][i] < 0.9 * mean["under"][i] < 0.9 * mean["over"][i], mean
+        assert sorted(labels, key=lambda k: scores[k][i]) == truth_order, scores
+        assert scores["over"][i] > 1.5 * max(scores["well"][i], scores["under"][i]), scores

@@ -50,7 +50,7 @@ from stripescan.hardware.replay import has_frames
 from stripescan.parts import Part, PartError, list_parts
 from stripescan.scan import ScanConfig, find_ta_tb, read_frames_csv
 from stripescan.scan.compare import comparison_runs
-from stripescan.scan.setpoint import default_stages_mm, find_set_point
+from stripescan.scan.setpoint import default_stages_mm, measure_set_point
 from stripescan.settings import Settings
 from stripescan.store import FINAL, RunRow, RunState, Store, TransitionError
 from stripescan.stripe import BpnnModel
@@ -323,7 +323,7 @@ class ScanManager:
         return ComparisonPublic(comparison_id=comparison_id, ta_ms=ta, tb_ms=tb, scans=scans)
 
     def set_point(self, body: SetPointCreate) -> SetPointPublic:
-        """Measure the sensor's favourite stripe width on a part (about 4 s).
+        """Measure the sensor's favourite stripe width on a part (about 4 to 8 s).
 
         Like Ta and Tb for a comparison, it is measured on a rig of its own, beside
         any scan in progress: on the simulated sensor the two do not interfere.
@@ -337,8 +337,8 @@ class ScanManager:
         if not self._sweeping.acquire(blocking=False):
             raise Unavailable(SWEEP_BUSY)
         try:
-            study = find_set_point(self.rigs(part, body.seed, None), stages, frames=body.frames,
-                                   model=self.model)
+            study = measure_set_point(self.rigs(part, body.seed, None), stages,
+                                      method=body.method, frames=body.frames, model=self.model)
         except ValueError as exc:
             raise InvalidRequest("part", f"{part.name}: {exc}") from None
         finally:

@@ -376,7 +376,16 @@ class SetPointCreate(_Strict):
         description="profiles to sweep, stage positions, mm (null: 30, 50 and 70 % of the "
         "part's scan range)",
     )
-    frames: Int = Field(default=4, ge=2, le=8, description="frames per profile and width")
+    method: Literal["paper", "smoothness"] = Field(
+        default="paper",
+        description="paper: the median GF width of the brightest unsaturated profiles over an "
+        "exposure sweep (the paper's sec. 6.2); smoothness: the width whose centre lines are "
+        "smoothest (our extension)",
+    )
+    frames: Int | None = Field(
+        default=None, ge=2, le=8,
+        description="frames per profile and sweep step (null: 2 for paper, 4 for smoothness)",
+    )
     seed: Int = Field(default=0, ge=0, le=2**31 - 1, description="noise seed of the rig")
 
 
@@ -393,13 +402,29 @@ class SetPointRowPublic(BaseModel):
     saturated_fraction: float = Field(description="share of lit sampled columns at 255, 0..1")
 
 
+class SetPointExposurePublic(BaseModel):
+    """The paper method's sweep at one exposure, over profiles and frames."""
+
+    exposure_ms: float = Field(description="the exposure, ms")
+    effective_columns: float = Field(description="mean effective sampled columns per frame")
+    saturated_fraction: float = Field(description="share of them whose peak is at 255, 0..1")
+    width_px: float | None = Field(description="median GF width of the unsaturated ones, px")
+    brightest: int = Field(description="how many are among the brightest unsaturated columns")
+
+
 class SetPointPublic(BaseModel):
     """The measured favourite width and the band to scan with (docs/control.md)."""
 
     part: str
+    method: Literal["paper", "smoothness"] = Field(description="how it was measured")
     stages_mm: list[float]
     frames: int
-    rows: list[SetPointRowPublic] = Field(description="one row per target width of the sweep")
+    rows: list[SetPointRowPublic] = Field(
+        description="smoothness: one row per target width of the sweep (paper: empty)")
+    sweep: list[SetPointExposurePublic] = Field(
+        description="paper: one row per exposure of the sweep (smoothness: empty)")
+    peak_threshold_dn: float | None = Field(
+        description="paper: the lowest peak gray among the brightest unsaturated columns, DN")
     favourite_px: float = Field(description="the set point to scan with (target_px), px")
     band_px: tuple[float, float] = Field(description="favourite +-20 %, px (band_px)")
 

@@ -1,5 +1,18 @@
 """The favourite stripe width of a sensor, measured without ground truth.
 
+Two methods (:data:`SetPointMethod`):
+
+- ``"paper"`` (the default): the paper's own criterion (sec. 6.2, with its Fig. 3a):
+  "the favorite cross section profiles of a stripe image should be the ones that
+  have the maximum gray value and are not saturated", and the favourite width is
+  the width (GF, 6 sigma, sec. 3.2) of those profiles. :func:`find_paper_set_point`
+  takes a short exposure sweep on a few profiles of the part, keeps the columns
+  whose peak is below the camera's saturation level, and of those the brightest
+  :data:`BRIGHTEST_FRACTION` (the paper names the brightest unsaturated profile;
+  a share of them makes one noisy column count less); the set point is their
+  median GF width.
+- ``"smoothness"`` (our extension, below): the width whose centre lines are smoothest.
+
 The paper sets C_set = 10 px for its camera (sec. 5). How wide the most accurate
 stripe is depends on the sensor: on the simulated one it is narrower (about
 7 px, docs/results.md), because the stripe's core saturates earlier. A real
@@ -20,7 +33,8 @@ band around it keeps the paper's proportions (8..12 px around 10: +-20 %).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -28,13 +42,23 @@ from stripescan.control import ControlConfig, make_controller
 from stripescan.hardware.devices import Rig
 from stripescan.scan.exposure import find_exposure_ms
 from stripescan.scan.pipeline import PipelineConfig, initial_state, process_frame
-from stripescan.stripe import BpnnModel
+from stripescan.stripe import BpnnModel, extract_profiles, profile_widths
+
+SetPointMethod = Literal["paper", "smoothness"]
+SET_POINT_METHODS: tuple[SetPointMethod, ...] = ("paper", "smoothness")
 
 WIDTHS_PX: tuple[float, ...] = (5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 14.0)
 """Target widths of the sweep, px: under-exposed to the paper's band and past it."""
 
 BAND_HALF_WIDTH = 0.2
 """The band is the favourite width +-20 %, as the paper's 8..12 px around 10 px."""
+
+EXPOSURES_MS: tuple[float, ...] = tuple(float(0.25 * 2 ** (k / 2)) for k in range(13))
+"""The paper method's sweep, ms: 0.25 to 16 ms in steps of sqrt(2) (the peak gray of
+a column rises by sqrt(2) a step, so some frame shows it just below saturation)."""
+
+BRIGHTEST_FRACTION = 0.1
+"""The share of the unsaturated columns (by peak gray) the paper method takes."""
 
 
 @dataclass(frozen=True)
@@ -63,6 +87,25 @@ class SetPointRow:
 
 
 @dataclass(frozen=True)
+class ExposureRow:
+    """The paper method's sweep at one exposure, over profiles and frames.
+
+    Attributes:
+        exposure_ms: the exposure, ms.
+        effective_columns: mean effective sampled columns per frame (peak >= theta_g).
+        saturated_fraction: share of them whose peak is at the saturation level.
+        width_px: median GF width of the unsaturated ones, px (None: none).
+        brightest: how many of them are among the brightest unsaturated columns.
+    """
+
+    exposure_ms: float
+    effective_columns: float
+    saturated_fraction: float
+    width_px: float | None
+    brightest: int
+
+
+@dataclass(frozen=True)
 class SetPointStudy:
     """What :func:`find_set_point` measured and what it recommends.
 
@@ -70,8 +113,14 @@ class SetPointStudy:
         stages_mm: the profiles swept, stage positions, mm.
         frames: frames per profile and width.
         rows: one :class:`SetPointRow` per target width.
-        favourite_px: the measured ASW of the favourite row, px (the set point C_set).
+        favourite_px: the set point C_set, px: the measured ASW of the favourite row
+            (smoothness), or the median GF width of the brightest unsaturated
+            columns (paper).
         band_px: the recommended band, favourite +-20 %, px.
+        method: how it was measured.
+        sweep: the paper method's rows, one per exposure (empty for smoothness).
+        peak_threshold_dn: the paper method's lowest peak among the brightest
+            unsaturated columns, DN (None for smoothness).
     """
 
     stages_mm: tuple[float, ...]
@@ -79,6 +128,91 @@ class SetPointStudy:
     rows: tuple[SetPointRow, ...]
     favourite_px: float
     band_px: tuple[float, float]
+    method: SetPointMethod = "smoothness"
+    sweep: tuple[ExposureRow, ...] = field(default=())
+    peak_threshold_dn: float | None = None
+
+
+def band_around(favourite_px: float) -> tuple[float, float]:
+    """The recommended band: the favourite width +-20 %, rounded to 0.1 px."""
+    return (round(favourite_px * (1 - BAND_HALF_WIDTH), 1),
+            round(favourite_px * (1 + BAND_HALF_WIDTH), 1))
+
+
+DEFAULT_FRAMES: dict[SetPointMethod, int] = {"paper": 2, "smoothness": 4}
+"""Frames per profile and sweep step of each method when none are asked for (the paper
+method's sweep has 13 steps, the smoothness sweep 9 widths)."""
+
+
+def measure_set_point(rig: Rig, stages_mm: Sequence[float], *,
+                      method: SetPointMethod = "paper", frames: int | None = None,
+                      model: BpnnModel | None = None) -> SetPointStudy:
+    """The set point by ``method`` (see the module doc); ``frames`` per profile and
+    sweep step (None: :data:`DEFAULT_FRAMES`).
+
+    Raises:
+        ValueError: an unknown method, or what the method raises.
+    """
+    if method not in DEFAULT_FRAMES:
+        raise ValueError(f"unknown set-point method {method!r} (known: "
+                         f"{', '.join(SET_POINT_METHODS)})")
+    n = DEFAULT_FRAMES[method] if frames is None else frames
+    if method == "paper":
+        return find_paper_set_point(rig, stages_mm, frames=n)
+    return find_set_point(rig, stages_mm, frames=n, model=model)
+
+
+def find_paper_set_point(rig: Rig, stages_mm: Sequence[float], *,
+                         exposures_ms: Sequence[float] = EXPOSURES_MS, frames: int = 2,
+                         brightest_fraction: float = BRIGHTEST_FRACTION) -> SetPointStudy:
+    """The paper's set point (sec. 6.2): the median GF width of the brightest
+    unsaturated columns over an exposure sweep on ``stages_mm``.
+
+    Raises:
+        ValueError: no profile, fewer than 1 frame or 3 exposures, or no
+            unsaturated effective column in the whole sweep.
+    """
+    stages = tuple(float(s) for s in stages_mm)
+    if not stages:
+        raise ValueError("the set point needs at least one profile")
+    if frames < 1 or len(exposures_ms) < 3:
+        raise ValueError(f"need at least 1 frame and 3 exposures, got {frames} and "
+                         f"{len(exposures_ms)}")
+    lo_ms, hi_ms = rig.camera.exposure_limits_ms
+    sweep = [(float(np.clip(t, lo_ms, hi_ms)), _exposure_columns(rig, stages, float(t), frames))
+             for t in exposures_ms]
+    unsat = [(peaks[~sat], widths[~sat]) for _, (peaks, widths, sat) in sweep]
+    all_peaks = np.concatenate([p for p, _ in unsat])
+    if all_peaks.size == 0:
+        raise ValueError("no unsaturated effective column in the exposure sweep")
+    threshold = float(np.quantile(all_peaks, 1.0 - brightest_fraction, method="higher"))
+    picked = np.concatenate([w[p >= threshold] for p, w in unsat])
+    favourite = round(float(np.median(picked)), 1)
+    rows = tuple(ExposureRow(
+        exposure_ms=t, effective_columns=peaks.size / (len(stages) * frames),
+        saturated_fraction=float(sat.mean()) if sat.size else 0.0,
+        width_px=float(np.median(w)) if w.size else None,
+        brightest=int(np.count_nonzero(p >= threshold)))
+        for (t, (peaks, _, sat)), (p, w) in zip(sweep, unsat, strict=True))
+    return SetPointStudy(stages_mm=stages, frames=frames, rows=(), favourite_px=favourite,
+                         band_px=band_around(favourite), method="paper", sweep=rows,
+                         peak_threshold_dn=threshold)
+
+
+def _exposure_columns(rig: Rig, stages: tuple[float, ...], exposure_ms: float,
+                      frames: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every effective sampled column (interval 10) of ``frames`` frames per profile at
+    one exposure: (K,) peak gray, (K,) GF width 6 sigma px, (K,) bool saturated."""
+    peaks, widths, saturated = [], [], []
+    for stage in stages:
+        for _ in range(frames):
+            image = rig.capture(exposure_ms=exposure_ms, stage_mm=stage).image
+            top = np.iinfo(image.dtype).max if image.dtype.kind in "ui" else 255
+            profiles = extract_profiles(image, interval=10)
+            peaks.append(profiles.peak_gray.astype(np.float64))
+            widths.append(profile_widths(profiles, image, method="gf"))
+            saturated.append(profiles.peak_gray >= top)
+    return np.concatenate(peaks), np.concatenate(widths), np.concatenate(saturated)
 
 
 def default_stages_mm(scan_range_mm: tuple[float, float]) -> list[float]:
@@ -110,9 +244,8 @@ def find_set_point(rig: Rig, stages_mm: Sequence[float], *,
     best = min(rows, key=lambda r: r.avr_px)
     tied = [r for r in rows if r.avr_px <= best.avr_px + best.avr_se_px]
     favourite = round(max(tied, key=lambda r: r.asw_px).asw_px, 1)
-    band = (round(favourite * (1 - BAND_HALF_WIDTH), 1), round(favourite * (1 + BAND_HALF_WIDTH), 1))
     return SetPointStudy(stages_mm=stages, frames=frames, rows=tuple(rows), favourite_px=favourite,
-                         band_px=band)
+                         band_px=band_around(favourite), method="smoothness")
 
 
 def _sweep_width(rig: Rig, stages: tuple[float, ...], target_px: float,

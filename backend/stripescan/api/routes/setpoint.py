@@ -19,8 +19,11 @@ router = APIRouter(prefix="/api/setpoint", tags=["setpoint"])
     }),
 )
 def measure_set_point(body: SetPointCreate, manager: ManagerDep, _: TokenDep) -> SetPointPublic:
-    """Sweep the stripe width on a few profiles of the part and return the width whose
-    centre lines are smoothest (the set point ``target_px``) with its band ``band_px``:
-    what ``stripescan setpoint`` prints. Takes about 4 s (3 profiles x 4 frames; at most
-    5 x 8, about 12 s); one at a time; nothing is stored."""
+    """Measure the set point ``favourite_px`` (the ``target_px`` to scan with) and its band
+    ``band_px`` on a few profiles of the part: what ``stripescan setpoint`` prints.
+    ``method`` "paper" (the default, the paper's sec. 6.2): the median GF width of the
+    brightest unsaturated profiles over a 13-step exposure sweep (3 profiles x 2 frames,
+    about 7 s); "smoothness" (our extension): the width whose centre lines are smoothest
+    (3 profiles x 4 frames, about 4 s). At most 5 profiles x 8 frames; one at a time;
+    nothing is stored."""
     return manager.set_point(body)
