@@ -1,24 +1,33 @@
-"""Fixed (Ta, Tb) vs adaptive scans of the paper's four parts -> docs/results.md.
+"""Every run of the comparison on the paper's four parts, over seeds -> docs/results.md.
 
-Run: .venv/bin/python examples/results.py [--out docs] [--runs DIR]
-(3 to 10 minutes on a 2-core machine: 4 parts x 4 full scans, plots included,
-and the accuracy studies of "Reading the checks").
+The comparison table comes from the study runner (`stripescan study`,
+stripescan.scan.study): every run label of stripescan.scan.compare on each part,
+5 seeds each, on a Dask LocalCluster (or --scheduler tcp://host:port), means with
+95 % intervals and verdicts against the paper's adaptive run. The per-part plots
+(results_<part>_*.png) are made by `stripescan compare --part P` (seed 0).
+
+Run: .venv/bin/python examples/results.py [--out docs] [--runs DIR] [--seeds 5]
+(the full setting is long: 4 parts x every label x 5 seeds of full scans, plus the
+accuracy studies of "Reading the checks"; --quick checks the script in a minute).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import shutil
+import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from stripescan.hardware import SimulatedRig
 from stripescan.parts import load_part
 from stripescan.scan import ScanConfig, run_scan, truth_errors
-from stripescan.scan.compare import compare_part
 from stripescan.scan.setpoint import find_set_point
+from stripescan.scan.stats import mean_interval
+from stripescan.scan.study import StudySpec, known_labels, run_study, study_client
+from stripescan.scan.summary import summarize, summary_markdown, write_csv
 
 PARTS = ["aluminum_stamped", "mickey_mouse", "brown_convex", "pink_concave"]
 
@@ -61,7 +70,8 @@ def accuracy_by_width(part: str, exposures: tuple[float, ...] = (0.7, 1.0, 1.4, 
 
 def accuracy_by_gray(part: str, run_dir: Path) -> str:
     """A markdown row: truth RMSE (µm) of one run's points by the gray value at the
-    centre (cloud.ply's intensity), read back from the run's cloud.ply."""
+    centre (cloud.ply's intensity), read back from the run's cloud.ply (``run_dir``:
+    ``<label>/seed<N>``)."""
     from plyfile import PlyData
 
     v = PlyData.read(str(run_dir / "cloud.ply"))["vertex"]
@@ -70,7 +80,7 @@ def accuracy_by_gray(part: str, run_dir: Path) -> str:
     gray = np.asarray(v["intensity"], dtype=np.int64)
     ok = np.isfinite(e)
     e, gray = e[ok], gray[ok]
-    return (f"| {part} | {run_dir.name} | "
+    return (f"| {part} | {run_dir.parent.name} | "
             + " | ".join(_cell(e, (gray >= lo) & (gray < hi)) for lo, hi in GRAY_BINS) + " |")
 
 
@@ -99,22 +109,76 @@ def measured_set_point(part: str, by_label: dict[str, dict]) -> tuple[str, dict[
             f"{pct(runs['linear'][3])} / {pct(runs['secant'][3])} |"), wins
 
 
-def main(out: Path, runs: Path) -> Path:
-    rows = []
-    checks = []
-    runs_by_part: dict[str, dict[str, dict]] = {}
+REFERENCE = "adaptive"
+"""The run every other is compared with, seed by seed: the paper's linear iteration."""
+QUICK = {"start_mm": 30.0, "stop_mm": 31.0, "step_mm": 0.5}
+"""--quick: a 1 mm scan range at 0.5 mm steps, to check the script end to end."""
+
+
+def _mean(values: list[Any]) -> float | None:
+    i = mean_interval([None if v is None else float(v) for v in values])
+    return None if i is None else i.mean
+
+
+def _ci(values: list[Any], scale: float = 1.0, digits: int = 1) -> str:
+    """mean +- half the 95 % interval, scaled (100: %, 1000: µm)."""
+    i = mean_interval([None if v is None else float(v) for v in values])
+    if i is None:
+        return "-"
+    half = "" if i.half_width is None else f" ± {scale * i.half_width:.{digits}f}"
+    return f"{scale * i.mean:.{digits}f}{half}"
+
+
+def study_rows(runs: Path, *, seeds: int, workers: int, scheduler: str | None,
+               quick: bool) -> list[dict[str, Any]]:
+    """Every run label on every part, ``seeds`` seeds each, on a Dask cluster; the rows
+    (also written to ``runs``: study.csv, summary.md; each scan's files under scans/)."""
+    spec = StudySpec(parts=tuple(PARTS), labels=known_labels(), seeds=tuple(range(seeds)),
+                     base=ScanConfig(part="", **(QUICK if quick else {})),
+                     runs_dir=(runs / "scans").resolve())
+    with study_client(workers=workers, scheduler=scheduler) as client:
+        rows = run_study(spec, client, progress=sys.stderr)
+    runs.mkdir(parents=True, exist_ok=True)
+    write_csv(rows, runs / "study.csv")
+    (runs / "summary.md").write_text(summary_markdown(summarize(rows, reference=REFERENCE),
+                                                      reference=REFERENCE, seeds=seeds))
+    return rows
+
+
+def table_rows(rows: list[dict[str, Any]]) -> tuple[list[str], dict[str, dict[str, dict]]]:
+    """The comparison table's lines (means ± 95 % half-intervals over seeds, the verdict
+    against REFERENCE on R_eff and truth RMSE), and the means by part and label."""
+    verdicts = {(s.part, s.label, s.metric): s.verdict
+                for s in summarize(rows, reference=REFERENCE, metrics=("R_eff", "truth_rmse_mm"))}
+    lines, means = [], {}
     for part in PARTS:
-        payload = compare_part(part, runs / part)
-        for name in ("asw_traces.png", "r_eff.png", "r_in.png", "surfaces.png"):
-            src = runs / part / name
-            if src.exists():
-                shutil.copy(src, out / f"results_{part}_{name}")
-        by = {r["label"]: r for r in payload["runs"]}
-        runs_by_part[part] = by
-        for r in payload["runs"]:
-            rows.append(f"| {part} | {r['label']} | {r['exposure_ms']:.3f} | {pct(r['R_eff'])} | "
-                        f"{pct(r['R_in'])} | {pct(r['in_band_fraction'])} | {r['points']} | "
-                        f"{mm(r['truth_rmse_mm'])} | {pct(r['coverage'])} | {r['holes']} |")
+        means[part] = {}
+        for label in known_labels():
+            group = [r for r in rows if r["part"] == part and r["label"] == label]
+            if not group:
+                continue
+            col = {k: [r.get(k) for r in group] for k in group[0]}
+            means[part][label] = {k: _mean(col[k]) for k in (
+                "R_eff", "R_in", "in_band_fraction", "truth_rmse_mm", "coverage", "points")}
+            lines.append(
+                f"| {part} | {label} | {len(group)} | {_mean(col['exposure_ms']):.3f} | "
+                f"{_ci(col['R_eff'], 100)} | {_ci(col['R_in'], 100)} | "
+                f"{_ci(col['in_band_fraction'], 100)} | {_ci(col['points'], 1, 0)} | "
+                f"{_ci(col['truth_rmse_mm'], 1000)} | {_ci(col.get('coverage', []), 100)} | "
+                f"{_ci(col.get('holes', []), 1, 1)} | "
+                f"{verdicts.get((part, label, 'R_eff')) or '-'} / "
+                f"{verdicts.get((part, label, 'truth_rmse_mm')) or '-'} |")
+    return lines, means
+
+
+def main(out: Path, runs: Path, *, seeds: int = 5, workers: int = 2,
+         scheduler: str | None = None, quick: bool = False) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    rows, runs_by_part = table_rows(study_rows(runs, seeds=seeds, workers=workers,
+                                               scheduler=scheduler, quick=quick))
+    checks = []
+    for part in PARTS:
+        by = runs_by_part[part]
         ta, tb, ad, ours = by["Ta"], by["Tb"], by["adaptive"], by["adaptive_secant"]
         checks.append({
             "part": part,
@@ -127,8 +191,14 @@ def main(out: Path, runs: Path) -> Path:
             "R_in adaptive": ad["R_in"],
         })
     (runs / "checks.json").write_text(json.dumps(checks, indent=2))
+    if quick:  # the study's table and checks only
+        path = out / "results.md"
+        path.write_text("# Results (quick check of examples/results.py)\n\n"
+                        + "\n".join(rows) + "\n\n" + json.dumps(checks, indent=2) + "\n")
+        return path
     width_rows = [accuracy_by_width(part) for part in ("pink_concave", "mickey_mouse")]
-    gray_rows = [accuracy_by_gray("pink_concave", runs / "pink_concave" / label)
+    gray_rows = [accuracy_by_gray("pink_concave", runs / "scans" / "default" / "pink_concave"
+                                  / label / "seed0")
                  for label in ("Ta", "adaptive", "adaptive_secant")]
     set_point = [measured_set_point(part, runs_by_part[part]) for part in PARTS]
     set_point_rows = [row for row, _ in set_point]
@@ -145,20 +215,24 @@ def main(out: Path, runs: Path) -> Path:
                           + f" | {pct(c['R_in adaptive'])} |")
     text = f"""# Results: fixed vs adaptive exposure (paper sec. 6.3-6.5)
 
-Written by `examples/results.py` (rerun it to regenerate; each run's files are in
-`--runs`). For each of the paper's four parts, `stripescan compare` finds Ta and
-Tb (the exposures the linear iteration settles to on the most and least
-reflective of nine profiles along the scan), scans the part at fixed Ta, at
-fixed Tb, adaptively with the paper's linear iteration (eq. 13, "adaptive") and
-adaptively with our secant controller ("adaptive_secant"), all at the part's
-default step (0.2 mm) and BPNN ASW at interval 10. Ratios are of the whole
+Written by `examples/results.py` with the study runner (`stripescan study`; rerun
+it to regenerate: study.csv, summary.md and each scan's files are in `--runs`).
+For each of the paper's four parts and each of {seeds} seeds, the runs of
+`stripescan compare` (Ta and Tb: the exposures the linear iteration settles to on
+the most and least reflective of nine profiles along the scan, settled per seed;
+fixed Ta, fixed Tb, the paper's linear iteration (eq. 13, "adaptive"), our secant
+controller ("adaptive_secant") and every other run label it offers), all at the
+part's default step (0.2 mm) and BPNN ASW at interval 10. Each cell is the mean
+over seeds ± half its 95 % interval (Student t, n - 1); the last column is the
+verdict against `adaptive` on the same seeds (R_eff / truth RMSE: "better" or
+"worse" only where the 95 % interval of the paired difference excludes zero). Ratios are of the whole
 run: R_eff (eq. 14) counts effective points per image column and valid frame;
 R_in (eq. 15) the frames whose ASW is outside [8, 12] px. Truth RMSE is the
 points' height error against the true surface (µm) — the paper had no ground
 truth. Coverage and holes are of the Delaunay surface over the scanned area.
 
-| part | run | exposure (ms) | R_eff | R_in | in band | points | truth RMSE (µm) | coverage | holes |
-| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |
+| part | run | seeds | exposure (ms) | R_eff (%) | R_in (%) | in band (%) | points | truth RMSE (µm) | coverage (%) | holes | vs adaptive: R_eff / RMSE |
+| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |
 {chr(10).join(rows)}
 
 The paper (Fig. 16, 17) reports a higher R_eff for adaptive exposure than for
@@ -257,7 +331,8 @@ paper's observation (a large R_in there, its Fig. 17): a profile's ASW averages
 some 900 columns, and the head's steep sides are a small share of them (a 10 mm
 snout added to the head left the linear iteration's R_in at 0.6 %).
 
-Plots per part: `results_<part>_asw_traces.png` (ASW along the scan with the
+Plots per part (one seed, made by `stripescan compare --part P`, not by this
+script): `results_<part>_asw_traces.png` (ASW along the scan with the
 band, Fig. 13b), `results_<part>_r_eff.png` (Fig. 16), `results_<part>_r_in.png`
 (Fig. 17) and `results_<part>_surfaces.png` (the surfaces seen from above,
 holes in red, Fig. 14/15).
@@ -272,5 +347,11 @@ if __name__ == "__main__":
     root = Path(__file__).resolve().parents[1]
     ap.add_argument("--out", type=Path, default=root / "docs")
     ap.add_argument("--runs", type=Path, default=root / "out" / "results")
+    ap.add_argument("--seeds", type=int, default=5, help="seeds per run (0 .. N-1)")
+    ap.add_argument("--workers", type=int, default=2, help="worker processes of the local cluster")
+    ap.add_argument("--scheduler", default=None, help="a Dask scheduler, tcp://host:port")
+    ap.add_argument("--quick", action="store_true",
+                    help="a 1 mm scan range, the study's table only (checks the script)")
     a = ap.parse_args()
-    print(main(a.out, a.runs))
+    print(main(a.out, a.runs, seeds=a.seeds, workers=a.workers, scheduler=a.scheduler,
+               quick=a.quick))

@@ -27,3 +27,22 @@ def test_table1_runs_end_to_end_on_a_quick_setting(tmp_path: Path) -> None:
     text = (tmp_path / "table1.md").read_text()
     assert "| ASW GF (px) |" in text and "| ASW BPNN (px) |" in text
     assert (tmp_path / "fig10_widths.png").stat().st_size > 1000
+
+
+@pytest.mark.slow
+def test_results_runs_its_study_end_to_end_on_a_quick_setting(tmp_path: Path) -> None:
+    """examples/results.py --quick: the study runner on a 2-worker LocalCluster, every run
+    label on the four parts, 2 seeds; its table has a row per part and label."""
+    from stripescan.scan.study import known_labels
+
+    script = next(p for p in EXAMPLES if p.stem == "results")
+    out = subprocess.run([sys.executable, str(script), "--quick", "--seeds", "2",
+                          "--out", str(tmp_path / "docs"), "--runs", str(tmp_path / "runs")],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    text = (tmp_path / "docs" / "results.md").read_text()
+    for part in ("aluminum_stamped", "mickey_mouse", "brown_convex", "pink_concave"):
+        assert f"| {part} | Ta | 2 |" in text and f"| {part} | adaptive | 2 |" in text
+    with open(tmp_path / "runs" / "study.csv", newline="") as fh:
+        lines = fh.read().splitlines()
+    assert len(lines) == 1 + 4 * len(known_labels()) * 2  # header, parts x labels x seeds
