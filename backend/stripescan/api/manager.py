@@ -55,7 +55,7 @@ from stripescan.parts import Part, PartError, list_parts
 from stripescan.scan import ScanConfig, find_ta_tb, read_frames_csv
 from stripescan.scan.baselines import find_best_fixed
 from stripescan.scan.compare import best_fixed_sweep_ms, check_labels, comparison_runs
-from stripescan.scan.setpoint import default_stages_mm, find_set_point
+from stripescan.scan.setpoint import default_stages_mm, measure_set_point
 from stripescan.settings import Settings
 from stripescan.store import FINAL, RunRow, RunState, Store, TransitionError
 from stripescan.stripe import BpnnModel
@@ -407,7 +407,7 @@ class ScanManager:
                                 else FixedSweepPublic.model_validate(asdict(sweep)))
 
     def set_point(self, body: SetPointCreate) -> SetPointPublic:
-        """Measure the sensor's favourite stripe width on a part (about 4 s).
+        """Measure the sensor's favourite stripe width on a part (about 4 to 8 s).
 
         Like Ta and Tb for a comparison, it is measured on a rig of its own, beside
         any scan in progress: on the simulated sensor the two do not interfere.
@@ -422,8 +422,8 @@ class ScanManager:
             raise Unavailable(SWEEP_BUSY)
         try:
             rigs = self.rigs_for(self.resolve_calibration(None))
-            study = find_set_point(rigs(part, body.seed, None), stages, frames=body.frames,
-                                   model=self.model)
+            study = measure_set_point(rigs(part, body.seed, None), stages,
+                                      method=body.method, frames=body.frames, model=self.model)
         except ValueError as exc:
             raise InvalidRequest("part", f"{part.name}: {exc}") from None
         finally:
