@@ -51,7 +51,8 @@ def test_a_crash_at_the_rename_leaves_the_previous_files_whole(
         assert json.loads(before["report.json"])["status"] == "finished"
         # What the crash left beside them is hidden, never listed or served.
         assert store.files(run_id) == list(RUN_FILES)
-        assert all(p.name in RUN_FILES or p.name.startswith(".") for p in run_dir.iterdir())
+        kept = {*RUN_FILES, "calibration.json"}  # the rig's, written when the run began
+        assert all(p.name in kept or p.name.startswith(".") for p in run_dir.iterdir())
 
         write_outputs(longer, run_dir)  # the next write replaces them whole
         assert len(read_frames_csv((run_dir / "frames.csv").read_bytes())) == len(

@@ -33,6 +33,7 @@ from tests.api.conftest import make_settings
 
 from stripescan.api import calibrating, create_app, manager, queue
 from stripescan.hardware.target import render_calibration_set as render
+from stripescan.scan import setpoint
 from stripescan.settings import Settings
 
 EXAMPLES = int(os.environ.get("SCHEMA_EXAMPLES", "50"))
@@ -47,7 +48,8 @@ schema = schemathesis.openapi.from_dict(
 def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[FastAPI]:
     """The app every case is sent to, in-process (schemathesis runs its lifespan once)."""
     run_scan = queue.run_scan
-    find_set_point = manager.find_set_point
+    measure_set_point = manager.measure_set_point
+    find_set_point = setpoint.find_set_point
     find_ta_tb = manager.find_ta_tb
 
     def short_scan(config: Any, **kwargs: Any) -> Any:
@@ -55,12 +57,15 @@ def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[FastAPI]:
 
     swept: dict[tuple[str, float], Any] = {}
 
-    def short_sweep(rig: Any, stages_mm: Any, **kwargs: Any) -> Any:
-        """One profile, three widths, two frames; each part and profile swept once (the
-        fuzzer asks for the same ones again and again)."""
-        key = (rig.part.name, float(list(stages_mm)[0]))
+    def short_sweep(rig: Any, stages_mm: Any, *, method: Any = "paper", **kwargs: Any) -> Any:
+        """One profile, one frame; each part, profile and method swept once (the fuzzer
+        asks for the same ones again and again). Bad methods go through unchanged."""
+        key = (rig.part.name, float(list(stages_mm)[0]), str(method))
         if key not in swept:
-            swept[key] = find_set_point(rig, [key[1]], widths_px=(6.0, 8.0, 10.0), frames=2)
+            if method == "smoothness":
+                swept[key] = find_set_point(rig, [key[1]], widths_px=(6.0, 8.0, 10.0), frames=2)
+            else:
+                swept[key] = measure_set_point(rig, [key[1]], method=method, frames=1)
         return swept[key]
 
     def short_settle(part_name: str, **kwargs: Any) -> Any:
@@ -87,7 +92,7 @@ def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[FastAPI]:
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(queue, "run_scan", short_scan)
         patch.setattr(manager, "find_ta_tb", short_settle)
-        patch.setattr(manager, "find_set_point", short_sweep)
+        patch.setattr(manager, "measure_set_point", short_sweep)
         patch.setattr(calibrating, "render_simulated_set", cached_targets)
         patch.setattr(calibrating, "run_calibration", cached_calibration)
         settings_ = make_settings(tmp_path_factory.mktemp("schema"), allow_fault_injection=True,

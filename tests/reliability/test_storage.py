@@ -80,11 +80,11 @@ def test_a_full_disk_mid_run_fails_the_run_and_the_service_goes_on(
     written = outputs.Recorder.frame
     calls = {"n": 0}
 
-    def frame(self: Any, record: Any) -> None:
+    def frame(self: Any, record: Any, image: Any = None) -> None:
         calls["n"] += 1
         if calls["n"] > 3:
             raise ENOSPC
-        written(self, record)
+        written(self, record, image)
 
     monkeypatch.setattr(outputs.Recorder, "frame", frame)
     done = wait_status(client, start(client, SHORT)["id"])
