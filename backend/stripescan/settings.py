@@ -131,7 +131,7 @@ class Settings(BaseSettings):
     max_json_bytes: int = Field(default=32 * 1024, ge=1024)
     max_calibration_bytes: int = Field(default=400 * MIB, ge=1024)
     cors_origins: list[str] = Field(default_factory=list)
-    preview_fps: float = Field(default=20.0, gt=0.0, le=60.0)
+    preview_fps: float = Field(default=10.0, gt=0.0, le=60.0)
     viewer: bool = True
     models_dir: Path = Field(default_factory=resources.models_dir)
     parts_dir: Path = Field(default_factory=resources.parts_dir)

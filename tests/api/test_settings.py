@@ -14,7 +14,7 @@ def test_defaults() -> None:
     assert (s.host, s.port, s.viser_port, s.data_dir) == ("127.0.0.1", 8000, 8080, Path("data"))
     assert s.token is None and s.realtime and s.viewer
     assert s.max_upload_bytes == 20 * 1024 * 1024
-    assert s.cors_origins == [] and s.preview_fps == 20
+    assert s.cors_origins == [] and s.preview_fps == 10
 
 
 def test_environment_is_read_and_arguments_win(monkeypatch: pytest.MonkeyPatch,

@@ -38,7 +38,7 @@ Json = dict[str, Any]
 
 DEFAULT_MAX_FRAMES = 50_000
 """Pending frame messages a subscriber may hold before it is cut off."""
-DEFAULT_BATCH_S = 0.05
+DEFAULT_BATCH_S = 0.1
 """Least time between two sends to one subscriber: frames that come meanwhile go out
 as one ``frames`` batch (at the camera's 54 fps, 2-3 frames per send instead of one
 send each; with 50 viewers that is 50 wake-ups and sends per batch, not per frame)."""

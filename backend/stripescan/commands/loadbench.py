@@ -121,6 +121,12 @@ def _wait_ended(server: _Server, scan_id: str, timeout_s: float = 300) -> Any:
     raise RuntimeError(f"scan {scan_id} did not end within {timeout_s:.0f} s")
 
 
+def _own_cpu_s() -> float:
+    """CPU time of this process (the viewers and the polling), s."""
+    t = os.times()
+    return t.user + t.system
+
+
 def scan_frames(server: _Server, scan_id: str) -> int:
     return int(server.request("GET", f"/api/scans/{scan_id}")["frames"])
 
@@ -138,9 +144,9 @@ def _one_run(server: _Server, viewers: int) -> dict[str, Any]:
     if viewers:
         connected.wait(60)
     server.request("POST", f"/api/scans/{blocker['id']}/abort")  # the watched scan starts
-    cpu0 = server.cpu_s()
+    cpu0, mine0 = server.cpu_s(), _own_cpu_s()
     _wait_ended(server, scan["id"])
-    cpu1 = server.cpu_s()
+    cpu1, mine1 = server.cpu_s(), _own_cpu_s()
     for c in clients:
         c.join(60)
     report = server.request("GET", f"/api/scans/{scan['id']}/files/report.json")
@@ -149,6 +155,7 @@ def _one_run(server: _Server, viewers: int) -> dict[str, Any]:
     cpu_ms = None if cpu0 is None or cpu1 is None else round(1e3 * (cpu1 - cpu0) / frames, 2)
     return {"viewers": viewers, "loop_fps": round(float(report["metrics"]["loop_fps"]), 2),
             "frames": frames, "server_cpu_ms_per_frame": cpu_ms,
+            "viewers_cpu_ms_per_frame": round(1e3 * (mine1 - mine0) / frames, 2),
             "messages_per_viewer": round(sum(c.messages for c in clients) / viewers, 1)
             if viewers else 0, "viewer_errors": errors[:3]}
 
@@ -174,5 +181,7 @@ def load_benchmark(viewers: int, pairs: int = 3) -> dict[str, Any]:
     return {"viewers": viewers, "fps_alone_median": median(alone), "fps_alone_best": alone[-1],
             "server_cpu_ms_per_frame_alone": cpu(0),
             "server_cpu_ms_per_frame_watched": cpu(viewers),
+            "viewers_cpu_ms_per_frame": median(sorted(r["viewers_cpu_ms_per_frame"]
+                                                      for r in runs if r["viewers"] == viewers)),
             "fps_watched_median": median(watched), "fps_watched_best": watched[-1],
             "kept": round(median(watched) / median(alone), 3), "runs": runs}
