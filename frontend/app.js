@@ -177,12 +177,13 @@ compareBtn.addEventListener("click", async () => {
   try {
     const res = await api.post("/api/compare", body);
     const ids = res.scans.map((s) => s.id);
-    const note = res.ta_ms !== undefined
-      ? `${body.part}: Ta ${res.ta_ms.toFixed(3)} ms, Tb ${res.tb_ms.toFixed(3)} ms, adaptive`
-      : `${body.part}: fixed vs adaptive`;
+    const labels = (res.labels ?? []).length ? res.labels : ["Ta", "Tb", "adaptive"];
+    const note = `${body.part}: Ta ${res.ta_ms.toFixed(3)} ms, Tb ${res.tb_ms.toFixed(3)} ms; `
+      + labels.join(", ");
     await compare.show(ids, note);
     switchTab("compare");
-    showMessage(`Queued 3 runs of ${body.part} (Ta, Tb, adaptive). The comparison fills in as they finish.`, "info");
+    showMessage(`Queued ${ids.length} runs of ${body.part} (${labels.join(", ")}). `
+      + "The comparison fills in as they finish.", "info");
     if (!live.active) live.attach(res.scans[0]);
     history_.refresh();
   } catch (err) {

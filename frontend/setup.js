@@ -17,6 +17,18 @@ const CHOICE_TEXT = {
   "asw-method": { bpnn: "BPNN", gf: "Gaussian fit" },
 };
 
+const RUN_TEXT = {
+  Ta: "Ta fixed (the brightest profile's exposure)",
+  Tb: "Tb fixed (the darkest profile's)",
+  best_fixed: "best fixed (oracle sweep)",
+  intensity: "intensity auto-exposure",
+  adaptive: "adaptive, linear (paper)",
+  adaptive_secant: "adaptive, secant (ours)",
+  multi_exposure: "multi-exposure HDR (3 per profile)",
+};
+/** The runs "Compare" queues until the operator ticks others (the paper's three). */
+const DEFAULT_COMPARE_RUNS = ["Ta", "Tb", "adaptive"];
+
 export class SetupForm {
   /**
    * @param {HTMLFormElement} form
@@ -63,6 +75,19 @@ export class SetupForm {
       [this._input(id).min, this._input(id).max] = limits.band_px.map(String);
     }
     this.applySetPoint({ favourite_px: defaults.target_px, band_px: defaults.band_px });
+    const runs = document.getElementById("compare-run-list");
+    if (runs) {
+      runs.replaceChildren(...(cfg.compare_runs ?? []).map((label) => el("label", {},
+        el("input", { type: "checkbox", name: "compare-run", value: label,
+                      checked: DEFAULT_COMPARE_RUNS.includes(label) }),
+        el("span", {}, RUN_TEXT[label] ?? label))));
+    }
+  }
+
+  /** The runs ticked under "Runs to compare", in queue order. */
+  compareRuns() {
+    return [...document.querySelectorAll('#compare-run-list input[name="compare-run"]:checked')]
+      .map((box) => box.value);
   }
 
   /** The limits, or a FormError before the workstation's configuration arrived. */
@@ -215,6 +240,11 @@ export class SetupForm {
     };
     if (this.motion === "step") body.step_mm = this._number("step-mm", { range: this._limits().step_mm, label: "Step" });
     for (const k of ["start_mm", "stop_mm"]) if (body[k] === null) delete body[k];
+    const runs = this.compareRuns();
+    if (document.getElementById("compare-run-list")?.childElementCount) {
+      if (!runs.length) throw new FormError("compare-run-list", "Tick at least one run to compare");
+      body.runs = runs;
+    }
     return body;
   }
 

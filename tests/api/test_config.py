@@ -18,8 +18,8 @@ def test_config_is_the_constants_the_api_checks_with(client: TestClient) -> None
     r = client.get("/api/config")
     assert r.status_code == 200
     body = r.json()
-    assert set(body) == {"defaults", "limits", "controllers", "asw_methods", "theta_g",
-                         "theta_w_px"}
+    assert set(body) == {"defaults", "limits", "controllers", "asw_methods", "compare_runs",
+                         "theta_g", "theta_w_px"}
     defaults, limits = body["defaults"], body["limits"]
     assert defaults == {
         "band_px": list(DEFAULT_BAND_PX), "target_px": DEFAULT_TARGET_PX,
@@ -33,6 +33,9 @@ def test_config_is_the_constants_the_api_checks_with(client: TestClient) -> None
     assert limits["label_chars"] == 80
     assert body["controllers"] == list(CONTROLLERS)
     assert body["asw_methods"] == list(get_args(AswMethod))
+    # every label POST /api/compare takes, and it takes each (422 for another, test_compare)
+    assert body["compare_runs"] == ["Ta", "Tb", "best_fixed", "intensity", "adaptive",
+                                    "adaptive_secant", "multi_exposure"]
     assert (body["theta_g"], body["theta_w_px"]) == (THETA_G, THETA_W_PX)
 
 

@@ -123,6 +123,20 @@ def test_form_and_api_errors_are_shown(workstation: Workstation, browser: Browse
     page.fill("#band-hi", "12")
     assert requests == []
 
+    # A comparison of no run at all is refused in the form (the runs are ticked under
+    # the Compare button, Ta, Tb and adaptive by default).
+    page.click(f'[data-part="{PART}"]')
+    page.click("#compare-runs summary")
+    boxes = page.locator('#compare-run-list input[name="compare-run"]')
+    assert boxes.count() == 7
+    for i in range(boxes.count()):
+        boxes.nth(i).uncheck()
+    page.click("#compare-btn")
+    assert page.locator("#setup-error").inner_text() == "Tick at least one run to compare"
+    assert requests == []
+    for value in ("Ta", "Tb", "adaptive"):
+        page.check(f'#compare-run-list input[value="{value}"]')
+
     # An error the API answers shows its detail in the banner.
     def refuse(route: Any) -> None:
         if route.request.method == "POST":
@@ -296,6 +310,7 @@ def test_compare_fixed_vs_adaptive(
         page.click("#compare-btn")
     sent = asked.value.post_data_json
     assert (sent["part"], sent["band_px"], sent["target_px"]) == (PART, [8, 12], 10)
+    assert sent["runs"] == ["Ta", "Tb", "adaptive"]  # the ticked defaults under the button
     view = page.locator("#compare-view")
     page.wait_for_function(
         "() => document.getElementById('compare-view').dataset.runs === '3'", timeout=90_000

@@ -539,6 +539,9 @@ class ConfigPublic(BaseModel):
     limits: ConfigLimitsPublic
     controllers: list[str] = Field(description="the exposure controllers, by registry name")
     asw_methods: list[AswMethod] = Field(description="how the ASW is measured")
+    compare_runs: list[str] = Field(default_factory=list,
+                                    description="the runs a comparison offers, by label, in "
+                                                "queue order (POST /api/compare `runs`)")
     theta_g: int = Field(description="grey level a column's maximum must reach for a centre")
     theta_w_px: float = Field(description="widest profile that gives a centre, px")
 
