@@ -267,3 +267,20 @@ def test_a_text_manifest_reads_like_a_file() -> None:
 
     text = _Text('{"a": 1}')
     assert text.read(3) == b'{"a' and text.read() == b'": 1}' and text.read() == b""
+
+
+def test_the_first_calibration_becomes_the_default_until_the_operator_chooses(
+        tmp_path: Path) -> None:
+    """A workstation that has a calibration scans with it (issue 12); an operator's
+    choice, the rig's own included, is not overridden by a newer calibration."""
+    with TestClient(create_app(make_settings(tmp_path / "data"))) as c:
+        first = c.post("/api/calibrations", json={"simulated": {"seed": 1}})
+        assert first.status_code == 201, first.text
+        listed = c.get("/api/calibrations").json()
+        assert listed["active"]["id"] == first.json()["id"] and listed["data"][0]["active"]
+        scan = wait_status(c, c.post("/api/scans", json=SHORT).json()["id"])
+        assert scan["config"]["calibration"] == first.json()["id"]
+        assert c.post("/api/calibrations/rig/activate").json()["active"] is None
+        second = c.post("/api/calibrations", json={"simulated": {"seed": 2}})
+        assert second.status_code == 201
+        assert c.get("/api/calibrations").json()["active"] is None  # the choice stands

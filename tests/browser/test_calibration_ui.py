@@ -61,14 +61,23 @@ def test_calibrate_the_simulated_rig(workstation: Workstation, browser: Browser,
         "() => [...document.querySelectorAll('#cal-gallery img')].every(i => i.complete && "
         "i.naturalWidth === 1280)", timeout=60_000)
     page.screenshot(path=str(artifacts / "calibration.png"), full_page=True)
-    # not active yet: the scan form still says the rig's own
-    assert page.locator("#calibration-line").inner_text() == "Calibration: the rig's own"
+    # the workstation's first calibration is the default of the next scan by itself
+    line = (f"Calibration: {cal['id'][:6]}… ({cal['rms_px']:.3f} px, plane "
+            f"{cal['plane_sigma_mm']:.3f} mm)")
+    page.wait_for_function(
+        "(text) => document.getElementById('calibration-line').textContent === text", arg=line)
+    assert workstation.get("/api/calibrations")["active"]["id"] == cal["id"]
 
 
 def test_activate_it_and_scan_with_it(workstation: Workstation, browser: Browser) -> None:
     page = _open(browser, workstation)
     (cal,) = workstation.get("/api/calibrations")["data"]
     page.click("#tab-calibration")
+    # back to the rig's own, then this one again, by the page's buttons
+    page.click("button:has-text(\"Use the rig's own calibration\")")
+    page.wait_for_function("() => document.getElementById('calibration-line').textContent "
+                           "=== \"Calibration: the rig's own\"")
+    assert workstation.get("/api/calibrations")["active"] is None
     page.click(f'#cal-table tr[data-id="{cal["id"]}"] button:has-text("Activate")')
     line = (f"Calibration: {cal['id'][:6]}… ({cal['rms_px']:.3f} px, plane "
             f"{cal['plane_sigma_mm']:.3f} mm)")

@@ -16,7 +16,9 @@ A calibration is made in a hidden ``.incoming-<id>`` folder and renamed into pla
 when it is complete, so a listing never sees half a calibration and a refused one
 leaves nothing behind (a server killed meanwhile leaves a hidden folder, removed at
 the next start). ``active.json`` names the calibration new scans use by default
-(none: the rig's own).
+(none: the rig's own). The first calibration with a laser plane becomes the
+default by itself; once the operator has chosen one (or the rig's own), a new
+calibration waits to be activated.
 """
 
 from __future__ import annotations
@@ -158,6 +160,10 @@ class CalibrationStore:
                                               "residuals_mm": residuals})
         cal_id = incoming.name.removeprefix(INCOMING_PREFIX)
         os.replace(incoming, self.root / cal_id)
+        with self._lock:  # the first calibration the workstation makes is its default,
+            # until the operator chooses (then active.json exists, also for the rig's own)
+            if result.laser_plane_camera is not None and not (self.root / ACTIVE_FILE).exists():
+                write_json(self.root / ACTIVE_FILE, {"id": cal_id})
         return cal_id
 
     def activate(self, cal_id: str | None) -> None:
