@@ -53,7 +53,7 @@ well inside the issue's bounds. Two numbers are not:
 - The plane offset where the laser points are (and over the field) is about 0.1 mm,
   twice the issue's 0.05 mm, although d at the camera centre is within it. Both
   planes are compared in the camera frame, and the measured camera frame is turned
-  by the principal point's error: cy is 0.9 to 1.7 px high on every seed (OpenCV's
+  by the principal point's error: cy is 0.9 to 1.7 px high (1.2 to 1.7 in the run above) on every seed (OpenCV's
   own standard deviation of cy is 0.85 px; the corners themselves are found within
   0.03 px RMS and without bias, and with the true corners the calibration is exact),
   i.e. 0.016 to 0.031 deg, which 300 mm from the camera is 0.08 to 0.16 mm. The
@@ -65,16 +65,16 @@ well inside the issue's bounds. Two numbers are not:
   routine keeps the full model a real lens needs.
 - The truth RMSE with the measured calibration is more than 20 % above the true
   calibration's on the parts with steep flanks. What a scan sees is a rigid shift of
-  every point: 11 to 37 µm along the laser line (x_s) and 6 to 9 µm down. The
+  every point: 11 to 37 µm along the laser line (x_s) and 5 to 10 µm down. The
   sensor frame's x origin is defined by the camera centre, 268 mm above the stage:
   a tilt of the measured stage top (a single reference view, the board flat on the
   stage) by 0.005 deg moves it by 23 µm; the height shift is the reference board's
   depth error (0.002 % of its 300 mm). The truth RMSE measures the height error at
   the true (x, y), so a lateral shift of s on a flank of slope g adds g s: the most
   on Mickey's steep head, the least on the gentle pink bowl. Taking the two mean
-  shifts off the measured cloud (measured by hand, Mickey, seed 4) brings its truth
-  RMSE from 26.0 to 8.5 µm against the true calibration's 8.2 µm: the shift is the
-  whole miss. Both shifts are far below what the chessboard and its 0.03 px corners
+  shifts off the measured cloud (measured by hand, Mickey, seed 4, on renders with
+  the earlier per-pixel speckle) brought its truth RMSE from 26.0 to 8.5 µm against
+  the true calibration's 8.2 µm: the shift is the whole miss. Both shifts are far below what the chessboard and its 0.03 px corners
   can pin down with 18 views (the sensor frame's rotation is 0.01 to 0.035 deg); the
   20 % bound on parts
 whose scan is 8 µm RMSE asks for a sensor frame good to about 5 µm over a 90 mm field."""
