@@ -32,9 +32,11 @@ def _open(browser: Browser, workstation: Workstation) -> Any:
 def test_calibrate_the_simulated_rig(workstation: Workstation, browser: Browser,
                                      artifacts: Path) -> None:
     page = _open(browser, workstation)
-    assert page.locator("#calibration-line").inner_text() == "Calibration: the rig's own"
+    # the line reads "Calibration: …" until GET /api/calibrations has answered
+    page.wait_for_function("() => document.getElementById('calibration-line').textContent "
+                           "=== \"Calibration: the rig's own\"")
     page.click("#tab-calibration")
-    assert page.locator("#cal-empty").is_visible()
+    page.locator("#cal-empty").wait_for(state="visible")
     page.fill("#cal-seed", "1")
     page.click("#cal-sim")
     page.wait_for_function("() => !document.getElementById('cal-detail').hidden",
