@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import threading
 
+from stripescan.api.config_schemas import AswPublic, CentersPublic
 from stripescan.api.errors import InvalidRequest, Unavailable
-from stripescan.api.schemas import AswPublic, CentersPublic
 from stripescan.imageio import Channel, ImageReadError, read_stripe_image
 from stripescan.stripe import BpnnModel, WidthMethod, extract_centers, measure_asw
 

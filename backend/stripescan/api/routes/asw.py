@@ -7,9 +7,9 @@ from typing import Annotated
 from fastapi import APIRouter, File, HTTPException, Query, UploadFile, status
 
 from stripescan.api.analysis import measure_upload
+from stripescan.api.config_schemas import AswPublic
 from stripescan.api.deps import ModelDep, SettingsDep, TokenDep
 from stripescan.api.responses import INVALID, MALFORMED, TOO_LARGE, UNAUTHORIZED, errors
-from stripescan.api.schemas import AswPublic
 from stripescan.imageio import Channel
 from stripescan.stripe import WidthMethod
 

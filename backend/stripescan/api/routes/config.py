@@ -8,6 +8,7 @@ from typing import Any, get_args
 
 from fastapi import APIRouter
 
+from stripescan.api.config_schemas import ConfigDefaultsPublic, ConfigLimitsPublic, ConfigPublic
 from stripescan.api.messages import messages_json_schema
 from stripescan.api.schemas import (
     BAND_MAX_PX,
@@ -16,9 +17,6 @@ from stripescan.api.schemas import (
     MAX_LABEL_CHARS,
     SPEED_LIMITS_MM_S,
     STEP_LIMITS_MM,
-    ConfigDefaultsPublic,
-    ConfigLimitsPublic,
-    ConfigPublic,
     ScanCreate,
 )
 from stripescan.control import CONTROLLERS, DEFAULT_BAND_PX, DEFAULT_TARGET_PX

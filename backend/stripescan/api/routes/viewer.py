@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
+from stripescan.api.config_schemas import ViewerShow, ViewerShown
 from stripescan.api.deps import ManagerDep, TokenDep
 from stripescan.api.responses import INVALID, MALFORMED, TOO_LARGE, UNAUTHORIZED, errors
-from stripescan.api.schemas import ViewerShow, ViewerShown
 
 router = APIRouter(prefix="/api/viewer", tags=["viewer"])
 
