@@ -23,11 +23,12 @@ import numpy as np
 
 from stripescan.hardware import SimulatedRig
 from stripescan.parts import load_part
-from stripescan.scan import ScanConfig, run_scan, truth_errors
-from stripescan.scan.setpoint import find_set_point
+from stripescan.scan import ScanConfig, run_scan
+from stripescan.scan.metrics import truth_normal_errors
+from stripescan.scan.setpoint import default_stages_mm, measure_set_point
 from stripescan.scan.stats import mean_interval
 from stripescan.scan.study import StudySpec, known_labels, run_study, study_client
-from stripescan.scan.summary import summarize, summary_markdown, write_csv
+from stripescan.scan.summary import read_csv, summarize, summary_markdown, write_csv
 
 PARTS = ["aluminum_stamped", "mickey_mouse", "brown_convex", "pink_concave"]
 CALIBRATION_SECTION = "## Calibration error"
@@ -62,7 +63,7 @@ def accuracy_by_width(part: str, exposures: tuple[float, ...] = (0.7, 1.0, 1.4, 
     widths, errors = [], []
     for t in exposures:
         r = run_scan(ScanConfig(part=part, mode="fixed", exposure_ms=t, step_mm=step_mm))
-        e = truth_errors(r.points, p)
+        e = truth_normal_errors(r.points, p)
         ok = np.isfinite(e)
         widths.append(r.point_props["asw_px"][ok])
         errors.append(e[ok])
@@ -78,7 +79,7 @@ def accuracy_by_gray(part: str, run_dir: Path) -> str:
 
     v = PlyData.read(str(run_dir / "cloud.ply"))["vertex"]
     pts = np.column_stack([v["x"], v["y"], v["z"]])
-    e = truth_errors(pts, load_part(part))
+    e = truth_normal_errors(pts, load_part(part))
     gray = np.asarray(v["intensity"], dtype=np.int64)
     ok = np.isfinite(e)
     e, gray = e[ok], gray[ok]
@@ -90,13 +91,13 @@ def measured_set_point(part: str, by_label: dict[str, dict]) -> tuple[str, dict[
     """A markdown row, and which controllers beat both fixed runs: the set point `stripescan setpoint` measures for the part, and
     both controllers' runs with it, against the part's Ta and paper-band runs."""
     p = load_part(part)
-    lo, hi = p.scan_range_mm
-    study = find_set_point(SimulatedRig(p, seed=0), [lo + f * (hi - lo) for f in (0.3, 0.5, 0.7)])
+    study = measure_set_point(SimulatedRig(p, seed=0), default_stages_mm(p.scan_range_mm),
+                              method="paper")
     runs = {}
     for controller in ("linear", "secant"):
         r = run_scan(ScanConfig(part=part, mode="adaptive", controller=controller, exposure_ms=2.5,
                                 target_px=study.favourite_px, band_px=study.band_px))
-        e = truth_errors(r.points, p)
+        e = truth_normal_errors(r.points, p)
         runs[controller] = (float(np.sqrt(np.nanmean(e ** 2))), r.metrics["R_eff"],
                             r.metrics["coverage"], r.metrics["in_band_fraction"])
     ta, ad, ours = by_label["Ta"], by_label["adaptive"], by_label["adaptive_secant"]
@@ -137,7 +138,7 @@ def study_rows(runs: Path, *, seeds: int, workers: int, scheduler: str | None,
     (also written to ``runs``: study.csv, summary.md; each scan's files under scans/)."""
     spec = StudySpec(parts=tuple(PARTS), labels=known_labels(), seeds=tuple(range(seeds)),
                      base=ScanConfig(part="", **(QUICK if quick else {})),
-                     runs_dir=(runs / "scans").resolve())
+                     runs_dir=(runs / "runs").resolve())
     with study_client(workers=workers, scheduler=scheduler) as client:
         rows = run_study(spec, client, progress=sys.stderr)
     runs.mkdir(parents=True, exist_ok=True)
@@ -173,11 +174,76 @@ def table_rows(rows: list[dict[str, Any]]) -> tuple[list[str], dict[str, dict[st
     return lines, means
 
 
-def main(out: Path, runs: Path, *, seeds: int = 5, workers: int = 2,
-         scheduler: str | None = None, quick: bool = False) -> Path:
-    out.mkdir(parents=True, exist_ok=True)
-    rows, runs_by_part = table_rows(study_rows(runs, seeds=seeds, workers=workers,
-                                               scheduler=scheduler, quick=quick))
+RIVALS = ("intensity", "multi_exposure", "best_fixed", "Ta", "Tb")
+"""What a user would pick instead of ASW control, and the paper's two fixed runs."""
+ASW_RUNS = {"adaptive": "the paper's linear iteration", "adaptive_secant": "our secant controller"}
+RIVAL_METRICS = {  # metric: (words, scale of the difference, unit, digits)
+    "R_eff": ("R_eff", 100, " pp", 1), "points_per_frame": ("points per frame", 1, "", 0),
+    "truth_rmse_mm": ("truth RMSE", 1000, " µm", 1), "scan_time_s": ("scan time", 1, " s", 1)}
+RIVAL_NAMES = {"intensity": "intensity auto-exposure (`intensity`)",
+               "multi_exposure": "3-exposure HDR (`multi_exposure`)",
+               "best_fixed": "the best fixed exposure (`best_fixed`)",
+               "Ta": "fixed Ta", "Tb": "fixed Tb"}
+WORD = {"better": "loses", "worse": "wins", "tie": "ties"}
+"""A verdict on ``rival - ASW run`` said from the ASW run's side."""
+
+
+def rival_verdicts(rows: list[dict[str, Any]]) -> dict[tuple[str, str, str, str], tuple[str, float | None]]:
+    """(ASW run, rival, metric, part) -> (wins/ties/loses, ASW run - rival, mean over seeds)."""
+    out = {}
+    for asw in ASW_RUNS:
+        for s in summarize(rows, reference=asw, metrics=tuple(RIVAL_METRICS)):
+            if s.label in RIVALS:
+                diff = None if s.difference is None else -s.difference.mean
+                out[(asw, s.label, s.metric, s.part)] = (WORD.get(s.verdict or "", "-"), diff)
+    return out
+
+
+def rival_table(verdicts: dict) -> list[str]:
+    """A line per ASW run, rival and metric; a cell per part: the word and the mean
+    paired difference (ASW run - rival)."""
+    lines = []
+    for asw in ASW_RUNS:
+        for rival in RIVALS:
+            for metric, (words, scale, unit, digits) in RIVAL_METRICS.items():
+                cells = []
+                for part in PARTS:
+                    word, diff = verdicts.get((asw, rival, metric, part), ("-", None))
+                    cells.append(word if diff is None else f"{word} ({scale * diff:+.{digits}f}{unit})")
+                lines.append(f"| {asw} | {rival} | {words} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def rival_sentences(verdicts: dict) -> list[str]:
+    """One paragraph per rival a user would pick: where each ASW run wins, ties, loses."""
+    out = []
+    for rival in ("intensity", "multi_exposure", "best_fixed"):
+        said = []
+        for asw, who in ASW_RUNS.items():
+            parts_of: dict[str, list[str]] = {}
+            for metric, (words, *_rest) in RIVAL_METRICS.items():
+                for part in PARTS:
+                    word = verdicts.get((asw, rival, metric, part), ("-", None))[0]
+                    parts_of.setdefault(f"{word} on {words}", []).append(part)
+            pieces = [f"{k} on {', '.join(v) if len(v) < len(PARTS) else 'all four parts'}"
+                      for k, v in parts_of.items() if not k.startswith("-")]
+            said.append(f"{who} " + "; ".join(pieces))
+        out.append(f"- **Against {RIVAL_NAMES[rival]}:** " + ". And ".join(said) + ".")
+    return out
+
+
+def load_rows(runs: Path, *, seeds: int, workers: int, scheduler: str | None, quick: bool,
+              reuse: bool) -> list[dict[str, Any]]:
+    """The study's rows: read from runs/study.csv with ``reuse`` (as `stripescan study
+    --out RUNS --keep-runs` writes it), else run."""
+    path = runs / "study.csv"
+    if reuse and path.exists():
+        return read_csv(path)
+    return study_rows(runs, seeds=seeds, workers=workers, scheduler=scheduler, quick=quick)
+
+
+def check_table(runs_by_part: dict[str, dict[str, dict]]) -> tuple[list[dict], list[str]]:
+    """The paper's claims checked on the means, and their markdown lines."""
     checks = []
     for part in PARTS:
         by = runs_by_part[part]
@@ -192,153 +258,163 @@ def main(out: Path, runs: Path, *, seeds: int = 5, workers: int = 2,
                                                                          tb["truth_rmse_mm"]),
             "R_in adaptive": ad["R_in"],
         })
-    (runs / "checks.json").write_text(json.dumps(checks, indent=2))
-    if quick:  # the study's table and checks only
-        path = out / "results.md"
-        path.write_text("# Results (quick check of examples/results.py)\n\n"
-                        + "\n".join(rows) + "\n\n" + json.dumps(checks, indent=2) + "\n")
-        return path
-    width_rows = [accuracy_by_width(part) for part in ("pink_concave", "mickey_mouse")]
-    gray_rows = [accuracy_by_gray("pink_concave", runs / "scans" / "default" / "pink_concave"
-                                  / label / "seed0")
-                 for label in ("Ta", "adaptive", "adaptive_secant")]
-    set_point = [measured_set_point(part, runs_by_part[part]) for part in PARTS]
-    set_point_rows = [row for row, _ in set_point]
-    wins = {name: sum(w[name] for _, w in set_point) for name in ("linear", "secant")}
-    set_point_summary = (
-        f"With the measured set point our secant controller's cloud is more accurate than "
-        f"both fixed runs on {wins['secant']} of {len(PARTS)} parts, the linear iteration's "
-        f"on {wins['linear']}")
     keys = [k for k in checks[0] if k not in ("part", "R_in adaptive")]
-    check_rows = ["| part | " + " | ".join(keys) + " | R_in (linear) |",
-                  "| --- |" + " --- |" * (len(keys) + 1)]
+    lines = ["| part | " + " | ".join(keys) + " | R_in (linear) |",
+             "| --- |" + " --- |" * (len(keys) + 1)]
     for c in checks:
-        check_rows.append(f"| {c['part']} | " + " | ".join("yes" if c[k] else "**no**" for k in keys)
-                          + f" | {pct(c['R_in adaptive'])} |")
-    text = f"""# Results: fixed vs adaptive exposure (paper sec. 6.3-6.5)
+        lines.append(f"| {c['part']} | " + " | ".join("yes" if c[k] else "**no**" for k in keys)
+                     + f" | {pct(c['R_in adaptive'])} |")
+    return checks, lines
+
+
+def results_text(*, seeds: int, rows: list[str], rival_rows: list[str], sentences: list[str],
+                 check_rows: list[str], width_rows: list[str], gray_rows: list[str],
+                 set_point_rows: list[str], wins: dict[str, int]) -> str:
+    """docs/results.md above its calibration section."""
+    parts_head = " | ".join(PARTS)
+    return f"""# Results: what ASW-based exposure control buys (paper sec. 6.3-6.5)
 
 Written by `examples/results.py` with the study runner (`stripescan study`; rerun
-it to regenerate: study.csv, summary.md and each scan's files are in `--runs`).
-For each of the paper's four parts and each of {seeds} seeds, the runs of
-`stripescan compare` (Ta and Tb: the exposures the linear iteration settles to on
-the most and least reflective of nine profiles along the scan, settled per seed;
-fixed Ta, fixed Tb, the paper's linear iteration (eq. 13, "adaptive"), our secant
-controller ("adaptive_secant") and every other run label it offers), all at the
-part's default step (0.2 mm) and BPNN ASW at interval 10. Each cell is the mean
-over seeds ± half its 95 % interval (Student t, n - 1); the last column is the
-verdict against `adaptive` on the same seeds (R_eff / truth RMSE: "better" or
-"worse" only where the 95 % interval of the paired difference excludes zero). Ratios are of the whole
-run: R_eff (eq. 14) counts effective points per image column and valid frame;
-R_in (eq. 15) the frames whose ASW is outside [8, 12] px. Truth RMSE is the
-points' height error against the true surface (µm) — the paper had no ground
-truth. Coverage and holes are of the Delaunay surface over the scanned area.
+it to regenerate, or `--reuse` to rewrite this page from the study.csv and scans of
+`--runs`). For each of the paper's four parts and each of {seeds} seeds (seeds
+change the sensor noise, the part's speckle field and the settling of Ta and Tb),
+every run of `stripescan compare`:
+
+- `Ta`, `Tb`: fixed at the exposures the linear iteration settles to on the most and
+  least reflective of nine profiles along the scan (settled per seed), the paper's
+  two fixed runs;
+- `best_fixed`: the single fixed exposure with the most points per frame over a
+  sweep on the part (8 exposures from Ta/2 to 2 Tb on 5 profiles; the sweep's own
+  frames are not counted), the oracle a fixed-exposure operator could at best reach;
+- `intensity`: an intensity auto-exposure loop (the 90th percentile of the column
+  peaks held at 220 DN, the exposure raised below a minimum spot count), as cameras
+  and LMI Gocator's *Dynamic exposure* do;
+- `multi_exposure`: 3 exposures per profile log-spaced from Ta to Tb (Gocator's
+  *Multiple exposure*), each column's point from the best-exposed of them (unclipped,
+  width nearest the set point), three frames counted per profile;
+- `adaptive`: the paper's linear iteration (eq. 13), `adaptive_secant`: our secant
+  controller, both on the BPNN's ASW at interval 10 and band [8, 12] px; every
+  adaptive run starts at sqrt(Ta Tb).
+
+All at the part's default step (0.2 mm). Each cell is the mean over seeds ± half its
+95 % interval (Student t, n - 1). R_eff (eq. 14) counts effective points per image
+column and valid frame; R_in (eq. 15) the frames whose ASW is outside the band;
+points per frame divides the cloud by every captured frame (the cost R_eff leaves
+out); scan time is at the camera's frame rate. Truth RMSE is the points' normal
+distance to the true surface (µm; the paper had no ground truth); bias, the 95th
+percentile and every other metric with its interval are in the study's summary.md.
+Coverage and holes are of the Delaunay surface over the scanned area. The last column
+is the verdict against `adaptive` on the same seeds (R_eff / truth RMSE: "better" or
+"worse" only where the 95 % interval of the paired difference excludes zero, else
+"tie").
 
 | part | run | seeds | exposure (ms) | R_eff (%) | R_in (%) | in band (%) | points | truth RMSE (µm) | coverage (%) | holes | vs adaptive: R_eff / RMSE |
 | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |
 {chr(10).join(rows)}
 
+## Against what a user would pick instead
+
+Each cell says how the ASW run on the left does against its rival, seed by seed:
+*wins*, *ties* or *loses* by the 95 % interval of the paired difference, and the mean
+difference (ASW run - rival; R_eff in percentage points, truth RMSE in µm: negative
+is better there, scan time in s: negative is faster).
+
+| ASW run | against | metric | {parts_head} |
+| --- | --- | --- |{" --- |" * len(PARTS)}
+{chr(10).join(rival_rows)}
+
+In words:
+
+{chr(10).join(sentences)}
+
+## The paper's claims
+
 The paper (Fig. 16, 17) reports a higher R_eff for adaptive exposure than for
 Ta and Tb on all four parts, R_in largest on the stamped part (large slope) and
-on the Mickey Mouse part (steep centre), and 2.06% on its smoothest part. Our
-acceptance checks:
+on the Mickey Mouse part (steep centre), and 2.06% on its smoothest part. Checked
+on the means over seeds:
 
 {chr(10).join(check_rows)}
 
-Reading the checks. Where the paper's linear iteration falls short of 90% in
-band (the stamped part), its invalid frames sit at the large slope near the
-start, the top of the ramp and the bead: there a profile mixes bright and dim
-columns, and as the exposure rises newly effective dim columns (narrow) hold the
-mean width down, so ASW(T) is flat or even jumps; and eq. 13 stops iterating as
-soon as a frame is in band, so the ASW hovers at the band's edge and noise pushes
-it out. Our controller keeps the ASW centred in band and stays above 90%.
+Where the paper's linear iteration falls short of 90 % in band, its invalid frames
+sit where a profile mixes bright and dim columns (the stamped part's slope and bead):
+as the exposure rises, newly effective dim columns (narrow) hold the mean width down,
+so ASW(T) is flat or jumps; and eq. 13 stops iterating as soon as a frame is in band,
+so the ASW hovers at the band's edge and noise pushes it out. The secant controller
+keeps the ASW centred in the band.
 
-The truth RMSE of the adaptive cloud is below both fixed runs' where Ta and Tb
-differ a lot (stamped, convex), but not on the concave and Mickey parts, where
-Ta is within a factor 1.2 to 1.7 of the adaptive exposures. Two measurements
-say why. First, the accuracy of a frame's centres against the width of its
-stripe (fixed runs at 0.7 to 8 ms, 1 mm steps; truth RMSE in µm, points in
-thousands):
+## Accuracy against stripe width and gray value
+
+The accuracy of a frame's centres against the width of its stripe (fixed runs at
+0.7 to 8 ms, 1 mm steps, seed 0; truth RMSE in µm, points in thousands):
 
 | part | ASW 3-6 px | 6-8 | 8-10 | 10-12 | 12-16 | 16-25 |
 | --- | --- | --- | --- | --- | --- | --- |
 {chr(10).join(width_rows)}
 
-In this simulated sensor the most accurate centres come from stripes narrower
-than 10 px (best at 6 to 8 px): the error rises once the stripe's core
-saturates (at about 8 px on the resins; gray gravity on a clipped, bloomed
-top), while speckle, the largest
-error term below saturation, is relative to the signal, so a narrow stripe is
-hardly worse. The paper's set point, 10 px, is at the upper end of that range,
-and a fixed exposure that keeps a gently varying part at 6 to 9 px can beat it.
-Second, by the gray value at the stripe's centre on the concave part (cloud.ply's
-intensity of the three runs above; 255: a saturated core):
+By the gray value at the stripe's centre on the concave part (cloud.ply's intensity
+of three runs of seed 0; 255: a saturated core):
 
 | part | run | gray 70-129 | 130-189 | 190-254 | 255 |
 | --- | --- | --- | --- | --- | --- |
 {chr(10).join(gray_rows)}
 
-The adaptive runs' exposures are longer than Ta's (3.4 against 2.0 ms): more of
-their centres are saturated, and at the same centre gray they are less accurate
-as well (their stripes are wider: the scattering tail rises above the black
-clamp with the exposure).
+## The set point
+
 The favourite width is a property of the sensor, not a constant. `stripescan
-setpoint` measures it without ground truth, as the width whose centre lines are
-smoothest on three profiles of the part (docs/control.md), and recommends a band
-of +-20 % around it. Scanning with it (both controllers; µm, R_eff, coverage of
-the scanned area, share of frames in the new band):
+setpoint` measures it without ground truth, by the paper's criterion (sec. 6.2: the
+median Gaussian-fit width of the brightest unsaturated profiles over an exposure
+sweep; the smoothness sweep of docs/control.md is the named alternative), and
+recommends a band of ±20 % around it. Scanning with it (both controllers, seed 0;
+µm, R_eff, coverage of the scanned area, share of frames in the new band):
 
 | part | set point (band), px | truth RMSE, Ta | at 10 px: linear / secant | at the set point: linear / secant | R_eff at 10 px | R_eff at the set point | coverage at 10 px (secant) | coverage at the set point (secant) | in band at the set point |
 | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |
 {chr(10).join(set_point_rows)}
 
-{set_point_summary}.
-The price is integrity: narrower stripes leave more dim columns below theta_g, so R_eff and the coverage fall where the part's
-brightness varies most. The paper's 10 px favours complete surfaces, this
-sensor's favourite the accuracy of the points that are there; an operator
-chooses per job (`--target-px`, `--band-px`, the API's `target_px` and
+With the measured set point the secant controller's cloud is more accurate than both
+fixed runs' (means over seeds) on {wins['secant']} of {len(PARTS)} parts, the linear
+iteration's on {wins['linear']} (one seed each at the set point: no interval). An
+operator chooses per job (`--target-px`, `--band-px`, the API's `target_px` and
 `band_px`, or *Measure set point* in the browser, which fills them from `POST
-/api/setpoint`).
-
-Could the simulated sensor simply be given the paper's favourite width? The paper
-defines the favourite profile as the brightest one that is not saturated (its
-Fig. 3a) and finds it about 10 px wide (6 sigma, so sigma about 1.7 px). Ours is
-about 5 px (sigma 0.85 px: the line's 0.075 mm sigma seen at 30 deg plus a
-diffraction-limited f/8 lens, 0.6 px). A blurrier lens, 1.5 px (a manually focused
-varifocal lens far from its diffraction limit), gives the paper's 10 px. We tried
-it once (`Optics.blur_px = 1.5`, the BPNN retrained on it: validation 0.57 px, worst
-held-out Table 1 deviation 0.69 %; measured by hand, this script does not rerun it)
-and kept 0.6 px, because the checks that fail move rather than vanish:
-
-| part | Ta / Tb (ms) | truth RMSE Ta / Tb / linear / secant (µm) | R_eff Ta / linear / secant | linear in band |
-| --- | --- | --- | --- | --- |
-| aluminum_stamped | 0.413 / 3.623 | 28.6 / 29.9 / 24.9 / 24.4 | 32.0% / 43.6% / 61.3% | 84.9% |
-| mickey_mouse | 2.000 / 2.000 | 8.8 / 8.8 / 8.8 / 8.8 | 68.3% / 68.3% / 69.1% | 100% |
-| brown_convex | 1.214 / 8.000 | 10.3 / 9.7 / 10.3 / 8.7 | 35.4% / 69.2% / 71.5% | 94.9% |
-| pink_concave | 2.000 / 2.567 | 10.2 / 9.4 / 10.7 / 9.8 | 73.6% / 64.7% / 73.9% | 97.8% |
-
-The most accurate stripes do move to 10-13 px (pink_concave: 11.7 µm at 7-8 px,
-9.0 at 12-13 px, 12.9 at 22-23 px; binned by the ASW of the 0.6 px model), and the
-linear iteration does better on the stamped part (84.9 % in band, 78.3 % now). But
-on Mickey every profile is in band at the 2 ms start, so Ta = Tb and nothing is
-compared; on the pink part the linear iteration drops to about 1.2 ms at the
-specular highlight and stays there (its ASW averages only the columns above
-theta_g, and these are in band), so its R_eff falls below Ta's; and the linear
-iteration's cloud is more accurate than both fixed runs' only on the stamped part
-(the secant's on all but the pink part, where Tb's slightly wider stripes win).
-Halfway, at 1.2 px (retrained; `stripescan setpoint` then finds 8 to 11 px), the
-stamped part's linear iteration is 80.6 % in band, and on Mickey Ta and Tb lie
-within 1.3x of each other and beat the adaptive runs (8.2 and 8.2 against 8.4 µm;
-R_eff 70.2 % against 69.9 %). Our Mickey's nine profiles are too alike for the
-paper's observation (a large R_in there, its Fig. 17): a profile's ASW averages
-some 900 columns, and the head's steep sides are a small share of them (a 10 mm
-snout added to the head left the linear iteration's R_in at 0.6 %).
+/api/setpoint`). How the set point and every verdict above move with the sensor's
+black clamp, blooming, speckle contrast and lens blur: docs/sensitivity.md.
 
 Plots per part (one seed, made by `stripescan compare --part P`, not by this
-script): `results_<part>_asw_traces.png` (ASW along the scan with the
-band, Fig. 13b), `results_<part>_r_eff.png` (Fig. 16), `results_<part>_r_in.png`
-(Fig. 17) and `results_<part>_surfaces.png` (the surfaces seen from above,
-holes in red, Fig. 14/15).
+script): `results_<part>_asw_traces.png` (ASW along the scan with the band, Fig.
+13b), `results_<part>_r_eff.png` (Fig. 16), `results_<part>_r_in.png` (Fig. 17) and
+`results_<part>_surfaces.png` (the surfaces seen from above, holes in red, Fig.
+14/15).
 """
+
+
+def main(out: Path, runs: Path, *, seeds: int = 5, workers: int = 2,
+         scheduler: str | None = None, quick: bool = False, reuse: bool = False) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    study = load_rows(runs, seeds=seeds, workers=workers, scheduler=scheduler, quick=quick,
+                      reuse=reuse)
+    seeds = len({int(r["seed"]) for r in study})
+    rows, runs_by_part = table_rows(study)
+    checks, check_rows = check_table(runs_by_part)
+    verdicts = rival_verdicts(study)
+    (runs / "checks.json").write_text(json.dumps(checks, indent=2))
+    if quick:  # the study's tables and checks only
+        path = out / "results.md"
+        path.write_text("# Results (quick check of examples/results.py)\n\n"
+                        + "\n".join(rows) + "\n\n" + "\n".join(rival_table(verdicts)) + "\n\n"
+                        + "\n".join(rival_sentences(verdicts)) + "\n\n"
+                        + json.dumps(checks, indent=2) + "\n")
+        return path
+    width_rows = [accuracy_by_width(part) for part in ("pink_concave", "mickey_mouse")]
+    gray_rows = [accuracy_by_gray("pink_concave", runs / "runs" / "default" / "pink_concave"
+                                  / label / "seed0")
+                 for label in ("Ta", "adaptive", "adaptive_secant")]
+    set_point = [measured_set_point(part, runs_by_part[part]) for part in PARTS]
+    wins = {name: sum(w[name] for _, w in set_point) for name in ("linear", "secant")}
+    text = results_text(seeds=seeds, rows=rows, rival_rows=rival_table(verdicts),
+                        sentences=rival_sentences(verdicts), check_rows=check_rows,
+                        width_rows=width_rows, gray_rows=gray_rows,
+                        set_point_rows=[row for row, _ in set_point], wins=wins)
     path = out / "results.md"
     kept = path.read_text().partition(CALIBRATION_SECTION) if path.exists() else ("", "", "")
     path.write_text(text + (f"\n{kept[1]}{kept[2]}" if kept[1] else ""))
@@ -355,6 +431,9 @@ if __name__ == "__main__":
     ap.add_argument("--scheduler", default=None, help="a Dask scheduler, tcp://host:port")
     ap.add_argument("--quick", action="store_true",
                     help="a 1 mm scan range, the study's table only (checks the script)")
+    ap.add_argument("--reuse", action="store_true",
+                    help="read the study from --runs/study.csv (and its scans from --runs/runs) "
+                         "instead of scanning again")
     a = ap.parse_args()
     print(main(a.out, a.runs, seeds=a.seeds, workers=a.workers, scheduler=a.scheduler,
-               quick=a.quick))
+               quick=a.quick, reuse=a.reuse))

@@ -46,3 +46,69 @@ def test_results_runs_its_study_end_to_end_on_a_quick_setting(tmp_path: Path) ->
     with open(tmp_path / "runs" / "study.csv", newline="") as fh:
         lines = fh.read().splitlines()
     assert len(lines) == 1 + 4 * len(known_labels()) * 2  # header, parts x labels x seeds
+
+
+def test_sensitivity_says_a_conclusion_holds_only_where_every_setting_agrees() -> None:
+    """examples/sensitivity.py's verdicts on synthetic rows: adaptive's R_eff is 0.10 above
+    Ta's with small scatter in every setting but one, where the two are equal; its truth
+    RMSE never differs from Ta's beyond the seeds' scatter."""
+    import importlib.util
+
+    script = next(p for p in EXAMPLES if p.stem == "sensitivity")
+    spec = importlib.util.spec_from_file_location("sensitivity", script)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    names = [v.name for v in mod.VARIANTS]
+    rows = []
+    for part in mod.PARTS:
+        for variant in names:
+            for seed in range(5):
+                jitter = 0.004 * ((seed * 7919) % 5 - 2)
+                for label in ("adaptive", "Ta"):
+                    gain = 0.10 if label == "adaptive" and variant != "blooming_0" else 0.0
+                    rows.append({"part": part, "variant": variant, "label": label, "seed": seed,
+                                 "R_eff": 0.6 + gain + jitter,
+                                 "truth_rmse_mm": 0.010 + 0.001 * ((seed + (label == "Ta")) % 3 - 1)})
+    lines, depends = mod.verdict_table(rows)
+    r_eff = next(line for line in lines if line.startswith("| R_eff | Ta |"))
+    cells = [c.strip() for c in r_eff.strip("|").split("|")]
+    assert cells[2:2 + len(names)] == ["ties / ties" if n == "blooming_0" else "wins / wins"
+                                       for n in names]
+    assert cells[-1] == "depends: blooming_0"
+    rmse = next(line for line in lines if line.startswith("| truth_rmse_mm | Ta |"))
+    assert rmse.endswith("| holds |") and "ties / ties" in rmse
+    assert depends == ["R_eff against Ta: blooming_0"]
+
+
+def test_results_says_where_asw_control_wins_ties_and_loses_against_each_rival() -> None:
+    """examples/results.py's sentences on synthetic rows: the linear iteration's R_eff is
+    0.05 above intensity's on every part; its truth RMSE 2 µm worse on aluminum_stamped
+    only (scatter 0.2 µm), the same elsewhere."""
+    import importlib.util
+
+    script = next(p for p in EXAMPLES if p.stem == "results")
+    spec = importlib.util.spec_from_file_location("results", script)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    rows = []
+    for part in mod.PARTS:
+        for seed in range(5):
+            wobble = 0.0002 * ((seed * 3) % 5 - 2)
+            for label in ("adaptive", "adaptive_secant", "intensity"):
+                asw = label != "intensity"
+                worse = 0.002 if asw and part == "aluminum_stamped" else 0.0
+                rows.append({"part": part, "variant": "default", "label": label, "seed": seed,
+                             "R_eff": 0.6 + (0.05 if asw else 0.0) + wobble * (1 + asw),
+                             "truth_rmse_mm": 0.010 + worse + wobble * (2 - asw)})
+    verdicts = mod.rival_verdicts(rows)
+    word, diff = verdicts[("adaptive", "intensity", "R_eff", "pink_concave")]
+    assert word == "wins" and abs(diff - 0.05) < 0.002
+    assert verdicts[("adaptive", "intensity", "truth_rmse_mm", "aluminum_stamped")][0] == "loses"
+    assert verdicts[("adaptive", "intensity", "truth_rmse_mm", "mickey_mouse")][0] == "ties"
+    sentence = next(s for s in mod.rival_sentences(verdicts) if "intensity" in s)
+    linear = sentence.split(". And ")[0]
+    assert "wins on R_eff on all four parts" in linear
+    assert "loses on truth RMSE on aluminum_stamped" in linear
+    assert "ties on truth RMSE on mickey_mouse, brown_convex, pink_concave" in linear

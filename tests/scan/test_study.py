@@ -17,7 +17,7 @@ from stripescan import cli
 from stripescan.scan import ScanConfig, find_ta_tb, run_scan
 from stripescan.scan.compare import comparison_runs
 from stripescan.scan.stats import Interval, mean_interval, paired_difference, verdict
-from stripescan.scan.summary import summarize
+from stripescan.scan.summary import read_csv, summarize
 
 TINY = ["--start-mm", "10", "--stop-mm", "11.5", "--step-mm", "0.5"]
 TIMING = {"loop_s", "loop_fps", "surface_s"}
@@ -72,6 +72,16 @@ def test_a_study_on_two_workers_gives_the_numbers_of_the_scans_run_one_by_one(
     assert "## R_eff (higher is better)" in summary
     assert "## truth_rmse_mm (lower is better)" in summary
     assert "| pink_concave | adaptive | 2 |" in summary
+    # read back for the examples' --reuse: the same cells, typed; the same verdicts
+    back = read_csv(out / "study.csv")
+    assert [(r["part"], r["label"], r["seed"]) for r in back] == [
+        (r["part"], r["label"], int(r["seed"])) for r in rows]
+    for got, raw in zip(back, rows, strict=True):
+        assert all(_same(raw[k], got[k]) for k in ("R_eff", "R_in", "points", "truth_rmse_mm"))
+    four = ("R_eff", "R_in", "points", "truth_rmse_mm")
+    typed = [{**r, "seed": int(r["seed"]), **{k: float(r[k]) for k in four}} for r in rows]
+    assert [(s.verdict, s.mean) for s in summarize(back, reference="Ta", metrics=four)] == [
+        (s.verdict, s.mean) for s in summarize(typed, reference="Ta", metrics=four)]
 
 
 def test_the_interval_is_students_t_with_n_minus_1_degrees_of_freedom() -> None:
@@ -162,3 +172,24 @@ def test_bad_input_exits_2_with_one_line(tmp_path: Path, capsys, extra: list[str
     assert err.startswith("stripescan study: error: ") and "\n" not in err, err
     assert message in err, err
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize(("preset", "contrast"), [
+    # docs/physics.md "Speckle": speckled share x 0.83, worked out by hand there
+    ("matt_ceramic", 0.54), ("aluminum", 0.83), ("stainless", 0.83), ("black_plastic", 0.79),
+    ("white_plastic", 0.46), ("brown_resin", 0.42), ("pink_resin", 0.33)])
+def test_the_physical_speckle_variant_scans_the_documented_contrast(preset: str,
+                                                                    contrast: float) -> None:
+    from stripescan.parts import load_part
+    from stripescan.parts.material import PRESETS
+    from stripescan.scan.study import Variant
+
+    part = replace(load_part("pink_concave"), material=PRESETS[preset])
+    seen = Variant(name="speckle_high", physical_speckle=True).part(part)
+    assert seen.material.speckle_contrast == pytest.approx(contrast, abs=0.006)
+    assert seen.material.albedo == PRESETS[preset].albedo  # only the speckle changes
+    # a plain override wins after it, and the geometry is the part's
+    other = Variant(name="c", physical_speckle=True, material=(("speckle_contrast", 0.2),))
+    assert other.part(part).material.speckle_contrast == 0.2
+    assert other.part(part).height(10.0, 20.0) == part.height(10.0, 20.0)
+    assert Variant().part(part) is part

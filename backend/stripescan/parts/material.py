@@ -83,6 +83,24 @@ class Material:
             )
 
 
+
+PIXEL_SPECKLE_FACTOR = 0.83
+"""1 / sqrt(M): the recorded speckle contrast of a fully developed field, with the
+camera's 3.75 um pixel integrating M = 1.44 correlation cells of the 5.4 um grain
+(docs/physics.md "Speckle")."""
+
+
+def physical_speckle_contrast(material: Material) -> float:
+    """The speckle contrast this camera would record on ``material``, estimated from
+    its optics and surface (docs/physics.md "Speckle"): the speckled share of the
+    returned light times :data:`PIXEL_SPECKLE_FACTOR`. Light scattered in a
+    dielectric's volume (``scatter_fraction``) outruns the diode's coherence length
+    and is not speckled; a metal's (``specular_f0`` >= 0.5) haze is surface scatter,
+    all of it speckled. The presets keep lower contrasts (those the shipped BPNN was
+    trained on); the sensitivity study (docs/sensitivity.md) scans with these."""
+    share = 1.0 if material.specular_f0 >= 0.5 else 1.0 - material.scatter_fraction
+    return PIXEL_SPECKLE_FACTOR * share
+
 PRESETS: dict[str, Material] = {
     "matt_ceramic": Material("matt ceramic", albedo=0.80, specular_f0=0.03, roughness=0.6,
                              scatter_fraction=0.35, scatter_length_mm=0.12),

@@ -31,6 +31,7 @@ from stripescan.hardware import LaserModel, Optics, SensorModel, SimulatedRig
 from stripescan.hardware.devices import Rig
 from stripescan.hardware.rig import Faults
 from stripescan.parts import Part, load_part
+from stripescan.parts.material import physical_speckle_contrast
 from stripescan.scan.baselines import find_best_fixed
 from stripescan.scan.compare import RUN_LABELS, best_fixed_sweep_ms, comparison_runs
 from stripescan.scan.engine import run_scan
@@ -63,20 +64,37 @@ class Variant:
         sensor: (field, value) overrides of :class:`~stripescan.hardware.SensorModel`.
         optics: the same for :class:`~stripescan.hardware.Optics`.
         laser: the same for :class:`~stripescan.hardware.LaserModel`.
+        material: the same for the part's :class:`~stripescan.parts.Material`
+            (applied after ``physical_speckle``).
+        physical_speckle: scan every part with the speckle contrast estimated from
+            its material (:func:`~stripescan.parts.material.physical_speckle_contrast`)
+            instead of its preset's.
     """
 
     name: str = "default"
     sensor: tuple[tuple[str, Any], ...] = ()
     optics: tuple[tuple[str, Any], ...] = ()
     laser: tuple[tuple[str, Any], ...] = ()
+    material: tuple[tuple[str, Any], ...] = ()
+    physical_speckle: bool = False
+
+    def part(self, part: Part) -> Part:
+        """``part`` with this variant's material (itself when the variant changes none)."""
+        if not (self.material or self.physical_speckle):
+            return part
+        m = part.material
+        if self.physical_speckle:
+            m = replace(m, speckle_contrast=physical_speckle_contrast(m))
+        return replace(part, material=replace(m, **dict(self.material)))
 
     def rig(self, part: Part, seed: int = 0, faults: Faults | None = None) -> Rig:
-        """The simulated rig with this variant's models (a ``RigFactory``).
+        """The simulated rig with this variant's models (a ``RigFactory``); the part's
+        geometry is untouched, so truth errors are still against ``part``.
 
         Raises:
             TypeError: an override names a field the model does not have.
         """
-        return SimulatedRig(part, seed=seed, faults=faults,
+        return SimulatedRig(self.part(part), seed=seed, faults=faults,
                             sensor=replace(SensorModel(), **dict(self.sensor)),
                             optics=replace(Optics(), **dict(self.optics)),
                             laser=replace(LaserModel(), **dict(self.laser)))

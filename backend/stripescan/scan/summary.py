@@ -137,3 +137,20 @@ def write_csv(rows: Sequence[dict[str, Any]], path: Path) -> Path:
         for r in rows:
             writer.writerow(["" if r.get(c) is None else r[c] for c in names])
     return path
+
+
+def read_csv(path: Path) -> list[dict[str, Any]]:
+    """study.csv read back (:func:`write_csv`): numbers as floats (seed as an int), empty
+    cells as None, every other cell as its text; the rows of :func:`summarize`."""
+    def cell(text: str) -> Any:
+        if text == "":
+            return None
+        try:
+            return float(text)
+        except ValueError:
+            return text
+    with path.open(newline="") as fh:
+        rows = [{k: cell(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    for r in rows:
+        r["seed"] = int(r["seed"])
+    return rows
