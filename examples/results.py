@@ -96,6 +96,7 @@ def measured_set_point(part: str, by_label: dict[str, dict]) -> tuple[str, dict[
     runs = {}
     for controller in ("linear", "secant"):
         r = run_scan(ScanConfig(part=part, mode="adaptive", controller=controller, exposure_ms=2.5,
+                                step_mm=STEP_MM,
                                 target_px=study.favourite_px, band_px=study.band_px))
         e = truth_normal_errors(r.points, p)
         runs[controller] = (float(np.sqrt(np.nanmean(e ** 2))), r.metrics["R_eff"],
@@ -114,7 +115,11 @@ def measured_set_point(part: str, by_label: dict[str, dict]) -> tuple[str, dict[
 
 REFERENCE = "adaptive"
 """The run every other is compared with, seed by seed: the paper's linear iteration."""
-QUICK = {"start_mm": 30.0, "stop_mm": 31.0, "step_mm": 0.5}
+STEP_MM = 0.5
+"""Profile spacing of the study's scans, mm: 2.5 times the parts' default (0.2 mm), so
+the 140 scans fit a session on 2 cores; the ratios and errors are per frame and point,
+frames and scan time scale with it."""
+QUICK = {"start_mm": 30.0, "stop_mm": 31.0, "step_mm": STEP_MM}
 """--quick: a 1 mm scan range at 0.5 mm steps, to check the script end to end."""
 
 
@@ -137,7 +142,7 @@ def study_rows(runs: Path, *, seeds: int, workers: int, scheduler: str | None,
     """Every run label on every part, ``seeds`` seeds each, on a Dask cluster; the rows
     (also written to ``runs``: study.csv, summary.md; each scan's files under scans/)."""
     spec = StudySpec(parts=tuple(PARTS), labels=known_labels(), seeds=tuple(range(seeds)),
-                     base=ScanConfig(part="", **(QUICK if quick else {})),
+                     base=ScanConfig(part="", **(QUICK if quick else {"step_mm": STEP_MM})),
                      runs_dir=(runs / "runs").resolve())
     with study_client(workers=workers, scheduler=scheduler) as client:
         rows = run_study(spec, client, progress=sys.stderr)
@@ -296,7 +301,8 @@ every run of `stripescan compare`:
   controller, both on the BPNN's ASW at interval 10 and band [8, 12] px; every
   adaptive run starts at sqrt(Ta Tb).
 
-All at the part's default step (0.2 mm). Each cell is the mean over seeds ± half its
+All at {STEP_MM:g} mm profile spacing (2.5 x the parts' default, to fit the 140 scans in a
+session). Each cell is the mean over seeds ± half its
 95 % interval (Student t, n - 1). R_eff (eq. 14) counts effective points per image
 column and valid frame; R_in (eq. 15) the frames whose ASW is outside the band;
 points per frame divides the cloud by every captured frame (the cost R_eff leaves
