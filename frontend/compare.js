@@ -3,8 +3,9 @@
 // by side, the cost of each run (frames, points per frame, scan time) among them.
 
 import { ACTIVE, api, el, fmt, fmtInt, showError } from "./api.js";
-import { BarChart, LineChart, RUN_COLORS } from "./charts.js";
-import { runName, showBand } from "./live.js";
+import { BarChart, LineChart } from "./charts.js";
+import { showBand } from "./live.js";
+import { runColor, runName } from "./names.js";
 
 const POLL_MS = 2000;
 
@@ -101,10 +102,6 @@ export class CompareView {
     }
   }
 
-  _color(i) {
-    return RUN_COLORS[i % RUN_COLORS.length];
-  }
-
   _render() {
     const empty = this.runs.length === 0;
     document.getElementById("compare-empty").hidden = !empty;
@@ -112,16 +109,18 @@ export class CompareView {
     const view = document.getElementById("compare-view");
     view.dataset.runs = String(this.runs.length);
     const pending = this.runs.filter((r) => ACTIVE.has(r.status)).length;
+    const parts = [...new Set(this.runs.map((r) => r.part))];
     document.getElementById("compare-note").textContent = [
+      parts.length ? `${parts.length === 1 ? "part" : "parts"} ${parts.join(", ")}` : "",
       this.note,
       pending ? `${pending} of ${this.runs.length} still to finish` : "",
     ].filter(Boolean).join(" · ");
     document.getElementById("compare-legend").replaceChildren(
-      ...this.runs.map((r, i) =>
+      ...this.runs.map((r) =>
         el(
           "span",
           { class: "legend-item", dataset: { scanId: r.id, status: r.status }, title: `run ${r.id}` },
-          el("span", { class: "legend-swatch", style: `background:${this._color(i)}` }),
+          el("span", { class: "legend-swatch", style: `background:${runColor(r)}` }),
           runName(r),
           " ",
           el("span", { class: "badge", dataset: { status: r.status } }, r.status),
@@ -132,9 +131,9 @@ export class CompareView {
 
     showBand(this.aswChart, this.runs[0], "compare-band", "rgba(63, 185, 80, 0.13)");
     this.aswChart.setSeries(
-      this.runs.map((r, i) => ({
+      this.runs.map((r) => ({
         name: runName(r),
-        color: this._color(i),
+        color: runColor(r),
         xs: r.trace.map((f) => (this.x === "index" ? f.index : f.stage_mm)),
         ys: r.trace.map((f) => f.asw_px),
         width: 1.3,
@@ -145,7 +144,7 @@ export class CompareView {
       return v === null || v === undefined ? null : Number(v);
     };
     const items = (key, fallback) =>
-      this.runs.map((r, i) => ({ label: runName(r), value: metric(r, key) ?? (fallback ? fallback(r) : null), color: this._color(i) }));
+      this.runs.map((r) => ({ label: runName(r), value: metric(r, key) ?? (fallback ? fallback(r) : null), color: runColor(r) }));
     this.bars.reff.setItems(items("R_eff"));
     this.bars.rin.setItems(items("R_in"));
     this.bars.points.setItems(items("points", (r) => r.points));
@@ -157,8 +156,8 @@ export class CompareView {
   _renderTable(metric) {
     const table = document.getElementById("compare-table");
     table.querySelector("thead").replaceChildren(
-      el("tr", {}, el("th", {}, "metric"), ...this.runs.map((r, i) =>
-        el("th", { class: "num", style: `color:${this._color(i)}` }, runName(r)))),
+      el("tr", {}, el("th", {}, "metric"), ...this.runs.map((r) =>
+        el("th", { class: "num", style: `color:${runColor(r)}` }, runName(r)))),
     );
     const rows = [
       el("tr", {}, el("td", {}, "mode"), ...this.runs.map((r) =>

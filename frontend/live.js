@@ -11,13 +11,9 @@ const OK = "#3fb950";
 const BAD = "#f0524a";
 const BAND = "rgba(63, 185, 80, 0.13)";
 
-/** A run's name for people: its label, or what it is. */
-export function runName(scan) {
-  if (!scan) return "";
-  if (scan.label) return scan.label;
-  const what = scan.mode === "fixed" ? `fixed ${fmt(scan.exposure_ms, 2)} ms` : `adaptive (${scan.controller})`;
-  return `${scan.part} · ${what}`;
-}
+// A run's name for people lives in names.js; re-exported for the modules that import it here.
+import { runName } from "./names.js";
+export { runName };
 
 /** The run's ASW band, px: from its configuration, else the workstation's default
  * (null before GET /api/config answered). */

@@ -46,7 +46,7 @@ ALLOWED: dict[str, Allowed] = {
     "hardware": allow("geometry parts", "numpy scipy serial cv2"),
     # Side effects each in their own place.
     "store": allow("", "numpy sqlite3"),
-    "viewer": allow("control geometry parts", "numpy viser"),
+    "viewer": allow("control geometry parts runnames", "numpy viser"),
     # The scan drives a rig and uses everything pure; training drives the simulator
     # and is the only place torch is imported.
     "scan": allow("control geometry hardware parts store stripe viewer",
@@ -55,7 +55,7 @@ ALLOWED: dict[str, Allowed] = {
     "calibrate": allow("geometry hardware parts stripe imageio", "numpy cv2"),
     "training": allow("hardware parts scan stripe", "numpy torch"),
     # The shell.
-    "api": allow(f"{INWARD} __init__ calibrate imageio settings",
+    "api": allow(f"{INWARD} __init__ calibrate imageio runnames settings",
                  "numpy cv2 plyfile fastapi starlette pydantic websockets sqlite3 uvicorn socket "
                  "urllib"),
     "commands": allow(f"{INWARD} api calibrate imageio resources settings training",
@@ -68,6 +68,7 @@ ALLOWED: dict[str, Allowed] = {
     "imageio": allow("imageheader", "numpy cv2"),
     "imageheader": allow(),
     "resources": allow(),
+    "runnames": allow(),
     "__init__": allow("imageheader"),
 }
 

@@ -52,12 +52,13 @@ from stripescan.geometry.ply import read_ply_mesh, read_ply_points
 from stripescan.hardware import DeviceConfig, RigFactory, rig_factory, with_calibration
 from stripescan.hardware.replay import has_frames
 from stripescan.parts import Part, PartError, list_parts
+from stripescan.runnames import RUN_PALETTE, distinct_run_id
 from stripescan.scan import ScanConfig, find_ta_tb, read_frames_csv
 from stripescan.scan.baselines import find_best_fixed
 from stripescan.scan.compare import best_fixed_sweep_ms, check_labels, comparison_runs
 from stripescan.scan.setpoint import default_stages_mm, measure_set_point
 from stripescan.settings import Settings
-from stripescan.store import FINAL, RunRow, RunState, Store, TransitionError
+from stripescan.store import FINAL, RunRow, RunState, Store, TransitionError, new_run_id
 from stripescan.stripe import BpnnModel
 
 __all__ = ["CRASH_ERROR", "NOT_STARTED_ERROR", "SHUTDOWN_ERROR", "ScanManager", "Viewer",
@@ -348,8 +349,13 @@ class ScanManager:
         row = self.queue.enqueue(lambda: self.store.create(
             part=config.part, mode=config.mode, controller=config.controller,
             exposure_ms=config.exposure_ms, label=config.label, config=stored,
-            comparison_id=comparison_id))
+            comparison_id=comparison_id, run_id=self._fresh_id()))
         return self.public(row)
+
+    def _fresh_id(self) -> str:
+        """A new run's id, its colour unlike those of the runs created just before."""
+        recent, _ = self.store.list_runs(limit=len(RUN_PALETTE) - 1)
+        return distinct_run_id([r.id for r in recent], new_run_id)
 
     def reprocess(self, run_id: str, body: ReprocessCreate) -> ScanPublic:
         """Queue a run that replays an ended run's kept frames with other settings.
@@ -375,8 +381,6 @@ class ScanManager:
 
     def compare(self, body: CompareCreate) -> ComparisonPublic:
         """Find Ta and Tb of the part, then queue Ta-fixed, Tb-fixed and adaptive runs."""
-        from stripescan.store import new_run_id
-
         part = self._part(body.part)
         self._check_range(part, body.start_mm, body.stop_mm)
         calibration = self.resolve_calibration(None)

@@ -27,6 +27,7 @@ from stripescan.api.messages import EndMessage, FrameMessage, PreviewMessage, St
 from stripescan.api.preview import encode_preview
 from stripescan.api.schemas import CompactFrame
 from stripescan.control import DEFAULT_BAND_PX
+from stripescan.runnames import run_name
 from stripescan.scan import FrameEvent, ScanResult
 from stripescan.store import RunRow, Store, to_jsonable
 
@@ -70,6 +71,13 @@ class LiveRun:
     points: int = 0
     last_preview: float = float("-inf")
     last_saved: float = field(default_factory=time.monotonic)
+
+
+def row_name(row: RunRow) -> str:
+    """The run's name, as History and the operator UI give it (``runnames.run_name``)."""
+    return run_name({"label": row.label, "part": row.part, "mode": row.mode,
+                     "controller": row.controller, "exposure_ms": row.exposure_ms,
+                     "config": row.config})
 
 
 def compact(record: dict[str, Any]) -> CompactFrame:
@@ -197,7 +205,7 @@ class RunPublisher:
         if self.viewer is None:
             return
         band = tuple(row.config.get("band_px", DEFAULT_BAND_PX))
-        self.viewer.begin_run(row.id, row.label or row.id[:8], row.part,
+        self.viewer.begin_run(row.id, row_name(row), row.part,
                               band_px=(float(band[0]), float(band[1])))
         self.viewer.add_points(row.id, points, asw_px)
         if mesh is not None and mesh[1].shape[0]:

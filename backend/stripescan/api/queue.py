@@ -27,7 +27,7 @@ from typing import Any
 from stripescan.api import catalog
 from stripescan.api.errors import Unavailable
 from stripescan.api.messages import EndMessage, StateMessage
-from stripescan.api.publisher import LiveRun, RunPublisher
+from stripescan.api.publisher import LiveRun, RunPublisher, row_name
 from stripescan.api.schemas import ScanPublic
 from stripescan.control import DEFAULT_BAND_PX
 from stripescan.hardware import Faults, RigFactory
@@ -248,7 +248,7 @@ class RunQueue:
         if taken is None:
             return
         row, active = taken
-        label = row.label or f"{row.mode} {row.exposure_ms:g} ms"
+        label = row_name(row)
         with self.lock:
             live = self.publisher.run_started(run_id, self._state_message(row))
         band = row.config.get("band_px", DEFAULT_BAND_PX)

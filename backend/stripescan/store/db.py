@@ -299,10 +299,14 @@ class Store:
         label: str | None,
         config: Mapping[str, Any],
         comparison_id: str | None = None,
+        run_id: str | None = None,
     ) -> RunRow:
-        """Insert a new queued run and make its file folder."""
+        """Insert a new queued run (``run_id``: a fresh id, else one drawn here) and make
+        its file folder."""
+        if run_id is not None and not is_run_id(run_id):
+            raise ValueError(f"not a run id: {run_id!r}")
         row = RunRow(
-            id=new_run_id(),
+            id=run_id or new_run_id(),
             created_at=utc_now(),
             started_at=None,
             ended_at=None,

@@ -69,7 +69,6 @@ class ViewerBase:
         self._show_surface = True
         self._show_reference = True
         self._references: dict[str, tuple[npt.NDArray[np.float32], npt.NDArray[np.uint32]]] = {}
-        self._next_color = 0
         self._stop_event = threading.Event()
         self._flusher: threading.Thread | None = None
         self._legend: Any = None

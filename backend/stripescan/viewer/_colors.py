@@ -10,6 +10,7 @@ import numpy as np
 import numpy.typing as npt
 
 from stripescan.control import DEFAULT_BAND_PX
+from stripescan.runnames import RUN_PALETTE
 
 FloatArray = npt.NDArray[np.float64]
 Rgb = npt.NDArray[np.uint8]
@@ -52,21 +53,6 @@ _WIDTH_STOPS = np.array(
 
 NO_VALUE_RGB = np.array([128, 128, 128], dtype=np.uint8)
 """Colour of points without a value (NaN), e.g. an unknown stripe width."""
-
-# Distinct run colours (Tableau 10), used when colouring by run.
-RUN_PALETTE: tuple[tuple[int, int, int], ...] = (
-    (78, 121, 167),
-    (242, 142, 43),
-    (89, 161, 79),
-    (225, 87, 89),
-    (118, 183, 178),
-    (237, 201, 72),
-    (176, 122, 161),
-    (255, 157, 167),
-    (156, 117, 95),
-    (186, 176, 172),
-)
-
 
 def _lookup(t: FloatArray, stops: FloatArray) -> Rgb:
     """Piecewise-linear colour of t in [0, 1] over evenly spaced stops; NaN -> grey."""
@@ -117,5 +103,6 @@ def width_colors(
 
 
 def run_color(index: int) -> tuple[int, int, int]:
-    """The index-th distinct run colour (cycles after ten)."""
+    """The index-th distinct run colour (cycles after ten); a run's index is fixed by
+    its id (:func:`stripescan.runnames.run_color_index`)."""
     return RUN_PALETTE[index % len(RUN_PALETTE)]

@@ -47,6 +47,7 @@ import viser
 from stripescan.control import DEFAULT_BAND_PX
 from stripescan.geometry import cluster_mesh, live_grid_mm
 from stripescan.parts import load_part
+from stripescan.runnames import run_color_index
 from stripescan.viewer._guard import guard_viser
 from stripescan.viewer._gui import ViewerGui
 from stripescan.viewer._run import (
@@ -142,7 +143,10 @@ class SceneViewer(ViewerGui):
         A run already in the scene under the same id is replaced.
 
         Args:
-            run_id: the run's id; label: its name in the panel and the layout.
+            run_id: the run's id; it fixes the run's colour (colour by run), the same
+                as the operator UI's (:func:`stripescan.runnames.run_color_index`).
+            label: its name in the panel and the layout (the workstation gives
+                :func:`stripescan.runnames.run_name`, History's name).
             part_name: the part scanned (its true surface is the reference).
             band_px: the run's ASW band (lo, hi), px, for the colours by width.
 
@@ -167,7 +171,7 @@ class SceneViewer(ViewerGui):
                 label=label or run_id,
                 part_name=part_name,
                 node=node,
-                color_index=self._next_color,
+                color_index=run_color_index(run_id),
                 size_mm=(float(part.size_mm[0]), float(part.size_mm[1])),
                 z_range_mm=(z_lo, z_hi),
                 band_px=(lo, hi),
@@ -179,7 +183,6 @@ class SceneViewer(ViewerGui):
                 ),
             )
             run.live_grid_mm = live_grid_mm(run.size_mm, self._max_surface_faces)
-            self._next_color += 1
             self._add_reference_and_checkbox(server, run)
             self._runs[run_id] = run
             self._show(server, [run_id], "overlay")
@@ -194,7 +197,7 @@ class SceneViewer(ViewerGui):
         )
         with self._runs_folder:
             run.checkbox = server.gui.add_checkbox(
-                f"{run.label} ({run.run_id[:8]})", False,
+                run.label, False,
                 hint=f"run {run.run_id}, part {run.part_name}",
             )
         run.checkbox.on_update(lambda _: self._on_run_toggled())

@@ -1,0 +1,52 @@
+// One name and one colour per run, wherever it appears (run bar, History, Compare, and
+// the 3D view's run list, which backend/stripescan/runnames.py names the same way).
+// No imports: the colour is tested against the Python one by running this module in node.
+
+/** Distinct run colours (Tableau 10), the list of runnames.RUN_PALETTE. */
+export const RUN_COLORS = [
+  "#4e79a7", "#f28e2b", "#59a14f", "#e15759", "#76b7b2",
+  "#edc948", "#b07aa1", "#ff9da7", "#9c755f", "#bab0ac",
+];
+
+/** 32-bit FNV-1a of a string's UTF-16 code units (runnames.fnv1a). */
+export function fnv1a(text) {
+  let h = 0x811c9dc5;
+  for (let i = 0; i < text.length; i += 1) {
+    h ^= text.charCodeAt(i);
+    h = Math.imul(h, 0x01000193) >>> 0;
+  }
+  return h >>> 0;
+}
+
+/** A run's colour, fixed by its id: the same in a live comparison, History and 3D. */
+export function runColor(scanOrId) {
+  const id = typeof scanOrId === "string" ? scanOrId : scanOrId?.id ?? "";
+  return RUN_COLORS[fnv1a(id) % RUN_COLORS.length];
+}
+
+function fixed(value, digits) {
+  const v = Number(value);
+  return Number.isFinite(v) ? v.toFixed(digits) : "–";
+}
+
+/** What a run does: "fixed", "adaptive linear", "multi-exposure ×3". */
+export function modeName(scan) {
+  if (scan.mode === "fixed") return "fixed";
+  if (scan.mode === "multi_exposure") return `multi-exposure ×${scan.config?.exposures ?? "?"}`;
+  return `adaptive ${scan.controller ?? "?"}`;
+}
+
+/** A run's step between profiles as text ("0.50 mm", or "default step"). */
+export function stepName(scan) {
+  const step = scan?.config?.step_mm;
+  return step === null || step === undefined ? "default step" : `${fixed(step, 2)} mm`;
+}
+
+/** A run's name for people: "[label · ]part · mode · exposure · step", e.g.
+ * "brown_convex · adaptive linear · 2.00 ms · 0.50 mm" (runnames.run_name). */
+export function runName(scan) {
+  if (!scan) return "";
+  const parts = [scan.part ?? "?", modeName(scan), `${fixed(scan.exposure_ms ?? 0, 2)} ms`, stepName(scan)];
+  if (scan.label) parts.unshift(scan.label);
+  return parts.join(" · ");
+}
