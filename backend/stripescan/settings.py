@@ -116,6 +116,12 @@ class Settings(BaseSettings):
             are answered 503 (uvicorn's ``limit_concurrency``).
         ws_send_timeout_s: time one websocket message may wait for a client that does
             not read before the client is dropped, s.
+        keep_runs: retention: keep the newest N ended runs, delete older ended ones after
+            each run (None: no limit; ``STRIPESCAN_KEEP_RUNS``). Queued and running runs
+            are never deleted. ``PUT /api/storage/retention`` overrides it (kept in
+            ``data_dir/retention.json``).
+        keep_gb: retention: delete the oldest ended runs while the runs take more than
+            this many GB, never the newest ended one (None: no limit; ``STRIPESCAN_KEEP_GB``).
     """
 
     model_config = SettingsConfigDict(env_prefix="STRIPESCAN_", extra="ignore")
@@ -158,6 +164,8 @@ class Settings(BaseSettings):
     keep_alive_timeout_s: int = Field(default=5, ge=1, le=300)
     max_connections: int = Field(default=1000, ge=10)
     ws_send_timeout_s: float = Field(default=10.0, gt=0.0, le=300.0)
+    keep_runs: int | None = Field(default=None, ge=1, le=1_000_000)
+    keep_gb: float | None = Field(default=None, gt=0.0, le=1_000_000.0)
 
     @model_validator(mode="after")
     def _refuse_open_host_without_token(self) -> Settings:

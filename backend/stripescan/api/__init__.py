@@ -31,7 +31,7 @@ from starlette.types import Scope
 
 from stripescan import __version__
 from stripescan.api import catalog, viewer_proxy
-from stripescan.api.errors import InvalidRequest, NotFound, Unavailable
+from stripescan.api.errors import Gone, InvalidRequest, NotFound, Unavailable
 from stripescan.api.events import EventBus
 from stripescan.api.guard import BrowserGuardMiddleware
 from stripescan.api.limits import add_limits
@@ -45,6 +45,7 @@ from stripescan.api.routes import (
     parts,
     scans,
     setpoint,
+    storage,
     viewer,
 )
 from stripescan.api.ws import router as ws_router
@@ -186,6 +187,10 @@ def _install_error_handlers(app: FastAPI) -> None:
     async def _not_found(_: Request, exc: NotFound) -> JSONResponse:
         return _error(404, str(exc.args[0]) if exc.args else "not found")
 
+    @app.exception_handler(Gone)
+    async def _gone(_: Request, exc: Gone) -> JSONResponse:
+        return _error(410, str(exc.args[0]) if exc.args else "gone")
+
     @app.exception_handler(TransitionError)
     async def _conflict(_: Request, exc: TransitionError) -> JSONResponse:
         return _error(409, str(exc))
@@ -243,7 +248,8 @@ def create_app(settings: Settings | None = None, *, rigs: RigFactory | None = No
         )
     app.add_middleware(BrowserGuardMiddleware, settings=settings)  # outermost
     _install_error_handlers(app)
-    for module in (health, config, parts, scans, compare, setpoint, asw, calibrations, viewer):
+    for module in (health, config, parts, scans, compare, setpoint, asw, calibrations, viewer,
+                   storage):
         app.include_router(module.router)
     app.include_router(ws_router)
     app.include_router(viewer_proxy.router)

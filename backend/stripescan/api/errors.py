@@ -7,6 +7,10 @@ class NotFound(LookupError):
     """No such run, part or file: 404 with the message."""
 
 
+class Gone(NotFound):
+    """A file that was there and was deleted on purpose (its run's metrics stay): 410."""
+
+
 class InvalidRequest(ValueError):
     """A request the state of the world refuses: 422 naming the field."""
 

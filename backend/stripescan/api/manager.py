@@ -20,7 +20,7 @@ import numpy as np
 
 from stripescan.api import catalog
 from stripescan.api.calibrations import RIG, CalibrationStore
-from stripescan.api.errors import InvalidRequest, NotFound, Unavailable
+from stripescan.api.errors import Gone, InvalidRequest, NotFound, Unavailable
 from stripescan.api.events import EventBus, Subscription
 from stripescan.api.messages import EndMessage, StateMessage
 from stripescan.api.publisher import RunPublisher, Viewer, compact
@@ -31,6 +31,7 @@ from stripescan.api.queue import (
     RunQueue,
     config_from_json,
     storage_error,
+    writing,
 )
 from stripescan.api.schemas import (
     MAX_LABEL_CHARS,
@@ -47,6 +48,7 @@ from stripescan.api.schemas import (
     SetPointCreate,
     SetPointPublic,
 )
+from stripescan.api.storage import StorageKeeper
 from stripescan.geometry.export import points_csv, stl_bytes
 from stripescan.geometry.ply import read_ply_mesh, read_ply_points
 from stripescan.hardware import DeviceConfig, RigFactory, rig_factory, with_calibration
@@ -95,7 +97,9 @@ class ScanManager:
                                       viewer=viewer)
         self.queue = RunQueue(store=store, publisher=self.publisher, rig_factory=self.rigs,
                               realtime=settings.realtime, public=self.public, model=model,
-                              parts_dir=settings.parts_dir, rigs_for=self.rigs_for)
+                              parts_dir=settings.parts_dir, rigs_for=self.rigs_for,
+                              on_end=self._after_run)
+        self.storage = StorageKeeper(store=store, settings=settings, delete_run=self.delete)
         self._sweeping = threading.Lock()
         """Held while a set-point sweep runs: one at a time, the others are 503."""
 
@@ -140,7 +144,15 @@ class ScanManager:
             created_at=row.created_at, started_at=row.started_at, ended_at=row.ended_at,
             error=row.error, metrics=row.metrics, files=self.store.files(row.id),
             comparison_id=row.comparison_id, config=row.config,
+            disk_bytes=self.storage.run_bytes(row), files_deleted_at=self._deleted_at(row.id),
         )
+
+    def _deleted_at(self, run_id: str) -> Any:
+        note = self.storage.deleted(run_id)
+        return note.deleted_at if note is not None else None
+
+    def _after_run(self, run_id: str) -> None:
+        self.storage.after_run(run_id)
 
     def read(self, run_id: str) -> ScanPublic:
         return self.public(self._row(run_id))
@@ -179,6 +191,11 @@ class ScanManager:
         row = self._row(run_id)
         path = self.store.file_path(run_id, name)
         if path is None:
+            note = self.storage.deleted(run_id)
+            if note is not None and name in note.removed:
+                when = note.deleted_at.strftime("%Y-%m-%d %H:%M")
+                raise Gone(f"scan {run_id}'s {name} was deleted on {when} UTC to free disk "
+                           "space; its metrics are kept")
             raise NotFound(f"scan {run_id} has no file {name!r} (yet)")
         return row, path
 
@@ -444,10 +461,19 @@ class ScanManager:
         with self.queue.lock:
             return self.public(self.queue.abort(run_id, self._row(run_id)))
 
+    def delete_files(self, run_id: str) -> ScanPublic:
+        """Delete an ended run's heavy files (clouds, meshes, frames); keep its metrics."""
+        with self.queue.lock, writing():
+            row = self._row(run_id)
+            self.storage.delete_files(row)
+        self.publisher.forget(run_id)
+        return self.read(run_id)
+
     def delete(self, run_id: str) -> None:
         """Delete a run that has ended, with its files."""
         try:
             self.queue.delete(run_id)
         except KeyError:
             raise NotFound(f"scan {run_id!r} not found") from None
+        self.storage.forget(run_id)
         self.publisher.forget(run_id)

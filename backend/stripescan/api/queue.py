@@ -104,7 +104,8 @@ class RunQueue:
     def __init__(self, *, store: Store, publisher: RunPublisher, rig_factory: RigFactory,
                  realtime: bool, public: Callable[[RunRow], ScanPublic],
                  model: BpnnModel | None = None, parts_dir: Path | None = None,
-                 rigs_for: Callable[[str | None], RigFactory] | None = None) -> None:
+                 rigs_for: Callable[[str | None], RigFactory] | None = None,
+                 on_end: Callable[[str], None] | None = None) -> None:
         self.store = store
         self.publisher = publisher
         self.rig_factory = rig_factory
@@ -113,6 +114,8 @@ class RunQueue:
         self._model = model
         self._parts_dir = parts_dir
         self._rigs_for = rigs_for or (lambda _: self.rig_factory)
+        self._on_end = on_end
+        """Called in the worker after each run has ended and been shown (retention)."""
         self.lock = threading.RLock()
         self._queue: queue.Queue[str | None] = queue.Queue()
         self._active: _Active | None = None
@@ -267,6 +270,8 @@ class RunQueue:
                 self._active = None
             self.publisher.run_ended(run_id, self._end_message(row))
         self.publisher.show_result(run_id, result)
+        if self._on_end is not None:
+            self._on_end(run_id)
 
     def _end_message(self, row: RunRow) -> EndMessage:
         return EndMessage(scan=self._public(row))

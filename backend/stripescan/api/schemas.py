@@ -307,6 +307,11 @@ class ScanPublic(BaseModel):
     files: list[str] = Field(description="run files written so far")
     comparison_id: str | None = Field(description="the comparison the run belongs to")
     config: dict[str, Any] = Field(description="the run's full scan configuration")
+    disk_bytes: int = Field(default=0, description="disk use of the run's folder, bytes "
+                            "(du -s -B1)")
+    files_deleted_at: datetime | None = Field(
+        default=None, description="when its clouds, meshes and frames were deleted (its "
+        "metrics kept: DELETE /api/scans/{id}/files), else null")
 
 
 class ScansPublic(BaseModel):

@@ -1,0 +1,106 @@
+"""Disk use of the run folders, and deleting a run's heavy files while its row stays.
+
+Disk use is what ``du -s -B1`` reports: the blocks allocated (``st_blocks * 512``) of
+every file and folder under the run's folder, links not followed. A run's *heavy*
+files are its clouds, meshes and kept frames (:data:`HEAVY_FILES`,
+:data:`HEAVY_DIRS`); after :func:`delete_heavy_files` its report.json, frames.csv and
+calibration.json stay, with a note of what was removed (:data:`DELETED_NOTE`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+HEAVY_FILES: tuple[str, ...] = ("cloud.ply", "mesh.ply")
+"""A run's files that "delete files, keep metrics" removes."""
+HEAVY_DIRS: tuple[str, ...] = ("frames",)
+"""A run's folders that it removes (the kept frames)."""
+DELETED_NOTE = "files_deleted.json"
+"""Written in a run's folder when its heavy files were deleted: when, what, bytes freed."""
+
+
+def disk_bytes(path: Path) -> int:
+    """Bytes allocated on disk to ``path`` and everything under it (``du -s -B1``);
+    0 when it does not exist. Entries that vanish while it counts are skipped."""
+    try:
+        st = path.lstat()
+    except FileNotFoundError:
+        return 0
+    total = st.st_blocks * 512
+    if not path.is_dir() or path.is_symlink():
+        return total
+    stack = [path]
+    while stack:
+        folder = stack.pop()
+        try:
+            entries = list(os.scandir(folder))
+        except (FileNotFoundError, NotADirectoryError):
+            continue
+        for entry in entries:
+            try:
+                total += entry.stat(follow_symlinks=False).st_blocks * 512
+                if entry.is_dir(follow_symlinks=False):
+                    stack.append(Path(entry.path))
+            except FileNotFoundError:
+                continue
+    return total
+
+
+@dataclass(frozen=True)
+class FilesDeleted:
+    """What :func:`delete_heavy_files` removed from a run's folder."""
+
+    deleted_at: datetime
+    removed: tuple[str, ...]
+    """The files and folders removed (names in the run's folder)."""
+    bytes_freed: int
+
+
+def delete_heavy_files(run_dir: Path, *, now: datetime) -> FilesDeleted:
+    """Remove a run's clouds, meshes and kept frames; note it in :data:`DELETED_NOTE`.
+
+    Deleting again removes what has appeared since (nothing, for an ended run) and keeps
+    the first note's time, adding up the bytes freed.
+    """
+    before = disk_bytes(run_dir)
+    removed: list[str] = []
+    for name in HEAVY_FILES:
+        path = run_dir / name
+        if path.is_file():
+            path.unlink()
+            removed.append(name)
+    for name in HEAVY_DIRS:
+        path = run_dir / name
+        if path.is_dir():
+            shutil.rmtree(path)
+            removed.append(f"{name}/")
+    earlier = files_deleted(run_dir)
+    freed = max(before - disk_bytes(run_dir), 0)
+    note = FilesDeleted(
+        deleted_at=earlier.deleted_at if earlier else now,
+        removed=tuple(dict.fromkeys([*(earlier.removed if earlier else ()), *removed])),
+        bytes_freed=freed + (earlier.bytes_freed if earlier else 0),
+    )
+    body = {"deleted_at": note.deleted_at.isoformat(), "removed": list(note.removed),
+            "bytes_freed": note.bytes_freed}
+    tmp = run_dir / f".{DELETED_NOTE}.tmp"
+    tmp.write_text(json.dumps(body, indent=1) + "\n")
+    os.replace(tmp, run_dir / DELETED_NOTE)
+    return note
+
+
+def files_deleted(run_dir: Path) -> FilesDeleted | None:
+    """The note of a run whose heavy files were deleted, else None."""
+    try:
+        data: dict[str, Any] = json.loads((run_dir / DELETED_NOTE).read_text())
+        return FilesDeleted(deleted_at=datetime.fromisoformat(data["deleted_at"]),
+                            removed=tuple(data.get("removed", ())),
+                            bytes_freed=int(data.get("bytes_freed", 0)))
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
