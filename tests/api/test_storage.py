@@ -11,9 +11,9 @@ from pathlib import Path
 from typing import Any
 
 from fastapi.testclient import TestClient
+from tests.api.conftest import LONG, SHORT, make_settings, start, wait_for, wait_status
 
 from stripescan.api import create_app
-from tests.api.conftest import LONG, SHORT, make_settings, start, wait_for, wait_status
 
 
 def du(path: Path) -> int:
@@ -64,7 +64,7 @@ def test_delete_files_keeps_the_row_and_its_metrics(client: TestClient, data_dir
     assert after["files"] == ["report.json", "frames.csv"]
     assert not (folder / "frames").exists() and not (folder / "cloud.ply").exists()
     assert after["disk_bytes"] == du(folder) < run["disk_bytes"]
-    for path in (f"files/cloud.ply", "files/mesh.ply", "export/mesh.stl", "export/cloud.csv"):
+    for path in ("files/cloud.ply", "files/mesh.ply", "export/mesh.stl", "export/cloud.csv"):
         gone = client.get(f"/api/scans/{run['id']}/{path}")
         assert gone.status_code == 410, (path, gone.text)
         assert "was deleted on" in gone.json()["detail"]
