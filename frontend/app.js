@@ -90,8 +90,8 @@ const parts = new PartsPanel({
 const setup = new SetupForm(document.getElementById("setup-form"), { onSubmit: startScan });
 
 const history_ = new HistoryView({
-  onCompare: (ids) => {
-    compare.show(ids);
+  onCompare: (ids, note = "") => {
+    compare.show(ids, note);
     switchTab("compare");
   },
   onOpen: (scan) => {

@@ -111,7 +111,8 @@ export class CompareView {
     const pending = this.runs.filter((r) => ACTIVE.has(r.status)).length;
     const parts = [...new Set(this.runs.map((r) => r.part))];
     document.getElementById("compare-note").textContent = [
-      parts.length ? `${parts.length === 1 ? "part" : "parts"} ${parts.join(", ")}` : "",
+      parts.length && !parts.every((p) => this.note.includes(p))
+        ? `${parts.length === 1 ? "part" : "parts"} ${parts.join(", ")}` : "",
       this.note,
       pending ? `${pending} of ${this.runs.length} still to finish` : "",
     ].filter(Boolean).join(" · ");

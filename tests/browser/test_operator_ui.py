@@ -233,7 +233,8 @@ def test_adaptive_scan_live_then_download_cloud(
     page.click("#start")
     page.wait_for_function("() => window.stripescan.live.scanId !== null")
     scan_id = page.evaluate("window.stripescan.live.scanId")
-    assert page.locator("#run-name").inner_text() == SCAN_LABEL
+    # The run bar names the run as History does: its label, then the part and mode.
+    assert page.locator("#run-name").inner_text().startswith(f"{SCAN_LABEL} · {PART} · adaptive ")
 
     # The stripe preview is drawn (with the centres) and the ASW chart grows.
     page.wait_for_function(

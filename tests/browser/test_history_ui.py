@@ -1,0 +1,157 @@
+"""History in Debian's chromium (issue 15): runs named with their part, row identity kept
+across the periodic refreshes (no lost download clicks), a comparison re-opened in one
+click, colours fixed per run.
+
+The expected names and colours come from the Python side (``stripescan.runnames``,
+itself checked against the JavaScript in tests/viewer/test_run_names.py and against the
+FNV-1a test vectors), the runs from the API.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+import urllib.request
+from typing import Any
+
+import pytest
+from tests.browser.conftest import Browser, Workstation
+
+from stripescan.runnames import run_color_hex, run_name
+
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
+
+PART = "plate_matt_ceramic"
+RANGE = {"start_mm": 10.0, "stop_mm": 12.0, "step_mm": 0.5}
+FINAL = {"finished", "aborted", "failed", "interrupted"}
+
+
+def post(ws: Workstation, path: str, body: dict[str, Any]) -> Any:
+    req = urllib.request.Request(f"{ws.base_url}{path}", data=json.dumps(body).encode(),
+                                 headers={"Content-Type": "application/json"}, method="POST")
+    with urllib.request.urlopen(req, timeout=60) as resp:
+        return json.loads(resp.read())
+
+
+def ended(ws: Workstation, scan_id: str, timeout_s: float = 60.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        scan: dict[str, Any] = ws.get(f"/api/scans/{scan_id}")
+        if scan["status"] in FINAL:
+            return scan
+        time.sleep(0.1)
+    raise AssertionError(f"scan {scan_id} did not end in {timeout_s} s")
+
+
+def rgb(hex_colour: str) -> str:
+    r, g, b = (int(hex_colour[i:i + 2], 16) for i in (1, 3, 5))
+    return f"rgb({r}, {g}, {b})"
+
+
+@pytest.fixture(scope="module")
+def labelled(workstation: Workstation) -> dict[str, Any]:
+    scan = post(workstation, "/api/scans", {"part": PART, **RANGE, "label": "mine"})
+    done = ended(workstation, scan["id"])
+    assert done["status"] == "finished", done
+    return done
+
+
+def open_history(browser: Browser, workstation: Workstation) -> Any:
+    page = browser.page
+    if not page.url.startswith(workstation.base_url):
+        page.goto(f"{workstation.base_url}/")
+    page.click("#tab-history")
+    return page
+
+
+def test_run_bar_and_history_name_the_part(workstation: Workstation, browser: Browser,
+                                           labelled: dict[str, Any]) -> None:
+    page = open_history(browser, workstation)
+    want = run_name(labelled)
+    assert want == f"mine · {PART} · adaptive linear · {labelled['exposure_ms']:.2f} ms · 0.50 mm"
+    row = page.locator(f'#history tr[data-scan-id="{labelled["id"]}"]')
+    row.wait_for()
+    assert row.locator(".run-name").inner_text() == want
+    swatch = row.locator(".run-swatch").evaluate("e => getComputedStyle(e).backgroundColor")
+    assert swatch == rgb(run_color_hex(labelled["id"]))
+    # Duration, start exposure, step, band and disk use have their columns.
+    took = (labelled["ended_at"], labelled["started_at"])
+    assert row.locator('[data-col="exposure"]').inner_text() == f"{labelled['exposure_ms']:.2f} ms"
+    assert row.locator('[data-col="step"]').inner_text() == "0.50 mm"
+    assert row.locator('[data-col="band"]').inner_text() == "8.0–12.0 px"
+    assert row.locator('[data-col="duration"]').inner_text().endswith(" s"), took
+    disk = row.locator('[data-col="disk"]')
+    assert disk.get_attribute("title") == f"{labelled['disk_bytes']} bytes on disk"
+    page.wait_for_function("() => /^Disk: .+ in \\d+ runs?/.test("
+                           "document.getElementById('history-storage').textContent)")
+
+
+def test_a_download_click_during_a_refresh_is_not_lost(
+        workstation: Workstation, browser: Browser, labelled: dict[str, Any]) -> None:
+    page = open_history(browser, workstation)
+    link = page.locator(f'#history tr[data-scan-id="{labelled["id"]}"] a[data-file="report.json"]')
+    link.wait_for()
+    # The press, a whole refresh of the table, then the release: one click on the link.
+    link.scroll_into_view_if_needed()
+    box = link.bounding_box()
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    with page.expect_download(timeout=5000) as got:
+        page.mouse.down()
+        page.evaluate("() => window.stripescan.history.refresh()")
+        page.mouse.up()
+    assert got.value.suggested_filename == f"{labelled['id'][:8]}-report.json"
+    # Thirteen clicks while the table refreshes every 30 ms: thirteen downloads.
+    page.evaluate("() => { window.__refresher = setInterval("
+                  "() => window.stripescan.history.refresh(), 30); }")
+    try:
+        for _ in range(13):
+            with page.expect_download(timeout=5000):
+                link.click()
+    finally:
+        page.evaluate("() => clearInterval(window.__refresher)")
+
+
+def test_a_comparison_reopens_in_one_click_and_names_the_part(
+        workstation: Workstation, browser: Browser) -> None:
+    res = post(workstation, "/api/compare", {"part": PART, **RANGE, "runs": ["Ta", "Tb"]})
+    ids = [s["id"] for s in res["scans"]]
+    runs = [ended(workstation, i) for i in ids]
+    page = open_history(browser, workstation)
+    page.evaluate("() => window.stripescan.history.refresh()")
+    group = page.locator(f'#history tr.group-row[data-comparison-id="{res["comparison_id"]}"]')
+    group.wait_for()
+    assert PART in group.inner_text()
+    # The group's runs follow its header, in the order they were queued.
+    order = page.locator("#history tbody tr").evaluate_all(
+        "rows => rows.map(r => r.dataset.scanId || r.dataset.comparisonId)")
+    at = order.index(res["comparison_id"])
+    assert order[at + 1:at + 3] == ids
+    group.locator('button[data-action="open-comparison"]').click()
+    page.wait_for_function("() => document.getElementById('compare-view').dataset.runs === '2'")
+    assert page.locator("#tab-compare").get_attribute("aria-selected") == "true"
+    assert PART in page.locator("#compare-note").inner_text()
+    legend = page.locator("#compare-legend .legend-item")
+    assert legend.evaluate_all("items => items.map(i => i.dataset.scanId)") == ids
+    names = [re.sub(r"\s+finished$", "", t) for t in legend.all_inner_texts()]  # less the badge
+    assert names == [run_name(r) for r in runs]
+    assert all(f" · {PART} · fixed · " in n for n in names)
+    # Each run keeps its colour (the one the 3D view and History give it).
+    swatches = legend.locator(".legend-swatch").evaluate_all(
+        "s => s.map(e => getComputedStyle(e).backgroundColor)")
+    assert swatches == [rgb(run_color_hex(i)) for i in ids]
+    assert swatches[0] != swatches[1]  # consecutive runs differ in colour
+
+
+def test_the_run_bar_names_the_part(workstation: Workstation, browser: Browser,
+                                    labelled: dict[str, Any]) -> None:
+    # Last: the Scan view's 3D view renders in software here and slows the page.
+    page = open_history(browser, workstation)
+    row = page.locator(f'#history tr[data-scan-id="{labelled["id"]}"]')
+    row.locator("button", has_text="view").click()
+    page.wait_for_function("n => document.getElementById('run-name').textContent === n",
+                           arg=run_name(labelled))
+
+
+def test_no_script_errors(browser: Browser) -> None:
+    assert browser.errors == []
