@@ -90,3 +90,26 @@ def test_show_runs_in_the_viewer_reloads_dropped_runs(data_dir: Path) -> None:
         assert client.post("/api/viewer/show", json={"ids": []}).status_code == 422
         bad = client.post("/api/viewer/show", json={"ids": [a["id"]], "layout": "grid"})
         assert bad.status_code == 422 and bad.json()["detail"].startswith("layout")
+
+
+def test_the_3d_view_names_and_colours_a_run_as_history_does(data_dir: Path) -> None:
+    """The 3D view's run list gives a run History's name and its colour fixed by its id,
+    live and when the run is put back from its files."""
+    from tests.api.conftest import SHORT
+
+    from stripescan.runnames import run_color, run_name
+
+    app = create_app(make_settings(data_dir, viewer=True))
+    with TestClient(app) as client:
+        viewer = app.state.viewer
+        done = wait_status(client, start(client, {**SHORT, "label": "mine"})["id"])
+        sid = done["id"]
+        want = f"mine · {done['part']} · adaptive linear · {done['exposure_ms']:.2f} ms · 0.50 mm"
+        assert run_name(done) == want
+        live = viewer.stats()["runs"][sid]
+        assert (live["name"], live["checkbox"], live["color"]) == (want, want, run_color(sid))
+        viewer.remove_run(sid)
+        r = client.post("/api/viewer/show", json={"ids": [sid], "layout": "overlay"})
+        assert r.status_code == 200 and r.json()["shown"] == [sid]
+        again = viewer.stats()["runs"][sid]
+        assert (again["name"], again["color"]) == (want, run_color(sid))

@@ -48,6 +48,7 @@ from stripescan.control import DEFAULT_BAND_PX
 from stripescan.geometry import cluster_mesh, live_grid_mm
 from stripescan.parts import load_part
 from stripescan.runnames import run_color_index
+from stripescan.viewer._colors import run_color
 from stripescan.viewer._guard import guard_viser
 from stripescan.viewer._gui import ViewerGui
 from stripescan.viewer._run import (
@@ -344,7 +345,7 @@ class SceneViewer(ViewerGui):
         """What the view holds: port, connected clients, shown runs, and per run its
         points (received and drawn), chunks, updates sent, whether it ended, its
         surface's faces (given and drawn), its x offset (mm) in the layout and its
-        ASW band (px)."""
+        ASW band (px), its name (the panel's checkbox) and colour (RGB, colour by run)."""
         with self._lock:
             server = self._server
             return {
@@ -368,6 +369,9 @@ class SceneViewer(ViewerGui):
                         "surface_live_faces": sum(len(p[2]) for p in r.live_patches),
                         "offset_mm": float(r.frame.position[0]) / MM,
                         "band_px": r.band_px,
+                        "name": r.label,
+                        "checkbox": None if r.checkbox is None else r.checkbox.label,
+                        "color": run_color(r.color_index),
                     }
                     for r in self._runs.values()
                 },
