@@ -91,7 +91,7 @@ class ScanManager:
         self.model = model
         self.calibrations = CalibrationStore(settings.data_dir)
         self.publisher = RunPublisher(store=store, bus=bus, preview_fps=settings.preview_fps,
-                                      viewer=viewer)
+                                      viewer=viewer, model=model)
         self.queue = RunQueue(store=store, publisher=self.publisher, rig_factory=self.rigs,
                               realtime=settings.realtime, public=self.public, model=model,
                               parts_dir=settings.parts_dir, rigs_for=self.rigs_for)

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import BaseModel, Field, TypeAdapter
 
+from stripescan.api.profiler_schemas import LiveProfile
 from stripescan.api.schemas import CompactFrame, ScanPublic, frame_model
 
 
@@ -54,6 +55,8 @@ class PreviewMessage(BaseModel):
     width: int = Field(description="JPEG width, px")
     height: int = Field(description="JPEG height, px")
     centers: list[tuple[float, float]] = Field(description="[col, row] in JPEG pixels")
+    profile: LiveProfile | None = Field(
+        default=None, description="the frame's live profile, mm (null: none could be made)")
 
 
 class EndMessage(BaseModel):

@@ -25,10 +25,13 @@ import numpy.typing as npt
 from stripescan.api.events import EventBus, Subscription
 from stripescan.api.messages import EndMessage, FrameMessage, PreviewMessage, StateMessage
 from stripescan.api.preview import encode_preview
+from stripescan.api.profiler_schemas import LiveProfile
 from stripescan.api.schemas import CompactFrame
 from stripescan.control import DEFAULT_BAND_PX
 from stripescan.scan import FrameEvent, ScanResult
+from stripescan.scan.profile import frame_profile
 from stripescan.store import RunRow, Store, to_jsonable
+from stripescan.stripe import BpnnModel
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +63,22 @@ class Viewer(Protocol):
         ...
 
 
+@dataclass(frozen=True)
+class LastFrame:
+    """The latest frame of a run, kept in memory for its cross-section.
+
+    Attributes:
+        index: its frame index.
+        image: (H, W) uint8 the stripe image (the rig's own array: frames are never
+            written to after capture).
+        asw_px: its ASW, px (None: none).
+    """
+
+    index: int
+    image: npt.NDArray[np.uint8]
+    asw_px: float | None
+
+
 @dataclass
 class LiveRun:
     """What is known of the scan in progress beyond its database row."""
@@ -70,6 +89,7 @@ class LiveRun:
     points: int = 0
     last_preview: float = float("-inf")
     last_saved: float = field(default_factory=time.monotonic)
+    last_frame: LastFrame | None = None
 
 
 def compact(record: dict[str, Any]) -> CompactFrame:
@@ -85,16 +105,19 @@ class RunPublisher:
         bus: where websocket messages go.
         preview_fps: most stripe previews a second.
         viewer: the 3D view, or None.
+        model: the BPNN the runs use (the live profile of a frame without points).
     """
 
     def __init__(self, *, store: Store, bus: EventBus, preview_fps: float,
-                 viewer: Viewer | None = None) -> None:
+                 viewer: Viewer | None = None, model: BpnnModel | None = None) -> None:
         self.store = store
+        self.model = model
         self.bus = bus
         self.viewer = viewer
         self._preview_s = 1.0 / preview_fps
         self._lock = threading.Lock()
         self._live: LiveRun | None = None
+        self._ended: tuple[str, LastFrame] | None = None
 
     # -- the live run ---------------------------------------------------------------------
 
@@ -106,6 +129,17 @@ class RunPublisher:
                 return None
             return LiveRun(id=live.id, trace=list(live.trace), progress=live.progress,
                            points=live.points)
+
+    def last_frame(self, run_id: str) -> tuple[str, LastFrame] | None:
+        """The latest frame of ``run_id`` in memory: ("live", frame) while it runs,
+        ("last", frame) when it is the run that ended last, else None."""
+        with self._lock:
+            live, ended = self._live, self._ended
+        if live is not None and live.id == run_id and live.last_frame is not None:
+            return "live", live.last_frame
+        if ended is not None and ended[0] == run_id:
+            return "last", ended[1]
+        return None
 
     def subscribe(self, run_id: str, loop: asyncio.AbstractEventLoop,
                   stored_trace: Any) -> tuple[Subscription, list[CompactFrame]]:
@@ -138,7 +172,10 @@ class RunPublisher:
         record: dict[str, Any] = to_jsonable(event.record.to_dict())
         message = FrameMessage(**record, total_points=event.total_points,
                                progress=event.progress)
+        last = LastFrame(index=event.record.index, image=event.image,
+                         asw_px=event.record.asw_px)
         with self._lock:
+            live.last_frame = last
             live.trace.append(record)
             live.progress = float(event.progress)
             live.points = int(event.total_points)
@@ -164,13 +201,29 @@ class RunPublisher:
             log.exception("scan %s: no preview of frame %d", live.id, event.record.index)
             return
         meta = PreviewMessage(index=event.record.index, width=width, height=height,
-                              centers=centers)
+                              centers=centers, profile=self._profile(event))
         self.bus.publish_preview(live.id, meta, jpeg)
 
+    def _profile(self, event: FrameEvent) -> LiveProfile | None:
+        """The frame's live profile (None, logged, when it cannot be made)."""
+        try:
+            p = frame_profile(event, calibration=event.calibration, model=self.model)
+        except (ValueError, FloatingPointError):
+            log.exception("no live profile of frame %d", event.record.index)
+            return None
+        return LiveProfile(index=p.index, x_mm=np.round(p.x_mm, 4).tolist(),
+                           z_mm=np.round(p.z_mm, 4).tolist(),
+                           y_mm=round(float(p.y_mm.mean()), 4) if p.y_mm.size else None,
+                           columns=p.columns.tolist(), valid=p.valid.tolist(),
+                           image_columns=p.image_columns)
+
     def run_ended(self, run_id: str, end: EndMessage) -> None:
-        """The run left the rig: it is no longer live; its end message."""
+        """The run left the rig: it is no longer live (its last frame is kept for its
+        cross-section until another run ends); its end message."""
         with self._lock:
             if self._live is not None and self._live.id == run_id:
+                if self._live.last_frame is not None:
+                    self._ended = (run_id, self._live.last_frame)
                 self._live = None
             self.bus.publish_end(run_id, end)
 
@@ -205,7 +258,10 @@ class RunPublisher:
         self.viewer.end_run(row.id)
 
     def forget(self, run_id: str) -> None:
-        """A deleted run leaves the 3D view."""
+        """A deleted run leaves the 3D view (and its last frame the memory)."""
+        with self._lock:
+            if self._ended is not None and self._ended[0] == run_id:
+                self._ended = None
         if self.viewer is not None:
             self._safely("remove_run", self.viewer.remove_run, run_id)
 

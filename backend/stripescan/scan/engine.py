@@ -265,7 +265,7 @@ def _publish(run: _Run, outcome: FrameOutcome, frame: Frame, position_mm: float,
                             center_cols=outcome.center_cols,
                             center_rows=outcome.center_rows, new_points=outcome.points,
                             progress=run.motion.progress(position_mm),
-                            total_points=run.cloud.count))
+                            total_points=run.cloud.count, calibration=run.rig.calibration))
 
 
 def replay_scan(config: ScanConfig, frames: Iterable[Frame], *, rig: Rig, part: Part | None = None,

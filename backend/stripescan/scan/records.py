@@ -11,6 +11,7 @@ import numpy as np
 import numpy.typing as npt
 
 from stripescan.control import DEFAULT_BAND_PX, DEFAULT_TARGET_PX
+from stripescan.geometry import Calibration
 from stripescan.store import read_csv_rows
 from stripescan.stripe import CenterMethod
 
@@ -232,6 +233,8 @@ class FrameEvent:
         new_points: (P, 3) float64 points this frame added, part frame, mm.
         progress: 0..1 along the scan range.
         total_points: points so far.
+        calibration: the rig's calibration the frame was triangulated with (None:
+            not given), e.g. for the live profile of a frame that gave no points.
     """
 
     record: FrameRecord
@@ -241,6 +244,7 @@ class FrameEvent:
     new_points: npt.NDArray[np.float64]
     progress: float
     total_points: int
+    calibration: Calibration | None = None
 
 
 @dataclass
