@@ -7,6 +7,7 @@ import { CompareView } from "./compare.js";
 import { HistoryView } from "./history.js";
 import { LiveView, runName } from "./live.js";
 import { PartsPanel } from "./parts.js";
+import { Profiler } from "./profiler.js";
 import { FormError, SetupForm } from "./setup.js";
 
 const HEALTH_MS = 2000;
@@ -70,7 +71,11 @@ document.querySelector(".banner-close").addEventListener("click", hideMessage);
 // ---------------------------------------------------------------------------- views
 
 const live = new LiveView({
-  onChange: () => updateButtons(),
+  onChange: (scan) => {
+    updateButtons();
+    profiler?.setScan(scan);
+  },
+  onPreview: (msg) => profiler?.onPreview(msg),
   onEnd: (scan) => {
     if (scan.status === "failed") showMessage(`Run ${runName(scan)} failed: ${scan.error ?? "no reason given"}`, "error");
     else if (scan.status === "aborted") showMessage(`Run ${runName(scan)} aborted${scan.error ? `: ${scan.error}` : ""}`, "info");
@@ -80,6 +85,8 @@ const live = new LiveView({
     pollHealth();
   },
 });
+
+const profiler = new Profiler({ live });
 
 const parts = new PartsPanel({
   list: document.getElementById("part-list"),
@@ -376,4 +383,4 @@ async function main() {
 main();
 
 // Exposed for people debugging at the console and for the browser tests.
-window.stripescan = { live, setup, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration };
+window.stripescan = { live, setup, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration, profiler };

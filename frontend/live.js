@@ -44,10 +44,12 @@ export function showBand(chart, scan, labelId, color) {
 }
 
 export class LiveView {
-  /** @param {{onEnd?: (scan: object) => void, onChange?: (scan: object) => void}} opts */
-  constructor({ onEnd = () => {}, onChange = () => {} } = {}) {
+  /** @param {{onEnd?: (scan: object) => void, onChange?: (scan: object) => void, onPreview?: (msg: object) => void}} opts */
+  constructor({ onEnd = () => {}, onChange = () => {}, onPreview = () => {} } = {}) {
     this.onEnd = onEnd;
     this.onChange = onChange;
+    this.onPreview = onPreview; // the profiler's live profile (profiler.js)
+    this.previewBox = null; // where the picture lies in #preview-canvas: {x0, y0, scale, width}
     this.scan = null;
     this.ws = null;
     this.ended = true;
@@ -207,6 +209,7 @@ export class LiveView {
         break;
       case "preview":
         this.previewMeta = msg;
+        this.onPreview(msg);
         break;
       case "end":
         this._finish(msg.scan);
@@ -435,6 +438,7 @@ export class LiveView {
     const bmp = this.bitmap;
     const meta = this.bitmapMeta;
     if (!bmp || !meta) {
+      this.previewBox = null;
       ctx.fillStyle = "#8b96a5";
       ctx.font = "12px system-ui, sans-serif";
       ctx.textAlign = "center";
@@ -445,6 +449,7 @@ export class LiveView {
     const scale = Math.min(w / meta.width, h / meta.height);
     const dw = meta.width * scale, dh = meta.height * scale;
     const x0 = (w - dw) / 2, y0 = (h - dh) / 2;
+    this.previewBox = { x0, y0, scale, width: meta.width }; // CSS px of the canvas, JPEG px
     ctx.imageSmoothingEnabled = true;
     ctx.drawImage(this.frameCanvas, x0, y0, dw, dh);
     if (this.showCenters.checked && meta.centers.length) {

@@ -31,6 +31,10 @@ READERS: dict[str, dict[str, tuple[str, ...]]] = {
                "r": ("SetPointRowPublic",)},
     "setup.js": {"part": ("PartPublic",), **CFG, **DEFAULTS, **LIMITS},
     "parts.js": {"p": ("PartPublic",), "part": ("PartPublic",)},
+    "profiler.js": {"msg": ("PreviewMessage",), "profile": ("LiveProfile",),
+                    "cur": ("LiveProfile",), "prev": ("LiveProfile",),
+                    "cs": ("CrossSectionPublic",), "f": ("GaussFitPublic",),
+                    "m": ("HeightMapPublic",), "map": ("HeightMapPublic",), "scan": SCAN},
 }
 """Per file: which object a variable name holds there, as the schemas it may be."""
 
