@@ -62,6 +62,8 @@ class Settings(BaseSettings):
         max_upload_bytes: largest image upload accepted (the /api/asw request body).
         max_calibration_bytes: largest calibration upload (a manifest and all its
             images, ``POST /api/calibrations``); each image is held to max_upload_bytes.
+        max_part_triangles: most triangles of an uploaded STL part (``POST /api/parts``,
+            ``stripescan parts add``); the file itself is held to max_upload_bytes.
         max_json_bytes: largest body of every other request (JSON), refused (413)
             before it is read.
         cors_origins: browser origins allowed to call the API from other pages
@@ -129,6 +131,7 @@ class Settings(BaseSettings):
     # -- request limits (issue 14) --
     max_upload_bytes: int = Field(default=20 * MIB, ge=1024)
     max_json_bytes: int = Field(default=32 * 1024, ge=1024)
+    max_part_triangles: int = Field(default=400_000, ge=1)
     max_calibration_bytes: int = Field(default=400 * MIB, ge=1024)
     cors_origins: list[str] = Field(default_factory=list)
     preview_fps: float = Field(default=10.0, gt=0.0, le=60.0)
@@ -206,6 +209,16 @@ class Settings(BaseSettings):
     def worker_stop_s(self) -> float:
         """What the scan worker gets to record the running scan's end at shutdown, s."""
         return self.shutdown_grace_s - self.connections_grace_s - 2.0
+
+    @property
+    def own_parts_dir(self) -> Path:
+        """Directory of the parts the operator added (``POST /api/parts``)."""
+        return self.data_dir / "parts"
+
+    @property
+    def part_dirs(self) -> tuple[Path, Path]:
+        """Where named parts are looked up: ``parts_dir``, then the operator's own."""
+        return (self.parts_dir, self.own_parts_dir)
 
     @property
     def runs_dir(self) -> Path:

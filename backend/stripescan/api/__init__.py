@@ -43,6 +43,7 @@ from stripescan.api.routes import (
     config,
     health,
     parts,
+    recipes,
     scans,
     setpoint,
     viewer,
@@ -65,7 +66,7 @@ def _start_viewer(settings: Settings) -> Viewer:
     # Loopback only: browsers reach it through the workstation's /viewer (with the
     # token), never directly (api/viewer_proxy.py).
     viewer = SceneViewer(host="127.0.0.1", port=settings.viser_port,
-                         parts_dir=settings.parts_dir)
+                         parts_dir=settings.part_dirs)
     viewer.start()
     if viewer.port != settings.viser_port:
         viewer.stop()
@@ -98,7 +99,7 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
         # Not left running at interpreter exit: a daemon thread still inside numpy or
         # trimesh when Python finalises can abort the process.
         warmer = threading.Thread(target=catalog.warm, args=(warm_stop,),
-                                  kwargs={"parts_dir": settings.parts_dir},
+                                  kwargs={"parts_dir": settings.part_dirs},
                                   name="stripescan-parts", daemon=True)
         warmer.start()
         yield
@@ -243,7 +244,8 @@ def create_app(settings: Settings | None = None, *, rigs: RigFactory | None = No
         )
     app.add_middleware(BrowserGuardMiddleware, settings=settings)  # outermost
     _install_error_handlers(app)
-    for module in (health, config, parts, scans, compare, setpoint, asw, calibrations, viewer):
+    for module in (health, config, parts, recipes, scans, compare, setpoint, asw, calibrations,
+                   viewer):
         app.include_router(module.router)
     app.include_router(ws_router)
     app.include_router(viewer_proxy.router)

@@ -1,7 +1,7 @@
 """The parts as the API lists them, and their pictures (hill-shaded height maps).
 
-Every function takes ``parts_dir``, the workstation's ``Settings.parts_dir``; None
-means the sample parts shipped with the package.
+Every function takes ``parts_dir``, the workstation's ``Settings.part_dirs`` (its
+parts, then the operator's own); None means the sample parts shipped with the package.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np
 
 from stripescan.api.errors import NotFound
 from stripescan.api.schemas import PART_NAME_PATTERN, PartPublic, PartsPublic
-from stripescan.parts import Part, PartError, list_parts, load_part
+from stripescan.parts import Part, PartDirs, PartError, list_parts, load_part
 
 log = logging.getLogger(__name__)
 _NAME = re.compile(PART_NAME_PATTERN)
@@ -25,12 +25,12 @@ _LOCKS_GUARD = threading.Lock()
 _LOCKS: dict[tuple[str, str], threading.Lock] = {}
 
 
-def _lock_of(name: str, parts_dir: Path | None) -> threading.Lock:
+def _lock_of(name: str, parts_dir: PartDirs) -> threading.Lock:
     with _LOCKS_GUARD:
         return _LOCKS.setdefault((str(parts_dir), name), threading.Lock())
 
 
-def load(name: str, *, parts_dir: Path | None = None) -> Part:
+def load(name: str, *, parts_dir: PartDirs = None) -> Part:
     """:func:`load_part`, one load of a part at a time: a mesh part takes seconds to
     rasterise, and two threads asking for it at once should pay that once (the parts
     cache it). Other parts load meanwhile: a scan of a plate never waits for the
@@ -87,13 +87,17 @@ def _cached(manifest: str, mtime_ns: int) -> bytes:
     return render_thumbnail(part)
 
 
-def part_public(part: Part) -> PartPublic:
-    return PartPublic(
-        **part.summary(), thumbnail_url=f"/api/parts/{part.name}/thumbnail.png"
-    )
+def part_public(part: Part, *, own_dir: Path | None = None) -> PartPublic:
+    """The API's view of a part; ``own_dir``: where the operator's own parts are."""
+    own = (own_dir is not None and part.source is not None
+           and part.source.resolve().parent == own_dir.resolve())
+    url = f"/api/parts/{part.name}/thumbnail.png"
+    if own and part.source is not None:  # a name deleted and added again: a new picture
+        url += f"?v={part.source.stat().st_mtime_ns}"
+    return PartPublic(**part.summary(), thumbnail_url=url, user=own)
 
 
-def find_part(name: str, *, parts_dir: Path | None = None) -> Part:
+def find_part(name: str, *, parts_dir: PartDirs = None) -> Part:
     """A part by name.
 
     Raises:
@@ -107,7 +111,7 @@ def find_part(name: str, *, parts_dir: Path | None = None) -> Part:
         raise NotFound(f"part {name!r} cannot be loaded: {exc}") from None
 
 
-def warm(stop: threading.Event | None = None, *, parts_dir: Path | None = None) -> None:
+def warm(stop: threading.Event | None = None, *, parts_dir: PartDirs = None) -> None:
     """Load every part once (a mesh part takes seconds), so the first list is quick.
 
     Checks ``stop`` between parts, so a shutdown waits for one part at most.
@@ -121,12 +125,12 @@ def warm(stop: threading.Event | None = None, *, parts_dir: Path | None = None) 
             continue
 
 
-def read_parts(*, parts_dir: Path | None = None) -> PartsPublic:
+def read_parts(*, parts_dir: PartDirs = None, own_dir: Path | None = None) -> PartsPublic:
     """Every part that loads (a broken manifest is logged and left out)."""
     data = []
     for name in list_parts(parts_dir=parts_dir):
         try:
-            data.append(part_public(load(name, parts_dir=parts_dir)))
+            data.append(part_public(load(name, parts_dir=parts_dir), own_dir=own_dir))
         except PartError as exc:
             log.warning("part %s left out: %s", name, exc)
     return PartsPublic(data=data, count=len(data))

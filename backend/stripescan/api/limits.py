@@ -93,7 +93,7 @@ class BodyLimitMiddleware:
         await self.app(scope, limited, send)
 
 
-UPLOAD_PATHS = ("/api/asw",)
+UPLOAD_PATHS = ("/api/asw", "/api/parts")
 """Paths that take a file upload (multipart) and so ``max_upload_bytes``; every other
 body is JSON, held to ``max_json_bytes``."""
 CALIBRATION_PATH = "/api/calibrations"

@@ -94,7 +94,7 @@ class ScanManager:
                                       viewer=viewer)
         self.queue = RunQueue(store=store, publisher=self.publisher, rig_factory=self.rigs,
                               realtime=settings.realtime, public=self.public, model=model,
-                              parts_dir=settings.parts_dir, rigs_for=self.rigs_for)
+                              parts_dir=settings.part_dirs, rigs_for=self.rigs_for)
         self._sweeping = threading.Lock()
         """Held while a set-point sweep runs: one at a time, the others are 503."""
 
@@ -305,11 +305,11 @@ class ScanManager:
     # -- acting ---------------------------------------------------------------------------
 
     def _part(self, name: str) -> Part:
-        known = list_parts(parts_dir=self.settings.parts_dir)
+        known = list_parts(parts_dir=self.settings.part_dirs)
         if name not in known:
             raise NotFound(f"unknown part {name!r} (known: {', '.join(known)})")
         try:
-            return catalog.load(name, parts_dir=self.settings.parts_dir)
+            return catalog.load(name, parts_dir=self.settings.part_dirs)
         except PartError as exc:
             raise InvalidRequest("part", str(exc)) from None
 

@@ -21,7 +21,6 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from functools import partial
-from pathlib import Path
 from typing import Any
 
 from stripescan.api import catalog
@@ -31,6 +30,7 @@ from stripescan.api.publisher import LiveRun, RunPublisher
 from stripescan.api.schemas import ScanPublic
 from stripescan.control import DEFAULT_BAND_PX
 from stripescan.hardware import Faults, RigFactory
+from stripescan.parts import PartDirs
 from stripescan.scan import ScanConfig, ScanResult, run_scan
 from stripescan.scan.records import scan_config_from_dict
 from stripescan.scan.reprocess import ReplayError, reprocess_run
@@ -103,7 +103,7 @@ class RunQueue:
 
     def __init__(self, *, store: Store, publisher: RunPublisher, rig_factory: RigFactory,
                  realtime: bool, public: Callable[[RunRow], ScanPublic],
-                 model: BpnnModel | None = None, parts_dir: Path | None = None,
+                 model: BpnnModel | None = None, parts_dir: PartDirs = None,
                  rigs_for: Callable[[str | None], RigFactory] | None = None) -> None:
         self.store = store
         self.publisher = publisher

@@ -343,6 +343,8 @@ class PartPublic(BaseModel):
     scan_range_mm: tuple[float, float]
     step_mm: float
     thumbnail_url: str
+    user: bool = Field(default=False, description="the operator's own part (POST /api/parts): "
+                       "deletable; false for the workstation's parts")
 
 
 class PartsPublic(BaseModel):

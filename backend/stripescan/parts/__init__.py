@@ -3,10 +3,12 @@
 from stripescan.parts.manifest import (
     SAMPLE_PARTS_DIR,
     Part,
+    PartDirs,
     PartError,
     list_parts,
     load_part,
     parse_manifest,
+    part_dirs,
     read_manifest,
 )
 from stripescan.parts.material import PRESETS, Material
@@ -16,9 +18,11 @@ __all__ = [
     "SAMPLE_PARTS_DIR",
     "Material",
     "Part",
+    "PartDirs",
     "PartError",
     "list_parts",
     "load_part",
     "parse_manifest",
+    "part_dirs",
     "read_manifest",
 ]

@@ -79,45 +79,78 @@ def grid_from_image(path: Path, *, cell_mm: float, height_mm: float, base_mm: fl
 
 def grid_from_mesh(path: Path, *, cell_mm: float, x_range: tuple[float, float],
                    y_range: tuple[float, float], scale: float = 1.0) -> HeightGrid:
-    """Rasterise the top surface of a triangle mesh (STL, PLY, OBJ) seen from +z.
-
-    Every triangle is scanned into the grid with barycentric interpolation and
-    the highest z per cell is kept (a z-buffer from above), so meshes made of
-    overlapping closed shells need no boolean union. Cells that no triangle
-    covers are NaN.
-    """
+    """Rasterise the top surface of a triangle mesh file (STL, PLY, OBJ) seen from +z
+    (:func:`rasterise_top`)."""
     import trimesh
 
     mesh = trimesh.load(path, force="mesh")
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise ValueError(f"geometry.file: {path.name} holds no triangles")
     tri = np.asarray(mesh.vertices, dtype=np.float64)[np.asarray(mesh.faces)] * scale
+    return rasterise_top(tri, cell_mm=cell_mm, x_range=x_range, y_range=y_range)
+
+
+_CHUNK_CELLS = 2_000_000
+"""Candidate cells evaluated at once by :func:`rasterise_top` (memory ~100 MB)."""
+
+
+def rasterise_top(tri: Array, *, cell_mm: float, x_range: tuple[float, float],
+                  y_range: tuple[float, float]) -> HeightGrid:
+    """The top surface of triangles seen from +z, on the grid over ``x_range`` x ``y_range``.
+
+    Every triangle is scanned into the grid with barycentric interpolation and the
+    highest z per grid point is kept (a z-buffer from above), so meshes made of
+    overlapping closed shells need no boolean union and meshes need not be watertight.
+    Grid points no triangle covers are NaN. Triangles are processed in groups of
+    similar size, each group as one array operation.
+
+    Args:
+        tri: (N, 3, 3) float64 vertices (triangle, corner, xyz), mm.
+        cell_mm: grid spacing, mm.
+        x_range, y_range: (first, last) grid coordinates, mm.
+    """
     nx = int(round((x_range[1] - x_range[0]) / cell_mm)) + 1
     ny = int(round((y_range[1] - y_range[0]) / cell_mm)) + 1
-    zbuf = np.full((ny, nx), -np.inf)
+    zbuf = np.full(ny * nx, -np.inf)
     gx = (tri[..., 0] - x_range[0]) / cell_mm
     gy = (tri[..., 1] - y_range[0]) / cell_mm
-    for k in range(tri.shape[0]):
-        x_t, y_t, z_t = gx[k], gy[k], tri[k, :, 2]
-        j0, j1 = int(np.ceil(x_t.min())), int(np.floor(x_t.max()))
-        i0, i1 = int(np.ceil(y_t.min())), int(np.floor(y_t.max()))
-        j0, i0 = max(j0, 0), max(i0, 0)
-        j1, i1 = min(j1, nx - 1), min(i1, ny - 1)
-        if j1 < j0 or i1 < i0:
-            continue
-        jj, ii = np.meshgrid(np.arange(j0, j1 + 1), np.arange(i0, i1 + 1))
-        (xa, xb, xc), (ya, yb, yc) = x_t, y_t
-        det = (yb - yc) * (xa - xc) + (xc - xb) * (ya - yc)
-        if abs(det) < 1e-12:
-            continue
-        l1 = ((yb - yc) * (jj - xc) + (xc - xb) * (ii - yc)) / det
-        l2 = ((yc - ya) * (jj - xc) + (xa - xc) * (ii - yc)) / det
-        l3 = 1.0 - l1 - l2
-        inside = (l1 >= -1e-9) & (l2 >= -1e-9) & (l3 >= -1e-9)
-        if not inside.any():
-            continue
-        z = l1 * z_t[0] + l2 * z_t[1] + l3 * z_t[2]
-        sub = zbuf[i0:i1 + 1, j0:j1 + 1]
-        np.maximum(sub, np.where(inside, z, -np.inf), out=sub)
+    j0 = np.maximum(np.ceil(gx.min(axis=1) - 1e-9), 0).astype(np.int64)
+    j1 = np.minimum(np.floor(gx.max(axis=1) + 1e-9), nx - 1).astype(np.int64)
+    i0 = np.maximum(np.ceil(gy.min(axis=1) - 1e-9), 0).astype(np.int64)
+    i1 = np.minimum(np.floor(gy.max(axis=1) + 1e-9), ny - 1).astype(np.int64)
+    det = ((gy[:, 1] - gy[:, 2]) * (gx[:, 0] - gx[:, 2])
+           + (gx[:, 2] - gx[:, 1]) * (gy[:, 0] - gy[:, 2]))
+    span = np.maximum(j1 - j0, i1 - i0) + 1
+    keep = (j1 >= j0) & (i1 >= i0) & (np.abs(det) >= 1e-12)
+    side = 1
+    while keep.any():
+        group = np.flatnonzero(keep & (span <= side))
+        keep[group] = False
+        per_chunk = max(1, _CHUNK_CELLS // (side * side))
+        for k in range(0, group.size, per_chunk):
+            sel = group[k:k + per_chunk]
+            _scan_group(zbuf, nx, side, gx[sel], gy[sel], tri[sel, :, 2], det[sel],
+                        (j0[sel], j1[sel], i0[sel], i1[sel]))
+        side *= 2
     zbuf[~np.isfinite(zbuf)] = np.nan
-    return HeightGrid(zbuf, x_range[0], y_range[0], cell_mm)
+    return HeightGrid(zbuf.reshape(ny, nx), x_range[0], y_range[0], cell_mm)
+
+
+def _scan_group(zbuf: Array, nx: int, side: int, gx: Array, gy: Array, gz: Array,
+                det: Array, box: tuple[npt.NDArray[np.int64], ...]) -> None:
+    """Scan triangles whose bounding boxes fit ``side`` x ``side`` grid points into ``zbuf``
+    (flat, row-major, ``nx`` columns): the highest z per point."""
+    j0, j1, i0, i1 = box
+    offs = np.arange(side)
+    jj = j0[:, None, None] + offs[None, None, :]
+    ii = i0[:, None, None] + offs[None, :, None]
+    xa, xb, xc = (gx[:, k, None, None] for k in range(3))
+    ya, yb, yc = (gy[:, k, None, None] for k in range(3))
+    d = det[:, None, None]
+    l1 = ((yb - yc) * (jj - xc) + (xc - xb) * (ii - yc)) / d
+    l2 = ((yc - ya) * (jj - xc) + (xa - xc) * (ii - yc)) / d
+    l3 = 1.0 - l1 - l2
+    inside = ((l1 >= -1e-9) & (l2 >= -1e-9) & (l3 >= -1e-9)
+              & (jj <= j1[:, None, None]) & (ii <= i1[:, None, None]))
+    z = l1 * gz[:, 0, None, None] + l2 * gz[:, 1, None, None] + l3 * gz[:, 2, None, None]
+    np.maximum.at(zbuf, (ii * nx + jj)[inside], z[inside])

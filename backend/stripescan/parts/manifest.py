@@ -27,6 +27,7 @@ from __future__ import annotations
 import inspect
 import re
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -42,6 +43,9 @@ from stripescan.parts.shapes import RECIPES
 
 Array = npt.NDArray[np.float64]
 GeometryKind = Literal["analytic", "heightmap", "mesh"]
+PartDirs = Path | Sequence[Path] | None
+"""Where named parts are looked up: one directory, several (the first holding a name
+wins: the workstation's parts, then the operator's own), or None (the sample parts)."""
 
 SAMPLE_PARTS_DIR = resources.parts_dir()
 """The sample parts shipped with the package: the default ``parts_dir``."""
@@ -274,10 +278,20 @@ def read_manifest(path: str | Path) -> Part:
         raise PartError(f"{path.name}: {exc}") from exc
 
 
-def list_parts(*, parts_dir: Path | None = None) -> list[str]:
-    """Names of the parts in ``parts_dir`` (the shipped sample parts by default)."""
-    directory = SAMPLE_PARTS_DIR if parts_dir is None else Path(parts_dir)
-    return sorted(p.stem for p in directory.glob("*.toml"))
+def part_dirs(parts_dir: PartDirs = None) -> list[Path]:
+    """The directories of :data:`PartDirs`, in lookup order."""
+    if parts_dir is None:
+        return [SAMPLE_PARTS_DIR]
+    if isinstance(parts_dir, Path | str):
+        return [Path(parts_dir)]
+    return [Path(d) for d in parts_dir]
+
+
+def list_parts(*, parts_dir: PartDirs = None) -> list[str]:
+    """Names of the parts in ``parts_dir`` (the shipped sample parts by default); a
+    directory that does not exist holds none."""
+    names = {p.stem for d in part_dirs(parts_dir) for p in d.glob("*.toml")}
+    return sorted(names)
 
 
 @lru_cache(maxsize=64)
@@ -285,12 +299,13 @@ def _load_cached(path: str, mtime: float) -> Part:
     return read_manifest(path)
 
 
-def load_part(name_or_path: str | Path, *, parts_dir: Path | None = None) -> Part:
+def load_part(name_or_path: str | Path, *, parts_dir: PartDirs = None) -> Part:
     """A part by name (``"plate_aluminum"``, a manifest in ``parts_dir``) or manifest path.
 
     Args:
         name_or_path: a part name, or the path of a ``.toml`` manifest.
-        parts_dir: where named parts are looked up; the shipped sample parts by default.
+        parts_dir: where named parts are looked up (:data:`PartDirs`); the shipped
+            sample parts by default.
 
     Raises:
         PartError: unknown name, unreadable file, or a wrong field (named).
@@ -302,11 +317,12 @@ def load_part(name_or_path: str | Path, *, parts_dir: Path | None = None) -> Par
         name = str(name_or_path)
         if not _NAME_RE.match(name):
             raise PartError(f"unknown part {name!r}")
-        directory = SAMPLE_PARTS_DIR if parts_dir is None else Path(parts_dir)
-        path = directory / f"{name}.toml"
-        if not path.is_file():
-            known = ", ".join(list_parts(parts_dir=directory))
+        found = [d / f"{name}.toml" for d in part_dirs(parts_dir)
+                 if (d / f"{name}.toml").is_file()]
+        if not found:
+            known = ", ".join(list_parts(parts_dir=parts_dir))
             raise PartError(f"unknown part {name!r} (known: {known})")
+        path = found[0]
     if not path.is_file():
         raise PartError(f"{path}: no such part manifest")
     return _load_cached(str(path.resolve()), path.stat().st_mtime)

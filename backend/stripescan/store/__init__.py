@@ -12,6 +12,7 @@ from stripescan.store.db import (
     to_jsonable,
     utc_now,
 )
+from stripescan.store.recipes import Recipe, RecipeBook
 from stripescan.store.states import (
     ACTIVE,
     FINAL,
@@ -27,6 +28,8 @@ __all__ = [
     "FINAL",
     "RUN_FILES",
     "TRANSITIONS",
+    "Recipe",
+    "RecipeBook",
     "RunRow",
     "RunState",
     "Store",

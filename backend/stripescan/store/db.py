@@ -1,9 +1,9 @@
 """Runs kept in SQLite (``<data_dir>/stripescan.db``) and their files (``<data_dir>/runs/<id>/``).
 
-One table, ``runs``. The database runs in WAL mode so readers never wait for the
-scan's writes; one connection is shared by all threads behind a lock (the scan
-runs in a worker thread, the API in the event loop and its thread pool). Run ids
-are uuid4 hex; anything else is refused before a query or a path is built from it.
+The table ``runs`` (and ``recipes``, store/recipes.py). The database runs in WAL
+mode so readers never wait for the scan's writes; one connection is shared by all
+threads behind a lock (the scan runs in a worker thread, the API in the event loop
+and its thread pool). Run ids are uuid4 hex; anything else is refused before a query or a path is built from it.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from stripescan.store.recipes import RecipeBook
 from stripescan.store.states import ACTIVE, FINAL, RunState, TransitionError, check_transition
 
 RUN_ID_RE = re.compile(r"^[0-9a-f]{32}$")
@@ -228,6 +229,7 @@ class Store:
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=NORMAL")
             self._db.executescript(_SCHEMA)
+            self.recipes = RecipeBook(self._db, self._lock)
         except BaseException:  # not a database, or not writable: release the directory
             self._db.close()
             self._lock_file.close()

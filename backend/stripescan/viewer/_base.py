@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import threading
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -12,7 +11,7 @@ import numpy.typing as npt
 import viser
 
 from stripescan.geometry import grid_mesh
-from stripescan.parts import load_part
+from stripescan.parts import PartDirs, load_part
 from stripescan.viewer._colors import height_colors, run_color, width_colors
 from stripescan.viewer._run import (
     CHUNK_POINTS,
@@ -40,7 +39,7 @@ class ViewerBase:
         max_points_shown: int = 200_000,
         max_surface_faces: int = 100_000,
         verbose: bool = False,
-        parts_dir: Path | None = None,
+        parts_dir: PartDirs = None,
     ) -> None:
         if not 0 <= port <= 65535:
             raise ValueError(f"port: must be within 0..65535, got {port}")
