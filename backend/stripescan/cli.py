@@ -27,7 +27,7 @@ COMMANDS: dict[str, str] = {
     "centers": "sub-pixel stripe centres of stripe image files",
     "calibrate": "calibrate camera, laser plane and scan direction from a manifest of images",
     "render": "render one simulated frame of a sample part to a PNG",
-    "parts": "list the sample parts",
+    "parts": "list the parts (sample and own); 'parts add FILE' adds an own part (STL, height map)",
     "train": "regenerate the BPNN training data and retrain the model in models/",
     "bench": "measure rendering, stripe width, centre and scan speed",
 }

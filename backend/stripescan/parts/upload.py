@@ -134,7 +134,8 @@ def stl_heights(tri: Array, *, cell_mm: float) -> Array:
     if not np.isfinite(grid.z_mm).any():
         raise UploadError("the mesh has no surface seen from above (all its triangles are "
                           "vertical)")
-    return grid.z_mm
+    with np.errstate(invalid="ignore"):  # the lowest point is z = 0: clip its rounding
+        return np.where(grid.z_mm < 0, 0.0, grid.z_mm)
 
 
 def heightmap_heights(data: bytes, *, file_name: str, height_mm: float | None) -> Array:
