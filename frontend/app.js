@@ -6,7 +6,8 @@ import { CalibrationView } from "./calibration.js";
 import { CompareView } from "./compare.js";
 import { HistoryView } from "./history.js";
 import { LiveView, runName } from "./live.js";
-import { PartsPanel } from "./parts.js";
+import { PartUpload, PartsPanel } from "./parts.js";
+import { RecipesPanel } from "./recipes.js";
 import { FormError, SetupForm } from "./setup.js";
 
 const HEALTH_MS = 2000;
@@ -84,10 +85,20 @@ const live = new LiveView({
 const parts = new PartsPanel({
   list: document.getElementById("part-list"),
   details: document.getElementById("part-details"),
-  onSelect: (part) => setup.setPart(part),
+  onSelect: (part) => {
+    setup.setPart(part);
+    partUpload.partChanged(part);
+    recipes.partChanged(part);
+  },
 });
 
 const setup = new SetupForm(document.getElementById("setup-form"), { onSubmit: startScan });
+const recipes = new RecipesPanel({ setup, parts });
+const partUpload = new PartUpload({
+  panel: parts, form: document.getElementById("part-upload-form"),
+  deleteButton: document.getElementById("part-delete"),
+  onChange: () => history_.setParts(parts.parts),
+});
 
 const history_ = new HistoryView({
   onCompare: (ids) => {
@@ -343,7 +354,9 @@ async function viewerShowRoute() {
 async function main() {
   takeTokenFromUrl();
   try {
-    setup.applyConfig(await loadConfig());
+    const cfg = await loadConfig();
+    setup.applyConfig(cfg);
+    partUpload.applyConfig(cfg);
     live.refresh();
   } catch (err) {
     showError("Loading the workstation's defaults failed", err);
@@ -362,6 +375,7 @@ async function main() {
   try {
     await parts.load();
     history_.setParts(parts.parts);
+    recipes.restoreKept();
   } catch (err) {
     showError("Loading the parts failed", err);
   }
@@ -376,4 +390,4 @@ async function main() {
 main();
 
 // Exposed for people debugging at the console and for the browser tests.
-window.stripescan = { live, setup, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration };
+window.stripescan = { live, setup, recipes, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration };

@@ -1,6 +1,7 @@
-// The part chooser: thumbnails from GET /api/parts, the chosen part's material and size.
+// The part chooser: thumbnails from GET /api/parts, the chosen part's material and size;
+// own parts added (POST /api/parts) and deleted (DELETE /api/parts/{name}).
 
-import { api, el, fmt } from "./api.js";
+import { api, el, fmt, showError, showMessage } from "./api.js";
 
 const STORE_KEY = "stripescan.part";
 
@@ -83,5 +84,102 @@ export class PartsPanel {
     const next = this.parts[Math.min(Math.max(i + step, 0), this.parts.length - 1)];
     this.select(next.name);
     this.list.querySelector(`[data-part="${next.name}"]`)?.focus();
+  }
+}
+
+/** The upload form of own parts (an STL or a height map with a material preset) and the
+ * delete button of the selected own part. */
+export class PartUpload {
+  /**
+   * @param {{panel: PartsPanel, form: HTMLFormElement, deleteButton: HTMLButtonElement,
+   *          onChange?: () => void}} opts
+   */
+  constructor({ panel, form, deleteButton, onChange }) {
+    this.panel = panel;
+    this.form = form;
+    this.deleteButton = deleteButton;
+    this.onChange = onChange ?? (() => {});
+    this.status = form.querySelector("#part-upload-status");
+    form.addEventListener("submit", (ev) => {
+      ev.preventDefault();
+      this.submit();
+    });
+    deleteButton.addEventListener("click", () => this.remove());
+  }
+
+  /** Fill the material presets (ConfigPublic.materials). */
+  applyConfig(cfg) {
+    const select = this.form.querySelector("#part-material-preset");
+    select.replaceChildren(...(cfg.materials ?? []).map((m) =>
+      el("option", { value: m, selected: m === "matt_ceramic" }, m.replaceAll("_", " "))));
+  }
+
+  /** Show the delete button for an own part. */
+  partChanged(part) {
+    this.deleteButton.hidden = !part?.user;
+  }
+
+  /** The multipart body, or an Error saying which field is wrong. */
+  _body() {
+    const file = this.form.querySelector("#part-file").files[0];
+    if (!file) throw new Error("Choose an STL, PNG or .npy file");
+    const name = this.form.querySelector("#part-new-name").value.trim();
+    if (!/^[a-z0-9_]{1,64}$/.test(name)) throw new Error("Name: lower-case letters, digits and _ only");
+    const body = new FormData();
+    body.append("file", file, file.name);
+    body.append("name", name);
+    body.append("material", this.form.querySelector("#part-material-preset").value);
+    for (const [id, key] of [["#part-pitch", "pitch_mm"], ["#part-height", "height_mm"]]) {
+      const text = this.form.querySelector(id).value.trim().replace(",", ".");
+      if (text === "") continue;
+      if (!Number.isFinite(Number(text))) throw new Error(`${key}: “${text}” is not a number`);
+      body.append(key, text);
+    }
+    const range = this.form.querySelector("#part-range").value.trim();
+    if (range) {
+      const ends = range.replaceAll(",", ".").split(":").map(Number);
+      if (ends.length !== 2 || !ends.every(Number.isFinite)) throw new Error("Range: start:stop in mm, e.g. 5:45");
+      body.append("start_mm", String(ends[0]));
+      body.append("stop_mm", String(ends[1]));
+    }
+    return { body, name };
+  }
+
+  async submit() {
+    let body, name;
+    try {
+      ({ body, name } = this._body());
+    } catch (err) {
+      this.status.textContent = err.message;
+      return;
+    }
+    this.status.textContent = "adding…";
+    try {
+      const part = await api.upload("/api/parts", body);
+      localStorage.setItem(STORE_KEY, part.name);
+      await this.panel.load();
+      this.onChange();
+    } catch (err) {
+      this.status.textContent = `refused: ${err.detail ?? err.message}`;
+      return;
+    }
+    this.form.reset();
+    this.form.querySelector("#part-new-name").value = "";
+    this.status.textContent = `added ${name}`;
+  }
+
+  async remove() {
+    const part = this.panel.selected;
+    if (!part?.user || !window.confirm(`Delete the own part ${part.name} and its recipes?`)) return;
+    try {
+      await api.del(`/api/parts/${encodeURIComponent(part.name)}`);
+    } catch (err) {
+      showError(`Deleting ${part.name} failed`, err);
+      return;
+    }
+    localStorage.removeItem(STORE_KEY);
+    await this.panel.load();
+    this.onChange();
+    showMessage(`Deleted the own part ${part.name}`, "info");
   }
 }

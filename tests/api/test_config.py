@@ -19,7 +19,7 @@ def test_config_is_the_constants_the_api_checks_with(client: TestClient) -> None
     assert r.status_code == 200
     body = r.json()
     assert set(body) == {"defaults", "limits", "controllers", "asw_methods", "compare_runs",
-                         "theta_g", "theta_w_px"}
+                         "materials", "theta_g", "theta_w_px"}
     defaults, limits = body["defaults"], body["limits"]
     assert defaults == {
         "band_px": list(DEFAULT_BAND_PX), "target_px": DEFAULT_TARGET_PX,
@@ -37,6 +37,9 @@ def test_config_is_the_constants_the_api_checks_with(client: TestClient) -> None
     assert body["compare_runs"] == ["Ta", "Tb", "best_fixed", "intensity", "adaptive",
                                     "adaptive_secant", "multi_exposure"]
     assert (body["theta_g"], body["theta_w_px"]) == (THETA_G, THETA_W_PX)
+    # the presets an own part may name (POST /api/parts), as docs/parts.md lists them
+    assert body["materials"] == ["aluminum", "black_plastic", "brown_resin", "matt_ceramic",
+                                 "pink_resin", "stainless", "white_plastic"]
 
 
 def test_the_limits_are_the_ones_scan_requests_are_held_to(client: TestClient) -> None:

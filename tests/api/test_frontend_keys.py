@@ -30,7 +30,8 @@ READERS: dict[str, dict[str, tuple[str, ...]]] = {
                "res": ("ComparisonPublic", "SetPointPublic", "ViewerShown"),
                "r": ("SetPointRowPublic",)},
     "setup.js": {"part": ("PartPublic",), **CFG, **DEFAULTS, **LIMITS},
-    "parts.js": {"p": ("PartPublic",), "part": ("PartPublic",)},
+    "parts.js": {"p": ("PartPublic",), "part": ("PartPublic",), **CFG},
+    "recipes.js": {"recipe": ("RecipePublic",), "body": ("ScanCreate",)},
 }
 """Per file: which object a variable name holds there, as the schemas it may be."""
 

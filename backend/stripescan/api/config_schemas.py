@@ -45,6 +45,8 @@ class ConfigPublic(BaseModel):
     compare_runs: list[str] = Field(default_factory=list,
                                     description="the runs a comparison offers, by label, in "
                                                 "queue order (POST /api/compare `runs`)")
+    materials: list[str] = Field(default_factory=list,
+                                 description="the material presets of an own part (POST /api/parts)")
     theta_g: int = Field(description="grey level a column's maximum must reach for a centre")
     theta_w_px: float = Field(description="widest profile that gives a centre, px")
 

@@ -20,6 +20,7 @@ from stripescan.api.schemas import (
     ScanCreate,
 )
 from stripescan.control import CONTROLLERS, DEFAULT_BAND_PX, DEFAULT_TARGET_PX
+from stripescan.parts import PRESETS
 from stripescan.scan.compare import RUN_LABELS
 from stripescan.scan.records import AswMethod
 from stripescan.stripe import THETA_G, THETA_W_PX
@@ -51,6 +52,7 @@ CONFIG = ConfigPublic(
     controllers=list(CONTROLLERS),
     asw_methods=list(get_args(AswMethod)),
     compare_runs=list(RUN_LABELS),
+    materials=sorted(PRESETS),
     theta_g=THETA_G,
     theta_w_px=THETA_W_PX,
 )
