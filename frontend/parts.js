@@ -164,8 +164,8 @@ export class PartUpload {
       return;
     }
     this.form.reset();
-    this.form.querySelector("#part-new-name").value = "";
     this.status.textContent = `added ${name}`;
+    this.form.closest("details")?.removeAttribute("open");
   }
 
   async remove() {
