@@ -46,7 +46,8 @@ def _settings(data_dir: Path | None) -> Any:
     from stripescan.settings import Settings
 
     try:
-        return Settings(**({"data_dir": data_dir} if data_dir is not None else {}))
+        given: dict[str, Any] = {"data_dir": data_dir} if data_dir is not None else {}
+        return Settings(**given)
     except ValidationError as exc:
         first = exc.errors()[0]
         raise UsageError(str(first.get("msg", "invalid")).removeprefix("Value error, ")) from None
