@@ -30,11 +30,12 @@ READERS: dict[str, dict[str, tuple[str, ...]]] = {
                "res": ("ComparisonPublic", "SetPointPublic", "ViewerShown"),
                "r": ("SetPointRowPublic",)},
     "setup.js": {"part": ("PartPublic",), **CFG, **DEFAULTS, **LIMITS},
-    "parts.js": {"p": ("PartPublic",), "part": ("PartPublic",)},
+    "parts.js": {"p": ("PartPublic",), "part": ("PartPublic",), **CFG},
     "profiler.js": {"msg": ("PreviewMessage",), "profile": ("LiveProfile",),
                     "cur": ("LiveProfile",), "prev": ("LiveProfile",),
                     "cs": ("CrossSectionPublic",), "f": ("GaussFitPublic",),
                     "m": ("HeightMapPublic",), "map": ("HeightMapPublic",), "scan": SCAN},
+    "recipes.js": {"recipe": ("RecipePublic",), "body": ("ScanCreate",)},
 }
 """Per file: which object a variable name holds there, as the schemas it may be."""
 

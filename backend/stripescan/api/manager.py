@@ -97,7 +97,7 @@ class ScanManager:
                                       viewer=viewer, model=model)
         self.queue = RunQueue(store=store, publisher=self.publisher, rig_factory=self.rigs,
                               realtime=settings.realtime, public=self.public, model=model,
-                              parts_dir=settings.parts_dir, rigs_for=self.rigs_for,
+                              parts_dir=settings.part_dirs, rigs_for=self.rigs_for,
                               on_end=self._after_run)
         self.storage = StorageKeeper(store=store, settings=settings, delete_run=self.delete)
         self._sweeping = threading.Lock()
@@ -323,11 +323,11 @@ class ScanManager:
     # -- acting ---------------------------------------------------------------------------
 
     def _part(self, name: str) -> Part:
-        known = list_parts(parts_dir=self.settings.parts_dir)
+        known = list_parts(parts_dir=self.settings.part_dirs)
         if name not in known:
             raise NotFound(f"unknown part {name!r} (known: {', '.join(known)})")
         try:
-            return catalog.load(name, parts_dir=self.settings.parts_dir)
+            return catalog.load(name, parts_dir=self.settings.part_dirs)
         except PartError as exc:
             raise InvalidRequest("part", str(exc)) from None
 
