@@ -111,7 +111,7 @@ def heightmap(manager: ScanManager, run_id: str, cell_mm: float | None) -> Heigh
     grid = height_map(points, cell_mm=cell)
     ny, nx = grid.mean.shape
     try:
-        part = catalog.load(scan.part, parts_dir=manager.settings.parts_dir)
+        part = catalog.load(scan.part, parts_dir=manager.settings.part_dirs)
     except PartError:
         part = None
     nominal = deviation = None
