@@ -80,6 +80,10 @@ export class HistoryView {
     for (const id of ["filter-part", "filter-status", "filter-mode"]) {
       document.getElementById(id).addEventListener("change", () => this.refresh());
     }
+    document.getElementById("retention-form").addEventListener("submit", (ev) => {
+      ev.preventDefault();
+      this._applyRetention();
+    });
     document.getElementById("select-all").addEventListener("change", (ev) => {
       for (const s of this.scans) {
         if (ev.target.checked) this.selected.add(s.id);
@@ -178,6 +182,38 @@ export class HistoryView {
     });
   }
 
+  /** PUT /api/storage/retention from the form: empty fields are no limit; a decimal
+   * comma is read as a point; a bad number is refused here with a message. */
+  async _applyRetention() {
+    const status = document.getElementById("retention-status");
+    const read = (id, integer) => {
+      const text = document.getElementById(id).value.trim().replace(",", ".");
+      if (!text) return null;
+      const v = Number(text);
+      if (!Number.isFinite(v) || v <= 0 || (integer && !Number.isInteger(v))) {
+        throw new Error(`${id === "keep-runs" ? "keep last" : "at most"}: "${text}" is not a ${integer ? "whole number" : "number"} above 0`);
+      }
+      return v;
+    };
+    let body;
+    try {
+      body = { keep_runs: read("keep-runs", true), keep_gb: read("keep-gb", false) };
+    } catch (err) {
+      status.textContent = err.message;
+      return;
+    }
+    try {
+      const storage = await api.put("/api/storage/retention", body);
+      const n = storage.deleted?.length ?? 0;
+      status.textContent = `applied: ${n} run${n === 1 ? "" : "s"} deleted`;
+      this._renderStorage(storage);
+      this.refresh();
+    } catch (err) {
+      status.textContent = "";
+      showError("Setting the retention failed", err);
+    }
+  }
+
   _renderStorage(storage) {
     const box = document.getElementById("history-storage");
     if (!box) return;
@@ -187,6 +223,10 @@ export class HistoryView {
     }
     const r = storage.retention ?? {};
     const keep = [r.keep_runs ? `last ${r.keep_runs} runs` : "", r.keep_gb ? `${r.keep_gb} GB` : ""].filter(Boolean);
+    for (const [id, v] of [["keep-runs", r.keep_runs], ["keep-gb", r.keep_gb]]) {
+      const input = document.getElementById(id);
+      if (input && document.activeElement !== input && !input.dataset.touched) input.value = v ?? "";
+    }
     box.textContent = `Disk: ${fmtBytes(storage.runs_bytes)} in ${storage.runs} run${storage.runs === 1 ? "" : "s"}`
       + ` · data ${fmtBytes(storage.data_bytes)} · ${fmtBytes(storage.free_bytes)} free`
       + ` · retention: ${keep.length ? `keep ${keep.join(", ")}` : "keep all"}`;

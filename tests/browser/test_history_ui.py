@@ -143,6 +143,31 @@ def test_a_comparison_reopens_in_one_click_and_names_the_part(
     assert swatches[0] != swatches[1]  # consecutive runs differ in colour
 
 
+def test_the_retention_form_sets_what_the_server_applies(workstation: Workstation,
+                                                        browser: Browser) -> None:
+    page = open_history(browser, workstation)
+    page.click("#retention summary")
+    page.fill("#keep-runs", "abc")
+    page.click("#retention-apply")
+    page.wait_for_function(
+        "() => document.getElementById('retention-status').textContent"
+        ".includes('not a whole number')")
+    assert workstation.get("/api/storage")["retention"] == {"keep_runs": None, "keep_gb": None}
+    # generous limits, so the session's other runs stay; a decimal comma is a point
+    page.fill("#keep-runs", "500")
+    page.fill("#keep-gb", "2,5")
+    page.click("#retention-apply")
+    page.wait_for_function(
+        "() => document.getElementById('retention-status').textContent.startsWith('applied')")
+    assert workstation.get("/api/storage")["retention"] == {"keep_runs": 500, "keep_gb": 2.5}
+    page.fill("#keep-runs", "")
+    page.fill("#keep-gb", "")
+    page.click("#retention-apply")
+    page.wait_for_function(
+        "() => document.getElementById('retention-status').textContent.startsWith('applied')")
+    assert workstation.get("/api/storage")["retention"] == {"keep_runs": None, "keep_gb": None}
+
+
 def test_the_run_bar_names_the_part(workstation: Workstation, browser: Browser,
                                     labelled: dict[str, Any]) -> None:
     # Last: the Scan view's 3D view renders in software here and slows the page.
