@@ -29,7 +29,8 @@ def test_compare_queues_ta_tb_and_adaptive_runs(client: TestClient) -> None:
     assert [run["id"] for run in runs] == list(reversed(ids))
     for run in runs:
         assert len(run["trace"]) == run["frames"] == 9
-        assert set(run["trace"][0]) == {"index", "stage_mm", "exposure_ms", "asw_px", "valid"}
+        assert set(run["trace"][0]) == {"index", "stage_mm", "exposure_ms", "asw_px", "valid",
+                                         "used"}
         assert "R_eff" in run["metrics"]
 
 

@@ -33,7 +33,8 @@ END = EndMessage(scan=SCAN.model_copy(update={"status": RunState.FINISHED}))
 def frame(i: int) -> FrameMessage:
     return FrameMessage(
         index=i, time_s=0.1 * i, stage_mm=0.5 * i, exposure_ms=2.0, asw_px=None if i % 3 else 9.5,
-        valid=i % 2 == 0, effective_columns=i, points=i, next_exposure_ms=2.5, in_band=False,
+        valid=i % 2 == 0, effective_columns=i, points=i, next_exposure_ms=2.5, in_band=i % 2 == 0,
+        used=i % 3 == 0,
         total_points=i * (i + 1) // 2, progress=i / 2000,
     )
 

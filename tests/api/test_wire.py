@@ -30,7 +30,7 @@ def test_the_csv_columns_are_the_dataclass_fields_in_order() -> None:
     assert list(FrameRecord.CSV_FIELDS) == FIELDS
     record = FrameRecord(index=3, time_s=0.25, stage_mm=12.5, exposure_ms=1.75, asw_px=None,
                          valid=True, effective_columns=640, points=600, next_exposure_ms=1.5,
-                         in_band=True)
+                         in_band=True, used=True)
     out = io.StringIO()
     writer = csv.writer(out)
     writer.writerow(FrameRecord.CSV_FIELDS)
@@ -48,7 +48,11 @@ def test_the_frames_csv_reader_takes_every_field_type_back() -> None:
     assert records[0]["asw_px"] is None and records[1]["asw_px"] == 9.0
     assert records[1]["valid"] is True and records[0]["in_band"] is False
     old = "index,time_s,stage_mm,exposure_ms,asw_px,valid,effective_columns,points,next_exposure_ms"
-    assert read_frames_csv((old + "\n0,0,1,2,9,1,5,5,2\n").encode())[0]["in_band"] is False
+    oldest = read_frames_csv((old + "\n0,0,1,2,9,1,5,5,2\n").encode())[0]
+    assert (oldest["valid"], oldest["in_band"], oldest["used"]) == (True, True, True)
+    # before issue 15 a fixed run's "valid" was "gave points": read as used, valid = in_band
+    fixed = read_frames_csv((old + ",in_band\n0,0,1,2,14,1,5,5,2,0\n").encode())[0]
+    assert (fixed["valid"], fixed["in_band"], fixed["used"]) == (False, False, True)
 
 
 def test_the_openapi_frame_schemas_are_the_dataclass_fields(client: TestClient) -> None:

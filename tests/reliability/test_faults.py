@@ -103,7 +103,7 @@ def test_corrupted_frames_are_left_out_and_the_run_recovers(client: TestClient) 
     assert done["status"] == "finished" and done["error"] is None
     assert done["metrics"]["corrupt_frames"] == 3
     trace = client.get(f"/api/scans/{done['id']}/trace").json()["frames"]
-    bad = [f["index"] for f in trace if not f["valid"]]
+    bad = [f["index"] for f in trace if not f["used"]]
     assert bad == [2, 5, 8]  # captures 3, 6 and 9
     assert all(trace[i]["asw_px"] is None and trace[i]["points"] == 0 for i in bad)
     cloud = PlyData.read(io.BytesIO(client.get(f"/api/scans/{done['id']}/files/cloud.ply")
@@ -123,9 +123,9 @@ def test_the_engine_does_not_use_or_control_on_a_corrupted_frame(tmp_path: Path,
     assert result.metrics["corrupt_frames"] == 3
     for r in result.records:
         corrupt = r.index in (2, 5, 8)
-        assert r.valid is not corrupt, r
+        assert r.used is not corrupt, r
         if corrupt:
-            assert (r.asw_px, r.points, r.in_band) == (None, 0, False)
+            assert (r.asw_px, r.points, r.valid, r.in_band) == (None, 0, False, False)
             assert r.next_exposure_ms == r.exposure_ms  # the controller did not see it
         else:
             assert r.exposure_ms == pytest.approx(2.0, rel=0.1)  # not thrown off by it

@@ -54,7 +54,7 @@ def test_an_intensity_run_keeps_every_frame_with_centres() -> None:
     result = run_scan(ScanConfig(mode="adaptive", controller="intensity", exposure_ms=0.3,
                                  **SHORT), on_frame=events.append)
     recs = result.records
-    assert [r.valid for r in recs] == [r.asw_px is not None for r in recs]
+    assert [r.used for r in recs] == [r.asw_px is not None for r in recs]
     assert recs[0].exposure_ms == 0.3 and recs[-1].exposure_ms > 0.3  # it steered up
     # ... until the 90th percentile of the lit columns' peaks sat near 220 DN.
     cc = ControlConfig()

@@ -50,10 +50,12 @@ def test_fixed_scan_uses_every_frame_and_ratios_are_fractions(tmp_path: Path) ->
                      start_mm=20.0, stop_mm=22.0, step_mm=0.5)
     result = run_scan(cfg)
     assert all(r.exposure_ms == 14.0 for r in result.records)
-    assert all(r.valid for r in result.records)
+    assert all(r.used for r in result.records)  # every frame gives points ...
     m = result.metrics
-    assert not any(r.in_band for r in result.records)  # over-exposed: ASW above the band
+    # ... but none is valid: over-exposed, the ASW lies above the band
+    assert not any(r.valid or r.in_band for r in result.records)
     assert m["R_in"] == 1.0 and m["in_band_fraction"] == 0.0
+    assert (m["valid_frames"], m["invalid_frames"]) == (0, len(result.records))
     assert 0.0 < m["R_eff"] <= 1.0
 
 

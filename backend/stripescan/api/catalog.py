@@ -1,4 +1,4 @@
-"""The parts as the API lists them, and their pictures (hill-shaded height maps).
+"""The parts as the API lists them, and their pictures (:mod:`stripescan.api.thumbnails`).
 
 Every function takes ``parts_dir``, the workstation's ``Settings.parts_dir``; None
 means the sample parts shipped with the package.
@@ -12,11 +12,10 @@ import re
 import threading
 from pathlib import Path
 
-import cv2
-import numpy as np
 
 from stripescan.api.errors import NotFound
 from stripescan.api.schemas import PART_NAME_PATTERN, PartPublic, PartsPublic
+from stripescan.api.thumbnails import render_thumbnail
 from stripescan.parts import Part, PartError, list_parts, load_part
 
 log = logging.getLogger(__name__)
@@ -37,40 +36,6 @@ def load(name: str, *, parts_dir: Path | None = None) -> Part:
     start-up warming of a mesh part."""
     with _lock_of(name, parts_dir):
         return load_part(name, parts_dir=parts_dir)
-
-
-THUMBNAIL_PX = 192
-"""Length of the thumbnail's long side, px."""
-
-
-def render_thumbnail(part: Part, *, size_px: int = THUMBNAIL_PX) -> bytes:
-    """PNG of the part seen from above: height in colour (viridis), lit from the upper left.
-
-    Image rows run along the scan direction (part y), columns along the laser line (x).
-    """
-    sx, sy = part.size_mm
-    cell = max(sx, sy) / size_px
-    cols = max(2, round(sx / cell))
-    rows = max(2, round(sy / cell))
-    x = np.linspace(-sx / 2, sx / 2, cols)
-    y = np.linspace(0.0, sy, rows)
-    z = part.height(x[None, :], y[:, None])
-    on = np.isfinite(z)
-    z = np.where(on, z, np.nanmin(z) if on.any() else 0.0)
-    dz_dy, dz_dx = np.gradient(z, cell)
-    normal = np.stack([-dz_dx, -dz_dy, np.ones_like(z)], axis=-1)
-    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
-    light = np.array([-1.0, -1.0, 1.5])
-    shade = np.clip(normal @ (light / np.linalg.norm(light)), 0.0, 1.0)
-    lo, hi = float(z.min()), float(z.max())
-    level = ((z - lo) / (hi - lo) * 255.0) if hi > lo else np.full_like(z, 128.0)
-    color = cv2.applyColorMap(level.astype(np.uint8), cv2.COLORMAP_VIRIDIS).astype(np.float64)
-    picture = color * (0.35 + 0.65 * shade[..., None])
-    picture[~on] = (24.0, 24.0, 24.0)
-    ok, buf = cv2.imencode(".png", np.clip(picture, 0, 255).astype(np.uint8))
-    if not ok:
-        raise RuntimeError(f"PNG encoding of the thumbnail of {part.name} failed")
-    return buf.tobytes()
 
 
 def part_thumbnail(part: Part) -> bytes:

@@ -314,7 +314,7 @@ class ScansPublic(BaseModel):
     count: int = Field(description="runs matching the filters in all (not only this page)")
 
 
-COMPACT_FRAME_FIELDS = ("index", "stage_mm", "exposure_ms", "asw_px", "valid")
+COMPACT_FRAME_FIELDS = ("index", "stage_mm", "exposure_ms", "asw_px", "valid", "used")
 """The fields of a frame that plots need (FrameRecord's, in its order)."""
 
 if TYPE_CHECKING:  # mypy sees plain models: generated fields are known at run time only

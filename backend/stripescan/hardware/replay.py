@@ -44,8 +44,9 @@ INDEX_FIELDS = ("index", "file", "exposure_ms", "stage_mm", "timestamp_s", "asw_
                 "effective_columns")
 """The columns of frames/index.csv: the frame's number in the run, its PNG (relative to
 frames/), the exposure (ms), stage position (mm) and rig-clock time (s) it was taken at,
-and what the run's pipeline measured on it (ASW px, empty when none; whether its
-centres became points, 0/1; columns with a centre)."""
+and what the run's pipeline measured on it (ASW px, empty when none; whether it
+was valid, its ASW in the band, 0/1 (before issue 15: whether its centres became
+points); columns with a centre)."""
 
 PNG_PARAMS = (cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY,
               cv2.IMWRITE_PNG_STRATEGY_RLE, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE)
@@ -72,7 +73,7 @@ class RecordedFrame:
         stage_mm: the stage position at the middle of its exposure, mm.
         timestamp_s: its capture time on the recording rig's clock, s.
         asw_px: the ASW the run measured on it, px (None: none).
-        valid: its centres became points in the recorded run.
+        valid: its ASW was in the recorded run's band (a valid frame).
         effective_columns: columns with a centre in the recorded run.
     """
 

@@ -193,7 +193,7 @@ def _acquire(run: _Run, on_frame: FrameCallback | None, should_abort: Callable[[
                 return "aborted", None
             frame = run.rig.capture(run.state.exposure_ms, position)
             outcome = _step(run, frame, position, on_frame, t0_wall if realtime else None)
-            position, holds = next_position(position, holds, used=outcome.record.valid,
+            position, holds = next_position(position, holds, used=outcome.record.used,
                                             motion=run.motion)
     except DeviceError as exc:
         return "failed", str(exc)

@@ -27,11 +27,17 @@ from stripescan.parts.manifest import Part
 from stripescan.scan.records import FrameRecord
 
 
-def r_eff(n_eff_points: int, columns: int, n_valid_frames: int) -> float:
-    """Ratio of effective points, eq. 14: N_eff / (V_c * N_val), as a fraction 0..1."""
-    if columns <= 0 or n_valid_frames <= 0:
+def r_eff(n_eff_points: int, columns: int, n_used_frames: int) -> float:
+    """Ratio of effective points, eq. 14: N_eff / (V_c * N_val), as a fraction 0..1.
+
+    N_val is the paper's "number of effective stripe images", the images whose
+    centres were computed: the used frames (``FrameRecord.used``; in an adaptive run
+    under an ASW controller these are its valid frames, in a fixed run every frame
+    with centres, so that R_eff stays a share of the columns).
+    """
+    if columns <= 0 or n_used_frames <= 0:
         return 0.0
-    return n_eff_points / (columns * n_valid_frames)
+    return n_eff_points / (columns * n_used_frames)
 
 
 def r_in(n_invalid_frames: int, n_total_frames: int) -> float:
@@ -88,8 +94,8 @@ def scan_time_s(exposures_ms: Sequence[float], stages_mm: Sequence[float], *,
 
 
 def profile_spacing(records: Sequence[FrameRecord]) -> dict[str, float]:
-    """Spacing of consecutive valid profiles along the scan, mm."""
-    ys = np.array([r.stage_mm for r in records if r.valid and r.points > 0])
+    """Spacing of consecutive profiles that gave points along the scan, mm."""
+    ys = np.array([r.stage_mm for r in records if r.used and r.points > 0])
     if ys.size < 2:
         return {"spacing_mean_mm": float("nan"), "spacing_max_mm": float("nan")}
     d = np.diff(ys)
@@ -97,12 +103,12 @@ def profile_spacing(records: Sequence[FrameRecord]) -> dict[str, float]:
             "spacing_p95_mm": float(np.percentile(d, 95))}
 
 
-def valid_profiles(records: Sequence[FrameRecord], frames_per_profile: int = 1) -> int:
+def used_profiles(records: Sequence[FrameRecord], frames_per_profile: int = 1) -> int:
     """Profiles that gave points: groups of ``frames_per_profile`` consecutive records
-    with at least one valid frame (valid frames when 1)."""
+    with at least one used frame (used frames when 1)."""
     n = max(int(frames_per_profile), 1)
-    valid = [r.valid for r in records]
-    return sum(1 for i in range(0, len(valid), n) if any(valid[i:i + n]))
+    used = [r.used for r in records]
+    return sum(1 for i in range(0, len(used), n) if any(used[i:i + n]))
 
 
 def run_metrics(records: Sequence[FrameRecord], points: npt.NDArray[np.float64], part: Part, *,
@@ -112,13 +118,15 @@ def run_metrics(records: Sequence[FrameRecord], points: npt.NDArray[np.float64],
                 scan_time: float | None = None) -> dict[str, Any]:
     """All metrics of one run (ratios as fractions 0..1, lengths in mm, times in s).
 
-    R_eff's N_val counts valid profiles (:func:`valid_profiles`): the valid frames of
-    a single-exposure run, the profiles of a multi-exposure run; ``points_per_frame``
+    One meaning of valid in every mode: a frame is valid when its ASW is in the band
+    (``FrameRecord.valid``); ``invalid_frames`` are the others and R_in (eq. 15) is
+    their share. R_eff's N_val counts the profiles whose centres became points
+    (:func:`used_profiles`): the used frames of a single-exposure run, the profiles
+    of a multi-exposure run; ``points_per_frame``
     divides by every frame captured. ``scan_time``: the run's :func:`scan_time_s`.
     """
     n_total = len(records)
     n_valid = sum(1 for r in records if r.valid)
-    in_band = sum(1 for r in records if r.in_band)
     n_eff = int(sum(r.points for r in records))
     errors = truth_errors(points, part)
     finite = errors[np.isfinite(errors)]
@@ -127,13 +135,14 @@ def run_metrics(records: Sequence[FrameRecord], points: npt.NDArray[np.float64],
         "frames": n_total,
         "valid_frames": n_valid,
         "invalid_frames": n_total - n_valid,
+        "used_frames": sum(1 for r in records if r.used),
         "points": int(points.shape[0]),
         "frames_per_profile": max(int(frames_per_profile), 1),
         "points_per_frame": n_eff / n_total if n_total else 0.0,
         "scan_time_s": scan_time,
-        "R_eff": r_eff(n_eff, columns, valid_profiles(records, frames_per_profile)),
-        "R_in": r_in(n_total - in_band, n_total),
-        "in_band_fraction": in_band / n_total if n_total else 0.0,
+        "R_eff": r_eff(n_eff, columns, used_profiles(records, frames_per_profile)),
+        "R_in": r_in(n_total - n_valid, n_total),
+        "in_band_fraction": n_valid / n_total if n_total else 0.0,
         "asw_mean_px": float(asws.mean()) if asws.size else None,
         "asw_std_px": float(asws.std()) if asws.size else None,
         "band_px": list(band_px),

@@ -20,7 +20,7 @@ class Motion:
         frame_rate_hz: the camera's frame rate, Hz.
         adapt_speed: hold (step mode) or crawl at a tenth of the speed (continuous)
             on frames that gave no points, at most ``max_holds`` frames in a row.
-        max_holds: the most frames in a row the stage waits for a valid one.
+        max_holds: the most frames in a row the stage waits for a used one.
     """
 
     start_mm: float
@@ -69,7 +69,7 @@ def next_position(position_mm: float, holds: int, *, used: bool,
     Args:
         position_mm: where this frame was taken, mm.
         holds: frames in a row the stage has waited so far.
-        used: this frame gave points (a valid frame).
+        used: this frame's centres became points (FrameRecord.used).
         motion: the run's motion.
     """
     wait = motion.adapt_speed and not used and holds < motion.max_holds

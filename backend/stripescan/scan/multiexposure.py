@@ -86,7 +86,7 @@ def merge_profile(outcomes: Sequence[FrameOutcome], *, target_px: float,
     """The outcomes of one profile's frames with only the centres the profile keeps.
 
     Each frame's record then counts the points it gave to the profile (``points``,
-    ``valid`` when it gave any) and names the next exposure of the cycle.
+    ``used`` when it gave any) and names the next exposure of the cycle.
     """
     masks = choose_columns([o.center_cols for o in outcomes],
                            [o.center_widths_px for o in outcomes],
@@ -94,7 +94,7 @@ def merge_profile(outcomes: Sequence[FrameOutcome], *, target_px: float,
     merged = []
     for k, (o, keep) in enumerate(zip(outcomes, masks, strict=True)):
         n = int(keep.sum())
-        record = replace(o.record, points=n, valid=n > 0,
+        record = replace(o.record, points=n, used=n > 0,
                          next_exposure_ms=round(float(exposures_ms[(k + 1) % len(exposures_ms)]), 6))
         points = o.points[keep] if o.points.shape[0] == keep.size else o.points[:0]
         merged.append(replace(

@@ -9,6 +9,11 @@ record. It never captures, moves, sleeps or writes: the scan loop
 and the set-point sweep (:mod:`stripescan.scan.setpoint`) are short loops that
 feed it frames from a :class:`stripescan.hardware.Rig`.
 
+A frame is *valid* when its ASW lies in the band (the paper's effective image,
+sec. 6.5), in every mode; it is *used* when its centres become points: the valid
+frames under an ASW controller, every frame with centres in fixed and
+intensity-controlled runs (their out-of-band frames are used but invalid).
+
 A frame that is no stripe image at all (a corrupted transfer: most of its pixels
 lit) is recorded as invalid and counted; it gives no points and the controller
 does not see it, so a run goes on unharmed.
@@ -205,9 +210,9 @@ def process_frame(frame: Frame, state: PipelineState, *, controller: Controller,
     record = FrameRecord(
         index=state.index, time_s=round(frame.timestamp_s - t0, 6),
         stage_mm=round(frame.stage_mm, 6), exposure_ms=round(frame.exposure_ms, 6),
-        asw_px=None if asw_px is None else round(float(asw_px), 4), valid=bool(use),
+        asw_px=None if asw_px is None else round(float(asw_px), 4), valid=bool(in_band),
         effective_columns=int(cols.size), points=int(points.shape[0]),
-        next_exposure_ms=round(float(next_ms), 6), in_band=bool(in_band))
+        next_exposure_ms=round(float(next_ms), 6), in_band=bool(in_band), used=bool(use))
     outcome = FrameOutcome(record=record, measurement=measurement, corrupt=corrupt,
                            center_cols=cols, center_rows=rows, points=points,
                            intensity=intensity, smoothness=smooth, center_widths_px=widths,

@@ -120,10 +120,8 @@ class FrameRecord:
         metadata=_doc("average stripe width, px; null: no effective column")
     )
     valid: bool = field(metadata=_doc(
-        "its centres became points: for adaptive runs under an ASW controller (linear, "
-        "secant), its ASW was within the band (an effective image, paper sec. 6.5); for "
-        "fixed and intensity-controlled runs, every frame with centres; for multi-exposure "
-        "runs, it gave at least one of its profile's points"
+        "its ASW lay within the band [lo, hi] (an effective image, paper sec. 6.5), in "
+        "every mode; R_in counts the frames that are not (eq. 15)"
     ))
     effective_columns: int = field(
         metadata=_doc("columns with a centre (max >= theta_g, width <= theta_w)")
@@ -133,8 +131,14 @@ class FrameRecord:
         metadata=_doc("exposure the controller chose for the next frame, ms")
     )
     in_band: bool = field(default=False, metadata=_doc(
-        "its ASW lay within the band (for fixed runs too, where every frame with centres "
-        "is used)"
+        "the same as valid (the older column name, kept for the files and clients that "
+        "read it)"
+    ))
+    used: bool = field(default=False, metadata=_doc(
+        "its centres became points (R_eff's N_val counts these frames, eq. 14): under an "
+        "ASW controller (linear, secant) the valid frames; in fixed and intensity-controlled "
+        "runs every frame with centres; in multi-exposure runs the frames that gave at "
+        "least one of their profile's points"
     ))
 
     CSV_FIELDS: ClassVar[tuple[str, ...]]
@@ -152,7 +156,10 @@ class FrameRecord:
     def from_csv_row(cls, row: Mapping[str, str | None]) -> FrameRecord:
         """The record of a frames.csv row (what :meth:`csv_row` wrote, as text).
 
-        A column missing from an older file takes the field's default.
+        A column missing from an older file takes the field's default. A file
+        without the ``used`` column was written when ``valid`` meant "its centres
+        became points": that column is read as ``used``, and ``valid`` as the file's
+        ``in_band`` where it has one.
 
         Raises:
             KeyError: a column without a default is missing.
@@ -166,6 +173,10 @@ class FrameRecord:
                     raise KeyError(f.name)
                 continue
             values[f.name] = _CSV_PARSERS[f.name](text)
+        if row.get("used") is None:
+            values["used"] = values["valid"]
+            values["valid"] = values.get("in_band", values["valid"])
+        values["in_band"] = values["valid"]
         return cls(**values)
 
 
