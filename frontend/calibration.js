@@ -4,6 +4,7 @@
 // residuals. It also keeps the scan form's "Calibration: …" line up to date.
 
 import { api, el, fmt, showError, showMessage } from "./api.js";
+import { parseNumber } from "./numbers.js";
 
 const SVG = "http://www.w3.org/2000/svg";
 const PLOT_W = 320;
@@ -78,7 +79,12 @@ export class CalibrationView {
     this.status = document.getElementById("cal-status");
     document.getElementById("cal-sim-form").addEventListener("submit", (ev) => {
       ev.preventDefault();
-      const seed = Number(document.getElementById("cal-seed").value || 0);
+      const parsed = parseNumber(document.getElementById("cal-seed").value || "0", { integer: true });
+      if (parsed.error || parsed.value < 0) {
+        showMessage(`Seed: ${parsed.error ?? "must be 0 or more"}`, "error");
+        return;
+      }
+      const seed = parsed.value;
       this._make(() => api.post("/api/calibrations", { simulated: { seed } }), "rendering and calibrating");
     });
     document.getElementById("cal-upload-form").addEventListener("submit", (ev) => {

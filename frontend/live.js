@@ -3,6 +3,7 @@
 
 import { ACTIVE, api, config, fmt, fmtDuration, fmtInt, wsProtocols, wsUrl } from "./api.js";
 import { LineChart } from "./charts.js";
+import { setupEcho } from "./numbers.js";
 
 /** Camera columns at full resolution: V_c of R_eff = N_eff / (V_c * N_val). */
 export const COLUMNS = 1280;
@@ -115,8 +116,9 @@ export class LiveView {
   _resetData() {
     this.frames = [];
     this.d = { index: [], asw: [], exposure: [], valid: [], reff: [], rin: [] };
-    this.nValid = 0;
+    this.nValid = 0; // ASW in the band (FrameRecord.valid), every mode
     this.nInvalid = 0;
+    this.nUsed = 0; // centres became points (FrameRecord.used): R_eff's N_val
     this.totalPoints = 0;
     this.lastFrame = null;
   }
@@ -249,13 +251,14 @@ export class LiveView {
     d.valid.push(Boolean(f.valid));
     if (f.valid) this.nValid += 1;
     else this.nInvalid += 1;
+    if (f.used) this.nUsed += 1;
     let known = true;
     if (f.total_points !== undefined) this.totalPoints = f.total_points;
     else if (f.points !== undefined) this.totalPoints += f.points;
     else known = false;
     const n = d.index.length;
     d.rin.push(this.nInvalid / n);
-    d.reff.push(known && this.nValid ? this.totalPoints / (COLUMNS * this.nValid) : null);
+    d.reff.push(known && this.nUsed ? this.totalPoints / (COLUMNS * this.nUsed) : null);
     if (f.progress !== undefined && this.scan) this.scan = { ...this.scan, progress: f.progress };
     this.lastFrame = f;
   }
@@ -345,6 +348,7 @@ export class LiveView {
     const scan = this.scan;
     document.getElementById("run-name").textContent = scan ? runName(scan) : "no scan yet";
     document.getElementById("run-name").title = scan ? `run ${scan.id}` : "";
+    document.getElementById("run-setup").textContent = setupEcho(scan);
     const badge = document.getElementById("run-status");
     badge.dataset.status = scan ? scan.status : "none";
     badge.textContent = scan ? scan.status : "idle";
@@ -406,11 +410,14 @@ export class LiveView {
     const n = this.d.index.length;
     const m = this.ended && this.scan?.metrics ? this.scan.metrics : {};
     const rin = m.R_in ?? (n ? this.nInvalid / n : null);
-    const reff = m.R_eff ?? (this.nValid ? this.totalPoints / (COLUMNS * this.nValid) : null);
+    const reff = m.R_eff ?? (this.nUsed ? this.totalPoints / (COLUMNS * this.nUsed) : null);
     const f = this.lastFrame;
     const set = (id, text) => { document.getElementById(id).textContent = text; };
     set("m-frames", fmtInt(n || this.scan?.frames || null));
-    set("m-valid", n ? `${fmtInt(this.nValid)} / ${fmtInt(this.nInvalid)}` : "–");
+    // Ended: the server's counts (the same definition; frames the page missed included).
+    const valid = m.valid_frames ?? this.nValid;
+    const invalid = m.invalid_frames ?? this.nInvalid;
+    set("m-valid", n || m.frames ? `${fmtInt(valid)} / ${fmtInt(invalid)}` : "–");
     set("m-rin", fmt(rin, 3));
     set("m-reff", fmt(reff, 3));
     set("m-points", fmtInt(this.totalPoints || this.scan?.points || null));

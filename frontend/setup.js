@@ -2,6 +2,7 @@
 // before sending as the API checks them.
 
 import { el } from "./api.js";
+import { parseNumber } from "./numbers.js";
 
 /** A field the operator has to correct; `field` is the input's id. */
 export class FormError extends Error {
@@ -66,14 +67,13 @@ export class SetupForm {
       );
     }
     const exposure = this._input("exposure-ms");
-    [exposure.min, exposure.max] = limits.exposure_ms.map(String);
     exposure.value = String(defaults.exposure_ms);
-    [this._input("step-mm").min, this._input("step-mm").max] = limits.step_mm.map(String);
-    [this._input("speed-mm-s").min, this._input("speed-mm-s").max] = limits.speed_mm_s.map(String);
-    this._input("label").maxLength = limits.label_chars;
-    for (const id of ["band-lo", "band-hi", "target-px"]) {
-      [this._input(id).min, this._input(id).max] = limits.band_px.map(String);
+    // Text inputs (numbers.js): the limits are said in a tooltip and checked by read().
+    for (const [id, range, unit] of [["exposure-ms", limits.exposure_ms, "ms"], ["step-mm", limits.step_mm, "mm"],
+      ["speed-mm-s", limits.speed_mm_s, "mm/s"], ["band-lo", limits.band_px, "px"], ["band-hi", limits.band_px, "px"]]) {
+      this._input(id).title = `${range[0]}–${range[1]} ${unit}; a decimal point or comma (0,5 = 0.5)`;
     }
+    this._input("label").maxLength = limits.label_chars;
     this.applySetPoint({ favourite_px: defaults.target_px, band_px: defaults.band_px });
     const runs = document.getElementById("compare-run-list");
     if (runs) {
@@ -148,8 +148,9 @@ export class SetupForm {
       if (optional) return null;
       throw new FormError(id, `${label}: enter a number`);
     }
-    const v = Number(text);
-    if (!Number.isFinite(v)) throw new FormError(id, `${label}: “${text}” is not a number`);
+    const parsed = parseNumber(text);
+    if (parsed.error) throw new FormError(id, `${label}: ${parsed.error}`);
+    const v = parsed.value;
     if (range && (v < range[0] || v > range[1])) {
       throw new FormError(id, `${label}: must be within ${range[0]}–${range[1]}, got ${v}`);
     }

@@ -12,7 +12,6 @@ import re
 import threading
 from pathlib import Path
 
-
 from stripescan.api.errors import NotFound
 from stripescan.api.schemas import PART_NAME_PATTERN, PartPublic, PartsPublic
 from stripescan.api.thumbnails import render_thumbnail
