@@ -4,6 +4,7 @@
 import { ACTIVE, api, config, fmt, fmtDuration, fmtInt, wsProtocols, wsUrl } from "./api.js";
 import { LineChart } from "./charts.js";
 import { setupEcho } from "./numbers.js";
+import { drawAxes, previewLayout } from "./preview_zoom.js";
 
 /** Camera columns at full resolution: V_c of R_eff = N_eff / (V_c * N_val). */
 export const COLUMNS = 1280;
@@ -67,6 +68,8 @@ export class LiveView {
       this._drawPreview();
     });
     this.frameCanvas = document.createElement("canvas");
+    this.zoomStripe = document.getElementById("zoom-stripe");
+    this.zoomStripe?.addEventListener("change", () => this._drawPreview());
     new ResizeObserver(() => this._drawPreview()).observe(this.previewCanvas);
 
     this.aswChart = new LineChart(document.getElementById("asw-chart"), {
@@ -449,16 +452,19 @@ export class LiveView {
       ctx.fillText(this.active ? "waiting for the first stripe image…" : "the stripe image of the running scan appears here", w / 2, h / 2);
       return;
     }
-    const scale = Math.min(w / meta.width, h / meta.height);
-    const dw = meta.width * scale, dh = meta.height * scale;
-    const x0 = (w - dw) / 2, y0 = (h - dh) / 2;
-    ctx.imageSmoothingEnabled = true;
-    ctx.drawImage(this.frameCanvas, x0, y0, dw, dh);
+    // preview_zoom.js: the rows around the stripe (when asked) and axes in camera px
+    const layout = previewLayout(meta, w, h, this.zoomStripe?.checked ?? false);
+    const { src, dst, sx, sy } = layout;
+    this.previewCanvas.dataset.rows = `${Math.round(src.y)}-${Math.round(src.y + src.h)}`;
+    ctx.imageSmoothingEnabled = sy < 3; // zoomed in: show the pixels
+    ctx.drawImage(this.frameCanvas, src.x, src.y, src.w, src.h, dst.x, dst.y, dst.w, dst.h);
+    drawAxes(ctx, layout, COLUMNS / meta.width);
     if (this.showCenters.checked && meta.centers.length) {
       ctx.fillStyle = "rgba(0, 230, 255, 0.8)";
-      const r = Math.max(0.5, scale * 0.45);
+      const rx = Math.max(0.5, sx * 0.45), ry = Math.max(0.5, Math.min(sy * 0.2, 2));
       for (const [col, row] of meta.centers) {
-        ctx.fillRect(x0 + (col + 0.5) * scale - r, y0 + (row + 0.5) * scale - r, 2 * r, 2 * r);
+        if (row < src.y || row > src.y + src.h) continue;
+        ctx.fillRect(dst.x + (col + 0.5) * sx - rx, dst.y + (row + 0.5 - src.y) * sy - ry, 2 * rx, 2 * ry);
       }
     }
   }

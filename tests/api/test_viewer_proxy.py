@@ -12,6 +12,7 @@ from starlette.testclient import WebSocketDenialResponse
 from tests.api.conftest import make_settings
 
 from stripescan.api import create_app
+from stripescan.api.viewer_page import DISMISS_SCRIPT
 from stripescan.viewer import client_index_path
 
 TOKEN = "s3cret-token-of-22-chars"
@@ -25,7 +26,11 @@ def test_the_view_needs_the_token_and_passes_viser_through(tmp_path: Path) -> No
         assert app.state.viewer.host == "127.0.0.1"  # never the open host itself
         page = client.get("/viewer/")
         assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
-        assert page.content == client_index_path().read_bytes()
+        # viser's client, with only the script that hides its software-WebGL notice added
+        original = client_index_path().read_bytes()
+        script = DISMISS_SCRIPT.encode()
+        assert script in page.content and page.content.count(script) == 1
+        assert page.content.replace(b"\n" + script, b"", 1) == original
 
         for url in ("/viewer", "/viewer?token=wrong"):
             with pytest.raises(WebSocketDenialResponse) as denied:

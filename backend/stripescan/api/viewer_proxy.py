@@ -23,11 +23,12 @@ from pathlib import Path
 
 import websockets
 from fastapi import APIRouter, HTTPException, Request, WebSocket, status
-from fastapi.responses import FileResponse
+from fastapi.responses import Response
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.typing import Subprotocol
 
 from stripescan.api.deps import TOKEN_REQUIRED, SettingsDep, token_ok
+from stripescan.api.viewer_page import viewer_html
 from stripescan.api.ws import SlowClient, deny, within
 
 log = logging.getLogger(__name__)
@@ -57,12 +58,13 @@ def _client_page() -> Path:
 
 
 @router.get("/viewer/", include_in_schema=False)
-def viewer_page(request: Request) -> FileResponse:
-    """viser's web client (static; what it shows comes through the websocket)."""
+def viewer_page(request: Request) -> Response:
+    """viser's web client (static; what it shows comes through the websocket), without
+    its software-rendering notice (:mod:`stripescan.api.viewer_page`)."""
     if _viewer_port(request) is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, detail=VIEWER_OFF)
-    return FileResponse(_client_page(), media_type="text/html",
-                        headers={"Cache-Control": "no-cache"})
+    return Response(viewer_html(_client_page()), media_type="text/html",
+                    headers={"Cache-Control": "no-cache"})
 
 
 async def _to_browser(upstream: ClientConnection, websocket: WebSocket,
