@@ -57,7 +57,7 @@ def test_a_fixed_run_tells_the_same_story_live_and_at_the_end(
         workstation: Workstation, browser: Browser) -> None:
     page = _open(browser, workstation)
     page.click(f'[data-part="{FIXED_PART}"]')
-    page.check('input[name="mode"][value="fixed"]')
+    page.click('label:has(input[name="mode"][value="fixed"])')
     page.fill("#exposure-ms", "2")
     page.fill("#step-mm", "1")
     _advanced(page)
@@ -95,7 +95,7 @@ def test_a_fixed_run_tells_the_same_story_live_and_at_the_end(
 def test_a_decimal_comma_sends_what_it_says(workstation: Workstation, browser: Browser) -> None:
     page = _open(browser, workstation)
     page.click('[data-part="plate_matt_ceramic"]')
-    page.check('input[name="mode"][value="fixed"]')
+    page.click('label:has(input[name="mode"][value="fixed"])')
     _advanced(page)
     page.fill("#start-mm", "10")
     page.fill("#stop-mm", "12")
@@ -111,12 +111,12 @@ def test_a_decimal_comma_sends_what_it_says(workstation: Workstation, browser: B
     page.fill("#exposure-ms", "0,5")
     page.fill("#step-mm", "0,5")
     page.fill("#band-lo", "8,5")
+    before = page.evaluate("window.stripescan.live.scanId")
     with page.expect_request(lambda r: r.url.endswith("/api/scans") and r.method == "POST") as asked:
         page.click("#start")
     sent = asked.value.post_data_json
     assert (sent["exposure_ms"], sent["step_mm"], sent["band_px"]) == (0.5, 0.5, [8.5, 12])
-    page.wait_for_function("(id) => window.stripescan.live.scanId !== id",
-                           arg=page.evaluate("window.stripescan.live.scanId"))
+    page.wait_for_function("(id) => window.stripescan.live.scanId !== id", arg=before)
     _wait_finished(page)
     assert page.locator("#run-setup").inner_text() == "exposure 0.5 ms · step 0.5 mm · band 8.5–12 px"
     page.fill("#band-lo", "8")
@@ -134,10 +134,11 @@ def test_the_parts_look_like_themselves(workstation: Workstation, browser: Brows
         img.scroll_into_view_if_needed()
         page.wait_for_function("(el) => el.complete && el.naturalWidth > 0", arg=img.element_handle())
         shots[name] = _pixels(img.screenshot())
+    rows = min(s.shape[0] for s in shots.values())
+    cols = min(s.shape[1] for s in shots.values())  # the buttons differ by a sub-pixel
     for a, b in itertools.combinations(PLATES, 2):
-        assert shots[a].shape == shots[b].shape
-        assert np.abs(shots[a] - shots[b]).mean() > 8.0, (a, b)
-    # names are not cut: each label shows all its text (wrapped on up to two lines)
+        assert np.abs(shots[a][:rows, :cols] - shots[b][:rows, :cols]).mean() > 8.0, (a, b)
+    # names are not cut: each label shows all its text (wrapped on up to three lines)
     cut = page.evaluate("""() => [...document.querySelectorAll('#part-list .part span')]
         .filter((s) => s.scrollHeight > s.clientHeight + 1 || s.scrollWidth > s.clientWidth + 1)
         .map((s) => s.textContent)""")
