@@ -20,7 +20,7 @@ SOFTWARE_NOTICE = "Software WebGL rendering detected"
 
 DISMISS_SCRIPT = """<script>
 (() => {
-  const title = %r;
+  const title = "__TITLE__";
   const hide = () => {
     for (const el of document.querySelectorAll("body *")) {
       if (el.childElementCount || el.textContent.trim() !== title) continue;
@@ -33,7 +33,7 @@ DISMISS_SCRIPT = """<script>
   new MutationObserver(hide).observe(document.documentElement, { childList: true, subtree: true });
 })();
 </script>
-""" % SOFTWARE_NOTICE
+""".replace("__TITLE__", SOFTWARE_NOTICE)
 """Hides the notice as soon as viser adds it (runs before viser's own scripts)."""
 
 
