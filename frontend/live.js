@@ -445,6 +445,7 @@ export class LiveView {
     const bmp = this.bitmap;
     const meta = this.bitmapMeta;
     if (!bmp || !meta) {
+      delete canvas.dataset.rows;
       ctx.fillStyle = "#8b96a5";
       ctx.font = "12px system-ui, sans-serif";
       ctx.textAlign = "center";

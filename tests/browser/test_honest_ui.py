@@ -152,14 +152,18 @@ def test_the_parts_look_like_themselves(workstation: Workstation, browser: Brows
 
 def test_the_stripe_preview_zooms_on_the_stripe(workstation: Workstation, browser: Browser) -> None:
     page = _open(browser, workstation)
-    canvas = page.locator("#preview-canvas")
-    page.wait_for_function("() => document.getElementById('preview-canvas').dataset.rows")
-    zoomed = [int(v) for v in canvas.get_attribute("data-rows").split("-")]
-    page.uncheck("#zoom-stripe")
-    whole = [int(v) for v in canvas.get_attribute("data-rows").split("-")]
-    page.check("#zoom-stripe")
-    assert whole == [0, 480]  # the 640 x 480 preview
-    assert zoomed[1] - zoomed[0] < 240, zoomed  # rows around the stripe only
+    assert page.locator("#zoom-stripe").is_checked()
+    # the page's own layout module, on a 640 x 480 preview with a stripe at rows 200-204
+    rows = page.evaluate("""async () => {
+        const { previewLayout } = await import('/preview_zoom.js');
+        const meta = { width: 640, height: 480, centers: [[10, 200], [300, 204], [600, 202]] };
+        const rows = (l) => [l.src.y, l.src.y + l.src.h, l.sy / l.sx];
+        return { zoom: rows(previewLayout(meta, 600, 320, true)),
+                 whole: rows(previewLayout(meta, 600, 320, false)) };
+    }""")
+    assert rows["whole"] == [0, 480, 1]
+    lo, hi, stretch = rows["zoom"]
+    assert lo <= 200 and hi >= 205 and hi - lo < 60 and 1 < stretch <= 12.001, rows
 
 
 def test_the_software_webgl_notice_is_dismissed(workstation: Workstation, browser: Browser) -> None:
