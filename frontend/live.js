@@ -3,6 +3,8 @@
 
 import { ACTIVE, api, config, fmt, fmtDuration, fmtInt, wsProtocols, wsUrl } from "./api.js";
 import { LineChart } from "./charts.js";
+import { setupEcho } from "./numbers.js";
+import { drawAxes, previewLayout } from "./preview_zoom.js";
 
 /** Camera columns at full resolution: V_c of R_eff = N_eff / (V_c * N_val). */
 export const COLUMNS = 1280;
@@ -64,6 +66,8 @@ export class LiveView {
       this._drawPreview();
     });
     this.frameCanvas = document.createElement("canvas");
+    this.zoomStripe = document.getElementById("zoom-stripe");
+    this.zoomStripe?.addEventListener("change", () => this._drawPreview());
     new ResizeObserver(() => this._drawPreview()).observe(this.previewCanvas);
 
     this.aswChart = new LineChart(document.getElementById("asw-chart"), {
@@ -113,8 +117,9 @@ export class LiveView {
   _resetData() {
     this.frames = [];
     this.d = { index: [], asw: [], exposure: [], valid: [], reff: [], rin: [] };
-    this.nValid = 0;
+    this.nValid = 0; // ASW in the band (FrameRecord.valid), every mode
     this.nInvalid = 0;
+    this.nUsed = 0; // centres became points (FrameRecord.used): R_eff's N_val
     this.totalPoints = 0;
     this.lastFrame = null;
   }
@@ -248,13 +253,14 @@ export class LiveView {
     d.valid.push(Boolean(f.valid));
     if (f.valid) this.nValid += 1;
     else this.nInvalid += 1;
+    if (f.used) this.nUsed += 1;
     let known = true;
     if (f.total_points !== undefined) this.totalPoints = f.total_points;
     else if (f.points !== undefined) this.totalPoints += f.points;
     else known = false;
     const n = d.index.length;
     d.rin.push(this.nInvalid / n);
-    d.reff.push(known && this.nValid ? this.totalPoints / (COLUMNS * this.nValid) : null);
+    d.reff.push(known && this.nUsed ? this.totalPoints / (COLUMNS * this.nUsed) : null);
     if (f.progress !== undefined && this.scan) this.scan = { ...this.scan, progress: f.progress };
     this.lastFrame = f;
   }
@@ -344,6 +350,7 @@ export class LiveView {
     const scan = this.scan;
     document.getElementById("run-name").textContent = scan ? runName(scan) : "no scan yet";
     document.getElementById("run-name").title = scan ? `run ${scan.id}` : "";
+    document.getElementById("run-setup").textContent = setupEcho(scan);
     const badge = document.getElementById("run-status");
     badge.dataset.status = scan ? scan.status : "none";
     badge.textContent = scan ? scan.status : "idle";
@@ -405,11 +412,14 @@ export class LiveView {
     const n = this.d.index.length;
     const m = this.ended && this.scan?.metrics ? this.scan.metrics : {};
     const rin = m.R_in ?? (n ? this.nInvalid / n : null);
-    const reff = m.R_eff ?? (this.nValid ? this.totalPoints / (COLUMNS * this.nValid) : null);
+    const reff = m.R_eff ?? (this.nUsed ? this.totalPoints / (COLUMNS * this.nUsed) : null);
     const f = this.lastFrame;
     const set = (id, text) => { document.getElementById(id).textContent = text; };
     set("m-frames", fmtInt(n || this.scan?.frames || null));
-    set("m-valid", n ? `${fmtInt(this.nValid)} / ${fmtInt(this.nInvalid)}` : "–");
+    // Ended: the server's counts (the same definition; frames the page missed included).
+    const valid = m.valid_frames ?? this.nValid;
+    const invalid = m.invalid_frames ?? this.nInvalid;
+    set("m-valid", n || m.frames ? `${fmtInt(valid)} / ${fmtInt(invalid)}` : "–");
     set("m-rin", fmt(rin, 3));
     set("m-reff", fmt(reff, 3));
     set("m-points", fmtInt(this.totalPoints || this.scan?.points || null));
@@ -435,6 +445,7 @@ export class LiveView {
     const meta = this.bitmapMeta;
     if (!bmp || !meta) {
       this.previewBox = null;
+      delete canvas.dataset.rows;
       ctx.fillStyle = "#8b96a5";
       ctx.font = "12px system-ui, sans-serif";
       ctx.textAlign = "center";
@@ -442,17 +453,21 @@ export class LiveView {
       ctx.fillText(this.active ? "waiting for the first stripe image…" : "the stripe image of the running scan appears here", w / 2, h / 2);
       return;
     }
-    const scale = Math.min(w / meta.width, h / meta.height);
-    const dw = meta.width * scale, dh = meta.height * scale;
-    const x0 = (w - dw) / 2, y0 = (h - dh) / 2;
-    this.previewBox = { x0, y0, scale, width: meta.width }; // CSS px of the canvas, JPEG px
-    ctx.imageSmoothingEnabled = true;
-    ctx.drawImage(this.frameCanvas, x0, y0, dw, dh);
+    // preview_zoom.js: the rows around the stripe (when asked) and axes in camera px
+    const layout = previewLayout(meta, w, h, this.zoomStripe?.checked ?? false);
+    const { src, dst, sx, sy } = layout;
+    this.previewCanvas.dataset.rows = `${Math.round(src.y)}-${Math.round(src.y + src.h)}`;
+    // where the picture's columns sit, for profiler.js's column clicks (CSS px, JPEG px)
+    this.previewBox = { x0: dst.x - src.x * sx, y0: dst.y - src.y * sy, scale: sx, width: meta.width };
+    ctx.imageSmoothingEnabled = sy < 3; // zoomed in: show the pixels
+    ctx.drawImage(this.frameCanvas, src.x, src.y, src.w, src.h, dst.x, dst.y, dst.w, dst.h);
+    drawAxes(ctx, layout, COLUMNS / meta.width);
     if (this.showCenters.checked && meta.centers.length) {
       ctx.fillStyle = "rgba(0, 230, 255, 0.8)";
-      const r = Math.max(0.5, scale * 0.45);
+      const rx = Math.max(0.5, sx * 0.45), ry = Math.max(0.5, Math.min(sy * 0.2, 2));
       for (const [col, row] of meta.centers) {
-        ctx.fillRect(x0 + (col + 0.5) * scale - r, y0 + (row + 0.5) * scale - r, 2 * r, 2 * r);
+        if (row < src.y || row > src.y + src.h) continue;
+        ctx.fillRect(dst.x + (col + 0.5) * sx - rx, dst.y + (row + 0.5 - src.y) * sy - ry, 2 * rx, 2 * ry);
       }
     }
   }
