@@ -87,7 +87,7 @@ def accuracy_by_gray(part: str, run_dir: Path) -> str:
             + " | ".join(_cell(e, (gray >= lo) & (gray < hi)) for lo, hi in GRAY_BINS) + " |")
 
 
-def measured_set_point(part: str, by_label: dict[str, dict]) -> tuple[str, dict[str, bool]]:
+def measured_set_point(part: str, by_label: dict[str, dict]) -> tuple[str, dict[str, Any]]:
     """A markdown row, and which controllers beat both fixed runs: the set point `stripescan setpoint` measures for the part, and
     both controllers' runs with it, against the part's Ta and paper-band runs."""
     p = load_part(part)
@@ -104,8 +104,11 @@ def measured_set_point(part: str, by_label: dict[str, dict]) -> tuple[str, dict[
     ta, ad, ours = by_label["Ta"], by_label["adaptive"], by_label["adaptive_secant"]
     fixed_rmse = [r["truth_rmse_mm"] for r in (ta, by_label["Tb"]) if r["truth_rmse_mm"] is not None]
     wins = {name: bool(fixed_rmse) and runs[name][0] < min(fixed_rmse) for name in runs}
+    # how far the better ASW run at the set point is from intensity auto-exposure, mm
+    wins["gap_mm"] = min(runs["linear"][0], runs["secant"][0]) - by_label["intensity"]["truth_rmse_mm"]
     return (f"| {part} | {study.favourite_px:g} ({study.band_px[0]:g}-{study.band_px[1]:g}) | "
-            f"{mm(ta['truth_rmse_mm'])} | {mm(ad['truth_rmse_mm'])} / {mm(ours['truth_rmse_mm'])} | "
+            f"{mm(ta['truth_rmse_mm'])} / {mm(by_label['intensity']['truth_rmse_mm'])} | "
+            f"{mm(ad['truth_rmse_mm'])} / {mm(ours['truth_rmse_mm'])} | "
             f"{mm(runs['linear'][0])} / {mm(runs['secant'][0])} | "
             f"{pct(ad['R_eff'])} / {pct(ours['R_eff'])} | "
             f"{pct(runs['linear'][1])} / {pct(runs['secant'][1])} | "
@@ -183,8 +186,8 @@ RIVALS = ("intensity", "multi_exposure", "best_fixed", "Ta", "Tb")
 """What a user would pick instead of ASW control, and the paper's two fixed runs."""
 ASW_RUNS = {"adaptive": "the paper's linear iteration", "adaptive_secant": "our secant controller"}
 RIVAL_METRICS = {  # metric: (words, scale of the difference, unit, digits)
-    "R_eff": ("R_eff", 100, " pp", 1), "points_per_frame": ("points per frame", 1, "", 0),
-    "truth_rmse_mm": ("truth RMSE", 1000, " µm", 1), "scan_time_s": ("scan time", 1, " s", 1)}
+    "R_eff": ("R_eff", 100, " pp", 2), "points_per_frame": ("points per frame", 1, "", 0),
+    "truth_rmse_mm": ("truth RMSE", 1000, " µm", 1), "scan_time_s": ("scan time", 1, " s", 2)}
 RIVAL_NAMES = {"intensity": "intensity auto-exposure (`intensity`)",
                "multi_exposure": "3-exposure HDR (`multi_exposure`)",
                "best_fixed": "the best fixed exposure (`best_fixed`)",
@@ -237,6 +240,53 @@ def rival_sentences(verdicts: dict) -> list[str]:
     return out
 
 
+def tally_counts(verdicts: dict) -> dict[tuple[str, str], tuple[int, int, int]]:
+    """(rival, metric) -> how often the two ASW runs win, tie and lose over the four
+    parts (8 comparisons)."""
+    out = {}
+    for rival in RIVALS:
+        for metric in RIVAL_METRICS:
+            got = [verdicts.get((asw, rival, metric, part), ("-", None))[0]
+                   for asw in ASW_RUNS for part in PARTS]
+            out[(rival, metric)] = (got.count("wins"), got.count("ties"), got.count("loses"))
+    return out
+
+
+def rival_tally(verdicts: dict) -> list[str]:
+    """A line per rival and metric of :func:`tally_counts`."""
+    return [f"| {rival} | {RIVAL_METRICS[metric][0]} | {w} | {t} | {lose} |"
+            for (rival, metric), (w, t, lose) in tally_counts(verdicts).items()]
+
+
+def reading(verdicts: dict, *, set_point_gap_um: float | None) -> str:
+    """The comparison's plain reading, its counts taken from :func:`tally_counts`."""
+    c = tally_counts(verdicts)
+
+    def n(rival: str, metric: str, k: int) -> int:
+        return c[(rival, metric)][k]
+    gap_text = ("" if set_point_gap_um is None else
+                "With the band moved to the width this sensor favours (the set-point table: "
+                "one seed, no interval), the better ASW run is at most "
+                f"{set_point_gap_um:.1f} µm less accurate than intensity auto-exposure on any part.")
+    return f"""Reading the comparison. Against intensity auto-exposure, ASW control wins on
+R_eff in {n('intensity', 'R_eff', 0)} of 8 comparisons but on truth RMSE in
+{n('intensity', 'truth_rmse_mm', 0)} (it loses in {n('intensity', 'truth_rmse_mm', 2)}), and on
+points per captured frame in {n('intensity', 'points_per_frame', 0)}. Against 3-exposure HDR
+it wins on cost (points per frame in {n('multi_exposure', 'points_per_frame', 0)} of 8, scan
+time in {n('multi_exposure', 'scan_time_s', 0)}: HDR takes three frames per profile) and loses
+on truth RMSE in {n('multi_exposure', 'truth_rmse_mm', 2)}. Against the best fixed exposure it
+wins on truth RMSE in {n('best_fixed', 'truth_rmse_mm', 0)} and loses in
+{n('best_fixed', 'truth_rmse_mm', 2)}. Two things explain the pattern. R_eff divides by the
+frames a run uses, and ASW control drops its out-of-band frames, so R_eff cannot see the
+frames it throws away; points per frame can, and there the picture is mixed. And this
+sensor's most accurate centres come from stripes narrower than the paper's band (the
+width table below: best at 3-8 px, worse from 10 px, where the core saturates); an
+intensity loop that keeps the 90th-percentile peak at 220 DN keeps the stripes narrow
+and unsaturated, while a band of [8, 12] px pushes them wide. {gap_text} What ASW control does buy here is
+a steady stripe width (R_in) and the most complete profiles per used frame (R_eff),
+which is what the paper optimises; it does not buy accuracy over an intensity loop."""
+
+
 def load_rows(runs: Path, *, seeds: int, workers: int, scheduler: str | None, quick: bool,
               reuse: bool) -> list[dict[str, Any]]:
     """The study's rows: read from runs/study.csv with ``reuse`` (as `stripescan study
@@ -272,7 +322,8 @@ def check_table(runs_by_part: dict[str, dict[str, dict]]) -> tuple[list[dict], l
     return checks, lines
 
 
-def results_text(*, seeds: int, rows: list[str], rival_rows: list[str], sentences: list[str],
+def results_text(*, seeds: int, rows: list[str], rival_rows: list[str], tally: list[str],
+                 sentences: list[str], reading_text: str, secant_fewer: int,
                  check_rows: list[str], width_rows: list[str], gray_rows: list[str],
                  set_point_rows: list[str], wins: dict[str, int]) -> str:
     """docs/results.md above its calibration section."""
@@ -304,7 +355,9 @@ every run of `stripescan compare`:
 All at {STEP_MM:g} mm profile spacing (2.5 x the parts' default, to fit the 140 scans in a
 session). Each cell is the mean over seeds ± half its
 95 % interval (Student t, n - 1). R_eff (eq. 14) counts effective points per image
-column and valid frame; R_in (eq. 15) the frames whose ASW is outside the band;
+column and used frame (a frame whose centres became points: every frame of a fixed run,
+the in-band ones of an adaptive run, one per profile of a multi-exposure run); R_in
+(eq. 15) the frames whose ASW is outside the band, in every mode;
 points per frame divides the cloud by every captured frame (the cost R_eff leaves
 out); scan time is at the camera's frame rate. Truth RMSE is the points' normal
 distance to the true surface (µm; the paper had no ground truth); bias, the 95th
@@ -329,6 +382,14 @@ is better there, scan time in s: negative is faster).
 | --- | --- | --- |{" --- |" * len(PARTS)}
 {chr(10).join(rival_rows)}
 
+In short, counted over the four parts and both ASW runs (8 comparisons per line):
+
+| against | metric | ASW control wins | ties | loses |
+| --- | --- | --- | --- | --- |
+{chr(10).join(tally)}
+
+{reading_text}
+
 In words:
 
 {chr(10).join(sentences)}
@@ -342,12 +403,13 @@ on the means over seeds:
 
 {chr(10).join(check_rows)}
 
-Where the paper's linear iteration falls short of 90 % in band, its invalid frames
-sit where a profile mixes bright and dim columns (the stamped part's slope and bead):
-as the exposure rises, newly effective dim columns (narrow) hold the mean width down,
-so ASW(T) is flat or jumps; and eq. 13 stops iterating as soon as a frame is in band,
-so the ASW hovers at the band's edge and noise pushes it out. The secant controller
-keeps the ASW centred in the band.
+Where a controller falls short of 90 % in band, its invalid frames sit where a profile
+mixes bright and dim columns (the stamped part's slope and bead): as the exposure rises,
+newly effective dim columns (narrow) hold the mean width down, so ASW(T) is flat or
+jumps. Eq. 13 also stops iterating as soon as a frame is in band, so the linear
+iteration's ASW hovers at the band's edge and noise pushes it out; the secant controller
+aims at the band's centre and has fewer invalid frames (R_in) on {secant_fewer} of
+{len(PARTS)} parts.
 
 ## Accuracy against stripe width and gray value
 
@@ -374,7 +436,7 @@ sweep; the smoothness sweep of docs/control.md is the named alternative), and
 recommends a band of ±20 % around it. Scanning with it (both controllers, seed 0;
 µm, R_eff, coverage of the scanned area, share of frames in the new band):
 
-| part | set point (band), px | truth RMSE, Ta | at 10 px: linear / secant | at the set point: linear / secant | R_eff at 10 px | R_eff at the set point | coverage at 10 px (secant) | coverage at the set point (secant) | in band at the set point |
+| part | set point (band), px | truth RMSE, Ta / intensity | at 10 px: linear / secant | at the set point: linear / secant | R_eff at 10 px | R_eff at the set point | coverage at 10 px (secant) | coverage at the set point (secant) | in band at the set point |
 | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |
 {chr(10).join(set_point_rows)}
 
@@ -417,7 +479,11 @@ def main(out: Path, runs: Path, *, seeds: int = 5, workers: int = 2,
                  for label in ("Ta", "adaptive", "adaptive_secant")]
     set_point = [measured_set_point(part, runs_by_part[part]) for part in PARTS]
     wins = {name: sum(w[name] for _, w in set_point) for name in ("linear", "secant")}
+    gap_um = 1000 * max(w["gap_mm"] for _, w in set_point)
+    secant_fewer = sum(bool(c["R_in ours < linear"]) for c in checks)
     text = results_text(seeds=seeds, rows=rows, rival_rows=rival_table(verdicts),
+                        tally=rival_tally(verdicts), secant_fewer=secant_fewer,
+                        reading_text=reading(verdicts, set_point_gap_um=gap_um),
                         sentences=rival_sentences(verdicts), check_rows=check_rows,
                         width_rows=width_rows, gray_rows=gray_rows,
                         set_point_rows=[row for row, _ in set_point], wins=wins)
