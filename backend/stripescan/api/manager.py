@@ -23,6 +23,7 @@ from stripescan.api.calibrations import RIG, CalibrationStore
 from stripescan.api.errors import InvalidRequest, NotFound, Unavailable
 from stripescan.api.events import EventBus, Subscription
 from stripescan.api.messages import EndMessage, StateMessage
+from stripescan.api.publisher import LiveRun as LivePhase
 from stripescan.api.publisher import RunPublisher, Viewer, compact
 from stripescan.api.queue import (
     CRASH_ERROR,
@@ -41,6 +42,7 @@ from stripescan.api.schemas import (
     FixedSweepPublic,
     FramePublic,
     ReprocessCreate,
+    RunPhase,
     ScanCreate,
     ScanPublic,
     ScansPublic,
@@ -65,6 +67,13 @@ __all__ = ["CRASH_ERROR", "NOT_STARTED_ERROR", "SHUTDOWN_ERROR", "ScanManager", 
 
 SWEEP_BUSY = "a set-point measurement is running: try again when it has ended (a few seconds)"
 FAULTS_REFUSED = "fault injection is off on this workstation (allow_fault_injection)"
+
+
+def _phase(status: RunState, live: LivePhase | None) -> RunPhase:
+    """A run's phase: its status, with a running one's acquisition or surface step."""
+    if status is RunState.RUNNING:
+        return live.phase if live is not None else "acquiring"
+    return status.value  # type: ignore[return-value]
 
 
 class ScanManager:
@@ -139,6 +148,7 @@ class ScanManager:
             created_at=row.created_at, started_at=row.started_at, ended_at=row.ended_at,
             error=row.error, metrics=row.metrics, files=self.store.files(row.id),
             comparison_id=row.comparison_id, config=row.config,
+            phase=_phase(row.status, live), abort_requested_at=self.queue.abort_time(row.id),
         )
 
     def read(self, run_id: str) -> ScanPublic:

@@ -70,6 +70,7 @@ class LiveRun:
     points: int = 0
     last_preview: float = float("-inf")
     last_saved: float = field(default_factory=time.monotonic)
+    phase: Literal["acquiring", "building_surface"] = "acquiring"
 
 
 def compact(record: dict[str, Any]) -> CompactFrame:
@@ -105,7 +106,18 @@ class RunPublisher:
             if live is None or live.id != run_id:
                 return None
             return LiveRun(id=live.id, trace=list(live.trace), progress=live.progress,
-                           points=live.points)
+                           points=live.points, phase=live.phase)
+
+    def surface_started(self, run_id: str) -> None:
+        """Acquisition of the live run stopped: its surface is being built."""
+        with self._lock:
+            if self._live is not None and self._live.id == run_id:
+                self._live.phase = "building_surface"
+
+    def publish_state(self, run_id: str, state: StateMessage) -> None:
+        """A state message of the live run (its phase or abort changed)."""
+        with self._lock:
+            self.bus.publish_state(run_id, state)
 
     def subscribe(self, run_id: str, loop: asyncio.AbstractEventLoop,
                   stored_trace: Any) -> tuple[Subscription, list[CompactFrame]]:

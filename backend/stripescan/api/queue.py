@@ -20,6 +20,7 @@ import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
+from datetime import datetime
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -36,6 +37,15 @@ from stripescan.scan.records import scan_config_from_dict
 from stripescan.scan.reprocess import ReplayError, reprocess_run
 from stripescan.store import RunRow, RunState, Store, TransitionError, to_jsonable, utc_now
 from stripescan.stripe import BpnnModel
+
+TOO_LATE = ("too late: acquisition had finished; the run's surface is being built and the "
+            "run ends finished")
+"""Why an abort is refused (409) once acquisition has stopped."""
+
+
+class AbortTooLate(TransitionError):
+    """An abort arrived after acquisition had finished (the API answers 409)."""
+
 
 log = logging.getLogger(__name__)
 
@@ -119,6 +129,7 @@ class RunQueue:
         self._stopping = False
         self._thread: threading.Thread | None = None
         self._unrecorded: dict[str, _End] = {}
+        self._abort_times: dict[str, datetime] = {}
 
     # -- life -----------------------------------------------------------------------------
 
@@ -205,11 +216,22 @@ class RunQueue:
                 self.publisher.publish_end(run_id, self._end_message(row))
             elif (row.status is RunState.RUNNING and self._active is not None
                   and self._active.id == run_id):
-                self._active.abort.set()
+                live = self.publisher.live(run_id)
+                if live is not None and live.phase == "building_surface":
+                    raise AbortTooLate(f"scan {run_id}: {TOO_LATE}")
+                if not self._active.abort.is_set():
+                    self._abort_times[run_id] = utc_now()
+                    self._active.abort.set()
+                    self.publisher.publish_state(run_id, self._state_message(row))
             else:
                 raise TransitionError(f"scan {run_id} is {row.status.value}: only queued or "
                                       "running scans can be aborted")
             return row
+
+    def abort_time(self, run_id: str) -> datetime | None:
+        """When the server took an abort of the run (None: never; not kept over restarts)."""
+        with self.lock:
+            return self._abort_times.get(run_id)
 
     def delete(self, run_id: str) -> None:
         """Delete an ended run with its files (KeyError: no such run)."""
@@ -281,6 +303,7 @@ class RunQueue:
         config = config_from_json(row.config)
         part = catalog.load(config.part, parts_dir=self._parts_dir)
         on_frame = partial(self.publisher.frame, live)
+        on_surface = partial(self._surface_started, row)
         source = row.config.get("reprocess")
         if source:
             return reprocess_run(
@@ -295,7 +318,14 @@ class RunQueue:
             rig_factory=lambda p, seed, _: rigs(p, seed, faults),
             on_frame=on_frame, should_abort=active.abort.is_set,
             out_dir=self.store.run_dir(row.id), realtime=self.realtime,
-            abort_reason=lambda: SHUTDOWN_ERROR if active.shutdown else None)
+            abort_reason=lambda: SHUTDOWN_ERROR if active.shutdown else None,
+            on_surface=on_surface)
+
+    def _surface_started(self, row: RunRow) -> None:
+        """Acquisition stopped: the run's phase becomes building_surface (a state message)."""
+        with self.lock:
+            self.publisher.surface_started(row.id)
+            self.publisher.publish_state(row.id, self._state_message(row))
 
     def _scan(self, row: RunRow, active: _Active,
               live: LiveRun) -> tuple[ScanResult | None, _End]:

@@ -286,6 +286,11 @@ def frame_model(
     return create_model(name, __base__=base, __doc__=doc, **definitions, **extra)
 
 
+RunPhase = Literal["queued", "acquiring", "building_surface", "finished", "aborted", "failed",
+                   "interrupted"]
+"""Where a run is: its status, with running split at the end of acquisition."""
+
+
 class ScanPublic(BaseModel):
     """A run as the API shows it."""
 
@@ -307,6 +312,12 @@ class ScanPublic(BaseModel):
     files: list[str] = Field(description="run files written so far")
     comparison_id: str | None = Field(description="the comparison the run belongs to")
     config: dict[str, Any] = Field(description="the run's full scan configuration")
+    phase: RunPhase = Field(
+        "queued", description="queued, acquiring, building_surface (acquisition stopped, the "
+        "surface is built), then the run's final status")
+    abort_requested_at: datetime | None = Field(
+        None, description="when the server took an abort of the run (null: none; kept while "
+        "the workstation runs)")
 
 
 class ScansPublic(BaseModel):

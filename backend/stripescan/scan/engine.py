@@ -91,7 +91,8 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
              model: BpnnModel | None = None, on_frame: FrameCallback | None = None,
              should_abort: Callable[[], bool] | None = None, out_dir: Path | None = None,
              realtime: bool = False,
-             abort_reason: Callable[[], str | None] | None = None) -> ScanResult:
+             abort_reason: Callable[[], str | None] | None = None,
+             on_surface: Callable[[], None] | None = None) -> ScanResult:
     """Run one scan.
 
     Args:
@@ -108,6 +109,8 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
             error. A shutdown (an answer given) also skips the surface.
         out_dir: where the run's files are written as it goes (None: nowhere).
         realtime: pace frames at the camera's frame rate (wall clock).
+        on_surface: called once when acquisition has stopped and the files are written,
+            before the surface is built (the run's "building surface" phase).
 
     Returns:
         The :class:`ScanResult` (also for aborted and failed runs: partial data).
@@ -138,7 +141,7 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
     reason = abort_reason or (lambda: None)
     if status == "aborted":
         error = reason()
-    return _finish(run, status, error, abort=abort, reason=reason)
+    return _finish(run, status, error, abort=abort, reason=reason, on_surface=on_surface)
 
 
 def _failed_at_start(config: ScanConfig, part: Part, error: str,
@@ -326,7 +329,8 @@ def _keep(run: _Run, outcome: FrameOutcome, frame: Frame) -> None:
 
 
 def _finish(run: _Run, status: str, error: str | None, *, abort: Callable[[], bool],
-            reason: Callable[[], str | None]) -> ScanResult:
+            reason: Callable[[], str | None],
+            on_surface: Callable[[], None] | None = None) -> ScanResult:
     """Record the run's end, then build its surface and final metrics.
 
     Files and report.json are written before the surface: a run stopped during it
@@ -341,6 +345,8 @@ def _finish(run: _Run, status: str, error: str | None, *, abort: Callable[[], bo
                         metrics=_metrics(run, points, None))
     if run.recorder is not None:
         write_outputs(result, run.recorder.dir, points=False, mesh=False, frames=False)
+    if on_surface is not None:
+        on_surface()
     t_surface = time.monotonic()
     note = _build_surface(result, run, abort, reason)
     result.metrics = _metrics(run, points, result.surface)
