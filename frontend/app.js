@@ -18,6 +18,7 @@ const state = {
   health: null,
   offline: false,
   viewerSrc: null,
+  aborting: null,
   following: false, // a lookup of the rig's active run is in flight
 };
 
@@ -125,8 +126,11 @@ const abortBtn = document.getElementById("abort");
 const compareBtn = document.getElementById("compare-btn");
 
 function updateButtons() {
-  abortBtn.disabled = !live.active;
+  const stopping = live.active && (state.aborting === live.scanId || Boolean(live.scan?.abort_requested_at));
+  abortBtn.disabled = !live.active || stopping;
+  abortBtn.textContent = stopping ? "stopping…" : "Abort";
   abortBtn.title = live.active ? `abort ${runName(live.scan)}` : "no scan to abort";
+  if (!live.active) state.aborting = null;
 }
 
 async function startScan(body) {
@@ -150,12 +154,17 @@ async function startScan(body) {
 abortBtn.addEventListener("click", async () => {
   const id = live.scanId;
   if (!id || !live.active) return;
-  abortBtn.disabled = true;
+  state.aborting = id; // "stopping…" until the server's state says so or the run ends
+  updateButtons();
   try {
     await api.post(`/api/scans/${encodeURIComponent(id)}/abort`);
-    showMessage(`Aborting ${runName(live.scan)}…`, "info");
   } catch (err) {
-    showError("Aborting the scan failed", err);
+    state.aborting = null;
+    if (err.status === 409 && String(err.detail ?? err.message).includes("too late")) {
+      showMessage(`Abort of ${runName(live.scan)}: too late: acquisition had finished; the run ends when its surface is built.`, "info");
+    } else {
+      showError("Aborting the scan failed", err);
+    }
     updateButtons();
   }
 });

@@ -43,6 +43,14 @@ export function showBand(chart, scan, labelId, color) {
   label.textContent = `band ${lo}–${hi} px`;
 }
 
+/** The run bar's word for a run: its phase (the server's), "stopping…" once the server
+ * took an abort that has not ended the run yet. */
+export function phaseText(scan) {
+  if (scan.status !== "running") return scan.status;
+  if (scan.phase === "building_surface") return scan.abort_requested_at ? "stopping… · building surface" : "building surface";
+  return scan.abort_requested_at ? "stopping…" : "acquiring";
+}
+
 export class LiveView {
   /** @param {{onEnd?: (scan: object) => void, onChange?: (scan: object) => void}} opts */
   constructor({ onEnd = () => {}, onChange = () => {} } = {}) {
@@ -347,7 +355,8 @@ export class LiveView {
     document.getElementById("run-name").title = scan ? `run ${scan.id}` : "";
     const badge = document.getElementById("run-status");
     badge.dataset.status = scan ? scan.status : "none";
-    badge.textContent = scan ? scan.status : "idle";
+    badge.dataset.phase = scan?.phase ?? "none";
+    badge.textContent = scan ? phaseText(scan) : "idle";
     if (scan?.error) badge.title = scan.error;
     else badge.removeAttribute("title");
     this._renderProgress();
@@ -369,6 +378,10 @@ export class LiveView {
     const started = scan.started_at ? Date.parse(scan.started_at) : this.startedAt;
     if (scan.status === "queued") {
       left.textContent = "waiting for the rig";
+    } else if (scan.status === "running" && scan.phase === "building_surface" && !this.ended) {
+      // Acquisition is over: the frames are in, the surface is being built.
+      document.getElementById("progress-text").textContent = `${fmtInt(scan.frames)} frames`;
+      left.textContent = "building surface…";
     } else if (scan.status === "running" && !this.ended) {
       const elapsed = started ? (Date.now() - started) / 1000 : null;
       if (elapsed !== null && p > 0.005) {
