@@ -9,10 +9,10 @@ from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
+from tests.api.conftest import LONG, SHORT, start, wait_for, wait_status
 
 from stripescan.api.queue import TOO_LATE
 from stripescan.scan import engine
-from tests.api.conftest import LONG, SHORT, start, wait_for, wait_status
 
 
 @pytest.fixture
