@@ -8,6 +8,7 @@ import { HistoryView } from "./history.js";
 import { LiveView, runName } from "./live.js";
 import { PartsPanel } from "./parts.js";
 import { FormError, SetupForm } from "./setup.js";
+import { ViewerGuard } from "./viewerguard.js";
 
 const HEALTH_MS = 2000;
 const HISTORY_MS = 4000;
@@ -80,6 +81,11 @@ const live = new LiveView({
     if (compare.has(scan.id)) compare.refresh();
     pollHealth();
   },
+});
+
+// Pauses the 3D view when it holds the page's main thread back (viewerguard.js).
+const viewerGuard = new ViewerGuard(document.getElementById("viewer-frame"), {
+  frameIndex: () => ({ scanId: live.scanId, index: live.lastFrame?.index ?? null }),
 });
 
 const parts = new PartsPanel({
@@ -279,7 +285,7 @@ function setViewer(health) {
   const src = `/viewer/?websocket=${encodeURIComponent(viewerWsUrl())}`;
   if (state.viewerSrc !== src) {
     state.viewerSrc = src;
-    frame.src = src;
+    viewerGuard.setSrc(src);
     open.href = src;
   }
   missing.hidden = true;
@@ -385,4 +391,4 @@ async function main() {
 main();
 
 // Exposed for people debugging at the console and for the browser tests.
-window.stripescan = { live, setup, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration };
+window.stripescan = { live, setup, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration, viewerGuard };

@@ -10,6 +10,8 @@ export const COLUMNS = 1280;
 const OK = "#3fb950";
 const BAD = "#f0524a";
 const BAND = "rgba(63, 185, 80, 0.13)";
+/** Longest wait before new frames are drawn, ms. */
+const RENDER_MS = 200;
 
 /** A run's name for people: its label, or what it is. */
 export function runName(scan) {
@@ -47,7 +49,10 @@ export function showBand(chart, scan, labelId, color) {
  * took an abort that has not ended the run yet. */
 export function phaseText(scan) {
   if (scan.status !== "running") return scan.status;
-  if (scan.phase === "building_surface") return scan.abort_requested_at ? "stopping… · building surface" : "building surface";
+  if (scan.phase === "building_surface") {
+    const done = scan.surface_progress === null || scan.surface_progress === undefined ? "" : ` ${Math.round(100 * scan.surface_progress)} %`;
+    return `${scan.abort_requested_at ? "stopping… · " : ""}building surface${done}`;
+  }
   return scan.abort_requested_at ? "stopping…" : "acquiring";
 }
 
@@ -207,11 +212,11 @@ export class LiveView {
       }
       case "frame":
         this._addFrame(msg);
-        this._renderAll();
+        this._renderSoon();
         break;
       case "frames":
         for (const f of msg.frames) this._addFrame(f);
-        this._renderAll();
+        this._renderSoon();
         break;
       case "preview":
         this.previewMeta = msg;
@@ -342,6 +347,16 @@ export class LiveView {
   }
 
   // ------------------------------------------------------------------ drawing
+
+  /** Draw within RENDER_MS: frames come faster than the page needs to redraw (a redraw
+   * per frame kept the page's main thread busy, and clicks waited). */
+  _renderSoon() {
+    if (this._renderTimer) return;
+    this._renderTimer = setTimeout(() => {
+      this._renderTimer = null;
+      this._renderAll();
+    }, RENDER_MS);
+  }
 
   _renderAll() {
     this._renderHeader();

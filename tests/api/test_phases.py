@@ -42,10 +42,12 @@ def test_phases_of_a_run_queued_acquiring_building_surface_finished(
     scan = client.get(f"/api/scans/{first['id']}").json()
     # Every frame is in (9 of 10..14 mm at 0.5 mm), the status still running.
     assert (scan["status"], scan["phase"], scan["frames"]) == ("running", "building_surface", 9)
+    assert scan["surface_progress"] == 0.0  # held before the triangulation's first chunk
     assert client.get(f"/api/scans/{second['id']}").json()["phase"] == "queued"
     release.set()
     done = wait_status(client, first["id"])
     assert (done["status"], done["phase"]) == ("finished", "finished")
+    assert done["surface_progress"] is None
     assert done["abort_requested_at"] is None
     later = wait_status(client, second["id"])
     assert later["phase"] == "finished"

@@ -12,7 +12,7 @@ from stripescan.settings import Settings
 SCAN_FIELDS = {
     "id", "part", "mode", "controller", "exposure_ms", "label", "status", "progress", "frames",
     "points", "created_at", "started_at", "ended_at", "error", "metrics", "files",
-    "comparison_id", "config", "phase", "abort_requested_at",
+    "comparison_id", "config", "phase", "abort_requested_at", "surface_progress",
 }
 
 

@@ -8,6 +8,7 @@ same machine, and the server's times (``abort_requested_at``) are UTC wall clock
 from __future__ import annotations
 
 import json
+import re
 import time
 import urllib.request
 from datetime import datetime
@@ -84,8 +85,25 @@ def test_abort_of_a_long_scan_with_the_3d_view_open(
     while browser.viser_bytes[0] < bytes_before + 12 * 1000 and time.monotonic() < deadline:
         page.wait_for_timeout(100)
     assert browser.viser_bytes[0] >= bytes_before + 12 * 1000, "the 3D view received no points"
+    # Software WebGL (headless, no GPU) holds the page's thread: the guard detaches the view
+    # and says so; the frames it misses count up from the websocket's frame index.
+    page.wait_for_function("() => !document.getElementById('viewer-paused').hidden",
+                           timeout=15_000, polling=100)
+    note = page.locator("#viewer-paused-text")
+    first = int(page.locator("#viewer-paused").get_attribute("data-behind") or "0")
+    page.wait_for_function(
+        f"() => Number(document.getElementById('viewer-paused').dataset.behind) >= {first + 20}",
+        timeout=10_000)
+    assert re.fullmatch(r"3D view paused: \d+ frames behind", note.inner_text()), note.inner_text()
+    assert page.locator("#viewer-frame").get_attribute("src") == "about:blank"
+    # The operator's click: one press and release where the enabled button is (Playwright's
+    # page.click would first wait on the page for scrolling and a stable layout).
+    abort = page.locator("#abort")
+    assert abort.is_enabled() and abort.inner_text() == "Abort"
+    box = abort.bounding_box()
+    assert box is not None
     t_click = time.time()
-    page.click("#abort", no_wait_after=True, timeout=8000)
+    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
     scan, _ = _wait_api(workstation, path,
                         lambda s: s.get("abort_requested_at") is not None or s["status"] != "running",
                         10)
@@ -100,6 +118,16 @@ def test_abort_of_a_long_scan_with_the_3d_view_open(
     shown_s = time.time() - t_server
     assert shown_s < 2.0, f"the page said aborted {shown_s:.2f} s after the server"
     page.screenshot(path=str(artifacts / "live-01-aborted.png"))
+    # Resume attaches the 3D view again: viser's client connects and is sent the scene.
+    sockets, received = len(browser.viser_sockets), browser.viser_bytes[0]
+    page.click("#viewer-resume")
+    assert page.locator("#viewer-paused").is_hidden()
+    page.frame_locator("#viewer iframe").locator("canvas").first.wait_for(state="attached")
+    deadline = time.monotonic() + 15
+    while browser.viser_bytes[0] < received + 12 * 1000 and time.monotonic() < deadline:
+        page.wait_for_timeout(100)
+    assert len(browser.viser_sockets) > sockets, "the 3D view did not connect again"
+    assert browser.viser_bytes[0] >= received + 12 * 1000, "the 3D view got no scene on resume"
 
 
 def test_the_surface_phase_is_shown(workstation: Workstation, browser: Browser) -> None:
@@ -109,6 +137,10 @@ def test_the_surface_phase_is_shown(workstation: Workstation, browser: Browser) 
     page.evaluate("document.getElementById('viewer-frame').src = 'about:blank'")
     # 300 profiles of a full-width fixed scan: a surface of ~0.3 M points takes a while.
     _form(page, mode="fixed", lo=10.0, hi=55.0, step=0.15, label="surface phase")
+    # Every text the badge shows, as it changes.
+    page.evaluate("""() => { const b = document.getElementById('run-status'); window.__badges = [];
+        new MutationObserver(() => window.__badges.push(b.textContent.trim()))
+            .observe(b, { childList: true, characterData: true, subtree: true }); }""")
     page.click("#start")
     page.wait_for_function("() => window.stripescan.live.scanId !== null")
     scan_id = page.evaluate("window.stripescan.live.scanId")
@@ -117,10 +149,15 @@ def test_the_surface_phase_is_shown(workstation: Workstation, browser: Browser) 
             const b = document.getElementById('run-status');
             return b.dataset.phase === 'building_surface' ? b.textContent.trim() : null;
         }""", timeout=60_000, polling=20).json_value()
-    assert seen == "building surface"
+    assert re.fullmatch(r"building surface \d+ %", seen), seen
     assert page.locator("#time-left").inner_text() == "building surface…"
     scan, _ = _wait_api(workstation, f"/api/scans/{scan_id}", lambda s: s["status"] != "running", 60)
     assert scan["status"] == "finished" and scan["metrics"]["surface"] == "built"
     page.wait_for_function(
         "() => document.getElementById('run-status').textContent.trim() === 'finished'",
         timeout=5_000)
+    # The surface step's own progress: from 0 % up, never back (engine.SURFACE_STEPS).
+    shown = [int(m.group(1)) for t in page.evaluate("window.__badges")
+             if (m := re.fullmatch(r"building surface (\d+) %", t))]
+    assert shown and shown[0] == 0, shown
+    assert shown == sorted(shown) and len(set(shown)) >= 3, shown

@@ -59,13 +59,19 @@ log = logging.getLogger(__name__)
 __all__ = ["create_app"]
 
 
+VIEWER_UPDATE_S = 0.5
+"""Least time between two point updates of a run in the workstation's 3D view, s: the
+frames in between are coalesced into one update (each re-sends the run's last, growing
+chunk of points; the browser decodes it on the page's main thread)."""
+
+
 def _start_viewer(settings: Settings) -> Viewer:
     from stripescan.viewer import SceneViewer
 
     # Loopback only: browsers reach it through the workstation's /viewer (with the
     # token), never directly (api/viewer_proxy.py).
     viewer = SceneViewer(host="127.0.0.1", port=settings.viser_port,
-                         parts_dir=settings.parts_dir)
+                         parts_dir=settings.parts_dir, min_update_interval_s=VIEWER_UPDATE_S)
     viewer.start()
     if viewer.port != settings.viser_port:
         viewer.stop()

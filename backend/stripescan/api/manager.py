@@ -149,6 +149,7 @@ class ScanManager:
             error=row.error, metrics=row.metrics, files=self.store.files(row.id),
             comparison_id=row.comparison_id, config=row.config,
             phase=_phase(row.status, live), abort_requested_at=self.queue.abort_time(row.id),
+            surface_progress=live.surface_progress if live is not None else None,
         )
 
     def read(self, run_id: str) -> ScanPublic:

@@ -71,6 +71,7 @@ class LiveRun:
     last_preview: float = float("-inf")
     last_saved: float = field(default_factory=time.monotonic)
     phase: Literal["acquiring", "building_surface"] = "acquiring"
+    surface_progress: float | None = None
 
 
 def compact(record: dict[str, Any]) -> CompactFrame:
@@ -106,13 +107,16 @@ class RunPublisher:
             if live is None or live.id != run_id:
                 return None
             return LiveRun(id=live.id, trace=list(live.trace), progress=live.progress,
-                           points=live.points, phase=live.phase)
+                           points=live.points, phase=live.phase,
+                           surface_progress=live.surface_progress)
 
-    def surface_started(self, run_id: str) -> None:
-        """Acquisition of the live run stopped: its surface is being built."""
+    def surface_started(self, run_id: str, fraction: float = 0.0) -> None:
+        """Acquisition of the live run stopped: its surface is being built, ``fraction``
+        (0..1) of that step done."""
         with self._lock:
             if self._live is not None and self._live.id == run_id:
                 self._live.phase = "building_surface"
+                self._live.surface_progress = min(max(float(fraction), 0.0), 1.0)
 
     def publish_state(self, run_id: str, state: StateMessage) -> None:
         """A state message of the live run (its phase or abort changed)."""

@@ -321,10 +321,11 @@ class RunQueue:
             abort_reason=lambda: SHUTDOWN_ERROR if active.shutdown else None,
             on_surface=on_surface)
 
-    def _surface_started(self, row: RunRow) -> None:
-        """Acquisition stopped: the run's phase becomes building_surface (a state message)."""
+    def _surface_started(self, row: RunRow, fraction: float) -> None:
+        """Acquisition stopped: the run's phase becomes building_surface, with the fraction
+        of its surface step done (a state message each time)."""
         with self.lock:
-            self.publisher.surface_started(row.id)
+            self.publisher.surface_started(row.id, fraction)
             self.publisher.publish_state(row.id, self._state_message(row))
 
     def _scan(self, row: RunRow, active: _Active,

@@ -21,6 +21,7 @@ from pydantic import (
     field_validator,
 )
 
+from stripescan.api.run_schemas import RunPhase
 from stripescan.control import (
     DEFAULT_BAND_PX,
     DEFAULT_TARGET_PX,
@@ -286,11 +287,6 @@ def frame_model(
     return create_model(name, __base__=base, __doc__=doc, **definitions, **extra)
 
 
-RunPhase = Literal["queued", "acquiring", "building_surface", "finished", "aborted", "failed",
-                   "interrupted"]
-"""Where a run is: its status, with running split at the end of acquisition."""
-
-
 class ScanPublic(BaseModel):
     """A run as the API shows it."""
 
@@ -315,6 +311,8 @@ class ScanPublic(BaseModel):
     phase: RunPhase = Field(
         "queued", description="queued, acquiring, building_surface (acquisition stopped, the "
         "surface is built), then the run's final status")
+    surface_progress: float | None = Field(
+        None, ge=0, le=1, description="building_surface: the fraction of the surface step done")
     abort_requested_at: datetime | None = Field(
         None, description="when the server took an abort of the run (null: none; kept while "
         "the workstation runs)")

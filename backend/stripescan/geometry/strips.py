@@ -16,6 +16,7 @@ dropped, so holes within a profile and gaps of missing profiles stay open.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Literal
 
@@ -43,6 +44,7 @@ def profile_surface(
     max_edge_factor: float = 3.0,
     max_edge_mm: float | None = None,
     edge_check: EdgeCheck = "2d",
+    on_progress: Callable[[float], None] | None = None,
 ) -> Surface:
     """Triangulate a scan profile by profile, holes and gaps left open.
 
@@ -59,6 +61,7 @@ def profile_surface(
         max_edge_factor: the edge limit in sampling steps.
         max_edge_mm: the edge limit itself, mm; overrides the steps and the factor.
         edge_check: measure edges in the scan plane ("2d") or in space ("3d").
+        on_progress: called with the fraction of the candidate triangles examined.
 
     Returns:
         The kept triangles; ``point_index`` indexes ``points``. Fewer than two
@@ -81,7 +84,7 @@ def profile_surface(
         raise ValueError(f"the edge limit must be positive, got {max_edge_mm} mm")
     triangles = zipper_triangles(xyz[:, 0], starts)
     surface = surface_from_triangles(xyz, triangles, max_edge_mm=float(max_edge_mm),
-                                     edge_check=edge_check)
+                                     edge_check=edge_check, on_progress=on_progress)
     return replace(surface, point_index=order[surface.point_index].astype(np.int64))
 
 
@@ -94,6 +97,7 @@ def final_surface(
     step_x_mm: float | None = None,
     max_edge_factor: float = 3.0,
     edge_check: EdgeCheck = "2d",
+    on_progress: Callable[[float], None] | None = None,
 ) -> Surface:
     """A scan's final surface: by profiles (linear time) or one Delaunay of all points.
 
@@ -106,13 +110,16 @@ def final_surface(
         step_x_mm: the sampling step along a profile, mm (None: estimated).
         max_edge_factor: the edge limit in sampling steps.
         edge_check: measure edges in the scan plane ("2d") or in space ("3d").
+        on_progress: "strips" only: called with the fraction of the candidate triangles
+            examined (0..1), a few times.
 
     Returns:
         The surface, with the same edge rule either way.
     """
     if method == "strips":
         return profile_surface(points, profile_index, step_y_mm=step_y_mm, step_x_mm=step_x_mm,
-                               max_edge_factor=max_edge_factor, edge_check=edge_check)
+                               max_edge_factor=max_edge_factor, edge_check=edge_check,
+                               on_progress=on_progress)
     if method == "delaunay":
         _checked(points, profile_index, max_edge_factor, edge_check)
         return delaunay_surface(points, step_x_mm=step_x_mm, step_y_mm=step_y_mm,

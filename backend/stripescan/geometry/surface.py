@@ -12,6 +12,7 @@ cells over the scanned rectangle.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Literal
 
@@ -26,6 +27,9 @@ EdgeCheck = Literal["2d", "3d"]
 
 _QHULL_OPTIONS = "Qbb Qc Qz Q12 Qt"
 _PAIRS_PER_CHUNK = 1 << 21
+TRIANGLES_PER_CHUNK = 1 << 17
+"""Candidate triangles examined at a time by :func:`surface_from_triangles` (the
+progress of a scan's surface step is reported per chunk)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -154,6 +158,7 @@ def surface_from_triangles(
     *,
     max_edge_mm: float,
     edge_check: EdgeCheck = "2d",
+    on_progress: Callable[[float], None] | None = None,
 ) -> Surface:
     """The surface of candidate triangles, with the edge rule of :func:`delaunay_surface`.
 
@@ -166,6 +171,8 @@ def surface_from_triangles(
         triangles: (M, 3) int64 indices into ``points``.
         max_edge_mm: the longest edge a kept triangle may have, mm.
         edge_check: measure edges in the scan plane ("2d") or in space ("3d").
+        on_progress: called with the fraction of the candidates examined (0..1), after
+            each chunk of :data:`TRIANGLES_PER_CHUNK`.
 
     Returns:
         The kept triangles; ``point_index`` indexes ``points``.
@@ -173,23 +180,21 @@ def surface_from_triangles(
     simplices = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
     # Work on contiguous columns: one gather per coordinate and corner.
     cols = [np.ascontiguousarray(points[:, k]) for k in range(3)]
-    ends = [np.ascontiguousarray(simplices[:, k]) for k in range(3)]
-    ab, ac, bc = [], [], []  # edge vectors a->b, a->c, b->c per coordinate
-    for col in cols[: 3 if edge_check == "3d" else 2]:
-        a, b, c = col[ends[0]], col[ends[1]], col[ends[2]]
-        ab.append(b - a)
-        ac.append(c - a)
-        bc.append(c - b)
-    area2 = ab[0] * ac[1] - ab[1] * ac[0]  # > 0: counter-clockwise seen from +z
-    longest2 = np.maximum(np.maximum(sum(e * e for e in ab), sum(e * e for e in ac)),
-                          sum(e * e for e in bc))
-    keep = np.flatnonzero((longest2 <= max_edge_mm**2)
-                          & (np.abs(area2) > 1e-12 * max_edge_mm**2))
-    if keep.shape[0] == 0:
+    parts = []
+    total = simplices.shape[0]
+    for start in range(0, max(total, 1), TRIANGLES_PER_CHUNK):
+        parts.append(_kept(cols, simplices[start:start + TRIANGLES_PER_CHUNK], max_edge_mm,
+                           edge_check))
+        if on_progress is not None:
+            on_progress(min(start + TRIANGLES_PER_CHUNK, total) / max(total, 1))
+    ends, ab_xy, ac_xy, area2 = (
+        [np.concatenate([p[0][k] for p in parts]) for k in range(3)],
+        [np.concatenate([p[1][k] for p in parts]) for k in range(2)],
+        [np.concatenate([p[2][k] for p in parts]) for k in range(2)],
+        np.concatenate([p[3] for p in parts]))
+    if area2.shape[0] == 0:
         return Surface.empty(max_edge_mm)
-    (i0, i1, i2), cross = _oriented(cols[2], [e[keep] for e in ends],
-                                    [ab[0][keep], ab[1][keep]], [ac[0][keep], ac[1][keep]],
-                                    area2[keep])
+    (i0, i1, i2), cross = _oriented(cols[2], ends, ab_xy, ac_xy, area2)
     used_mask = np.zeros(points.shape[0], dtype=bool)
     for i in (i0, i1, i2):
         used_mask[i] = True
@@ -206,6 +211,27 @@ def surface_from_triangles(
         point_index=used.astype(np.int64),
         max_edge_mm=float(max_edge_mm),
     )
+
+
+def _kept(
+    cols: list[FloatArray], simplices: IndexArray, max_edge_mm: float, edge_check: EdgeCheck,
+) -> tuple[list[IndexArray], list[FloatArray], list[FloatArray], FloatArray]:
+    """The triangles of ``simplices`` the edge rule keeps: their corners a, b, c, the x
+    and y of their edges a->b and a->c, and twice their signed area in (x, y)."""
+    ends = [np.ascontiguousarray(simplices[:, k]) for k in range(3)]
+    ab, ac, bc = [], [], []  # edge vectors a->b, a->c, b->c per coordinate
+    for col in cols[: 3 if edge_check == "3d" else 2]:
+        a, b, c = col[ends[0]], col[ends[1]], col[ends[2]]
+        ab.append(b - a)
+        ac.append(c - a)
+        bc.append(c - b)
+    area2 = ab[0] * ac[1] - ab[1] * ac[0]  # > 0: counter-clockwise seen from +z
+    longest2 = np.maximum(np.maximum(sum(e * e for e in ab), sum(e * e for e in ac)),
+                          sum(e * e for e in bc))
+    keep = np.flatnonzero((longest2 <= max_edge_mm**2)
+                          & (np.abs(area2) > 1e-12 * max_edge_mm**2))
+    return ([e[keep] for e in ends], [ab[0][keep], ab[1][keep]], [ac[0][keep], ac[1][keep]],
+            area2[keep])
 
 
 def _oriented(

@@ -56,6 +56,12 @@ __all__ = ["is_corrupt", "measure_frame", "replay_scan", "report", "run_scan",
 
 FrameCallback = Callable[[FrameEvent], None]
 
+SURFACE_STEPS = (0.45, 0.9)
+"""The surface step's progress (``on_surface``) at the end of the triangulation (reached
+in chunks of candidate triangles) and of the final metrics; writing mesh.ply ends it at
+1. Measured on a 300-profile sphere scan (315 000 points): triangulation 0.8 s, metrics
+0.9 s, mesh.ply 0.2 s."""
+
 SURFACE_SKIPPED_SHUTDOWN = "skipped: the workstation shut down after acquisition"
 SURFACE_ABORTED = "aborted while the surface was built: cloud.ply and frames.csv are complete"
 
@@ -92,7 +98,7 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
              should_abort: Callable[[], bool] | None = None, out_dir: Path | None = None,
              realtime: bool = False,
              abort_reason: Callable[[], str | None] | None = None,
-             on_surface: Callable[[], None] | None = None) -> ScanResult:
+             on_surface: Callable[[float], None] | None = None) -> ScanResult:
     """Run one scan.
 
     Args:
@@ -109,8 +115,9 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
             error. A shutdown (an answer given) also skips the surface.
         out_dir: where the run's files are written as it goes (None: nowhere).
         realtime: pace frames at the camera's frame rate (wall clock).
-        on_surface: called once when acquisition has stopped and the files are written,
-            before the surface is built (the run's "building surface" phase).
+        on_surface: the run's "building surface" phase: called with 0 once acquisition
+            has stopped and the files are written, then with the fraction of the surface
+            step done (:data:`SURFACE_STEPS`), 1 when mesh.ply is written.
 
     Returns:
         The :class:`ScanResult` (also for aborted and failed runs: partial data).
@@ -330,7 +337,7 @@ def _keep(run: _Run, outcome: FrameOutcome, frame: Frame) -> None:
 
 def _finish(run: _Run, status: str, error: str | None, *, abort: Callable[[], bool],
             reason: Callable[[], str | None],
-            on_surface: Callable[[], None] | None = None) -> ScanResult:
+            on_surface: Callable[[float], None] | None = None) -> ScanResult:
     """Record the run's end, then build its surface and final metrics.
 
     Files and report.json are written before the surface: a run stopped during it
@@ -345,21 +352,25 @@ def _finish(run: _Run, status: str, error: str | None, *, abort: Callable[[], bo
                         metrics=_metrics(run, points, None))
     if run.recorder is not None:
         write_outputs(result, run.recorder.dir, points=False, mesh=False, frames=False)
-    if on_surface is not None:
-        on_surface()
+    progress = on_surface or (lambda _f: None)
+    progress(0.0)
     t_surface = time.monotonic()
-    note = _build_surface(result, run, abort, reason)
+    mesh_end, metrics_end = SURFACE_STEPS
+    note = _build_surface(result, run, abort, reason, lambda f: progress(mesh_end * f))
     result.metrics = _metrics(run, points, result.surface)
+    progress(metrics_end)
     result.metrics["surface_s"] = time.monotonic() - t_surface
     result.metrics["surface"] = note
     if run.recorder is not None:
         write_outputs(result, run.recorder.dir, points=False, frames=False,
                       mesh=note not in (SURFACE_SKIPPED_SHUTDOWN, SURFACE_ABORTED))
+    progress(1.0)
     return result
 
 
 def _build_surface(result: ScanResult, run: _Run, abort: Callable[[], bool],
-                   reason: Callable[[], str | None]) -> str | None:
+                   reason: Callable[[], str | None],
+                   on_progress: Callable[[float], None] | None = None) -> str | None:
     """Mesh the run's points into ``result.surface``; what became of it (report.json's
     ``surface``: "built", why not, or None for fewer than three points)."""
     if abort():
@@ -374,7 +385,8 @@ def _build_surface(result: ScanResult, run: _Run, abort: Callable[[], bool],
         n = run.frames_per_profile  # a multi-exposure profile's points share one id
         continuous = run.motion.speed_mm_s is not None
         result.surface = final_surface(result.points, result.point_props["frame"] // n,
-                                       step_y_mm=run.motion.spacing_mm * (n if continuous else 1))
+                                       step_y_mm=run.motion.spacing_mm * (n if continuous else 1),
+                                       on_progress=on_progress)
     except (ValueError, MemoryError) as exc:  # a degenerate cloud gives no surface
         result.error = result.error or f"surface: {exc}"
         return f"failed: {exc}"
