@@ -8,6 +8,7 @@ import { HistoryView } from "./history.js";
 import { LiveView, runName } from "./live.js";
 import { PartsPanel } from "./parts.js";
 import { FormError, SetupForm } from "./setup.js";
+import { RunSummary } from "./summary.js";
 import { ViewerGuard } from "./viewerguard.js";
 
 const HEALTH_MS = 2000;
@@ -71,9 +72,12 @@ document.querySelector(".banner-close").addEventListener("click", hideMessage);
 
 // ---------------------------------------------------------------------------- views
 
+const summary = new RunSummary(document.getElementById("run-bar"));
+
 const live = new LiveView({
   onChange: () => updateButtons(),
   onEnd: (scan) => {
+    summary.ended(scan);
     if (scan.status === "failed") showMessage(`Run ${runName(scan)} failed: ${scan.error ?? "no reason given"}`, "error");
     else if (scan.status === "aborted") showMessage(`Run ${runName(scan)} aborted${scan.error ? `: ${scan.error}` : ""}`, "info");
     else if (scan.status === "interrupted") showMessage(`Run ${runName(scan)} was interrupted${scan.error ? `: ${scan.error}` : ""}`, "error");
@@ -86,6 +90,7 @@ const live = new LiveView({
 // Pauses the 3D view when it holds the page's main thread back (viewerguard.js).
 const viewerGuard = new ViewerGuard(document.getElementById("viewer-frame"), {
   frameIndex: () => ({ scanId: live.scanId, index: live.lastFrame?.index ?? null }),
+  watch: () => live.active, // a run's live view to keep up with; idle, the view may be slow
 });
 
 const parts = new PartsPanel({
@@ -391,4 +396,4 @@ async function main() {
 main();
 
 // Exposed for people debugging at the console and for the browser tests.
-window.stripescan = { live, setup, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration, viewerGuard };
+window.stripescan = { live, setup, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration, viewerGuard, summary };

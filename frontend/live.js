@@ -3,6 +3,7 @@
 
 import { ACTIVE, api, config, fmt, fmtDuration, fmtInt, wsProtocols, wsUrl } from "./api.js";
 import { LineChart } from "./charts.js";
+import { loadLastFrame } from "./lastframe.js";
 
 /** Camera columns at full resolution: V_c of R_eff = N_eff / (V_c * N_val). */
 export const COLUMNS = 1280;
@@ -285,6 +286,17 @@ export class LiveView {
       return; // a damaged picture: the next one replaces it
     }
     if (this.scanId !== scanId) return;
+    this._showPicture(meta, bitmap);
+  }
+
+  /** An ended run's last frame, as the workstation kept it (lastframe.js). */
+  async _showLastFrame(scanId) {
+    const last = await loadLastFrame(scanId);
+    if (!last || this.scanId !== scanId) return;
+    this._showPicture(last.meta, last.bitmap);
+  }
+
+  _showPicture(meta, bitmap) {
     this.bitmap?.close?.();
     this.bitmap = bitmap;
     this.bitmapMeta = meta;
@@ -335,12 +347,14 @@ export class LiveView {
       // No trace (e.g. a failed run): the header still says what happened.
     }
     this._renderAll();
+    this._showLastFrame(scan.id);
   }
 
   _finish(scan) {
     this.ended = true;
     this.scan = scan;
     this._closeSocket();
+    this._showLastFrame(scan.id); // the run's very last frame (previews come at most 10/s)
     this._renderAll();
     this.onChange(scan);
     this.onEnd(scan);

@@ -18,15 +18,17 @@ export const DETACHED = "about:blank";
 export class ViewerGuard {
   /**
    * @param {HTMLIFrameElement} frame the 3D view's iframe.
-   * @param {{frameIndex?: () => ({scanId: string|null, index: number|null}),
+   * @param {{frameIndex?: () => ({scanId: string|null, index: number|null}), watch?: () => boolean,
    *          lagMs?: number, strikes?: number, windowTicks?: number, graceMs?: number}} opts
    *   frameIndex: the run shown and the index of its last frame (for "N frames behind");
+   *   watch: whether the page has live work now (a run in progress): only then it pauses;
    *   lagMs: a timer this late counts as a strike; strikes: that many within windowTicks ticks pause;
    *   graceMs: no strikes until this long after the (re)attached client drew its canvas.
    */
-  constructor(frame, { frameIndex = () => ({ scanId: null, index: null }), lagMs = 400, strikes = 2, windowTicks = 8, graceMs = 3000 } = {}) {
+  constructor(frame, { frameIndex = () => ({ scanId: null, index: null }), watch = () => true, lagMs = 400, strikes = 2, windowTicks = 8, graceMs = 3000 } = {}) {
     this.frame = frame;
     this.frameIndex = frameIndex;
+    this.watch = watch;
     this.lagMs = lagMs;
     this.maxStrikes = strikes;
     this.graceMs = graceMs;
@@ -115,7 +117,7 @@ export class ViewerGuard {
       this._loading = false;
       this._graceUntil = now + this.graceMs;
     }
-    if (document.visibilityState !== "visible" || !this.attached || now < this._graceUntil) {
+    if (document.visibilityState !== "visible" || !this.attached || now < this._graceUntil || !this.watch()) {
       this.strikes = 0;
       this._strikeTimes = [];
       return;

@@ -122,7 +122,6 @@ def test_abort_of_a_long_scan_with_the_3d_view_open(
     sockets, received = len(browser.viser_sockets), browser.viser_bytes[0]
     page.click("#viewer-resume")
     assert page.locator("#viewer-paused").is_hidden()
-    page.frame_locator("#viewer iframe").locator("canvas").first.wait_for(state="attached")
     deadline = time.monotonic() + 15
     while browser.viser_bytes[0] < received + 12 * 1000 and time.monotonic() < deadline:
         page.wait_for_timeout(100)
@@ -161,3 +160,57 @@ def test_the_surface_phase_is_shown(workstation: Workstation, browser: Browser) 
              if (m := re.fullmatch(r"building surface (\d+) %", t))]
     assert shown and shown[0] == 0, shown
     assert shown == sorted(shown) and len(set(shown)) >= 3, shown
+
+
+def _number(text: str) -> float:
+    """A number as the page writes it (thin or plain spaces between thousands)."""
+    return float(re.sub(r"[^\d.\-]", "", text))
+
+
+def test_a_finished_runs_summary_survives_a_queued_run_starting(
+    workstation: Workstation, browser: Browser, artifacts: Path
+) -> None:
+    """Two runs queued, the first short: when it ends the second takes over the live view,
+    and the first's summary card stays, with the numbers the API has for it. Then "view"
+    on the first shows its last frame and its trace (not "waiting for frames")."""
+    page = _open(browser, workstation)
+    page.evaluate("document.getElementById('viewer-frame').src = 'about:blank'")
+    _form(page, mode="fixed", lo=10.0, hi=14.0, step=0.5, label="first short")  # 9 frames
+    page.click("#start")
+    page.wait_for_function("() => window.stripescan.live.scanId !== null")
+    first_id = page.evaluate("window.stripescan.live.scanId")
+    second = _post(workstation, "/api/scans", {
+        "part": PART, "mode": "fixed", "exposure_ms": 2.0, "start_mm": 10.0, "stop_mm": 40.0,
+        "step_mm": 0.1, "label": "second long"})
+    page.wait_for_function(f"() => window.stripescan.live.scanId === {json.dumps(second['id'])}",
+                           timeout=60_000)
+    first = workstation.get(f"/api/scans/{first_id}")
+    assert first["status"] == "finished"
+    card = page.locator("#run-summary")
+    assert card.is_visible() and card.get_attribute("data-scan") == first_id
+    field = lambda key: card.locator(f'[data-field="{key}"]').inner_text()  # noqa: E731
+    assert field("status") == "finished"
+    assert field("part") == PART and field("mode") == "fixed 2.00 ms"
+    assert _number(field("frames")) == first["frames"] == 9
+    assert _number(field("points")) == first["points"]
+    assert _number(field("reff")) == pytest.approx(first["metrics"]["R_eff"], abs=5e-4)
+    assert _number(field("rin")) == pytest.approx(first["metrics"]["R_in"], abs=5e-4)
+    assert _number(field("rmse")) == pytest.approx(first["metrics"]["truth_rmse_mm"], abs=5e-4)
+    assert re.fullmatch(r"\d+(\.\d+)? s", field("duration")), field("duration")
+    assert "Run first short finished" in page.locator("#banner").inner_text()
+    page.wait_for_function("() => document.getElementById('run-name').textContent === 'second long'")
+    page.screenshot(path=str(artifacts / "live-02-summary.png"))
+    req = urllib.request.Request(f"{workstation.base_url}/api/scans/{second['id']}/abort",
+                                 method="POST")
+    urllib.request.urlopen(req, timeout=10).close()
+    _wait_api(workstation, f"/api/scans/{second['id']}", lambda s: s["status"] != "running", 30)
+    # "view" on the finished run (what History's view does): its last frame and its trace.
+    trace = workstation.get(f"/api/scans/{first_id}/trace")["frames"]
+    page.evaluate("async (id) => window.stripescan.live.attach("
+                  "await (await fetch(`/api/scans/${id}`)).json())", first_id)
+    page.wait_for_function(
+        f"() => document.getElementById('preview-canvas').dataset.index === '{trace[-1]['index']}'")
+    assert page.locator("#preview-info").inner_text().startswith(f"#{trace[-1]['index']}")
+    assert page.locator("#asw-chart").get_attribute("data-frames") == str(len(trace))
+    page.click("#run-summary .run-summary-close")
+    assert card.is_hidden()

@@ -43,6 +43,7 @@ from stripescan.api.routes import (
     config,
     health,
     parts,
+    previews,
     scans,
     setpoint,
     viewer,
@@ -249,7 +250,8 @@ def create_app(settings: Settings | None = None, *, rigs: RigFactory | None = No
         )
     app.add_middleware(BrowserGuardMiddleware, settings=settings)  # outermost
     _install_error_handlers(app)
-    for module in (health, config, parts, scans, compare, setpoint, asw, calibrations, viewer):
+    for module in (health, config, parts, scans, previews, compare, setpoint, asw, calibrations,
+                   viewer):
         app.include_router(module.router)
     app.include_router(ws_router)
     app.include_router(viewer_proxy.router)

@@ -16,6 +16,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from functools import partial
+from pathlib import Path
 from typing import Any, Literal, Protocol
 
 import cv2
@@ -23,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from stripescan.api.events import EventBus, Subscription
+from stripescan.api.last_preview import save_last_preview
 from stripescan.api.messages import EndMessage, FrameMessage, PreviewMessage, StateMessage
 from stripescan.api.preview import encode_preview
 from stripescan.api.schemas import CompactFrame
@@ -72,6 +74,8 @@ class LiveRun:
     last_saved: float = field(default_factory=time.monotonic)
     phase: Literal["acquiring", "building_surface"] = "acquiring"
     surface_progress: float | None = None
+    last_frame: FrameEvent | None = None
+    """The last frame (its picture is kept in the run's folder when the run ends)."""
 
 
 def compact(record: dict[str, Any]) -> CompactFrame:
@@ -158,6 +162,7 @@ class RunPublisher:
             live.trace.append(record)
             live.progress = float(event.progress)
             live.points = int(event.total_points)
+            live.last_frame = event
             self.bus.publish_frame(live.id, message)
         if self.viewer is not None and event.new_points.shape[0]:
             asw = np.nan if event.record.asw_px is None else event.record.asw_px
@@ -182,6 +187,12 @@ class RunPublisher:
         meta = PreviewMessage(index=event.record.index, width=width, height=height,
                               centers=centers)
         self.bus.publish_preview(live.id, meta, jpeg)
+
+    @staticmethod
+    def save_preview(live: LiveRun, run_dir: Path) -> None:
+        """The picture of the run's last frame into its folder (none without frames)."""
+        if live.last_frame is not None:
+            save_last_preview(live.last_frame, run_dir)
 
     def run_ended(self, run_id: str, end: EndMessage) -> None:
         """The run left the rig: it is no longer live; its end message."""

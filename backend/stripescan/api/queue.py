@@ -276,6 +276,7 @@ class RunQueue:
         band = row.config.get("band_px", DEFAULT_BAND_PX)
         self.publisher.show_start(run_id, label, row.part, (float(band[0]), float(band[1])))
         result, end = self._scan(row, active, live)
+        self.publisher.save_preview(live, self.store.run_dir(run_id))
         with self.lock:
             try:
                 row = self.store.transition(run_id, end.status, **end.fields)

@@ -12,3 +12,5 @@ RunPhase = Literal["queued", "acquiring", "building_surface", "finished", "abort
 
 PREVIEW_FILE = "preview.png"
 """The picture of a run's last previewed frame, in its folder (GET /api/scans/{id}/preview.png)."""
+PREVIEW_META_FILE = "preview.json"
+"""The frame index, size and centres of :data:`PREVIEW_FILE` (GET /api/scans/{id}/preview)."""
