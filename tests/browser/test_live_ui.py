@@ -134,8 +134,9 @@ def test_the_surface_phase_is_shown(workstation: Workstation, browser: Browser) 
     between the last frame and the end (the server's phase), never "100 %"-and-nothing."""
     page = _open(browser, workstation)
     page.evaluate("document.getElementById('viewer-frame').src = 'about:blank'")
-    # 300 profiles of a full-width fixed scan: a surface of ~0.3 M points takes a while.
-    _form(page, mode="fixed", lo=10.0, hi=55.0, step=0.15, label="surface phase")
+    # 150 profiles of a full-width fixed scan: ~0.3 M candidate triangles, three chunks of
+    # the triangulation, then the metrics and mesh.ply: a surface step of about a second.
+    _form(page, mode="fixed", lo=10.0, hi=55.0, step=0.3, label="surface phase")
     # Every text the badge shows, as it changes.
     page.evaluate("""() => { const b = document.getElementById('run-status'); window.__badges = [];
         new MutationObserver(() => window.__badges.push(b.textContent.trim()))
