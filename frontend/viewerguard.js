@@ -4,7 +4,8 @@
 // take that thread for seconds at a time. The guard measures the thread's lag (how late
 // a timer fires) and, when it stays high while the 3D view is attached, detaches the view
 // (src about:blank) and says so over it, with a Resume button that attaches it again
-// (viser sends its whole scene to a client that connects).
+// (viser sends its whole scene to a client that connects); it attaches it again by itself
+// when the run's live view ends.
 //
 // Measured in headless chromium during a 1000-frame scan (see docs/ui.md): the lag of a
 // 100 ms timer was ~2.9 s with the view shown, still 0.3-1.2 s with it display:none
@@ -21,7 +22,8 @@ export class ViewerGuard {
    * @param {{frameIndex?: () => ({scanId: string|null, index: number|null}), watch?: () => boolean,
    *          lagMs?: number, strikes?: number, windowTicks?: number, graceMs?: number}} opts
    *   frameIndex: the run shown and the index of its last frame (for "N frames behind");
-   *   watch: whether the page has live work now (a run in progress): only then it pauses;
+   *   watch: whether the page has live work now (a run in progress): only then it pauses,
+   *     and when it ends the view is attached again by itself;
    *   lagMs: a timer this late counts as a strike; strikes: that many within windowTicks ticks pause;
    *   graceMs: no strikes until this long after the (re)attached client drew its canvas.
    */
@@ -111,6 +113,8 @@ export class ViewerGuard {
     this._last = now;
     if (this.paused) {
       this._count();
+      // The run's live view no longer needs the thread: show the result again.
+      if (!this.watch()) this.resume();
       return;
     }
     if (this._loading && this.attached && this._hasCanvas()) {

@@ -65,6 +65,15 @@ def _wait_api(workstation: Workstation, path: str, pred: Any, timeout_s: float,
         time.sleep(every_s)
 
 
+MAX_POINTS_SHOWN = 200_000
+"""The 3D view draws at most this many points of a run (every k-th beyond; docs/ui.md)."""
+
+
+def _drawn(points: int) -> int:
+    """At least how many points of a run the 3D view sends: every k-th, k = ceil(n / max)."""
+    return points // max(1, -(-points // MAX_POINTS_SHOWN))
+
+
 def _utc_s(stamp: str) -> float:
     return datetime.fromisoformat(stamp.replace("Z", "+00:00")).timestamp()
 
@@ -80,7 +89,7 @@ def test_abort_of_a_long_scan_with_the_3d_view_open(
     page.wait_for_function("() => window.stripescan.live.scanId !== null")
     scan_id = page.evaluate("window.stripescan.live.scanId")
     path = f"/api/scans/{scan_id}"
-    _wait_api(workstation, path, lambda s: s["frames"] >= 150, 60)
+    _wait_api(workstation, path, lambda s: s["frames"] >= 100, 60)
     deadline = time.monotonic() + 10
     while browser.viser_bytes[0] < bytes_before + 12 * 1000 and time.monotonic() < deadline:
         page.wait_for_timeout(100)
@@ -102,6 +111,7 @@ def test_abort_of_a_long_scan_with_the_3d_view_open(
     assert abort.is_enabled() and abort.inner_text() == "Abort"
     box = abort.bounding_box()
     assert box is not None
+    sockets, received = len(browser.viser_sockets), browser.viser_bytes[0]
     t_click = time.time()
     page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
     scan, _ = _wait_api(workstation, path,
@@ -118,15 +128,16 @@ def test_abort_of_a_long_scan_with_the_3d_view_open(
     shown_s = time.time() - t_server
     assert shown_s < 2.0, f"the page said aborted {shown_s:.2f} s after the server"
     page.screenshot(path=str(artifacts / "live-01-aborted.png"))
-    # Resume attaches the 3D view again: viser's client connects and is sent the scene.
-    sockets, received = len(browser.viser_sockets), browser.viser_bytes[0]
-    page.click("#viewer-resume")
-    assert page.locator("#viewer-paused").is_hidden()
-    deadline = time.monotonic() + 15
-    while browser.viser_bytes[0] < received + 12 * 1000 and time.monotonic() < deadline:
+    # The run is over: the guard attaches the 3D view by itself, and viser sends it the
+    # whole scene (the points it missed while paused included).
+    page.wait_for_function("() => document.getElementById('viewer-paused').hidden",
+                           timeout=5_000)
+    deadline = time.monotonic() + 20
+    while (browser.viser_bytes[0] < received + 12 * _drawn(ended["points"])
+           and time.monotonic() < deadline):
         page.wait_for_timeout(100)
     assert len(browser.viser_sockets) > sockets, "the 3D view did not connect again"
-    assert browser.viser_bytes[0] >= received + 12 * 1000, "the 3D view got no scene on resume"
+    assert browser.viser_bytes[0] >= received + 12 * _drawn(ended["points"]), "no scene resent"
 
 
 def test_the_surface_phase_is_shown(workstation: Workstation, browser: Browser) -> None:
@@ -201,6 +212,22 @@ def test_a_finished_runs_summary_survives_a_queued_run_starting(
     assert "Run first short finished" in page.locator("#banner").inner_text()
     page.wait_for_function("() => document.getElementById('run-name').textContent === 'second long'")
     page.screenshot(path=str(artifacts / "live-02-summary.png"))
+    # Resume: the guard paused the view (as when the page lags); the button attaches it
+    # again and viser's client connects.
+    page.evaluate("window.stripescan.viewerGuard.setSrc("
+                  "`/viewer/?websocket=${encodeURIComponent(`ws://${location.host}/viewer`)}`)")
+    page.evaluate("window.stripescan.viewerGuard.pause()")
+    assert page.locator("#viewer-paused-text").inner_text() == "3D view paused: 0 frames behind"
+    assert page.locator("#viewer-frame").get_attribute("src") == "about:blank"
+    sockets = len(browser.viser_sockets)
+    page.click("#viewer-resume")
+    assert page.locator("#viewer-paused").is_hidden()
+    assert page.locator("#viewer-frame").get_attribute("src") != "about:blank"
+    page.frame_locator("#viewer iframe").locator("canvas").first.wait_for(state="attached")
+    deadline = time.monotonic() + 15
+    while len(browser.viser_sockets) == sockets and time.monotonic() < deadline:
+        page.wait_for_timeout(100)
+    assert len(browser.viser_sockets) > sockets, "Resume: the 3D view did not connect again"
     req = urllib.request.Request(f"{workstation.base_url}/api/scans/{second['id']}/abort",
                                  method="POST")
     urllib.request.urlopen(req, timeout=10).close()
