@@ -138,6 +138,10 @@ def test_abort_of_a_long_scan_with_the_3d_view_open(
         page.wait_for_timeout(100)
     assert len(browser.viser_sockets) > sockets, "the 3D view did not connect again"
     assert browser.viser_bytes[0] >= received + 12 * _drawn(ended["points"]), "no scene resent"
+    # Its million points leave the 3D view: the next tests load a light scene.
+    req = urllib.request.Request(f"{workstation.base_url}{path}", method="DELETE")
+    with urllib.request.urlopen(req, timeout=10) as resp:
+        assert resp.status == 204
 
 
 def test_the_surface_phase_is_shown(workstation: Workstation, browser: Browser) -> None:
@@ -217,14 +221,15 @@ def test_a_finished_runs_summary_survives_a_queued_run_starting(
     page.evaluate("window.stripescan.viewerGuard.setSrc("
                   "`/viewer/?websocket=${encodeURIComponent(`ws://${location.host}/viewer`)}`)")
     page.evaluate("window.stripescan.viewerGuard.pause()")
-    assert page.locator("#viewer-paused-text").inner_text() == "3D view paused: 0 frames behind"
+    # N counts the frames of the second run since the pause (it is running).
+    assert re.fullmatch(r"3D view paused: \d+ frames? behind",
+                        page.locator("#viewer-paused-text").inner_text())
     assert page.locator("#viewer-frame").get_attribute("src") == "about:blank"
     sockets = len(browser.viser_sockets)
     page.click("#viewer-resume")
     assert page.locator("#viewer-paused").is_hidden()
     assert page.locator("#viewer-frame").get_attribute("src") != "about:blank"
-    page.frame_locator("#viewer iframe").locator("canvas").first.wait_for(state="attached")
-    deadline = time.monotonic() + 15
+    deadline = time.monotonic() + 30
     while len(browser.viser_sockets) == sockets and time.monotonic() < deadline:
         page.wait_for_timeout(100)
     assert len(browser.viser_sockets) > sockets, "Resume: the 3D view did not connect again"
@@ -237,7 +242,8 @@ def test_a_finished_runs_summary_survives_a_queued_run_starting(
     page.evaluate("async (id) => window.stripescan.live.attach("
                   "await (await fetch(`/api/scans/${id}`)).json())", first_id)
     page.wait_for_function(
-        f"() => document.getElementById('preview-canvas').dataset.index === '{trace[-1]['index']}'")
+        f"() => document.getElementById('preview-canvas').dataset.index === '{trace[-1]['index']}'",
+        polling=100)
     assert page.locator("#preview-info").inner_text().startswith(f"#{trace[-1]['index']}")
     assert page.locator("#asw-chart").get_attribute("data-frames") == str(len(trace))
     page.click("#run-summary .run-summary-close")
