@@ -10,6 +10,8 @@ import { PartUpload, PartsPanel } from "./parts.js";
 import { Profiler } from "./profiler.js";
 import { RecipesPanel } from "./recipes.js";
 import { FormError, SetupForm } from "./setup.js";
+import { RunSummary } from "./summary.js";
+import { ViewerGuard } from "./viewerguard.js";
 
 const HEALTH_MS = 2000;
 const HISTORY_MS = 4000;
@@ -20,6 +22,7 @@ const state = {
   health: null,
   offline: false,
   viewerSrc: null,
+  aborting: null,
   following: false, // a lookup of the rig's active run is in flight
 };
 
@@ -71,6 +74,8 @@ document.querySelector(".banner-close").addEventListener("click", hideMessage);
 
 // ---------------------------------------------------------------------------- views
 
+const summary = new RunSummary(document.getElementById("run-bar"));
+
 const live = new LiveView({
   onChange: (scan) => {
     updateButtons();
@@ -78,6 +83,7 @@ const live = new LiveView({
   },
   onPreview: (msg) => profiler?.onPreview(msg),
   onEnd: (scan) => {
+    summary.ended(scan);
     if (scan.status === "failed") showMessage(`Run ${runName(scan)} failed: ${scan.error ?? "no reason given"}`, "error");
     else if (scan.status === "aborted") showMessage(`Run ${runName(scan)} aborted${scan.error ? `: ${scan.error}` : ""}`, "info");
     else if (scan.status === "interrupted") showMessage(`Run ${runName(scan)} was interrupted${scan.error ? `: ${scan.error}` : ""}`, "error");
@@ -88,6 +94,11 @@ const live = new LiveView({
 });
 
 const profiler = new Profiler({ live });
+// Pauses the 3D view when it holds the page's main thread back (viewerguard.js).
+const viewerGuard = new ViewerGuard(document.getElementById("viewer-frame"), {
+  frameIndex: () => ({ scanId: live.scanId, index: live.lastFrame?.index ?? null }),
+  watch: () => live.active, // a run's live view to keep up with; idle, the view may be slow
+});
 
 const parts = new PartsPanel({
   list: document.getElementById("part-list"),
@@ -143,8 +154,11 @@ const abortBtn = document.getElementById("abort");
 const compareBtn = document.getElementById("compare-btn");
 
 function updateButtons() {
-  abortBtn.disabled = !live.active;
+  const stopping = live.active && (state.aborting === live.scanId || Boolean(live.scan?.abort_requested_at));
+  abortBtn.disabled = !live.active || stopping;
+  abortBtn.textContent = stopping ? "stopping…" : "Abort";
   abortBtn.title = live.active ? `abort ${runName(live.scan)}` : "no scan to abort";
+  if (!live.active) state.aborting = null;
 }
 
 async function startScan(body) {
@@ -168,12 +182,17 @@ async function startScan(body) {
 abortBtn.addEventListener("click", async () => {
   const id = live.scanId;
   if (!id || !live.active) return;
-  abortBtn.disabled = true;
+  state.aborting = id; // "stopping…" until the server's state says so or the run ends
+  updateButtons();
   try {
     await api.post(`/api/scans/${encodeURIComponent(id)}/abort`);
-    showMessage(`Aborting ${runName(live.scan)}…`, "info");
   } catch (err) {
-    showError("Aborting the scan failed", err);
+    state.aborting = null;
+    if (err.status === 409 && String(err.detail ?? err.message).includes("too late")) {
+      showMessage(`Abort of ${runName(live.scan)}: too late: acquisition had finished; the run ends when its surface is built.`, "info");
+    } else {
+      showError("Aborting the scan failed", err);
+    }
     updateButtons();
   }
 });
@@ -288,7 +307,7 @@ function setViewer(health) {
   const src = `/viewer/?websocket=${encodeURIComponent(viewerWsUrl())}`;
   if (state.viewerSrc !== src) {
     state.viewerSrc = src;
-    frame.src = src;
+    viewerGuard.setSrc(src);
     open.href = src;
   }
   missing.hidden = true;
@@ -397,4 +416,4 @@ async function main() {
 main();
 
 // Exposed for people debugging at the console and for the browser tests.
-window.stripescan = { live, setup, recipes, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration, profiler };
+window.stripescan = { live, setup, recipes, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration, profiler, viewerGuard, summary };

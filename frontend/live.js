@@ -3,6 +3,7 @@
 
 import { ACTIVE, api, config, fmt, fmtDuration, fmtInt, wsProtocols, wsUrl } from "./api.js";
 import { LineChart } from "./charts.js";
+import { loadLastFrame } from "./lastframe.js";
 import { setupEcho } from "./numbers.js";
 import { drawAxes, previewLayout } from "./preview_zoom.js";
 
@@ -12,6 +13,8 @@ export const COLUMNS = 1280;
 const OK = "#3fb950";
 const BAD = "#f0524a";
 const BAND = "rgba(63, 185, 80, 0.13)";
+/** Longest wait before new frames are drawn, ms. */
+const RENDER_MS = 200;
 
 // A run's name for people lives in names.js; re-exported for the modules that import it here.
 import { runName } from "./names.js";
@@ -39,6 +42,17 @@ export function showBand(chart, scan, labelId, color) {
   chart.options.yMax = hi + 4;
   chart.setBands([{ from: lo, to: hi, color }]);
   label.textContent = `band ${lo}–${hi} px`;
+}
+
+/** The run bar's word for a run: its phase (the server's), "stopping…" once the server
+ * took an abort that has not ended the run yet. */
+export function phaseText(scan) {
+  if (scan.status !== "running") return scan.status;
+  if (scan.phase === "building_surface") {
+    const done = scan.surface_progress === null || scan.surface_progress === undefined ? "" : ` ${Math.round(100 * scan.surface_progress)} %`;
+    return `${scan.abort_requested_at ? "stopping… · " : ""}building surface${done}`;
+  }
+  return scan.abort_requested_at ? "stopping…" : "acquiring";
 }
 
 export class LiveView {
@@ -202,11 +216,11 @@ export class LiveView {
       }
       case "frame":
         this._addFrame(msg);
-        this._renderAll();
+        this._renderSoon();
         break;
       case "frames":
         for (const f of msg.frames) this._addFrame(f);
-        this._renderAll();
+        this._renderSoon();
         break;
       case "preview":
         this.previewMeta = msg;
@@ -277,6 +291,17 @@ export class LiveView {
       return; // a damaged picture: the next one replaces it
     }
     if (this.scanId !== scanId) return;
+    this._showPicture(meta, bitmap);
+  }
+
+  /** An ended run's last frame, as the workstation kept it (lastframe.js). */
+  async _showLastFrame(scanId) {
+    const last = await loadLastFrame(scanId);
+    if (!last || this.scanId !== scanId) return;
+    this._showPicture(last.meta, last.bitmap);
+  }
+
+  _showPicture(meta, bitmap) {
     this.bitmap?.close?.();
     this.bitmap = bitmap;
     this.bitmapMeta = meta;
@@ -327,18 +352,30 @@ export class LiveView {
       // No trace (e.g. a failed run): the header still says what happened.
     }
     this._renderAll();
+    this._showLastFrame(scan.id);
   }
 
   _finish(scan) {
     this.ended = true;
     this.scan = scan;
     this._closeSocket();
+    this._showLastFrame(scan.id); // the run's very last frame (previews come at most 10/s)
     this._renderAll();
     this.onChange(scan);
     this.onEnd(scan);
   }
 
   // ------------------------------------------------------------------ drawing
+
+  /** Draw within RENDER_MS: frames come faster than the page needs to redraw (a redraw
+   * per frame kept the page's main thread busy, and clicks waited). */
+  _renderSoon() {
+    if (this._renderTimer) return;
+    this._renderTimer = setTimeout(() => {
+      this._renderTimer = null;
+      this._renderAll();
+    }, RENDER_MS);
+  }
 
   _renderAll() {
     this._renderHeader();
@@ -353,7 +390,8 @@ export class LiveView {
     document.getElementById("run-setup").textContent = setupEcho(scan);
     const badge = document.getElementById("run-status");
     badge.dataset.status = scan ? scan.status : "none";
-    badge.textContent = scan ? scan.status : "idle";
+    badge.dataset.phase = scan?.phase ?? "none";
+    badge.textContent = scan ? phaseText(scan) : "idle";
     if (scan?.error) badge.title = scan.error;
     else badge.removeAttribute("title");
     this._renderProgress();
@@ -375,6 +413,10 @@ export class LiveView {
     const started = scan.started_at ? Date.parse(scan.started_at) : this.startedAt;
     if (scan.status === "queued") {
       left.textContent = "waiting for the rig";
+    } else if (scan.status === "running" && scan.phase === "building_surface" && !this.ended) {
+      // Acquisition is over: the frames are in, the surface is being built.
+      document.getElementById("progress-text").textContent = `${fmtInt(scan.frames)} frames`;
+      left.textContent = "building surface…";
     } else if (scan.status === "running" && !this.ended) {
       const elapsed = started ? (Date.now() - started) / 1000 : null;
       if (elapsed !== null && p > 0.005) {

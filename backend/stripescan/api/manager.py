@@ -23,6 +23,7 @@ from stripescan.api.calibrations import RIG, CalibrationStore
 from stripescan.api.errors import Gone, InvalidRequest, NotFound, Unavailable
 from stripescan.api.events import EventBus, Subscription
 from stripescan.api.messages import EndMessage, StateMessage
+from stripescan.api.publisher import LiveRun as LivePhase
 from stripescan.api.publisher import RunPublisher, Viewer, compact
 from stripescan.api.queue import (
     CRASH_ERROR,
@@ -42,6 +43,7 @@ from stripescan.api.schemas import (
     FixedSweepPublic,
     FramePublic,
     ReprocessCreate,
+    RunPhase,
     ScanCreate,
     ScanPublic,
     ScansPublic,
@@ -68,6 +70,13 @@ __all__ = ["CRASH_ERROR", "NOT_STARTED_ERROR", "SHUTDOWN_ERROR", "ScanManager", 
 
 SWEEP_BUSY = "a set-point measurement is running: try again when it has ended (a few seconds)"
 FAULTS_REFUSED = "fault injection is off on this workstation (allow_fault_injection)"
+
+
+def _phase(status: RunState, live: LivePhase | None) -> RunPhase:
+    """A run's phase: its status, with a running one's acquisition or surface step."""
+    if status is RunState.RUNNING:
+        return live.phase if live is not None else "acquiring"
+    return status.value  # type: ignore[return-value]
 
 
 class ScanManager:
@@ -145,6 +154,8 @@ class ScanManager:
             error=row.error, metrics=row.metrics, files=self.store.files(row.id),
             comparison_id=row.comparison_id, config=row.config,
             disk_bytes=self.storage.run_bytes(row), files_deleted_at=self._deleted_at(row.id),
+            phase=_phase(row.status, live), abort_requested_at=self.queue.abort_time(row.id),
+            surface_progress=live.surface_progress if live is not None else None,
         )
 
     def _deleted_at(self, run_id: str) -> Any:

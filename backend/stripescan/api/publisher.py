@@ -16,6 +16,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from functools import partial
+from pathlib import Path
 from typing import Any, Literal, Protocol
 
 import cv2
@@ -23,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from stripescan.api.events import EventBus, Subscription
+from stripescan.api.last_preview import save_last_preview
 from stripescan.api.messages import EndMessage, FrameMessage, PreviewMessage, StateMessage
 from stripescan.api.preview import encode_preview
 from stripescan.api.profiler_schemas import LiveProfile
@@ -90,7 +92,11 @@ class LiveRun:
     points: int = 0
     last_preview: float = float("-inf")
     last_saved: float = field(default_factory=time.monotonic)
+    phase: Literal["acquiring", "building_surface"] = "acquiring"
+    surface_progress: float | None = None
     last_frame: LastFrame | None = None
+    last_event: FrameEvent | None = None
+    """The last frame (its picture is kept in the run's folder when the run ends)."""
 
 
 def row_name(row: RunRow) -> str:
@@ -136,7 +142,21 @@ class RunPublisher:
             if live is None or live.id != run_id:
                 return None
             return LiveRun(id=live.id, trace=list(live.trace), progress=live.progress,
-                           points=live.points)
+                           points=live.points, phase=live.phase,
+                           surface_progress=live.surface_progress)
+
+    def surface_started(self, run_id: str, fraction: float = 0.0) -> None:
+        """Acquisition of the live run stopped: its surface is being built, ``fraction``
+        (0..1) of that step done."""
+        with self._lock:
+            if self._live is not None and self._live.id == run_id:
+                self._live.phase = "building_surface"
+                self._live.surface_progress = min(max(float(fraction), 0.0), 1.0)
+
+    def publish_state(self, run_id: str, state: StateMessage) -> None:
+        """A state message of the live run (its phase or abort changed)."""
+        with self._lock:
+            self.bus.publish_state(run_id, state)
 
     def last_frame(self, run_id: str) -> tuple[str, LastFrame] | None:
         """The latest frame of ``run_id`` in memory: ("live", frame) while it runs,
@@ -187,6 +207,7 @@ class RunPublisher:
             live.trace.append(record)
             live.progress = float(event.progress)
             live.points = int(event.total_points)
+            live.last_event = event
             self.bus.publish_frame(live.id, message)
         if self.viewer is not None and event.new_points.shape[0]:
             asw = np.nan if event.record.asw_px is None else event.record.asw_px
@@ -224,6 +245,12 @@ class RunPublisher:
                            y_mm=round(float(p.y_mm.mean()), 4) if p.y_mm.size else None,
                            columns=p.columns.tolist(), valid=p.valid.tolist(),
                            image_columns=p.image_columns)
+
+    @staticmethod
+    def save_preview(live: LiveRun, run_dir: Path) -> None:
+        """The picture of the run's last frame into its folder (none without frames)."""
+        if live.last_event is not None:
+            save_last_preview(live.last_event, run_dir)
 
     def run_ended(self, run_id: str, end: EndMessage) -> None:
         """The run left the rig: it is no longer live (its last frame is kept for its

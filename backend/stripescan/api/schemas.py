@@ -21,6 +21,7 @@ from pydantic import (
     field_validator,
 )
 
+from stripescan.api.run_schemas import RunPhase
 from stripescan.control import (
     DEFAULT_BAND_PX,
     DEFAULT_TARGET_PX,
@@ -312,6 +313,14 @@ class ScanPublic(BaseModel):
     files_deleted_at: datetime | None = Field(
         default=None, description="when its clouds, meshes and frames were deleted (its "
         "metrics kept: DELETE /api/scans/{id}/files), else null")
+    phase: RunPhase = Field(
+        "queued", description="queued, acquiring, building_surface (acquisition stopped, the "
+        "surface is built), then the run's final status")
+    surface_progress: float | None = Field(
+        None, ge=0, le=1, description="building_surface: the fraction of the surface step done")
+    abort_requested_at: datetime | None = Field(
+        None, description="when the server took an abort of the run (null: none; kept while "
+        "the workstation runs)")
 
 
 class ScansPublic(BaseModel):
