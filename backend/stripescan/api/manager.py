@@ -47,9 +47,8 @@ from stripescan.api.schemas import (
     ScanCreate,
     ScanPublic,
     ScansPublic,
-    SetPointCreate,
-    SetPointPublic,
 )
+from stripescan.api.setpoint_schemas import SetPointCreate, SetPointPublic
 from stripescan.api.storage import StorageKeeper
 from stripescan.geometry.export import points_csv, stl_bytes
 from stripescan.geometry.ply import read_ply_mesh, read_ply_points
