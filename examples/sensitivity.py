@@ -108,6 +108,41 @@ def verdict_table(rows: list[dict[str, Any]]) -> tuple[list[str], list[str]]:
     return lines, depends
 
 
+def words_of(rows: list[dict[str, Any]]) -> dict[tuple[str, str, str, str], str]:
+    """(part, setting, rival, metric) -> adaptive's wins / ties / loses against it."""
+    return {(s.part, s.variant, s.label, s.metric): WORD.get(s.verdict or "", "-")
+            for s in summarize(rows, reference=REFERENCE, metrics=METRICS)}
+
+
+def reading(rows: list[dict[str, Any]]) -> list[str]:
+    """Per setting, how many of the default's verdicts (part x rival x metric) it keeps;
+    then each conclusion that holds everywhere, said in words."""
+    words = words_of(rows)
+    rivals = [lab for lab in known_labels() if lab != REFERENCE]
+    cells = [(part, rival, metric) for part in PARTS for rival in rivals for metric in METRICS]
+    out = []
+    for v in VARIANTS[1:]:
+        same = sum(words.get((p, v.name, r, m)) == words.get((p, "default", r, m))
+                   for p, r, m in cells)
+        flips = sum({words.get((p, v.name, r, m)), words.get((p, "default", r, m))}
+                    == {"wins", "loses"} for p, r, m in cells)
+        out.append(f"- `{v.name}` ({SETTING[v.name]}): keeps {same} of {len(cells)} verdicts "
+                   f"of the default; {flips} turn from a win into a loss or back, the rest "
+                   "move to or from a tie.")
+    out.append("")
+    out.append("Conclusions that hold in every setting:")
+    out.append("")
+    for metric in METRICS:
+        for rival in rivals:
+            got = {(p, v.name): words.get((p, v.name, rival, metric)) for p in PARTS
+                   for v in VARIANTS}
+            per_part = {p: {got[(p, v.name)] for v in VARIANTS} for p in PARTS}
+            if all(len(w) == 1 for w in per_part.values()):
+                said = "; ".join(f"{next(iter(per_part[p]))} on {p}" for p in PARTS)
+                out.append(f"- on {metric}, the linear iteration against `{rival}`: {said}.")
+    return out
+
+
 def mean_table(rows: list[dict[str, Any]]) -> list[str]:
     """Means over seeds of the three metrics, per part, setting and label (for reading
     the verdicts; the intervals are in runs/summary.md)."""
@@ -169,7 +204,11 @@ gives the default's verdicts on both parts, else the settings that change them.
 | --- | --- |{" --- |" * len(VARIANTS)} --- |
 {chr(10).join(verdicts)}
 
-{held} of {len(verdicts)} conclusions hold in every setting. Those that depend on the sensor:
+{held} of {len(verdicts)} conclusions hold in every setting. Setting by setting:
+
+{chr(10).join(reading(rows))}
+
+Those that depend on the sensor, and on which settings:
 
 {chr(10).join("- " + d for d in depends) if depends else "- none"}
 

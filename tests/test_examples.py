@@ -79,6 +79,13 @@ def test_sensitivity_says_a_conclusion_holds_only_where_every_setting_agrees() -
     rmse = next(line for line in lines if line.startswith("| truth_rmse_mm | Ta |"))
     assert rmse.endswith("| holds |") and "ties / ties" in rmse
     assert depends == ["R_eff against Ta: blooming_0"]
+    said = mod.reading(rows)
+    # 2 parts x 6 rivals x 3 metrics; only R_eff against Ta moves, from a win to a tie
+    assert any(line.startswith("- `blooming_0` (blooming 0): keeps 34 of 36 verdicts of the "
+                               "default; 0 turn") for line in said)
+    assert any(line.startswith("- `blur_1.5` (lens blur 1.5 px): keeps 36 of 36") for line in said)
+    assert "- on truth_rmse_mm, the linear iteration against `Ta`: ties on aluminum_stamped; " \
+           "ties on pink_concave." in said
 
 
 def test_results_says_where_asw_control_wins_ties_and_loses_against_each_rival() -> None:
