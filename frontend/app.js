@@ -80,6 +80,7 @@ const live = new LiveView({
   onChange: (scan) => {
     updateButtons();
     profiler?.setScan(scan);
+    notePartShown();
   },
   onPreview: (msg) => profiler?.onPreview(msg),
   onEnd: (scan) => {
@@ -107,8 +108,36 @@ const parts = new PartsPanel({
     setup.setPart(part);
     partUpload.partChanged(part);
     recipes.partChanged(part);
+    notePartShown();
   },
 });
+
+/** Say under the part list when the Scan view shows a run of another part than the one
+ * selected for the next scan (the sidebar is the next scan's setup, the view a run's). */
+function notePartShown() {
+  const note = document.getElementById("view-part-note");
+  const shown = live.scan?.part;
+  const chosen = parts.selected?.name;
+  note.hidden = !shown || !chosen || shown === chosen;
+  note.textContent = note.hidden ? "" : `The Scan view shows a run of ${shown}; the setup below is for ${chosen}.`;
+}
+
+/** On a fresh page with nothing to follow, show the latest run (its last frame, traces
+ * and 3D result) rather than "no scan yet" beside a 3D view that holds old runs. */
+async function showLatestRun() {
+  if (live.scanId) return;
+  try {
+    const { data } = await api.get("/api/scans?limit=1");
+    const latest = data[0];
+    if (!latest || live.scanId) return;
+    live.attach(latest);
+    if (viewer3d.available && !ACTIVE.has(latest.status) && latest.points > 0) {
+      await viewer3d.show([latest.id], "overlay");
+    }
+  } catch (err) {
+    showError("Loading the latest run failed", err);
+  }
+}
 
 const setup = new SetupForm(document.getElementById("setup-form"), { onSubmit: startScan });
 const recipes = new RecipesPanel({ setup, parts });
@@ -411,6 +440,7 @@ async function main() {
   }, HISTORY_MS);
   history_.refresh();
   calibration.refresh();
+  await showLatestRun();
 }
 
 main();
