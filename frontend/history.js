@@ -8,6 +8,16 @@ import { runColor, runName, stepName } from "./names.js";
 
 const PAGE = 200;
 
+/** The exports of a run: [file, the run file it is made from, link text, what it is]. */
+const EXPORTS = [
+  ["mesh.stl", "mesh.ply", "stl", "the surface as binary STL"],
+  ["cloud.csv", "cloud.ply", "xyz", "the points as CSV"],
+];
+
+function exportUrl(scanId, name) {
+  return `/api/scans/${encodeURIComponent(scanId)}/export/${encodeURIComponent(name)}`;
+}
+
 function when(iso) {
   if (!iso) return "–";
   const d = new Date(iso);
@@ -297,6 +307,17 @@ export class HistoryView {
           title: `download ${name}`,
           dataset: { file: name },
         }, { "cloud.ply": "cloud", "mesh.ply": "mesh", "report.json": "report", "frames.csv": "csv" }[name])
+        : null,
+    ));
+    // The same cloud and mesh in other formats (GET /api/scans/{id}/export/{name}; units mm).
+    files.push(...EXPORTS.map(([name, from, text, what]) =>
+      s.files?.includes(from)
+        ? el("a", {
+          href: exportUrl(s.id, name),
+          download: `${s.id.slice(0, 8)}-${name}`,
+          title: `download ${what} (mm)`,
+          dataset: { file: name },
+        }, text)
         : null,
     ));
     const actions = el("td", { class: "actions-cell" });

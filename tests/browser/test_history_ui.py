@@ -13,6 +13,7 @@ import json
 import re
 import time
 import urllib.request
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -110,6 +111,31 @@ def test_a_download_click_during_a_refresh_is_not_lost(
                 link.click()
     finally:
         page.evaluate("() => clearInterval(window.__refresher)")
+
+
+def test_the_stl_and_csv_exports_download_from_history(
+        workstation: Workstation, browser: Browser, labelled: dict[str, Any]) -> None:
+    import io
+    import struct
+
+    from plyfile import PlyData
+
+    page = open_history(browser, workstation)
+    row = page.locator(f'#history tr[data-scan-id="{labelled["id"]}"]')
+    with page.expect_download(timeout=10_000) as got:
+        row.locator('a[data-file="mesh.stl"]').click()
+    stl = Path(got.value.path()).read_bytes()
+    with urllib.request.urlopen(f"{workstation.base_url}/api/scans/{labelled['id']}/files/"
+                                "mesh.ply", timeout=30) as resp:
+        faces = PlyData.read(io.BytesIO(resp.read()))["face"].count
+    (n,) = struct.unpack("<I", stl[80:84])
+    assert b"mm" in stl[:80] and n == faces and len(stl) == 84 + 50 * n
+    with page.expect_download(timeout=10_000) as got:
+        row.locator('a[data-file="cloud.csv"]').click()
+    lines = Path(got.value.path()).read_text().splitlines()
+    data = [line for line in lines if line and not line.startswith("#")]
+    assert any("mm" in line for line in lines if line.startswith("#"))
+    assert len(data) - 1 == labelled["points"]  # a header row, then one row per point
 
 
 def test_a_comparison_reopens_in_one_click_and_names_the_part(
