@@ -102,11 +102,13 @@ def test_a_download_click_during_a_refresh_is_not_lost(
         page.evaluate("() => window.stripescan.history.refresh()")
         page.mouse.up()
     assert got.value.suggested_filename == f"{labelled['id'][:8]}-report.json"
-    # Thirteen clicks while the table refreshes every 30 ms: thirteen downloads.
+    # Nine clicks while the table refreshes every 30 ms: nine downloads. (Chromium itself
+    # drops the 11th download of a quick burst from one page, refreshes or not: measured,
+    # 19 of 20 clicks on a still table, the 11th lost; so the burst stays under ten.)
     page.evaluate("() => { window.__refresher = setInterval("
                   "() => window.stripescan.history.refresh(), 30); }")
     try:
-        for _ in range(13):
+        for _ in range(9):
             with page.expect_download(timeout=5000):
                 link.click()
     finally:
@@ -121,6 +123,8 @@ def test_the_stl_and_csv_exports_download_from_history(
     from plyfile import PlyData
 
     page = open_history(browser, workstation)
+    page.reload()  # a fresh page: Chromium limits the downloads of a burst (see above)
+    page.click("#tab-history")
     row = page.locator(f'#history tr[data-scan-id="{labelled["id"]}"]')
     with page.expect_download(timeout=10_000) as got:
         row.locator('a[data-file="mesh.stl"]').click()
