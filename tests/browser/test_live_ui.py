@@ -18,6 +18,8 @@ from typing import Any
 import pytest
 from tests.browser.conftest import Browser, Workstation
 
+from stripescan.runnames import run_name
+
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
 
 PART = "sphere"
@@ -85,8 +87,10 @@ def test_abort_of_a_long_scan_with_the_3d_view_open(
     # 1000 profiles: 10..59.95 mm at 0.05 mm; the 3D view is open and receives points.
     _form(page, mode="fixed", lo=10.0, hi=59.95, step=0.05, label="long fixed")
     bytes_before = browser.viser_bytes[0]
+    before = page.evaluate("() => window.stripescan.live.scanId")  # the page may show an old run
     page.click("#start")
-    page.wait_for_function("() => window.stripescan.live.scanId !== null")
+    page.wait_for_function("b => window.stripescan.live.scanId !== null"
+                           " && window.stripescan.live.scanId !== b", arg=before)
     scan_id = page.evaluate("window.stripescan.live.scanId")
     path = f"/api/scans/{scan_id}"
     _wait_api(workstation, path, lambda s: s["frames"] >= 100, 60)
@@ -156,8 +160,10 @@ def test_the_surface_phase_is_shown(workstation: Workstation, browser: Browser) 
     page.evaluate("""() => { const b = document.getElementById('run-status'); window.__badges = [];
         new MutationObserver(() => window.__badges.push(b.textContent.trim()))
             .observe(b, { childList: true, characterData: true, subtree: true }); }""")
+    before = page.evaluate("() => window.stripescan.live.scanId")  # the page may show an old run
     page.click("#start")
-    page.wait_for_function("() => window.stripescan.live.scanId !== null")
+    page.wait_for_function("b => window.stripescan.live.scanId !== null"
+                           " && window.stripescan.live.scanId !== b", arg=before)
     scan_id = page.evaluate("window.stripescan.live.scanId")
     seen = page.wait_for_function(
         """() => {
@@ -192,8 +198,10 @@ def test_a_finished_runs_summary_survives_a_queued_run_starting(
     page = _open(browser, workstation)
     page.evaluate("document.getElementById('viewer-frame').src = 'about:blank'")
     _form(page, mode="fixed", lo=10.0, hi=14.0, step=0.5, label="first short")  # 9 frames
+    before = page.evaluate("() => window.stripescan.live.scanId")  # the page may show an old run
     page.click("#start")
-    page.wait_for_function("() => window.stripescan.live.scanId !== null")
+    page.wait_for_function("b => window.stripescan.live.scanId !== null"
+                           " && window.stripescan.live.scanId !== b", arg=before)
     first_id = page.evaluate("window.stripescan.live.scanId")
     second = _post(workstation, "/api/scans", {
         "part": PART, "mode": "fixed", "exposure_ms": 2.0, "start_mm": 10.0, "stop_mm": 40.0,
@@ -213,8 +221,10 @@ def test_a_finished_runs_summary_survives_a_queued_run_starting(
     assert _number(field("rin")) == pytest.approx(first["metrics"]["R_in"], abs=5e-4)
     assert _number(field("rmse")) == pytest.approx(first["metrics"]["truth_rmse_mm"], abs=5e-4)
     assert re.fullmatch(r"\d+(\.\d+)? s", field("duration")), field("duration")
-    assert "Run first short finished" in page.locator("#banner").inner_text()
-    page.wait_for_function("() => document.getElementById('run-name').textContent === 'second long'")
+    # the name every place gives a run (stripescan.runnames, checked against names.js)
+    assert f"Run {run_name(first)} finished" in page.locator("#banner").inner_text()
+    page.wait_for_function("n => document.getElementById('run-name').textContent === n",
+                           arg=run_name(second))
     page.screenshot(path=str(artifacts / "live-02-summary.png"))
     # Resume: the guard paused the view (as when the page lags); the button attaches it
     # again and viser's client connects.

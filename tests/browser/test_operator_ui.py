@@ -230,8 +230,10 @@ def test_adaptive_scan_live_then_download_cloud(
     viewer_before = page.locator("#viewer iframe").screenshot()
     bytes_before = browser.viser_bytes[0]
 
+    before = page.evaluate("() => window.stripescan.live.scanId")  # the page may show an old run
     page.click("#start")
-    page.wait_for_function("() => window.stripescan.live.scanId !== null")
+    page.wait_for_function("b => window.stripescan.live.scanId !== null"
+                           " && window.stripescan.live.scanId !== b", arg=before)
     scan_id = page.evaluate("window.stripescan.live.scanId")
     # The run bar names the run as History does: its label, then the part and mode.
     assert page.locator("#run-name").inner_text().startswith(f"{SCAN_LABEL} · {PART} · adaptive ")

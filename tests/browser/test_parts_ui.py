@@ -73,8 +73,10 @@ def test_an_uploaded_stl_is_scanned_from_the_page(workstation: Workstation, brow
     _advanced(page)
     page.fill("#start-mm", "18")
     page.fill("#stop-mm", "22")
+    before = page.evaluate("() => window.stripescan.live.scanId")  # the page may show an old run
     page.click("#start")
-    page.wait_for_function("() => window.stripescan.live.scanId !== null")
+    page.wait_for_function("b => window.stripescan.live.scanId !== null"
+                           " && window.stripescan.live.scanId !== b", arg=before)
     scan_id = page.evaluate("window.stripescan.live.scanId")
     page.wait_for_function(
         "() => document.getElementById('run-status').dataset.status === 'finished'",

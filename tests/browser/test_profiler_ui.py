@@ -42,8 +42,10 @@ def _start(page: Any, workstation: Workstation) -> str:
         page.click("details.advanced summary")
     page.fill("#start-mm", f"{SCAN_MM[0]:g}")
     page.fill("#stop-mm", f"{SCAN_MM[1]:g}")
+    before = page.evaluate("() => window.stripescan.live.scanId")  # the page may show an old run
     page.click("#start")
-    page.wait_for_function("() => window.stripescan.live.scanId !== null")
+    page.wait_for_function("b => window.stripescan.live.scanId !== null"
+                           " && window.stripescan.live.scanId !== b", arg=before)
     return str(page.evaluate("window.stripescan.live.scanId"))
 
 
