@@ -58,6 +58,13 @@ def test_live_profile_cross_section_and_height_map(
     # A click in the middle of the first stripe image chooses that column.
     page.wait_for_function("() => window.stripescan.live.previewBox !== null", timeout=60_000)
     page.locator("#preview-canvas").click()
+    # The column under the click, from where the picture lies in the canvas (the preview
+    # has a row axis on its left, so the canvas's centre is not the image's middle).
+    expected = page.evaluate("""() => {
+        const b = window.stripescan.live.previewBox;
+        const w = document.getElementById('preview-canvas').clientWidth;
+        return ((w / 2 - b.x0) / b.scale) * (1280 / b.width);
+    }""")
 
     # The live profile: points of the latest frame, Z against X in mm, sent only while
     # the run runs (preview messages).
@@ -77,7 +84,7 @@ def test_live_profile_cross_section_and_height_map(
     assert source == "live" or (source == "last" and status == "finished")
     xinfo = page.locator("#xsec-info").inner_text()
     column = int(xinfo.split()[1])
-    assert abs(column - 640) <= 4  # the canvas's centre is the image's middle column
+    assert abs(column - expected) <= 4, (column, expected)
     assert "fit C* " in xinfo and "BPNN " in xinfo, xinfo
     width = float(page.locator("#xsec-canvas").get_attribute("data-width") or "nan")
     assert 1.0 < width < 31.0
