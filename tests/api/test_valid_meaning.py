@@ -39,7 +39,10 @@ def _run_and_watch(client: TestClient, body: dict[str, Any]) -> tuple[dict[str, 
     frames: list[dict[str, Any]] = []
     for t in texts:
         if t["type"] == "state":
-            frames = [*t["trace"]]  # the trace so far; frame messages follow it
+            # the trace so far (on connect; a phase change sends one with none), read as
+            # the page does: only the frames not seen yet
+            last = frames[-1]["index"] if frames else -1
+            frames.extend(f for f in t["trace"] if f["index"] > last)
         elif t["type"] == "frame":
             frames.append(t)
         elif t["type"] == "frames":
