@@ -293,3 +293,16 @@ def test_the_cli_adds_and_lists_own_parts(tmp_path: Path, capsys: pytest.Capture
         err = capsys.readouterr().err
         assert len(err.strip().splitlines()) == 1, err
         assert message in err, err
+
+
+def test_an_own_parts_height_map_has_its_nominal_heights(client: TestClient) -> None:
+    """GET /heightmap of a scan of an own part: the nominal grid is the part's own (it was
+    null when the route looked for parts in the sample folder only)."""
+    assert upload(client, "frustum", binary_stl(frustum()), pitch_mm=0.25).status_code == 201
+    done = wait_status(client, start(client, {"part": "frustum", "start_mm": 14.0,
+                                              "stop_mm": 26.0, "step_mm": 0.5})["id"])
+    assert done["status"] == "finished", done
+    m = client.get(f"/api/scans/{done['id']}/heightmap").json()
+    assert m["nominal_z_mm"] is not None and m["deviation_rmse_mm"] is not None
+    # the deviation is the sensor's error, not a missing or misplaced truth
+    assert m["deviation_rmse_mm"] < 0.05
