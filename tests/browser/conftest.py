@@ -164,3 +164,13 @@ def browser(workstation: Workstation) -> Iterator[Browser]:
         finally:
             context.close()
             chromium.close()
+
+
+def start_from_page(page: Any) -> str:
+    """Press *Start scan* and wait for the live view to follow the run it started (the
+    page may already show an older run); that run's id."""
+    before = page.evaluate("() => window.stripescan.live.scanId")
+    page.click("#start")
+    page.wait_for_function("b => window.stripescan.live.scanId !== null"
+                           " && window.stripescan.live.scanId !== b", arg=before)
+    return str(page.evaluate("() => window.stripescan.live.scanId"))

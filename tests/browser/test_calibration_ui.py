@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from tests.browser.conftest import Browser, Workstation
+from tests.browser.conftest import Browser, Workstation, start_from_page
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(400)]
 
@@ -94,10 +94,7 @@ def test_activate_it_and_scan_with_it(workstation: Workstation, browser: Browser
         page.click("details.advanced summary")
     page.fill("#start-mm", f"{SCAN_MM[0]:g}")
     page.fill("#stop-mm", f"{SCAN_MM[1]:g}")
-    before = page.evaluate("() => window.stripescan.live.scanId")  # the page may show an old run
-    page.click("#start")
-    page.wait_for_function("b => window.stripescan.live.scanId !== null"
-                           " && window.stripescan.live.scanId !== b", arg=before)
+    start_from_page(page)
     scan_id = page.evaluate("window.stripescan.live.scanId")
     page.wait_for_function(
         "() => document.getElementById('run-status').dataset.status === 'finished'",

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 from PIL import Image
-from tests.browser.conftest import Browser, Workstation
+from tests.browser.conftest import Browser, Workstation, start_from_page
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
 
@@ -63,10 +63,7 @@ def test_a_fixed_run_tells_the_same_story_live_and_at_the_end(
     _advanced(page)
     page.fill("#start-mm", f"{FIXED_MM[0]:g}")
     page.fill("#stop-mm", f"{FIXED_MM[1]:g}")
-    before = page.evaluate("() => window.stripescan.live.scanId")  # the page may show an old run
-    page.click("#start")
-    page.wait_for_function("b => window.stripescan.live.scanId !== null"
-                           " && window.stripescan.live.scanId !== b", arg=before)
+    start_from_page(page)
     scan_id = page.evaluate("window.stripescan.live.scanId")
     _wait_finished(page)
     scan = workstation.get(f"/api/scans/{scan_id}")

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from tests.browser.conftest import Browser, Workstation
+from tests.browser.conftest import Browser, Workstation, start_from_page
 
 from stripescan.runnames import run_name
 
@@ -87,10 +87,7 @@ def test_abort_of_a_long_scan_with_the_3d_view_open(
     # 1000 profiles: 10..59.95 mm at 0.05 mm; the 3D view is open and receives points.
     _form(page, mode="fixed", lo=10.0, hi=59.95, step=0.05, label="long fixed")
     bytes_before = browser.viser_bytes[0]
-    before = page.evaluate("() => window.stripescan.live.scanId")  # the page may show an old run
-    page.click("#start")
-    page.wait_for_function("b => window.stripescan.live.scanId !== null"
-                           " && window.stripescan.live.scanId !== b", arg=before)
+    start_from_page(page)
     scan_id = page.evaluate("window.stripescan.live.scanId")
     path = f"/api/scans/{scan_id}"
     _wait_api(workstation, path, lambda s: s["frames"] >= 100, 60)
@@ -160,10 +157,7 @@ def test_the_surface_phase_is_shown(workstation: Workstation, browser: Browser) 
     page.evaluate("""() => { const b = document.getElementById('run-status'); window.__badges = [];
         new MutationObserver(() => window.__badges.push(b.textContent.trim()))
             .observe(b, { childList: true, characterData: true, subtree: true }); }""")
-    before = page.evaluate("() => window.stripescan.live.scanId")  # the page may show an old run
-    page.click("#start")
-    page.wait_for_function("b => window.stripescan.live.scanId !== null"
-                           " && window.stripescan.live.scanId !== b", arg=before)
+    start_from_page(page)
     scan_id = page.evaluate("window.stripescan.live.scanId")
     seen = page.wait_for_function(
         """() => {
@@ -198,10 +192,7 @@ def test_a_finished_runs_summary_survives_a_queued_run_starting(
     page = _open(browser, workstation)
     page.evaluate("document.getElementById('viewer-frame').src = 'about:blank'")
     _form(page, mode="fixed", lo=10.0, hi=14.0, step=0.5, label="first short")  # 9 frames
-    before = page.evaluate("() => window.stripescan.live.scanId")  # the page may show an old run
-    page.click("#start")
-    page.wait_for_function("b => window.stripescan.live.scanId !== null"
-                           " && window.stripescan.live.scanId !== b", arg=before)
+    start_from_page(page)
     first_id = page.evaluate("window.stripescan.live.scanId")
     second = _post(workstation, "/api/scans", {
         "part": PART, "mode": "fixed", "exposure_ms": 2.0, "start_mm": 10.0, "stop_mm": 40.0,

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from PIL import Image
 from plyfile import PlyData
-from tests.browser.conftest import Browser, Workstation
+from tests.browser.conftest import Browser, Workstation, start_from_page
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(300)]
 
@@ -230,10 +230,7 @@ def test_adaptive_scan_live_then_download_cloud(
     viewer_before = page.locator("#viewer iframe").screenshot()
     bytes_before = browser.viser_bytes[0]
 
-    before = page.evaluate("() => window.stripescan.live.scanId")  # the page may show an old run
-    page.click("#start")
-    page.wait_for_function("b => window.stripescan.live.scanId !== null"
-                           " && window.stripescan.live.scanId !== b", arg=before)
+    start_from_page(page)
     scan_id = page.evaluate("window.stripescan.live.scanId")
     # The run bar names the run as History does: its label, then the part and mode.
     assert page.locator("#run-name").inner_text().startswith(f"{SCAN_LABEL} · {PART} · adaptive ")

@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 from tests.api.test_own_parts import H_MM, binary_stl, frustum
-from tests.browser.conftest import Browser, Workstation
+from tests.browser.conftest import Browser, Workstation, start_from_page
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
 
@@ -73,10 +73,7 @@ def test_an_uploaded_stl_is_scanned_from_the_page(workstation: Workstation, brow
     _advanced(page)
     page.fill("#start-mm", "18")
     page.fill("#stop-mm", "22")
-    before = page.evaluate("() => window.stripescan.live.scanId")  # the page may show an old run
-    page.click("#start")
-    page.wait_for_function("b => window.stripescan.live.scanId !== null"
-                           " && window.stripescan.live.scanId !== b", arg=before)
+    start_from_page(page)
     scan_id = page.evaluate("window.stripescan.live.scanId")
     page.wait_for_function(
         "() => document.getElementById('run-status').dataset.status === 'finished'",

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from tests.browser.conftest import Browser, Workstation
+from tests.browser.conftest import Browser, Workstation, start_from_page
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(300)]
 
@@ -42,10 +42,7 @@ def _start(page: Any, workstation: Workstation) -> str:
         page.click("details.advanced summary")
     page.fill("#start-mm", f"{SCAN_MM[0]:g}")
     page.fill("#stop-mm", f"{SCAN_MM[1]:g}")
-    before = page.evaluate("() => window.stripescan.live.scanId")  # the page may show an old run
-    page.click("#start")
-    page.wait_for_function("b => window.stripescan.live.scanId !== null"
-                           " && window.stripescan.live.scanId !== b", arg=before)
+    start_from_page(page)
     return str(page.evaluate("window.stripescan.live.scanId"))
 
 
