@@ -4,14 +4,14 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint typecheck pytest chromium train bench clean
+.PHONY: run test lint typecheck pytest chromium train bench docs clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	# torch first, pinned: this version installs from the CPU-only wheel on disk.
 	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e '.[dev]'
+	$(BIN)/pip install -q -e '.[dev,train,study,plots]'
 	touch $(STAMP)
 
 run: $(STAMP)
@@ -32,7 +32,13 @@ typecheck: $(STAMP)
 pytest: $(STAMP) chromium
 	$(BIN)/pytest -q
 
+# The suite leaves the checkout as it was: screenshots and artefacts go to test-artifacts/
+# (`make docs` writes docs/ui_*.png). `.ci/run` checks it with git status.
 test: lint typecheck pytest
+
+# docs/ui_*.png, the operator UI's screenshots, regenerated (tests/browser/test_screenshots.py).
+docs: $(STAMP) chromium
+	STRIPESCAN_DOCS_SCREENSHOTS=1 $(BIN)/pytest -q -p no:cacheprovider tests/browser/test_screenshots.py
 
 train: $(STAMP)
 	$(BIN)/stripescan train

@@ -16,8 +16,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from stripescan.hardware import SimulatedRig  # noqa: E402
 from stripescan.parts import load_part  # noqa: E402
+from stripescan.sim import SimulatedRig
 from stripescan.stripe import measure_asw  # noqa: E402
 
 PLATES = ["plate_aluminum", "plate_pink_resin", "plate_stainless", "plate_black_plastic",

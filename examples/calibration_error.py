@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from stripescan.calibrate.simulated import CalibrationErrors, simulated_calibration
-from stripescan.hardware import simulated_rig, with_calibration
+from stripescan.devices import simulated_rig, with_calibration
 from stripescan.scan import ScanConfig, find_ta_tb, run_scan
 
 PARTS = ["aluminum_stamped", "mickey_mouse", "brown_convex", "pink_concave"]
@@ -58,14 +58,14 @@ well inside the issue's bounds. Two numbers are not:
   0.03 px RMS and without bias, and with the true corners the calibration is exact),
   i.e. 0.016 to 0.031 deg, which 300 mm from the camera is 0.08 to 0.16 mm. The
   stage top is measured in the same turned frame, so it cancels in the sensor frame:
-  a pixel triangulates within 13 to 38 µm of the truth. Fitting radial distortion
+  a pixel triangulates within 8 to 30 µm of the truth. Fitting radial distortion
   only (k1, k2: no tangential terms and no k3; the simulated lens has none) halves cy's
   error and brings the offset at the points to 18 to 28 µm (seeds 0-2, measured by
   hand), but does not change what a scan sees (the same x and height shifts), so the
   routine keeps the full model a real lens needs.
 - The truth RMSE with the measured calibration is more than 20 % above the true
   calibration's on the parts with steep flanks. What a scan sees is a rigid shift of
-  every point: 11 to 37 µm along the laser line (x_s) and 5 to 10 µm down. The
+  every point: 7 to 28 µm along the laser line (x_s) and 2 to 9 µm down. The
   sensor frame's x origin is defined by the camera centre, 268 mm above the stage:
   a tilt of the measured stage top (a single reference view, the board flat on the
   stage) by 0.005 deg moves it by 23 µm; the height shift is the reference board's
@@ -117,7 +117,7 @@ def section(errors: list[CalibrationErrors], scans: list[str], step_mm: float) -
 
 Written by `examples/calibration_error.py` (acceptance 1 of issue 12). Each seed
 renders a calibration set of 12 board views and 6 laser on/off pairs (3 placements
-x 2 stage positions, `stripescan.hardware.target`), calibrates it
+x 2 stage positions, `stripescan.sim.target`), calibrates it
 (`stripescan.calibrate.run_calibration`, the full 5-coefficient distortion model)
 and compares with the simulator's truth (`stripescan.calibrate.simulated`).
 Errors are signed, measured minus true. The plane offset is given three ways: d,

@@ -1,7 +1,7 @@
 """Every run of the comparison on the paper's four parts, over seeds -> docs/results.md.
 
 The comparison table comes from the study runner (`stripescan study`,
-stripescan.scan.study): every run label of stripescan.scan.compare on each part,
+stripescan.experiments.study): every run label of stripescan.experiments.compare on each part,
 5 seeds each, on a Dask LocalCluster (or --scheduler tcp://host:port), means with
 95 % intervals and verdicts against the paper's adaptive run. The per-part plots
 (results_<part>_*.png) are made by `stripescan compare --part P` (seed 0).
@@ -21,14 +21,14 @@ from typing import Any
 
 import numpy as np
 
-from stripescan.hardware import SimulatedRig
+from stripescan.experiments.stats import mean_interval
+from stripescan.experiments.study import StudySpec, known_labels, run_study, study_client
+from stripescan.experiments.summary import read_csv, summarize, summary_markdown, write_csv
 from stripescan.parts import load_part
 from stripescan.scan import ScanConfig, run_scan
 from stripescan.scan.metrics import truth_normal_errors
 from stripescan.scan.setpoint import default_stages_mm, measure_set_point
-from stripescan.scan.stats import mean_interval
-from stripescan.scan.study import StudySpec, known_labels, run_study, study_client
-from stripescan.scan.summary import read_csv, summarize, summary_markdown, write_csv
+from stripescan.sim import SimulatedRig
 
 PARTS = ["aluminum_stamped", "mickey_mouse", "brown_convex", "pink_concave"]
 CALIBRATION_SECTION = "## Calibration error"

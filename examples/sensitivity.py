@@ -6,7 +6,7 @@ black clamp 0 DN, blooming 0, the speckle contrasts estimated from each material
 (docs/physics.md "Speckle", 0.33-0.83), lens blur 1.5 px. Each setting runs every run
 label of the comparison on two parts with opposite problems (the stamped aluminium:
 a large slope and a glint; the concave pink resin: volume scattering), 5 seeds, on the
-study runner (stripescan.scan.study, Dask). The BPNN is the shipped one in every
+study runner (stripescan.experiments.study, Dask). The BPNN is the shipped one in every
 setting (trained on the shipped sensor), as an operator who changed the camera but not
 the network would have it. The set point is the paper's criterion on seed 0.
 
@@ -25,11 +25,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from stripescan.experiments.study import StudySpec, Variant, known_labels, run_study, study_client
+from stripescan.experiments.summary import read_csv, summarize, summary_markdown, write_csv
 from stripescan.parts import load_part
 from stripescan.scan import ScanConfig
 from stripescan.scan.setpoint import default_stages_mm, measure_set_point
-from stripescan.scan.study import StudySpec, Variant, known_labels, run_study, study_client
-from stripescan.scan.summary import read_csv, summarize, summary_markdown, write_csv
 
 PARTS = ("aluminum_stamped", "pink_concave")
 VARIANTS = (

@@ -20,9 +20,9 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from stripescan.hardware import SimulatedRig  # noqa: E402
 from stripescan.parts import load_part  # noqa: E402
 from stripescan.scan.exposure import find_exposure_ms  # noqa: E402
+from stripescan.sim import SimulatedRig
 from stripescan.stripe import extract_centers, smoothness  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

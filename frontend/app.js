@@ -5,6 +5,8 @@ import { ACTIVE, api, config, el, fmt, hideMessage, hooks, loadConfig, setToken,
 import { CalibrationView } from "./calibration.js";
 import { CompareView } from "./compare.js";
 import { HistoryView } from "./history.js";
+import { FrameSlider, ImportPanel } from "./imports.js";
+import { InspectView } from "./measure.js";
 import { LiveView, runName } from "./live.js";
 import { PartUpload, PartsPanel } from "./parts.js";
 import { Profiler } from "./profiler.js";
@@ -59,12 +61,13 @@ function switchTab(name) {
   for (const b of document.querySelectorAll(".tabs [data-tab]")) {
     b.setAttribute("aria-selected", String(b.dataset.tab === name));
   }
-  for (const v of ["scan", "history", "compare", "calibration"]) {
+  for (const v of ["scan", "history", "compare", "calibration", "inspect"]) {
     document.getElementById(`view-${v}`).hidden = v !== name;
   }
   if (name === "history") history_.refresh();
   if (name === "compare") compare.refresh();
   if (name === "calibration") calibration.refresh();
+  if (name === "inspect") inspect.refresh();
 }
 
 for (const b of document.querySelectorAll(".tabs [data-tab]")) {
@@ -80,6 +83,7 @@ const live = new LiveView({
   onChange: (scan) => {
     updateButtons();
     profiler?.setScan(scan);
+    frameSlider?.setScan(scan);
     notePartShown();
   },
   onPreview: (msg) => profiler?.onPreview(msg),
@@ -95,6 +99,7 @@ const live = new LiveView({
 });
 
 const profiler = new Profiler({ live });
+const frameSlider = new FrameSlider({ live });
 // Pauses the 3D view when it holds the page's main thread back (viewerguard.js).
 const viewerGuard = new ViewerGuard(document.getElementById("viewer-frame"), {
   frameIndex: () => ({ scanId: live.scanId, index: live.lastFrame?.index ?? null }),
@@ -161,9 +166,16 @@ const history_ = new HistoryView({
   },
 });
 
+// History's "Import a recording": the new run is listed and selected.
+const importPanel = new ImportPanel({
+  form: document.getElementById("import-form"),
+  onImported: () => history_.refresh(),
+});
+
 let compare = null;
 
 const calibration = new CalibrationView({ line: document.getElementById("calibration-line") });
+const inspect = new InspectView();
 
 // The 3D view's own layouts (overlay / side by side of chosen runs) need the workstation's
 // POST /api/viewer/show; the UI offers them only where the OpenAPI schema lists it.
@@ -446,4 +458,4 @@ async function main() {
 main();
 
 // Exposed for people debugging at the console and for the browser tests.
-window.stripescan = { live, setup, recipes, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration, profiler, viewerGuard, summary };
+window.stripescan = { live, setup, importPanel, frameSlider, recipes, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration, profiler, viewerGuard, summary };

@@ -3,7 +3,7 @@
 // stripe, the per-view errors, the camera numbers, the laser points and the plane
 // residuals. It also keeps the scan form's "Calibration: …" line up to date.
 
-import { api, el, fmt, showError, showMessage } from "./api.js";
+import { api, el, fmt, loadConfig, showError, showMessage } from "./api.js";
 import { parseNumber } from "./numbers.js";
 
 const SVG = "http://www.w3.org/2000/svg";
@@ -29,6 +29,13 @@ export function calibrationText(active) {
 }
 
 /** (N,) residuals, mm, as an SVG histogram in µm. */
+/** A view's row status: its board (intrinsics) and, for a laser view, its line (plane). */
+export function viewStatus(v) {
+  if (!v.used) return `dropped: ${v.reason}`;
+  if (v.laser_used === false) return `board used; laser line dropped: ${v.laser_reason}`;
+  return "used";
+}
+
 function histogram(residuals) {
   const box = svg("svg", { viewBox: `0 0 ${PLOT_W} ${PLOT_H}`, class: "plot", role: "img",
     "aria-label": "histogram of the laser plane residuals" });
@@ -160,6 +167,7 @@ export class CalibrationView {
   async _act(call, what) {
     try {
       await call();
+      await loadConfig(); // the active calibration's sensor (size, thresholds) in /api/config
     } catch (err) {
       showError(`${what} failed`, err);
     }
@@ -202,7 +210,7 @@ export class CalibrationView {
       el("td", {}, String(v.index)),
       el("td", {}, v.laser ? `${v.image} + ${v.laser}` : v.image),
       el("td", { class: "num" }, v.rms_px === null ? "–" : fmt(v.rms_px, 3)),
-      el("td", { class: v.used ? "ok-text" : "bad-text" }, v.used ? "used" : `dropped: ${v.reason}`),
+      el("td", { class: v.used && v.laser_used !== false ? "ok-text" : "bad-text" }, viewStatus(v)),
       el("td", { class: "num" }, String(v.corners)),
       el("td", { class: "num" }, v.stripe_points ? String(v.stripe_points) : "–"),
     )));

@@ -140,11 +140,14 @@ export class HistoryView {
       if (v) q.set(key, v);
     }
     try {
-      const [{ data, count }, storage] = await Promise.all([
+      const [{ data, count }, storage, verdicts] = await Promise.all([
         api.get(`/api/scans?${q}`),
         api.get("/api/storage").catch(() => null),
+        api.get("/api/jobs/verdicts").catch(() => null),
       ]);
       this.scans = data;
+      // Runs started for an inspection job (measure.js) show the job's OK/NG.
+      this.verdicts = new Map((verdicts ? verdicts.data : []).map((v) => [v.run_id, v]));
       this._renderStorage(storage);
       document.getElementById("history-count").textContent =
         count > data.length ? `${data.length} of ${count} runs` : `${count} run${count === 1 ? "" : "s"}`;
@@ -344,6 +347,12 @@ export class HistoryView {
     const statusCell = el("td", {}, status);
     if (s.status === "running") statusCell.append(` ${Math.round((s.progress ?? 0) * 100)} %`);
     if (s.error) statusCell.append(el("span", { class: "err", title: s.error }, s.error));
+    const verdict = this.verdicts ? this.verdicts.get(s.id) : null;
+    if (verdict && verdict.measured) {
+      const word = verdict.ok === true ? "OK" : verdict.ok === false ? "NG" : "not measured";
+      statusCell.append(" ", el("span", { class: `badge job-verdict ${verdict.ok ? "ok" : "ng"}`,
+        title: `job ${verdict.job}`, dataset: { verdict: word } }, word));
+    }
     return el(
       "tr",
       { dataset: { scanId: s.id, status: s.status }, class: selected ? "selected" : null },

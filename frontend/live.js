@@ -7,8 +7,19 @@ import { loadLastFrame } from "./lastframe.js";
 import { setupEcho } from "./numbers.js";
 import { drawAxes, previewLayout } from "./preview_zoom.js";
 
-/** Camera columns at full resolution: V_c of R_eff = N_eff / (V_c * N_val). */
-export const COLUMNS = 1280;
+/** Camera columns at full resolution, V_c of R_eff = N_eff / (V_c * N_val): the sensor's
+ * width from GET /api/config (the active calibration's sensor profile, or the default
+ * sensor's); null before it answered. */
+export function sensorColumns() {
+  const cfg = config();
+  return cfg?.sensor?.width_px ?? null;
+}
+
+/** R_eff from points and used frames (null while unknown). */
+function rEff(points, used) {
+  const columns = sensorColumns();
+  return columns && used ? points / (columns * used) : null;
+}
 
 const OK = "#3fb950";
 const BAD = "#f0524a";
@@ -274,7 +285,7 @@ export class LiveView {
     else known = false;
     const n = d.index.length;
     d.rin.push(this.nInvalid / n);
-    d.reff.push(known && this.nUsed ? this.totalPoints / (COLUMNS * this.nUsed) : null);
+    d.reff.push(known ? rEff(this.totalPoints, this.nUsed) : null);
     if (f.progress !== undefined && this.scan) this.scan = { ...this.scan, progress: f.progress };
     this.lastFrame = f;
   }
@@ -454,7 +465,7 @@ export class LiveView {
     const n = this.d.index.length;
     const m = this.ended && this.scan?.metrics ? this.scan.metrics : {};
     const rin = m.R_in ?? (n ? this.nInvalid / n : null);
-    const reff = m.R_eff ?? (this.nUsed ? this.totalPoints / (COLUMNS * this.nUsed) : null);
+    const reff = m.R_eff ?? rEff(this.totalPoints, this.nUsed);
     const f = this.lastFrame;
     const set = (id, text) => { document.getElementById(id).textContent = text; };
     set("m-frames", fmtInt(n || this.scan?.frames || null));
@@ -503,7 +514,8 @@ export class LiveView {
     this.previewBox = { x0: dst.x - src.x * sx, y0: dst.y - src.y * sy, scale: sx, width: meta.width };
     ctx.imageSmoothingEnabled = sy < 3; // zoomed in: show the pixels
     ctx.drawImage(this.frameCanvas, src.x, src.y, src.w, src.h, dst.x, dst.y, dst.w, dst.h);
-    drawAxes(ctx, layout, COLUMNS / meta.width);
+    // axes in camera px: the sensor's width over the preview's (1 before the config)
+    drawAxes(ctx, layout, (sensorColumns() ?? meta.width) / meta.width);
     if (this.showCenters.checked && meta.centers.length) {
       ctx.fillStyle = "rgba(0, 230, 255, 0.8)";
       const rx = Math.max(0.5, sx * 0.45), ry = Math.max(0.5, Math.min(sy * 0.2, 2));

@@ -38,15 +38,21 @@ export function modeName(scan) {
 
 /** A run's step between profiles as text ("0.50 mm", or "default step"). */
 export function stepName(scan) {
+  if (scan?.config?.motion === "rotary") {
+    const deg = scan.config.step_deg; // a turn: the angle between frames
+    return deg === null || deg === undefined ? "–" : `${fixed(deg, 2)}°`;
+  }
   const step = scan?.config?.step_mm;
   return step === null || step === undefined ? "default step" : `${fixed(step, 2)} mm`;
 }
 
-/** A run's name for people: "[label · ]part · mode · exposure · step", e.g.
+/** A run's name for people: "[label · ]part · mode · exposure · step" (a turn:
+ * "[label · ]part · turntable · 18.00°"), e.g.
  * "brown_convex · adaptive linear · 2.00 ms · 0.50 mm" (runnames.run_name). */
 export function runName(scan) {
   if (!scan) return "";
-  const parts = [scan.part ?? "?", modeName(scan), `${fixed(scan.exposure_ms ?? 0, 2)} ms`, stepName(scan)];
+  let parts = [scan.part ?? "?", modeName(scan), `${fixed(scan.exposure_ms ?? 0, 2)} ms`, stepName(scan)];
+  if (scan.config?.motion === "rotary") parts = [scan.part ?? "?", "turntable", stepName(scan)]; // a turn: no exposure
   if (scan.label) parts.unshift(scan.label);
   return parts.join(" · ");
 }

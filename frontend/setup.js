@@ -1,7 +1,7 @@
 // The run setup form: the workstation's defaults and limits (GET /api/config), checked
 // before sending as the API checks them.
 
-import { el } from "./api.js";
+import { config, el } from "./api.js";
 import { parseNumber } from "./numbers.js";
 
 /** A field the operator has to correct; `field` is the input's id. */
@@ -90,10 +90,18 @@ export class SetupForm {
       .map((box) => box.value);
   }
 
-  /** The limits, or a FormError before the workstation's configuration arrived. */
+  /** The limits, or a FormError before the workstation's configuration arrived: the
+   * last loaded /api/config's (a calibration activated since reloads it: its sensor's
+   * exposure range and theta_w). */
   _limits() {
-    if (!this.limits) throw new FormError("setup-form", "The workstation's limits have not loaded yet: try again");
-    return this.limits;
+    const limits = config()?.limits ?? this.limits;
+    if (!limits) throw new FormError("setup-form", "The workstation's limits have not loaded yet: try again");
+    return limits;
+  }
+
+  /** theta_w of the active sensor profile (/api/config's theta_w_px), px. */
+  _thetaW() {
+    return config()?.theta_w_px ?? this._limits().band_px[1];
   }
 
   _input(id) {
@@ -178,8 +186,9 @@ export class SetupForm {
     if (lo <= limits.band_px[0]) {
       throw new FormError("band-lo", `Band low: must be above ${limits.band_px[0]} px, got ${lo}`);
     }
-    if (hi >= limits.band_px[1]) {
-      throw new FormError("band-hi", `Band high: must be below theta_w = ${limits.band_px[1]} px, got ${hi}`);
+    const thetaW = this._thetaW();
+    if (hi >= thetaW) {
+      throw new FormError("band-hi", `Band high: must be below theta_w = ${thetaW} px, got ${hi}`);
     }
     const target = this._number("target-px", { range: [lo, hi], label: "Target" });
     if (!(lo < target && target < hi)) {

@@ -24,8 +24,8 @@ def paper_width_px(part_name: str, stage_mm: float, *, seed: int = 0, frames: in
     of them by that maximum, fit each one's 31 rows around its maximum with
     ``scipy.optimize.curve_fit`` (the column's median subtracted) and return the median
     of 6 sigma, px."""
-    from stripescan.hardware import SimulatedRig
     from stripescan.parts import load_part
+    from stripescan.sim import SimulatedRig
 
     rig = SimulatedRig(load_part(part_name), seed=seed)
     kept: list[tuple[float, np.ndarray, np.ndarray]] = []

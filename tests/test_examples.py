@@ -33,7 +33,7 @@ def test_table1_runs_end_to_end_on_a_quick_setting(tmp_path: Path) -> None:
 def test_results_runs_its_study_end_to_end_on_a_quick_setting(tmp_path: Path) -> None:
     """examples/results.py --quick: the study runner on a 2-worker LocalCluster, every run
     label on the four parts, 2 seeds; its table has a row per part and label."""
-    from stripescan.scan.study import known_labels
+    from stripescan.experiments.study import known_labels
 
     script = next(p for p in EXAMPLES if p.stem == "results")
     out = subprocess.run([sys.executable, str(script), "--quick", "--seeds", "2",

@@ -1,29 +1,38 @@
 """Acceptance 5: a wheel built from the tree, installed (not editable) into a fresh venv
-and started from another directory, serves the UI, lists the parts and computes a BPNN ASW.
+and started from another directory, serves the UI, lists the parts, computes a BPNN ASW
+and runs a scan to the end: with the runtime dependencies only (no extras).
 
 The new venv gets its dependencies from the running interpreter's site-packages
-through a ``.pth`` line (nothing is downloaded); that directory's own ``.pth`` files
-(an editable stripescan among them) are not processed, so the wheel's copy is the
-one imported, which the test checks.
+(nothing is downloaded) through a ``.pth`` line naming a folder of links to the
+distributions ``pip install .`` would install: pyproject's ``dependencies`` and
+theirs, resolved against this interpreter's installed metadata, so torch, Dask and
+matplotlib (the extras) are not there. That folder's ``.pth`` files (an editable
+stripescan among them) are not processed, so the wheel's copy is the one imported,
+which the test checks.
 """
 
 from __future__ import annotations
 
+import importlib.util
+import io
+import json
 import os
 import shutil
 import signal
 import subprocess
 import sys
-import sysconfig
 import time
+import tomllib
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import cv2
 import httpx
 import numpy as np
 import pytest
-from tests.api.conftest import free_port
+from plyfile import PlyData
+from tests.api.conftest import SHORT, free_port
 from tests.api.test_asw import stripe_png
 
 from stripescan.stripe import measure_asw, read_model
@@ -62,14 +71,53 @@ def tree(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return src
 
 
-def _new_venv(env_dir: Path) -> Path:
-    """A venv without pip whose dependencies are this interpreter's; its python."""
+EXTRAS_MODULES = ("torch", "sympy", "dask", "distributed", "matplotlib")
+"""What the extras bring, which the runtime install must do without."""
+
+
+def _load_constraints() -> Any:
+    """examples/constraints.py, which resolves the runtime dependencies."""
+    spec = importlib.util.spec_from_file_location("constraints", REPO / "examples" /
+                                                  "constraints.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+constraints = _load_constraints()
+
+
+def _runtime_site(folder: Path, *, build: bool = False) -> Path:
+    """A folder of links to the top-level files of pyproject's runtime dependencies
+    (and, with ``build``, of its build requirements)."""
+    if folder.is_dir():
+        return folder
+    folder.mkdir(parents=True)
+    wanted = constraints.runtime_requirements()
+    if build:
+        pyproject = tomllib.loads((REPO / "pyproject.toml").read_text())
+        wanted = [*wanted, *pyproject["build-system"]["requires"]]
+    for dist in constraints.runtime_distributions(wanted).values():
+        root = Path(str(dist.locate_file("")))
+        for top in {Path(str(f)).parts[0] for f in dist.files or []} - {"..", "__pycache__"}:
+            link = folder / top
+            if (root / top).exists() and not link.exists():
+                link.symlink_to(root / top)
+    return folder
+
+
+def _new_venv(env_dir: Path, *, build: bool = False) -> Path:
+    """A venv without pip whose dependencies are the runtime ones of this interpreter's
+    site-packages (with ``build``, setuptools too, to build an editable install in it);
+    its python."""
     _run(sys.executable, "-m", "venv", "--without-pip", env_dir, cwd=env_dir.parent)
     python = env_dir / "bin" / "python"
     site = Path(_run(python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])",
                      cwd=env_dir).strip())
-    deps = {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}
-    (site / "project-dependencies.pth").write_text("".join(f"{d}\n" for d in sorted(deps)))
+    deps = _runtime_site(env_dir.parent / f"runtime-site{'-build' if build else ''}",
+                         build=build)
+    (site / "project-dependencies.pth").write_text(f"{deps}\n")
     return python
 
 
@@ -110,7 +158,7 @@ def test_the_installed_package_is_imported_and_ships_its_files(venv: Path,
 
 
 def test_an_editable_install_uses_the_top_level_folders(tree: Path, tmp_path: Path) -> None:
-    python = _new_venv(tmp_path / "venv-editable")
+    python = _new_venv(tmp_path / "venv-editable", build=True)
     _install(python, "-e", tree)
     lines = _run(python, "-c", PATHS, cwd=tmp_path).split()
     assert Path(lines[0]) == tree / "backend" / "stripescan" / "__init__.py"
@@ -175,3 +223,48 @@ def test_the_installed_server_serves_ui_parts_and_asw(server: str) -> None:
     assert expected.asw is not None
     assert r.json()["method"] == "bpnn"
     assert r.json()["asw_px"] == pytest.approx(expected.asw, abs=1e-4)
+
+
+NO_EXTRAS = ("import importlib.util, json, sys; import stripescan.api, stripescan.scan;"
+             f"print(json.dumps({{'installed': [m for m in {EXTRAS_MODULES!r} "
+             "if importlib.util.find_spec(m) is not None],"
+             f"'loaded': [m for m in {EXTRAS_MODULES!r} if m in sys.modules]}}))")
+
+
+def test_the_runtime_install_has_none_of_the_extras(venv: Path, tmp_path: Path) -> None:
+    found = json.loads(_run(venv / "bin" / "python", "-c", NO_EXTRAS, cwd=tmp_path))
+    assert found == {"installed": [], "loaded": []}
+    # Here, where everything is installed, the same line finds them: the check can fail.
+    here = subprocess.run([sys.executable, "-c", NO_EXTRAS], capture_output=True, text=True,
+                          timeout=120, cwd=tmp_path)
+    assert json.loads(here.stdout)["installed"] == list(EXTRAS_MODULES), here.stderr
+
+
+def test_the_installed_server_runs_a_scan_to_the_end(server: str) -> None:
+    r = httpx.post(f"{server}/api/scans", json=SHORT, timeout=30)
+    assert r.status_code == 202, r.text
+    scan_id = r.json()["id"]
+    deadline = time.monotonic() + 120
+    while True:
+        scan = httpx.get(f"{server}/api/scans/{scan_id}", timeout=10).json()
+        if scan["status"] not in ("queued", "running"):
+            break
+        assert time.monotonic() < deadline, f"the scan did not end in 120 s: {scan}"
+        time.sleep(0.2)
+    assert scan["status"] == "finished", scan
+    assert scan["points"] > 0
+    r = httpx.get(f"{server}/api/scans/{scan_id}/files/cloud.ply", timeout=30)
+    assert r.status_code == 200
+    cloud = PlyData.read(io.BytesIO(r.content))
+    assert cloud["vertex"].count == scan["points"]
+    assert np.isfinite(np.stack([cloud["vertex"][a] for a in "xyz"])).all()
+
+
+def test_the_runtime_install_names_the_extra_train_needs(venv: Path, tmp_path: Path) -> None:
+    done = subprocess.run([str(venv / "bin" / "stripescan"), "train", "--quick", "--out",
+                           str(tmp_path / "models")], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120, env=_clean_env())
+    assert (done.returncode, done.stderr.splitlines()) == (2, [
+        "stripescan train: error: training needs torch, which is not installed: "
+        "pip install 'stripescan[train]'"])
+    assert not (tmp_path / "models").exists()

@@ -33,49 +33,56 @@ def allow(units: str = "", modules: str = "") -> Allowed:
     return Allowed(frozenset(units.split()), frozenset(modules.split()))
 
 
-INWARD = "control geometry hardware parts scan store stripe viewer"
-"""What api may reach: scan and everything scan stands on."""
-
-ALLOWED: dict[str, Allowed] = {
-    # The pure core: arrays in, arrays out; stripe reads its default model's path.
-    "stripe": allow("resources", "numpy"),
-    "control": allow("", "numpy"),
-    "geometry": allow("", "numpy scipy plyfile cv2"),
-    # Parts read manifests and meshes; the devices (simulated or, later, serial) render them.
-    "parts": allow("resources", "numpy cv2 trimesh"),
-    "hardware": allow("geometry parts", "numpy scipy serial cv2"),
-    # Side effects each in their own place.
-    "store": allow("", "numpy sqlite3"),
-    "viewer": allow("control geometry parts runnames", "numpy viser"),
-    # The scan drives a rig and uses everything pure; training drives the simulator
-    # and is the only place torch is imported.
-    "scan": allow("control geometry hardware parts store stripe viewer",
-                  "numpy scipy matplotlib dask distributed"),
-    # Calibration from target images: the workflow around geometry's maths.
-    "calibrate": allow("geometry hardware parts stripe imageio", "numpy cv2"),
-    "training": allow("hardware parts scan stripe", "numpy torch"),
-    # The shell.
-    "api": allow(f"{INWARD} __init__ calibrate imageio runnames settings",
-                 "numpy cv2 plyfile fastapi starlette pydantic websockets sqlite3 uvicorn socket "
-                 "urllib"),
-    "commands": allow(f"{INWARD} api calibrate imageio resources settings training",
-                      "numpy cv2 pydantic uvicorn sqlite3 socket signal subprocess urllib "
-                      "websockets"),
-    "cli": allow("commands"),
-    "__main__": allow("cli"),
-    # Top-level modules under everything.
-    "settings": allow("resources", "pydantic pydantic_settings"),
-    "imageio": allow("imageheader", "numpy cv2"),
-    "imageheader": allow(),
-    "resources": allow(),
-    "runnames": allow(),
-    "__init__": allow("imageheader"),
-}
+ARCHITECTURE = PKG.parents[1] / "docs" / "architecture.md"
+TABLE_HEADER = "| unit | owns | may import: stripescan units |"
 
 
-def unit_of(rel: Path) -> str:
-    """The unit a module belongs to: its package, or its own name at the top level."""
+def unit_name(cell: str) -> str:
+    """``devices/`` -> devices, ``settings.py`` -> settings, ``devices/protocols.py`` ->
+    devices.protocols."""
+    name = cell.strip().strip("`")
+    if name.endswith("/"):
+        return name[:-1]
+    return name.removesuffix(".py").replace("/", ".")
+
+
+def read_allowed(page: Path = ARCHITECTURE) -> dict[str, Allowed]:
+    """The allow-list: the package table of docs/architecture.md, one row a unit."""
+    lines = page.read_text(encoding="utf-8").splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(TABLE_HEADER))
+    table: dict[str, Allowed] = {}
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.strip().strip("|").split(" | ")]
+        unit, _owns, units, modules = cells
+        table[unit_name(unit)] = allow(units.replace("-", ""), modules.replace("-", ""))
+    return table
+
+
+ALLOWED: dict[str, Allowed] = read_allowed()
+EVERYWHERE = frozenset({"atomic"})
+"""Units every unit may import: standard library only, under everything (the one atomic
+write, which every writer of a file uses)."""
+
+
+def unit_of(rel: Path, allowed: Mapping[str, Allowed] | None = None) -> str:
+    """The unit a module belongs to: a module with an entry of its own
+    (``devices.protocols``), else its package, or its own name at the top level."""
+    if len(rel.parts) > 1 and allowed is not None:
+        own = ".".join([*rel.parts[:-1], rel.stem])
+        if own in allowed:
+            return own
     return rel.parts[0] if len(rel.parts) > 1 else rel.stem
+
+
+def target_unit(name: str, allowed: Mapping[str, Allowed]) -> str:
+    """The unit an imported ``stripescan.<rest>`` belongs to."""
+    parts = name.split(".")[1:]
+    for n in range(len(parts), 1, -1):
+        if ".".join(parts[:n]) in allowed:
+            return ".".join(parts[:n])
+    return parts[0] if parts and parts[0] else "__init__"
 
 
 def _absolute(node: ast.ImportFrom, rel: Path) -> str:
@@ -109,15 +116,17 @@ def violations(pkg: Path, allowed: Mapping[str, Allowed]) -> list[str]:
     found: list[str] = []
     for path in sorted(pkg.rglob("*.py")):
         rel = path.relative_to(pkg)
-        unit = unit_of(rel)
+        unit = unit_of(rel, allowed)
         if unit not in allowed:
             found.append(f"{rel.as_posix()}: {unit} has no entry in ALLOWED")
             continue
         for name in sorted(set(imported(path, pkg))):
-            first, _, rest = name.partition(".")
+            first = name.partition(".")[0]
             if first == "stripescan":
-                target = rest.split(".")[0] or "__init__"
-                if target != unit and target not in allowed[unit].units:
+                target = target_unit(name, allowed)
+                may = allowed[unit].units
+                if target.split(".")[0] != unit.split(".")[0] and target not in may \
+                        and target.split(".")[0] not in may and target not in EVERYWHERE:
                     found.append(f"{rel.as_posix()}: imports {name}, which {unit} may not")
             elif first in sys.stdlib_module_names and first not in GUARDED_STDLIB:
                 continue
@@ -132,15 +141,25 @@ def test_every_import_is_allowed() -> None:
 
 def test_the_table_holds_the_architecture() -> None:
     pure = ("stripe", "control", "geometry")
-    shell = {"api", "commands", "cli", "__main__", "training", "hardware", "store", "viewer",
-             "scan"}
+    shell = {"api", "commands", "cli", "__main__", "training", "devices", "sim", "recording",
+             "store", "viewer", "scan", "experiments", "service", "schemas"}
     for name in pure:
         assert not ALLOWED[name].units & shell, name
     assert {u for u, a in ALLOWED.items() if "viser" in a.modules} == {"viewer"}
     assert {u for u, a in ALLOWED.items() if "torch" in a.modules} == {"training"}
     assert {u for u, a in ALLOWED.items() if "api" in a.units} == {"commands"}
     assert {u for u, a in ALLOWED.items() if "training" in a.units} == {"commands"}
-    assert not ALLOWED["api"].units & {"resources", "training", "commands"}
+    assert not ALLOWED["api"].units & {"resources", "training", "commands", "sim"}
+    # The rooms of the outer ring: the service knows no web framework, the web adapter
+    # no simulator, acquisition no offline evaluation; Dask and matplotlib only there.
+    assert not ALLOWED["service"].modules & {"fastapi", "starlette", "uvicorn", "websockets"}
+    assert not ALLOWED["service"].units & {"sim", "api", "viewer"}
+    assert "experiments" not in ALLOWED["scan"].units
+    assert {u for u, a in ALLOWED.items() if a.modules & {"dask", "distributed", "matplotlib"}} \
+        == {"experiments"}
+    # The simulator is built by the rig factory (devices) and by the offline tools only.
+    assert {u for u, a in ALLOWED.items() if "sim" in a.units} == {
+        "devices", "calibrate", "commands"}
 
 
 def _write(root: Path, rel: str, text: str) -> None:

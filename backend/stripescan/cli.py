@@ -20,17 +20,28 @@ COMMANDS: dict[str, str] = {
     "serve": "run the workstation (API, operator UI, 3D view) on 127.0.0.1",
     "scan": "run one headless scan and write cloud.ply, mesh.ply, report.json, frames.csv",
     "reprocess": "replay a recorded run's kept frames with other settings into a new run folder",
+    "import": "bring another scanner's recorded turn (FabScanPi) into a run folder and process it",
     "compare": "run Ta, Tb and adaptive scans of one part and write compare.json and plots",
     "study": "run a grid of scans (parts x runs x seeds) on Dask and summarise it with intervals",
     "setpoint": "measure this sensor's favourite stripe width (set point and band) on a part",
+    "profile": "measure a sensor profile (thresholds, widths, favourite width) into calibration.json",
     "asw": "average stripe width of stripe image files (simulated or real)",
     "centers": "sub-pixel stripe centres of stripe image files",
     "calibrate": "calibrate camera, laser plane and scan direction from a manifest of images",
     "render": "render one simulated frame of a sample part to a PNG",
+    "measure": "measure a job's tools (height, step, groove, ...) on a run's cloud: values, OK/NG",
     "parts": "list the parts (sample and own); 'parts add FILE' adds an own part (STL, height map)",
     "train": "regenerate the BPNN training data and retrain the model in models/",
     "bench": "measure rendering, stripe width, centre and scan speed",
 }
+
+
+MODULES: dict[str, str] = {"import": "imports"}
+"""Sub-commands whose module is not named after them (``import`` is a Python keyword)."""
+
+
+def _module(name: str) -> str:
+    return f"stripescan.commands.{MODULES.get(name, name)}"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -43,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name, help_text in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         p.add_argument("--json", action="store_true", help="print the result as JSON")
-        module = importlib.import_module(f"stripescan.commands.{name}")
+        module = importlib.import_module(_module(name))
         module.add_arguments(p)
     return parser
 
@@ -54,7 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.command:
         parser.print_help()
         return 0
-    module = importlib.import_module(f"stripescan.commands.{args.command}")
+    module = importlib.import_module(_module(args.command))
     try:
         return int(module.run(args) or 0)
     except UsageError as exc:

@@ -24,9 +24,7 @@ from stripescan.imageheader import (
     MAX_SIDE_PX,
     DecodedSize,
     HeaderError,
-    accepted_kind,
-    decoded_size,
-    refused_kind,
+    check_image,
 )
 
 Channel = Literal["red", "green", "blue", "gray"]
@@ -34,7 +32,7 @@ CHANNELS: tuple[Channel, ...] = ("red", "green", "blue", "gray")
 
 __all__ = [
     "CHANNELS", "MAX_DECODED_BYTES", "MAX_PIXELS", "MAX_SIDE_PX", "Channel", "ImageReadError",
-    "read_stripe_image",
+    "image_shape", "read_stripe_image",
 ]
 NOT_AN_IMAGE = f"not an image (no {', '.join(ACCEPTED[:-1])} or {ACCEPTED[-1]} signature)"
 
@@ -97,6 +95,17 @@ def read_stripe_image(
     return np.clip(diff, 0, 255).astype(np.uint8)
 
 
+def image_shape(source: Source) -> tuple[int, int]:
+    """(rows, cols) of an image from its header alone (the checks of
+    :func:`read_stripe_image` before decoding; nothing is decoded).
+
+    Raises:
+        ImageReadError: as :func:`read_stripe_image` would before decoding.
+    """
+    size = _size(_read_bytes(source))
+    return size.rows, size.cols
+
+
 def _read_bytes(source: Source) -> bytes:
     if isinstance(source, bytes | bytearray | memoryview):
         data = bytes(source)
@@ -130,24 +139,10 @@ def _decode(data: bytes) -> npt.NDArray[Any]:
 
 def _size(data: bytes) -> DecodedSize:
     """The image's size from its header, refusing what must not reach a decoder."""
-    refused = refused_kind(data)
-    if refused is not None:
-        accepted = f"{', '.join(ACCEPTED[:-1])} or {ACCEPTED[-1]}"
-        raise ImageReadError(f"{refused} images are not accepted: send {accepted}")
-    if accepted_kind(data) is None:
-        raise ImageReadError(NOT_AN_IMAGE)
     try:
-        size = decoded_size(data)
+        return check_image(data)
     except HeaderError as exc:
         raise ImageReadError(str(exc)) from None
-    _check_size(size.rows, size.cols)
-    decoded = size.rows * size.cols * size.bytes_per_px
-    if decoded > MAX_DECODED_BYTES:
-        raise ImageReadError(
-            f"image of {size.rows} x {size.cols} px with up to {size.bytes_per_px} bytes a "
-            f"pixel decodes to more than the {MAX_DECODED_BYTES // 1_000_000} MB accepted"
-        )
-    return size
 
 
 def _check_size(rows: int, cols: int) -> None:
@@ -156,8 +151,7 @@ def _check_size(rows: int, cols: int) -> None:
     if rows > MAX_SIDE_PX or cols > MAX_SIDE_PX or rows * cols > MAX_PIXELS:
         raise ImageReadError(
             f"image of {rows} x {cols} px is larger than the {MAX_PIXELS // 1_000_000} Mpx "
-            f"(and {MAX_SIDE_PX} px a side) accepted"
-        )
+            f"(and {MAX_SIDE_PX} px a side) accepted")
 
 
 def _to_gray(image: npt.NDArray[Any], channel: Channel) -> npt.NDArray[np.uint8]:

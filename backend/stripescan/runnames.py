@@ -65,7 +65,8 @@ def fixed(value: float, digits: int) -> str:
 
 
 def run_name(run: Mapping[str, Any]) -> str:
-    """A run's name for people: ``[label · ]part · mode · exposure · step``.
+    """A run's name for people: ``[label · ]part · mode · exposure · step``; a turn
+    (``config.motion`` rotary) is ``[label · ]part · turntable · step°``.
 
     Args:
         run: the run's fields as the API shows them (``label``, ``part``, ``mode``,
@@ -91,6 +92,10 @@ def run_name(run: Mapping[str, Any]) -> str:
         f"{fixed(float(run.get('exposure_ms', 0.0)), 2)} ms",
         "default step" if step is None else f"{fixed(float(step), 2)} mm",
     ]
+    if config.get("motion") == "rotary":  # a turn (an import): no exposure, a step in degrees
+        step_deg = config.get("step_deg")
+        parts = [str(run.get("part", "?")), "turntable",
+                 "–" if step_deg is None else f"{fixed(float(step_deg), 2)}°"]
     label = run.get("label")
     if label:
         parts.insert(0, str(label))

@@ -10,18 +10,15 @@ from __future__ import annotations
 
 import ipaddress
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from stripescan import resources
+from stripescan.rigkinds import RigKind, check_needs
 
 MIB = 1024 * 1024
-DEVICE_FIELDS = ("serial_port", "serial_baud", "stage_axis", "stage_feed_mm_min",
-                 "stage_limits_mm", "stage_home", "stage_mm_per_unit", "camera_device",
-                 "camera_discard_frames", "laser_channel", "calibration_path", "replay_dir")
-"""The settings of the real devices (``device_options``)."""
 MIN_OPEN_TOKEN_CHARS = 16
 """Shortest token accepted for a host other machines can reach."""
 
@@ -62,6 +59,8 @@ class Settings(BaseSettings):
         max_upload_bytes: largest image upload accepted (the /api/asw request body).
         max_calibration_bytes: largest calibration upload (a manifest and all its
             images, ``POST /api/calibrations``); each image is held to max_upload_bytes.
+        max_import_bytes: largest recording upload (a zip, ``POST /api/imports``); what
+            its members may declare is bounded by ``service/importzip.py``.
         max_part_triangles: most triangles of an uploaded STL part (``POST /api/parts``,
             ``stripescan parts add``); the file itself is held to max_upload_bytes.
         max_json_bytes: largest body of every other request (JSON), refused (413)
@@ -82,7 +81,10 @@ class Settings(BaseSettings):
             ``stop_grace_period`` is the same value (``STRIPESCAN_SHUTDOWN_GRACE_S``).
         rig: the sensor and stage the workstation drives (``simulated``: the physical
             simulator; ``grbl_simulated``: a GRBL stage carrying the simulated part;
-            ``v4l2_grbl``: a V4L2 camera and a GRBL stage; see docs/hardware.md).
+            ``v4l2_grbl``: a V4L2 camera and a GRBL stage; ``replay``: a recorded run;
+            :class:`~stripescan.rigkinds.RigKind`, docs/hardware.md). The device
+            settings below are the source of the rig factory's
+            ``stripescan.devices.DeviceConfig`` (``device_config``), checked here once.
         serial_port: the GRBL controller's serial device (``STRIPESCAN_SERIAL_PORT``).
         serial_baud: its speed, baud (GRBL 1.1: 115200; ``STRIPESCAN_SERIAL_BAUD``).
         stage_axis: the GRBL axis that carries the part, X, Y or Z (``STRIPESCAN_STAGE_AXIS``).
@@ -114,8 +116,10 @@ class Settings(BaseSettings):
         header_timeout_s: time a connection has to send a request's headers (from its
             first byte, or from the connection while it sends nothing), s.
         keep_alive_timeout_s: time an idle keep-alive connection is kept, s.
-        max_connections: open connections (and tasks) served at once; requests over it
-            are answered 503 (uvicorn's ``limit_concurrency``).
+        max_connections: open connections (and tasks) served at once; a new connection
+            over it closes the oldest idle one (else it is answered 503).
+        max_client_connections: open connections of one client address; a new one over
+            it closes that client's oldest idle one (else it is answered 503).
         ws_send_timeout_s: time one websocket message may wait for a client that does
             not read before the client is dropped, s.
         keep_runs: retention: keep the newest N ended runs, delete older ended ones after
@@ -139,6 +143,7 @@ class Settings(BaseSettings):
     max_json_bytes: int = Field(default=32 * 1024, ge=1024)
     max_part_triangles: int = Field(default=400_000, ge=1)
     max_calibration_bytes: int = Field(default=400 * MIB, ge=1024)
+    max_import_bytes: int = Field(default=1024 * MIB, ge=1024)
     cors_origins: list[str] = Field(default_factory=list)
     preview_fps: float = Field(default=10.0, gt=0.0, le=60.0)
     viewer: bool = True
@@ -146,7 +151,7 @@ class Settings(BaseSettings):
     parts_dir: Path = Field(default_factory=resources.parts_dir)
     frontend_dir: Path = Field(default_factory=resources.frontend_dir)
     allow_fault_injection: bool = False
-    rig: Literal["simulated", "grbl_simulated", "v4l2_grbl", "replay"] = "simulated"
+    rig: RigKind = RigKind.SIMULATED
     # -- real devices (issue 12, docs/hardware.md) --
     serial_port: str = "/dev/ttyUSB0"
     serial_baud: int = Field(default=115200, ge=300)
@@ -166,6 +171,7 @@ class Settings(BaseSettings):
     header_timeout_s: float = Field(default=10.0, gt=0.0, le=300.0)
     keep_alive_timeout_s: int = Field(default=5, ge=1, le=300)
     max_connections: int = Field(default=1000, ge=10)
+    max_client_connections: int = Field(default=256, ge=2)
     ws_send_timeout_s: float = Field(default=10.0, gt=0.0, le=300.0)
     keep_runs: int | None = Field(default=None, ge=1, le=1_000_000)
     keep_gb: float | None = Field(default=None, gt=0.0, le=1_000_000.0)
@@ -197,16 +203,8 @@ class Settings(BaseSettings):
             raise ValueError(f"stage_limits_mm: need lo < hi, got [{lo}, {hi}]")
         if self.stage_mm_per_unit == 0:
             raise ValueError("stage_mm_per_unit must not be 0")
-        if self.rig == "replay" and self.replay_dir is None:
-            raise ValueError("rig replay needs a recorded run: set replay_dir "
-                             "(STRIPESCAN_REPLAY_DIR) to a run folder that kept its frames")
-        if self.rig == "v4l2_grbl" and self.calibration_path is None:
-            raise ValueError("rig v4l2_grbl needs a calibration file: set calibration_path "
-                             "(STRIPESCAN_CALIBRATION_PATH) to a calibration.json")
-
-    def device_options(self) -> dict[str, Any]:
-        """The device settings, as ``stripescan.hardware.DeviceConfig`` takes them."""
-        return {name: getattr(self, name) for name in DEVICE_FIELDS}
+        check_needs(self.rig, calibration_path=self.calibration_path,
+                    replay_dir=self.replay_dir)
 
     @property
     def connections_grace_s(self) -> float:

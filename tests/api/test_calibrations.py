@@ -15,10 +15,11 @@ from fastapi.testclient import TestClient
 from tests.api.conftest import SHORT, make_settings, wait_status
 from tests.calibrate.conftest import pose, render, rotation
 
-from stripescan.api import calibrating, create_app
+from stripescan.api import create_app
 from stripescan.geometry.ply import read_ply_points
-from stripescan.hardware import SimulatedRig
 from stripescan.parts import load_part
+from stripescan.service import calibrating
+from stripescan.sim import SimulatedRig
 
 REAL = Path(__file__).resolve().parents[1] / "data" / "real_calibration"
 FRAMES = [f"frame{i}.jpg" for i in range(16)]
@@ -235,7 +236,8 @@ def test_bad_requests(client: TestClient, data_dir: Path) -> None:
     r = client.post("/api/calibrations", files=[("images", ("a.png", _blank(), "image/png"))])
     assert r.status_code == 422 and r.json()["detail"].startswith("manifest: missing")
     before = _stored(data_dir)
-    with calibrating._exclusive():  # another calibration is being made
+    store = client.app.state.manager.calibrations  # type: ignore[attr-defined]
+    with calibrating._exclusive(store):  # another calibration is being made
         r = client.post("/api/calibrations", json={"simulated": {}})
     assert r.status_code == 503 and r.headers["retry-after"] == "5"
     assert _stored(data_dir) == before

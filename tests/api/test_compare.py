@@ -80,8 +80,8 @@ def test_compare_refuses_a_bad_band(client: TestClient) -> None:
 
 
 def test_compare_queues_the_runs_asked_for_by_label(client: TestClient) -> None:
-    from stripescan.scan.baselines import find_best_fixed
-    from stripescan.scan.compare import best_fixed_sweep_ms
+    from stripescan.experiments.baselines import find_best_fixed
+    from stripescan.experiments.compare import best_fixed_sweep_ms
 
     r = client.post("/api/compare", json={**SHORT, "runs": ["multi_exposure", "best_fixed",
                                                             "intensity"]})

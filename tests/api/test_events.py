@@ -8,8 +8,9 @@ import threading
 import time
 from datetime import UTC, datetime
 
-from stripescan.api.events import EventBus, Outgoing
-from stripescan.api.messages import (
+from stripescan.schemas.scans import ScanPublic
+from stripescan.service.events import EventBus, Outgoing
+from stripescan.service.messages import (
     EndMessage,
     FrameMessage,
     FramesMessage,
@@ -17,7 +18,6 @@ from stripescan.api.messages import (
     StateMessage,
     parse_message,
 )
-from stripescan.api.schemas import ScanPublic
 from stripescan.store import RunState
 
 SCAN = ScanPublic(

@@ -25,7 +25,8 @@ READERS: dict[str, dict[str, tuple[str, ...]]] = {
     "live.js": {"msg": WS, "f": FRAMES, "meta": ("PreviewMessage",), "scan": SCAN,
                 "config": ("ScanCreate",), **CFG, **DEFAULTS},
     "compare.js": {"r": ("CompareRun",), "f": ("CompactFrame",)},
-    "history.js": {"s": SCAN, "scan": SCAN},
+    "history.js": {"s": SCAN, "scan": SCAN, "verdict": ("JobVerdictPublic",),
+                   "v": ("JobVerdictPublic",)},
     "app.js": {"scan": SCAN, "health": ("HealthPublic",), **DEFAULTS,
                "res": ("ComparisonPublic", "SetPointPublic", "ViewerShown"),
                "r": ("SetPointRowPublic",)},
@@ -36,6 +37,9 @@ READERS: dict[str, dict[str, tuple[str, ...]]] = {
                     "cs": ("CrossSectionPublic",), "f": ("GaussFitPublic",),
                     "m": ("HeightMapPublic",), "map": ("HeightMapPublic",), "scan": SCAN},
     "recipes.js": {"recipe": ("RecipePublic",), "body": ("ScanCreate",)},
+    "measure.js": {"job": ("JobPublic",), "r": ("JobResultPublic",), "t": ("ToolResultPublic",),
+                   "m": ("HeightMapPublic",), "res": ("JobMeasurePublic",),
+                   "jobs": ("JobsPublic",)},
 }
 """Per file: which object a variable name holds there, as the schemas it may be."""
 

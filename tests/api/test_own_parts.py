@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import struct
+import time
 from pathlib import Path
 from typing import Any
 
@@ -62,7 +63,7 @@ def box(sx: float, sy: float, sz: float) -> list[Tri]:
 
 def _camera() -> tuple[np.ndarray, np.ndarray, np.ndarray, float, Any]:
     """The simulated sensor's pinhole camera from its parameters: centre, axes, focal (px)."""
-    from stripescan.hardware import Optics, RigGeometry, SensorModel
+    from stripescan.sim import Optics, RigGeometry, SensorModel
 
     geo, sensor = RigGeometry(), SensorModel()
     th = np.radians(geo.triangulation_deg)
@@ -306,3 +307,66 @@ def test_an_own_parts_height_map_has_its_nominal_heights(client: TestClient) -> 
     assert m["nominal_z_mm"] is not None and m["deviation_rmse_mm"] is not None
     # the deviation is the sensor's error, not a missing or misplaced truth
     assert m["deviation_rmse_mm"] < 0.05
+
+
+def test_a_description_with_an_emoji_is_kept_and_read_back(client: TestClient,
+                                                            data_dir: Path) -> None:
+    """Issue 21, finding 11: the manifest is TOML written and read as UTF-8 (an emoji was
+    escaped as a JSON surrogate pair, which TOML refuses: 422 'file: not valid TOML')."""
+    text = "Gehäuse 🔩 \"quoted\" back\\slash tab\t del\x7f end"
+    r = upload(client, "emoji", binary_stl(frustum()), description=text)
+    assert r.status_code == 201, r.text
+    listed = {p["name"]: p for p in client.get("/api/parts").json()["data"]}
+    assert listed["emoji"]["description"] == text
+    assert load_part("emoji", parts_dir=data_dir / "parts").description == text
+    import tomllib
+
+    raw = (data_dir / "parts" / "emoji.toml").read_bytes()
+    assert "🔩".encode() in raw  # written as UTF-8, not escaped
+    assert tomllib.loads(raw.decode("utf-8"))["description"] == text
+
+
+def overlapping_stl(count: int = 300) -> bytes:
+    """``count`` triangles, each across the whole 60 x 80 mm footprint at a different
+    height (1 to 4 mm), as a binary STL built with numpy (about 15 KB)."""
+    corners = np.array([[-30.0, 0.0], [30.0, 0.0], [30.0, 80.0], [-30.0, 80.0]])
+    tri = np.zeros((count, 3, 3), np.float32)
+    for k in range(count):
+        pick = [k % 4, (k + 1) % 4, (k + 2) % 4]
+        tri[k, :, :2] = corners[pick]
+        tri[k, :, 2] = 1.0 + 3.0 * k / count
+    records = np.zeros(count, [("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+    records["v"] = tri
+    return bytes(80) + struct.pack("<I", count) + records.tobytes()
+
+
+def test_large_overlapping_triangles_are_refused_within_5_s(client: TestClient,
+                                                            data_dir: Path) -> None:
+    """Issue 21, finding 5: 300 full-footprint triangles (15 KB) took 52 s of CPU."""
+    data = overlapping_stl()
+    assert len(data) < 16_000
+    cpu = time.process_time()
+    r = upload(client, "overlap", data, pitch_mm=0.05)
+    assert time.process_time() - cpu < 5.0
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"].startswith("file: the STL's 300 triangles cover ")
+    assert "grid points in all" in r.json()["detail"]
+    # Four of them are measured and kept: the highest, 2.25 mm above the lowest (z = 0).
+    r = upload(client, "overlap", overlapping_stl(4), pitch_mm=0.05)
+    assert r.status_code == 201, r.text
+    np.testing.assert_allclose(np.nanmax(grid_of(data_dir, "overlap")), 3.0 * 3 / 4,
+                               atol=1e-4)
+
+
+def test_parts_add_refuses_large_overlapping_triangles(tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]
+                                                       ) -> None:
+    path = tmp_path / "overlap.stl"
+    path.write_bytes(overlapping_stl())
+    cpu = time.process_time()
+    code = main(["parts", "add", str(path), "--name", "overlap", "--material", "matt_ceramic",
+                 "--pitch-mm", "0.05", "--data-dir", str(tmp_path / "d")])
+    assert time.process_time() - cpu < 5.0
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "grid points in all" in err, err

@@ -11,8 +11,8 @@ import pytest
 from fastapi.testclient import TestClient
 from tests.api.conftest import LONG, SHORT, start, wait_for, wait_status
 
-from stripescan.api.queue import TOO_LATE
 from stripescan.scan import engine
+from stripescan.service.queue import TOO_LATE
 
 
 @pytest.fixture

@@ -20,7 +20,7 @@ from plyfile import PlyData
 from tests.api.conftest import LONG, SHORT, free_port, make_settings, start, wait_for, wait_status
 
 from stripescan.api import create_app
-from stripescan.scan.records import FrameRecord
+from stripescan.recording.records import FrameRecord
 from stripescan.store import RunState, Store, StoreInUse
 
 REPO = Path(__file__).resolve().parents[2]

@@ -81,10 +81,17 @@ def test_unknown_part_is_404_with_the_known_ones(client: TestClient) -> None:
 @pytest.mark.parametrize(
     ("body", "field", "text"),
     [
-        ({"exposure_ms": 100.0}, "exposure_ms", "less than or equal to 50"),
-        ({"exposure_ms": 0.01}, "exposure_ms", "greater than or equal to 0.05"),
-        ({"band_px": [12, 8]}, "band_px", "must be ordered [lo, hi] with 3 < lo < hi < 25 px "
-                                          "(theta_w), got [12, 8]"),
+        # the simulated camera's range and theta_w, held by the service (service/limits.py)
+        ({"exposure_ms": 100.0}, "exposure_ms", "must lie in [0.05, 50] ms (the camera's, "
+                                                "sensor profile, default), got 100"),
+        ({"exposure_ms": 0.01}, "exposure_ms", "must lie in [0.05, 50] ms"),
+        ({"band_px": [8, 25]}, "band_px", "must end below theta_w = 25 px (sensor profile, "
+                                          "default), got [8, 25]"),
+        # the request model's envelope
+        ({"exposure_ms": 20_000.0}, "exposure_ms", "less than or equal to 10000"),
+        ({"exposure_ms": 0.0001}, "exposure_ms", "greater than or equal to 0.001"),
+        ({"band_px": [12, 8]}, "band_px", "must be ordered [lo, hi] with 3 < lo < hi < 200 px, "
+                                          "got [12, 8]"),
         ({"band_px": [2, 6], "target_px": 4}, "band_px", "got [2, 6]"),
         ({"band_px": [8, 40]}, "band_px", "got [8, 40]"),
         # A band reaching theta_w or starting at 3 px or below, or a set point on the

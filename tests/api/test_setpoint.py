@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from fastapi.testclient import TestClient
 
-from stripescan.hardware import SimulatedRig
 from stripescan.parts import load_part
 from stripescan.scan.setpoint import find_paper_set_point, find_set_point
+from stripescan.sim import SimulatedRig
 
 
 def test_the_default_set_point_is_the_papers_criterion(client: TestClient) -> None:

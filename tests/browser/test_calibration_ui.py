@@ -105,6 +105,32 @@ def test_activate_it_and_scan_with_it(workstation: Workstation, browser: Browser
     assert workstation.get(f"/api/scans/{scan_id}")["config"]["calibration"] == cal["id"]
 
 
+def test_an_upload_shows_the_laser_view_it_dropped(workstation: Workstation, browser: Browser,
+                                                   tmp_path: Path) -> None:
+    """A simulated set whose last laser view has its line on the board's white margin:
+    the page calibrates it and that view's row says its line was dropped, and why."""
+    from stripescan.sim.target import render_calibration_set
+
+    manifest = render_calibration_set(tmp_path / "set", seed=2, board_views=6, margin_view=True)
+    images = sorted(p for p in manifest.parent.glob("*.png"))
+    page = _open(browser, workstation)
+    page.click("#tab-calibration")
+    page.set_input_files("#cal-manifest", str(manifest))
+    page.set_input_files("#cal-images", [str(p) for p in images])
+    page.click("#cal-upload")
+    page.wait_for_function("() => document.querySelectorAll('#cal-views tbody tr').length === 13",
+                           timeout=CALIBRATION_TIMEOUT_MS)
+    newest = workstation.get("/api/calibrations")["data"][0]
+    detail = workstation.get(f"/api/calibrations/{newest['id']}")
+    reason = detail["per_view"][12]["laser_reason"]
+    assert "misses the board" in reason
+    rows = page.locator("#cal-views tbody tr")
+    assert rows.nth(12).locator("td").nth(3).inner_text() == (
+        f"board used; laser line dropped: {reason}")
+    assert rows.nth(11).locator("td").nth(3).inner_text() == "used"
+    assert rows.nth(12).locator("td").nth(5).inner_text() == "–"
+
+
 def test_no_script_errors(browser: Browser) -> None:
     unexpected = [e for e in browser.errors if "Failed to load resource" not in e]
     assert unexpected == []

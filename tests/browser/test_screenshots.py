@@ -1,5 +1,7 @@
-"""docs/ui.md's screenshots, regenerated: every page of the operator UI in Debian's
-chromium (``serve --fast``), written to ``docs/ui_<page>.png``.
+"""docs/ui.md's screenshots: every page of the operator UI in Debian's chromium
+(``serve --fast``), written to ``test-artifacts/screenshots/ui_<page>.png``; with
+``STRIPESCAN_DOCS_SCREENSHOTS=1`` (``make docs``) to ``docs/ui_<page>.png`` instead, so
+``make test`` leaves the checkout as it was.
 
 Scan idle and running, History, Compare, Calibration, and any other tab the page has
 (found from its tab bar, so a new page gets its screenshot). Each file is checked to be
@@ -10,6 +12,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -23,6 +26,9 @@ from tests.browser.conftest import ROOT, VIEWPORT, Browser, Workstation
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
 
 DOCS = ROOT / "docs"
+SHOTS = DOCS if os.environ.get("STRIPESCAN_DOCS_SCREENSHOTS") == "1" else (
+    ROOT / "test-artifacts" / "screenshots")
+"""Where the pictures go: docs/ only when asked for (``make docs``)."""
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SHORT = {"part": "sphere", "start_mm": 28.0, "stop_mm": 32.0, "step_mm": 1.0}
 """5 profiles over the sphere's top: a second or two."""
@@ -47,7 +53,8 @@ def _wait_final(workstation: Workstation, page: Any, scan_id: str) -> None:
 
 
 def _shoot(page: Any, name: str) -> Path:
-    path = DOCS / f"ui_{name}.png"
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    path = SHOTS / f"ui_{name}.png"
     page.mouse.move(0, 0)  # no hover state in the picture
     page.screenshot(path=str(path))
     return path

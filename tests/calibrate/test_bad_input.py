@@ -85,12 +85,12 @@ def test_all_laser_views_parallel(render_board: Callable[..., str],
     views: list[dict[str, Any]] = [
         {"board": render_board(f"b{k}.png", tilt, (0, 0, 200))}
         for k, tilt in enumerate([(0, 25, 0), (25, 0, 0), (-20, 20, 0), (18, -22, 0)])]
-    for s in (0.0, 10.0):
+    for s in (0.0, 10.0, 20.0):
         board = render_board(f"s{s:g}.png", (8.0, 5.0, 10.0), (0, -4 + s, 210))
         laser = render_board(f"s{s:g}_on.png", (8.0, 5.0, 10.0), (0, -4 + s, 210), laser=True)
         views.append({"board": board, "laser": laser, "laser_off": board, "stage_mm": s})
     _refused(write_manifest(views, pattern=SYNTH, channel="gray"), capsys,
-             "the 2 laser views' boards are parallel")
+             "the 3 laser views' boards are parallel")
 
 
 def test_a_corrupt_jpeg(tmp_path: Path, write_manifest: Callable[..., Path],

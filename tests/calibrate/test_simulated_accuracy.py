@@ -16,11 +16,12 @@ from stripescan.calibrate.simulated import (
     plane_gap_mm,
     simulated_calibration,
 )
+from stripescan.devices import simulated_rig, with_calibration
 from stripescan.geometry.calibration import Calibration
-from stripescan.hardware import SimulatedRig, simulated_rig, with_calibration
-from stripescan.hardware.target import axis_rotation
 from stripescan.parts import load_part
 from stripescan.scan import ScanConfig, run_scan
+from stripescan.sim import SimulatedRig
+from stripescan.sim.target import axis_rotation
 
 PART = "pink_concave"
 

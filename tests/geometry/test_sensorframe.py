@@ -7,9 +7,9 @@ import pytest
 
 from stripescan.geometry.calibration import Calibration
 from stripescan.geometry.sensorframe import measured_calibration, sensor_rotation
-from stripescan.hardware.render import Optics
-from stripescan.hardware.rig import RigGeometry, make_calibration
-from stripescan.hardware.sensor import SensorModel
+from stripescan.sim.render import Optics
+from stripescan.sim.rig import RigGeometry, make_calibration
+from stripescan.sim.sensor import SensorModel
 
 
 def _camera_frame(cal: Calibration) -> dict[str, object]:

@@ -11,8 +11,8 @@ import pytest
 from tests.geometry.test_strips import _profiles, _triangles
 
 from stripescan.geometry import final_surface, surface
+from stripescan.recording.records import ScanConfig
 from stripescan.scan import engine
-from stripescan.scan.records import ScanConfig
 
 
 def test_progress_per_chunk_and_the_same_surface_as_one_chunk(

@@ -15,11 +15,10 @@ from typing import IO, Any
 
 import httpx
 import pytest
-import uvicorn
 from fastapi import FastAPI
 from tests.api.conftest import free_port, wait_for
 
-from stripescan.api.serving import uvicorn_config
+from stripescan.api.serving import WorkstationServer, uvicorn_config
 
 REPO = Path(__file__).resolve().parents[2]
 ARTIFACTS = REPO / "test-artifacts" / "reliability"
@@ -38,7 +37,7 @@ def serving(app: FastAPI) -> Iterator[str]:
     exit (the port is free again)."""
     port = app.state.settings.port
     # As `stripescan serve` builds it: its timeouts, limits and protocols.
-    server = uvicorn.Server(uvicorn_config(app, app.state.settings, host="127.0.0.1",
+    server = WorkstationServer(uvicorn_config(app, app.state.settings, host="127.0.0.1",
                                            log_level="warning"))
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
@@ -59,12 +58,17 @@ class ServerProcess:
         data_dir: its data directory.
         log: where its stdout and stderr go.
         fast: scans as fast as the machine goes (``--fast``), not at the camera's rate.
-        env: extra ``STRIPESCAN_*`` settings.
+        hook: Python run in the child before ``stripescan serve`` (a test hook: e.g. a
+            slow stand-in for a function), or None.
+        env: extra ``STRIPESCAN_*`` settings (and what a hook reads).
     """
 
-    def __init__(self, data_dir: Path, log: IO[bytes], *, fast: bool = True, **env: str) -> None:
+    def __init__(self, data_dir: Path, log: IO[bytes], *, fast: bool = True,
+                 log_level: str = "warning", hook: str | None = None, **env: str) -> None:
         self.data_dir = data_dir
         self.fast = fast
+        self.log_level = log_level
+        self.hook = hook
         self.port = free_port()
         self.base_url = f"http://127.0.0.1:{self.port}"
         self.ws_url = f"ws://127.0.0.1:{self.port}"
@@ -74,10 +78,13 @@ class ServerProcess:
         self.proc: subprocess.Popen[bytes] | None = None
 
     def start(self) -> ServerProcess:
+        launch = ["-m", "stripescan"] if self.hook is None else [
+            "-c", f"{self.hook}\nimport runpy\nrunpy.run_module('stripescan', "
+            "run_name='__main__', alter_sys=True)"]
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "stripescan", "serve", "--port", str(self.port),
+            [sys.executable, *launch, "serve", "--port", str(self.port),
              "--viser-port", str(free_port()), "--data-dir", str(self.data_dir),
-             "--log-level", "warning", *(["--fast"] if self.fast else [])],
+             "--log-level", self.log_level, *(["--fast"] if self.fast else [])],
             cwd=REPO, env=self._env, stdout=self._log, stderr=subprocess.STDOUT,
         )
         with httpx.Client(base_url=self.base_url, timeout=5) as http:
@@ -118,12 +125,14 @@ def server_log(tmp_path: Path) -> Iterator[IO[bytes]]:
 
 @pytest.fixture
 def spawn(tmp_path: Path, server_log: IO[bytes]) -> Iterator[Any]:
-    """Start a :class:`ServerProcess` (``spawn(fast=True, **env)``) on ``tmp_path/data``;
-    every one is killed at the end."""
+    """Start a :class:`ServerProcess` (``spawn(fast=True, log_level="warning", **env)``)
+    on ``tmp_path/data``; every one is killed at the end."""
     started: list[ServerProcess] = []
 
-    def start(*, fast: bool = True, **env: str) -> ServerProcess:
-        server = ServerProcess(tmp_path / "data", server_log, fast=fast, **env)
+    def start(*, fast: bool = True, log_level: str = "warning", hook: str | None = None,
+              **env: str) -> ServerProcess:
+        server = ServerProcess(tmp_path / "data", server_log, fast=fast, log_level=log_level,
+                               hook=hook, **env)
         started.append(server)
         return server.start()
 

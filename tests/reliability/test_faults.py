@@ -24,11 +24,11 @@ from plyfile import PlyData
 from tests.api.conftest import LONG, SHORT, make_settings, start, wait_status
 
 from stripescan.api import create_app
-from stripescan.hardware import Faults, SimulatedRig
-from stripescan.hardware.rig import SimulatedStage
 from stripescan.parts import load_part
 from stripescan.scan import FrameRecord, ScanConfig, run_scan
 from stripescan.scan.pipeline import is_corrupt
+from stripescan.sim import Faults, SimulatedRig
+from stripescan.sim.rig import SimulatedStage
 
 
 @pytest.fixture

@@ -102,18 +102,25 @@ def test_a_run_can_be_deleted_while_the_disk_is_full(client: TestClient,
 
 
 def test_temporary_files_a_kill_left_are_removed_at_start(tmp_path: Path) -> None:
+    """Every temporary name of stripescan.atomic (and of the helpers it replaced), in
+    the data directory, its folders and the run folders; nothing else."""
     data_dir = tmp_path / "data"
     run = data_dir / "runs" / ("a" * 32)
-    run.mkdir(parents=True)
+    (run / "frames").mkdir(parents=True)
+    (data_dir / "calibrations").mkdir()
     stale = [".cloud.ply.k2x_9qzt.tmp", ".mesh.ply.abcd1234.tmp", ".frames.csv.tmp",
-             ".report.json.tmp", ".cloud.ply.tmp"]
-    kept = ["cloud.ply", "notes.tmp", ".other.ply.abcd1234.tmp", ".cloud.ply.x.tmp.keep"]
-    for name in stale + kept:
+             ".report.json.tmp", ".cloud.ply.tmp", ".preview.png.tmp",
+             ".preview.json.0123456789abcdef.tmp", ".other.ply.abcd1234.tmp"]
+    kept = ["cloud.ply", "frames", "notes.tmp", ".cloud.ply.x.tmp.keep"]
+    for name in stale + kept[2:]:
         (run / name).write_text("x")
-    (data_dir / ".cloud.ply.abcd1234.tmp").write_text("not in a run folder")
+    (run / "frames" / ".index.csv.tmp").write_text("a run's frames are not looked into")
+    (data_dir / ".retention.json.0123456789abcdef.tmp").write_text("x")
+    (data_dir / "calibrations" / ".active.json.k2x_9qzt.tmp").write_text("x")
+    (run / "cloud.ply").write_text("x")
     Store(data_dir).close()
     assert sorted(p.name for p in run.iterdir()) == sorted(kept)
-    assert (data_dir / ".cloud.ply.abcd1234.tmp").exists()
+    assert sorted(p.name for p in data_dir.rglob("*.tmp")) == [".index.csv.tmp", "notes.tmp"]
 
 
 def test_a_file_deleted_as_it_is_asked_for_is_404(client: TestClient,

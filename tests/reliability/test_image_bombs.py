@@ -29,8 +29,9 @@ import pytest
 from tests.api.conftest import make_settings
 from tests.reliability.conftest import REPO, serving
 
-from stripescan.api import analysis, create_app
+from stripescan.api import create_app
 from stripescan.cli import main
+from stripescan.service import analysis
 
 REFUSE_S = 0.1
 """A refusal from the header takes well under this much CPU time (a decode of the bombs

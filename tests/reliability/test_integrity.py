@@ -17,8 +17,8 @@ from typing import Any
 import pytest
 from plyfile import PlyData
 
+from stripescan.recording.outputs import write_outputs
 from stripescan.scan import ScanConfig, read_frames_csv, run_scan
-from stripescan.scan.outputs import write_outputs
 from stripescan.store import RUN_FILES, Store
 
 CONFIG = ScanConfig(part="plate_matt_ceramic", start_mm=10.0, stop_mm=12.0, step_mm=0.5)

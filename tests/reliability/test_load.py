@@ -22,7 +22,7 @@ import pytest
 from tests.reliability.conftest import wait_ended, write_artifact
 from websockets.sync.client import connect
 
-from stripescan.hardware import SensorModel
+from stripescan.sim import SensorModel
 
 VIEWERS = 20
 MAX_DROP = 0.20

@@ -31,10 +31,11 @@ from schemathesis.checks import positive_data_acceptance
 from schemathesis.python import asgi
 from tests.api.conftest import make_settings
 
-from stripescan.api import calibrating, create_app, manager, queue
-from stripescan.hardware.target import render_calibration_set as render
+from stripescan.api import create_app
 from stripescan.scan import setpoint
+from stripescan.service import calibrating, queue, rigjobs
 from stripescan.settings import Settings
+from stripescan.sim.target import render_calibration_set as render
 
 EXAMPLES = int(os.environ.get("SCHEMA_EXAMPLES", "50"))
 """Examples an operation; a longer run sets SCHEMA_EXAMPLES (docs/reliability.md)."""
@@ -48,9 +49,9 @@ schema = schemathesis.openapi.from_dict(
 def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[FastAPI]:
     """The app every case is sent to, in-process (schemathesis runs its lifespan once)."""
     run_scan = queue.run_scan
-    measure_set_point = manager.measure_set_point
+    measure_set_point = rigjobs.measure_set_point
     find_set_point = setpoint.find_set_point
-    find_ta_tb = manager.find_ta_tb
+    find_ta_tb = rigjobs.find_ta_tb
 
     def short_scan(config: Any, **kwargs: Any) -> Any:
         return run_scan(replace(config, max_frames=3), **kwargs)
@@ -91,8 +92,8 @@ def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[FastAPI]:
 
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(queue, "run_scan", short_scan)
-        patch.setattr(manager, "find_ta_tb", short_settle)
-        patch.setattr(manager, "measure_set_point", short_sweep)
+        patch.setattr(rigjobs, "find_ta_tb", short_settle)
+        patch.setattr(rigjobs, "measure_set_point", short_sweep)
         patch.setattr(calibrating, "render_simulated_set", cached_targets)
         patch.setattr(calibrating, "run_calibration", cached_calibration)
         settings_ = make_settings(tmp_path_factory.mktemp("schema"), allow_fault_injection=True,

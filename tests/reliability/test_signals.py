@@ -17,9 +17,9 @@ from tests.reliability.conftest import wait_frames
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-from stripescan.api.manager import SHUTDOWN_ERROR
 from stripescan.scan import read_frames_csv
 from stripescan.scan.engine import SURFACE_SKIPPED_SHUTDOWN
+from stripescan.service.manager import SHUTDOWN_ERROR
 from stripescan.store import RunState, Store
 
 

@@ -19,7 +19,7 @@ from tests.api.conftest import SHORT, free_port, make_settings, start, wait_stat
 from stripescan.api import create_app
 from stripescan.cli import main
 from stripescan.commands import serve
-from stripescan.scan import outputs
+from stripescan.recording import outputs
 from stripescan.store import RunState, Store
 
 ENOSPC = OSError(errno.ENOSPC, "No space left on device")

@@ -8,13 +8,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from stripescan.hardware import SimulatedRig
+from stripescan.experiments.baselines import find_best_fixed, log_exposures_ms, sweep_profiles_mm
+from stripescan.experiments.compare import RUN_LABELS, check_labels, comparison_runs
 from stripescan.parts import load_part
 from stripescan.scan import ScanConfig
-from stripescan.scan.baselines import find_best_fixed, log_exposures_ms, sweep_profiles_mm
-from stripescan.scan.compare import RUN_LABELS, check_labels, comparison_runs
 from stripescan.scan.metrics import error_summary, scan_time_s, truth_errors, truth_normal_errors
 from stripescan.scan.multiexposure import choose_columns, multi_exposures_ms
+from stripescan.sim import SimulatedRig
 
 
 def test_each_column_comes_from_the_unclipped_frame_nearest_the_set_point() -> None:

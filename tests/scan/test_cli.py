@@ -127,8 +127,8 @@ def test_scan_triangulates_with_the_calibration_file_it_is_given(tmp_path: Path,
                                                                  capsys) -> None:
     """--calibration FILE: the camera moved 1 mm along x in the file moves every point
     1 mm along x (the laser plane y = 0 holds x); a missing file is exit 2, one line."""
-    from stripescan.hardware import SimulatedRig
     from stripescan.parts import load_part
+    from stripescan.sim import SimulatedRig
 
     truth = SimulatedRig(load_part("plate_matt_ceramic")).calibration.to_dict()
     truth["t_sensor_camera_mm"][0] += 1.0

@@ -11,12 +11,12 @@ import pytest
 from plyfile import PlyData
 
 from stripescan.control import ControlConfig
-from stripescan.hardware import Faults, SimulatedRig
 from stripescan.parts import PartError, load_part
 from stripescan.scan import ScanConfig, run_scan
 from stripescan.scan.engine import SURFACE_ABORTED, SURFACE_SKIPPED_SHUTDOWN
 from stripescan.scan.metrics import r_eff, r_in
 from stripescan.scan.settle import settle_exposure
+from stripescan.sim import Faults, SimulatedRig
 
 
 def test_short_adaptive_scan_writes_files_that_read_back(tmp_path: Path) -> None:

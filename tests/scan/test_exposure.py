@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from stripescan.hardware import SimulatedRig
 from stripescan.parts import load_part
 from stripescan.scan.exposure import find_exposure_ms
+from stripescan.sim import SimulatedRig
 from stripescan.stripe import measure_asw
 
 

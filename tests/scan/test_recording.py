@@ -16,16 +16,18 @@ from pathlib import Path
 import numpy as np
 from plyfile import PlyData
 
+from stripescan.devices import Frame, RigLifecycle, simulated_rig
 from stripescan.geometry import ply
-from stripescan.hardware import Frame, simulated_rig
 from stripescan.parts import load_part
 from stripescan.scan import ScanConfig, run_scan
 
 FRAMES = 2000
 
 
-class StillRig:
+class StillRig(RigLifecycle):
     """One frame of a flat plate, served at every stage position (a Rig)."""
+
+    kind = "still"
 
     def __init__(self) -> None:
         sim = simulated_rig(load_part("plate_matt_ceramic"))
@@ -48,7 +50,7 @@ def test_a_2000_frame_run_keeps_its_frame_rate_and_never_rewrites_its_cloud(
         rewrites.append(len(points))
         return write(path, points, **kwargs)  # type: ignore[arg-type]
 
-    import stripescan.scan.outputs as outputs
+    import stripescan.recording.outputs as outputs
 
     monkeypatch.setattr(outputs, "write_ply_points", counted)  # type: ignore[attr-defined]
     stamps: list[float] = []  # wall clock at each frame's end

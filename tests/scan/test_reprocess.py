@@ -14,7 +14,7 @@ from plyfile import PlyData
 
 from stripescan.control import ControlConfig
 from stripescan.geometry import triangulate
-from stripescan.hardware.replay import ReplayRig, read_frame_image, read_index
+from stripescan.recording.replay import ReplayRig, read_frame_image, read_index
 from stripescan.scan import FrameEvent, ScanConfig, measure_frame, run_scan
 from stripescan.scan.reprocess import reprocess_run
 from stripescan.stripe import extract_centers
@@ -169,10 +169,10 @@ def test_cli_reprocess_and_its_bad_input(recorded: tuple[Path, list[np.ndarray]]
 
 def test_a_killed_run_keeps_what_it_had(tmp_path: Path) -> None:
     """Without close (a kill), every indexed frame is a whole, readable PNG."""
-    from stripescan.hardware import SimulatedRig
     from stripescan.parts import load_part
-    from stripescan.scan.outputs import Recorder
-    from stripescan.scan.records import FrameRecord
+    from stripescan.recording.outputs import Recorder
+    from stripescan.recording.records import FrameRecord
+    from stripescan.sim import SimulatedRig
 
     rig = SimulatedRig(load_part("plate_matt_ceramic"))
     recorder = Recorder(tmp_path, rig=rig, keep_frames=True)
@@ -194,7 +194,7 @@ def test_the_replay_rig_kind_scans_a_recording_again(
     """``--rig replay``: the same run on its own recording gives its own points; a run
     on another part is refused at its start; asking for other exposures is answered
     with the nearest recorded frame and said so."""
-    from stripescan.hardware import DeviceConfig, rig_factory
+    from stripescan.devices import DeviceConfig, rig_factory
 
     run, _ = recorded
     factory = rig_factory("replay", DeviceConfig(replay_dir=run))
@@ -224,8 +224,9 @@ def test_a_reprocessed_run_names_the_calibration_its_recording_used(tmp_path: Pa
     same cloud, and its report names it, not "rig"."""
     from dataclasses import replace
 
-    from stripescan.hardware import SimulatedRig, simulated_rig, with_calibration
+    from stripescan.devices import simulated_rig, with_calibration
     from stripescan.parts import load_part
+    from stripescan.sim import SimulatedRig
 
     truth = SimulatedRig(load_part("step_block")).calibration
     t = truth.t_sensor_camera

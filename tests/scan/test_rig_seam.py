@@ -18,12 +18,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from stripescan.devices import Frame, Rig, RigLifecycle
 from stripescan.geometry import Calibration
-from stripescan.hardware import Faults, Frame, Rig, SimulatedRig
-from stripescan.hardware import rig as rig_module
 from stripescan.parts import Part, load_part
 from stripescan.scan import ScanConfig, find_ta_tb, run_scan
 from stripescan.scan.setpoint import find_set_point
+from stripescan.sim import Faults, SimulatedRig
+from stripescan.sim import rig as rig_module
 
 PART = "plate_matt_ceramic"
 SCAN_STAGES_MM = tuple(float(y) for y in np.arange(20.0, 24.01, 0.5))
@@ -48,8 +49,10 @@ class _Stage:
         return position_mm
 
 
-class PlaybackRig:
-    """A :class:`stripescan.hardware.Rig` over frames rendered beforehand."""
+class PlaybackRig(RigLifecycle):
+    """A :class:`stripescan.devices.Rig` over frames rendered beforehand."""
+
+    kind = "playback"
 
     def __init__(self, frames: dict[tuple[float, float], np.ndarray], calibration: Calibration,
                  camera: _Camera, stage: _Stage) -> None:
@@ -195,7 +198,7 @@ def test_a_rig_triangulates_with_the_calibration_it_is_given() -> None:
     from a translated centre meets the laser plane y = 0 translated by the same x)."""
     from dataclasses import replace
 
-    from stripescan.hardware import simulated_rig, with_calibration
+    from stripescan.devices import simulated_rig, with_calibration
     from stripescan.parts import load_part
 
     cfg = ScanConfig(part="step_block", mode="fixed", exposure_ms=1.0, start_mm=10.0,

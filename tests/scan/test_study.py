@@ -14,10 +14,10 @@ import pytest
 from scipy import stats as scipy_stats
 
 from stripescan import cli
+from stripescan.experiments.compare import comparison_runs
+from stripescan.experiments.stats import Interval, mean_interval, paired_difference, verdict
+from stripescan.experiments.summary import read_csv, summarize
 from stripescan.scan import ScanConfig, find_ta_tb, run_scan
-from stripescan.scan.compare import comparison_runs
-from stripescan.scan.stats import Interval, mean_interval, paired_difference, verdict
-from stripescan.scan.summary import read_csv, summarize
 
 TINY = ["--start-mm", "10", "--stop-mm", "11.5", "--step-mm", "0.5"]
 TIMING = {"loop_s", "loop_fps", "surface_s"}
@@ -180,9 +180,9 @@ def test_bad_input_exits_2_with_one_line(tmp_path: Path, capsys, extra: list[str
     ("white_plastic", 0.46), ("brown_resin", 0.42), ("pink_resin", 0.33)])
 def test_the_physical_speckle_variant_scans_the_documented_contrast(preset: str,
                                                                     contrast: float) -> None:
+    from stripescan.experiments.study import Variant
     from stripescan.parts import load_part
     from stripescan.parts.material import PRESETS
-    from stripescan.scan.study import Variant
 
     part = replace(load_part("pink_concave"), material=PRESETS[preset])
     seen = Variant(name="speckle_high", physical_speckle=True).part(part)

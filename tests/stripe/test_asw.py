@@ -97,8 +97,8 @@ def test_wide_window_width_keeps_growing_with_the_exposure() -> None:
     """On the simulated matt plate the ASW grows about linearly with the exposure
     (paper sec. 4); past the BPNN's 31 px ceiling the wide-window width carries on
     along the line through the in-range widths (within 15 %)."""
-    from stripescan.hardware.rig import SimulatedRig
     from stripescan.parts import load_part
+    from stripescan.sim.rig import SimulatedRig
 
     rig = SimulatedRig(load_part("plate_matt_ceramic"), seed=2)
     w2, w4 = (measure_asw(rig.capture(t, 30.0).image, interval=10).asw for t in (2.0, 4.0))

@@ -92,7 +92,7 @@ def test_the_hot_path_does_not_import_torch() -> None:
         "image = np.zeros((64, 64), np.uint8); image[30:33] = 200\n"
         "measure_asw(image); extract_centers(image)\n"
         "assert 'torch' not in sys.modules, 'torch imported'\n"
-        "assert 'stripescan.hardware' not in sys.modules, 'simulator imported'\n"
+        "assert 'stripescan.sim' not in sys.modules, 'simulator imported'\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr

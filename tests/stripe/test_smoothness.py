@@ -49,9 +49,9 @@ def test_over_exposed_stripes_are_roughest(part_name: str) -> None:
     lines (ASW 22 px) are the least smooth, averaged over three profiles. (Well-exposed
     lines beat under-exposed ones on the concave part only, and 7 px lines beat
     both: docs/table2.md.)"""
-    from stripescan.hardware import SimulatedRig
     from stripescan.parts import load_part
     from stripescan.scan.exposure import find_exposure_ms
+    from stripescan.sim import SimulatedRig
 
     part = load_part(part_name)
     lo, hi = part.scan_range_mm
@@ -81,9 +81,9 @@ def test_well_exposed_at_the_sensors_set_point_is_smoothest(part_name: str, pape
     centres' RMS distance from the true stripe row, about their mean offset), and the
     over-exposed line is the roughest by far (paper Table 2). Which of under and "well"
     is smoother depends on the part (docs/table2.md); the ranking must follow the truth."""
-    from stripescan.hardware import SimulatedRig
     from stripescan.parts import load_part
     from stripescan.scan.exposure import find_exposure_ms
+    from stripescan.sim import SimulatedRig
 
     part = load_part(part_name)
     stage_mm = 0.5 * sum(part.scan_range_mm)

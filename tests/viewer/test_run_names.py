@@ -37,6 +37,9 @@ RUNS = [
      "exposure_ms": 1.005, "label": "", "config": {"step_mm": 0.25, "exposures": 3}},
     {"part": "aluminum_stamped", "mode": "adaptive", "controller": "secant",
      "exposure_ms": 2.675, "label": "reprocess 5b6f8d9a · gf · gravity", "config": {}},
+    {"part": "imported: real_turntable", "mode": "fixed", "controller": "linear",
+     "exposure_ms": 0.0, "label": None,
+     "config": {"step_mm": None, "motion": "rotary", "step_deg": 18.0}},
 ]
 
 
@@ -51,6 +54,7 @@ def test_names_give_part_mode_exposure_and_step() -> None:
     assert run_name(RUNS[0]) == "brown_convex · adaptive linear · 2.00 ms · 0.50 mm"
     assert run_name(RUNS[1]) == "Ta · pink_concave · fixed · 0.13 ms · default step"
     assert run_name(RUNS[2]) == "mickey_mouse · multi-exposure ×3 · 1.00 ms · 0.25 mm"
+    assert run_name(RUNS[4]) == "imported: real_turntable · turntable · 18.00°"
     # JavaScript's toFixed on the exact binary values: 0.125 -> 0.13, 1.005 (1.00499...) -> 1.00
     assert fixed(0.125, 2) == "0.13" and fixed(1.005, 2) == "1.00" and fixed(2.675, 2) == "2.67"
 

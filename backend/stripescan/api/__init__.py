@@ -30,18 +30,18 @@ from starlette.routing import Match, Mount, compile_path
 from starlette.types import Scope
 
 from stripescan import __version__
-from stripescan.api import catalog, viewer_proxy
-from stripescan.api.errors import Gone, InvalidRequest, NotFound, Unavailable
-from stripescan.api.events import EventBus
-from stripescan.api.guard import BrowserGuardMiddleware
-from stripescan.api.limits import add_limits
-from stripescan.api.manager import CRASH_ERROR, ScanManager, Viewer
+from stripescan.api import viewer_proxy
+from stripescan.api.middleware.guard import BrowserGuardMiddleware
+from stripescan.api.middleware.limits import add_limits
 from stripescan.api.routes import (
     asw,
     calibrations,
     compare,
     config,
+    frames,
     health,
+    imports,
+    jobs,
     parts,
     previews,
     profiler,
@@ -51,8 +51,18 @@ from stripescan.api.routes import (
     storage,
     viewer,
 )
+from stripescan.api.viewer_page import ViewerPage
 from stripescan.api.ws import router as ws_router
-from stripescan.hardware import RigFactory
+from stripescan.devices import RigFactory
+from stripescan.geometry.ply import vertex_count
+from stripescan.service.analysis import ImageMeasurer
+from stripescan.service.catalog import PartCatalog
+from stripescan.service.errors import Gone, InvalidRequest, NotFound, Unavailable
+from stripescan.service.events import EventBus
+from stripescan.service.heavy import ExportSlots, HeightMaps
+from stripescan.service.manager import CRASH_ERROR, ScanManager, Viewer
+from stripescan.service.ownparts import OwnParts
+from stripescan.service.work import Busy, WorkPool
 from stripescan.settings import Settings
 from stripescan.store import Store, TransitionError
 from stripescan.stripe import BpnnModel, read_model
@@ -94,30 +104,39 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     manager: ScanManager | None = None
     warm_stop = threading.Event()
     warmer: threading.Thread | None = None
+    app.state.work.stopping.clear()  # an app started again (tests) takes slow work again
     try:
-        marked = store.mark_interrupted(CRASH_ERROR)
+        marked = store.mark_interrupted(CRASH_ERROR, points_in=vertex_count)
         if marked:
             log.warning("%d run(s) left by a previous server marked interrupted", len(marked))
         if settings.viewer:
             viewer = _start_viewer(settings)
         manager = ScanManager(store=store, bus=EventBus(), settings=settings, viewer=viewer,
-                              rigs=app.state.rigs, model=app.state.model)
+                              rigs=app.state.rigs, model=app.state.model,
+                              parts=app.state.parts)
+        manager.calibrations.stopping = app.state.work.stopping
         app.state.viewer = viewer
         app.state.manager = manager
         manager.start()
         # Not left running at interpreter exit: a daemon thread still inside numpy or
         # trimesh when Python finalises can abort the process.
-        warmer = threading.Thread(target=catalog.warm, args=(warm_stop,),
-                                  kwargs={"parts_dir": settings.part_dirs},
+        warmer = threading.Thread(target=app.state.parts.warm, args=(warm_stop,),
                                   name="stripescan-parts", daemon=True)
         warmer.start()
         yield
     finally:
+        app.state.work.stop()  # slow requests answer 503 now (serving.py: at SIGTERM)
         warm_stop.set()
         if warmer is not None:
-            await asyncio.to_thread(warmer.join, 30)
+            # One part at most is still loading; under a CPU-bound request (a large STL's
+            # rasterisation) its first import of trimesh took up to 15 s: the shutdown
+            # waits a bounded share of its grace, then goes on (a daemon thread).
+            await asyncio.to_thread(warmer.join, min(WARM_JOIN_S, settings.shutdown_grace_s / 5))
+            if warmer.is_alive():
+                log.warning("shutdown: the part catalogue was still loading a part; not waited for")
         if manager is not None:
             await asyncio.to_thread(manager.stop)
+            manager.calibrations.sweep()  # what a stopped calibration left
         if viewer is not None:
             _stop_viewer(viewer)
         store.close()
@@ -142,6 +161,14 @@ class _UiMount(Mount):
         return super().matches(scope)
 
 
+WARM_JOIN_S = 3.0
+"""The longest a shutdown waits for the part catalogue's warming thread, s (at most a
+fifth of the shutdown grace)."""
+SLOW_WORKERS = 2
+"""Slow requests (uploads, rasterisation, calibration, height maps) run at once: the
+machine has two cores, and each may hold a few hundred MB."""
+SLOW_WAITING = 64
+"""Slow requests that may wait for a worker; one more is 429 (Retry-After)."""
 MAX_ERRORS = 20
 """A 422 lists the first 20 invalid fields and counts the others."""
 HTTP_METHODS = frozenset({"get", "put", "post", "delete", "options", "head", "patch", "trace"})
@@ -204,6 +231,12 @@ def _install_error_handlers(app: FastAPI) -> None:
     async def _conflict(_: Request, exc: TransitionError) -> JSONResponse:
         return _error(409, str(exc))
 
+    @app.exception_handler(Busy)
+    async def _busy(_: Request, exc: Busy) -> JSONResponse:
+        response = _error(429, str(exc))
+        response.headers["Retry-After"] = str(exc.retry_after_s or 1)
+        return response
+
     @app.exception_handler(Unavailable)
     async def _unavailable(_: Request, exc: Unavailable) -> JSONResponse:
         response = _error(503, str(exc))
@@ -247,6 +280,14 @@ def create_app(settings: Settings | None = None, *, rigs: RigFactory | None = No
     app.state.viewer = None
     app.state.rigs = rigs
     app.state.model, app.state.model_missing = _read_model(settings)
+    # The app's state: no module of service/ or api/ keeps any (tests/test_no_globals.py).
+    app.state.parts = PartCatalog(settings.part_dirs)
+    app.state.own_parts = OwnParts(settings)
+    app.state.measurer = ImageMeasurer()
+    app.state.viewer_page = ViewerPage()
+    app.state.work = WorkPool(workers=SLOW_WORKERS, waiting=SLOW_WAITING)
+    app.state.heightmaps = HeightMaps()
+    app.state.exports = ExportSlots()
     add_limits(app, settings)  # the token, then the body size, before any body is read
     if settings.cors_origins:  # outside the limits: their 401 and 413 carry its headers
         app.add_middleware(
@@ -258,7 +299,7 @@ def create_app(settings: Settings | None = None, *, rigs: RigFactory | None = No
     app.add_middleware(BrowserGuardMiddleware, settings=settings)  # outermost
     _install_error_handlers(app)
     for module in (health, config, parts, recipes, scans, previews, profiler, compare,
-                   setpoint, asw, calibrations, viewer, storage):
+                   setpoint, asw, calibrations, viewer, storage, imports, frames, jobs):
         app.include_router(module.router)
     app.include_router(ws_router)
     app.include_router(viewer_proxy.router)

@@ -10,8 +10,12 @@ from typing import Annotated
 from fastapi import Depends, HTTPException, status
 from starlette.requests import HTTPConnection
 
-from stripescan.api.errors import Unavailable
-from stripescan.api.manager import ScanManager, Viewer
+from stripescan.service.catalog import PartCatalog
+from stripescan.service.errors import Unavailable
+from stripescan.service.heavy import ExportSlots, HeightMaps
+from stripescan.service.manager import ScanManager, Viewer
+from stripescan.service.ownparts import OwnParts
+from stripescan.service.work import WorkPool
 from stripescan.settings import Settings
 from stripescan.stripe import BpnnModel
 
@@ -53,7 +57,37 @@ def get_model(conn: HTTPConnection) -> BpnnModel:
     return model
 
 
+def get_parts(conn: HTTPConnection) -> PartCatalog:
+    parts: PartCatalog = conn.app.state.parts
+    return parts
+
+
+def get_own_parts(conn: HTTPConnection) -> OwnParts:
+    own: OwnParts = conn.app.state.own_parts
+    return own
+
+
+def get_work(conn: HTTPConnection) -> WorkPool:
+    work: WorkPool = conn.app.state.work
+    return work
+
+
+def get_heightmaps(conn: HTTPConnection) -> HeightMaps:
+    maps: HeightMaps = conn.app.state.heightmaps
+    return maps
+
+
+def get_exports(conn: HTTPConnection) -> ExportSlots:
+    exports: ExportSlots = conn.app.state.exports
+    return exports
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
+PartsDep = Annotated[PartCatalog, Depends(get_parts)]
+OwnPartsDep = Annotated[OwnParts, Depends(get_own_parts)]
+WorkDep = Annotated[WorkPool, Depends(get_work)]
+HeightMapsDep = Annotated[HeightMaps, Depends(get_heightmaps)]
+ExportsDep = Annotated[ExportSlots, Depends(get_exports)]
 ManagerDep = Annotated[ScanManager, Depends(get_manager)]
 ViewerDep = Annotated[Viewer | None, Depends(get_viewer)]
 ModelDep = Annotated[BpnnModel, Depends(get_model)]

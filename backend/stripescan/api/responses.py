@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from stripescan.api.schemas import ErrorPublic, ValidationErrorPublic
+from stripescan.schemas.errors import ErrorPublic, ValidationErrorPublic
 
 Responses = dict[int | str, dict[str, Any]]
 

@@ -12,7 +12,7 @@ connection) stay. The operator page says itself when the 3D view falls behind.
 
 from __future__ import annotations
 
-import functools
+import threading
 from pathlib import Path
 
 SOFTWARE_NOTICE = "Software WebGL rendering detected"
@@ -37,9 +37,8 @@ DISMISS_SCRIPT = """<script>
 """Hides the notice as soon as viser adds it (runs before viser's own scripts)."""
 
 
-@functools.lru_cache(maxsize=4)
-def _page(path: str, mtime_ns: int) -> bytes:
-    html = Path(path).read_text(encoding="utf-8")
+def _page(path: Path) -> bytes:
+    html = path.read_text(encoding="utf-8")
     head = html.find("<head>")
     if head < 0:
         return (DISMISS_SCRIPT + html).encode("utf-8")
@@ -47,7 +46,22 @@ def _page(path: str, mtime_ns: int) -> bytes:
     return (html[:at] + "\n" + DISMISS_SCRIPT + html[at:]).encode("utf-8")
 
 
-def viewer_html(client_index: Path) -> bytes:
-    """viser's ``index.html`` at ``client_index`` with :data:`DISMISS_SCRIPT` at the top
-    of its head (read once per file version)."""
-    return _page(str(client_index), client_index.stat().st_mtime_ns)
+class ViewerPage:
+    """viser's ``index.html`` with :data:`DISMISS_SCRIPT` at the top of its head, read
+    once per file version (one per app: ``app.state.viewer_page``)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._kept: tuple[str, int, bytes] | None = None
+
+    def html(self, client_index: Path) -> bytes:
+        key = (str(client_index), client_index.stat().st_mtime_ns)
+        with self._lock:
+            kept = self._kept
+        if kept is not None and kept[:2] == key:
+            return kept[2]
+        page = _page(client_index)
+        with self._lock:
+            self._kept = (*key, page)
+        return page
+

@@ -28,7 +28,6 @@ from websockets.asyncio.client import ClientConnection, connect
 from websockets.typing import Subprotocol
 
 from stripescan.api.deps import TOKEN_REQUIRED, SettingsDep, token_ok
-from stripescan.api.viewer_page import viewer_html
 from stripescan.api.ws import SlowClient, deny, within
 
 log = logging.getLogger(__name__)
@@ -63,7 +62,7 @@ def viewer_page(request: Request) -> Response:
     its software-rendering notice (:mod:`stripescan.api.viewer_page`)."""
     if _viewer_port(request) is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, detail=VIEWER_OFF)
-    return Response(viewer_html(_client_page()), media_type="text/html",
+    return Response(request.app.state.viewer_page.html(_client_page()), media_type="text/html",
                     headers={"Cache-Control": "no-cache"})
 
 

@@ -27,8 +27,8 @@ from stripescan.api.deps import (
     SettingsDep,
     token_ok,
 )
-from stripescan.api.errors import NotFound
-from stripescan.api.events import Outgoing, Subscription
+from stripescan.service.errors import NotFound
+from stripescan.service.events import Outgoing, Subscription
 
 log = logging.getLogger(__name__)
 

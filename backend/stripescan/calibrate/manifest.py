@@ -18,10 +18,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+MAX_VIEWS = 200
+"""Most views a manifest may list. A calibration uses 10 to 40; OpenCV's joint camera
+fit solves for six pose parameters a view at once, so its time and memory grow faster
+than the views (the red team's 3,000 views of one image reached 18 GB)."""
+MAX_IMAGES = 200
+"""Most distinct image files a manifest may name (board, laser and laser-off images
+together): each is read and searched once; the upload takes at most 200 files too."""
+MAX_TOTAL_PIXELS = 400_000_000
+"""Most pixels of the distinct images together, from their headers before any is decoded:
+200 images of 2 Mpx; the chessboard search takes about 0.1 s a Mpx, so a calibration at
+the limit takes about a minute, never hours."""
 LaserChannel = Literal["red", "gray"]
 LASER_CHANNELS: tuple[LaserChannel, ...] = ("red", "gray")
 _VIEW_KEYS = frozenset({"board", "laser", "laser_off", "stage_mm", "reference", "placement"})
-_PATTERN_KEYS = frozenset({"columns", "rows", "square_mm", "board_thickness_mm"})
+_PATTERN_KEYS = frozenset({"columns", "rows", "square_mm", "board_thickness_mm",
+                           "board_margin_mm"})
 _TOP_KEYS = frozenset({"pattern", "laser_channel", "views"})
 
 
@@ -31,12 +43,15 @@ class CalibrationError(ValueError):
 
 @dataclass(frozen=True)
 class Pattern:
-    """The chessboard: inner corners, square size and thickness (mm)."""
+    """The chessboard: inner corners, square size and thickness (mm), and the white
+    paper around its outer squares (mm; None: not given, the laser points must lie on
+    the squares)."""
 
     columns: int
     rows: int
     square_mm: float
     board_thickness_mm: float = 0.0
+    board_margin_mm: float | None = None
 
 
 @dataclass(frozen=True)
@@ -102,11 +117,38 @@ def _manifest(path: Path, data: Any) -> Manifest:
     views = data["views"]
     if not isinstance(views, list) or not views:
         raise CalibrationError("views must be a non-empty list")
+    if len(views) > MAX_VIEWS:
+        raise CalibrationError(f"{len(views)} views: at most {MAX_VIEWS} accepted (a "
+                               "calibration needs 10 to 40)")
     specs = tuple(_view(path.parent, i, v) for i, v in enumerate(views))
+    _check_images(specs)
     references = [s.name for s in specs if s.reference]
     if len(references) > 1:
         raise CalibrationError(f"{len(references)} views say reference: true; at most one may")
     return Manifest(path=path, pattern=pattern, laser_channel=channel, views=specs)
+
+
+def _check_images(specs: tuple[ViewSpec, ...]) -> None:
+    """The distinct images within :data:`MAX_IMAGES` and :data:`MAX_TOTAL_PIXELS`, from
+    their headers (an image whose header is refused is refused, with its message, when
+    it is read)."""
+    from stripescan.imageio import ImageReadError, image_shape
+
+    images = {p for s in specs for p in (s.board, s.laser, s.laser_off) if p is not None}
+    if len(images) > MAX_IMAGES:
+        raise CalibrationError(f"the views name {len(images)} distinct images: at most "
+                               f"{MAX_IMAGES} accepted")
+    total = 0
+    for image in sorted(images):
+        try:
+            rows, cols = image_shape(image)
+        except ImageReadError:
+            continue
+        total += rows * cols
+        if total > MAX_TOTAL_PIXELS:
+            raise CalibrationError(
+                f"the views' {len(images)} distinct images hold more than "
+                f"{MAX_TOTAL_PIXELS // 1_000_000} Mpx together: at most that is accepted")
 
 
 def _check_keys(where: str, data: Any, allowed: frozenset[str], *, required: tuple[str, ...]
@@ -138,11 +180,17 @@ def _pattern(data: Any) -> Pattern:
         if isinstance(value, bool) or not isinstance(value, int) or not 2 <= value <= 100:
             raise CalibrationError(f"pattern.{key} must be an integer 2..100, got {value!r}")
         sides.append(value)
+    square = _number("pattern.square_mm", data["square_mm"], minimum=0.0, strict=True)
+    margin = data.get("board_margin_mm")
+    if margin is not None and _number("pattern.board_margin_mm", margin, minimum=0.0,
+                                      strict=False) > 10 * square:
+        raise CalibrationError(f"pattern.board_margin_mm must be at most 10 squares "
+                               f"({10 * square:g} mm), got {margin!r}")
     return Pattern(
-        columns=sides[0], rows=sides[1],
-        square_mm=_number("pattern.square_mm", data["square_mm"], minimum=0.0, strict=True),
+        columns=sides[0], rows=sides[1], square_mm=square,
         board_thickness_mm=_number("pattern.board_thickness_mm",
                                    data.get("board_thickness_mm", 0.0), minimum=0.0, strict=False),
+        board_margin_mm=None if margin is None else float(margin),
     )
 
 

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -12,6 +9,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from stripescan import atomic
 from stripescan.geometry.calibration import Calibration
 
 FloatArray = npt.NDArray[np.float64]
@@ -26,8 +24,11 @@ class ViewReport:
         rms_px: RMS reprojection error of its corners, px (None: board not found).
         used: the intrinsics fit used it.
         reason: why it was not used ("" when used).
-        laser_points: board points of its laser line (None: no laser image).
+        laser_points: board points of its laser line the plane used (None: no laser
+            image; 0: its line dropped).
         stripe: "horizontal" or "vertical" (how the stripe ran), or None.
+        laser_reason: why its laser line was dropped from the plane ("" when used).
+        width_limit_px: the stripe-width limit (theta_w) of its centres, px, or None.
     """
 
     image: str
@@ -36,6 +37,13 @@ class ViewReport:
     reason: str = ""
     laser_points: int | None = None
     stripe: str | None = None
+    laser_reason: str = ""
+    width_limit_px: float | None = None
+
+    @property
+    def laser_used(self) -> bool | None:
+        """The laser plane used its line (None: no laser image)."""
+        return None if self.laser_points is None else not self.laser_reason
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"image": self.image, "rms_px": self.rms_px, "used": self.used,
@@ -43,6 +51,9 @@ class ViewReport:
         if self.laser_points is not None:
             out["laser_points"] = self.laser_points
             out["stripe"] = self.stripe
+            out["laser_used"] = self.laser_used
+            out["laser_reason"] = self.laser_reason
+            out["width_limit_px"] = self.width_limit_px
         return out
 
 
@@ -122,14 +133,4 @@ class CalibrationResult:
 def write_calibration(result: CalibrationResult, path: str | Path) -> None:
     """Write ``result.to_dict()`` as JSON, atomically (a temporary file renamed over it)."""
     path = Path(path)
-    text = json.dumps(result.to_dict(), indent=2) + "\n"
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic.write_json(path, result.to_dict())

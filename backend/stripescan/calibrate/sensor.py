@@ -11,7 +11,7 @@ import numpy as np
 import numpy.typing as npt
 
 from stripescan.calibrate.manifest import CalibrationError, Manifest, ViewSpec
-from stripescan.calibrate.stripes import board_stripe
+from stripescan.calibrate.stripes import board_region_px, board_stripe
 from stripescan.geometry.chessboard import (
     board_plane_camera,
     board_points_mm,
@@ -49,24 +49,47 @@ def laser_image(m: Manifest, view: ViewSpec) -> npt.NDArray[np.uint8]:
     return np.clip(image.astype(np.int16) - background, 0, 255).astype(np.uint8)
 
 
-def laser_points_c(m: Manifest, view: ViewSpec, corners: FloatArray, K: FloatArray,
-                   dist: FloatArray, limits: CalibrationLimits
-                   ) -> tuple[FloatArray, str, FloatArray]:
-    """(N, 3) camera-frame points of the view's laser line on its board, the stripe
-    orientation and the (N, 2) pixel (col, row) centres they came from."""
-    stripe = board_stripe(laser_image(m, view), corners, K, dist)
-    if stripe.count < limits.min_line_points:
-        raise CalibrationError(
-            f"laser view {view.name}: {stripe.count} stripe centres on the board "
-            f"(at least {limits.min_line_points} needed): is the laser line on the board?")
-    obj = board_points_mm(m.pattern.columns, m.pattern.rows, m.pattern.square_mm)
+@dataclass(frozen=True)
+class LaserLine:
+    """One laser view's line on its board.
+
+    Attributes:
+        points_c: (N, 3) camera-frame points of the line on the board plane, mm.
+        centres_px: (N, 2) pixel (col, row) centres they came from.
+        orientation: "horizontal" or "vertical" (how the stripe ran).
+        width_limit_px: the theta_w the centres were extracted with, px.
+        reason: why the view is dropped ("" when it is used).
+    """
+
+    points_c: FloatArray
+    centres_px: FloatArray
+    orientation: str
+    width_limit_px: float
+    reason: str = ""
+
+
+def laser_line(m: Manifest, view: ViewSpec, corners: FloatArray, K: FloatArray,
+               dist: FloatArray, limits: CalibrationLimits) -> LaserLine:
+    """The view's laser line on its board's area (:func:`board_region_px`): its points,
+    or the reason it is dropped (too few centres there)."""
+    p = m.pattern
+    obj = board_points_mm(p.columns, p.rows, p.square_mm)
     rvec, tvec = board_pose(obj, corners, K, dist)
+    region = board_region_px(p.columns, p.rows, p.square_mm, p.board_margin_mm, rvec, tvec,
+                             K, dist)
+    stripe = board_stripe(laser_image(m, view), corners, K, dist, region_px=region)
+    centres_px = np.stack([stripe.cols, stripe.rows], axis=1)
+    if stripe.count < limits.min_line_points:
+        where = ("board and its margin" if p.board_margin_mm is not None
+                 else "board (its squares; give pattern.board_margin_mm for the paper around)")
+        return LaserLine(np.zeros((0, 3)), centres_px, stripe.orientation,
+                         stripe.width_limit_px,
+                         f"{stripe.count} stripe centres on the {where}, at least "
+                         f"{limits.min_line_points} needed: the laser line misses the board")
     n, d = board_plane_camera(rvec, tvec)
     rays = normalized_rays(stripe.cols, stripe.rows, K, dist)
-    centres_px = np.stack([stripe.cols, stripe.rows], axis=1)
-    return intersect_rays_plane(rays, n, d), stripe.orientation, centres_px
-
-
+    return LaserLine(intersect_rays_plane(rays, n, d), centres_px, stripe.orientation,
+                     stripe.width_limit_px)
 
 
 @dataclass(frozen=True)
@@ -77,8 +100,8 @@ class SensorFit:
         plane: (normal (3,), d_mm) of the laser plane, d > 0.
         sigma_mm: RMS distance of the inlier points from the plane, mm.
         points: (N, 3) inlier laser points, mm.
-        counts: view index -> (laser points, stripe orientation).
-        stripes_px: view index -> (N, 2) pixel (col, row) stripe centres on its board.
+        lines: laser view index -> its :class:`LaserLine` (used or dropped).
+        stripes_px: used view index -> (N, 2) pixel (col, row) stripe centres on its board.
         stage_up_c, stage_height_mm: the stage top ``n . X_c = h``, n toward the camera.
         stage_top: "reference view" or "first laser view".
         scan_dir_c: (3,) unit scan direction (``X_s = X_p - stage_mm * scan_dir``), or None.
@@ -87,7 +110,7 @@ class SensorFit:
     plane: tuple[FloatArray, float]
     sigma_mm: float
     points: FloatArray
-    counts: dict[int, tuple[int, str]]
+    lines: dict[int, LaserLine]
     stripes_px: dict[int, FloatArray]
     stage_up_c: FloatArray
     stage_height_mm: float
@@ -141,6 +164,11 @@ def _scan_direction(m: Manifest, poses: dict[int, tuple[FloatArray, FloatArray]]
     return -fit_motion(series).direction
 
 
+def _laser_name(view: ViewSpec) -> str:
+    assert view.laser is not None
+    return f"{Path(view.name).name} + {view.laser.name}"
+
+
 def laser_and_stage(m: Manifest, corners: list[FloatArray | None], K: FloatArray,
                     dist: FloatArray, laser: list[int], limits: CalibrationLimits) -> SensorFit:
     """Fit the laser plane over the laser views and find the stage top and scan direction."""
@@ -149,14 +177,21 @@ def laser_and_stage(m: Manifest, corners: list[FloatArray | None], K: FloatArray
             f"{len(laser)} laser view{'s' if len(laser) != 1 else ''}; the laser plane needs "
             f"at least {limits.min_laser_views} at different board tilts")
     poses = _poses(m, corners, K, dist)
-    _check_spread(laser, poses, limits)
-    chunks, counts, stripes = [], {}, {}
+    lines = {}
     for i in laser:
         corner = corners[i]
         assert corner is not None
-        pts, orientation, stripes[i] = laser_points_c(m, m.views[i], corner, K, dist, limits)
-        chunks.append(pts)
-        counts[i] = (int(pts.shape[0]), orientation)
+        lines[i] = laser_line(m, m.views[i], corner, K, dist, limits)
+    used = [i for i in laser if not lines[i].reason]
+    if len(used) < limits.min_laser_views:
+        dropped = "; ".join(f"{_laser_name(m.views[i])}: {lines[i].reason}" for i in laser
+                            if lines[i].reason)
+        raise CalibrationError(
+            f"{len(used)} of {len(laser)} laser views have their line on the board; the laser "
+            f"plane needs at least {limits.min_laser_views}. Dropped: {dropped}")
+    _check_spread(used, poses, limits)
+    chunks = [lines[i].points_c for i in used]
+    stripes = {i: lines[i].centres_px for i in used}
     points = np.concatenate(chunks)
     points = points[np.isfinite(points).all(axis=1)]
     fit = fit_plane_ransac(points, threshold_mm=limits.ransac_threshold_mm)
@@ -170,7 +205,7 @@ def laser_and_stage(m: Manifest, corners: list[FloatArray | None], K: FloatArray
     height = -d - m.pattern.board_thickness_mm
     return SensorFit(
         plane=(fit.normal, fit.d_mm), sigma_mm=fit.sigma_mm, points=points[fit.inliers],
-        counts=counts, stripes_px=stripes, stage_up_c=up, stage_height_mm=height,
+        lines=lines, stripes_px=stripes, stage_up_c=up, stage_height_mm=height,
         stage_top="reference view" if refs else "first laser view",
         scan_dir_c=_scan_direction(m, poses, limits),
     )

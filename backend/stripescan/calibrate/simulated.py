@@ -1,7 +1,7 @@
 """A simulated calibration against the simulator's truth (issue 12, acceptance 1).
 
 :func:`simulated_calibration` renders a calibration set
-(``hardware.target.render_calibration_set``) into a temporary folder, calibrates
+(``sim.target.render_calibration_set``) into a temporary folder, calibrates
 it with :func:`~stripescan.calibrate.run_calibration` and compares the result with
 the set's truth.json (:func:`calibration_errors`). The truth is what the simulator
 renders with, independent of the calibration code.
@@ -26,7 +26,8 @@ import numpy.typing as npt
 from stripescan.calibrate.result import CalibrationResult
 from stripescan.calibrate.workflow import CalibrationLimits, run_calibration
 from stripescan.geometry.calibration import Calibration
-from stripescan.hardware.target import render_calibration_set
+from stripescan.sim.target import MAX_BOARD_VIEWS as MAX_BOARD_VIEWS  # the request's bound
+from stripescan.sim.target import render_calibration_set as render_calibration_set
 
 FloatArray = npt.NDArray[np.float64]
 

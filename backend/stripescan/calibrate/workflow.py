@@ -10,8 +10,9 @@ placement against stage_mm; the sensor frame (``geometry.sensorframe``).
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -38,11 +39,12 @@ class CalibrationLimits:
 
     Attributes:
         min_board_views: fewest views with a chessboard found, for the intrinsics.
-        min_laser_views: fewest laser views, for the laser plane.
+        min_laser_views: fewest laser views whose line is on the board, for the plane.
         min_spread_deg: the board normals must spread over at least this angle.
         max_plane_sigma_mm: largest accepted RMS residual of the laser plane, mm.
         ransac_threshold_mm: inlier distance of the laser-plane RANSAC, mm.
-        min_line_points: fewest stripe centres on the board of a laser view.
+        min_line_points: fewest stripe centres on the board of a laser view (fewer: the
+            view is dropped).
         outlier_factor, outlier_floor_px: a view is dropped when its RMS error is
             above max(factor x median, floor).
         max_placement_rotation_deg: views of one placement may differ in rotation
@@ -50,7 +52,7 @@ class CalibrationLimits:
     """
 
     min_board_views: int = 3
-    min_laser_views: int = 2
+    min_laser_views: int = 3
     min_spread_deg: float = 3.0
     max_plane_sigma_mm: float = 0.5
     ransac_threshold_mm: float = 1.0
@@ -64,14 +66,19 @@ def _boards(m: Manifest) -> tuple[list[FloatArray | None], tuple[int, int]]:
     """Corners of each view's board (None: not found) and the image size (w, h)."""
     corners: list[FloatArray | None] = []
     size: tuple[int, int] | None = None
+    found_in: dict[Path, FloatArray | None] = {}  # each image read and searched once
     for view in m.views:
+        if view.board in found_in:
+            corners.append(found_in[view.board])
+            continue
         gray = read_image(view.board, "board image")
         wh = (gray.shape[1], gray.shape[0])
         if size is not None and wh != size:
             raise CalibrationError(f"board image {view.board.name} is {wh[0]} x {wh[1]} px, "
                                    f"the first one {size[0]} x {size[1]} px")
         size = wh
-        corners.append(find_corners(gray, m.pattern.columns, m.pattern.rows))
+        found_in[view.board] = find_corners(gray, m.pattern.columns, m.pattern.rows)
+        corners.append(found_in[view.board])
     assert size is not None
     p = m.pattern
     found = [c for c in corners if c is not None]
@@ -99,19 +106,33 @@ def _normal(rvec: FloatArray) -> FloatArray:
 def _camera(m: Manifest, corners: list[FloatArray | None], size: tuple[int, int],
             limits: CalibrationLimits) -> tuple[CameraFit, list[int]]:
     idx = [i for i, c in enumerate(corners) if c is not None]
-    if len(idx) < limits.min_board_views:
+    # Views naming the same board image share its corners: it is fitted once, and its
+    # pose and error are theirs (the joint fit's cost grows faster than its views).
+    slot: dict[Path, int] = {}
+    image: list[FloatArray] = []
+    for i in idx:
+        corner = corners[i]
+        if m.views[i].board not in slot and corner is not None:
+            slot[m.views[i].board] = len(image)
+            image.append(corner)
+    if len(slot) < limits.min_board_views:
+        n = len(slot)
+        shared = "" if n == len(idx) else f" ({len(idx)} views of {n} image{'s' * (n != 1)})"
         raise CalibrationError(
-            f"only {len(idx)} board view{'s' if len(idx) != 1 else ''} with a chessboard "
-            f"found; the intrinsics need at least {limits.min_board_views}")
+            f"only {n} board view{'s' if n != 1 else ''} with a chessboard found{shared}; "
+            f"the intrinsics need at least {limits.min_board_views}")
     obj = board_points_mm(m.pattern.columns, m.pattern.rows, m.pattern.square_mm)
-    image = [c for c in corners if c is not None]
     try:
-        fit = calibrate_camera([obj] * len(idx), image, size,
+        fit = calibrate_camera([obj] * len(image), image, size,
                                outlier_factor=limits.outlier_factor,
                                outlier_floor_px=limits.outlier_floor_px,
                                min_views=limits.min_board_views)
     except (ValueError, cv2.error) as exc:
         raise CalibrationError(f"camera calibration failed: {exc}") from None
+    of = np.array([slot[m.views[i].board] for i in idx], dtype=np.int64)
+    fit = dataclasses.replace(fit, view_rms_px=fit.view_rms_px[of], used=fit.used[of],
+                              drop_limit_px=fit.drop_limit_px[of], rvecs=fit.rvecs[of],
+                              tvecs=fit.tvecs[of])
     spread = _spread_deg(np.array([_normal(r) for r in fit.rvecs[fit.used]]))
     if spread < limits.min_spread_deg:
         raise CalibrationError(
@@ -158,9 +179,10 @@ def run_calibration(
     stripes: dict[int, FloatArray] = {}
     if laser:
         sensor = laser_and_stage(m, corners, fit.K, fit.dist, laser, limits)
-        reports = [r if i not in sensor.counts else ViewReport(
-            r.image, r.rms_px, r.used, r.reason, sensor.counts[i][0], sensor.counts[i][1])
-            for i, r in enumerate(reports)]
+        reports = [r if i not in sensor.lines else replace(
+            r, laser_points=sensor.lines[i].points_c.shape[0], stripe=sensor.lines[i].orientation,
+            laser_reason=sensor.lines[i].reason,
+            width_limit_px=sensor.lines[i].width_limit_px) for i, r in enumerate(reports)]
         plane, sigma, points = sensor.plane, sensor.sigma_mm, sensor.points
         stripes = sensor.stripes_px
         scan_dir, stage_top = sensor.scan_dir_c, sensor.stage_top

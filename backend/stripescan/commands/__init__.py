@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import sys
 from pathlib import Path
@@ -10,6 +11,23 @@ from typing import Any
 
 class UsageError(Exception):
     """Bad input on the command line: exit code 2 and one line on stderr."""
+
+
+def require_extra(module: str, extra: str, *, what: str, hint: str = "") -> None:
+    """Raise :class:`UsageError` naming the extra to install when ``module`` (an
+    optional dependency) cannot be imported.
+
+    Args:
+        module: the module the command needs (``torch``).
+        extra: the package's extra that brings it (``train``).
+        what: what needs it, for the message (``training``).
+        hint: what else would do, appended to the message (``or --no-plots``).
+    """
+    try:
+        importlib.import_module(module)
+    except ImportError:
+        raise UsageError(f"{what} needs {module}, which is not installed: "
+                         f"pip install 'stripescan[{extra}]'{hint}") from None
 
 
 def emit(args: Any, payload: Any, text: str) -> None:
@@ -34,9 +52,9 @@ def _default(obj: Any) -> Any:
 def add_rig_option(p: Any, *, calibration: bool = True) -> None:
     """``--rig``: which sensor and stage a command drives (the simulator by default), and
     ``--calibration`` (unless ``calibration`` is False): the calibration it triangulates with."""
-    from stripescan.hardware import RIG_KINDS
+    from stripescan.rigkinds import RigKind
 
-    p.add_argument("--rig", choices=RIG_KINDS, default="simulated",
+    p.add_argument("--rig", choices=[k.value for k in RigKind], default=RigKind.SIMULATED.value,
                    help="the sensor and stage to drive (default: the physical simulator)")
     if not calibration:
         return
@@ -47,19 +65,20 @@ def add_rig_option(p: Any, *, calibration: bool = True) -> None:
 
 
 def rigs_of(args: Any) -> Any:
-    """The rig factory ``--rig`` names (a :data:`stripescan.hardware.RigFactory`); a real
+    """The rig factory ``--rig`` names (a :data:`stripescan.devices.RigFactory`); a real
     rig's devices come from the settings' environment (``STRIPESCAN_SERIAL_PORT``, ...)."""
     from pydantic import ValidationError
 
-    from stripescan.hardware import DeviceConfig, rig_factory, with_calibration
-    from stripescan.hardware.factory import load_calibration
+    from stripescan.devices import device_config, rig_factory, with_calibration
+    from stripescan.devices.factory import load_calibration
+    from stripescan.rigkinds import RigKind
     from stripescan.settings import Settings
 
-    kind: Any = getattr(args, "rig", "simulated")
+    kind: Any = getattr(args, "rig", RigKind.SIMULATED)
     try:
         devices = None
-        if kind != "simulated":
-            devices = DeviceConfig(**Settings(rig=kind).device_options())
+        if kind != RigKind.SIMULATED:
+            devices = device_config(Settings(rig=kind))
         factory = rig_factory(kind, devices)
         path = getattr(args, "use_calibration", None)
         if path is None:

@@ -46,8 +46,8 @@ def run_benchmarks(frames: int, repeats: int, *, surface_only: bool = False) -> 
 
 def _frame_benchmarks(repeats: int) -> dict[str, float]:
     from stripescan.control import ControlConfig, make_controller
+    from stripescan.devices import simulated_rig
     from stripescan.geometry import triangulate
-    from stripescan.hardware import simulated_rig
     from stripescan.parts import load_part
     from stripescan.scan import measure_frame
     from stripescan.stripe import extract_centers
@@ -87,7 +87,7 @@ def _kept_frame_ms(image: Any, repeats: int) -> float:
 
     import cv2
 
-    from stripescan.hardware.replay import PNG_PARAMS
+    from stripescan.recording.replay import PNG_PARAMS
 
     with tempfile.TemporaryDirectory() as tmp:
         path = str(Path(tmp) / "frame.png")

@@ -46,6 +46,8 @@ def summary(result: object) -> str:
                                            "positions)" if result.scan_dir_camera is None
                                            else "measured"))
     lines += [f"dropped {v.image}: {v.reason}" for v in result.views if not v.used]
+    lines += [f"laser line of {v.image} dropped: {v.laser_reason}" for v in result.views
+              if v.laser_used is False]
     return "\n".join(lines)
 
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 
-from stripescan.commands import UsageError, emit, rigs_of
+from stripescan.commands import UsageError, emit, require_extra, rigs_of
 from stripescan.commands.scan import add_scan_options, base_config
 from stripescan.control import CONTROLLERS
-from stripescan.scan.compare import RUN_LABELS, check_labels, compare_part
+from stripescan.experiments.compare import RUN_LABELS, check_labels, compare_part
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -18,7 +18,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--runs", default=None,
                    help=f"only these runs, comma separated, of {','.join(RUN_LABELS)} "
                         "(default: all)")
-    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--no-plots", action="store_true",
+                   help="write no PNG plots (they need matplotlib, the plots extra)")
 
 
 def _split(text: str) -> tuple[str, ...]:
@@ -38,6 +39,8 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise UsageError(f"--runs: {exc}") from None
     base = base_config(args)
+    if not args.no_plots:  # before any scan runs
+        require_extra("matplotlib", "plots", what="plotting", hint=" (or --no-plots)")
     payload = compare_part(args.part, args.out, controllers=names, labels=labels, base=base,
                            plots=not args.no_plots, rig_factory=rigs_of(args))
     lines = [f"{payload['part']}: Ta {payload['Ta_ms']:.3f} ms, Tb {payload['Tb_ms']:.3f} ms"]

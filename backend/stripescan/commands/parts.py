@@ -64,9 +64,9 @@ def _range(text: str | None) -> tuple[float, float] | None:
 
 
 def _add(args: argparse.Namespace) -> int:
-    from stripescan.api.errors import InvalidRequest
-    from stripescan.api.ownparts import Upload, add_part, is_heightmap
     from stripescan.parts.upload import PartSpec
+    from stripescan.service.errors import InvalidRequest
+    from stripescan.service.ownparts import Upload, add_part, is_heightmap
     from stripescan.store import TransitionError
 
     settings = _settings(args.add_data_dir or args.data_dir)

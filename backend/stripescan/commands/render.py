@@ -11,9 +11,9 @@ import cv2
 import numpy as np
 
 from stripescan.commands import UsageError, add_rig_option, emit, rigs_of
-from stripescan.hardware import DeviceError
-from stripescan.hardware.target import render_calibration_set
+from stripescan.devices import DeviceError, TruthSource
 from stripescan.parts import PartError, load_part
+from stripescan.sim.target import render_calibration_set
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -70,19 +70,21 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--exposure-ms must be a positive number, got {args.exposure_ms}")
     if args.out.suffix.lower() != ".png":
         raise UsageError(f"--out {args.out}: must end in .png")
-    rig = rigs_of(args)(part, args.seed, None)
-    if not hasattr(rig, "truth"):
-        raise UsageError(f"--rig {args.rig}: keeps no ground truth; render needs a simulated rig")
-    lo, hi = rig.camera.exposure_limits_ms
-    if not lo <= args.exposure_ms <= hi:
-        raise UsageError(f"--exposure-ms {args.exposure_ms} is outside the camera's limits "
-                         f"[{lo}, {hi}] ms")
-    stage = args.stage_mm if args.stage_mm is not None else sum(part.scan_range_mm) / 2
-    try:
-        frame = rig.capture(args.exposure_ms, stage)
-    except DeviceError as exc:
-        raise UsageError(str(exc)) from exc
-    truth = rig.truth(frame)
+    with rigs_of(args)(part, args.seed, None) as rig:
+        truths = rig if isinstance(rig, TruthSource) else None
+        if truths is None:
+            raise UsageError(f"--rig {args.rig}: keeps no ground truth; render needs a "
+                             "simulated rig")
+        lo, hi = rig.camera.exposure_limits_ms
+        if not lo <= args.exposure_ms <= hi:
+            raise UsageError(f"--exposure-ms {args.exposure_ms} is outside the camera's limits "
+                             f"[{lo}, {hi}] ms")
+        stage = args.stage_mm if args.stage_mm is not None else sum(part.scan_range_mm) / 2
+        try:
+            frame = rig.capture(args.exposure_ms, stage)
+        except DeviceError as exc:
+            raise UsageError(str(exc)) from exc
+        truth = truths.truth(frame)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(args.out), frame.image):
         raise UsageError(f"--out {args.out}: cannot write")

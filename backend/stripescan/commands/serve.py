@@ -141,10 +141,9 @@ def operator_banner(settings: Any) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    import uvicorn
 
     from stripescan.api import create_app
-    from stripescan.api.serving import uvicorn_config
+    from stripescan.api.serving import WorkstationServer, uvicorn_config
 
     settings = settings_from_args(args)
     check_port_free(settings.host, settings.port, "port")
@@ -152,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
         check_port_free(settings.host, settings.viser_port, "viser_port")
     check_data_dir(settings.data_dir)
     app = create_app(settings)
-    server = uvicorn.Server(uvicorn_config(app, settings, log_level=args.log_level))
+    server = WorkstationServer(uvicorn_config(app, settings, log_level=args.log_level))
     print(operator_banner(settings), flush=True)
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:

@@ -44,8 +44,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--stage-mm {bad[0]} is not on the part ({part.name}: "
                          f"0..{part.size_mm[1]:g} mm)")
     try:
-        study = measure_set_point(rigs_of(args)(part, args.seed, None), stages,
-                                  method=args.method, frames=args.frames)
+        with rigs_of(args)(part, args.seed, None) as rig:
+            study = measure_set_point(rig, stages, method=args.method, frames=args.frames)
     except ValueError as exc:
         raise UsageError(f"{part.name}: {exc}") from exc
     lines = _paper_lines(part.name, study) if study.method == "paper" else _smooth_lines(

@@ -9,10 +9,9 @@ import math
 import sys
 from pathlib import Path
 
-from stripescan.commands import UsageError, emit
-from stripescan.parts import PartError, load_part
-from stripescan.scan import ScanConfig, write_json_atomic
-from stripescan.scan.study import (
+from stripescan.commands import UsageError, emit, require_extra
+from stripescan.commands.measure import measure_runs, read_job_file
+from stripescan.experiments.study import (
     StudyError,
     StudySpec,
     TaskError,
@@ -21,7 +20,9 @@ from stripescan.scan.study import (
     study_client,
     study_tasks,
 )
-from stripescan.scan.summary import summarize, summary_markdown, write_csv
+from stripescan.experiments.summary import summarize, summary_markdown, write_csv
+from stripescan.parts import PartError, load_part
+from stripescan.scan import ScanConfig, write_json_atomic
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -47,6 +48,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="scan range start of every part, mm (default: each part's)")
     p.add_argument("--stop-mm", type=float, default=None,
                    help="scan range end of every part, mm (default: each part's)")
+    p.add_argument("--job", type=Path, default=None, metavar="JOB",
+                   help="measure this job (docs/measure.md) on every scan of its part: "
+                        "repeatability.csv and repeatability.md (keeps the runs; a local "
+                        "cluster or a shared disk)")
     p.add_argument("--keep-runs", action="store_true",
                    help="write each scan's files under OUT/runs/<variant>/<part>/<label>/seed<N> "
                         "(on the workers' disks)")
@@ -96,7 +101,8 @@ def spec_of(args: argparse.Namespace) -> tuple[StudySpec, str]:
     spec = StudySpec(parts=parts, labels=labels, seeds=tuple(range(args.seeds)),
                      base=ScanConfig(part="", step_mm=args.step_mm, start_mm=args.start_mm,
                                      stop_mm=args.stop_mm),
-                     runs_dir=(args.out / "runs").resolve() if args.keep_runs else None)
+                     runs_dir=((args.out / "runs").resolve()
+                               if args.keep_runs or args.job is not None else None))
     try:
         study_tasks(spec)
     except StudyError as exc:
@@ -105,7 +111,11 @@ def spec_of(args: argparse.Namespace) -> tuple[StudySpec, str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    require_extra("distributed", "study", what="a study")
     spec, reference = spec_of(args)
+    job = None if args.job is None else read_job_file(args.job)
+    if job is not None and job.part not in spec.parts:
+        raise UsageError(f"--job {args.job}: its part {job.part} is not one of --parts")
     try:
         with study_client(workers=args.workers, scheduler=args.scheduler,
                           timeout_s=args.connect_timeout_s) as client:
@@ -123,6 +133,8 @@ def run(args: argparse.Namespace) -> int:
     payload = {"spec": spec.to_dict(), "reference": reference, "scans": len(rows),
                "scheduler": args.scheduler, "workers": None if args.scheduler else args.workers,
                "files": ["study.csv", "summary.md"]}
+    if job is not None:
+        payload["files"] += measure_runs(job, spec, args.out)
     write_json_atomic(args.out / "study.json", payload)
     emit(args, payload, f"{args.out}: {len(rows)} scans -> study.csv, summary.md, study.json")
     return 0

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from stripescan import resources
-from stripescan.commands import UsageError, emit
+from stripescan.commands import UsageError, emit, require_extra
 from stripescan.stripe.bpnn import BpnnModel, save_model
 
 
@@ -49,6 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    require_extra("torch", "train", what="training")
     from stripescan.training.simdata import MATERIAL_PLATES, TRAINING_PARTS, training_set
     from stripescan.training.train import train_bpnn, use_threads
 

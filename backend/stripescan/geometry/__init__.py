@@ -9,6 +9,7 @@ from stripescan.geometry.ply import (
     write_ply_mesh,
     write_ply_points,
 )
+from stripescan.geometry.sensorprofile import DEFAULT_PROFILE, SensorProfile
 from stripescan.geometry.strips import SurfaceMethod, final_surface, profile_surface
 from stripescan.geometry.surface import (
     Surface,
@@ -20,6 +21,8 @@ from stripescan.geometry.surface import (
 from stripescan.geometry.triangulate import triangulate, triangulate_sensor
 
 __all__ = [
+    "DEFAULT_PROFILE",
+    "SensorProfile",
     "Calibration",
     "PlyPointAppender",
     "Surface",

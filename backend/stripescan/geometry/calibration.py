@@ -20,12 +20,17 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
 
+from stripescan.geometry.sensorprofile import DEFAULT_PROFILE, SensorProfile
+
 FloatArray = npt.NDArray[np.float64]
+Motion = Literal["linear", "rotary"]
+"""How the stage moves the part: along ``scan_dir_s`` (mm) or about the sensor frame's
+z axis (a turntable, degrees; :mod:`stripescan.geometry.turntable`)."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +47,13 @@ class Calibration:
         laser_d_mm: plane offset: points X_s on the plane satisfy n . X_s = d.
         scan_dir_s: (3,) unit direction in which the stage moves the part, sensor frame.
         dist_coeffs: OpenCV (k1, k2, p1, p2, k3); zeros for the simulated rig.
+        motion: "linear" (the stage position is mm along ``scan_dir_s``) or "rotary"
+            (a turntable: the sensor frame is the turntable frame, z its axis, and the
+            stage position is its angle in degrees; the part frame is the object
+            frame, :func:`stripescan.geometry.turntable.turntable_to_object`).
+        sensor_profile: the sensor's measured profile (calibration.json's
+            ``sensor_profile``), None when it has none (:attr:`profile` then reads
+            the default, today's constants).
     """
 
     fx: float
@@ -56,6 +68,13 @@ class Calibration:
     laser_d_mm: float
     scan_dir_s: tuple[float, float, float] = (0.0, 1.0, 0.0)
     dist_coeffs: tuple[float, ...] = field(default=(0.0, 0.0, 0.0, 0.0, 0.0))
+    motion: Motion = "linear"
+    sensor_profile: SensorProfile | None = None
+
+    @property
+    def profile(self) -> SensorProfile:
+        """The sensor profile in force: the measured one, else :data:`DEFAULT_PROFILE`."""
+        return self.sensor_profile if self.sensor_profile is not None else DEFAULT_PROFILE
 
     # -- arrays -------------------------------------------------------------
     @property
@@ -139,17 +158,31 @@ class Calibration:
         s = np.where((np.abs(denom) > 1e-12) & (s > 0), s, np.nan)
         return self.t + s[..., None] * d
 
-    def sensor_to_part(self, X_s: FloatArray, stage_mm: float) -> FloatArray:
-        """Sensor-frame points to part coordinates at a stage position."""
-        return np.asarray(X_s, dtype=np.float64) + stage_mm * self.scan_dir
+    def sensor_to_part(self, X_s: FloatArray, stage_mm: Any) -> FloatArray:
+        """Sensor-frame points to part coordinates at a stage position (mm; a rotary
+        stage's angle in degrees): a scalar, or (N,) one per point."""
+        stage = np.asarray(stage_mm, dtype=np.float64)
+        if self.motion == "rotary":
+            from stripescan.geometry.turntable import turntable_to_object
 
-    def part_to_sensor(self, X_p: FloatArray, stage_mm: float) -> FloatArray:
-        """Part coordinates to the sensor frame at a stage position."""
-        return np.asarray(X_p, dtype=np.float64) - stage_mm * self.scan_dir
+            return turntable_to_object(X_s, stage)
+        X = np.asarray(X_s, dtype=np.float64)
+        return X + (stage[..., None] if stage.ndim else stage) * self.scan_dir
+
+    def part_to_sensor(self, X_p: FloatArray, stage_mm: Any) -> FloatArray:
+        """Part coordinates to the sensor frame at a stage position (see
+        :meth:`sensor_to_part`)."""
+        stage = np.asarray(stage_mm, dtype=np.float64)
+        if self.motion == "rotary":
+            from stripescan.geometry.turntable import object_to_turntable
+
+            return object_to_turntable(X_p, stage)
+        X = np.asarray(X_p, dtype=np.float64)
+        return X - (stage[..., None] if stage.ndim else stage) * self.scan_dir
 
     # -- files --------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "format": "stripescan-calibration/1",
             "camera": {
                 "fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy,
@@ -161,6 +194,11 @@ class Calibration:
             "laser_plane": {"normal_s": list(self.laser_normal_s), "d_mm": self.laser_d_mm},
             "scan_dir_s": list(self.scan_dir_s),
         }
+        if self.motion != "linear":  # linear files stay as they were
+            out["motion"] = self.motion
+        if self.sensor_profile is not None:
+            out["sensor_profile"] = self.sensor_profile.to_dict()
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Calibration:
@@ -168,7 +206,8 @@ class Calibration:
         calibration.json (``stripescan calibrate``), whose ``camera`` also has ``dist``.
 
         Raises:
-            ValueError: a camera-only calibration (no laser plane): it cannot triangulate.
+            ValueError: a camera-only calibration (no laser plane): it cannot
+                triangulate; a ``sensor_profile`` that is not a profile.
         """
         cam = data["camera"]
         if "R_sensor_camera" not in data and data.get("laser_plane_camera", 0) is None:
@@ -183,6 +222,9 @@ class Calibration:
             laser_normal_s=_vec3(data["laser_plane"]["normal_s"]),
             laser_d_mm=float(data["laser_plane"]["d_mm"]),
             scan_dir_s=_vec3(data.get("scan_dir_s", [0.0, 1.0, 0.0])),
+            motion=_motion(data.get("motion", "linear")),
+            sensor_profile=(None if data.get("sensor_profile") is None
+                            else SensorProfile.from_dict(data["sensor_profile"])),
         )
 
     def save(self, path: str | Path) -> None:
@@ -191,6 +233,12 @@ class Calibration:
     @classmethod
     def load(cls, path: str | Path) -> Calibration:
         return cls.from_dict(json.loads(Path(path).read_text()))
+
+
+def _motion(value: Any) -> Motion:
+    if value not in ("linear", "rotary"):
+        raise ValueError(f"motion must be 'linear' or 'rotary', got {value!r}")
+    return "rotary" if value == "rotary" else "linear"
 
 
 def _vec3(values: Any) -> tuple[float, float, float]:
@@ -203,7 +251,7 @@ def look_at_rotation(camera_s: FloatArray, target_s: FloatArray, up_s: FloatArra
 
     The camera's x axis is ``z x (-up_s)`` and its y axis (growing row) is
     ``z x x``: ``up_s`` appears toward the bottom of the image. The simulated rig
-    builds its own rotation (see ``hardware.rig.make_calibration``).
+    builds its own rotation (see ``sim.rig.make_calibration``).
     """
     z = np.asarray(target_s, float) - np.asarray(camera_s, float)
     z /= np.linalg.norm(z)

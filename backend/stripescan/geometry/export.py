@@ -8,7 +8,7 @@ Coordinates are the part frame of the run (docs/architecture.md, "Calibration").
 from __future__ import annotations
 
 import io
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -74,6 +74,18 @@ def points_csv(points: npt.ArrayLike, properties: Mapping[str, npt.ArrayLike] | 
         if values.shape != (len(p),):
             raise ValueError(f"property {name!r} has shape {values.shape}, need ({len(p)},)")
     return _csv_chunks(p, props, rows_per_chunk)
+
+
+def chunked_points_csv(chunks: Iterable[tuple[npt.ArrayLike, Mapping[str, npt.ArrayLike]]],
+                       ) -> Iterator[str]:
+    """:func:`points_csv` of a cloud given in chunks (``geometry.ply.iter_ply_points``),
+    one chunk in memory at a time: the header once, then each chunk's rows."""
+    for i, (points, properties) in enumerate(chunks):
+        texts = points_csv(points, properties, rows_per_chunk=max(len(points), 1))  # type: ignore[arg-type]
+        head = next(texts)
+        if i == 0:
+            yield head
+        yield from texts
 
 
 def _csv_chunks(p: npt.NDArray[np.float64], props: dict[str, npt.NDArray[Any]],

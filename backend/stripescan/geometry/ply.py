@@ -23,14 +23,15 @@ from __future__ import annotations
 
 import io
 import os
-import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
 import numpy.typing as npt
 from plyfile import PlyData, PlyElement, PlyParseError
+
+from stripescan import atomic
 
 _ASCII_FORMATS: dict[str, str] = {"f8": "%.17g", "f4": "%.9g"}
 UNITS_COMMENT = "units mm"
@@ -228,29 +229,11 @@ def _write(
 
 
 def _atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> Path:
-    """Write through ``write`` to a temporary file beside ``path``, then rename it over."""
+    """Write through ``write`` to a temporary file beside ``path``, then rename it over
+    (:mod:`stripescan.atomic`)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            os.fchmod(f.fileno(), 0o644)  # mkstemp's 0600 would stick to the target
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    try:  # make the rename itself durable
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-    except OSError:
-        return path
-    try:
-        os.fsync(dir_fd)
-    except OSError:
-        pass
-    finally:
-        os.close(dir_fd)
+    with atomic.open_atomic(path, "wb") as f:
+        write(f)
     return path
 
 
@@ -280,6 +263,22 @@ def read_ply_points(
     points = np.stack([vertex["x"], vertex["y"], vertex["z"]], axis=1).astype(np.float64)
     props = {name: np.array(vertex[name]) for name in names if name not in ("x", "y", "z")}
     return points, props
+
+
+def iter_ply_points(
+    path: str | os.PathLike[str], *, rows: int = 100_000,
+) -> Iterator[tuple[npt.NDArray[np.float64], dict[str, npt.NDArray[np.generic]]]]:
+    """:func:`read_ply_points` in chunks of ``rows`` points (at least one chunk, maybe
+    empty). A binary file is memory-mapped, so one chunk at a time is in memory; the
+    file is opened (and its errors raised) at the first ``next``."""
+    vertex = _read(path)["vertex"].data
+    names = vertex.dtype.names or ()
+    if not {"x", "y", "z"} <= set(names):
+        raise ValueError(f"{os.fspath(path)}: the vertex element has no x, y, z")
+    for start in range(0, max(len(vertex), 1), rows):
+        part = vertex[start:start + rows]
+        points = np.stack([part["x"], part["y"], part["z"]], axis=1).astype(np.float64)
+        yield points, {n: np.array(part[n]) for n in names if n not in ("x", "y", "z")}
 
 
 def read_ply_mesh(
@@ -324,6 +323,24 @@ def _read(path: str | os.PathLike[str],
     if "vertex" not in ply:
         raise ValueError(f"{os.fspath(path)}: no vertex element")
     return ply
+
+
+def vertex_count(path: str | os.PathLike[str]) -> int | None:
+    """The vertex count a PLY file's header declares (what a reader reads), from its
+    header alone; None when the file is missing or has no readable header."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(64 * 1024)
+    except OSError:
+        return None
+    end = head.find(b"end_header")
+    if not head.startswith(b"ply") or end < 0:
+        return None
+    for line in head[:end].split(b"\n"):
+        words = line.split()
+        if len(words) == 3 and words[:2] == [b"element", b"vertex"] and words[2].isdigit():
+            return int(words[2])
+    return None
 
 
 # -- growing a cloud in place -----------------------------------------------------

@@ -11,7 +11,7 @@ frame ``c`` (OpenCV), the sensor frame ``s`` is:
   is the camera centre's.
 
 So the laser plane holds the sensor origin and ``x_s`` (n_s . X_s = 0) and the
-stage top is z_s = 0, as on the simulated rig (``hardware.rig.make_calibration``).
+stage top is z_s = 0, as on the simulated rig (``sim.rig.make_calibration``).
 """
 
 from __future__ import annotations

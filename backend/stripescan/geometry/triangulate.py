@@ -52,7 +52,8 @@ def triangulate(
 ) -> FloatArray:
     """Stripe centres of one frame (or several) to part-frame points.
 
-    ``X_p = X_s + stage_mm * scan_dir_s``, with ``X_s`` from :func:`triangulate_sensor`.
+    ``X_p = X_s + stage_mm * scan_dir_s``, with ``X_s`` from :func:`triangulate_sensor`
+    (a rotary calibration turns ``X_s`` by the stage angle instead, degrees).
 
     Args:
         columns: (N,) column of each centre, px.
@@ -73,4 +74,4 @@ def triangulate(
         raise ValueError(
             f"stage_mm must be a scalar or have shape ({X_s.shape[0]},), got {stage.shape}"
         )
-    return X_s + stage[:, None] * calibration.scan_dir
+    return calibration.sensor_to_part(X_s, stage)

@@ -6,6 +6,7 @@ evaluated by bilinear interpolation; cells with no surface hold NaN.
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -55,13 +56,20 @@ def grid_from_image(path: Path, *, cell_mm: float, height_mm: float, base_mm: fl
     Image row 0 is y = y0_mm; full scale of the image's integer type (or 1.0 for
     a float .npy) is ``height_mm`` above ``base_mm``.
     """
+    from stripescan.imageheader import HeaderError, check_image, check_npy
+
+    data = path.read_bytes()
+    try:  # a part's file may have come from anywhere: checked before it is decoded
+        (check_npy if path.suffix.lower() == ".npy" else check_image)(data)
+    except HeaderError as exc:
+        raise ValueError(f"geometry.file: {path.name}: {exc}") from None
     if path.suffix.lower() == ".npy":
-        raw = np.load(path).astype(np.float64)
+        raw = np.load(io.BytesIO(data), allow_pickle=False).astype(np.float64)
         scale = 1.0
     else:
         import cv2
 
-        img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
         if img is None:
             raise ValueError(f"geometry.file: {path.name} is not a readable image")
         if img.ndim == 3:
@@ -94,24 +102,28 @@ _CHUNK_CELLS = 2_000_000
 """Candidate cells evaluated at once by :func:`rasterise_top` (memory ~100 MB)."""
 
 
-def rasterise_top(tri: Array, *, cell_mm: float, x_range: tuple[float, float],
-                  y_range: tuple[float, float]) -> HeightGrid:
-    """The top surface of triangles seen from +z, on the grid over ``x_range`` x ``y_range``.
+@dataclass(frozen=True)
+class _Windows:
+    """Each triangle in grid units and the window of grid points it is scanned over:
+    its bounding box's rows and columns, each rounded up to a power of two."""
 
-    Every triangle is scanned into the grid with barycentric interpolation and the
-    highest z per grid point is kept (a z-buffer from above), so meshes made of
-    overlapping closed shells need no boolean union and meshes need not be watertight.
-    Grid points no triangle covers are NaN. Triangles are processed in groups of
-    similar size, each group as one array operation.
+    gx: Array
+    gy: Array
+    det: Array
+    box: tuple[npt.NDArray[np.int64], ...]
+    rows: npt.NDArray[np.int64]
+    cols: npt.NDArray[np.int64]
+    keep: npt.NDArray[np.bool_]
 
-    Args:
-        tri: (N, 3, 3) float64 vertices (triangle, corner, xyz), mm.
-        cell_mm: grid spacing, mm.
-        x_range, y_range: (first, last) grid coordinates, mm.
-    """
+
+def _pow2(n: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    return np.left_shift(1, np.ceil(np.log2(np.maximum(n, 1))).astype(np.int64))
+
+
+def _windows(tri: Array, cell_mm: float, x_range: tuple[float, float],
+             y_range: tuple[float, float]) -> tuple[int, int, _Windows]:
     nx = int(round((x_range[1] - x_range[0]) / cell_mm)) + 1
     ny = int(round((y_range[1] - y_range[0]) / cell_mm)) + 1
-    zbuf = np.full(ny * nx, -np.inf)
     gx = (tri[..., 0] - x_range[0]) / cell_mm
     gy = (tri[..., 1] - y_range[0]) / cell_mm
     j0 = np.maximum(np.ceil(gx.min(axis=1) - 1e-9), 0).astype(np.int64)
@@ -120,30 +132,57 @@ def rasterise_top(tri: Array, *, cell_mm: float, x_range: tuple[float, float],
     i1 = np.minimum(np.floor(gy.max(axis=1) + 1e-9), ny - 1).astype(np.int64)
     det = ((gy[:, 1] - gy[:, 2]) * (gx[:, 0] - gx[:, 2])
            + (gx[:, 2] - gx[:, 1]) * (gy[:, 0] - gy[:, 2]))
-    span = np.maximum(j1 - j0, i1 - i0) + 1
     keep = (j1 >= j0) & (i1 >= i0) & (np.abs(det) >= 1e-12)
-    side = 1
-    while keep.any():
-        group = np.flatnonzero(keep & (span <= side))
-        keep[group] = False
-        per_chunk = max(1, _CHUNK_CELLS // (side * side))
+    return nx, ny, _Windows(gx, gy, det, (j0, j1, i0, i1), _pow2(i1 - i0 + 1),
+                            _pow2(j1 - j0 + 1), keep)
+
+
+def raster_cells(tri: Array, *, cell_mm: float, x_range: tuple[float, float],
+                 y_range: tuple[float, float]) -> int:
+    """The grid points :func:`rasterise_top` evaluates for these triangles (its work, about
+    40 ns each on the 2-core box), from their bounding boxes alone."""
+    _, _, w = _windows(tri, cell_mm, x_range, y_range)
+    return int((w.rows * w.cols)[w.keep].sum())
+
+
+def rasterise_top(tri: Array, *, cell_mm: float, x_range: tuple[float, float],
+                  y_range: tuple[float, float]) -> HeightGrid:
+    """The top surface of triangles seen from +z, on the grid over ``x_range`` x ``y_range``.
+
+    Every triangle is scanned into the grid with barycentric interpolation and the
+    highest z per grid point is kept (a z-buffer from above), so meshes made of
+    overlapping closed shells need no boolean union and meshes need not be watertight.
+    Grid points no triangle covers are NaN. Triangles are processed in groups of
+    the same window (rows and columns of their bounding box, each rounded up to a power
+    of two), each group as one array operation; the work is :func:`raster_cells`.
+
+    Args:
+        tri: (N, 3, 3) float64 vertices (triangle, corner, xyz), mm.
+        cell_mm: grid spacing, mm.
+        x_range, y_range: (first, last) grid coordinates, mm.
+    """
+    nx, ny, w = _windows(tri, cell_mm, x_range, y_range)
+    zbuf = np.full(ny * nx, -np.inf)
+    j0, j1, i0, i1 = w.box
+    sizes = np.unique(np.stack([w.rows[w.keep], w.cols[w.keep]], axis=1), axis=0)
+    for rows, cols in sizes:
+        group = np.flatnonzero(w.keep & (w.rows == rows) & (w.cols == cols))
+        per_chunk = max(1, _CHUNK_CELLS // int(rows * cols))
         for k in range(0, group.size, per_chunk):
             sel = group[k:k + per_chunk]
-            _scan_group(zbuf, nx, side, gx[sel], gy[sel], tri[sel, :, 2], det[sel],
-                        (j0[sel], j1[sel], i0[sel], i1[sel]))
-        side *= 2
+            _scan_group(zbuf, nx, (int(rows), int(cols)), w.gx[sel], w.gy[sel],
+                        tri[sel, :, 2], w.det[sel], (j0[sel], j1[sel], i0[sel], i1[sel]))
     zbuf[~np.isfinite(zbuf)] = np.nan
     return HeightGrid(zbuf.reshape(ny, nx), x_range[0], y_range[0], cell_mm)
 
 
-def _scan_group(zbuf: Array, nx: int, side: int, gx: Array, gy: Array, gz: Array,
-                det: Array, box: tuple[npt.NDArray[np.int64], ...]) -> None:
-    """Scan triangles whose bounding boxes fit ``side`` x ``side`` grid points into ``zbuf``
-    (flat, row-major, ``nx`` columns): the highest z per point."""
+def _scan_group(zbuf: Array, nx: int, window: tuple[int, int], gx: Array, gy: Array,
+                gz: Array, det: Array, box: tuple[npt.NDArray[np.int64], ...]) -> None:
+    """Scan triangles whose bounding boxes fit ``window`` (rows, cols) grid points into
+    ``zbuf`` (flat, row-major, ``nx`` columns): the highest z per point."""
     j0, j1, i0, i1 = box
-    offs = np.arange(side)
-    jj = j0[:, None, None] + offs[None, None, :]
-    ii = i0[:, None, None] + offs[None, :, None]
+    jj = j0[:, None, None] + np.arange(window[1])[None, None, :]
+    ii = i0[:, None, None] + np.arange(window[0])[None, :, None]
     xa, xb, xc = (gx[:, k, None, None] for k in range(3))
     ya, yb, yc = (gy[:, k, None, None] for k in range(3))
     d = det[:, None, None]

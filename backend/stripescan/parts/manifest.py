@@ -267,9 +267,12 @@ def read_manifest(path: str | Path) -> Part:
     """Load a manifest file; errors name the file and the field."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise PartError(f"{path}: cannot read ({exc.strerror})") from exc
+    except UnicodeDecodeError as exc:
+        raise PartError(f"{path.name}: not valid TOML (not UTF-8 text: {exc.reason} at byte "
+                        f"{exc.start})") from exc
     except tomllib.TOMLDecodeError as exc:
         raise PartError(f"{path.name}: not valid TOML ({exc})") from exc
     try:

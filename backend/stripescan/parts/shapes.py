@@ -13,6 +13,8 @@ from collections.abc import Callable
 import numpy as np
 import numpy.typing as npt
 
+from stripescan.parts.inspection import inspection_block
+
 Array = npt.NDArray[np.float64]
 Recipe = Callable[..., Array]
 
@@ -110,4 +112,5 @@ RECIPES: dict[str, Recipe] = {
     "wave": wave,
     "cylinder_arc": cylinder_arc,
     "saddle": saddle,
+    "inspection_block": inspection_block,
 }

@@ -18,24 +18,31 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import re
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import IO
 
 import numpy as np
 import numpy.typing as npt
 
-from stripescan.parts.heightfield import rasterise_top
+from stripescan import atomic
+from stripescan.imageheader import HeaderError, check_image, check_npy
+from stripescan.parts.heightfield import raster_cells, rasterise_top
 from stripescan.parts.manifest import Part, PartError, read_manifest
 from stripescan.parts.material import PRESETS
 
 Array = npt.NDArray[np.float64]
 MAX_GRID_POINTS = 4_000_000
 """Most grid points of a part's height grid (2000 x 2000)."""
+MAX_RASTER_CELLS = 12 * MAX_GRID_POINTS
+"""Most grid points the STL rasteriser may evaluate, counted from the triangles' bounding
+boxes before it starts (:func:`stripescan.parts.heightfield.raster_cells`): a closed mesh
+covers its footprint about twice (top and bottom) and a triangle's window is up to four
+times its box, so a mesh of the largest grid needs at most about 8 x; 48 M points take
+about 2 s of CPU (about 40 ns each), where 300 overlapping triangles across the whole
+footprint asked for 52 s."""
 _STL_RECORD = np.dtype([("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
 _VERTEX = re.compile(rb"vertex\s+(\S+)\s+(\S+)\s+(\S+)")
 
@@ -129,8 +136,14 @@ def stl_heights(tri: Array, *, cell_mm: float) -> Array:
     nx, ny = _grid_size(size_x, size_y, cell_mm)
     half = (nx - 1) * cell_mm / 2
     moved = tri - np.array([(lo[0] + hi[0]) / 2, lo[1], lo[2]])
-    grid = rasterise_top(moved, cell_mm=cell_mm, x_range=(-half, half),
-                         y_range=(0.0, (ny - 1) * cell_mm))
+    ranges = {"x_range": (-half, half), "y_range": (0.0, (ny - 1) * cell_mm)}
+    work = raster_cells(moved, cell_mm=cell_mm, **ranges)
+    if work > MAX_RASTER_CELLS:
+        raise UploadError(
+            f"the STL's {len(tri)} triangles cover {work} grid points in all (their bounding "
+            f"boxes at a pitch of {cell_mm:g} mm): at most {MAX_RASTER_CELLS} accepted (large "
+            "overlapping triangles; use a coarser pitch)")
+    grid = rasterise_top(moved, cell_mm=cell_mm, **ranges)
     if not np.isfinite(grid.z_mm).any():
         raise UploadError("the mesh has no surface seen from above (all its triangles are "
                           "vertical)")
@@ -145,11 +158,13 @@ def heightmap_heights(data: bytes, *, file_name: str, height_mm: float | None) -
         raise UploadError("the file is empty")
     if file_name.lower().endswith(".npy"):
         try:
+            check_npy(data)  # before np.load allocates what the header claims
+        except HeaderError as exc:
+            raise UploadError(str(exc)) from None
+        try:
             raw = np.load(io.BytesIO(data), allow_pickle=False)
         except (ValueError, OSError, EOFError) as exc:
             raise UploadError(f"not a readable .npy array ({exc})") from None
-        if raw.dtype.kind not in "fiu":
-            raise UploadError(f"the .npy array holds {raw.dtype}: heights must be numbers (mm)")
         z = raw.astype(np.float64)
     else:
         z = _png_heights(data, height_mm)
@@ -168,7 +183,14 @@ def heightmap_heights(data: bytes, *, file_name: str, height_mm: float | None) -
 def _png_heights(data: bytes, height_mm: float | None) -> Array:
     import cv2
 
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    try:  # the kind from the bytes, the size from the header, before any decode
+        check_image(data, accept=("PNG",))
+    except HeaderError as exc:
+        raise UploadError(str(exc)) from None
+    try:
+        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error:
+        img = None
     if img is None:
         raise UploadError("not a readable image (a gray 8/16-bit PNG or a .npy is expected)")
     if img.ndim != 2:
@@ -235,15 +257,15 @@ def write_part(directory: Path, spec: PartSpec, z_mm: Array, *,
     grid_path, manifest = directory / f"{spec.name}.npy", directory / f"{spec.name}.toml"
     _atomic(grid_path, lambda f: np.save(f, z_mm.astype(np.float32)))
     text = "\n".join([
-        f"name = {json.dumps(spec.name)}",
-        f"description = {json.dumps(spec.description)}",
+        f"name = {toml_string(spec.name)}",
+        f"description = {toml_string(spec.description)}",
         f"size_mm = [{size[0]!r}, {size[1]!r}]", "", "[geometry]", 'kind = "heightmap"',
-        f"file = {json.dumps(grid_path.name)}", f"cell_mm = {spec.cell_mm!r}",
+        f"file = {toml_string(grid_path.name)}", f"cell_mm = {spec.cell_mm!r}",
         "height_mm = 1.0", "base_mm = 0.0", "", "[material]",
-        f"preset = {json.dumps(spec.material)}", "", "[scan]", f"start_mm = {start!r}",
+        f"preset = {toml_string(spec.material)}", "", "[scan]", f"start_mm = {start!r}",
         f"stop_mm = {stop!r}", f"step_mm = {spec.step_mm!r}", ""])
     try:
-        _atomic(manifest, lambda f: f.write(text.encode()))
+        _atomic(manifest, lambda f: f.write(text.encode("utf-8")))
         return read_manifest(manifest)
     except PartError as exc:
         manifest.unlink(missing_ok=True)
@@ -251,15 +273,14 @@ def write_part(directory: Path, spec: PartSpec, z_mm: Array, *,
         raise UploadError(str(exc).removeprefix(f"{manifest.name}: ")) from None
 
 
-def _atomic(path: Path, write: Callable[[BinaryIO], object]) -> None:
-    """Write a file through a temporary file renamed over ``path``."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+def toml_string(text: str) -> str:
+    """``text`` as a TOML basic string, UTF-8 as is: JSON's quoting, minus what TOML
+    reads otherwise (JSON escapes non-ASCII text as UTF-16 surrogate pairs, which TOML
+    refuses; TOML refuses a raw DEL)."""
+    return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")
+
+
+def _atomic(path: Path, write: Callable[[IO[bytes]], object]) -> None:
+    """Write a file through a temporary file renamed over ``path`` (:mod:`stripescan.atomic`)."""
+    with atomic.open_atomic(path, "wb") as f:
+        write(f)

@@ -29,15 +29,16 @@ from typing import Any
 import numpy as np
 
 from stripescan.control import ControlConfig, Controller, make_controller
+from stripescan.devices.factory import RigFactory, simulated_rig
+from stripescan.devices.protocols import DeviceError, Frame, Rig, scan_speed_mm_s
 from stripescan.geometry import final_surface
 from stripescan.geometry.surface import Surface
-from stripescan.hardware.devices import DeviceError, Frame, Rig
-from stripescan.hardware.factory import RigFactory, simulated_rig
 from stripescan.parts import Part, load_part
+from stripescan.recording.outputs import Recorder, report, write_json_atomic, write_outputs
+from stripescan.recording.records import FrameEvent, FrameRecord, ScanConfig, ScanResult
 from stripescan.scan.metrics import run_metrics, scan_time_s
 from stripescan.scan.motion import Motion, motion_plan, next_position
 from stripescan.scan.multiexposure import merge_profile, multi_exposures_ms
-from stripescan.scan.outputs import Recorder, report, write_json_atomic, write_outputs
 from stripescan.scan.pipeline import (
     FrameOutcome,
     PipelineConfig,
@@ -47,8 +48,8 @@ from stripescan.scan.pipeline import (
     is_corrupt,
     measure_frame,
     process_frame,
+    profile_thresholds,
 )
-from stripescan.scan.records import FrameEvent, FrameRecord, ScanConfig, ScanResult
 from stripescan.stripe import BpnnModel
 
 __all__ = ["is_corrupt", "measure_frame", "replay_scan", "report", "run_scan",
@@ -142,9 +143,7 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
         raise
     finally:
         if rig is None:  # the rig this run made: release its devices (a serial port)
-            close = getattr(device, "close", None)
-            if callable(close):
-                close()
+            device.close()
     reason = abort_reason or (lambda: None)
     if status == "aborted":
         error = reason()
@@ -176,8 +175,11 @@ def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None,
     motion = motion_plan(config, part, frame_rate_hz=rig.camera.frame_rate_hz,
                          max_holds=cc.max_iterations)
     controller = make_controller(config.controller, cc)
+    # theta_g, theta_w and the wide ASW's window: the calibration's sensor profile when
+    # it has one, else today's constants (PipelineConfig's defaults)
     pipeline = PipelineConfig(mode=config.mode, control=cc, asw_method=config.asw_method,
-                              interval=config.interval, centres=config.centres, model=model)
+                              interval=config.interval, centres=config.centres, model=model,
+                              **profile_thresholds(rig.calibration.sensor_profile))
     exposures = (multi_exposures_ms(config.exposure_ms, config.exposures, config.exposure_ratio,
                                     cc.exposure_limits_ms)
                  if config.mode == "multi_exposure" else ())
@@ -205,8 +207,8 @@ def _acquire(run: _Run, on_frame: FrameCallback | None, should_abort: Callable[[
             outcome = _step(run, frame, position, on_frame, t0_wall if realtime else None)
             position, holds = next_position(position, holds, used=outcome.record.used,
                                             motion=run.motion)
-    except DeviceError as exc:
-        return "failed", str(exc)
+    except DeviceError as exc:  # an abort that stopped a stage move ends the run aborted
+        return ("aborted", None) if should_abort() else ("failed", str(exc))
     finally:
         run.loop_s = time.monotonic() - t0_wall
     return "finished", None
@@ -230,8 +232,8 @@ def _acquire_profiles(run: _Run, on_frame: FrameCallback | None,
                       for k, t in enumerate(run.exposures_ms)]
             _step_profile(run, frames, position, on_frame, pace)
             position = position + n * dy if m.speed_mm_s else position + m.step_mm
-    except DeviceError as exc:
-        return "failed", str(exc)
+    except DeviceError as exc:  # an abort that stopped a stage move ends the run aborted
+        return ("aborted", None) if should_abort() else ("failed", str(exc))
     finally:
         run.loop_s = time.monotonic() - t0_wall
     return "finished", None
@@ -289,7 +291,7 @@ def replay_scan(config: ScanConfig, frames: Iterable[Frame], *, rig: Rig, part: 
 
     Args:
         config: the run's settings (``keep_frames`` is honoured).
-        frames: the frames (e.g. :meth:`stripescan.hardware.replay.ReplayRig.recorded`);
+        frames: the frames (e.g. :meth:`stripescan.recording.replay.ReplayRig.recorded`);
             at most ``config.max_frames`` are taken.
         rig: the rig they belong to (calibration, camera limits, stage).
         part, model, on_frame, should_abort, out_dir: as for :func:`run_scan`.
@@ -416,9 +418,9 @@ def _metrics(run: _Run, points: Any, surface: Surface | None) -> dict[str, Any]:
     metrics["corrupt_frames"] = run.corrupt
     if run.recorder is not None and run.recorder.frames_kept is not None:
         metrics["frames_kept"] = run.recorder.frames_kept
-    used = getattr(run.rig, "calibration_used", None)  # a rig given another calibration
+    used = run.rig.calibration_used  # a rig given another calibration
     metrics["calibration"] = used if used is not None else "rig"
-    replay_log = getattr(run.rig, "replay_log", None)  # a rig that plays recorded frames
+    replay_log = run.rig.replay_log  # a rig that plays recorded frames
     if replay_log is not None:
         metrics["replay"] = dict(replay_log)
     metrics["loop_s"] = run.loop_s
@@ -428,7 +430,6 @@ def _metrics(run: _Run, points: Any, surface: Surface | None) -> dict[str, Any]:
 
 def _scan_time(run: _Run) -> float:
     """The run's frames on the rig's clock, s (:func:`stripescan.scan.metrics.scan_time_s`)."""
-    stage = run.rig.stage
-    speed = getattr(stage, "speed_mm_s", None) or stage.max_speed_mm_s
+    speed = scan_speed_mm_s(run.rig.stage)
     return scan_time_s([r.exposure_ms for r in run.records], [r.stage_mm for r in run.records],
                        frame_rate_hz=run.rig.camera.frame_rate_hz, stage_speed_mm_s=speed)

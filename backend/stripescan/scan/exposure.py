@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stripescan.hardware.devices import Rig
+from stripescan.devices.protocols import Rig
 from stripescan.stripe.asw import measure_asw
 
 

@@ -24,7 +24,7 @@ import numpy.typing as npt
 
 from stripescan.geometry.surface import Surface, coverage, holes
 from stripescan.parts.manifest import Part
-from stripescan.scan.records import FrameRecord
+from stripescan.recording.records import FrameRecord
 
 
 def r_eff(n_eff_points: int, columns: int, n_used_frames: int) -> float:
@@ -82,7 +82,7 @@ def scan_time_s(exposures_ms: Sequence[float], stages_mm: Sequence[float], *,
 
     Each frame takes the longest of the camera's frame period, its exposure and the
     stage travel from the previous frame's position at ``stage_speed_mm_s`` (None:
-    no travel time): the rule of :class:`stripescan.hardware.SimulatedRig`'s clock.
+    no travel time): the rule of the simulated rig's clock (``sim.rig``).
     """
     t = np.asarray(exposures_ms, dtype=np.float64) * 1e-3
     if not t.size:

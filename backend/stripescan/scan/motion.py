@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from stripescan.parts import Part
-from stripescan.scan.records import ScanConfig
+from stripescan.recording.records import ScanConfig
 
 
 @dataclass(frozen=True)

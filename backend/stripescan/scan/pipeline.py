@@ -7,7 +7,7 @@ of an effective frame and triangulates them (sec. 2), and writes the frame's
 record. It never captures, moves, sleeps or writes: the scan loop
 (:mod:`stripescan.scan.engine`), Ta/Tb settling (:mod:`stripescan.scan.settle`)
 and the set-point sweep (:mod:`stripescan.scan.setpoint`) are short loops that
-feed it frames from a :class:`stripescan.hardware.Rig`.
+feed it frames from a :class:`stripescan.devices.Rig`.
 
 A frame is *valid* when its ASW lies in the band (the paper's effective image,
 sec. 6.5), in every mode; it is *used* when its centres become points: the valid
@@ -28,11 +28,12 @@ import numpy as np
 import numpy.typing as npt
 
 from stripescan.control import ControlConfig, Controller, ControlState, Measurement, classify
-from stripescan.geometry import Calibration, triangulate
-from stripescan.hardware.devices import Frame
-from stripescan.scan.records import FrameRecord, Mode
+from stripescan.devices.protocols import Frame
+from stripescan.geometry import Calibration, SensorProfile, triangulate
+from stripescan.recording.records import FrameRecord, Mode
 from stripescan.stripe import (
     THETA_G,
+    THETA_W_PX,
     BpnnModel,
     CenterMethod,
     WidthMethod,
@@ -40,6 +41,7 @@ from stripescan.stripe import (
     measure_asw,
     measure_wide_asw,
 )
+from stripescan.stripe.asw import WIDE_MAX_HALF_WINDOW
 from stripescan.stripe.smoothness import Smoothness, smoothness
 
 MAX_LIT_FRACTION = 0.5
@@ -72,6 +74,13 @@ class PipelineConfig:
         triangulate: turn centres into points (False for sweeps that need only
             the image measurements).
         model: the BPNN, loaded once by the caller (None: the shipped weights).
+        theta_g: least peak gray of an effective column, DN (the sensor profile's;
+            default the paper's 70).
+        theta_w_px: widest profile (BPNN C_v) that gives a centre, px (the profile's;
+            default the paper's 25; an import of stripes wider
+            than the BPNN's window sets its own, :mod:`stripescan.scan.turntable`).
+        wide_half_window: the largest half window of the wide-window GF ASW of
+            bright frames, px (at least the profile's width window).
     """
 
     mode: Mode = "adaptive"
@@ -82,6 +91,18 @@ class PipelineConfig:
     smooth_every: int = 4
     triangulate: bool = True
     model: BpnnModel | None = None
+    theta_g: float = THETA_G
+    theta_w_px: float = THETA_W_PX
+    wide_half_window: int = WIDE_MAX_HALF_WINDOW
+
+
+def profile_thresholds(profile: SensorProfile | None) -> dict[str, Any]:
+    """The :class:`PipelineConfig` fields a sensor profile sets (empty for None: the
+    defaults, today's constants): theta_g, theta_w and the wide ASW's window."""
+    if profile is None:
+        return {}
+    return {"theta_g": profile.theta_g_dn, "theta_w_px": profile.theta_w_px,
+            "wide_half_window": max(WIDE_MAX_HALF_WINDOW, profile.half_window_px)}
 
 
 @dataclass(frozen=True)
@@ -142,7 +163,9 @@ def initial_state(controller: Controller, exposure_ms: float) -> PipelineState:
 
 def measure_frame(image: npt.NDArray[np.uint8], exposure_ms: float, *, config: ControlConfig,
                   method: WidthMethod = "bpnn", interval: int = 10,
-                  wide: bool = True, model: BpnnModel | None = None) -> Measurement:
+                  wide: bool = True, model: BpnnModel | None = None,
+                  theta_g: float = THETA_G,
+                  wide_half_window: int = WIDE_MAX_HALF_WINDOW) -> Measurement:
     """What the controller learns from one frame.
 
     The ASW at the sampling interval (BPNN by default), the share of the lit
@@ -152,24 +175,28 @@ def measure_frame(image: npt.NDArray[np.uint8], exposure_ms: float, *, config: C
     a window wide enough for the whole stripe
     (:func:`stripescan.stripe.measure_wide_asw`, a few ms). Pass
     ``wide=controller.uses_wide_asw``. ``model``: the BPNN (None: the shipped one).
+    ``theta_g``: least peak of an effective column, DN; ``wide_half_window``: the
+    wide ASW's largest half window, px.
     """
-    asw = measure_asw(image, method=method, interval=interval, model=model).asw
+    asw = measure_asw(image, method=method, interval=interval, model=model,
+                      theta_g=theta_g).asw
     column_peaks = image.max(axis=0)
     peaks = column_peaks[::interval]
-    lit = peaks >= THETA_G
+    lit = peaks >= theta_g
     sat = float(np.mean(peaks[lit] >= 255)) if lit.any() else 0.0
     m = Measurement(asw_px=asw, exposure_ms=exposure_ms, saturated_fraction=sat,
                     column_peaks_dn=column_peaks)
     if wide and classify(m, config) == "bright":
-        m = replace(m, wide_asw_px=measure_wide_asw(image, interval=interval).asw)
+        m = replace(m, wide_asw_px=measure_wide_asw(
+            image, interval=interval, theta_g=theta_g, max_half_window=wide_half_window).asw)
     return m
 
 
-def is_corrupt(image: npt.NDArray[np.uint8]) -> bool:
-    """True when an (H, W) frame cannot be a stripe image (most pixels lit; sampled
-    every 4th row and column)."""
+def is_corrupt(image: npt.NDArray[np.uint8], *, theta_g: float = THETA_G) -> bool:
+    """True when an (H, W) frame cannot be a stripe image (most pixels at or above
+    ``theta_g``; sampled every 4th row and column)."""
     sample = image[::4, ::4]
-    return bool(np.count_nonzero(sample >= THETA_G) > MAX_LIT_FRACTION * sample.size)
+    return bool(np.count_nonzero(sample >= theta_g) > MAX_LIT_FRACTION * sample.size)
 
 
 def process_frame(frame: Frame, state: PipelineState, *, controller: Controller,
@@ -190,7 +217,7 @@ def process_frame(frame: Frame, state: PipelineState, *, controller: Controller,
         The frame's outcome and the state for the next frame.
     """
     t0 = frame.timestamp_s if state.t0_s is None else state.t0_s
-    corrupt = is_corrupt(frame.image)
+    corrupt = is_corrupt(frame.image, theta_g=config.theta_g)
     measurement, asw_px, control_state, next_ms = (
         (None, None, state.control, state.exposure_ms) if corrupt
         else _measure(frame, state, controller, config))
@@ -228,7 +255,8 @@ def _measure(frame: Frame, state: PipelineState, controller: Controller, config:
     adaptive = config.mode == "adaptive"
     m = measure_frame(frame.image, frame.exposure_ms, config=config.control,
                       method=config.asw_method, interval=config.interval,
-                      wide=adaptive and controller.uses_wide_asw, model=config.model)
+                      wide=adaptive and controller.uses_wide_asw, model=config.model,
+                      theta_g=config.theta_g, wide_half_window=config.wide_half_window)
     if not adaptive:
         return m, m.asw_px, state.control, state.exposure_ms
     control_state, next_ms = controller.step(state.control, m)
@@ -240,7 +268,8 @@ def _centres(frame: Frame, calibration: Calibration, config: PipelineConfig,
                         npt.NDArray[np.float64]]:
     """Centres of an effective frame and their finite points (columns, rows, points,
     widths)."""
-    centers = extract_centers(frame.image, method=config.centres, model=config.model)
+    centers = extract_centers(frame.image, method=config.centres, model=config.model,
+                              theta_g=config.theta_g, theta_w=config.theta_w_px)
     cols, rows, widths = centers.columns, centers.rows, centers.widths
     if not config.triangulate or not cols.size:
         return cols, rows, _NO_POINTS, widths

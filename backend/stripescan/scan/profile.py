@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from stripescan.geometry import Calibration, triangulate
-from stripescan.scan.records import FrameEvent
+from stripescan.recording.records import FrameEvent
 from stripescan.stripe import BpnnModel, extract_centers
 
 MAX_PROFILE_POINTS = 320

@@ -1,7 +1,7 @@
 """Reprocess a recorded run: its kept frames, in recorded order, through the frame
 pipeline again with other processing settings (ASW method, centre method).
 
-The frames come from the run folder (:class:`~stripescan.hardware.replay.ReplayRig`),
+The frames come from the run folder (:class:`~stripescan.recording.replay.ReplayRig`),
 each as it was taken, with its recorded exposure: the controller runs, but does not
 choose the frames. So the same settings reproduce the run's records and cloud.ply
 point for point, and other settings change only what they change: with another
@@ -23,17 +23,17 @@ import numpy as np
 import numpy.typing as npt
 
 from stripescan.geometry.ply import read_ply_points
-from stripescan.hardware.replay import ReplayError, ReplayRig
 from stripescan.parts import Part, load_part
-from stripescan.scan.engine import FrameCallback, replay_scan
-from stripescan.scan.outputs import write_outputs
-from stripescan.scan.records import (
+from stripescan.recording.outputs import write_outputs
+from stripescan.recording.records import (
     AswMethod,
     ScanConfig,
     ScanResult,
     read_frames_csv,
     scan_config_from_dict,
 )
+from stripescan.recording.replay import ReplayError, ReplayRig
+from stripescan.scan.engine import FrameCallback, replay_scan
 from stripescan.stripe import CenterMethod
 
 __all__ = ["ReplayError", "cloud_differences", "default_out_dir", "reprocess_run",

@@ -39,10 +39,15 @@ from typing import Literal
 import numpy as np
 
 from stripescan.control import ControlConfig, make_controller
-from stripescan.hardware.devices import Rig
+from stripescan.devices.protocols import Rig
 from stripescan.scan.exposure import find_exposure_ms
-from stripescan.scan.pipeline import PipelineConfig, initial_state, process_frame
-from stripescan.stripe import BpnnModel, extract_profiles, profile_widths
+from stripescan.scan.pipeline import (
+    PipelineConfig,
+    initial_state,
+    process_frame,
+    profile_thresholds,
+)
+from stripescan.stripe import THETA_G, BpnnModel, extract_profiles, profile_widths
 
 SetPointMethod = Literal["paper", "smoothness"]
 SET_POINT_METHODS: tuple[SetPointMethod, ...] = ("paper", "smoothness")
@@ -164,9 +169,11 @@ def measure_set_point(rig: Rig, stages_mm: Sequence[float], *,
 
 def find_paper_set_point(rig: Rig, stages_mm: Sequence[float], *,
                          exposures_ms: Sequence[float] = EXPOSURES_MS, frames: int = 2,
-                         brightest_fraction: float = BRIGHTEST_FRACTION) -> SetPointStudy:
+                         brightest_fraction: float = BRIGHTEST_FRACTION,
+                         theta_g: float | None = None) -> SetPointStudy:
     """The paper's set point (sec. 6.2): the median GF width of the brightest
-    unsaturated columns over an exposure sweep on ``stages_mm``.
+    unsaturated columns over an exposure sweep on ``stages_mm``; effective columns
+    reach ``theta_g`` (None: the rig's calibration's sensor profile's).
 
     Raises:
         ValueError: no profile, fewer than 1 frame or 3 exposures, or no
@@ -179,15 +186,12 @@ def find_paper_set_point(rig: Rig, stages_mm: Sequence[float], *,
         raise ValueError(f"need at least 1 frame and 3 exposures, got {frames} and "
                          f"{len(exposures_ms)}")
     lo_ms, hi_ms = rig.camera.exposure_limits_ms
-    sweep = [(float(np.clip(t, lo_ms, hi_ms)), _exposure_columns(rig, stages, float(t), frames))
+    theta = rig.calibration.profile.theta_g_dn if theta_g is None else theta_g
+    sweep = [(float(np.clip(t, lo_ms, hi_ms)),
+              _exposure_columns(rig, stages, float(t), frames, theta))
              for t in exposures_ms]
     unsat = [(peaks[~sat], widths[~sat]) for _, (peaks, widths, sat) in sweep]
-    all_peaks = np.concatenate([p for p, _ in unsat])
-    if all_peaks.size == 0:
-        raise ValueError("no unsaturated effective column in the exposure sweep")
-    threshold = float(np.quantile(all_peaks, 1.0 - brightest_fraction, method="higher"))
-    picked = np.concatenate([w[p >= threshold] for p, w in unsat])
-    favourite = round(float(np.median(picked)), 1)
+    threshold, favourite = brightest_unsaturated_width(unsat, brightest_fraction)
     rows = tuple(ExposureRow(
         exposure_ms=t, effective_columns=peaks.size / (len(stages) * frames),
         saturated_fraction=float(sat.mean()) if sat.size else 0.0,
@@ -199,19 +203,54 @@ def find_paper_set_point(rig: Rig, stages_mm: Sequence[float], *,
                          peak_threshold_dn=threshold)
 
 
+def brightest_unsaturated_width(
+        unsaturated: Sequence[tuple[np.ndarray, np.ndarray]],
+        brightest_fraction: float = BRIGHTEST_FRACTION) -> tuple[float, float]:
+    """The paper's favourite width (sec. 6.2) from unsaturated effective columns.
+
+    Args:
+        unsaturated: per frame or exposure, the (K,) peak gray and (K,) GF width (px) of
+            its unsaturated effective columns.
+        brightest_fraction: the share of them, by peak, that counts as the brightest.
+
+    Returns:
+        (the lowest peak among the brightest, DN; their median width rounded to 0.1 px).
+
+    Raises:
+        ValueError: no unsaturated effective column at all.
+    """
+    all_peaks = np.concatenate([p for p, _ in unsaturated]) if unsaturated else np.zeros(0)
+    if all_peaks.size == 0:
+        raise ValueError("no unsaturated effective column in the exposure sweep")
+    threshold = float(np.quantile(all_peaks, 1.0 - brightest_fraction, method="higher"))
+    picked = np.concatenate([w[p >= threshold] for p, w in unsaturated])
+    return threshold, round(float(np.median(picked)), 1)
+
+
+def frame_columns(image: np.ndarray, *, theta_g: float | None = None,
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every effective sampled column (interval 10) of one frame: (K,) peak gray, (K,)
+    GF width 6 sigma px, (K,) bool saturated (``theta_g`` None: the paper's)."""
+    top = np.iinfo(image.dtype).max if image.dtype.kind in "ui" else 255
+    profiles = extract_profiles(image, interval=10,
+                                theta_g=THETA_G if theta_g is None else theta_g)
+    return (profiles.peak_gray.astype(np.float64), profile_widths(profiles, image, method="gf"),
+            profiles.peak_gray >= top)
+
+
 def _exposure_columns(rig: Rig, stages: tuple[float, ...], exposure_ms: float,
-                      frames: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                      frames: int, theta_g: float,
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every effective sampled column (interval 10) of ``frames`` frames per profile at
     one exposure: (K,) peak gray, (K,) GF width 6 sigma px, (K,) bool saturated."""
     peaks, widths, saturated = [], [], []
     for stage in stages:
         for _ in range(frames):
             image = rig.capture(exposure_ms=exposure_ms, stage_mm=stage).image
-            top = np.iinfo(image.dtype).max if image.dtype.kind in "ui" else 255
-            profiles = extract_profiles(image, interval=10)
-            peaks.append(profiles.peak_gray.astype(np.float64))
-            widths.append(profile_widths(profiles, image, method="gf"))
-            saturated.append(profiles.peak_gray >= top)
+            peak, width, sat = frame_columns(image, theta_g=theta_g)
+            peaks.append(peak)
+            widths.append(width)
+            saturated.append(sat)
     return np.concatenate(peaks), np.concatenate(widths), np.concatenate(saturated)
 
 
@@ -256,7 +295,8 @@ def _sweep_width(rig: Rig, stages: tuple[float, ...], target_px: float,
     saturated share, centres and their smoothness on every frame."""
     config = PipelineConfig(mode="fixed",
                             control=ControlConfig(exposure_limits_ms=rig.camera.exposure_limits_ms),
-                            smooth_every=1, triangulate=False, model=model)
+                            smooth_every=1, triangulate=False, model=model,
+                            **profile_thresholds(rig.calibration.sensor_profile))
     controller = make_controller("linear", config.control)
     kept: list[tuple[float, float, float, float, int, float]] = []
     for stage in stages:

@@ -6,10 +6,15 @@ from __future__ import annotations
 import numpy as np
 
 from stripescan.control import DEFAULT_BAND_PX, DEFAULT_TARGET_PX, ControlConfig, make_controller
-from stripescan.hardware.devices import Rig
-from stripescan.hardware.factory import RigFactory, simulated_rig
+from stripescan.devices.factory import RigFactory, simulated_rig
+from stripescan.devices.protocols import Rig
 from stripescan.parts import Part, load_part
-from stripescan.scan.pipeline import PipelineConfig, initial_state, process_frame
+from stripescan.scan.pipeline import (
+    PipelineConfig,
+    initial_state,
+    process_frame,
+    profile_thresholds,
+)
 from stripescan.stripe import BpnnModel
 
 
@@ -25,7 +30,7 @@ def settle_exposure(rig: Rig, stage_mm: float, *, start_ms: float = 2.0,
     cc = config or ControlConfig(exposure_limits_ms=rig.camera.exposure_limits_ms)
     ctrl = make_controller(controller, cc)
     pipeline = PipelineConfig(mode="adaptive", control=cc, smooth_every=0, triangulate=False,
-                              model=model)
+                              model=model, **profile_thresholds(rig.calibration.sensor_profile))
     state = initial_state(ctrl, start_ms)
     for _ in range(max_frames):
         frame = rig.capture(state.exposure_ms, stage_mm)
@@ -43,19 +48,19 @@ def find_ta_tb(part_name: str | Part, *, controller: str = "linear", seed: int =
                model: BpnnModel | None = None) -> tuple[float, float]:
     """Ta (most reflective profile: shortest settled exposure) and Tb (least
     reflective: longest), from ``profiles`` positions spread over the scan range,
-    settled to ``band_px`` around ``target_px``, on a rig of ``rig_factory``
-    (``part_name``: a part's name or manifest path, or the loaded part).
+    settled to ``band_px`` around ``target_px``, on a rig of ``rig_factory`` (opened
+    for the measurement and closed after it; ``part_name``: a part's name or manifest path, or the loaded part).
 
     Raises:
         RuntimeError: the band was reached on no profile.
     """
     part = part_name if isinstance(part_name, Part) else load_part(part_name)
-    rig = (rig_factory or simulated_rig)(part, seed, None)
-    cc = ControlConfig(target_px=target_px, band_px=band_px,
-                       exposure_limits_ms=rig.camera.exposure_limits_ms)
-    lo, hi = part.scan_range_mm
-    settled = [settle_exposure(rig, float(y), controller=controller, config=cc, model=model)
-               for y in np.linspace(lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo), profiles)]
+    with (rig_factory or simulated_rig)(part, seed, None) as rig:  # closed at the end
+        cc = ControlConfig(target_px=target_px, band_px=band_px,
+                           exposure_limits_ms=rig.camera.exposure_limits_ms)
+        lo, hi = part.scan_range_mm
+        settled = [settle_exposure(rig, float(y), controller=controller, config=cc, model=model)
+                   for y in np.linspace(lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo), profiles)]
     found = [t for t in settled if t is not None]
     if not found:
         raise RuntimeError(f"{part.name}: adaptive control reached the band on no profile")

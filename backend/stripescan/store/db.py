@@ -1,6 +1,7 @@
 """Runs kept in SQLite (``<data_dir>/stripescan.db``) and their files (``<data_dir>/runs/<id>/``).
 
-The table ``runs`` (and ``recipes``, store/recipes.py). The database runs in WAL
+The table ``runs`` (and ``recipes``, store/recipes.py; ``jobs`` and ``job_runs``,
+store/jobs.py). The database runs in WAL
 mode so readers never wait for the scan's writes; one connection is shared by all
 threads behind a lock (the scan runs in a worker thread, the API in the event loop
 and its thread pool). Run ids are uuid4 hex; anything else is refused before a query or a path is built from it.
@@ -8,38 +9,37 @@ and its thread pool). Run ids are uuid4 hex; anything else is refused before a q
 
 from __future__ import annotations
 
-import csv
 import fcntl
-import io
-import json
-import math
-import re
 import shutil
 import sqlite3
 import threading
-import uuid
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from stripescan import atomic
+from stripescan.store.jobs import JobBook
 from stripescan.store.recipes import RecipeBook
+from stripescan.store.rows import (
+    RunRow,
+    _db_value,
+    _row,
+    is_run_id,
+    new_run_id,
+    read_csv_rows,
+    to_jsonable,
+    utc_now,
+)
 from stripescan.store.states import ACTIVE, FINAL, RunState, TransitionError, check_transition
 
-RUN_ID_RE = re.compile(r"^[0-9a-f]{32}$")
 RUN_FILES: tuple[str, ...] = ("cloud.ply", "mesh.ply", "report.json", "frames.csv")
 """The files a run may have, in the order the API lists them."""
 
-TEMP_FILE_RE = re.compile(
-    r"^\.(cloud\.ply|mesh\.ply|report\.json|frames\.csv)(\.[a-z0-9_]{8})?\.tmp$"
-)
-"""The temporary files the writers of the run files make beside them (geometry.ply's
-``.cloud.ply.<8 characters>.tmp``, the engine's ``.frames.csv.tmp``); a killed server
-may leave them."""
+SWEEP_DEPTH = 2
+"""How deep the start-up sweep looks for temporaries under the data directory: the
+directory itself (retention.json), its folders (calibrations/, parts/) and theirs
+(runs/<id>/, calibrations/<id>/); not a run's frames/."""
 
 DB_NAME = "stripescan.db"
 LOCK_NAME = "stripescan.lock"
@@ -84,113 +84,6 @@ _UPDATABLE = frozenset(
 )
 
 
-def is_run_id(value: str) -> bool:
-    """True when ``value`` has the form of a run id (32 lowercase hex characters)."""
-    return bool(RUN_ID_RE.match(value))
-
-
-def new_run_id() -> str:
-    """A fresh run id (uuid4 hex)."""
-    return uuid.uuid4().hex
-
-
-def utc_now() -> datetime:
-    return datetime.now(UTC)
-
-
-def to_jsonable(value: Any) -> Any:
-    """``value`` with numpy scalars and arrays made plain and NaN or infinity made None."""
-    if isinstance(value, Mapping):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [to_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return to_jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        return to_jsonable(value.item())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, Path):
-        return str(value)
-    return value
-
-
-@dataclass(frozen=True)
-class RunRow:
-    """One run as stored.
-
-    Attributes:
-        id: uuid4 hex.
-        created_at, started_at, ended_at: UTC times (None: not yet).
-        part, mode, controller, exposure_ms, label: what was asked (also in ``config``).
-        config: the run's full scan configuration (the fields of ``ScanConfig``).
-        status: its state.
-        progress: 0..1 along the scan range.
-        frames, points: frames taken and points measured so far.
-        metrics: the run's metrics once it ended ({} before).
-        error: why it failed or was interrupted, if it was.
-        comparison_id: the comparison (Ta, Tb, adaptive) it belongs to, if any.
-    """
-
-    id: str
-    created_at: datetime
-    started_at: datetime | None
-    ended_at: datetime | None
-    part: str
-    mode: str
-    controller: str
-    exposure_ms: float
-    label: str | None
-    config: dict[str, Any]
-    status: RunState
-    progress: float = 0.0
-    frames: int = 0
-    points: int = 0
-    metrics: dict[str, Any] = field(default_factory=dict)
-    error: str | None = None
-    comparison_id: str | None = None
-
-
-def _iso(value: datetime | None) -> str | None:
-    return value.isoformat() if value is not None else None
-
-
-def _parse_time(value: str | None) -> datetime | None:
-    return datetime.fromisoformat(value) if value else None
-
-
-def _row(record: sqlite3.Row) -> RunRow:
-    return RunRow(
-        id=record["id"],
-        created_at=datetime.fromisoformat(record["created_at"]),
-        started_at=_parse_time(record["started_at"]),
-        ended_at=_parse_time(record["ended_at"]),
-        part=record["part"],
-        mode=record["mode"],
-        controller=record["controller"],
-        exposure_ms=float(record["exposure_ms"]),
-        label=record["label"],
-        config=json.loads(record["config"]),
-        status=RunState(record["status"]),
-        progress=float(record["progress"]),
-        frames=int(record["frames"]),
-        points=int(record["points"]),
-        metrics=json.loads(record["metrics"]),
-        error=record["error"],
-        comparison_id=record["comparison_id"],
-    )
-
-
-def _db_value(key: str, value: Any) -> Any:
-    if isinstance(value, datetime):
-        return value.isoformat()
-    if key in ("metrics", "config"):
-        return json.dumps(to_jsonable(value), allow_nan=False)
-    if isinstance(value, RunState):
-        return value.value
-    return value
-
-
 class Store:
     """The run database and the run files under one data directory.
 
@@ -230,6 +123,7 @@ class Store:
             self._db.execute("PRAGMA synchronous=NORMAL")
             self._db.executescript(_SCHEMA)
             self.recipes = RecipeBook(self._db, self._lock)
+            self.jobs = JobBook(self._db, self._lock)
         except BaseException:  # not a database, or not writable: release the directory
             self._db.close()
             self._lock_file.close()
@@ -237,18 +131,11 @@ class Store:
         self.remove_temp_files()
 
     def remove_temp_files(self) -> list[Path]:
-        """Remove the temporary files a killed server left in the run folders (only
-        names of :data:`TEMP_FILE_RE`; nobody else writes there while this store holds
-        the data directory). Returns what was removed."""
-        removed = []
-        for path in self.runs_dir.glob("*/.*.tmp"):
-            if is_run_id(path.parent.name) and TEMP_FILE_RE.match(path.name):
-                try:
-                    path.unlink()
-                except OSError:
-                    continue
-                removed.append(path)
-        return removed
+        """Remove the temporary files a killed writer left under the data directory
+        (:func:`stripescan.atomic.sweep`, :data:`SWEEP_DEPTH` deep: only the atomic
+        writes' own names; nobody else writes there while this store holds the data
+        directory). Returns what was removed."""
+        return atomic.sweep(self.data_dir, depth=SWEEP_DEPTH)
 
     def close(self) -> None:
         with self._lock:
@@ -376,6 +263,20 @@ class Store:
             ).fetchall()
         return [r["id"] for r in records]
 
+    def count_now(self, state: RunState) -> int:
+        """:meth:`count` on a connection of its own, without the store's lock (a writer
+        never blocks a WAL reader): /api/health answers while a run folder is deleted."""
+        try:
+            db = sqlite3.connect(f"file:{self.data_dir / DB_NAME}?mode=ro", uri=True,
+                                 timeout=0.1)
+            try:
+                return int(db.execute("SELECT COUNT(*) FROM runs WHERE status = ?",
+                                      (state.value,)).fetchone()[0])
+            finally:
+                db.close()
+        except sqlite3.Error:  # busy (a WAL recovery): rare, and then the locked way
+            return self.count(state)
+
     def count(self, state: RunState) -> int:
         with self._lock:
             return int(
@@ -445,17 +346,25 @@ class Store:
             with self._transaction() as db:
                 db.execute("DELETE FROM runs WHERE id = ?", (run_id,))
 
-    def mark_interrupted(self, reason: str) -> list[str]:
+    def mark_interrupted(self, reason: str,
+                         points_in: Callable[[Path], int | None] | None = None) -> list[str]:
         """Mark every queued or running run interrupted (after a crash); their ids.
 
-        Frames and points are recounted from the run's partial ``frames.csv``.
+        Frames are recounted from the run's partial ``frames.csv``; points from its
+        ``cloud.ply`` by ``points_in`` (the count its header declares) where it gives
+        one: frames.csv is flushed every frame, the cloud made durable once a second, so
+        frames.csv's points run ahead of what the cloud holds.
         """
         marked = []
         for run_id in self.ids_in(ACTIVE):
             frames, points = self._count_frames(run_id)
+            cloud = self.file_path(run_id, "cloud.ply")
+            held = points_in(cloud) if points_in is not None and cloud is not None else None
             fields: dict[str, Any] = {"error": reason}
             if frames is not None:
                 fields.update(frames=frames, points=points)
+            if held is not None:
+                fields.update(points=held)
             try:
                 self.transition(run_id, RunState.INTERRUPTED, **fields)
             except (KeyError, TransitionError):
@@ -475,16 +384,3 @@ class Store:
                 continue
             frames, points = frames + 1, points + frame_points
         return frames, points
-
-
-def read_csv_rows(data: bytes) -> list[dict[str, str]]:
-    """The complete rows of a (possibly still growing) CSV file with a header, as text.
-
-    A last line without its newline is being written and is left out. Typed records
-    are the caller's: ``stripescan.scan.read_frames_csv`` reads frames.csv by the
-    fields of its ``FrameRecord``.
-    """
-    text = data.decode("utf-8", errors="replace")
-    if not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]
-    return list(csv.DictReader(io.StringIO(text)))

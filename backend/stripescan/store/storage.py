@@ -17,6 +17,8 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from stripescan import atomic
+
 HEAVY_FILES: tuple[str, ...] = ("cloud.ply", "mesh.ply")
 """A run's files that "delete files, keep metrics" removes."""
 HEAVY_DIRS: tuple[str, ...] = ("frames",)
@@ -89,9 +91,7 @@ def delete_heavy_files(run_dir: Path, *, now: datetime) -> FilesDeleted:
     )
     body = {"deleted_at": note.deleted_at.isoformat(), "removed": list(note.removed),
             "bytes_freed": note.bytes_freed}
-    tmp = run_dir / f".{DELETED_NOTE}.tmp"
-    tmp.write_text(json.dumps(body, indent=1) + "\n")
-    os.replace(tmp, run_dir / DELETED_NOTE)
+    atomic.write_json(run_dir / DELETED_NOTE, body, indent=1)
     return note
 
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from stripescan.hardware import simulated_rig
+from stripescan.devices import simulated_rig
 from stripescan.parts import load_part
 from stripescan.scan.exposure import find_exposure_ms
 from stripescan.stripe.asw import measure_asw

@@ -184,7 +184,7 @@ class ViewerGui(LiveSurface):
             half = run.size_mm[0] / 2.0
             if layout == "side_by_side" and i > 0:
                 x_mm += half
-            run.frame.position = (x_mm * MM, 0.0, 0.0)
+            run.frame.position = ((x_mm + run.offset_mm[0]) * MM, run.offset_mm[1] * MM, 0.0)
             x_lo_mm = min(x_lo_mm, x_mm - half)
             x_hi_mm = max(x_hi_mm, x_mm + half)
             y_hi_mm = max(y_hi_mm, run.size_mm[1])

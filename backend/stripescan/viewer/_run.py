@@ -42,19 +42,26 @@ SURFACE_RGB = (196, 204, 214)
 REFERENCE_RGB = (150, 150, 150)
 
 
+Bounds = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
+"""((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)) of a run's points, mm."""
+
+
 @dataclass
 class RunState:
     """One run's data and its scene nodes (guarded by the viewer's lock)."""
 
     run_id: str
     label: str
-    part_name: str
+    part_name: str | None
     node: str
     color_index: int
     size_mm: tuple[float, float]
     z_range_mm: tuple[float, float]
     frame: Any
     label_node: Any
+    offset_mm: tuple[float, float] = (0.0, 0.0)
+    """Where the run's frame is moved (x, y), mm: 0 for a part; a run without one is
+    centred on x and starts at y = 0, as a part lies."""
     band_px: tuple[float, float] = DEFAULT_BAND_PX
     """The run's ASW band, px: the scale of its colours and legend by width."""
     reference: Any = None

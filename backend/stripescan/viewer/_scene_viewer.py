@@ -55,6 +55,7 @@ from stripescan.viewer._run import (
     MM,
     REFERENCE_RGB,
     SURFACE_CELL_MM,
+    Bounds,
     Layout,
     RunState,
     node_name,
@@ -136,8 +137,9 @@ class SceneViewer(ViewerGui):
     def __exit__(self, *exc: object) -> None:
         self.stop()
 
-    def begin_run(self, run_id: str, label: str, part_name: str, *,
-                  band_px: tuple[float, float] = DEFAULT_BAND_PX) -> None:
+    def begin_run(self, run_id: str, label: str, part_name: str | None, *,
+                  band_px: tuple[float, float] = DEFAULT_BAND_PX,
+                  bounds_mm: Bounds | None = None) -> None:
         """Add a run: an empty cloud and the part's true surface as reference.
 
         The new run is shown alone (overlay layout) and the camera frames it.
@@ -148,8 +150,12 @@ class SceneViewer(ViewerGui):
                 as the operator UI's (:func:`stripescan.runnames.run_color_index`).
             label: its name in the panel and the layout (the workstation gives
                 :func:`stripescan.runnames.run_name`, History's name).
-            part_name: the part scanned (its true surface is the reference).
+            part_name: the part scanned (its true surface is the reference); None for
+                a run without one (an imported turn): no reference, and ``bounds_mm``
+                gives its extent.
             band_px: the run's ASW band (lo, hi), px, for the colours by width.
+            bounds_mm: ((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)) of a run without a
+                part, mm (its points': it is moved to lie where a part would).
 
         Raises:
             stripescan.parts.PartError: unknown part.
@@ -158,23 +164,23 @@ class SceneViewer(ViewerGui):
         lo, hi = (float(v) for v in band_px)
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise ValueError(f"band_px: must be (lo, hi) with lo < hi, got {tuple(band_px)}")
-        part = load_part(part_name, parts_dir=self._parts_dir)
+        size_mm, z_range, offset = self._extent(part_name, bounds_mm)
         server = self._need_server()
         with self._lock:
             if run_id in self._runs:
                 self._drop_run(run_id)
             self._evict()
             node = f"/runs/{node_name(run_id)}"
-            z_lo = 0.0
-            z_hi = max(float(part.z_max_mm), z_lo + 1.0)
+            z_lo, z_hi = z_range
             run = RunState(
                 run_id=run_id,
                 label=label or run_id,
                 part_name=part_name,
                 node=node,
                 color_index=run_color_index(run_id),
-                size_mm=(float(part.size_mm[0]), float(part.size_mm[1])),
+                size_mm=size_mm,
                 z_range_mm=(z_lo, z_hi),
+                offset_mm=offset,
                 band_px=(lo, hi),
                 frame=server.scene.add_frame(node, show_axes=False, visible=False),
                 label_node=server.scene.add_label(
@@ -188,18 +194,33 @@ class SceneViewer(ViewerGui):
             self._runs[run_id] = run
             self._show(server, [run_id], "overlay")
 
+    def _extent(self, part_name: str | None, bounds_mm: Bounds | None,
+                ) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
+        """(size_mm, z_range_mm, offset_mm) of a run: its part's, else its bounds' (moved
+        so that x is centred and y starts at 0, as a part lies)."""
+        if part_name is not None:
+            part = load_part(part_name, parts_dir=self._parts_dir)
+            return ((float(part.size_mm[0]), float(part.size_mm[1])),
+                    (0.0, max(float(part.z_max_mm), 1.0)), (0.0, 0.0))
+        if bounds_mm is None:
+            raise ValueError("a run without a part needs its bounds_mm")
+        (x0, x1), (y0, y1), (z0, z1) = (tuple(map(float, b)) for b in bounds_mm)
+        return ((max(x1 - x0, 1.0), max(y1 - y0, 1.0)), (min(z0, 0.0), max(z1, z0 + 1.0)),
+                (-(x0 + x1) / 2.0, -y0))
+
     def _add_reference_and_checkbox(self, server: viser.ViserServer, run: RunState) -> None:
         """The run's faint true surface and its checkbox in the panel (under the lock)."""
-        vertices_m, faces = self._reference_mesh(run.part_name)
-        run.reference = server.scene.add_mesh_simple(
-            f"{run.node}/reference", vertices_m, faces, color=REFERENCE_RGB, opacity=0.25,
-            side="double", cast_shadow=False, receive_shadow=False,
-            visible=self._show_reference,
-        )
+        if run.part_name is not None:
+            vertices_m, faces = self._reference_mesh(run.part_name)
+            run.reference = server.scene.add_mesh_simple(
+                f"{run.node}/reference", vertices_m, faces, color=REFERENCE_RGB, opacity=0.25,
+                side="double", cast_shadow=False, receive_shadow=False,
+                visible=self._show_reference,
+            )
         with self._runs_folder:
             run.checkbox = server.gui.add_checkbox(
                 run.label, False,
-                hint=f"run {run.run_id}, part {run.part_name}",
+                hint=f"run {run.run_id}, part {run.part_name or 'none'}",
             )
         run.checkbox.on_update(lambda _: self._on_run_toggled())
 
@@ -363,6 +384,7 @@ class SceneViewer(ViewerGui):
                         "updates": r.updates,
                         "ended": r.ended,
                         "surface": r.surface_m is not None,
+                        "reference": r.reference is not None,
                         "surface_faces": 0 if r.surface_m is None else len(r.surface_m[1]),
                         "surface_faces_in": r.surface_faces_in,
                         "surface_live_patches": len(r.live_patches),

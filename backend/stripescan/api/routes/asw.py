@@ -4,13 +4,12 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, File, HTTPException, Query, UploadFile, status
+from fastapi import APIRouter, File, HTTPException, Query, Request, UploadFile, status
 
-from stripescan.api.analysis import measure_upload
-from stripescan.api.config_schemas import AswPublic
 from stripescan.api.deps import ModelDep, SettingsDep, TokenDep
 from stripescan.api.responses import INVALID, MALFORMED, TOO_LARGE, UNAUTHORIZED, errors
 from stripescan.imageio import Channel
+from stripescan.schemas.config import AswPublic
 from stripescan.stripe import WidthMethod
 
 router = APIRouter(prefix="/api", tags=["asw"])
@@ -25,6 +24,7 @@ router = APIRouter(prefix="/api", tags=["asw"])
     }),
 )
 def measure_image(
+    request: Request,
     file: Annotated[UploadFile, File(description="a stripe image: PNG, BMP, JPEG or TIFF")],
     settings: SettingsDep,
     _: TokenDep,
@@ -41,6 +41,6 @@ def measure_image(
             status_code=status.HTTP_413_CONTENT_TOO_LARGE,
             detail=f"file: larger than the {settings.max_upload_bytes} bytes accepted",
         )
-    return measure_upload(
+    return request.app.state.measurer.measure(  # type: ignore[no-any-return]
         data, model=model, method=method, interval=interval, channel=channel, vertical=vertical
     )

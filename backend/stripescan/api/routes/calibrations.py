@@ -2,26 +2,27 @@
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Path, Request, status
-from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import Response
 from pydantic import ValidationError
+from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
-from stripescan.api import calibrating
-from stripescan.api.calibration_schemas import (
+from stripescan.api.deps import ManagerDep, SettingsDep, TokenDep, WorkDep
+from stripescan.api.responses import INVALID, MALFORMED, TOO_LARGE, UNAUTHORIZED, errors
+from stripescan.schemas.calibrations import (
     UPLOAD_BODY,
     CalibrationCreate,
     CalibrationPublic,
     CalibrationsPublic,
 )
-from stripescan.api.calibrations import RIG
-from stripescan.api.deps import ManagerDep, SettingsDep, TokenDep
-from stripescan.api.errors import InvalidRequest
-from stripescan.api.responses import INVALID, MALFORMED, TOO_LARGE, UNAUTHORIZED, errors
+from stripescan.service import calibrating
+from stripescan.service.calibrations import RIG
+from stripescan.service.errors import InvalidRequest
 
 router = APIRouter(prefix="/api/calibrations", tags=["calibrations"])
 
@@ -43,7 +44,7 @@ UNSUPPORTED = ("Content-Type must be application/json (a simulated capture) or "
     }),
 )
 async def create_calibration(request: Request, settings: SettingsDep, manager: ManagerDep,
-                             _: TokenDep) -> CalibrationPublic:
+                             work: WorkDep, _: TokenDep) -> CalibrationPublic:
     """Calibrate from uploaded images (multipart: ``manifest`` and ``images``) or, on the
     simulated rig, from targets it renders (JSON ``{"simulated": {...}}``); nothing is
     kept when the calibration is refused."""
@@ -56,9 +57,10 @@ async def create_calibration(request: Request, settings: SettingsDep, manager: M
             raise RequestValidationError(
                 [{**e, "loc": ("body", *e["loc"])} for e in exc.errors()]) from None
         sim = body.simulated
-        cal_id = await run_in_threadpool(
-            calibrating.make_simulated, store, rig=settings.rig, seed=sim.seed,
-            board_views=sim.board_views, laser_views=sim.laser_views)
+        cal_id = await run_in_threadpool(  # a job of the queue: never beside a scan
+            manager.queue.run_job, partial(
+                calibrating.make_simulated, store, rig=settings.rig, seed=sim.seed,
+                board_views=sim.board_views, laser_views=sim.laser_views))
     elif kind == "multipart/form-data":
         async with request.form(max_files=MAX_FILES, max_fields=MAX_FILES) as form:
             manifest = form.get("manifest")
@@ -68,7 +70,7 @@ async def create_calibration(request: Request, settings: SettingsDep, manager: M
             images = [(f.filename or "", f.file) for f in form.getlist("images")
                       if isinstance(f, UploadFile)]
             source = manifest.file if isinstance(manifest, UploadFile) else _Text(manifest)
-            cal_id = await run_in_threadpool(
+            cal_id = await work.run(
                 calibrating.make_uploaded, store, source, images,  # type: ignore[arg-type]
                 max_image_bytes=settings.max_upload_bytes)
     else:

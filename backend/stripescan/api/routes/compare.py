@@ -7,7 +7,6 @@ from typing import Annotated
 from fastapi import APIRouter, Query, status
 
 from stripescan.api.deps import ManagerDep, TokenDep
-from stripescan.api.errors import InvalidRequest
 from stripescan.api.responses import (
     INVALID,
     MALFORMED,
@@ -16,7 +15,8 @@ from stripescan.api.responses import (
     UNAVAILABLE,
     errors,
 )
-from stripescan.api.schemas import CompareCreate, ComparePublic, ComparisonPublic
+from stripescan.schemas.compare import CompareCreate, ComparePublic, ComparisonPublic
+from stripescan.service.errors import InvalidRequest
 
 router = APIRouter(prefix="/api/compare", tags=["compare"])
 

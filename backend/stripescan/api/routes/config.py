@@ -8,21 +8,27 @@ from typing import Any, get_args
 
 from fastapi import APIRouter
 
-from stripescan.api.config_schemas import ConfigDefaultsPublic, ConfigLimitsPublic, ConfigPublic
-from stripescan.api.messages import messages_json_schema
-from stripescan.api.schemas import (
-    BAND_MAX_PX,
+from stripescan.api.deps import ManagerDep
+from stripescan.control import CONTROLLERS, DEFAULT_BAND_PX, DEFAULT_TARGET_PX
+from stripescan.devices import RigKind
+from stripescan.experiments.compare import RUN_LABELS
+from stripescan.geometry.sensorprofile import DEFAULT_PROFILE
+from stripescan.parts import PRESETS
+from stripescan.recording.records import AswMethod
+from stripescan.schemas.common import (
     BAND_MIN_PX,
-    EXPOSURE_LIMITS_MS,
     MAX_LABEL_CHARS,
     SPEED_LIMITS_MM_S,
     STEP_LIMITS_MM,
-    ScanCreate,
 )
-from stripescan.control import CONTROLLERS, DEFAULT_BAND_PX, DEFAULT_TARGET_PX
-from stripescan.parts import PRESETS
-from stripescan.scan.compare import RUN_LABELS
-from stripescan.scan.records import AswMethod
+from stripescan.schemas.config import (
+    ConfigDefaultsPublic,
+    ConfigLimitsPublic,
+    ConfigPublic,
+    SensorPublic,
+)
+from stripescan.schemas.scans import ScanCreate
+from stripescan.service.messages import messages_json_schema
 from stripescan.stripe import THETA_G, THETA_W_PX
 
 router = APIRouter(prefix="/api", tags=["config"])
@@ -43,25 +49,42 @@ CONFIG = ConfigPublic(
         interval=_default("interval"),
     ),
     limits=ConfigLimitsPublic(
-        exposure_ms=EXPOSURE_LIMITS_MS,
+        exposure_ms=DEFAULT_PROFILE.exposure_limits_ms,
         step_mm=STEP_LIMITS_MM,
         speed_mm_s=SPEED_LIMITS_MM_S,
-        band_px=(BAND_MIN_PX, BAND_MAX_PX),
+        band_px=(BAND_MIN_PX, THETA_W_PX),
         label_chars=MAX_LABEL_CHARS,
     ),
     controllers=list(CONTROLLERS),
     asw_methods=list(get_args(AswMethod)),
     compare_runs=list(RUN_LABELS),
     materials=sorted(PRESETS),
+    rig_kinds=[kind.value for kind in RigKind],
     theta_g=THETA_G,
     theta_w_px=THETA_W_PX,
+    sensor=SensorPublic(width_px=DEFAULT_PROFILE.width_px, height_px=DEFAULT_PROFILE.height_px,
+                        laser_channel=DEFAULT_PROFILE.laser_channel,
+                        exposure_ms=DEFAULT_PROFILE.exposure_limits_ms, source="default"),
 )
-"""The workstation's configuration: constants only, built once."""
+"""The workstation's configuration with the default sensor: constants only, built once
+(:func:`read_config` puts the active sensor's limits in)."""
 
 
 @router.get("/config")
-def read_config() -> ConfigPublic:
-    return CONFIG
+def read_config(manager: ManagerDep) -> ConfigPublic:
+    """The constants, the sensor of the active calibration's profile (its size and
+    thresholds; the default's without one), and the limits a scan request is held to:
+    the camera's exposure range (the queue's last rig's, else the profile's) and a band
+    below the profile's theta_w (service/limits.py)."""
+    profile, source = manager.calibrations.active_profile()
+    sensor = SensorPublic(width_px=profile.width_px, height_px=profile.height_px,
+                          laser_channel=profile.laser_channel,
+                          exposure_ms=profile.exposure_limits_ms, source=source)
+    held = manager.run_limits()
+    limits = CONFIG.limits.model_copy(update={"exposure_ms": held.exposure_ms,
+                                              "band_px": (BAND_MIN_PX, held.theta_w_px)})
+    return CONFIG.model_copy(update={"sensor": sensor, "theta_g": profile.theta_g_dn,
+                                     "theta_w_px": held.theta_w_px, "limits": limits})
 
 
 @router.get("/schema/messages")

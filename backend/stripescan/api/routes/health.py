@@ -6,20 +6,23 @@ from fastapi import APIRouter
 
 from stripescan import __version__
 from stripescan.api.deps import ManagerDep, SettingsDep, ViewerDep
-from stripescan.api.schemas import HealthPublic
+from stripescan.schemas.health import HealthPublic
 
 router = APIRouter(prefix="/api", tags=["health"])
 
 
 @router.get("/health")
-def read_health(manager: ManagerDep, settings: SettingsDep, viewer: ViewerDep) -> HealthPublic:
-    active = manager.active_id
+async def read_health(manager: ManagerDep, settings: SettingsDep,
+                      viewer: ViewerDep) -> HealthPublic:
+    """In the event loop, taking no lock (docs/architecture.md, "Locks"): it answers while
+    every worker thread is busy and whatever lock a slow request holds."""
+    active, queued = manager.health()
     return HealthPublic(
         status="ok",
         version=__version__,
         scan_running=active is not None,
         active_scan=active,
-        queued=manager.queued_count(),
+        queued=queued,
         viser_port=settings.viser_port,
         viewer=viewer is not None,
     )

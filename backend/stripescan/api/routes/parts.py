@@ -6,16 +6,16 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, File, Form, UploadFile, status
-from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
-from stripescan.api import catalog, ownparts
-from stripescan.api.deps import ManagerDep, SettingsDep, TokenDep
-from stripescan.api.errors import InvalidRequest
+from stripescan.api.deps import ManagerDep, OwnPartsDep, PartsDep, SettingsDep, TokenDep, WorkDep
 from stripescan.api.responses import INVALID, MALFORMED, TOO_LARGE, UNAUTHORIZED, Responses, errors
-from stripescan.api.schemas import PART_NAME_PATTERN, PartPublic, PartsPublic
 from stripescan.parts import PRESETS
 from stripescan.parts.upload import PartSpec
+from stripescan.schemas.common import PART_NAME_PATTERN
+from stripescan.schemas.parts import PartPublic, PartsPublic
+from stripescan.service import catalog, ownparts
+from stripescan.service.errors import InvalidRequest
 
 router = APIRouter(prefix="/api/parts", tags=["parts"])
 
@@ -23,8 +23,8 @@ _NOT_FOUND: Responses = errors({404: "unknown part", 422: INVALID})
 
 
 @router.get("")
-def read_parts(settings: SettingsDep) -> PartsPublic:
-    return catalog.read_parts(parts_dir=settings.part_dirs, own_dir=settings.own_parts_dir)
+def read_parts(settings: SettingsDep, parts: PartsDep) -> PartsPublic:
+    return parts.read_parts(own_dir=settings.own_parts_dir)
 
 
 @router.post(
@@ -38,7 +38,7 @@ def read_parts(settings: SettingsDep) -> PartsPublic:
     }),
 )
 async def create_part(
-    settings: SettingsDep, _: TokenDep,
+    settings: SettingsDep, own: OwnPartsDep, work: WorkDep, _: TokenDep,
     file: Annotated[UploadFile, File(description="binary or ASCII STL (mm), or a height map: "
                                      "a gray 8/16-bit PNG or a 2-D .npy of heights in mm")],
     name: Annotated[str, Form(pattern=PART_NAME_PATTERN, description="the new part's name")],
@@ -69,14 +69,13 @@ async def create_part(
                     description=description or f"own part from {file_name or 'an upload'}")
     upload = ownparts.Upload(file_name=file_name, data=await file.read(), spec=spec,
                              height_mm=height_mm)
-    part = await run_in_threadpool(ownparts.add_part, upload, settings=settings)
+    part = await work.run(own.add, upload, stop=work.stopping)
     return catalog.part_public(part, own_dir=settings.own_parts_dir)
 
 
 @router.get("/{name}", responses=_NOT_FOUND)
-def read_part(name: str, settings: SettingsDep) -> PartPublic:
-    return catalog.part_public(catalog.find_part(name, parts_dir=settings.part_dirs),
-                               own_dir=settings.own_parts_dir)
+def read_part(name: str, settings: SettingsDep, parts: PartsDep) -> PartPublic:
+    return catalog.part_public(parts.find(name), own_dir=settings.own_parts_dir)
 
 
 @router.delete(
@@ -85,10 +84,10 @@ def read_part(name: str, settings: SettingsDep) -> PartPublic:
                       409: "a sample part, or a part a queued or running scan uses",
                       422: INVALID}),
 )
-def delete_part(name: str, settings: SettingsDep, manager: ManagerDep, _: TokenDep) -> Response:
+def delete_part(name: str, own: OwnPartsDep, manager: ManagerDep, _: TokenDep) -> Response:
     """Delete an own part and its recipes (the workstation's parts cannot be deleted, nor
     a part a queued or running scan uses: 409)."""
-    ownparts.delete_part(name, settings=settings, store=manager.store, lock=manager.queue.lock)
+    own.delete(name, store=manager.store, queue_lock=manager.queue.lock)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
@@ -97,10 +96,9 @@ def delete_part(name: str, settings: SettingsDep, manager: ManagerDep, _: TokenD
     response_class=Response,
     responses={200: {"content": {"image/png": {}}}, **_NOT_FOUND},
 )
-def read_part_thumbnail(name: str, settings: SettingsDep) -> Response:
-    part = catalog.find_part(name, parts_dir=settings.part_dirs)
+def read_part_thumbnail(name: str, parts: PartsDep) -> Response:
     return Response(
-        content=catalog.part_thumbnail(part),
+        content=parts.thumbnail(parts.find(name)),
         media_type="image/png",
         headers={"Cache-Control": "max-age=3600"},
     )

@@ -8,10 +8,10 @@ from fastapi import APIRouter
 from fastapi.responses import FileResponse
 
 from stripescan.api.deps import ManagerDep
-from stripescan.api.last_preview import stored_preview
-from stripescan.api.messages import PreviewMessage
 from stripescan.api.responses import INVALID, Responses, errors
-from stripescan.api.run_schemas import PREVIEW_FILE, PREVIEW_META_FILE
+from stripescan.schemas.runs import PREVIEW_FILE, PREVIEW_META_FILE
+from stripescan.service.last_preview import stored_preview
+from stripescan.service.messages import PreviewMessage
 
 router = APIRouter(prefix="/api/scans", tags=["scans"])
 

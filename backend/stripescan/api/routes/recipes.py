@@ -7,12 +7,11 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Query, status
 from fastapi.responses import Response
 
-from stripescan.api import catalog
-from stripescan.api.deps import ManagerDep, SettingsDep, TokenDep
-from stripescan.api.errors import InvalidRequest, NotFound
-from stripescan.api.recipe_schemas import RecipeCreate, RecipePublic, RecipesPublic
+from stripescan.api.deps import ManagerDep, TokenDep
 from stripescan.api.responses import INVALID, UNAUTHORIZED, errors
-from stripescan.api.schemas import PART_NAME_PATTERN
+from stripescan.schemas.common import PART_NAME_PATTERN
+from stripescan.schemas.recipes import RecipeCreate, RecipePublic, RecipesPublic
+from stripescan.service.errors import InvalidRequest, NotFound
 from stripescan.store import Recipe, is_run_id, new_run_id, utc_now
 
 router = APIRouter(prefix="/api/recipes", tags=["recipes"])
@@ -36,12 +35,12 @@ def read_recipes(manager: ManagerDep, part: Annotated[str | None, Query(
 
 @router.post("", status_code=status.HTTP_201_CREATED,
              responses=errors({401: UNAUTHORIZED, 422: INVALID}))
-def create_recipe(body: RecipeCreate, settings: SettingsDep, manager: ManagerDep,
+def create_recipe(body: RecipeCreate, manager: ManagerDep,
                   _: TokenDep) -> RecipePublic:
     """Save a run setup under a name for its part (the same name again replaces it)."""
     setup = body.setup
     try:
-        part = catalog.find_part(setup.part, parts_dir=settings.part_dirs)
+        part = manager.parts.find(setup.part)
     except NotFound as exc:
         raise InvalidRequest("setup.part", str(exc)) from None
     length = part.size_mm[1]

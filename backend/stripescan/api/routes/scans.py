@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator
+from types import MappingProxyType
 from typing import Annotated, BinaryIO
 
 from fastapi import APIRouter, Query, status
 from fastapi.responses import Response, StreamingResponse
 
-from stripescan.api.deps import ManagerDep, TokenDep
-from stripescan.api.errors import NotFound
+from stripescan.api.deps import ExportsDep, ManagerDep, TokenDep
 from stripescan.api.responses import (
     INVALID,
     MALFORMED,
@@ -20,14 +20,15 @@ from stripescan.api.responses import (
     Responses,
     errors,
 )
-from stripescan.api.schemas import (
+from stripescan.recording.records import Mode
+from stripescan.schemas.scans import (
     ReprocessCreate,
     ScanCreate,
     ScanPublic,
     ScansPublic,
     TracePublic,
 )
-from stripescan.scan.records import Mode
+from stripescan.service.errors import NotFound
 from stripescan.store import FINAL, RunState
 
 router = APIRouter(prefix="/api/scans", tags=["scans"])
@@ -41,12 +42,12 @@ _ACT: Responses = errors({
 MAX_OFFSET = 2**31 - 1
 """Largest page offset (SQLite takes 64-bit integers; a larger one would be a 500)."""
 
-MEDIA_TYPES = {
+MEDIA_TYPES = MappingProxyType({
     "cloud.ply": "application/octet-stream",
     "mesh.ply": "application/octet-stream",
     "report.json": "application/json",
     "frames.csv": "text/csv",
-}
+})
 
 
 @router.post(
@@ -167,7 +168,7 @@ def _chunks(file: BinaryIO, size: int = 256 * 1024) -> Iterator[bytes]:
             yield chunk
 
 
-EXPORTS = {"mesh.stl": ("mesh.ply", "model/stl"), "cloud.csv": ("cloud.ply", "text/csv")}
+EXPORTS = MappingProxyType({"mesh.stl": ("mesh.ply", "model/stl"), "cloud.csv": ("cloud.ply", "text/csv")})
 """Exports made on request from the run's PLY files: name -> (source file, media type)."""
 
 
@@ -176,14 +177,15 @@ EXPORTS = {"mesh.stl": ("mesh.ply", "model/stl"), "cloud.csv": ("cloud.ply", "te
     response_class=Response,
     responses={200: {"content": {t: {} for _, t in sorted(EXPORTS.values())}}, **_READ},
 )
-def export_scan_file(scan_id: str, name: str, manager: ManagerDep) -> Response:
+def export_scan_file(scan_id: str, name: str, manager: ManagerDep,
+                     exports: ExportsDep) -> Response:
     """The run's mesh as binary STL (``mesh.stl``) or its cloud as CSV (``cloud.csv``),
     in mm, made from mesh.ply / cloud.ply (units in the STL header and the CSV's first
     line)."""
     if name not in EXPORTS:
         raise NotFound(f"no export {name!r}: one of {', '.join(sorted(EXPORTS))}")
     source, media_type = EXPORTS[name]
-    body = manager.export(scan_id, source, name)
+    body = exports.export(manager, scan_id, source, name)
     disposition = {"Content-Disposition": f'attachment; filename="{scan_id[:8]}-{name}"'}
     if isinstance(body, bytes):
         return Response(content=body, media_type=media_type, headers=disposition)

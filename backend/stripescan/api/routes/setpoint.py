@@ -6,7 +6,7 @@ from fastapi import APIRouter
 
 from stripescan.api.deps import ManagerDep, TokenDep
 from stripescan.api.responses import INVALID, MALFORMED, TOO_LARGE, UNAUTHORIZED, errors
-from stripescan.api.setpoint_schemas import SetPointCreate, SetPointPublic
+from stripescan.schemas.setpoint import SetPointCreate, SetPointPublic
 
 router = APIRouter(prefix="/api/setpoint", tags=["setpoint"])
 

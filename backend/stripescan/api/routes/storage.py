@@ -14,8 +14,8 @@ from stripescan.api.responses import (
     UNAVAILABLE,
     errors,
 )
-from stripescan.api.schemas import ScanPublic
-from stripescan.api.storage_schemas import RetentionUpdate, StoragePublic
+from stripescan.schemas.scans import ScanPublic
+from stripescan.schemas.storage import RetentionUpdate, StoragePublic
 
 router = APIRouter(tags=["storage"])
 
@@ -34,7 +34,8 @@ def read_storage(manager: ManagerDep) -> StoragePublic:
 def update_retention(body: RetentionUpdate, manager: ManagerDep, _: TokenDep) -> StoragePublic:
     """Set the retention (null: no limit) and apply it at once; it applies again after
     every run that ends. The answer lists the runs it deleted."""
-    deleted = manager.storage.set_retention(body)
+    manager.storage.set_retention(body)
+    deleted = manager.apply_retention()
     return manager.storage.usage(deleted)
 
 

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from stripescan.api.config_schemas import ViewerShow, ViewerShown
 from stripescan.api.deps import ManagerDep, TokenDep
 from stripescan.api.responses import INVALID, MALFORMED, TOO_LARGE, UNAUTHORIZED, errors
+from stripescan.schemas.config import ViewerShow, ViewerShown
+from stripescan.service.heavy import show_in_viewer
 
 router = APIRouter(prefix="/api/viewer", tags=["viewer"])
 
@@ -18,5 +19,5 @@ router = APIRouter(prefix="/api/viewer", tags=["viewer"])
 def show_runs(body: ViewerShow, manager: ManagerDep, _: TokenDep) -> ViewerShown:
     """Show these runs only, overlaid or side by side; runs the view dropped to keep
     its memory bounded are put back from their files."""
-    shown, missing = manager.show_in_viewer(list(dict.fromkeys(body.ids)), body.layout)
+    shown, missing = show_in_viewer(manager, list(dict.fromkeys(body.ids)), body.layout)
     return ViewerShown(shown=shown, missing=missing)

@@ -1,0 +1,1 @@
+"""The ASGI middleware: the browser guard (Host, Origin, token) and the request limits."""

@@ -1,0 +1,138 @@
+"""The best single fixed exposure of a part: the oracle a fixed-exposure operator
+could at best reach.
+
+A coarse log-spaced sweep of exposures (8 by default) over a few profiles of the
+part (5, spread over its scan range like Ta/Tb's), every frame through the same
+pipeline as a fixed run. The criterion is the most effective points: the mean
+number of points per frame at an exposure (with every frame of a fixed run valid,
+that is R_eff times the columns); ties go to the shorter exposure. The exposure
+with the lowest truth RMSE (normal distance, :mod:`stripescan.scan.metrics`) over
+the same frames is reported beside it. The sweep's frames and rig time are its
+own cost, reported apart: it is an oracle, not part of a run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stripescan.control import ControlConfig, make_controller
+from stripescan.devices.factory import RigFactory, simulated_rig
+from stripescan.devices.protocols import Rig, scan_speed_mm_s
+from stripescan.parts import Part, load_part
+from stripescan.scan.metrics import scan_time_s, truth_normal_errors
+from stripescan.scan.pipeline import PipelineConfig, initial_state, process_frame
+from stripescan.stripe import BpnnModel
+
+SWEEP_EXPOSURES = 8
+SWEEP_PROFILES = 5
+
+
+@dataclass(frozen=True)
+class FixedSweep:
+    """What a fixed-exposure sweep measured.
+
+    Attributes:
+        exposures_ms: (E,) the exposures swept, shortest first, ms.
+        stages_mm: (S,) the profiles, stage positions, mm.
+        points_per_frame: (E,) mean points per frame at each exposure.
+        truth_rmse_mm: (E,) RMSE of the normal distances of those points, mm
+            (None where there were none).
+        best_points_ms: the exposure with the most points per frame, ms.
+        best_rmse_ms: the exposure with the lowest truth RMSE, ms (None: no points).
+        frames: frames the sweep took (E * S).
+        time_s: their time on the rig's clock, s.
+    """
+
+    exposures_ms: tuple[float, ...]
+    stages_mm: tuple[float, ...]
+    points_per_frame: tuple[float, ...]
+    truth_rmse_mm: tuple[float | None, ...]
+    best_points_ms: float
+    best_rmse_ms: float | None
+    frames: int
+    time_s: float
+
+    def to_dict(self) -> dict[str, object]:
+        """A JSON-ready copy (compare.json's ``best_fixed_sweep``)."""
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+
+
+def log_exposures_ms(lo_ms: float, hi_ms: float, count: int = SWEEP_EXPOSURES) -> tuple[float, ...]:
+    """``count`` exposures log-spaced from ``lo_ms`` to ``hi_ms`` inclusive, ms.
+
+    Raises:
+        ValueError: not 0 < lo_ms <= hi_ms, or count below 2.
+    """
+    if not 0 < lo_ms <= hi_ms or count < 2:
+        raise ValueError(f"need 0 < lo <= hi and count >= 2, got {lo_ms}, {hi_ms}, {count}")
+    return tuple(float(t) for t in np.geomspace(lo_ms, hi_ms, count))
+
+
+def sweep_profiles_mm(part: Part, count: int = SWEEP_PROFILES) -> tuple[float, ...]:
+    """``count`` stage positions spread over 5..95 % of the part's scan range, mm."""
+    lo, hi = part.scan_range_mm
+    return tuple(float(y) for y in np.linspace(lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo),
+                                               count))
+
+
+def fixed_sweep(rig: Rig, part: Part, exposures_ms: tuple[float, ...],
+                stages_mm: tuple[float, ...], *, pipeline: PipelineConfig | None = None,
+                ) -> FixedSweep:
+    """Every exposure on every profile, as a fixed run processes frames (module doc)."""
+    cc = ControlConfig(exposure_limits_ms=rig.camera.exposure_limits_ms)
+    config = pipeline or PipelineConfig(mode="fixed", control=cc, smooth_every=0)
+    ctrl = make_controller("linear", config.control)
+    counts = np.zeros((len(exposures_ms), len(stages_mm)))
+    errors: list[list[np.ndarray]] = [[] for _ in exposures_ms]
+    taken: list[tuple[float, float]] = []
+    for j, stage in enumerate(stages_mm):
+        for i, t in enumerate(exposures_ms):
+            frame = rig.capture(t, stage)
+            taken.append((frame.exposure_ms, frame.stage_mm))
+            outcome, _ = process_frame(frame, initial_state(ctrl, t), controller=ctrl,
+                                       calibration=rig.calibration, config=config)
+            counts[i, j] = outcome.points.shape[0]
+            errors[i].append(truth_normal_errors(outcome.points, part))
+    per_frame = counts.mean(axis=1)
+    rmse = [_rmse(np.concatenate(e)) for e in errors]
+    finite = [(r, t) for r, t in zip(rmse, exposures_ms, strict=True) if r is not None]
+    stage = scan_speed_mm_s(rig.stage)
+    return FixedSweep(
+        exposures_ms=tuple(exposures_ms), stages_mm=tuple(stages_mm),
+        points_per_frame=tuple(float(v) for v in per_frame), truth_rmse_mm=tuple(rmse),
+        best_points_ms=float(exposures_ms[int(np.argmax(per_frame))]),
+        best_rmse_ms=min(finite)[1] if finite else None, frames=len(taken),
+        time_s=scan_time_s([e for e, _ in taken], [y for _, y in taken],
+                           frame_rate_hz=rig.camera.frame_rate_hz, stage_speed_mm_s=stage))
+
+
+def _rmse(d: np.ndarray) -> float | None:
+    d = d[np.isfinite(d)]
+    return float(np.sqrt(np.mean(d**2))) if d.size else None
+
+
+def find_best_fixed(part_name: str | Part, *, seed: int = 0,
+                    exposures_ms: tuple[float, ...] | None = None,
+                    profiles: int = SWEEP_PROFILES, rig_factory: RigFactory | None = None,
+                    model: BpnnModel | None = None) -> FixedSweep:
+    """The fixed sweep of a part on a rig of ``rig_factory`` (module doc).
+
+    Args:
+        part_name: a part's name or manifest path, or the loaded part.
+        seed: the rig's noise seed.
+        exposures_ms: the exposures to sweep (None: 8 log-spaced over the camera's
+            limits).
+        profiles: how many profiles.
+        rig_factory: makes the rig (the simulator by default).
+        model: the BPNN (None: the shipped one).
+    """
+    part = part_name if isinstance(part_name, Part) else load_part(part_name)
+    with (rig_factory or simulated_rig)(part, seed, None) as rig:
+        limits = rig.camera.exposure_limits_ms
+        exposures = exposures_ms or log_exposures_ms(*limits)
+        cc = ControlConfig(exposure_limits_ms=limits)
+        pipeline = PipelineConfig(mode="fixed", control=cc, smooth_every=0, model=model)
+        return fixed_sweep(rig, part, exposures, sweep_profiles_mm(part, profiles),
+                           pipeline=pipeline)

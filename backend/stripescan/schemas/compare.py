@@ -1,0 +1,85 @@
+"""Comparisons: the runs of one part by label (paper sec. 6.3), their sweep and traces."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, Field
+
+from stripescan.control import ControllerName
+from stripescan.experiments.compare import RunLabel
+from stripescan.recording.records import AswMethod
+from stripescan.schemas.common import (
+    BAND_FIELD_DESCRIPTION,
+    PART_NAME_PATTERN,
+    STEP_LIMITS_MM,
+    TARGET_FIELD_DESCRIPTION,
+    Float,
+    Int,
+    _RunRequest,
+    scan_default,
+)
+from stripescan.schemas.scans import CompactFrame, ScanPublic
+
+
+class CompareCreate(_RunRequest):
+    """A Ta-fixed, Tb-fixed and adaptive run of one part (paper sec. 6.3)."""
+
+    part: str = Field(
+        pattern=PART_NAME_PATTERN, description="sample part name", examples=["plate_matt_ceramic"]
+    )
+    controller: ControllerName = Field(
+        default=scan_default("controller"), description="of the adaptive run when `runs` is left out"
+    )
+    runs: list[RunLabel] | None = Field(
+        default=None, min_length=1, max_length=7,
+        description="the runs to queue, by label: Ta, Tb, best_fixed (fixed at the exposure "
+        "with the most points per frame over a sweep), intensity (auto-exposure), adaptive "
+        "(linear), adaptive_secant, multi_exposure (3 exposures Ta..Tb); null: Ta, Tb and an "
+        "adaptive run under `controller`",
+    )
+    step_mm: Float | None = Field(default=scan_default("step_mm"), ge=STEP_LIMITS_MM[0], le=STEP_LIMITS_MM[1])
+    start_mm: Float | None = Field(default=scan_default("start_mm"), ge=0.0)
+    stop_mm: Float | None = Field(default=scan_default("stop_mm"), ge=0.0)
+    band_px: tuple[Float, Float] = Field(
+        default=scan_default("band_px"),
+        description=f"{BAND_FIELD_DESCRIPTION}; Ta and Tb are settled into it, every run is "
+        "judged by it",
+    )
+    target_px: Float = Field(
+        # validated when left out too: a band given alone must still hold the default
+        default=scan_default("target_px"), validate_default=True, description=TARGET_FIELD_DESCRIPTION,
+    )
+    asw_method: AswMethod = scan_default("asw_method")
+    seed: Int = Field(default=scan_default("seed"), ge=0, le=2**31 - 1)
+
+
+class FixedSweepPublic(BaseModel):
+    """The fixed-exposure sweep of best_fixed (an oracle: its frames are not a run's)."""
+
+    exposures_ms: list[float] = Field(description="the exposures swept, ms")
+    stages_mm: list[float] = Field(description="the profiles, stage positions, mm")
+    points_per_frame: list[float] = Field(description="mean points per frame at each exposure")
+    truth_rmse_mm: list[float | None] = Field(
+        description="RMSE of the normal distance to the true surface at each exposure, mm")
+    best_points_ms: float = Field(description="the exposure with the most points per frame, ms")
+    best_rmse_ms: float | None = Field(description="the exposure with the lowest truth RMSE, ms")
+    frames: int = Field(description="frames the sweep took")
+    time_s: float = Field(description="their time on the rig's clock, s")
+
+
+class ComparisonPublic(BaseModel):
+    comparison_id: str
+    ta_ms: float = Field(description="Ta: settled exposure of the most reflective profile, ms")
+    tb_ms: float = Field(description="Tb: settled exposure of the least reflective profile, ms")
+    scans: list[ScanPublic] = Field(description="the runs queued, in the order of `labels`")
+    labels: list[str] = Field(default_factory=list, description="each queued run's label")
+    best_fixed_sweep: FixedSweepPublic | None = Field(
+        default=None, description="the sweep that chose best_fixed's exposure (when it ran)"
+    )
+
+
+class CompareRun(ScanPublic):
+    trace: list[CompactFrame]
+
+
+class ComparePublic(BaseModel):
+    runs: list[CompareRun]

@@ -1,0 +1,231 @@
+"""The workstation's calibrations, kept on disk under ``<data_dir>/calibrations/``.
+
+One folder per calibration, named by its id (uuid4 hex, like the runs):
+
+- ``calibration.json``: the result (:meth:`CalibrationResult.to_dict`), loadable by
+  :meth:`Calibration.load` (the scan path) and by ``stripescan scan --calibration``;
+- ``manifest.json`` and the images it names (uploaded, or rendered by the simulator,
+  with its ``truth.json``);
+- ``views.json``: what the calibration page draws: each view's detected corners and,
+  for laser views, the stripe centres used (pixels), and the source ("simulated" or
+  "upload");
+- ``points.json``: the laser points the plane fit used (camera frame, mm) and their
+  signed distances from the plane (mm).
+
+A calibration is made in a hidden ``.incoming-<id>`` folder and renamed into place
+when it is complete, so a listing never sees half a calibration and a refused one
+leaves nothing behind (a server killed meanwhile leaves a hidden folder, removed at
+the next start). ``active.json`` names the calibration new scans use by default
+(none: the rig's own). The first calibration with a laser plane becomes the
+default by itself; once the operator has chosen one (or the rig's own), a new
+calibration waits to be activated.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import threading
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from stripescan import atomic
+from stripescan.calibrate import CalibrationResult, write_calibration
+from stripescan.geometry.calibration import Calibration
+from stripescan.geometry.sensorprofile import DEFAULT_PROFILE, SensorProfile
+from stripescan.service.errors import NotFound, Unavailable
+from stripescan.store import TransitionError, is_run_id, new_run_id
+
+CALIBRATIONS_DIR = "calibrations"
+ACTIVE_FILE = "active.json"
+INCOMING_PREFIX = ".incoming-"
+RIG = "rig"
+"""The name of the rig's own calibration (a scan's ``calibration``, an activation)."""
+
+
+def write_json(path: Path, data: Any) -> None:
+    """Write ``data`` as compact JSON, atomically (:mod:`stripescan.atomic`)."""
+    atomic.write_json(path, data, indent=None)
+
+
+def _round(values: Any, digits: int) -> Any:
+    return [[round(float(v), digits) for v in row] for row in values]
+
+
+class CalibrationStore:
+    """The calibrations of one data directory and which one is active.
+
+    Args:
+        data_dir: the workstation's data directory.
+    """
+
+    def __init__(self, data_dir: Path) -> None:
+        self.root = Path(data_dir) / CALIBRATIONS_DIR
+        self.root.mkdir(parents=True, exist_ok=True)
+        self._lock = threading.Lock()
+        self.making = threading.Lock()
+        """Held while a calibration is made: one at a time (service/calibrating.py)."""
+        self.stopping = threading.Event()
+        """Set when the service stops: a calibration made meanwhile is not committed."""
+        self.sweep()
+
+    def sweep(self) -> None:
+        """Remove half-made calibrations (a server killed mid-way, or stopped: shutdown)."""
+        for left in self.root.glob(f"{INCOMING_PREFIX}*"):
+            shutil.rmtree(left, ignore_errors=True)
+
+    # -- reading ------------------------------------------------------------------------
+
+    def ids(self) -> list[str]:
+        """Ids of the complete calibrations, newest first."""
+        found = [p for p in self.root.iterdir()
+                 if is_run_id(p.name) and (p / "calibration.json").is_file()]
+        found.sort(key=lambda p: (p / "calibration.json").stat().st_mtime, reverse=True)
+        return [p.name for p in found]
+
+    def folder(self, cal_id: str) -> Path:
+        """The folder of a calibration (NotFound: no such calibration)."""
+        if is_run_id(cal_id):
+            path = self.root / cal_id
+            if (path / "calibration.json").is_file():
+                return path
+        raise NotFound(f"calibration {cal_id!r} not found")
+
+    def read(self, cal_id: str, name: str = "calibration.json") -> dict[str, Any]:
+        """One of a calibration's JSON files, parsed."""
+        data: dict[str, Any] = json.loads((self.folder(cal_id) / name).read_text())
+        return data
+
+    def calibration(self, cal_id: str) -> Calibration | None:
+        """What a scan triangulates with (None: a camera-only calibration)."""
+        data = self.read(cal_id)
+        return Calibration.from_dict(data) if data.get("laser_plane_camera") else None
+
+    def ref(self, cal_id: str) -> dict[str, Any]:
+        """How a run names the calibration it used: ``{"id", "rms_px", "plane_sigma_mm"}``."""
+        data = self.read(cal_id)
+        return {"id": cal_id, "rms_px": data.get("rms_px"),
+                "plane_sigma_mm": data.get("plane_sigma_mm")}
+
+    @property
+    def active_id(self) -> str | None:
+        """The calibration new scans use by default (None: the rig's own)."""
+        path = self.root / ACTIVE_FILE
+        try:
+            cal_id = json.loads(path.read_text()).get("id")
+        except (OSError, ValueError, AttributeError):
+            return None
+        if not isinstance(cal_id, str) or not (self.root / cal_id / "calibration.json").is_file():
+            return None
+        return cal_id
+
+    def active_profile(self) -> tuple[SensorProfile, str]:
+        """The sensor profile new scans use and where it comes from: the active
+        calibration's ``sensor_profile``; without one, the default thresholds at the
+        active calibration's image size; with no active calibration, the default
+        (the simulated sensor's)."""
+        return self.profile_of(self.active_id)
+
+    def profile_of(self, cal_id: str | None) -> tuple[SensorProfile, str]:
+        """The sensor profile of calibration ``cal_id`` and where it comes from, as
+        :meth:`active_profile` (None: the default)."""
+        if cal_id is None:
+            return DEFAULT_PROFILE, "default"
+        try:
+            data = self.read(cal_id)
+            if data.get("sensor_profile") is not None:
+                return SensorProfile.from_dict(data["sensor_profile"]), f"calibration {cal_id}"
+            camera = data["camera"]
+            sized = replace(DEFAULT_PROFILE, width_px=int(camera["width"]),
+                            height_px=int(camera["height"]))
+        except (OSError, ValueError, KeyError, TypeError):
+            return DEFAULT_PROFILE, "default"
+        return sized, f"calibration {cal_id} (no sensor profile: default thresholds)"
+
+    # -- writing ------------------------------------------------------------------------
+
+    def incoming(self) -> Path:
+        """A new hidden folder to make a calibration in (:meth:`commit` or :meth:`discard`)."""
+        path = self.root / f"{INCOMING_PREFIX}{new_run_id()}"
+        path.mkdir()
+        return path
+
+    @staticmethod
+    def discard(incoming: Path) -> None:
+        shutil.rmtree(incoming, ignore_errors=True)
+
+    def commit(self, incoming: Path, result: CalibrationResult, *, source: str,
+               images: list[dict[str, Any]]) -> str:
+        """Write the result files into ``incoming`` and move it into place; its new id.
+
+        Args:
+            incoming: the folder holding the manifest and its images.
+            result: the calibration made from them.
+            source: "simulated" or "upload".
+            images: per manifest view, ``{"image", "laser"}``: its board and laser
+                image names (laser None for a board view).
+        """
+        write_calibration(result, incoming / "calibration.json")
+        views = []
+        for i, names in enumerate(images):
+            corners = result.corners_px[i] if i < len(result.corners_px) else None
+            stripe = result.stripes_px.get(i)
+            views.append({**names,
+                          "corners_px": None if corners is None else _round(corners, 3),
+                          "stripe_px": None if stripe is None else _round(stripe, 3)})
+        write_json(incoming / "views.json", {"source": source, "views": views})
+        points, residuals = result.laser_points, []
+        if result.laser_plane_camera is not None and points.shape[0]:
+            normal, d_mm = result.laser_plane_camera
+            residuals = [round(float(r), 5) for r in points @ normal - d_mm]
+        write_json(incoming / "points.json", {"points_mm": _round(points, 4),
+                                              "residuals_mm": residuals})
+        cal_id = incoming.name.removeprefix(INCOMING_PREFIX)
+        if self.stopping.is_set():  # the request was answered 503: keep nothing
+            raise Unavailable("the workstation is shutting down: the calibration was not kept")
+        os.replace(incoming, self.root / cal_id)
+        with self._lock:  # the first calibration the workstation makes is its default,
+            # until the operator chooses (then active.json exists, also for the rig's own)
+            if result.laser_plane_camera is not None and not (self.root / ACTIVE_FILE).exists():
+                write_json(self.root / ACTIVE_FILE, {"id": cal_id})
+        return cal_id
+
+    def activate(self, cal_id: str | None) -> None:
+        """Make ``cal_id`` the default of new scans (None: the rig's own calibration).
+
+        Raises:
+            NotFound: no such calibration.
+            TransitionError: a camera-only calibration (no laser plane): 409.
+        """
+        with self._lock:
+            if cal_id is not None:
+                self.folder(cal_id)
+                if self.calibration(cal_id) is None:
+                    raise TransitionError(f"calibration {cal_id} has no laser plane (a "
+                                          "camera-only manifest): scans cannot use it")
+            write_json(self.root / ACTIVE_FILE, {"id": cal_id})
+
+    def delete(self, cal_id: str, *, in_use: list[str]) -> None:
+        """Delete a calibration with its files.
+
+        Args:
+            cal_id: the calibration.
+            in_use: ids of queued or running scans that use it.
+
+        Raises:
+            NotFound: no such calibration.
+            TransitionError: it is the active one, or a queued or running scan uses it (409).
+        """
+        with self._lock:
+            folder = self.folder(cal_id)
+            if self.active_id == cal_id:
+                raise TransitionError(f"calibration {cal_id} is the active one: activate "
+                                      "another (or the rig's own) before deleting it")
+            if in_use:
+                raise TransitionError(f"calibration {cal_id} is used by scan {in_use[0]}, "
+                                      "queued or running: delete it when the scan has ended")
+            trash = self.root / f"{INCOMING_PREFIX}{new_run_id()}"
+            os.replace(folder, trash)  # gone from the listing at once
+            shutil.rmtree(trash, ignore_errors=True)

@@ -1,0 +1,67 @@
+"""The picture of a run's last frame, kept in its folder when the run ends (issue 15).
+
+The stripe image stays drawn after a run, and "view" on an old run shows its last
+frame: the publisher keeps the live run's last frame; when the run leaves the rig,
+:func:`save_last_preview` writes it, shrunk as the live preview is, to ``preview.png``
+(lossless, ~10-60 kB) and its frame index, size and centres to ``preview.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import cv2
+
+from stripescan import atomic
+from stripescan.scan import FrameEvent
+from stripescan.schemas.runs import PREVIEW_FILE, PREVIEW_META_FILE
+from stripescan.service.errors import NotFound
+from stripescan.service.messages import PreviewMessage
+from stripescan.service.preview import encode_preview
+from stripescan.store import FINAL, Store, is_run_id
+
+log = logging.getLogger(__name__)
+
+
+def save_last_preview(event: FrameEvent, run_dir: Path) -> bool:
+    """Write the frame's picture and its meta into the run's folder (atomically); False
+    (logged) when it could not be written: a run never fails for its picture."""
+    try:
+        # The live preview's size and centres (its JPEG is not kept: PNG is lossless).
+        width, height, centers, _ = encode_preview(event.image, event.center_cols,
+                                                   event.center_rows)
+        image = cv2.resize(event.image, (width, height), interpolation=cv2.INTER_AREA)
+        ok, png = cv2.imencode(".png", image)
+        if not ok:
+            raise RuntimeError("PNG encoding failed")
+        meta = PreviewMessage(index=event.record.index, width=width, height=height,
+                              centers=centers)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        atomic.write_bytes(run_dir / PREVIEW_FILE, png.tobytes())
+        atomic.write_bytes(run_dir / PREVIEW_META_FILE, json.dumps(meta.model_dump()).encode())
+        return True
+    except (OSError, RuntimeError, ValueError, cv2.error):
+        log.exception("no picture of the last frame in %s", run_dir)
+        return False
+
+
+def stored_preview(store: Store, run_id: str, name: str) -> Path:
+    """The path of a run's ``preview.png`` or ``preview.json``.
+
+    Raises:
+        NotFound: no such run, or it has no picture (it took no frame, ended before this
+            workstation kept pictures, or the picture was deleted).
+    """
+    row = store.get(run_id) if is_run_id(run_id) else None
+    if row is None:
+        raise NotFound(f"scan {run_id!r} not found")
+    path = store.run_dir(run_id) / name
+    if not path.is_file():
+        if row.status not in FINAL:
+            raise NotFound(f"scan {run_id} is {row.status.value}: the picture of its last "
+                           "frame is kept when it ends")
+        raise NotFound(f"scan {run_id} has no picture of its last frame (it took no frame, "
+                       "or it ended before pictures were kept)")
+    return path

@@ -1,0 +1,68 @@
+"""Measurements on the workstation's rig between runs: Ta and Tb of a comparison (with
+its best-fixed sweep) and a set point.
+
+Each is a job of the :class:`~stripescan.service.queue.RunQueue` (``run_job``): it runs
+on the scan worker, so the rig it opens through the factory is the only one open, and
+closes it before the next run or job starts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from stripescan.devices import RigFactory
+from stripescan.experiments.baselines import FixedSweep, find_best_fixed
+from stripescan.experiments.compare import best_fixed_sweep_ms
+from stripescan.parts import Part
+from stripescan.scan import find_ta_tb
+from stripescan.scan.setpoint import SetPointStudy, measure_set_point
+from stripescan.schemas.compare import CompareCreate
+from stripescan.schemas.setpoint import SetPointCreate
+from stripescan.stripe import BpnnModel
+
+
+@dataclass(frozen=True)
+class Settled:
+    """What a comparison measures before its runs are queued.
+
+    Attributes:
+        ta_ms, tb_ms: Ta and Tb, ms (:func:`stripescan.scan.find_ta_tb`).
+        sweep: the best-fixed sweep, when the comparison has a ``best_fixed`` run.
+    """
+
+    ta_ms: float
+    tb_ms: float
+    sweep: FixedSweep | None
+
+
+def settle(part: Part, body: CompareCreate, rigs: RigFactory,
+           model: BpnnModel | None) -> Settled:
+    """Ta and Tb of ``part``, then the best-fixed sweep if asked for (a rig each, one
+    after the other, as before the queue ran them).
+
+    Raises:
+        RuntimeError: the band was reached on no profile.
+        ValueError: a band or set point the models refuse.
+    """
+    ta, tb = find_ta_tb(part, controller=body.controller, seed=body.seed,
+                        target_px=body.target_px, band_px=body.band_px, rig_factory=rigs,
+                        model=model)
+    sweep = None
+    if body.runs is not None and "best_fixed" in body.runs:
+        sweep = find_best_fixed(part, seed=body.seed, exposures_ms=best_fixed_sweep_ms(ta, tb),
+                                rig_factory=rigs, model=model)
+    return Settled(ta, tb, sweep)
+
+
+def set_point(part: Part, body: SetPointCreate, stages_mm: Sequence[float], rigs: RigFactory,
+              model: BpnnModel | None) -> SetPointStudy:
+    """The set point of ``part`` on ``stages_mm`` (:func:`measure_set_point`), on a rig
+    opened for it and closed after.
+
+    Raises:
+        ValueError: what the method raises.
+    """
+    with rigs(part, body.seed, None) as rig:
+        return measure_set_point(rig, stages_mm, method=body.method, frames=body.frames,
+                                 model=model)

@@ -1,0 +1,166 @@
+"""Disk use per run and in all, the retention setting, and deleting a run's heavy files.
+
+:class:`StorageKeeper` counts each run folder's disk use (``store.storage.disk_bytes``,
+cached by the folder's mtime, so History's refreshes do not walk every kept frame
+again), applies the retention setting (``Settings.keep_runs`` / ``keep_gb``, or the
+one ``PUT /api/storage/retention`` stored in ``data_dir/retention.json``, which wins)
+after each run ends, and deletes a run's clouds, meshes and frames while its row and
+metrics stay.
+
+Retention keeps what other runs need: the source of a queued or running reprocess
+(:func:`reprocess_sources`), and a comparison group whole (kept while any of its runs
+is kept). The keeper only chooses; the manager deletes (one direction: the keeper
+calls nothing of the manager).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+import threading
+from pathlib import Path
+
+from stripescan import atomic
+from stripescan.schemas.storage import RetentionPublic, RetentionUpdate, StoragePublic
+from stripescan.settings import Settings
+from stripescan.store import ACTIVE, FINAL, RunRow, Store, TransitionError, is_run_id, utc_now
+from stripescan.store.storage import FilesDeleted, delete_heavy_files, disk_bytes, files_deleted
+
+log = logging.getLogger(__name__)
+
+RETENTION_FILE = "retention.json"
+GB = 1e9
+
+
+class StorageKeeper:
+    """Disk use, retention and the deleting of heavy files of one store.
+
+    Args:
+        store: the run database and folders.
+        settings: the workstation's settings (``keep_runs``, ``keep_gb``, ``data_dir``).
+    """
+
+    def __init__(self, *, store: Store, settings: Settings) -> None:
+        self.store = store
+        self.data_dir = Path(settings.data_dir)
+        self._lock = threading.Lock()
+        self._sizes: dict[str, tuple[int, int]] = {}
+        """run id -> (its folder's mtime_ns, disk bytes) of runs that have ended."""
+        self.retention = RetentionPublic(keep_runs=settings.keep_runs, keep_gb=settings.keep_gb)
+        stored = self._read_retention()
+        if stored is not None:
+            self.retention = stored
+
+    # -- disk use -------------------------------------------------------------------------
+
+    def run_bytes(self, row: RunRow) -> int:
+        """Disk use of a run's folder, bytes (recounted while it runs or when it changed)."""
+        folder = self.store.run_dir(row.id)
+        if row.status not in FINAL:
+            return disk_bytes(folder)
+        try:
+            mtime = folder.stat().st_mtime_ns
+        except FileNotFoundError:
+            return 0
+        with self._lock:
+            cached = self._sizes.get(row.id)
+        if cached is not None and cached[0] == mtime:
+            return cached[1]
+        size = disk_bytes(folder)
+        with self._lock:
+            self._sizes[row.id] = (mtime, size)
+        return size
+
+    def _folder_bytes(self, run_id: str) -> int:
+        row = self.store.get(run_id)
+        return self.run_bytes(row) if row is not None else disk_bytes(self.store.run_dir(run_id))
+
+    def usage(self, deleted: list[str] | None = None) -> StoragePublic:
+        """Disk use of every run folder and of the whole data directory."""
+        runs = [p.name for p in self.store.runs_dir.iterdir() if is_run_id(p.name)]
+        runs_bytes = sum(self._folder_bytes(r) for r in runs)
+        others = sum(disk_bytes(p) for p in self.data_dir.iterdir() if p != self.store.runs_dir)
+        own = self.data_dir.lstat().st_blocks * 512 + self.store.runs_dir.lstat().st_blocks * 512
+        fs = shutil.disk_usage(self.data_dir)
+        return StoragePublic(data_dir=str(self.data_dir), runs=len(runs), runs_bytes=runs_bytes,
+                             data_bytes=runs_bytes + others + own, free_bytes=fs.free,
+                             filesystem_bytes=fs.total, retention=self.retention,
+                             deleted=deleted or [])
+
+    def forget(self, run_id: str) -> None:
+        with self._lock:
+            self._sizes.pop(run_id, None)
+
+    # -- delete files, keep metrics -------------------------------------------------------
+
+    def delete_files(self, row: RunRow) -> FilesDeleted:
+        """Remove an ended run's clouds, meshes and kept frames; its row and metrics stay.
+
+        Raises:
+            TransitionError: the run is queued or running (409).
+        """
+        if row.status not in FINAL:
+            raise TransitionError(f"scan {row.id} is {row.status.value}: its files can be "
+                                  "deleted once it has ended")
+        note = delete_heavy_files(self.store.run_dir(row.id), now=utc_now())
+        self.forget(row.id)
+        return note
+
+    def deleted(self, run_id: str) -> FilesDeleted | None:
+        """When and what of the run's files were deleted, if they were."""
+        return files_deleted(self.store.run_dir(run_id))
+
+    # -- retention ------------------------------------------------------------------------
+
+    def set_retention(self, update: RetentionUpdate) -> None:
+        """Keep a new retention setting (``retention.json``); the manager applies it."""
+        self.retention = RetentionPublic(keep_runs=update.keep_runs, keep_gb=update.keep_gb)
+        path = self.data_dir / RETENTION_FILE
+        atomic.write_json(path, self.retention.model_dump(), indent=None)
+
+    def _read_retention(self) -> RetentionPublic | None:
+        try:
+            data = json.loads((self.data_dir / RETENTION_FILE).read_text())
+            update = RetentionUpdate.model_validate(data)
+        except FileNotFoundError:
+            return None
+        except ValueError as exc:
+            log.warning("%s is not a retention setting (%s): the settings' is used",
+                        self.data_dir / RETENTION_FILE, exc)
+            return None
+        return RetentionPublic(keep_runs=update.keep_runs, keep_gb=update.keep_gb)
+
+    def victims(self) -> list[str]:
+        """The ended runs the retention setting deletes now, oldest last: never the source
+        of a queued or running reprocess, never part of a comparison group only."""
+        keep_runs, keep_gb = self.retention.keep_runs, self.retention.keep_gb
+        if keep_runs is None and keep_gb is None:
+            return []
+        rows, _ = self.store.list_runs(limit=2**31 - 1)  # newest first
+        needed = reprocess_sources(self.store)
+        ended = [r for r in rows if r.status in FINAL and r.id not in needed]
+        doomed = ended[keep_runs:] if keep_runs is not None else []
+        if keep_gb is not None:
+            gone = {r.id for r in doomed}
+            total = sum(self.run_bytes(r) for r in rows if r.id not in gone)
+            for row in reversed(ended[1:]):  # the oldest first, never the newest ended
+                if total <= keep_gb * GB:
+                    break
+                if row.id not in gone:
+                    doomed.append(row)
+                    total -= self.run_bytes(row)
+        gone = {r.id for r in doomed}
+        kept_groups = {r.comparison_id for r in rows if r.id not in gone and r.comparison_id}
+        return [r.id for r in doomed if r.comparison_id not in kept_groups]
+
+
+def reprocess_sources(store: Store) -> dict[str, str]:
+    """Runs a queued or running reprocess replays: source id -> the reprocessing run's id."""
+    sources = {}
+    for run_id in store.ids_in(ACTIVE):
+        row = store.get(run_id)
+        source = (row.config.get("reprocess") or {}) if row is not None else {}
+        if source.get("source_id"):
+            sources[str(source["source_id"])] = run_id
+    return sources
