@@ -2,7 +2,8 @@
 tile is 16384 x 16368 px, a GIF named ``h.png``, PNGs and a GIF of absurd size, a ``.npy``
 whose header claims (200000, 200000), each refused from its header before any decode,
 on the stripe-image path (``/api/asw``, the CLI), the calibration upload, the own-part
-height map and a recording's frames (the replay rig, reprocess), in under 0.1 s of CPU and 300 MB peak in a child process; never a 500.
+height map, a recording's frames (the replay rig, reprocess) and an imported
+FabScanPi turn's frames (the import CLI, ``POST /api/imports``), in under 0.1 s of CPU and 300 MB peak in a child process; never a 500.
 
 The files are made here byte by byte (struct, zlib), not by the code under test.
 """
@@ -25,6 +26,7 @@ import httpx
 import numpy as np
 import pytest
 from tests.api.conftest import make_settings
+from tests.api.importzips import FRAMES, turntable_zip
 from tests.reliability.conftest import REPO, serving
 from tests.reliability.test_image_bombs import gif
 
@@ -65,6 +67,12 @@ def tiled_tiff(rows: int = 64, cols: int = 64, tile: tuple[int, int] = (16384, 1
     return b"II*\x00" + struct.pack("<I", 8) + ifd + struct.pack("<I", 0) + bytes(16)
 
 
+def jpeg(rows: int, cols: int) -> bytes:
+    """A baseline JPEG whose SOF0 claims rows x cols px, one gray component, no scan."""
+    sof = struct.pack(">BHHB", 8, rows, cols, 1) + bytes([1, 0x11, 0])
+    return b"\xff\xd8\xff\xc0" + struct.pack(">H", len(sof) + 2) + sof + b"\xff\xd9"
+
+
 def npy_header(shape: tuple[int, ...], descr: str = "<f8") -> bytes:
     """A version 1.0 ``.npy`` header claiming ``shape`` followed by 64 bytes of data."""
     header = repr({"descr": descr, "fortran_order": False, "shape": shape}).encode()
@@ -78,6 +86,7 @@ BOMBS: dict[str, tuple[Callable[[], bytes], str]] = {
     "gif-20000x20000": (lambda: gif(20_000, 20_000), "h.gif"),
     "gif-named-png": (lambda: gif(20_000, 20_000), "h.png"),
     "tiled-tiff": (tiled_tiff, "h.tif"),
+    "jpeg-65500x65500": (lambda: jpeg(65_500, 65_500), "h.jpg"),
     "npy-200000x200000": (lambda: npy_header((200_000, 200_000)), "h.npy"),
 }
 
@@ -92,6 +101,9 @@ if where == "stripe":
 elif where == "calibration":
     from stripescan.calibrate import CalibrationError as Refused, run_calibration
     call = lambda: run_calibration(path.parent / "manifest.json")
+elif where == "import":
+    from stripescan.recording.imports.fabscan import ImportFormatError as Refused, read_frame
+    call = lambda: read_frame(path)
 elif where == "replay":
     import stripescan.devices  # recording.replay imported first is a circular import
     from stripescan.recording.replay import ReplayError as Refused, read_frame_image
@@ -132,7 +144,7 @@ def manifest_naming(folder: Path, board: str) -> Path:
     return path
 
 
-@pytest.mark.parametrize("where", ["stripe", "calibration", "heightmap", "replay"])
+@pytest.mark.parametrize("where", ["stripe", "calibration", "heightmap", "replay", "import"])
 @pytest.mark.parametrize("bomb", list(BOMBS))
 def test_a_bomb_is_refused_on_every_path_at_once_and_without_memory(
         bomb: str, where: str, tmp_path: Path) -> None:
@@ -197,7 +209,16 @@ def _part(http: httpx.Client, name: str, data: bytes) -> httpx.Response:
                            "height_mm": "5"})
 
 
-ROUTES = {"asw": _asw, "calibration": _calibration, "part": _part}
+def _import(http: httpx.Client, name: str, data: bytes) -> httpx.Response:
+    """A real FabScanPi turn zipped (tests/api/importzips.py) with its second frame's
+    bytes replaced by the bomb: the frame keeps its ``.jpg`` name, as a renamed file would."""
+    second = sorted(FRAMES.iterdir())[1].name
+    archive = turntable_zip(frames=4, edit=lambda member, old: data
+                            if member.endswith(second) else old)
+    return http.post("/api/imports", files={"file": ("turn.zip", archive, "application/zip")})
+
+
+ROUTES = {"asw": _asw, "calibration": _calibration, "part": _part, "import": _import}
 
 
 @pytest.mark.parametrize("route", list(ROUTES))
@@ -213,6 +234,7 @@ def test_every_upload_route_refuses_every_bomb_with_a_4xx(route: str, tmp_path: 
             assert r.json()["detail"], (bomb, r.text)
             assert elapsed_s < API_REFUSE_S, (bomb, elapsed_s)
         assert http.get("/api/parts").status_code == 200
+        assert http.get("/api/scans").json()["count"] == 0  # no import left a run behind
     assert not (tmp_path / "data" / "parts").exists() or not list(
         (tmp_path / "data" / "parts").iterdir())
 
