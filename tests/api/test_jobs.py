@@ -160,3 +160,28 @@ def test_the_height_map_as_tiff_and_csv(client: TestClient) -> None:
     np.testing.assert_allclose(grid, want, atol=2e-6)
     assert client.get(f"/api/scans/{'0' * 32}/heightmap.tiff").status_code == 404
     assert client.get(f"/api/scans/{scan_id}/heightmap.png").status_code == 422
+
+
+def test_the_height_map_files_are_made_from_the_kept_map(client: TestClient,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """The JSON map, its TIFF and its CSV of one run and cell are one height map made
+    once (service/heavy.py's cache), not three."""
+    from stripescan.service import profiling
+
+    r = client.post("/api/scans", json={"part": "inspection_block", **JOB["scan"]})
+    scan_id = wait_status(client, r.json()["id"])["id"]
+    made: list[str] = []
+    real = profiling.heightmap
+
+    def counted(manager: Any, run_id: str, cell_mm: float | None) -> Any:
+        made.append(run_id)
+        return real(manager, run_id, cell_mm)
+
+    monkeypatch.setattr(profiling, "heightmap", counted)
+    for suffix in ("", ".tiff", ".csv", ".tiff"):
+        assert client.get(f"/api/scans/{scan_id}/heightmap{suffix}",
+                          params={"cell_mm": 0.7}).status_code == 200
+    assert made == [scan_id]
+    assert client.get(f"/api/scans/{scan_id}/heightmap.csv",
+                      params={"cell_mm": 0.9}).status_code == 200
+    assert made == [scan_id, scan_id]  # another cell is another map

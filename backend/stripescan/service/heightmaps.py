@@ -1,5 +1,7 @@
 """A run's height map as a file: a 32-bit float TIFF (NaN where no point fell) or a CSV
-grid (docs/measure.md), the same grid as GET /api/scans/{id}/heightmap."""
+grid (docs/measure.md), the same grid as GET /api/scans/{id}/heightmap: made from the
+map the workstation keeps (:class:`~stripescan.service.heavy.HeightMaps`), so a run's
+JSON map, TIFF and CSV of one cell cost one height map."""
 
 from __future__ import annotations
 
@@ -9,20 +11,21 @@ from typing import TYPE_CHECKING, Literal
 import cv2
 import numpy as np
 
-from stripescan.service import profiling
+from stripescan.schemas.profiler import HeightMapPublic
 
 if TYPE_CHECKING:
+    from stripescan.service.heavy import HeightMaps
     from stripescan.service.manager import ScanManager
 
 GridFormat = Literal["tiff", "csv"]
 
 
-def heightmap_file(manager: ScanManager, run_id: str, fmt: GridFormat,
+def heightmap_file(maps: HeightMaps, manager: ScanManager, run_id: str, fmt: GridFormat,
                    cell_mm: float | None) -> bytes:
     """The run's height map (mm): TIFF rows along y from y0 (row 0 first), or CSV with
     a ``#`` line (x0, y0, cell), a header of the cells' x centres and a row per y
     centre (empty cells empty)."""
-    m = profiling.heightmap(manager, run_id, cell_mm)
+    m = HeightMapPublic.model_validate_json(maps.json(manager, run_id, cell_mm))
     z = np.array([[np.nan if v is None else v for v in row] for row in m.z_mm],
                  dtype=np.float32).reshape(m.ny, m.nx)
     if fmt == "tiff":

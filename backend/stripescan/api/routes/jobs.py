@@ -10,7 +10,7 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Path, Query, status
 from fastapi.responses import Response
 
-from stripescan.api.deps import ManagerDep, TokenDep, WorkDep
+from stripescan.api.deps import HeightMapsDep, ManagerDep, TokenDep, WorkDep
 from stripescan.api.responses import INVALID, MALFORMED, UNAUTHORIZED, UNAVAILABLE, errors
 from stripescan.schemas.jobs import (
     JobCreate,
@@ -94,11 +94,11 @@ def measure_scan(scan_id: Annotated[str, Path(description="uuid4 hex")], body: J
 async def read_heightmap_file(scan_id: Annotated[str, Path(description="uuid4 hex")],
                               fmt: Annotated[Literal["tiff", "csv"],
                                              Path(description="tiff or csv")],
-                              manager: ManagerDep, work: WorkDep,
+                              manager: ManagerDep, work: WorkDep, maps: HeightMapsDep,
                               cell_mm: Annotated[float | None, Query(ge=0.05, le=10.0)] = None,
                               ) -> Response:
     """The run's height map as a 32-bit float TIFF (NaN: no point) or a CSV grid, made
     in the slow-work pool as the JSON height map is (bounded, 429 beyond it)."""
-    body = await work.run(heightmap_file, manager, scan_id, fmt, cell_mm)
+    body = await work.run(heightmap_file, maps, manager, scan_id, fmt, cell_mm)
     return Response(body, media_type=GRID_TYPES[fmt], headers={
         "Content-Disposition": f'attachment; filename="heightmap.{fmt}"'})
