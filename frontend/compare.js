@@ -41,6 +41,7 @@ export class CompareView {
   constructor({ show3d = null } = {}) {
     this.ids = [];
     this.runs = [];
+    this.verdict = null;
     this.note = "";
     this.timer = null;
     this.show3d = show3d;
@@ -91,8 +92,9 @@ export class CompareView {
     }
     try {
       const q = new URLSearchParams({ ids: this.ids.join(",") });
-      const { runs } = await api.get(`/api/compare?${q}`);
+      const { runs, verdict } = await api.get(`/api/compare?${q}`);
       this.runs = runs;
+      this.verdict = verdict ?? null;
       this._render();
     } catch (err) {
       showError("Loading the comparison failed", err);
@@ -129,6 +131,7 @@ export class CompareView {
       ),
     );
     if (empty) return;
+    this._renderVerdict();
 
     showBand(this.aswChart, this.runs[0], "compare-band", "rgba(63, 185, 80, 0.13)");
     this.aswChart.setSeries(
@@ -152,6 +155,19 @@ export class CompareView {
     this.bars.holes.setItems(items("holes"));
     this.bars.rmse.setItems(items("truth_rmse_mm"));
     this._renderTable(metric);
+  }
+
+  /** The verdict once every run has ended (GET /api/compare `verdict`), at the top. */
+  _renderVerdict() {
+    const box = document.getElementById("compare-verdict");
+    const v = this.verdict;
+    box.hidden = !v;
+    if (!v) return;
+    const picked = this.runs.find((r) => r.id === v.pick);
+    box.dataset.pick = v.pick ?? "";
+    document.getElementById("compare-verdict-head").textContent = picked
+      ? `Pick ${runName(picked)}.` : "No clear winner.";
+    document.getElementById("compare-verdict-text").textContent = v.text;
   }
 
   _renderTable(metric) {

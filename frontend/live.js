@@ -145,6 +145,8 @@ export class LiveView {
     this.nValid = 0; // ASW in the band (FrameRecord.valid), every mode
     this.nInvalid = 0;
     this.nUsed = 0; // centres became points (FrameRecord.used): R_eff's N_val
+    this.nRetaken = 0; // out-of-band frames taken again at the same position
+    this.nKept = 0; // out-of-band frames whose centres were kept (FrameRecord.kept_out_of_band)
     this.totalPoints = 0;
     this.lastFrame = null;
   }
@@ -279,6 +281,9 @@ export class LiveView {
     if (f.valid) this.nValid += 1;
     else this.nInvalid += 1;
     if (f.used) this.nUsed += 1;
+    const prev = this.lastFrame;
+    if (prev && !prev.used && Math.abs(prev.stage_mm - f.stage_mm) < 1e-9) this.nRetaken += 1;
+    if (f.kept_out_of_band) this.nKept += 1;
     let known = true;
     if (f.total_points !== undefined) this.totalPoints = f.total_points;
     else if (f.points !== undefined) this.totalPoints += f.points;
@@ -478,6 +483,11 @@ export class LiveView {
     set("m-points", fmtInt(this.totalPoints || this.scan?.points || null));
     set("m-asw", f ? fmt(f.asw_px, 2) : "–");
     set("m-exposure", f ? fmt(f.exposure_ms, 3) : "–");
+    // ScanConfig.out_of_band: an operator's adaptive run retakes, the paper's drops
+    const oob = m.out_of_band;
+    set("m-retaken", oob ? `${fmtInt(oob.retaken_frames)} / ${fmtInt(oob.kept_frames)}`
+      : n ? `${fmtInt(this.nRetaken)} / ${fmtInt(this.nKept)}` : "–");
+    document.getElementById("m-retaken").title = oob ? `out-of-band frames: ${oob.policy}` : "";
     set("m-rmse", m.truth_rmse_mm !== undefined && m.truth_rmse_mm !== null ? `${fmt(m.truth_rmse_mm, 3)} mm` : "–");
   }
 

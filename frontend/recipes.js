@@ -7,7 +7,8 @@ import { FormError } from "./setup.js";
 const FORM_KEY = "stripescan.form";
 /** The inputs a setup fills, by id; the radios `mode` and `motion` besides. */
 const FIELDS = ["exposure-ms", "exposures", "controller", "step-mm", "speed-mm-s", "asw-method",
-  "label", "start-mm", "stop-mm", "band-lo", "band-hi", "target-px", "adapt-speed", "keep-frames"];
+  "label", "start-mm", "stop-mm", "band-lo", "band-hi", "target-px", "adapt-speed", "out-of-band",
+  "keep-frames"];
 /** Fields whose meaning depends on the part: restored only for the same part. */
 const PART_FIELDS = new Set(["step-mm", "start-mm", "stop-mm"]);
 
@@ -49,7 +50,7 @@ export function setupSnapshot(body) {
       label: text(body.label), "start-mm": text(body.start_mm), "stop-mm": text(body.stop_mm),
       "band-lo": text(body.band_px?.[0]), "band-hi": text(body.band_px?.[1]),
       "target-px": text(body.target_px), "adapt-speed": Boolean(body.adapt_speed),
-      "keep-frames": Boolean(body.keep_frames),
+      "out-of-band": body.out_of_band ?? "retake", "keep-frames": Boolean(body.keep_frames),
     },
   };
 }

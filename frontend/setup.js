@@ -21,7 +21,8 @@ const CHOICE_TEXT = {
 const RUN_TEXT = {
   Ta: "Ta fixed (the brightest profile's exposure)",
   Tb: "Tb fixed (the darkest profile's)",
-  best_fixed: "best fixed (oracle sweep)",
+  best_fixed: "best fixed (the most points on a sweep)",
+  fixed_oracle: "fixed oracle (the lowest truth RMSE on a sweep; simulated parts)",
   intensity: "intensity auto-exposure",
   adaptive: "adaptive, linear (paper)",
   adaptive_secant: "adaptive, secant (ours)",
@@ -68,6 +69,7 @@ export class SetupForm {
     }
     const exposure = this._input("exposure-ms");
     exposure.value = String(defaults.exposure_ms);
+    if (defaults.out_of_band) this._input("out-of-band").value = defaults.out_of_band;
     // Text inputs (numbers.js): the limits are said in a tooltip and checked by read().
     for (const [id, range, unit] of [["exposure-ms", limits.exposure_ms, "ms"], ["step-mm", limits.step_mm, "mm"],
       ["speed-mm-s", limits.speed_mm_s, "mm/s"], ["band-lo", limits.band_px, "px"], ["band-hi", limits.band_px, "px"]]) {
@@ -147,6 +149,7 @@ export class SetupForm {
     this._input("step-mm").disabled = continuous;
     this._input("speed-mm-s").disabled = !continuous;
     this._input("adapt-speed").disabled = !(adaptive && continuous);
+    this._input("out-of-band").disabled = !adaptive || this._input("controller").value === "intensity";
   }
 
   _number(id, { optional = false, range = null, label }) {
@@ -231,6 +234,7 @@ export class SetupForm {
       target_px,
       asw_method: this._input("asw-method").value,
       adapt_speed: adaptive && continuous && this._input("adapt-speed").checked,
+      out_of_band: this._input("out-of-band").value,
       keep_frames: this._input("keep-frames").checked,
       label: label || null,
       ...this.range(),

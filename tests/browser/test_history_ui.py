@@ -9,6 +9,8 @@ FNV-1a test vectors), the runs from the API.
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import re
 import time
@@ -16,7 +18,9 @@ import urllib.request
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
+from plyfile import PlyData
 from tests.browser.conftest import Browser, Workstation
 
 from stripescan.runnames import run_color_hex, run_name
@@ -171,6 +175,46 @@ def test_a_comparison_reopens_in_one_click_and_names_the_part(
         "s => s.map(e => getComputedStyle(e).backgroundColor)")
     assert swatches == [rgb(run_color_hex(i)) for i in ids]
     assert swatches[0] != swatches[1]  # consecutive runs differ in colour
+    # The verdict, at the top of the view (issue 23): its difference is the one worked
+    # out here from the two clouds on the (profile, column) pairs both measured, with
+    # the plate's true height (z = its thickness) as the truth.
+    verdict = page.locator("#compare-verdict")
+    verdict.wait_for()
+    text = verdict.inner_text()
+    shared = _matched_rmse_um(workstation, ids)
+    said = re.search(r"(?:by|difference is) ([+-]?\d+\.\d+) um", text)
+    assert said, text
+    assert abs(float(said.group(1))) == pytest.approx(abs(shared[0] - shared[1]), abs=0.006)
+    pick = verdict.get_attribute("data-pick")
+    if pick:
+        assert text.startswith(f"Pick {run_name(runs[ids.index(pick)])}.")
+        assert pick == ids[int(np.argmin(shared))]
+    else:
+        assert text.startswith("No clear winner.")
+
+
+def _matched_rmse_um(ws: Workstation, ids: list[str]) -> tuple[float, float]:
+    """Each run's truth RMSE on the (stage position, column) pairs both runs measured,
+    um, from cloud.ply (plyfile) and frames.csv (csv) served by the workstation."""
+    from stripescan.parts import load_part
+
+    height = load_part(PART).height
+    errors = []
+    for scan_id in ids:
+        with urllib.request.urlopen(f"{ws.base_url}/api/scans/{scan_id}/files/frames.csv") as r:
+            stage = {int(row["index"]): round(float(row["stage_mm"]), 6)
+                     for row in csv.DictReader(io.StringIO(r.read().decode()))}
+        with urllib.request.urlopen(f"{ws.base_url}/api/scans/{scan_id}/files/cloud.ply") as r:
+            v = PlyData.read(io.BytesIO(r.read()))["vertex"]
+        err: dict[tuple[float, int], list[float]] = {}
+        dz = np.asarray(v["z"], float) - height(np.asarray(v["x"], float), np.asarray(v["y"], float))
+        for d, f, c in zip(dz, v["frame"], v["column"], strict=True):
+            err.setdefault((stage[int(f)], int(c)), []).append(float(d) ** 2)
+        errors.append({k: sum(e) / len(e) for k, e in err.items()})
+    both = errors[0].keys() & errors[1].keys()
+    assert len(both) > 100
+    a, b = (1000 * np.sqrt(np.mean([e[k] for k in both])) for e in errors)
+    return float(a), float(b)
 
 
 def test_the_retention_form_sets_what_the_server_applies(workstation: Workstation,

@@ -68,19 +68,31 @@ def test_an_uploaded_stl_is_scanned_from_the_page(workstation: Workstation, brow
     assert not page.locator("#part-delete").is_visible()
     page.click(f'[data-part="{PART}"]')
 
+    # Issue 23, acceptance 2: scanned adaptive with the defaults at 0.5 mm over the
+    # issue's 61 profiles, the part has no hole (71-92 % when out-of-band frames were
+    # dropped): out-of-band profiles are taken again.
     _mode(page, "adaptive")
     page.fill("#step-mm", "0.5")
     _advanced(page)
-    page.fill("#start-mm", "18")
-    page.fill("#stop-mm", "22")
+    page.fill("#start-mm", "5")
+    page.fill("#stop-mm", "35")
+    assert page.input_value("#out-of-band") == "retake"  # the default
     start_from_page(page)
     scan_id = page.evaluate("window.stripescan.live.scanId")
     page.wait_for_function(
         "() => document.getElementById('run-status').dataset.status === 'finished'",
-        timeout=60_000)
+        timeout=120_000)
     scan = workstation.get(f"/api/scans/{scan_id}")
-    assert scan["part"] == PART and scan["frames"] == 9 and scan["points"] > 1000
-    assert scan["metrics"]["truth_rmse_mm"] < 0.05  # judged against its own heights
+    m = scan["metrics"]
+    assert scan["part"] == PART and scan["points"] > 10000
+    assert m["coverage"] >= 0.98 and m["holes"] == 0, m
+    assert scan["config"]["out_of_band"] == "retake"
+    retaken, kept = m["out_of_band"]["retaken_frames"], m["out_of_band"]["kept_frames"]
+    assert scan["frames"] == 61 + retaken
+    page.wait_for_function(
+        "t => document.getElementById('m-retaken').textContent === t",
+        arg=f"{retaken} / {kept}")
+    assert m["truth_rmse_mm"] < 0.05  # judged against its own heights
     page.screenshot(path=str(artifacts / "parts-own-part-scanned.png"))
 
 

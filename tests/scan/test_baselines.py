@@ -8,7 +8,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from stripescan.experiments.baselines import find_best_fixed, log_exposures_ms, sweep_profiles_mm
+from stripescan.experiments.baselines import (
+    find_best_fixed,
+    log_exposures_ms,
+    oracle_exposure,
+    sweep_profiles_mm,
+)
 from stripescan.experiments.compare import RUN_LABELS, check_labels, comparison_runs
 from stripescan.parts import load_part
 from stripescan.scan import ScanConfig
@@ -124,15 +129,24 @@ def test_best_fixed_is_the_argmax_of_an_independent_sweep() -> None:
 
 def test_comparison_labels_and_configs() -> None:
     base = ScanConfig(part="sphere")
-    runs = dict(comparison_runs(base, 1.0, 4.0, labels=RUN_LABELS, best_fixed_ms=2.5))
-    assert list(runs) == ["Ta", "Tb", "best_fixed", "intensity", "adaptive", "adaptive_secant",
-                          "multi_exposure"]
-    assert [(runs[k].mode, runs[k].exposure_ms) for k in ("Ta", "Tb", "best_fixed")] == [
-        ("fixed", 1.0), ("fixed", 4.0), ("fixed", 2.5)]
+    runs = dict(comparison_runs(base, 1.0, 4.0, labels=RUN_LABELS, best_fixed_ms=2.5,
+                                oracle_ms=1.7))
+    assert list(runs) == ["Ta", "Tb", "best_fixed", "fixed_oracle", "intensity", "adaptive",
+                          "adaptive_secant", "multi_exposure"]
+    assert [(runs[k].mode, runs[k].exposure_ms) for k in ("Ta", "Tb", "best_fixed",
+                                                          "fixed_oracle")] == [
+        ("fixed", 1.0), ("fixed", 4.0), ("fixed", 2.5), ("fixed", 1.7)]
+    with pytest.raises(ValueError, match="fixed_oracle needs the sweep's oracle exposure"):
+        comparison_runs(base, 1.0, 4.0, labels=["fixed_oracle"])
     assert {k: (runs[k].mode, runs[k].controller) for k in ("intensity", "adaptive",
                                                              "adaptive_secant")} == {
         "intensity": ("adaptive", "intensity"), "adaptive": ("adaptive", "linear"),
         "adaptive_secant": ("adaptive", "secant")}
+    # The paper's runs keep the paper's rule (out-of-band frames dropped, sec. 6.5) where
+    # an operator's scan, and so the base, retakes them (issue 23).
+    assert base.out_of_band == "retake"
+    assert {k: runs[k].out_of_band for k in ("adaptive", "adaptive_secant")} == {
+        "adaptive": "drop", "adaptive_secant": "drop"}
     multi = runs["multi_exposure"]
     assert multi.mode == "multi_exposure" and multi.exposures == 3
     assert multi_exposures_ms(multi.exposure_ms, 3, multi.exposure_ratio) == pytest.approx(
@@ -143,3 +157,13 @@ def test_comparison_labels_and_configs() -> None:
     assert check_labels(["multi_exposure", "Ta", "Ta"]) == ("Ta", "multi_exposure")
     with pytest.raises(ValueError, match="unknown run nope"):
         check_labels(["Ta", "nope"])
+
+
+def test_the_oracle_is_the_lowest_rmse_among_exposures_that_scan() -> None:
+    # 0.5 ms measures few columns very well; among those with at least half the most
+    # points per frame (400 of 800) the lowest RMSE is 2 ms's 7 um, not 4 ms's 9 um.
+    exposures = (0.5, 1.0, 2.0, 4.0, 8.0)
+    points = (120.0, 450.0, 700.0, 800.0, 390.0)
+    rmse = (0.004, 0.008, 0.007, 0.009, None)
+    assert oracle_exposure(exposures, points, rmse) == 2.0
+    assert oracle_exposure(exposures, points, (None,) * 5) is None  # no truth: no oracle

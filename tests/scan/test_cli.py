@@ -26,7 +26,11 @@ def test_scan_writes_files_with_the_set_point_it_was_given(tmp_path: Path, capsy
     assert rep["config"]["target_px"] == 7.0 and rep["config"]["band_px"] == [5.6, 8.4]
     with open(out / "frames.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == rep["metrics"]["frames"] == 5
+    # 5 stage positions; an out-of-band profile is taken again (issue 23), each retake a
+    # captured frame
+    assert len({row["stage_mm"] for row in rows}) == 5
+    retaken = rep["metrics"]["out_of_band"]["retaken_frames"]
+    assert len(rows) == rep["metrics"]["frames"] == 5 + retaken
     # in_band is counted against the band given, not the paper's 8..12 px
     for row in rows:
         asw = float(row["asw_px"])

@@ -164,7 +164,10 @@ def test_a_device_fault_fails_the_run_and_keeps_its_data(tmp_path: Path) -> None
                                  step_mm=0.5), rig=rig, out_dir=tmp_path)
     assert result.status == "failed"
     assert result.error is not None and "stalled" in result.error
-    assert len(result.records) == 5
+    # 10..12 mm: 5 stage positions (the last one stalls); an out-of-band profile is
+    # taken again at its position (issue 23), each retake a record
+    assert len({r.stage_mm for r in result.records}) == 5
+    assert len(result.records) == 5 + result.metrics["out_of_band"]["retaken_frames"]
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["status"] == "failed" and report["points"] == result.points.shape[0] > 0
 
@@ -192,10 +195,13 @@ def test_mesh_has_no_triangle_across_the_hole_behind_the_step() -> None:
 def test_adapting_the_stage_keeps_profile_spacing() -> None:
     cfg = dict(part="aluminum_stamped", mode="adaptive", exposure_ms=0.5, start_mm=2.0,
                stop_mm=12.0, step_mm=0.5)
-    plain = run_scan(ScanConfig(**cfg))
-    adapted = run_scan(ScanConfig(**cfg, adapt_speed=True))
+    plain = run_scan(ScanConfig(**cfg, out_of_band="drop"))  # the paper's rule
+    adapted = run_scan(ScanConfig(**cfg, out_of_band="drop", adapt_speed=True))
     assert adapted.metrics["spacing_max_mm"] <= 0.5 * 1.01
     assert plain.metrics["spacing_max_mm"] > adapted.metrics["spacing_max_mm"]
+    # An operator's default retakes out-of-band profiles: its spacing holds too.
+    retaken = run_scan(ScanConfig(**cfg))
+    assert retaken.metrics["spacing_max_mm"] <= 0.5 * 1.01
 
 
 def test_ratio_definitions() -> None:

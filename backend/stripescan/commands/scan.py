@@ -51,6 +51,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--target-dn", type=float, default=220.0,
                    help="intensity controller: gray level of the 90th percentile of the "
                         "column peaks, DN")
+    p.add_argument("--out-of-band", choices=["retake", "drop"], default="retake",
+                   help="adaptive runs under an ASW controller: retake an out-of-band profile "
+                        "at the next exposure and keep its last take, flagged (no holes), or "
+                        "drop it as the paper does")
+    p.add_argument("--retakes", type=int, default=3,
+                   help="the most retakes of one out-of-band profile, 0 to 10 (step mode)")
     p.add_argument("--ascii", action="store_true", help="write ASCII PLY instead of binary")
     p.add_argument("--centres", choices=["gravity", "steger"], default="gravity",
                    help="centre extraction of effective frames")
@@ -101,9 +107,12 @@ def _progress(stream: Any) -> Any:
 
 
 def _check_baseline_options(args: argparse.Namespace) -> None:
-    """--exposures, --exposure-ratio and --target-dn within their ranges (UsageError)."""
+    """--exposures, --retakes, --exposure-ratio and --target-dn within their ranges
+    (UsageError)."""
     if not 2 <= args.exposures <= 5:
         raise UsageError(f"--exposures must be 2 to 5, got {args.exposures}")
+    if not 0 <= args.retakes <= 10:
+        raise UsageError(f"--retakes must be 0 to 10, got {args.retakes}")
     if not (math.isfinite(args.exposure_ratio) and 1 <= args.exposure_ratio <= 100):
         raise UsageError(f"--exposure-ratio must be within [1, 100], got {args.exposure_ratio}")
     cc = ControlConfig()
@@ -121,8 +130,8 @@ def run(args: argparse.Namespace) -> int:
     config = base_config(args, mode=args.mode, controller=args.controller,
                          exposure_ms=args.exposure_ms, centres=args.centres,
                          exposures=args.exposures, exposure_ratio=args.exposure_ratio,
-                         target_dn=args.target_dn,
-                         keep_frames=args.keep_frames)
+                         target_dn=args.target_dn, out_of_band=args.out_of_band,
+                         retakes=args.retakes, keep_frames=args.keep_frames)
     if args.out.exists() and not args.out.is_dir():
         raise UsageError(f"--out {args.out}: exists and is not a directory")
     tty = sys.stderr.isatty() and not args.json

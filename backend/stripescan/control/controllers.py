@@ -97,6 +97,11 @@ class ControlConfig:
         saturated_step: intensity only: the exposure factor when the percentile
             is clipped at ``saturation_dn`` (how far over is unknown).
         saturation_dn: intensity only: the sensor's clipping level, DN.
+        intensity_max_step: intensity only: the largest factor one step may change
+            the exposure by (up or down); a step that reverses the last one is at
+            most half of it in log exposure, so the run cannot cycle between a dark
+            and a saturated exposure (issue 23: x4 up / x0.5 down cycled on
+            aluminum_stamped).
     """
 
     target_px: float = DEFAULT_TARGET_PX
@@ -123,6 +128,7 @@ class ControlConfig:
     tolerance_dn: float = 10.0
     saturated_step: float = 0.5
     saturation_dn: float = 255.0
+    intensity_max_step: float = 2.0
 
     def __post_init__(self) -> None:
         lo, hi = self.band_px
@@ -196,6 +202,7 @@ class ControlState:
         previous: secant only: (exposure_ms, asw_px) of the last frame when it
             was a trustworthy measurement, else None.
         offset_px: secant only: the estimated intercept a of ASW ~ a + b T, px.
+        log_step: intensity only: ln of the factor of the last step (0: held or none).
     """
 
     exposure_ms: float
@@ -204,6 +211,7 @@ class ControlState:
     action: Action = "start"
     previous: tuple[float, float] | None = None
     offset_px: float = 0.0
+    log_step: float = 0.0
 
 
 class Controller(Protocol):

@@ -11,8 +11,15 @@ Here, per frame, from the column peaks (:attr:`Measurement.column_peaks_dn`):
 - p: the ``peak_percentile`` (90th) percentile of the spots' peaks; clipped at
   ``saturation_dn``: multiply by ``saturated_step`` (how far over is unknown);
 - within ``tolerance_dn`` of ``target_dn``: hold (the frame is "in target");
-- else the damped multiplicative step ``T(q+1) = T(q) (target_dn / p) ** gain``,
-  the factor limited to ``max_step_ratio``.
+- else the damped multiplicative step ``T(q+1) = T(q) (target_dn / p) ** gain``.
+
+Every step is bounded (:func:`bounded_log_step`): at most ``intensity_max_step`` (x2)
+either way, and a step that reverses the last one at most half of it in log exposure,
+while a step in the same direction may grow back to twice the last. The bound halves
+at each reversal, so an exposure caught between "too few spots" and "saturated" (a
+part brighter than the sensor's range, aluminum_stamped) converges to the edge between
+them instead of cycling: with fixed x4 up / x0.5 down steps it alternated 1.6, 6.5 and
+3.3 ms frames (covering 67 % of that part).
 
 Every exposure is clamped to ``exposure_limits_ms``. It never looks at the ASW:
 the stripe width is not its criterion, so a run under it keeps every frame that
@@ -33,6 +40,16 @@ from stripescan.control.controllers import (
     clamp_exposure,
     start_state,
 )
+
+
+def bounded_log_step(want: float, last: float, max_step: float) -> float:
+    """The step taken, in ln exposure, for a wanted ``want`` after a last step ``last``
+    (module doc): within ln ``max_step``; within |last| / 2 when it reverses ``last``,
+    within 2 |last| when it goes on in ``last``'s direction."""
+    limit = float(np.log(max_step))
+    if last != 0.0:
+        limit = min(limit, abs(last) / 2 if want * last < 0 else 2 * abs(last))
+    return float(np.clip(want, -limit, limit))
 
 
 def peak_statistics(column_peaks_dn: np.ndarray, config: ControlConfig) -> tuple[float, float | None]:
@@ -92,11 +109,12 @@ class IntensityController:
         elif p >= cfg.saturation_dn:
             ratio, action = cfg.saturated_step, "recover_down"
         elif abs(p - cfg.target_dn) <= cfg.tolerance_dn:
-            return replace(state, exposure_ms=t, iterations=0, in_band=True, action="hold"), t
+            return replace(state, exposure_ms=t, iterations=0, in_band=True, action="hold",
+                           log_step=0.0), t
         else:
             ratio = (cfg.target_dn / p) ** cfg.intensity_gain
-            ratio = min(max(ratio, 1.0 / cfg.max_step_ratio), cfg.max_step_ratio)
             action = "iterate"
-        nxt = clamp_exposure(t * ratio, cfg)
+        step = bounded_log_step(float(np.log(ratio)), state.log_step, cfg.intensity_max_step)
+        nxt = clamp_exposure(t * float(np.exp(step)), cfg)
         return replace(state, exposure_ms=nxt, iterations=state.iterations + 1, in_band=False,
-                       action=action), nxt
+                       action=action, log_step=float(np.log(nxt / t))), nxt

@@ -7,7 +7,10 @@ pipeline as a fixed run. The criterion is the most effective points: the mean
 number of points per frame at an exposure (with every frame of a fixed run valid,
 that is R_eff times the columns); ties go to the shorter exposure. The exposure
 with the lowest truth RMSE (normal distance, :mod:`stripescan.scan.metrics`) over
-the same frames is reported beside it. The sweep's frames and rig time are its
+the same frames is reported beside it, and the *oracle* (``oracle_ms``,
+:func:`oracle_exposure`): the lowest truth RMSE among the exposures that give at least
+half the most points per frame (a dark exposure that measures a few easy columns
+well is no scan), the ceiling of fixed exposure where the truth is known. The sweep's frames and rig time are its
 own cost, reported apart: it is an oracle, not part of a run.
 """
 
@@ -43,6 +46,7 @@ class FixedSweep:
         best_rmse_ms: the exposure with the lowest truth RMSE, ms (None: no points).
         frames: frames the sweep took (E * S).
         time_s: their time on the rig's clock, s.
+        oracle_ms: the fixed oracle's exposure (:func:`oracle_exposure`), ms.
     """
 
     exposures_ms: tuple[float, ...]
@@ -53,6 +57,7 @@ class FixedSweep:
     best_rmse_ms: float | None
     frames: int
     time_s: float
+    oracle_ms: float | None = None
 
     def to_dict(self) -> dict[str, object]:
         """A JSON-ready copy (compare.json's ``best_fixed_sweep``)."""
@@ -104,8 +109,24 @@ def fixed_sweep(rig: Rig, part: Part, exposures_ms: tuple[float, ...],
         points_per_frame=tuple(float(v) for v in per_frame), truth_rmse_mm=tuple(rmse),
         best_points_ms=float(exposures_ms[int(np.argmax(per_frame))]),
         best_rmse_ms=min(finite)[1] if finite else None, frames=len(taken),
+        oracle_ms=oracle_exposure(tuple(exposures_ms), tuple(float(v) for v in per_frame),
+                                  tuple(rmse)),
         time_s=scan_time_s([e for e, _ in taken], [y for _, y in taken],
                            frame_rate_hz=rig.camera.frame_rate_hz, stage_speed_mm_s=stage))
+
+
+ORACLE_MIN_POINTS = 0.5
+"""The oracle's exposures give at least this share of the sweep's most points per frame."""
+
+
+def oracle_exposure(exposures_ms: tuple[float, ...], points_per_frame: tuple[float, ...],
+                    truth_rmse_mm: tuple[float | None, ...]) -> float | None:
+    """The exposure of lowest truth RMSE among those with at least
+    :data:`ORACLE_MIN_POINTS` of the most points per frame, ms (None: no truth)."""
+    most = max(points_per_frame, default=0.0)
+    fit = [(r, t) for t, n, r in zip(exposures_ms, points_per_frame, truth_rmse_mm, strict=True)
+           if r is not None and n >= ORACLE_MIN_POINTS * most and n > 0]
+    return min(fit)[1] if fit else None
 
 
 def _rmse(d: np.ndarray) -> float | None:

@@ -8,10 +8,15 @@ The runs, by label (:data:`RUN_LABELS`, in this order):
 - ``best_fixed``: fixed at the exposure with the most points per frame over a
   coarse sweep (:mod:`stripescan.experiments.baselines`, 8 exposures log-spaced from Ta/2
   to 2 Tb, 5 profiles; the sweep's cost is reported apart, as ``best_fixed_sweep``);
+- ``fixed_oracle``: fixed at the sweep's oracle exposure (simulation only: the lowest
+  truth RMSE among the exposures with at least half the most points per frame), the
+  ceiling of fixed exposure;
 - ``intensity``: adaptive under the intensity auto-exposure (90th percentile of the
   column peaks at ``target_dn``);
 - ``adaptive``: the paper's linear iteration; ``adaptive_<name>`` another ASW
-  controller (``adaptive_secant``);
+  controller (``adaptive_secant``); these two (:data:`PAPER_RUNS`) drop their
+  out-of-band frames as the paper does (R_eff, R_in, dropped frames), where an
+  operator's adaptive scan retakes them (``ScanConfig.out_of_band``);
 - ``multi_exposure``: 3 exposures per profile log-spaced from Ta to Tb.
 
 Every adaptive and multi-exposure run starts at (or is centred on) sqrt(Ta Tb).
@@ -28,12 +33,15 @@ import numpy as np
 
 from stripescan.devices.factory import RigFactory
 from stripescan.experiments.baselines import find_best_fixed, log_exposures_ms
+from stripescan.experiments.matched import comparison_verdict, run_points
+from stripescan.parts import load_part
 from stripescan.recording.outputs import report, write_json_atomic
 from stripescan.recording.records import ScanConfig, ScanResult
 from stripescan.scan.engine import run_scan
+from stripescan.scan.metrics import truth_normal_errors
 from stripescan.scan.settle import find_ta_tb
 
-RunLabel = Literal["Ta", "Tb", "best_fixed", "intensity", "adaptive", "adaptive_secant",
+RunLabel = Literal["Ta", "Tb", "best_fixed", "fixed_oracle", "intensity", "adaptive", "adaptive_secant",
                    "multi_exposure"]
 
 RUN_LABELS: tuple[str, ...] = get_args(RunLabel)
@@ -66,12 +74,18 @@ def check_labels(labels: Sequence[str]) -> tuple[str, ...]:
     return tuple(lab for lab in RUN_LABELS if lab in labels)
 
 
+PAPER_RUNS = ("adaptive", "adaptive_secant")
+"""The paper's adaptive runs (sec. 6): they drop their out-of-band frames."""
+
+
 def run_config(label: str, base: ScanConfig, ta_ms: float, tb_ms: float, *,
-               best_fixed_ms: float | None = None) -> ScanConfig:
+               best_fixed_ms: float | None = None,
+               oracle_ms: float | None = None) -> ScanConfig:
     """The config of one labelled run (module doc); ``label`` names it for people.
 
     Raises:
-        ValueError: an unknown label, or ``best_fixed`` without ``best_fixed_ms``.
+        ValueError: an unknown label, ``best_fixed`` without ``best_fixed_ms`` or
+            ``fixed_oracle`` without ``oracle_ms``.
     """
     mid = float(np.sqrt(ta_ms * tb_ms))
     if label in ("Ta", "Tb"):
@@ -82,6 +96,12 @@ def run_config(label: str, base: ScanConfig, ta_ms: float, tb_ms: float, *,
             raise ValueError("best_fixed needs the sweep's exposure (best_fixed_ms)")
         return replace(base, mode="fixed", exposure_ms=best_fixed_ms,
                        label=f"best fixed {best_fixed_ms:.3g} ms")
+    if label == "fixed_oracle":
+        if oracle_ms is None:
+            raise ValueError("fixed_oracle needs the sweep's oracle exposure (oracle_ms): a "
+                             "part with a known truth (a simulated part)")
+        return replace(base, mode="fixed", exposure_ms=oracle_ms,
+                       label=f"fixed oracle {oracle_ms:.3g} ms")
     if label == "multi_exposure":
         n = MULTI_EXPOSURES
         ratio = max((tb_ms / ta_ms) ** (1.0 / (n - 1)), 1.0)
@@ -92,14 +112,18 @@ def run_config(label: str, base: ScanConfig, ta_ms: float, tb_ms: float, *,
         name = label.removeprefix("adaptive_")
     if name is None:
         raise ValueError(f"unknown run {label!r}")
+    # the paper's runs keep the paper's definitions: an out-of-band frame is dropped
+    # (R_eff, R_in, dropped frames, sec. 6.5); other ASW runs keep the operator's rule
+    policy = "drop" if label in PAPER_RUNS else base.out_of_band
     return replace(base, mode="adaptive", controller=name, label=f"adaptive ({name})",
-                   exposure_ms=mid)
+                   exposure_ms=mid, out_of_band=policy)
 
 
 def comparison_runs(base: ScanConfig, ta_ms: float, tb_ms: float,
                     controllers: tuple[str, ...] = ("linear",), *,
                     labels: Sequence[str] | None = None,
-                    best_fixed_ms: float | None = None) -> list[tuple[str, ScanConfig]]:
+                    best_fixed_ms: float | None = None,
+                    oracle_ms: float | None = None) -> list[tuple[str, ScanConfig]]:
     """The runs of a comparison: (short label, config) pairs.
 
     Args:
@@ -109,10 +133,12 @@ def comparison_runs(base: ScanConfig, ta_ms: float, tb_ms: float,
             (the paper's comparison, sec. 6.3).
         labels: these runs (:data:`RUN_LABELS`), in that order.
         best_fixed_ms: the exposure of ``best_fixed``.
+        oracle_ms: the exposure of ``fixed_oracle``.
     """
     chosen = (list(labels) if labels is not None
               else ["Ta", "Tb", *(controller_label(n) for n in controllers)])
-    return [(lab, run_config(lab, base, ta_ms, tb_ms, best_fixed_ms=best_fixed_ms))
+    return [(lab, run_config(lab, base, ta_ms, tb_ms, best_fixed_ms=best_fixed_ms,
+                             oracle_ms=oracle_ms))
             for lab in chosen]
 
 
@@ -147,23 +173,37 @@ def compare_part(part: str, out_dir: Path, *, controllers: tuple[str, ...] = ("l
     ta, tb = find_ta_tb(part, seed=base.seed, target_px=base.target_px, band_px=base.band_px,
                         rig_factory=rig_factory)
     payload: dict[str, Any] = {"part": part, "Ta_ms": ta, "Tb_ms": tb}
-    best = None
-    if "best_fixed" in chosen:
+    best = oracle = None
+    if "best_fixed" in chosen or "fixed_oracle" in chosen:
         sweep = find_best_fixed(part, seed=base.seed, exposures_ms=best_fixed_sweep_ms(ta, tb),
                                 rig_factory=rig_factory)
-        best = sweep.best_points_ms
+        best, oracle = sweep.best_points_ms, sweep.oracle_ms
         payload["best_fixed_sweep"] = sweep.to_dict()
     results: list[tuple[str, ScanResult]] = []
     entries = []
-    for label, cfg in comparison_runs(base, ta, tb, labels=chosen, best_fixed_ms=best):
+    for label, cfg in comparison_runs(base, ta, tb, labels=chosen, best_fixed_ms=best,
+                                      oracle_ms=oracle):
         result = run_scan(cfg, out_dir=out_dir / label, rig_factory=rig_factory)
         results.append((label, result))
         entries.append(_entry(label, result))
     payload["runs"] = entries
+    payload["verdict"] = result_verdict(results)
     write_json_atomic(out_dir / "compare.json", payload)
     if plots:
         plot_comparison(results, out_dir, part=part, band_px=base.band_px)
     return payload
+
+
+def result_verdict(results: Sequence[tuple[str, ScanResult]]) -> dict[str, Any]:
+    """The comparison's verdict (:func:`stripescan.experiments.matched.comparison_verdict`)
+    on its runs' points matched by (profile, column); every run is of one part."""
+    if not results:
+        return comparison_verdict({}, {})
+    part = load_part(results[0][1].config.part)
+    runs = {label: run_points(res.records, res.point_props,
+                              truth_normal_errors(res.points, part)) for label, res in results}
+    return comparison_verdict(runs, {label: res.metrics.get("truth_rmse_mm")
+                                     for label, res in results})
 
 
 def _entry(label: str, result: ScanResult) -> dict[str, Any]:

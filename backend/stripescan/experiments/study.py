@@ -147,16 +147,19 @@ class ScanTask:
 
 
 def labelled_runs(base: ScanConfig, ta_ms: float, tb_ms: float,
-                  best_fixed_ms: float | None = None) -> dict[str, ScanConfig]:
+                  best_fixed_ms: float | None = None,
+                  oracle_ms: float | None = None) -> dict[str, ScanConfig]:
     """Every run :func:`comparison_runs` offers, by label (:data:`RUN_LABELS`; best_fixed
-    only with its sweep's exposure)."""
-    labels = [lab for lab in RUN_LABELS if lab != "best_fixed" or best_fixed_ms is not None]
-    return dict(comparison_runs(base, ta_ms, tb_ms, labels=labels, best_fixed_ms=best_fixed_ms))
+    and fixed_oracle only with their sweep's exposures)."""
+    missing = {"best_fixed": best_fixed_ms, "fixed_oracle": oracle_ms}
+    labels = [lab for lab in RUN_LABELS if lab not in missing or missing[lab] is not None]
+    return dict(comparison_runs(base, ta_ms, tb_ms, labels=labels, best_fixed_ms=best_fixed_ms,
+                                oracle_ms=oracle_ms))
 
 
 def known_labels() -> tuple[str, ...]:
     """The run labels a study can name (those of :func:`labelled_runs`)."""
-    return tuple(labelled_runs(ScanConfig(part=""), 1.0, 2.0, best_fixed_ms=1.5))
+    return tuple(labelled_runs(ScanConfig(part=""), 1.0, 2.0, best_fixed_ms=1.5, oracle_ms=1.5))
 
 
 def study_tasks(spec: StudySpec) -> list[ScanTask]:
@@ -188,23 +191,28 @@ def _model() -> BpnnModel:
 
 def settle_task(part: str, seed: int, variant: Variant, target_px: float,
                 band_px: tuple[float, float], best_fixed: bool = False,
-                ) -> tuple[float, float, float | None]:
+                ) -> tuple[float, float, float | None, float | None]:
     """Ta and Tb of one part, seed and variant (:func:`find_ta_tb`), and the best fixed
-    exposure (:func:`find_best_fixed`, when ``best_fixed``), ms."""
+    and oracle exposures (:func:`find_best_fixed`, when ``best_fixed``: a study with
+    best_fixed or fixed_oracle), ms."""
     ta, tb = find_ta_tb(_part(part), seed=seed, target_px=target_px, band_px=band_px,
                         rig_factory=variant.rig, model=_model())
     if not best_fixed:
-        return ta, tb, None
+        return ta, tb, None, None
     sweep = find_best_fixed(_part(part), seed=seed, exposures_ms=best_fixed_sweep_ms(ta, tb),
                             rig_factory=variant.rig, model=_model())
-    return ta, tb, sweep.best_points_ms
+    return ta, tb, sweep.best_points_ms, sweep.oracle_ms
 
 
-def scan_task(task: ScanTask, settled: tuple[float, float, float | None]) -> dict[str, Any]:
+def scan_task(task: ScanTask,
+              settled: tuple[float, float, float | None, float | None]) -> dict[str, Any]:
     """Run one scan of the study; its row (:data:`IDENTITY`, then its metrics)."""
-    ta, tb, best_fixed_ms = settled
+    ta, tb, best_fixed_ms, oracle_ms = settled
     base = replace(task.base, part=task.part, seed=task.seed)
-    config = labelled_runs(base, ta, tb, best_fixed_ms)[task.label]
+    runs = labelled_runs(base, ta, tb, best_fixed_ms, oracle_ms)
+    if task.label not in runs:
+        raise StudyError(f"{task.name}: no {task.label} run (the part's sweep has no truth)")
+    config = runs[task.label]
     out_dir = (None if task.runs_dir is None else
                task.runs_dir / task.variant.name / task.part / task.label / f"seed{task.seed}")
     result = run_scan(config, part=_part(task.part), rig_factory=task.variant.rig,
@@ -276,7 +284,9 @@ def run_study(spec: StudySpec, client: Any, *,
         key = (t.part, t.seed, t.variant)
         if key not in settled:
             settled[key] = client.submit(settle_task, t.part, t.seed, t.variant, base.target_px,
-                                         base.band_px, "best_fixed" in spec.labels, pure=False)
+                                         base.band_px,
+                                         bool({"best_fixed", "fixed_oracle"} & set(spec.labels)),
+                                         pure=False)
     futures = {client.submit(scan_task, t, settled[(t.part, t.seed, t.variant)], pure=False): i
                for i, t in enumerate(tasks)}
     rows: list[dict[str, Any] | None] = [None] * len(tasks)

@@ -18,7 +18,7 @@ STL_HEADER = b"stripescan mesh; units mm; part frame (x across, y along the scan
 _STL_FACET = np.dtype([("normal", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", "<u2")])
 
 CSV_UNITS = {"asw_px": "px", "exposure_ms": "ms", "intensity": "DN (0-255)",
-             "frame": "frame index"}
+             "frame": "frame index", "column": "camera column"}
 """Units of the point properties a cloud.ply carries (scan.outputs.CLOUD_PROPERTIES)."""
 
 

@@ -25,7 +25,8 @@ from stripescan.recording.records import FrameRecord, ScanResult
 from stripescan.recording.replay import CALIBRATION_NAME, FrameWriter
 
 CLOUD_PROPERTIES: dict[str, npt.DTypeLike] = {
-    "asw_px": np.float32, "exposure_ms": np.float32, "intensity": np.uint8, "frame": np.int32}
+    "asw_px": np.float32, "exposure_ms": np.float32, "intensity": np.uint8, "frame": np.int32,
+    "column": np.int32}
 """cloud.ply's per-point properties and their types (:class:`stripescan.scan.PointCloud`)."""
 
 

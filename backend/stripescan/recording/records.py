@@ -17,6 +17,7 @@ from stripescan.stripe import CenterMethod
 
 Mode = Literal["adaptive", "fixed", "multi_exposure"]
 AswMethod = Literal["bpnn", "gf"]
+OutOfBand = Literal["retake", "drop"]
 RunStatus = Literal["finished", "aborted", "failed"]
 
 
@@ -58,6 +59,14 @@ class ScanConfig:
             (log-spaced around ``exposure_ms``), at least 1.
         target_dn: the intensity controller's target gray level of the 90th
             percentile of the column peaks, DN.
+        out_of_band: what an adaptive run under an ASW controller does with a frame
+            whose ASW is out of the band: "retake" (step mode: the profile is taken
+            again at the controller's next exposure at the same position, at most
+            ``retakes`` times, and the last take's centres are kept, flagged, so the
+            profile is no hole; continuous mode: its centres are kept, flagged) or
+            "drop" (the paper's effective images only, sec. 6.5: the frame gives no
+            points). Fixed, intensity and multi-exposure runs use every frame anyway.
+        retakes: the most retakes of one profile under "retake" in step mode.
     """
 
     part: str
@@ -82,6 +91,8 @@ class ScanConfig:
     exposures: int = 3
     exposure_ratio: float = 4.0
     target_dn: float = 220.0
+    out_of_band: OutOfBand = "retake"
+    retakes: int = 3
 
 
 def scan_config_from_dict(data: Mapping[str, Any]) -> ScanConfig:
@@ -140,6 +151,11 @@ class FrameRecord:
         "ASW controller (linear, secant) the valid frames; in fixed and intensity-controlled "
         "runs every frame with centres; in multi-exposure runs the frames that gave at "
         "least one of their profile's points"
+    ))
+    kept_out_of_band: bool = field(default=False, metadata=_doc(
+        "an ASW-controlled frame out of the band whose centres were kept as points all the "
+        "same (out_of_band 'retake': a profile's last take, or any frame in continuous "
+        "motion), flagged so that the profile is no hole"
     ))
 
     CSV_FIELDS: ClassVar[tuple[str, ...]]

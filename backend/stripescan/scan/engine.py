@@ -20,7 +20,7 @@ on shutdown, with the report saying so.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field, replace
 from itertools import islice
 from pathlib import Path
@@ -172,9 +172,9 @@ def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None,
     cc = ControlConfig(target_px=config.target_px, band_px=config.band_px,
                        exposure_limits_ms=rig.camera.exposure_limits_ms,
                        target_dn=config.target_dn)
-    motion = motion_plan(config, part, frame_rate_hz=rig.camera.frame_rate_hz,
-                         max_holds=cc.max_iterations)
     controller = make_controller(config.controller, cc)
+    motion = motion_plan(config, part, frame_rate_hz=rig.camera.frame_rate_hz,
+                         max_holds=cc.max_iterations, by_band=controller.selects_by_band)
     # theta_g, theta_w and the wide ASW's window: the calibration's sensor profile when
     # it has one, else today's constants (PipelineConfig's defaults)
     pipeline = PipelineConfig(mode=config.mode, control=cc, asw_method=config.asw_method,
@@ -204,7 +204,8 @@ def _acquire(run: _Run, on_frame: FrameCallback | None, should_abort: Callable[[
             if should_abort():
                 return "aborted", None
             frame = run.rig.capture(run.state.exposure_ms, position)
-            outcome = _step(run, frame, position, on_frame, t0_wall if realtime else None)
+            outcome = _step(run, frame, position, on_frame, t0_wall if realtime else None,
+                            keep_out_of_band=run.motion.keeps(holds))
             position, holds = next_position(position, holds, used=outcome.record.used,
                                             motion=run.motion)
     except DeviceError as exc:  # an abort that stopped a stage move ends the run aborted
@@ -255,11 +256,13 @@ def _step_profile(run: _Run, frames: list[Frame], position_mm: float,
 
 
 def _step(run: _Run, frame: Frame, position_mm: float, on_frame: FrameCallback | None,
-          t0_wall: float | None) -> FrameOutcome:
+          t0_wall: float | None, *, keep_out_of_band: bool = False) -> FrameOutcome:
     """One captured frame through the pipeline, recorded and published (its progress at
-    ``position_mm``); paced at the camera's rate from ``t0_wall`` (None: not paced)."""
+    ``position_mm``); paced at the camera's rate from ``t0_wall`` (None: not paced);
+    ``keep_out_of_band``: the profile's last take (:meth:`Motion.keeps`)."""
     outcome, run.state = process_frame(frame, run.state, controller=run.controller,
-                                       calibration=run.rig.calibration, config=run.pipeline)
+                                       calibration=run.rig.calibration, config=run.pipeline,
+                                       keep_out_of_band=keep_out_of_band)
     _publish(run, outcome, frame, position_mm, on_frame, t0_wall)
     return outcome
 
@@ -306,12 +309,13 @@ def replay_scan(config: ScanConfig, frames: Iterable[Frame], *, rig: Rig, part: 
     t0_wall = time.monotonic()
     profile: list[Frame] = []  # a multi-exposure run's frames come N to a profile
     try:
-        for frame in islice(frames, config.max_frames):
+        for frame, last_take in _last_takes(islice(frames, config.max_frames)):
             if abort():
                 status = "aborted"
                 break
             if not run.exposures_ms:
-                _step(run, frame, frame.stage_mm, on_frame, None)
+                keep = run.motion.keep_out_of_band and (last_take or not run.motion.adapt_speed)
+                _step(run, frame, frame.stage_mm, on_frame, None, keep_out_of_band=keep)
                 continue
             profile.append(frame)
             if len(profile) == run.frames_per_profile:
@@ -322,6 +326,20 @@ def replay_scan(config: ScanConfig, frames: Iterable[Frame], *, rig: Rig, part: 
     finally:
         run.loop_s = time.monotonic() - t0_wall
     return _finish(run, status, error, abort=abort, reason=lambda: None)
+
+
+def _last_takes(frames: Iterable[Frame]) -> Iterator[tuple[Frame, bool]]:
+    """Each frame, and whether it is the last take at its stage position (the next
+    frame's position differs, or none follows): a replayed run keeps its profiles'
+    last takes as the run did (ScanConfig.out_of_band "retake")."""
+    it = iter(frames)
+    prev = next(it, None)
+    for frame in it:
+        assert prev is not None
+        yield prev, abs(frame.stage_mm - prev.stage_mm) > 1e-9
+        prev = frame
+    if prev is not None:
+        yield prev, True
 
 
 def _keep(run: _Run, outcome: FrameOutcome, frame: Frame) -> None:
@@ -416,6 +434,8 @@ def _metrics(run: _Run, points: Any, surface: Surface | None) -> dict[str, Any]:
     if run.exposures_ms:
         metrics["exposures_ms"] = list(run.exposures_ms)
     metrics["corrupt_frames"] = run.corrupt
+    if run.controller.selects_by_band and run.config.mode == "adaptive":
+        metrics["out_of_band"] = _out_of_band(run)
     if run.recorder is not None and run.recorder.frames_kept is not None:
         metrics["frames_kept"] = run.recorder.frames_kept
     used = run.rig.calibration_used  # a rig given another calibration
@@ -426,6 +446,20 @@ def _metrics(run: _Run, points: Any, surface: Surface | None) -> dict[str, Any]:
     metrics["loop_s"] = run.loop_s
     metrics["loop_fps"] = len(run.records) / run.loop_s if run.loop_s > 0 else None
     return metrics
+
+
+def _out_of_band(run: _Run) -> dict[str, Any]:
+    """How an ASW-controlled run treated its out-of-band frames (report.json's
+    ``out_of_band``): the policy ("retake": a stepped stage retook them and kept a
+    profile's last take; "keep": continuous motion kept them; "drop": the paper's), the
+    frames kept out of band (flagged) and the frames retaken at the same position."""
+    m = run.motion
+    policy = ("drop" if not m.keep_out_of_band
+              else "retake" if m.speed_mm_s is None else "keep")
+    retaken = sum(1 for a, b in zip(run.records, run.records[1:], strict=False)
+                  if not a.used and abs(a.stage_mm - b.stage_mm) < 1e-9)
+    return {"policy": policy, "kept_frames": sum(r.kept_out_of_band for r in run.records),
+            "retaken_frames": retaken}
 
 
 def _scan_time(run: _Run) -> float:

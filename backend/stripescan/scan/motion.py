@@ -21,6 +21,10 @@ class Motion:
         adapt_speed: hold (step mode) or crawl at a tenth of the speed (continuous)
             on frames that gave no points, at most ``max_holds`` frames in a row.
         max_holds: the most frames in a row the stage waits for a used one.
+        keep_out_of_band: an ASW-controlled adaptive run keeps the centres of its
+            out-of-band frames, flagged (ScanConfig.out_of_band "retake"): in step mode
+            the stage holds (``adapt_speed``) at most ``max_holds`` retakes and the last
+            take is kept; in continuous motion every frame is kept.
     """
 
     start_mm: float
@@ -30,6 +34,7 @@ class Motion:
     frame_rate_hz: float = 50.0
     adapt_speed: bool = False
     max_holds: int = 5
+    keep_out_of_band: bool = False
 
     @property
     def spacing_mm(self) -> float:
@@ -38,14 +43,21 @@ class Motion:
             return self.speed_mm_s / self.frame_rate_hz
         return self.step_mm
 
+    def keeps(self, holds: int) -> bool:
+        """Whether this take's centres are kept even out of the band, ``holds`` retakes
+        of its profile so far: the last take a held stage allows, or any frame of a
+        stage that does not wait (:attr:`keep_out_of_band`)."""
+        return self.keep_out_of_band and (not self.adapt_speed or holds >= self.max_holds)
+
     def progress(self, position_mm: float) -> float:
         """0..1 along the scan range."""
         return min(1.0, (position_mm - self.start_mm) / max(self.stop_mm - self.start_mm, 1e-9))
 
 
 def motion_plan(config: ScanConfig, part: Part, *, frame_rate_hz: float,
-                max_holds: int = 5) -> Motion:
-    """The stage motion of a run of ``config`` on ``part``.
+                max_holds: int = 5, by_band: bool = False) -> Motion:
+    """The stage motion of a run of ``config`` on ``part``; ``by_band``: its controller
+    selects frames by the ASW band (an ASW controller: ``out_of_band`` applies).
 
     Raises:
         ValueError: a scan range outside the part or a step that is not positive.
@@ -57,9 +69,14 @@ def motion_plan(config: ScanConfig, part: Part, *, frame_rate_hz: float,
         raise ValueError(f"scan range [{start}, {stop}] mm is outside the part (0..{part.size_mm[1]})")
     if step <= 0:
         raise ValueError(f"step_mm must be positive, got {step}")
+    # "retake" holds a stepped stage for the exposure (at most config.retakes frames);
+    # adapt_speed asks for it in either motion (at most max_holds frames)
+    keep = by_band and config.mode == "adaptive" and config.out_of_band == "retake"
+    retake = keep and config.speed_mm_s is None and not config.adapt_speed
     return Motion(start_mm=start, stop_mm=stop, step_mm=step, speed_mm_s=config.speed_mm_s,
-                  frame_rate_hz=frame_rate_hz, adapt_speed=config.adapt_speed,
-                  max_holds=max_holds)
+                  frame_rate_hz=frame_rate_hz,
+                  adapt_speed=config.adapt_speed or (retake and config.retakes > 0),
+                  max_holds=config.retakes if retake else max_holds, keep_out_of_band=keep)
 
 
 def next_position(position_mm: float, holds: int, *, used: bool,

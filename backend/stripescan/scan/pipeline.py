@@ -11,8 +11,9 @@ feed it frames from a :class:`stripescan.devices.Rig`.
 
 A frame is *valid* when its ASW lies in the band (the paper's effective image,
 sec. 6.5), in every mode; it is *used* when its centres become points: the valid
-frames under an ASW controller, every frame with centres in fixed and
-intensity-controlled runs (their out-of-band frames are used but invalid).
+frames under an ASW controller (and an out-of-band frame the scan loop asks to keep,
+flagged ``kept_out_of_band``: a profile's last take), every frame with centres in fixed
+and intensity-controlled runs (their out-of-band frames are used but invalid).
 
 A frame that is no stripe image at all (a corrupted transfer: most of its pixels
 lit) is recorded as invalid and counted; it gives no points and the controller
@@ -201,7 +202,7 @@ def is_corrupt(image: npt.NDArray[np.uint8], *, theta_g: float = THETA_G) -> boo
 
 def process_frame(frame: Frame, state: PipelineState, *, controller: Controller,
                   calibration: Calibration, config: PipelineConfig,
-                  ) -> tuple[FrameOutcome, PipelineState]:
+                  keep_out_of_band: bool = False) -> tuple[FrameOutcome, PipelineState]:
     """One frame: measure, control, validity, centres, points, record (module doc).
 
     Args:
@@ -212,6 +213,9 @@ def process_frame(frame: Frame, state: PipelineState, *, controller: Controller,
             runs, where it is not stepped).
         calibration: the sensor's calibration, for triangulation.
         config: how frames are processed.
+        keep_out_of_band: under an ASW controller, use this frame's centres even when
+            its ASW is out of the band (flagged ``kept_out_of_band``): the last take of
+            a profile (ScanConfig.out_of_band "retake").
 
     Returns:
         The frame's outcome and the state for the next frame.
@@ -224,7 +228,8 @@ def process_frame(frame: Frame, state: PipelineState, *, controller: Controller,
     lo, hi = config.control.band_px
     in_band = asw_px is not None and lo <= asw_px <= hi
     by_band = config.mode == "adaptive" and controller.selects_by_band
-    use = in_band if by_band else asw_px is not None
+    kept = by_band and keep_out_of_band and asw_px is not None and not in_band
+    use = (in_band or kept) if by_band else asw_px is not None
     cols, rows, points, widths, smooth = _NO_COLUMNS, _NO_ROWS, _NO_POINTS, _NO_ROWS, None
     if use:
         cols, rows, points, widths = _centres(frame, calibration, config)
@@ -239,7 +244,8 @@ def process_frame(frame: Frame, state: PipelineState, *, controller: Controller,
         stage_mm=round(frame.stage_mm, 6), exposure_ms=round(frame.exposure_ms, 6),
         asw_px=None if asw_px is None else round(float(asw_px), 4), valid=bool(in_band),
         effective_columns=int(cols.size), points=int(points.shape[0]),
-        next_exposure_ms=round(float(next_ms), 6), in_band=bool(in_band), used=bool(use))
+        next_exposure_ms=round(float(next_ms), 6), in_band=bool(in_band), used=bool(use),
+        kept_out_of_band=bool(kept))
     outcome = FrameOutcome(record=record, measurement=measurement, corrupt=corrupt,
                            center_cols=cols, center_rows=rows, points=points,
                            intensity=intensity, smoothness=smooth, center_widths_px=widths,
@@ -282,11 +288,13 @@ class PointCloud:
     """The points of a run as they come, frame by frame, with their properties.
 
     ``properties()`` has, per point, the frame's ASW (px, float32), exposure (ms,
-    float32), the gray level at the centre (uint8) and the frame index (int32).
+    float32), the gray level at the centre (uint8), the frame index (int32) and the
+    camera column of its centre (int32; with the frame's stage position it names the
+    point's (profile, column), on which two runs' errors are matched).
     Stacking happens only when asked (stacking every frame would be quadratic).
     """
 
-    PROPERTIES = ("asw_px", "exposure_ms", "intensity", "frame")
+    PROPERTIES = ("asw_px", "exposure_ms", "intensity", "frame", "column")
 
     def __init__(self) -> None:
         self._points: list[npt.NDArray[np.float64]] = []
@@ -305,6 +313,7 @@ class PointCloud:
         self._props["exposure_ms"].append(np.full(n, r.exposure_ms, dtype=np.float32))
         self._props["intensity"].append(outcome.intensity)
         self._props["frame"].append(np.full(n, r.index, dtype=np.int32))
+        self._props["column"].append(np.asarray(outcome.center_cols, dtype=np.int32))
         self.count += n
 
     def last_properties(self) -> dict[str, npt.NDArray[Any]]:

@@ -30,9 +30,11 @@ class CompareCreate(_RunRequest):
         default=scan_default("controller"), description="of the adaptive run when `runs` is left out"
     )
     runs: list[RunLabel] | None = Field(
-        default=None, min_length=1, max_length=7,
+        default=None, min_length=1, max_length=8,
         description="the runs to queue, by label: Ta, Tb, best_fixed (fixed at the exposure "
-        "with the most points per frame over a sweep), intensity (auto-exposure), adaptive "
+        "with the most points per frame over a sweep), fixed_oracle (fixed at the sweep's "
+        "exposure of lowest truth RMSE among those with at least half the most points; a "
+        "simulated part's only), intensity (auto-exposure), adaptive "
         "(linear), adaptive_secant, multi_exposure (3 exposures Ta..Tb); null: Ta, Tb and an "
         "adaptive run under `controller`",
     )
@@ -62,6 +64,9 @@ class FixedSweepPublic(BaseModel):
         description="RMSE of the normal distance to the true surface at each exposure, mm")
     best_points_ms: float = Field(description="the exposure with the most points per frame, ms")
     best_rmse_ms: float | None = Field(description="the exposure with the lowest truth RMSE, ms")
+    oracle_ms: float | None = Field(
+        default=None, description="fixed_oracle's exposure: the lowest truth RMSE among the "
+                                  "exposures with at least half the most points per frame, ms")
     frames: int = Field(description="frames the sweep took")
     time_s: float = Field(description="their time on the rig's clock, s")
 
@@ -81,5 +86,35 @@ class CompareRun(ScanPublic):
     trace: list[CompactFrame]
 
 
+class MatchedDifferencePublic(BaseModel):
+    """The verdict's run against one other run, on the (profile, column) pairs both
+    measured (docs/control.md, "Fair metrics")."""
+
+    label: str = Field(description="the other run, as the page names it")
+    difference_mm: float | None = Field(description="the run's matched truth RMSE minus the "
+                                                    "other's, mm (negative: better)")
+    low_mm: float | None = Field(description="95 % interval (bootstrap over profiles), low end")
+    high_mm: float | None = Field(description="95 % interval, high end")
+    rmse_a_mm: float | None = Field(description="the run's truth RMSE on the shared points, mm")
+    rmse_b_mm: float | None = Field(description="the other's truth RMSE on them, mm")
+    shared: int = Field(description="(profile, column) pairs both measured")
+    shared_of_a: float | None = Field(description="their share of the run's pairs")
+    shared_of_b: float | None = Field(description="their share of the other's pairs")
+    profiles: int = Field(description="profiles they lie on")
+
+
+class VerdictPublic(BaseModel):
+    """Which run of the view to pick for its part, and why."""
+
+    pick: str | None = Field(description="the run to pick (its id), or null: no clear winner")
+    pick_name: str | None = Field(description="its name in `text`")
+    metric: str = Field(description="what the verdict is on")
+    text: str = Field(description="the verdict in words: the metric, the difference and its "
+                                  "interval, or why there is none")
+    against: list[MatchedDifferencePublic]
+
+
 class ComparePublic(BaseModel):
     runs: list[CompareRun]
+    verdict: VerdictPublic | None = Field(
+        default=None, description="the pick once every run has ended (null before)")

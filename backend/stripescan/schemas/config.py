@@ -9,7 +9,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from stripescan.control import ControllerName
-from stripescan.recording.records import AswMethod
+from stripescan.recording.records import AswMethod, OutOfBand
 
 
 class ConfigDefaultsPublic(BaseModel):
@@ -21,6 +21,9 @@ class ConfigDefaultsPublic(BaseModel):
     controller: ControllerName
     asw_method: AswMethod
     interval: int = Field(description="control sampling interval, px")
+    out_of_band: OutOfBand = Field(description="what an ASW-controlled adaptive run does with "
+                                               "an out-of-band frame (ScanCreate.out_of_band)")
+    retakes: int = Field(description="the most retakes of one out-of-band profile")
 
 
 class ConfigLimitsPublic(BaseModel):

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any, get_type_hints
 from pydantic import BaseModel, Field, StrictBool, create_model
 
 from stripescan.control import ControllerName
-from stripescan.recording.records import AswMethod, FrameRecord, Mode
+from stripescan.recording.records import AswMethod, FrameRecord, Mode, OutOfBand
 from stripescan.schemas.common import (
     BAND_FIELD_DESCRIPTION,
     EXPOSURE_ENVELOPE_MS,
@@ -113,6 +113,15 @@ class ScanCreate(_RunRequest):
     adapt_speed: StrictBool = Field(
         default=scan_default("adapt_speed"), description="hold the profile while the exposure settles (beyond the paper)"
     )
+    out_of_band: OutOfBand = Field(
+        default=scan_default("out_of_band"),
+        description="adaptive runs under an ASW controller: 'retake' an out-of-band profile "
+        "at the next exposure (step mode, at most 'retakes' times, then its centres are kept "
+        "and flagged; continuous mode: kept and flagged), so the scan has no hole; 'drop' "
+        "it (the paper's effective images only)",
+    )
+    retakes: Int = Field(default=scan_default("retakes"), ge=0, le=10,
+                         description="the most retakes of one out-of-band profile (step mode)")
     label: str | None = Field(default=scan_default("label"), max_length=MAX_LABEL_CHARS, description="free text")
     seed: Int = Field(default=scan_default("seed"), ge=0, le=2**31 - 1, description="noise seed of the rig")
     keep_frames: StrictBool = Field(
@@ -162,7 +171,10 @@ def frame_model(
         raise KeyError(f"not FrameRecord fields: {sorted(unknown)}")
     names = [n for n in FrameRecord.CSV_FIELDS if only is None or n in only]
     definitions: dict[str, Any] = {
-        n: (hints[n], Field(description=by_name[n].metadata["description"])) for n in names
+        n: (hints[n], Field(description=by_name[n].metadata["description"])
+            if by_name[n].default is dataclasses.MISSING else
+            Field(default=by_name[n].default, description=by_name[n].metadata["description"]))
+        for n in names
     }
     return create_model(name, __base__=base, __doc__=doc, **definitions, **extra)
 

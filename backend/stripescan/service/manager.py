@@ -34,6 +34,7 @@ from stripescan.schemas.compare import (
     CompareRun,
     ComparisonPublic,
     FixedSweepPublic,
+    VerdictPublic,
 )
 from stripescan.schemas.scans import (
     FramePublic,
@@ -64,6 +65,7 @@ from stripescan.service.queue import (
 )
 from stripescan.service.runview import RigChooser, RunViews
 from stripescan.service.storage import StorageKeeper, reprocess_sources
+from stripescan.service.verdicts import verdict_runs, view_verdict
 from stripescan.settings import Settings
 from stripescan.store import FINAL, RunRow, RunState, Store, TransitionError, new_run_id
 from stripescan.stripe import BpnnModel
@@ -206,12 +208,23 @@ class ScanManager:
         return [FramePublic(**r) for r in self._records(run_id)]
 
     def compare_runs(self, ids: list[str]) -> ComparePublic:
-        runs = []
+        runs, judged = [], []
         for run_id in ids:
             public = self.read(run_id)
-            trace = [compact(r) for r in self._records(run_id)]
-            runs.append(CompareRun(**public.model_dump(), trace=trace))
-        return ComparePublic(runs=runs)
+            records = self._records(run_id)
+            runs.append(CompareRun(**public.model_dump(), trace=[compact(r) for r in records]))
+            judged.append((public, records))
+        if not all(r.status in FINAL for r in runs):
+            return ComparePublic(runs=runs)
+        return ComparePublic(runs=runs, verdict=VerdictPublic.model_validate(
+            view_verdict(verdict_runs(judged, part_of=self._part_or_none,
+                                      cloud_of=lambda i: self.store.file_path(i, "cloud.ply")))))
+
+    def _part_or_none(self, name: str) -> Part | None:
+        try:
+            return self._part(name)
+        except (NotFound, InvalidRequest):
+            return None  # deleted, or an imported run's: no truth
 
     def file(self, run_id: str, name: str) -> tuple[RunRow, Path]:
         """The run and the path of one of its files (404 when missing)."""
@@ -403,9 +416,13 @@ class ScanManager:
                           stop_mm=body.stop_mm, asw_method=body.asw_method, seed=body.seed,
                           band_px=tuple(body.band_px), target_px=body.target_px,  # type: ignore[arg-type]
                           calibration=calibration)
-        runs = comparison_runs(base, ta, tb, (body.controller,),
-                               labels=None if body.runs is None else check_labels(body.runs),
-                               best_fixed_ms=None if sweep is None else sweep.best_points_ms)
+        try:
+            runs = comparison_runs(base, ta, tb, (body.controller,),
+                                   labels=None if body.runs is None else check_labels(body.runs),
+                                   best_fixed_ms=None if sweep is None else sweep.best_points_ms,
+                                   oracle_ms=None if sweep is None else sweep.oracle_ms)
+        except ValueError as exc:  # fixed_oracle of a part without a truth
+            raise InvalidRequest("runs", str(exc)) from None
         comparison_id = new_run_id()
         scans = [self._enqueue(cfg, None, comparison_id) for _, cfg in runs]
         return ComparisonPublic(comparison_id=comparison_id, ta_ms=ta, tb_ms=tb, scans=scans,

@@ -28,7 +28,8 @@ class Settled:
 
     Attributes:
         ta_ms, tb_ms: Ta and Tb, ms (:func:`stripescan.scan.find_ta_tb`).
-        sweep: the best-fixed sweep, when the comparison has a ``best_fixed`` run.
+        sweep: the best-fixed sweep, when the comparison has a ``best_fixed`` or a
+            ``fixed_oracle`` run.
     """
 
     ta_ms: float
@@ -49,7 +50,7 @@ def settle(part: Part, body: CompareCreate, rigs: RigFactory,
                         target_px=body.target_px, band_px=body.band_px, rig_factory=rigs,
                         model=model)
     sweep = None
-    if body.runs is not None and "best_fixed" in body.runs:
+    if body.runs is not None and {"best_fixed", "fixed_oracle"} & set(body.runs):
         sweep = find_best_fixed(part, seed=body.seed, exposures_ms=best_fixed_sweep_ms(ta, tb),
                                 rig_factory=rigs, model=model)
     return Settled(ta, tb, sweep)

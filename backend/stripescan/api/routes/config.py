@@ -47,6 +47,8 @@ CONFIG = ConfigPublic(
         controller=_default("controller"),
         asw_method=_default("asw_method"),
         interval=_default("interval"),
+        out_of_band=_default("out_of_band"),
+        retakes=_default("retakes"),
     ),
     limits=ConfigLimitsPublic(
         exposure_ms=DEFAULT_PROFILE.exposure_limits_ms,
