@@ -7,6 +7,7 @@ import csv
 import io
 from typing import Any
 
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 from tests.api.conftest import wait_for, wait_status
@@ -160,3 +161,48 @@ def test_the_height_map_as_tiff_and_csv(client: TestClient) -> None:
     np.testing.assert_allclose(grid, want, atol=2e-6)
     assert client.get(f"/api/scans/{'0' * 32}/heightmap.tiff").status_code == 404
     assert client.get(f"/api/scans/{scan_id}/heightmap.png").status_code == 422
+
+
+def test_the_measure_preview_draws_section_tools(client: TestClient) -> None:
+    """POST /api/scans/{id}/measure gives each section tool its profile and what it found
+    on it (the page draws them): checked against inspection_block's geometry (groove
+    corners at x -34 and -26, 2 mm deep from the 5 mm plate, 45 deg walls; the gap's
+    corners at -12 and -10, its pad 0.4 mm higher; the 8 deg slope from x 14)."""
+    r = client.post("/api/scans", json={"part": "inspection_block", **JOB["scan"]})
+    scan = wait_status(client, r.json()["id"])
+    across = {"y_mm": 32.0, "x_mm": [-40.0, -20.0]}
+    job = {**JOB, "tools": [
+        JOB["tools"][0], JOB["tools"][1], JOB["tools"][2],
+        {"name": "w", "type": "width", "section": across},
+        {"name": "slope", "type": "angle", "axis": "x",
+         "section": {"y_mm": 32.0, "x_mm": [16.0, 32.0]}}]}
+    r = client.post(f"/api/scans/{scan['id']}/measure", json=job)
+    assert r.status_code == 200, r.text
+    tools = {t["name"]: t for t in r.json()["tools"]}
+    assert tools["plate"]["profile"] is None and tools["plate"]["marks"] == []
+
+    def marks(name: str, label: str) -> list[tuple[list[float], list[float]]]:
+        return [(m["s_mm"], m["z_mm"]) for m in tools[name]["marks"] if m["label"] == label]
+
+    prof = tools["groove"]["profile"]
+    assert prof["along"] is False and prof["at_mm"] == 32.0
+    s, z = np.array(prof["s_mm"]), np.array(prof["z_mm"])
+    assert -40.0 <= s[0] < -39.5 and 20.5 > -s[-1] >= 20.0 and np.all(np.diff(s) > 0)
+    assert abs(np.interp(-30.0, s, z) - 3.0) < 0.02 and abs(np.interp(-37.0, s, z) - 5.0) < 0.02
+    corners = sorted(c[0][0] for c in marks("groove", "corner"))
+    assert corners == pytest.approx([-34.0, -26.0], abs=0.05)
+    (ds, dz), = marks("groove", "depth")
+    assert ds[0] == pytest.approx(-30.0, abs=0.05) and dz[0] - dz[1] == pytest.approx(2.0, abs=0.02)
+    (ws, wz), = marks("groove", "wall")
+    assert wz[1] == pytest.approx(3.0, abs=0.02)  # the bottom
+    assert ws[1] - ws[0] == pytest.approx(2.0, abs=0.05)  # 2 mm down a 45 deg wall
+    edges = sorted(e[0][0] for e in marks("w", "edge"))
+    assert edges == pytest.approx([-33.0, -27.0], abs=0.05)  # at half depth
+    assert marks("w", "level")[0][1] == pytest.approx([4.0, 4.0], abs=0.02)
+    corners = sorted(c[0][0] for c in marks("gap", "corner"))
+    assert corners == pytest.approx([-12.0, -10.0], abs=0.05)
+    (_, fz), = marks("gap", "flush")
+    assert fz[1] - fz[0] == pytest.approx(0.4, abs=0.01)
+    (ls, lz), = marks("slope", "line")
+    assert (lz[1] - lz[0]) / (ls[1] - ls[0]) == pytest.approx(np.tan(np.radians(8.0)), abs=2e-3)
+    assert ls[0] == pytest.approx(16.0, abs=0.3) and ls[1] == pytest.approx(32.0, abs=0.3)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from stripescan.measure.cloud import Cloud, Section, profile
-from stripescan.measure.notch import find_notch
+from stripescan.measure.notch import find_notch, notch_marks
 from stripescan.measure.result import Measurement
 
 
@@ -16,4 +16,4 @@ def measure_gap_flush(cloud: Cloud, section: Section) -> Measurement:
     mid = (n.left_corner + n.right_corner) / 2
     return Measurement(values={"gap_mm": n.right_corner - n.left_corner,
                                "flush_mm": float(n.right(mid) - n.left(mid))},
-                       points=n.points)
+                       points=n.points, marks=notch_marks(n, float(s[0]), float(s[-1]), "flush"))

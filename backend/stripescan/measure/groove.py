@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from stripescan.measure.cloud import Cloud, Section, profile
-from stripescan.measure.notch import find_notch, wall_angle_deg
+from stripescan.measure.notch import find_notch, notch_marks, wall_angle_deg
 from stripescan.measure.result import Measurement
 
 
@@ -18,4 +18,5 @@ def measure_groove(cloud: Cloud, section: Section) -> Measurement:
         "depth_mm": n.depth_mm, "width_mm": n.right_corner - n.left_corner,
         "left_angle_deg": wall_angle_deg(n.left_wall),
         "right_angle_deg": wall_angle_deg(n.right_wall),
-        "centre_mm": (n.left_corner + n.right_corner) / 2}, points=n.points)
+        "centre_mm": (n.left_corner + n.right_corner) / 2}, points=n.points,
+        marks=notch_marks(n, float(s[0]), float(s[-1]), "depth"))

@@ -4,11 +4,13 @@ gap-and-flush tools). docs/measure.md gives the maths."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from stripescan.measure.cloud import Array, MeasureError
 from stripescan.measure.fit import Line, fit_line
+from stripescan.measure.result import mark
 
 SHOULDER_FRACTION = 0.25
 """The outer quarter of the section at each end is shoulder."""
@@ -92,3 +94,22 @@ def _wall(s: Array, z: Array, shoulder: Line, z_bottom: float,
     frac = (z - z_bottom) / np.where(height > 0, height, np.nan)
     on = side & (frac > WALL_BAND[0]) & (frac < WALL_BAND[1])
     return fit_line(z[on], s[on], what=what, min_points=3)
+
+
+def notch_marks(n: Notch, lo: float, hi: float, middle: str) -> tuple[dict[str, Any], ...]:
+    """The notch to draw on its profile from s = ``lo`` to ``hi``: each shoulder line
+    up to its corner, the corners, the walls down to the bottom (the left shoulder
+    line less the depth, at the notch's middle) and the bottom between them, and at the
+    middle a vertical ``middle`` mark: the depth below the left shoulder line ("depth")
+    or the right line's height over the left one ("flush")."""
+    lc, rc = n.left_corner, n.right_corner
+    mid = (lc + rc) / 2
+    z_b = float(n.left(mid)) - n.depth_mm
+    lb, rb = float(n.left_wall(z_b)), float(n.right_wall(z_b))
+    zl, zr = float(n.left(lc)), float(n.right(rc))
+    to = (mid, float(n.left(mid)) - n.depth_mm) if middle == "depth" else (mid, float(n.right(mid)))
+    return (mark("shoulder", (lo, float(n.left(lo))), (lc, zl)),
+            mark("shoulder", (rc, zr), (hi, float(n.right(hi)))),
+            mark("wall", (lc, zl), (lb, z_b), (rb, z_b), (rc, zr)),
+            mark("corner", (lc, zl)), mark("corner", (rc, zr)),
+            mark(middle, (mid, float(n.left(mid))), to))

@@ -19,11 +19,21 @@ class Measurement:
         points: how many points (or edge points) the values rest on.
         pose: for a tool other tools can be anchored to, the frame it found, in the
             tool's own frame (None: not an anchor).
+        marks: for a section tool, what it found on the section's profile, to draw
+            there: polylines ``{"label", "s_mm": [...], "z_mm": [...]}`` in (s, z) of the
+            tool's frame (s along the section); one point is a marker.
     """
 
     values: dict[str, float]
     points: int
     pose: Pose | None = field(default=None)
+    marks: tuple[dict[str, Any], ...] = field(default=())
+
+
+def mark(label: str, *points: tuple[float, float]) -> dict[str, Any]:
+    """A mark of :attr:`Measurement.marks`: a polyline (or a marker) through (s, z)."""
+    return {"label": label, "s_mm": [float(p[0]) for p in points],
+            "z_mm": [float(p[1]) for p in points]}
 
 
 def unit_of(name: str) -> str:

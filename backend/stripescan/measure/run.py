@@ -5,18 +5,26 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
-from stripescan.measure.cloud import Cloud, MeasureError, Pose
-from stripescan.measure.job import TOOLS, Job
+import numpy as np
+
+from stripescan.measure.cloud import Cloud, MeasureError, Pose, profile
+from stripescan.measure.job import TOOLS, Job, section_of
 from stripescan.measure.result import Measurement, unit_of, verdict
+from stripescan.measure.width import binned
+
+PROFILE_BINS = 1000
+"""A drawn section's profile has at most about this many bins (0.05 mm at least)."""
 
 
 @dataclass(frozen=True)
 class ToolResult:
     """One tool's outcome: its values (empty on an error), their units, the points
-    used, the verdict (None without a nominal or on an error) and the error."""
+    used, the verdict (None without a nominal or on an error) and the error; for the
+    page's drawing only, what a section tool found on its profile (``marks``,
+    :attr:`Measurement.marks`) and that profile (``profile``)."""
 
     name: str
     type: str
@@ -25,11 +33,34 @@ class ToolResult:
     points: int
     ok: bool | None
     error: str | None
+    marks: tuple[dict[str, Any], ...] = ()
+    profile: dict[str, Any] | None = None
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "type": self.type, "values": self.values,
-                "units": self.units, "points": self.points, "ok": self.ok,
-                "error": self.error}
+    def to_dict(self, *, drawing: bool = False) -> dict[str, Any]:
+        """The result's JSON; with ``drawing`` its marks and profile too."""
+        out = {"name": self.name, "type": self.type, "values": self.values,
+               "units": self.units, "points": self.points, "ok": self.ok,
+               "error": self.error}
+        if drawing:
+            out.update(marks=list(self.marks), profile=self.profile)
+        return out
+
+
+def section_profile(cloud: Cloud, tool: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The profile of a tool's section in ``cloud`` (the tool's frame), averaged in
+    bins of at least 0.05 mm (:data:`PROFILE_BINS` at most): ``{"along", "at_mm",
+    "s_mm", "z_mm"}``; None for a tool without a section or where it holds no points."""
+    if "section" not in tool:
+        return None
+    try:
+        section = section_of(tool["section"])
+        s, z = profile(cloud, section, min_points=2)
+    except MeasureError:
+        return None
+    span = section.span_mm[1] - section.span_mm[0]
+    bs, bz = binned(s, z, max(0.05, span / PROFILE_BINS))
+    return {"along": section.along, "at_mm": section.at_mm,
+            "s_mm": np.round(bs, 4).tolist(), "z_mm": np.round(bz, 4).tolist()}
 
 
 def _limits(tool: Mapping[str, Any]) -> tuple[dict[str, float], dict[str, tuple[float, float]]]:
@@ -107,6 +138,7 @@ class _Runner:
         kind = str(tool.get("type"))
         if found is None:
             return ToolResult(name, kind, {}, {}, 0, None, error)
+        marks = found.marks
         bad = [k for k, v in found.values.items() if not math.isfinite(v)]
         if bad:
             return ToolResult(name, kind, {}, {}, found.points, None,
@@ -116,15 +148,24 @@ class _Runner:
         if unknown:
             return ToolResult(name, kind, found.values, {}, found.points, None,
                               f"nominal.{unknown[0]}: a {kind} tool gives "
-                              f"{', '.join(found.values)}")
+                              f"{', '.join(found.values)}", marks)
         return ToolResult(name, kind, found.values, {k: unit_of(k) for k in found.values},
-                          found.points, verdict(found.values, nominal, tolerance), None)
+                          found.points, verdict(found.values, nominal, tolerance), None, marks)
+
+    def drawn(self, name: str) -> ToolResult:
+        """:meth:`result` with the section's profile in the tool's frame."""
+        found = self.result(name)
+        _, pose, _ = self.measure(name)
+        return replace(found, profile=section_profile(self.cloud.in_frame(pose),
+                                                      self.tools[name]))
 
 
-def run_job(job: Job, cloud: Cloud) -> dict[str, Any]:
+def run_job(job: Job, cloud: Cloud, *, drawing: bool = False) -> dict[str, Any]:
     """``{"job", "ok", "tools": [...]}``: each tool's :class:`ToolResult` as a dict, in
-    the job's order; ``ok`` is True when every tool measured and none is NG."""
+    the job's order; ``ok`` is True when every tool measured and none is NG. With
+    ``drawing`` (the page's preview) each tool has its ``marks`` and ``profile``."""
     runner = _Runner(job, cloud)
-    results = [runner.result(t["name"]) for t in job.tools]
+    results = [(runner.drawn if drawing else runner.result)(t["name"]) for t in job.tools]
     ok = all(r.error is None and r.ok is not False for r in results)
-    return {"job": job.name, "ok": ok, "tools": [r.to_dict() for r in results]}
+    return {"job": job.name, "ok": ok,
+            "tools": [r.to_dict(drawing=drawing) for r in results]}

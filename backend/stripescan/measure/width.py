@@ -6,7 +6,7 @@ import numpy as np
 
 from stripescan.measure.cloud import Cloud, MeasureError, Section, profile
 from stripescan.measure.fit import Array, crossings, mid_level
-from stripescan.measure.result import Measurement
+from stripescan.measure.result import Measurement, mark
 
 BIN_MM = 0.05
 """The profile of a band of sections is averaged in bins of this length (mean s, mean z
@@ -38,4 +38,6 @@ def measure_width(cloud: Cloud, section: Section, *, level_mm: float | None = No
                            f"{section.describe()}, need two")
     left, right = float(edges[0]), float(edges[-1])
     return Measurement(values={"width_mm": right - left, "centre_mm": (left + right) / 2},
-                       points=int(len(s)))
+                       points=int(len(s)),
+                       marks=(mark("level", (left, level), (right, level)),
+                              mark("edge", (left, level)), mark("edge", (right, level))))

@@ -79,12 +79,38 @@ class JobResultsPublic(BaseModel):
     count: int
 
 
+class MarkPublic(BaseModel):
+    """What a section tool found, to draw on its profile: a polyline (one point: a
+    marker) in (s, z) of the tool's frame, s along the section."""
+
+    label: str = Field(description="level, edge, shoulder, wall, corner, depth, flush, line")
+    s_mm: list[float]
+    z_mm: list[float]
+
+
+class SectionProfilePublic(BaseModel):
+    """A section's profile in the tool's frame, averaged in bins (0.05 mm at least)."""
+
+    along: bool = Field(description="true: along the scan (s is y); false: across (s is x)")
+    at_mm: float = Field(description="the section's y (across) or x (along)")
+    s_mm: list[float]
+    z_mm: list[float]
+
+
+class ToolPreviewPublic(ToolResultPublic):
+    """A tool measured for the page's drawing: its result, its marks and its profile."""
+
+    marks: list[MarkPublic] = Field(default_factory=list)
+    profile: SectionProfilePublic | None = Field(
+        default=None, description="a section tool's profile; null: no section, or no points")
+
+
 class JobMeasurePublic(BaseModel):
     """A job measured on an ended run at once, nothing stored (the page's drawn tools)."""
 
     job: str
     ok: bool = Field(description="every tool measured and none NG")
-    tools: list[ToolResultPublic]
+    tools: list[ToolPreviewPublic]
 
 
 class JobVerdictPublic(BaseModel):

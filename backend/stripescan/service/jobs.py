@@ -128,7 +128,7 @@ class JobService:
         path = self.store.file_path(scan_id, "cloud.ply") if is_run_id(scan_id) else None
         if path is None:
             raise NotFound(f"scan {scan_id!r} not found, or it has no cloud.ply yet")
-        result = run_job(job, read_cloud(path))
+        result = run_job(job, read_cloud(path), drawing=True)
         return JobMeasurePublic(job=result["job"], ok=result["ok"], tools=result["tools"])
 
     def results(self, job_id: str) -> JobResultsPublic:
