@@ -4,10 +4,22 @@
 // results shown with the job's OK/NG; results.csv has one row per run.
 
 import { api, el, fmt, showError } from "./api.js";
+import { MapDraw } from "./mapdraw.js";
+import { ProfilePlot } from "./profileplot.js";
+import { drawTrend, limitsOf, seriesOf, valueKeys } from "./trend.js";
 
 const POLL_MS = 1000;
-const MAP_WIDTH = 640; // the height map's largest size on the page, px
-const MAP_HEIGHT = 400;
+
+/** The tools of a job the map draws and edits: those with a region or a section of
+ * their own (an anchored tool's place is relative to its anchor). */
+function shapesOf(job) {
+  return (job.tools || []).filter((tool) => (tool.region || tool.section) && !tool.anchor)
+    .map((tool) => (tool.region ? { name: tool.name, region: tool.region }
+      : { name: tool.name, section: tool.section }));
+}
+
+const valuesText = (t) => (t.error ? `error: ${t.error}`
+  : Object.entries(t.values).map(([k, v]) => `${k} ${fmt(v, 4)} ${t.units[k]}`).join(", "));
 
 export class InspectView {
   constructor() {
@@ -25,12 +37,23 @@ export class InspectView {
     this.trendSelect = document.getElementById("trend-value");
     this.trendSelect.addEventListener("change", () => this.trend());
     this.runs = [];
-    this.map = new MapDraw(document.getElementById("job-map"), (region) => this.drawn(region));
+    this.drawType = document.getElementById("draw-type");
+    this.map = new MapDraw(document.getElementById("job-map"), {
+      kind: () => this.drawType.selectedOptions[0].dataset.shape || "region",
+      onDraw: (shape) => this.drawn(shape),
+      onEdit: (name, shape) => this.edited(name, shape),
+      onPick: (name) => this.pick(name),
+      readout: document.getElementById("job-cursor"),
+    });
+    this.profile = new ProfilePlot(document.getElementById("job-profile"),
+      document.getElementById("job-profile-cursor"));
+    this.previewed = [];
   }
 
-  /** A region drawn on the height map: a tool of the chosen type in the job, measured at
-   * once on the run the map shows (POST /api/scans/{id}/measure: nothing stored). */
-  async drawn(region) {
+  /** A region or section drawn on the height map: a tool of the chosen type in the job,
+   * measured at once on the run the map shows (POST /api/scans/{id}/measure: nothing
+   * stored). */
+  async drawn(shape) {
     let job;
     try {
       job = this.parsed();
@@ -38,30 +61,66 @@ export class InspectView {
       showError("Drawing a tool failed", err);
       return;
     }
-    const type = document.getElementById("draw-type").value;
+    const type = this.drawType.value.replace(/_section$/, "");
     const names = new Set((job.tools || []).map((tool) => tool.name));
     let n = 1;
     while (names.has(`drawn_${n}`)) n += 1;
-    const tool = { name: `drawn_${n}`, type, region };
-    if (type === "angle") tool.axis = "x";
+    const tool = { name: `drawn_${n}`, type, ...shape };
+    if (type === "angle") tool.axis = shape.section && !Array.isArray(shape.section.x_mm) ? "y" : "x";
     job.tools = [...(job.tools || []), tool];
     this.text.value = JSON.stringify(job, null, 2);
+    this.map.picked = tool.name;
     await this.preview(job);
+  }
+
+  /** A tool moved or resized on the map: its new region or section in the job. */
+  async edited(name, shape) {
+    let job;
+    try {
+      job = this.parsed();
+    } catch (err) {
+      showError("Moving the tool failed", err);
+      return;
+    }
+    job.tools = job.tools.map((tool) => {
+      if (tool.name !== name) return tool;
+      const rest = { ...tool };
+      delete rest.region;
+      delete rest.section;
+      return { ...rest, ...shape };
+    });
+    this.text.value = JSON.stringify(job, null, 2);
+    await this.preview(job);
+  }
+
+  pick(name) {
+    this.map.picked = name;
+    this.map.draw();
+    this.showProfile();
   }
 
   async preview(job) {
     if (!this.map.scanId) return;
     try {
       const res = await api.post(`/api/scans/${this.map.scanId}/measure`, job);
+      this.previewed = res.tools;
       const list = document.getElementById("job-preview");
-      list.replaceChildren(...res.tools.map((t) => el("li", { dataset: { tool: t.name } }, `${t.name}: `,
-        t.error ? `error: ${t.error}`
-          : Object.entries(t.values).map(([k, v]) => `${k} ${fmt(v, 4)} ${t.units[k]}`).join(", "))));
-      this.map.regions = job.tools.filter((tool) => tool.region && !tool.anchor).map((tool) => tool.region);
-      this.map.draw();
+      list.replaceChildren(...res.tools.map((t) => el("li", {
+        dataset: { tool: t.name }, class: t.profile ? "has-profile" : null,
+        onclick: () => this.pick(t.name),
+      }, `${t.name}: `, valuesText(t))));
+      this.map.setShapes(shapesOf(job));
+      this.showProfile();
     } catch (err) {
       showError("Measuring the drawn tool failed", err);
     }
+  }
+
+  /** The profile of the picked section tool (else the first one) with its marks. */
+  showProfile() {
+    const sections = this.previewed.filter((t) => t.profile);
+    const tool = sections.find((t) => t.name === this.map.picked) || sections[0] || null;
+    this.profile.show(tool);
   }
 
   async refresh() {
@@ -171,7 +230,13 @@ export class InspectView {
     if (this.map.scanId === scanId) return;
     try {
       const m = await api.get(`/api/scans/${scanId}/heightmap`);
-      this.map.show(scanId, m, job.tools.filter((tool) => tool.region && !tool.anchor).map((tool) => tool.region));
+      let shown = job;
+      try {
+        shown = this.parsed();
+      } catch {
+        // the text is being edited: the saved job's tools
+      }
+      this.map.show(scanId, m, shapesOf(shown));
       for (const fmt of ["tiff", "csv"]) {
         const link = document.getElementById(`map-${fmt}`);
         link.href = `/api/scans/${scanId}/heightmap.${fmt}`;
@@ -179,7 +244,8 @@ export class InspectView {
         link.hidden = false;
       }
       document.getElementById("job-map-note").textContent =
-        `run ${scanId.slice(0, 8)}: drag on the map to draw a tool's region`;
+        `run ${scanId.slice(0, 8)}: drag on the map to draw a tool; drag a tool to move it, its edge or end to resize it`;
+      await this.preview(shown);
     } catch (err) {
       showError("Loading the height map failed", err);
     }
@@ -189,64 +255,17 @@ export class InspectView {
   trend() {
     const job = this.current();
     const canvas = document.getElementById("job-trend-chart");
-    const ctx = canvas.getContext("2d");
-    ctx.clearRect(0, 0, canvas.width, canvas.height);
     const key = this.trendSelect.value;
-    if (!job || !key) return;
+    if (!job || !key) {
+      drawTrend(canvas, [], []);
+      return;
+    }
     const [name, value] = key.split("|");
-    const tool = job.tools.find((x) => x.name === name) || {};
-    const nominal = (tool.nominal || {})[value];
-    const tol = (tool.tolerance || {})[value];
-    const ys = this.runs.map((r) => {
-      const found = r.tools.find((t) => t.name === name);
-      return found && value in found.values ? found.values[value] : null;
-    });
-    const limits = nominal === undefined || !tol ? [] : [nominal + tol[0], nominal, nominal + tol[1]];
-    const all = [...ys.filter((y) => y !== null), ...limits];
-    canvas.dataset.points = String(ys.filter((y) => y !== null).length);
-    canvas.dataset.limits = limits.join(",");
-    if (!all.length) return;
-    let lo = Math.min(...all);
-    let hi = Math.max(...all);
-    const pad = (hi - lo) * 0.15 || Math.abs(hi) * 0.01 || 1;
-    lo -= pad;
-    hi += pad;
-    const H = canvas.height;
-    const W = canvas.width;
-    const py = (y) => H - 8 - (y - lo) / (hi - lo) * (H - 16);
-    const px = (i) => 30 + i * (W - 60) / Math.max(ys.length - 1, 1);
-    limits.forEach((y, i) => {
-      ctx.strokeStyle = i === 1 ? "#9e9e9e" : "#ef5350";
-      ctx.setLineDash(i === 1 ? [4, 4] : []);
-      ctx.beginPath();
-      ctx.moveTo(0, py(y));
-      ctx.lineTo(W, py(y));
-      ctx.stroke();
-    });
-    ctx.setLineDash([]);
-    ctx.fillStyle = "#4fc3f7";
-    ctx.strokeStyle = "#4fc3f7";
-    ctx.beginPath();
-    ys.forEach((y, i) => {
-      if (y === null) return;
-      ctx.lineTo(px(i), py(y));
-    });
-    ctx.stroke();
-    ys.forEach((y, i) => {
-      if (y !== null) ctx.fillRect(px(i) - 3, py(y) - 3, 6, 6);
-    });
-    ctx.fillStyle = "#ccc";
-    ctx.font = "11px sans-serif";
-    ctx.fillText(`${fmt(hi, 4)}`, 2, 12);
-    ctx.fillText(`${fmt(lo, 4)}`, 2, H - 2);
+    drawTrend(canvas, seriesOf(this.runs, name, value), limitsOf(job, name, value));
   }
 
   trendChoices(job) {
-    const keys = [];
-    for (const r of this.runs) {
-      for (const t of r.tools) for (const k of Object.keys(t.values)) keys.push(`${t.name}|${k}`);
-    }
-    const unique = [...new Set(keys)];
+    const unique = valueKeys(this.runs);
     const chosen = this.trendSelect.value;
     this.trendSelect.replaceChildren(...unique.map((k) => el("option", { value: k }, k.replace("|", "."))));
     const firstWithNominal = unique.find((k) => {
@@ -273,102 +292,12 @@ export class InspectView {
   }
 
   row(r) {
-    const tools = r.tools.map((t) => el("li", {},
-      `${t.name}: `,
-      t.error ? `error: ${t.error}`
-        : Object.entries(t.values).map(([k, v]) => `${k} ${fmt(v, 4)} ${t.units[k]}`).join(", "),
+    const tools = r.tools.map((t) => el("li", {}, `${t.name}: `, valuesText(t),
       t.ok === true ? " OK" : t.ok === false ? " NG" : ""));
     const verdict = !r.measured_at ? r.status : r.ok ? "OK" : "NG";
     return el("tr", { dataset: { run: r.run_id } },
       el("td", {}, r.run_id.slice(0, 8)), el("td", {}, r.status),
       el("td", { class: !r.measured_at ? null : r.ok ? "ok" : "ng" }, verdict),
       el("td", {}, r.error ? r.error : el("ul", { class: "tool-values" }, tools)));
-  }
-}
-
-/** The height map of one run on a canvas (gray by height, rows along y downwards),
- * the job's regions on it, and a region drawn by dragging (mm, part frame). */
-class MapDraw {
-  constructor(canvas, onRegion) {
-    this.canvas = canvas;
-    this.onRegion = onRegion;
-    this.scanId = null;
-    this.regions = [];
-    this.drag = null;
-    canvas.addEventListener("mousedown", (ev) => {
-      if (this.scanId) this.drag = { a: this.mm(ev), b: this.mm(ev) };
-    });
-    canvas.addEventListener("mousemove", (ev) => {
-      if (!this.drag) return;
-      this.drag.b = this.mm(ev);
-      this.draw();
-    });
-    canvas.addEventListener("mouseup", (ev) => {
-      if (!this.drag) return;
-      const { a } = this.drag;
-      const b = this.mm(ev);
-      this.drag = null;
-      const r1 = (v) => Math.round(v * 10) / 10;
-      const region = { x_mm: [r1(Math.min(a[0], b[0])), r1(Math.max(a[0], b[0]))],
-                       y_mm: [r1(Math.min(a[1], b[1])), r1(Math.max(a[1], b[1]))] };
-      this.draw();
-      if (region.x_mm[1] > region.x_mm[0] && region.y_mm[1] > region.y_mm[0]) this.onRegion(region);
-    });
-  }
-
-  show(scanId, m, regions) {
-    this.scanId = scanId;
-    this.m = m;
-    this.regions = regions;
-    const scale = Math.min(MAP_WIDTH / m.nx, MAP_HEIGHT / m.ny);
-    this.scale = scale;
-    this.canvas.width = Math.max(1, Math.round(m.nx * scale));
-    this.canvas.height = Math.max(1, Math.round(m.ny * scale));
-    const img = new ImageData(m.nx, m.ny);
-    const [lo, hi] = m.z_range_mm;
-    for (let i = 0; i < m.ny; i++) {
-      for (let j = 0; j < m.nx; j++) {
-        const z = m.z_mm[i][j];
-        const g = z === null ? 0 : Math.round(40 + 215 * (z - lo) / Math.max(hi - lo, 1e-9));
-        const k = 4 * (i * m.nx + j);
-        img.data[k] = g; img.data[k + 1] = g; img.data[k + 2] = g; img.data[k + 3] = 255;
-      }
-    }
-    this.bitmap = document.createElement("canvas");
-    this.bitmap.width = m.nx;
-    this.bitmap.height = m.ny;
-    this.bitmap.getContext("2d").putImageData(img, 0, 0);
-    Object.assign(this.canvas.dataset, { x0: m.x0_mm, y0: m.y0_mm, mmPx: scale / m.cell_mm, scan: scanId });
-    this.draw();
-  }
-
-  /** The part-frame (x, y) in mm under a mouse event. */
-  mm(ev) {
-    const box = this.canvas.getBoundingClientRect();
-    const px = (ev.clientX - box.left) * this.canvas.width / box.width;
-    const py = (ev.clientY - box.top) * this.canvas.height / box.height;
-    const per = this.scale / this.m.cell_mm;
-    return [this.m.x0_mm + px / per, this.m.y0_mm + py / per];
-  }
-
-  draw() {
-    const ctx = this.canvas.getContext("2d");
-    ctx.clearRect(0, 0, this.canvas.width, this.canvas.height);
-    if (!this.m) return;
-    ctx.imageSmoothingEnabled = false;
-    ctx.drawImage(this.bitmap, 0, 0, this.m.nx * this.scale, this.m.ny * this.scale);
-    const per = this.scale / this.m.cell_mm;
-    const box = (reg, colour) => {
-      ctx.strokeStyle = colour;
-      ctx.lineWidth = 2;
-      ctx.strokeRect((reg.x_mm[0] - this.m.x0_mm) * per, (reg.y_mm[0] - this.m.y0_mm) * per,
-        (reg.x_mm[1] - reg.x_mm[0]) * per, (reg.y_mm[1] - reg.y_mm[0]) * per);
-    };
-    for (const reg of this.regions) box(reg, "#4fc3f7");
-    if (this.drag) {
-      const [a, b] = [this.drag.a, this.drag.b];
-      box({ x_mm: [Math.min(a[0], b[0]), Math.max(a[0], b[0])],
-            y_mm: [Math.min(a[1], b[1]), Math.max(a[1], b[1])] }, "#ffb300");
-    }
   }
 }

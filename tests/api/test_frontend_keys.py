@@ -37,9 +37,14 @@ READERS: dict[str, dict[str, tuple[str, ...]]] = {
                     "cs": ("CrossSectionPublic",), "f": ("GaussFitPublic",),
                     "m": ("HeightMapPublic",), "map": ("HeightMapPublic",), "scan": SCAN},
     "recipes.js": {"recipe": ("RecipePublic",), "body": ("ScanCreate",)},
-    "measure.js": {"job": ("JobPublic",), "r": ("JobResultPublic",), "t": ("ToolResultPublic",),
-                   "m": ("HeightMapPublic",), "res": ("JobMeasurePublic",),
+    "measure.js": {"job": ("JobPublic",), "r": ("JobResultPublic",),
+                   "t": ("ToolResultPublic", "ToolPreviewPublic"),
+                   "res": ("JobMeasurePublic",),
                    "jobs": ("JobsPublic",)},
+    "mapdraw.js": {"m": ("HeightMapPublic",)},
+    "profileplot.js": {"tool": ("ToolPreviewPublic",), "m": ("MarkPublic",)},
+    "trend.js": {"r": ("JobResultPublic",), "t": ("ToolResultPublic",),
+                 "found": ("ToolResultPublic",)},
 }
 """Per file: which object a variable name holds there, as the schemas it may be."""
 

@@ -80,7 +80,8 @@ def run_in_page(page: Any) -> str:
 
 
 def draw_a_tool(page: Any) -> None:
-    """Drag a flatness region over the plate on the run's height map: its value at once."""
+    """Drag a height region over the plate left of the groove (clear of the job's own
+    tools: a drag on one moves it) on the run's height map: its value at once."""
     page.wait_for_function("() => document.getElementById('job-map').dataset.scan")
     page.select_option("#draw-type", "height")
     d = page.eval_on_selector("#job-map", "c => ({x0: +c.dataset.x0, y0: +c.dataset.y0,"
@@ -92,10 +93,10 @@ def draw_a_tool(page: Any) -> None:
         return (box["x"] + (x_mm - d["x0"]) * d["per"] * k,
                 box["y"] + (y_mm - d["y0"]) * d["per"] * k)
 
-    page.mouse.move(*at(-23.0, 30.5))
+    page.mouse.move(*at(-46.0, 30.5))
     page.mouse.down()
-    page.mouse.move(*at(-20.0, 32.0), steps=4)
-    page.mouse.move(*at(-17.0, 33.5), steps=4)
+    page.mouse.move(*at(-43.0, 32.0), steps=4)
+    page.mouse.move(*at(-40.0, 33.5), steps=4)
     page.mouse.up()
     href = page.get_attribute("#map-tiff", "href")
     scan = page.eval_on_selector("#job-map", "c => c.dataset.scan")
@@ -108,7 +109,7 @@ def draw_a_tool(page: Any) -> None:
     job = json.loads(page.input_value("#job-json"))
     drawn = job["tools"][-1]
     assert drawn["name"] == "drawn_1" and drawn["type"] == "height"
-    assert drawn["region"]["x_mm"] == pytest.approx([-23.0, -17.0], abs=0.3)
+    assert drawn["region"]["x_mm"] == pytest.approx([-46.0, -40.0], abs=0.3)
     assert drawn["region"]["y_mm"] == pytest.approx([30.5, 33.5], abs=0.3)
 
 
