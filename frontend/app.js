@@ -6,6 +6,7 @@ import { CalibrationView } from "./calibration.js";
 import { CompareView } from "./compare.js";
 import { HistoryView } from "./history.js";
 import { FrameSlider, ImportPanel } from "./imports.js";
+import { JobTrends } from "./jobtrends.js";
 import { InspectView } from "./measure.js";
 import { LiveView, runName } from "./live.js";
 import { PartUpload, PartsPanel } from "./parts.js";
@@ -64,7 +65,10 @@ function switchTab(name) {
   for (const v of ["scan", "history", "compare", "calibration", "inspect"]) {
     document.getElementById(`view-${v}`).hidden = v !== name;
   }
-  if (name === "history") history_.refresh();
+  if (name === "history") {
+    history_.refresh();
+    jobTrends.refresh();
+  }
   if (name === "compare") compare.refresh();
   if (name === "calibration") calibration.refresh();
   if (name === "inspect") inspect.refresh();
@@ -176,6 +180,7 @@ let compare = null;
 
 const calibration = new CalibrationView({ line: document.getElementById("calibration-line") });
 const inspect = new InspectView();
+const jobTrends = new JobTrends();
 
 // The 3D view's own layouts (overlay / side by side of chosen runs) need the workstation's
 // POST /api/viewer/show; the UI offers them only where the OpenAPI schema lists it.

@@ -108,7 +108,7 @@ export class InspectView {
       list.replaceChildren(...res.tools.map((t) => el("li", {
         dataset: { tool: t.name }, class: t.profile ? "has-profile" : null,
         onclick: () => this.pick(t.name),
-      }, `${t.name}: `, valuesText(t))));
+      }, `${t.name}: `, valuesText(t), t.error ? "" : ` (${t.points} points)`)));
       this.map.setShapes(shapesOf(job));
       this.showProfile();
     } catch (err) {

@@ -1,6 +1,8 @@
 // A section tool's profile (POST /api/scans/{id}/measure's `profile`, the tool's frame:
 // s along the section, z up) with what the tool found on it (`marks`, docs/measure.md):
 // polylines, a single point as a marker. Under the mouse: s and the profile's z there.
+// The canvas keeps data-tool, data-points, data-marks (labels), data-span (first, last
+// s) and data-at (the section's y or x) for the tests.
 
 import { fmt } from "./api.js";
 
@@ -30,8 +32,12 @@ export class ProfilePlot {
     ds.tool = this.tool ? tool.name : "";
     ds.points = this.tool ? String(tool.profile.s_mm.length) : "0";
     ds.marks = this.tool ? tool.marks.map((m) => m.label).join(",") : "";
-    if (!this.tool) return;
+    if (!this.tool) {
+      Object.assign(ds, { span: "", at: "" });
+      return;
+    }
     const { s_mm: s, z_mm: z } = tool.profile;
+    Object.assign(ds, { span: `${s[0]},${s[s.length - 1]}`, at: String(tool.profile.at_mm) });
     const zs = [...z, ...tool.marks.flatMap((m) => m.z_mm)];
     const zLo = Math.min(...zs);
     const zHi = Math.max(...zs);

@@ -42,6 +42,8 @@ READERS: dict[str, dict[str, tuple[str, ...]]] = {
                    "res": ("JobMeasurePublic",),
                    "jobs": ("JobsPublic",)},
     "mapdraw.js": {"m": ("HeightMapPublic",)},
+    "jobtrends.js": {"job": ("JobPublic",), "r": ("JobResultPublic",), "jobs": ("JobsPublic",),
+                     "answer": ("JobResultsPublic",)},
     "profileplot.js": {"tool": ("ToolPreviewPublic",), "m": ("MarkPublic",)},
     "trend.js": {"r": ("JobResultPublic",), "t": ("ToolResultPublic",),
                  "found": ("ToolResultPublic",)},
