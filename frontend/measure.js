@@ -10,12 +10,32 @@ import { drawTrend, limitsOf, seriesOf, valueKeys } from "./trend.js";
 
 const POLL_MS = 1000;
 
-/** The tools of a job the map draws and edits: those with a region or a section of
- * their own (an anchored tool's place is relative to its anchor). */
+/** The tools of a job the map draws and edits: those with a region, two regions (a
+ * step's, named TOOL#0 and TOOL#1) or a section of their own (an anchored tool's place
+ * is relative to its anchor). */
 function shapesOf(job) {
-  return (job.tools || []).filter((tool) => (tool.region || tool.section) && !tool.anchor)
-    .map((tool) => (tool.region ? { name: tool.name, region: tool.region }
-      : { name: tool.name, section: tool.section }));
+  return (job.tools || []).filter((tool) => !tool.anchor).flatMap((tool) => {
+    if (tool.region) return [{ name: tool.name, region: tool.region }];
+    if (tool.section) return [{ name: tool.name, section: tool.section }];
+    if (Array.isArray(tool.regions)) {
+      return tool.regions.filter((reg) => reg && reg.x_mm && reg.y_mm)
+        .map((region, i) => ({ name: `${tool.name}#${i}`, region }));
+    }
+    return [];
+  });
+}
+
+/** A tool with the shape the map gave one of its places (TOOL#i: its i-th region). */
+function reshaped(tool, name, shape) {
+  if (name !== tool.name) {
+    const regions = [...tool.regions];
+    regions[Number(name.split("#").pop())] = shape.region;
+    return { ...tool, regions };
+  }
+  const rest = { ...tool };
+  delete rest.region;
+  delete rest.section;
+  return { ...rest, ...shape };
 }
 
 const valuesText = (t) => (t.error ? `error: ${t.error}`
@@ -34,6 +54,7 @@ export class InspectView {
     document.getElementById("job-export").addEventListener("click", () => this.exportFile());
     document.getElementById("job-import").addEventListener("change", (ev) => this.importFile(ev));
     this.list.addEventListener("change", () => this.choose());
+    this.text.addEventListener("change", () => this.typed());
     this.trendSelect = document.getElementById("trend-value");
     this.trendSelect.addEventListener("change", () => this.trend());
     this.runs = [];
@@ -82,14 +103,21 @@ export class InspectView {
       showError("Moving the tool failed", err);
       return;
     }
-    job.tools = job.tools.map((tool) => {
-      if (tool.name !== name) return tool;
-      const rest = { ...tool };
-      delete rest.region;
-      delete rest.section;
-      return { ...rest, ...shape };
-    });
+    job.tools = job.tools.map((tool) => (tool.name === name || name.startsWith(`${tool.name}#`)
+      ? reshaped(tool, name, shape) : tool));
     this.text.value = JSON.stringify(job, null, 2);
+    await this.preview(job);
+  }
+
+  /** The job's JSON edited by hand: measured at once on the map's run, its tools drawn. */
+  async typed() {
+    if (!this.map.scanId) return;
+    let job;
+    try {
+      job = this.parsed();
+    } catch {
+      return; // half typed: measured once it parses
+    }
     await this.preview(job);
   }
 

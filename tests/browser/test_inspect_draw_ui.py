@@ -130,6 +130,26 @@ def draw_the_tools(page: Any, mp: MapPointer) -> None:
     assert groove["width_mm"] == pytest.approx(8.0, abs=0.05)
 
 
+def type_a_step(page: Any, mp: MapPointer) -> None:
+    """A step tool typed into the job (the plate left of the groove to the plate right of
+    it): measured once the text is left, its two regions on the map; its second region
+    dragged onto the pad measures the pad's 0.4 mm."""
+    job = json.loads(page.input_value("#job-json"))
+    job["tools"].append({"name": "step", "type": "step", "regions": [
+        {"x_mm": [-46.0, -40.0], "y_mm": [29.0, 33.0]},
+        {"x_mm": [-24.0, -20.0], "y_mm": [36.0, 40.0]}]})
+    page.fill("#job-json", json.dumps(job, indent=2))
+    page.locator("#job-json").blur()
+    assert abs(preview_values(page, "step")["step_mm"]) < 0.01
+    before = item_text(page, "step")
+    mp.drag((-22.0, 38.0), (-7.5, 31.0))  # by its middle: x [-9.5, -5.5], y [29, 33]
+    assert preview_values(page, "step", before=before)["step_mm"] == pytest.approx(0.4, abs=0.01)
+    first, second = tools_of(page)["step"]["regions"]
+    assert first == {"x_mm": [-46.0, -40.0], "y_mm": [29.0, 33.0]}
+    assert second["x_mm"] == pytest.approx([-9.5, -5.5], abs=0.3)
+    assert second["y_mm"] == pytest.approx([29.0, 33.0], abs=0.3)
+
+
 def check_profile(page: Any, name: str, span: tuple[float, float], at_mm: float) -> None:
     """The profile plot shows the groove section's profile over its span at its y, with
     the marks the groove tool found."""
@@ -150,7 +170,7 @@ def with_limits(page: Any) -> dict[str, Any]:
     JSON): the plate 5 mm +-20 um, the groove 2 mm +-50 um deep."""
     job = json.loads(page.input_value("#job-json"))
     job["name"] = "drawn_job"
-    plate, groove = job["tools"]
+    plate, groove, _ = job["tools"]
     plate.update(nominal={"height_mm": 5.0}, tolerance={"height_mm": [-0.02, 0.02]})
     groove.update(nominal={"depth_mm": 2.0}, tolerance={"depth_mm": [-0.05, 0.05]})
     page.fill("#job-json", json.dumps(job, indent=2))
@@ -171,6 +191,7 @@ def test_a_job_drawn_on_the_page_measures_the_part(browser: Browser, workstation
     mp = MapPointer(page)
     check_cursor(mp)
     draw_the_tools(page, mp)
+    type_a_step(page, mp)
     page.screenshot(path=str(artifacts / "inspect-drawn.png"))
 
     job = with_limits(page)
@@ -203,6 +224,7 @@ def test_a_job_drawn_on_the_page_measures_the_part(browser: Browser, workstation
         assert float(r["drawn_2.depth_mm"]) == pytest.approx(2.0, abs=0.02)
         assert float(r["drawn_2.width_mm"]) == pytest.approx(8.0, abs=0.05)
         assert r["drawn_2.ok"] == "1" and r["drawn_1.ok"] == "1"
-    assert [t["name"] for t in job["tools"]] == ["drawn_1", "drawn_2"]
+    assert [t["name"] for t in job["tools"]] == ["drawn_1", "drawn_2", "step"]
+    assert all(float(r["step.step_mm"]) == pytest.approx(0.4, abs=0.01) for r in rows)
     page.screenshot(path=str(artifacts / "history-trends.png"))
     assert browser.errors == []
