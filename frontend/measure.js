@@ -136,7 +136,12 @@ export class InspectView {
       list.replaceChildren(...res.tools.map((t) => el("li", {
         dataset: { tool: t.name }, class: t.profile ? "has-profile" : null,
         onclick: () => this.pick(t.name),
-      }, `${t.name}: `, valuesText(t), t.error ? "" : ` (${t.points} points)`)));
+      }, `${t.name}: `, valuesText(t), t.error ? "" : ` (${t.points} points)`,
+        t.ok === true ? " OK" : t.ok === false ? " NG" : "")));
+      const verdict = document.getElementById("job-preview-verdict");
+      verdict.textContent = `on run ${this.map.scanId.slice(0, 8)}: ${res.ok ? "OK" : "NG"}`;
+      verdict.className = `job-banner ${res.ok ? "ok" : "ng"}`;
+      verdict.dataset.ok = String(res.ok);
       this.map.setShapes(shapesOf(job));
       this.showProfile();
     } catch (err) {

@@ -174,6 +174,12 @@ def with_limits(page: Any) -> dict[str, Any]:
     plate.update(nominal={"height_mm": 5.0}, tolerance={"height_mm": [-0.02, 0.02]})
     groove.update(nominal={"depth_mm": 2.0}, tolerance={"depth_mm": [-0.05, 0.05]})
     page.fill("#job-json", json.dumps(job, indent=2))
+    page.locator("#job-json").blur()  # measured at once on the map's run: the job's verdict
+    page.wait_for_function("() => document.getElementById('job-preview').textContent"
+                           ".includes('depth_mm') && document.getElementById('job-preview')"
+                           ".textContent.includes(' OK')")
+    assert page.eval_on_selector("#job-preview-verdict", "e => e.dataset.ok") == "true"
+    assert "OK" in (page.text_content("#job-preview li[data-tool='drawn_2']") or "")
     return job
 
 
