@@ -317,7 +317,7 @@ setPointBtn.addEventListener("click", async () => {
     setup.applySetPoint(res);
     showSweep(res);
     const defaults = config()?.defaults;
-    const paper = defaults ? `; the paper's: ${defaults.target_px}, ${defaults.band_px[0]}–${defaults.band_px[1]}` : "";
+    const paper = defaults ? `; the sensor profile's: ${defaults.target_px}, ${defaults.band_px[0]}–${defaults.band_px[1]}` : "";
     setPointResult.textContent = `${part}: smoothest at ${res.favourite_px} px, band ` +
       `${res.band_px[0]}–${res.band_px[1]} px (${res.stages_mm.length} profiles${paper})`;
   } catch (err) {

@@ -48,8 +48,10 @@ export function setupSnapshot(body) {
       controller: body.controller, "step-mm": text(body.step_mm),
       "speed-mm-s": text(body.speed_mm_s ?? 10), "asw-method": body.asw_method,
       label: text(body.label), "start-mm": text(body.start_mm), "stop-mm": text(body.stop_mm),
-      "band-lo": text(body.band_px?.[0]), "band-hi": text(body.band_px?.[1]),
-      "target-px": text(body.target_px), "adapt-speed": Boolean(body.adapt_speed),
+      // a setup without a band or set point takes the sensor's: the form keeps its own
+      ...(body.band_px ? { "band-lo": text(body.band_px[0]), "band-hi": text(body.band_px[1]) } : {}),
+      ...(body.target_px !== null && body.target_px !== undefined ? { "target-px": text(body.target_px) } : {}),
+      "adapt-speed": Boolean(body.adapt_speed),
       "out-of-band": body.out_of_band ?? "retake", "keep-frames": Boolean(body.keep_frames),
     },
   };

@@ -18,6 +18,9 @@ const CHOICE_TEXT = {
   "asw-method": { bpnn: "BPNN", gf: "Gaussian fit" },
 };
 
+/** The paper's set point and band (sec. 6.2): a named preset beside the sensor's own. */
+const PAPER_SET_POINT = { favourite_px: 10, band_px: [8, 12] };
+
 const RUN_TEXT = {
   Ta: "Ta fixed (the brightest profile's exposure)",
   Tb: "Tb fixed (the darkest profile's)",
@@ -52,6 +55,15 @@ export class SetupForm {
         this._showError(err);
       }
     });
+    // The sensor profile's band (what a scan naming none takes) or the paper's preset.
+    this.sensorSetPoint = PAPER_SET_POINT;
+    for (const [id, pick] of [["sensor-band-btn", () => this.sensorSetPoint],
+      ["paper-band-btn", () => PAPER_SET_POINT]]) {
+      document.getElementById(id)?.addEventListener("click", () => {
+        this.applySetPoint(pick());
+        form.dispatchEvent(new Event("change"));
+      });
+    }
     this._sync();
   }
 
@@ -77,6 +89,7 @@ export class SetupForm {
     }
     this._input("label").maxLength = limits.label_chars;
     this.applySetPoint({ favourite_px: defaults.target_px, band_px: defaults.band_px });
+    this.sensorSetPoint = { favourite_px: defaults.target_px, band_px: defaults.band_px };
     const runs = document.getElementById("compare-run-list");
     if (runs) {
       runs.replaceChildren(...(cfg.compare_runs ?? []).map((label) => el("label", {},

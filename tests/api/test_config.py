@@ -37,6 +37,7 @@ def test_config_is_the_constants_the_api_checks_with(client: TestClient) -> None
         "band_px": list(DEFAULT_BAND_PX), "target_px": DEFAULT_TARGET_PX,
         "exposure_ms": ScanConfig.exposure_ms, "controller": ScanConfig.controller,
         "asw_method": ScanConfig.asw_method, "interval": ScanConfig.interval,
+        "out_of_band": "retake", "retakes": 3,  # an operator's scan leaves no hole
     }
     assert defaults["band_px"] == [8.0, 12.0] and defaults["target_px"] == 10.0  # the paper's
     assert limits["exposure_ms"] == list(SensorModel().exposure_limits_ms)
@@ -46,8 +47,8 @@ def test_config_is_the_constants_the_api_checks_with(client: TestClient) -> None
     assert body["controllers"] == list(CONTROLLERS)
     assert body["asw_methods"] == list(get_args(AswMethod))
     # every label POST /api/compare takes, and it takes each (422 for another, test_compare)
-    assert body["compare_runs"] == ["Ta", "Tb", "best_fixed", "intensity", "adaptive",
-                                    "adaptive_secant", "multi_exposure"]
+    assert body["compare_runs"] == ["Ta", "Tb", "best_fixed", "fixed_oracle", "intensity",
+                                    "adaptive", "adaptive_secant", "multi_exposure"]
     assert (body["theta_g"], body["theta_w_px"]) == (THETA_G, THETA_W_PX)
     # no active calibration: the simulated sensor (live R_eff and the preview axes use it)
     sensor = SensorModel()
@@ -189,6 +190,40 @@ def test_the_band_is_held_to_the_active_profiles_theta_w(client: TestClient,
     assert client.get("/api/config").json()["limits"]["band_px"][1] == THETA_W_PX
     r = client.post("/api/scans", json=scan)
     assert r.status_code == 422 and "theta_w = 25 px" in r.json()["detail"], r.text
+
+
+def test_a_scan_naming_no_band_takes_the_sensor_profiles(client: TestClient,
+                                                        data_dir: Path) -> None:
+    """Issue 23, the sensor's own band: with a calibration whose profile was measured on
+    a FabScanPi camera's frames, /api/config's defaults and a scan that names no band
+    take that profile's favourite width and band; a scan naming the paper's [8, 12] and
+    10 px keeps them; a set point outside the profile's band is refused naming it."""
+    from stripescan.scan.sensorprofile import profile_from_frames
+
+    frame = DATA / "real_stripes" / "fabscan_1_1_000.jpg"
+    measured = profile_from_frames([read_stripe_image(frame, channel="red")], channel="red")
+    profile = replace(measured, favourite_px=14.0, band_px=(11.2, 16.8))
+    base = SimulatedRig(load_part("plate_matt_ceramic")).calibration
+    cal_id = _store_calibration(data_dir, replace(base, sensor_profile=profile).to_dict())
+    paper = {"part": "plate_matt_ceramic", "mode": "fixed", "step_mm": 5.0}
+    # the default sensor first: the paper's
+    assert client.get("/api/config").json()["defaults"]["band_px"] == [8.0, 12.0]
+    assert client.post(f"/api/calibrations/{cal_id}/activate").status_code == 200
+    defaults = client.get("/api/config").json()["defaults"]
+    assert (defaults["target_px"], defaults["band_px"]) == (14.0, [11.2, 16.8])
+    ids = []
+    for body in (paper, {**paper, "band_px": [8.0, 12.0], "target_px": 10.0}):
+        r = client.post("/api/scans", json=body)
+        assert r.status_code == 202, r.text
+        ids.append(r.json()["id"])
+    configs = [client.get(f"/api/scans/{i}").json()["config"] for i in ids]
+    assert (configs[0]["target_px"], configs[0]["band_px"]) == (14.0, [11.2, 16.8])
+    assert (configs[1]["target_px"], configs[1]["band_px"]) == (10.0, [8.0, 12.0])
+    for i in ids:
+        assert client.post(f"/api/scans/{i}/abort").status_code in (200, 202, 409)
+    r = client.post("/api/scans", json={**paper, "target_px": 10.0})
+    assert r.status_code == 422 and _refused_field(r) == "target_px", r.text
+    assert "[11.2, 16.8] (the sensor profile's" in r.json()["detail"]
 
 
 def test_the_exposure_is_held_to_the_queues_rig(client: TestClient) -> None:

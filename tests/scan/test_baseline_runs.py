@@ -56,11 +56,24 @@ def test_an_intensity_run_keeps_every_frame_with_centres() -> None:
     recs = result.records
     assert [r.used for r in recs] == [r.asw_px is not None for r in recs]
     assert recs[0].exposure_ms == 0.3 and recs[-1].exposure_ms > 0.3  # it steered up
-    # ... until the 90th percentile of the lit columns' peaks sat near 220 DN.
+    # ... until the held percentile of the lit columns' peaks sat near 220 DN.
     cc = ControlConfig()
-    _, p90 = peak_statistics(events[-1].image.max(axis=0), cc)
-    assert p90 is not None and abs(p90 - cc.target_dn) <= 2 * cc.tolerance_dn
+    _, held = peak_statistics(events[-1].image.max(axis=0), cc)
+    assert held is not None and abs(held - cc.target_dn) <= 2 * cc.tolerance_dn
     assert result.metrics["R_in"] == pytest.approx(sum(not r.in_band for r in recs) / len(recs))
+
+
+def test_the_intensity_baseline_settles_on_aluminum_stamped_without_a_limit_cycle() -> None:
+    """Issue 23, acceptance 3: on the stamped part (brighter than one exposure can hold)
+    the x4 / x0.5 steps alternated 1.6, 6.5 and 3.3 ms frames and covered 67 % of it.
+    After settling (its first 10 frames), consecutive exposures differ by at most x2 on
+    95 % of the frames, and the run covers at least 85 % of the part."""
+    result = run_scan(ScanConfig(part="aluminum_stamped", mode="adaptive",
+                                 controller="intensity", exposure_ms=2.0))
+    e = np.array([r.exposure_ms for r in result.records])[10:]
+    ratio = np.maximum(e[1:] / e[:-1], e[:-1] / e[1:])
+    assert np.mean(ratio <= 2.0 + 1e-9) >= 0.95
+    assert result.metrics["coverage"] >= 0.85, result.metrics["coverage"]
 
 
 def test_compare_runs_a_subset_and_reports_the_cost(tmp_path: Path, capsys) -> None:

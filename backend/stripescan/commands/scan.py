@@ -49,7 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--exposure-ratio", type=float, default=4.0,
                    help="multi_exposure: factor between consecutive exposures (>= 1)")
     p.add_argument("--target-dn", type=float, default=220.0,
-                   help="intensity controller: gray level of the 90th percentile of the "
+                   help="intensity controller: gray level of the median of the lit "
                         "column peaks, DN")
     p.add_argument("--out-of-band", choices=["retake", "drop"], default="retake",
                    help="adaptive runs under an ASW controller: retake an out-of-band profile "

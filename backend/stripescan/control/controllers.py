@@ -85,7 +85,10 @@ class ControlConfig:
         target_dn: intensity only: the gray level the high percentile of the
             column peaks is held at, DN.
         peak_percentile: intensity only: which percentile of the lit columns'
-            peaks is held at ``target_dn`` (90: a camera's "high percentile").
+            peaks is held at ``target_dn`` (50, the median: chosen by a sweep of 25, 50
+            and 75 at 160, 220 and 250 DN on the four sample parts, seed 100; a
+            camera's usual "high percentile", 90, covered 59-63 % of aluminum_stamped
+            and the median 88 %, docs/control.md).
         spot_threshold_dn: intensity only: a column is a spot when its peak
             reaches this, DN (theta_g of the centre extraction: 70).
         min_spot_fraction: intensity only: below this share of the columns
@@ -121,7 +124,7 @@ class ControlConfig:
     offset_max_frac: float = 0.7
     prior_offset_px: float = 3.0
     target_dn: float = 220.0
-    peak_percentile: float = 90.0
+    peak_percentile: float = 50.0
     spot_threshold_dn: float = 70.0
     min_spot_fraction: float = 0.2
     intensity_gain: float = 0.8

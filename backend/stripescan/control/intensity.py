@@ -8,7 +8,7 @@ Here, per frame, from the column peaks (:attr:`Measurement.column_peaks_dn`):
 
 - spots: columns whose peak reaches ``spot_threshold_dn``; fewer than
   ``min_spot_fraction`` of the columns: step up by ``recover_up_factor``;
-- p: the ``peak_percentile`` (90th) percentile of the spots' peaks; clipped at
+- p: the ``peak_percentile`` (50th, the median) percentile of the spots' peaks; clipped at
   ``saturation_dn``: multiply by ``saturated_step`` (how far over is unknown);
 - within ``tolerance_dn`` of ``target_dn``: hold (the frame is "in target");
 - else the damped multiplicative step ``T(q+1) = T(q) (target_dn / p) ** gain``.

@@ -11,7 +11,7 @@ The runs, by label (:data:`RUN_LABELS`, in this order):
 - ``fixed_oracle``: fixed at the sweep's oracle exposure (simulation only: the lowest
   truth RMSE among the exposures with at least half the most points per frame), the
   ceiling of fixed exposure;
-- ``intensity``: adaptive under the intensity auto-exposure (90th percentile of the
+- ``intensity``: adaptive under the intensity auto-exposure (the median of the
   column peaks at ``target_dn``);
 - ``adaptive``: the paper's linear iteration; ``adaptive_<name>`` another ASW
   controller (``adaptive_secant``); these two (:data:`PAPER_RUNS`) drop their

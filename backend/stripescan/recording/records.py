@@ -57,8 +57,8 @@ class ScanConfig:
         exposures: multi_exposure only: frames (exposures) per profile, 2 to 5.
         exposure_ratio: multi_exposure only: the factor between consecutive exposures
             (log-spaced around ``exposure_ms``), at least 1.
-        target_dn: the intensity controller's target gray level of the 90th
-            percentile of the column peaks, DN.
+        target_dn: the intensity controller's target gray level of the median of
+            the lit columns' peaks (ControlConfig.peak_percentile), DN.
         out_of_band: what an adaptive run under an ASW controller does with a frame
             whose ASW is out of the band: "retake" (step mode: the profile is taken
             again at the controller's next exposure at the same position, at most

@@ -52,7 +52,9 @@ def _check_stop_after_start(stop: float | None, info: ValidationInfo) -> float |
     return stop
 
 
-def _check_band(band: tuple[float, float]) -> tuple[float, float]:
+def _check_band(band: tuple[float, float] | None) -> tuple[float, float] | None:
+    if band is None:
+        return None
     lo, hi = band
     if not BAND_MIN_PX < lo < hi < BAND_ENVELOPE_MAX_PX:
         raise ValueError(
@@ -68,9 +70,9 @@ def _target_error(target: float, band: tuple[float, float]) -> str | None:
     return f"must lie strictly inside band_px [{band[0]:g}, {band[1]:g}], got {target:g}"
 
 
-def _check_target_in_band(target: float, info: ValidationInfo) -> float:
+def _check_target_in_band(target: float | None, info: ValidationInfo) -> float | None:
     band = info.data.get("band_px")
-    if band is not None and (error := _target_error(target, band)) is not None:
+    if target is not None and band is not None and (error := _target_error(target, band)) is not None:
         raise ValueError(error)
     return target
 
@@ -116,12 +118,12 @@ class _RunRequest(_Strict):
 
     @field_validator("band_px", check_fields=False)
     @classmethod
-    def _band_ordered(cls, band: tuple[float, float]) -> tuple[float, float]:
+    def _band_ordered(cls, band: tuple[float, float] | None) -> tuple[float, float] | None:
         return _check_band(band)
 
     @field_validator("target_px", check_fields=False)
     @classmethod
-    def _target_in_band(cls, target: float, info: ValidationInfo) -> float:
+    def _target_in_band(cls, target: float | None, info: ValidationInfo) -> float | None:
         return _check_target_in_band(target, info)
 
     @field_validator("stop_mm", check_fields=False)

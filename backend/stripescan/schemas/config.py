@@ -15,8 +15,10 @@ from stripescan.recording.records import AswMethod, OutOfBand
 class ConfigDefaultsPublic(BaseModel):
     """What a ScanCreate left out takes."""
 
-    band_px: tuple[float, float] = Field(description="ASW band of a valid frame, px")
-    target_px: float = Field(description="C_set, px")
+    band_px: tuple[float, float] = Field(description="ASW band of a valid frame, px: the "
+                                                     "active sensor profile's")
+    target_px: float = Field(description="C_set, px: the active sensor profile's favourite "
+                                         "width")
     exposure_ms: float = Field(description="the (first) exposure, ms")
     controller: ControllerName
     asw_method: AswMethod

@@ -73,7 +73,7 @@ class ScanCreate(_RunRequest):
     controller: ControllerName = Field(
         default=scan_default("controller"),
         description="adaptive runs: linear (paper eq. 13), secant, or intensity (auto-exposure "
-        "on the 90th percentile of the column peaks)",
+        "on the median of the lit columns' peaks)",
     )
     exposures: Int = Field(default=scan_default("exposures"), ge=2, le=5,
                            description="multi_exposure: frames (exposures) per profile")
@@ -84,7 +84,7 @@ class ScanCreate(_RunRequest):
     )
     target_dn: Float = Field(
         default=scan_default("target_dn"), gt=70.0, lt=255.0,
-        description="intensity controller: gray level of the 90th percentile of the column "
+        description="intensity controller: gray level of the median of the lit column "
         "peaks, DN",
     )
     step_mm: Float | None = Field(
@@ -97,11 +97,12 @@ class ScanCreate(_RunRequest):
         le=SPEED_LIMITS_MM_S[1],
         description="continuous motion at this speed, mm/s (null: step mode)",
     )
-    band_px: tuple[Float, Float] = Field(default=scan_default("band_px"), description=BAND_FIELD_DESCRIPTION)
-    target_px: Float = Field(
-        # validated when left out too: a band given alone must still hold the default
-        default=scan_default("target_px"), validate_default=True, description=TARGET_FIELD_DESCRIPTION,
-    )
+    band_px: tuple[Float, Float] | None = Field(
+        default=None, description=BAND_FIELD_DESCRIPTION + "; null: the active sensor "
+        "profile's band (favourite width +-20 %; the paper's [8, 12] on the default profile)")
+    target_px: Float | None = Field(
+        default=None, description=TARGET_FIELD_DESCRIPTION + "; null: the active sensor "
+        "profile's favourite width (the paper's 10 px on the default profile)")
     asw_method: AswMethod = Field(default=scan_default("asw_method"), description="ASW by the BPNN or Gaussian fits")
     interval: Int = Field(default=scan_default("interval"), ge=1, le=64, description="control sampling interval, px")
     start_mm: Float | None = Field(

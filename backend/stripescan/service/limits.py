@@ -30,12 +30,17 @@ class RunLimits:
         exposure_source: where they come from ("rig <kind>", or the profile's source).
         theta_w_px: the band's top must stay below it, px.
         theta_w_source: where it comes from (the profile's source).
+        favourite_px, band_px: the profile's favourite width and band: the set point
+            and band of a run that names none (the paper's 10 and [8, 12] px on the
+            default profile).
     """
 
     exposure_ms: tuple[float, float]
     exposure_source: str
     theta_w_px: float
     theta_w_source: str
+    favourite_px: float = 10.0
+    band_px: tuple[float, float] = (8.0, 12.0)
 
 
 def run_limits(profile: SensorProfile, source: str, rig: RigDescription | None) -> RunLimits:
@@ -46,7 +51,26 @@ def run_limits(profile: SensorProfile, source: str, rig: RigDescription | None) 
         exposure, exposure_source = rig.exposure_limits_ms, f"rig {rig.kind}"
     return RunLimits(exposure_ms=(float(exposure[0]), float(exposure[1])),
                      exposure_source=exposure_source, theta_w_px=float(profile.theta_w_px),
-                     theta_w_source=f"sensor profile, {source}")
+                     theta_w_source=f"sensor profile, {source}",
+                     favourite_px=float(profile.favourite_px),
+                     band_px=(float(profile.band_px[0]), float(profile.band_px[1])))
+
+
+def set_point_of(limits: RunLimits, band_px: tuple[float, float] | None,
+                 target_px: float | None) -> tuple[tuple[float, float], float]:
+    """The band and set point of a run request: what it names, the sensor profile's
+    band and favourite width where it names none (issue 23: the sensor's own band).
+
+    Raises:
+        InvalidRequest: the set point does not lie strictly inside the band.
+    """
+    band = limits.band_px if band_px is None else (float(band_px[0]), float(band_px[1]))
+    target = limits.favourite_px if target_px is None else float(target_px)
+    if not band[0] < target < band[1]:
+        whose = "" if band_px is not None else f" (the sensor profile's, {limits.theta_w_source})"
+        raise InvalidRequest("target_px", f"must lie strictly inside band_px [{band[0]:g}, "
+                             f"{band[1]:g}]{whose}, got {target:g}")
+    return band, target
 
 
 def check_request(limits: RunLimits, *, band_px: tuple[float, float],

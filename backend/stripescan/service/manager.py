@@ -51,7 +51,7 @@ from stripescan.service.errors import Gone, InvalidRequest, NotFound, Unavailabl
 from stripescan.service.events import EventBus, Subscription
 from stripescan.service.imports import reprocess_rotary
 from stripescan.service.jobs import JobService
-from stripescan.service.limits import RunLimits, check_request, run_limits
+from stripescan.service.limits import RunLimits, check_request, run_limits, set_point_of
 from stripescan.service.messages import EndMessage, StateMessage
 from stripescan.service.publisher import RunPublisher, Viewer, compact
 from stripescan.service.queue import (
@@ -339,10 +339,11 @@ class ScanManager:
         part = self._part(body.part)
         self._check_range(part, body.start_mm, body.stop_mm)
         calibration = self.resolve_calibration(body.calibration)
-        check_request(self.run_limits(calibration), band_px=body.band_px,
-                      exposure_ms=body.exposure_ms)
-        config = ScanConfig(**{**body.model_dump(exclude={"faults"}),
-                               "band_px": tuple(body.band_px), "calibration": calibration})
+        limits = self.run_limits(calibration)
+        band, target = set_point_of(limits, body.band_px, body.target_px)
+        check_request(limits, band_px=band, exposure_ms=body.exposure_ms)
+        config = ScanConfig(**{**body.model_dump(exclude={"faults"}), "band_px": band,
+                               "target_px": target, "calibration": calibration})
         return self._enqueue(config, body.faults.model_dump() if body.faults else None,
                              comparison_id)
 

@@ -85,8 +85,12 @@ def read_config(manager: ManagerDep) -> ConfigPublic:
     held = manager.run_limits()
     limits = CONFIG.limits.model_copy(update={"exposure_ms": held.exposure_ms,
                                               "band_px": (BAND_MIN_PX, held.theta_w_px)})
+    # a scan that names no band takes the sensor profile's (issue 23)
+    defaults = CONFIG.defaults.model_copy(update={"band_px": held.band_px,
+                                                  "target_px": held.favourite_px})
     return CONFIG.model_copy(update={"sensor": sensor, "theta_g": profile.theta_g_dn,
-                                     "theta_w_px": held.theta_w_px, "limits": limits})
+                                     "theta_w_px": held.theta_w_px, "limits": limits,
+                                     "defaults": defaults})
 
 
 @router.get("/schema/messages")
