@@ -229,7 +229,8 @@ def test_trace_has_every_frame(client: TestClient, finished_scan: dict[str, Any]
     frames = client.get(f"/api/scans/{finished_scan['id']}/trace").json()["frames"]
     assert [f["index"] for f in frames] == list(range(finished_scan["frames"]))
     assert set(frames[0]) == {"index", "time_s", "stage_mm", "exposure_ms", "asw_px", "valid",
-                              "effective_columns", "points", "next_exposure_ms", "in_band", "used"}
+                              "effective_columns", "points", "next_exposure_ms", "in_band", "used",
+                              "kept_out_of_band"}
     assert sum(f["points"] for f in frames) == finished_scan["points"]
     assert frames[0]["stage_mm"] == 10.0 and frames[-1]["stage_mm"] == 14.0
 

@@ -58,7 +58,12 @@ def test_the_frames_csv_reader_takes_every_field_type_back() -> None:
 def test_the_openapi_frame_schemas_are_the_dataclass_fields(client: TestClient) -> None:
     schemas = client.get("/openapi.json").json()["components"]["schemas"]
     public = _props(schemas, "FramePublic")
-    assert list(public) == FIELDS and set(schemas["FramePublic"]["required"]) == set(FIELDS)
+    # every field is required but those a file from before them lacks (their default)
+    defaulted = {f.name for f in dataclasses.fields(FrameRecord)
+                 if f.default is not dataclasses.MISSING}
+    assert defaulted == {"in_band", "used", "kept_out_of_band"}  # issues 15 and 23
+    assert list(public) == FIELDS
+    assert set(schemas["FramePublic"]["required"]) == set(FIELDS) - defaulted
     for f in dataclasses.fields(FrameRecord):
         assert public[f.name]["description"] == f.metadata["description"]
     assert set(_props(schemas, "CompactFrame")) < set(FIELDS)

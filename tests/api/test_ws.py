@@ -53,7 +53,8 @@ def test_live_scan_stream(client: TestClient) -> None:
     assert [f["index"] for f in frames] == list(range(9))  # every frame, in order, once
     assert set(frames[0]) == {"type", "index", "stage_mm", "exposure_ms", "asw_px", "valid",
                               "effective_columns", "points", "total_points", "progress",
-                              "time_s", "next_exposure_ms", "in_band", "used"}
+                              "time_s", "next_exposure_ms", "in_band", "used",
+                              "kept_out_of_band"}
     assert frames[-1]["total_points"] == end["points"]
     assert frames[-1]["progress"] == pytest.approx(1.0)
 

@@ -104,3 +104,24 @@ def test_compare_refuses_an_unknown_run(tmp_path: Path, capsys) -> None:
     assert cli.main(["scan", "--part", "sphere", "--mode", "multi_exposure", "--exposures", "6",
                      "--out", str(tmp_path / "x")]) == 2
     assert "--exposures must be 2 to 5" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("exposure_ms", [1.5, 12.0])
+def test_the_saturated_share_is_the_share_of_centres_on_clipped_pixels(exposure_ms: float) -> None:
+    """report.json's saturated_share (issue 23): worked out here from the frames the run
+    saw, as the share of its centres whose pixel (the centre's row, rounded) is 255 DN."""
+    events = []
+    result = run_scan(ScanConfig(mode="fixed", exposure_ms=exposure_ms, **SHORT),
+                      on_frame=events.append)
+    clipped = total = 0
+    for ev in events:
+        rows = np.clip(np.rint(ev.center_rows).astype(int), 0, ev.image.shape[0] - 1)
+        gray = ev.image[rows, ev.center_cols]
+        clipped += int(np.count_nonzero(gray >= 255))
+        total += gray.size
+    assert total > 1000
+    assert result.metrics["saturated_share"] == pytest.approx(clipped / total, abs=1e-9)
+    if exposure_ms > 10:
+        assert result.metrics["saturated_share"] > 0.3
+    else:
+        assert result.metrics["saturated_share"] < 0.05

@@ -11,6 +11,7 @@ import pytest
 from stripescan.experiments.baselines import (
     find_best_fixed,
     log_exposures_ms,
+    most_points_exposure,
     oracle_exposure,
     sweep_profiles_mm,
 )
@@ -104,7 +105,7 @@ def test_scan_time_follows_the_rigs_clock() -> None:
     assert got == pytest.approx(1 / 54 + 0.030 + 1 / 54 + 7.8 / rig.stage.speed_mm_s)
 
 
-def test_best_fixed_is_the_argmax_of_an_independent_sweep() -> None:
+def test_best_fixed_is_the_smoothed_argmax_of_an_independent_sweep() -> None:
     from stripescan.geometry import triangulate
     from stripescan.stripe import extract_centers
 
@@ -122,7 +123,10 @@ def test_best_fixed_is_the_argmax_of_an_independent_sweep() -> None:
             pts = triangulate(c.columns, c.rows, rig.calibration, f.stage_mm)
             counts[i] += np.all(np.isfinite(pts), axis=1).sum()
     assert sweep.points_per_frame == pytest.approx(tuple(counts / 2))
-    assert sweep.best_points_ms == exposures[int(np.argmax(counts))]
+    # picked on the counts smoothed over neighbouring exposures (1/4, 1/2, 1/4)
+    padded = np.concatenate([counts[:1], counts, counts[-1:]])
+    smooth = padded[:-2] / 4 + padded[1:-1] / 2 + padded[2:] / 4
+    assert sweep.best_points_ms == exposures[int(np.argmax(smooth))]
     rmse = [v for v in sweep.truth_rmse_mm if v is not None]
     assert sweep.best_rmse_ms == exposures[sweep.truth_rmse_mm.index(min(rmse))]
 
@@ -167,3 +171,13 @@ def test_the_oracle_is_the_lowest_rmse_among_exposures_that_scan() -> None:
     rmse = (0.004, 0.008, 0.007, 0.009, None)
     assert oracle_exposure(exposures, points, rmse) == 2.0
     assert oracle_exposure(exposures, points, (None,) * 5) is None  # no truth: no oracle
+
+
+def test_best_fixed_picks_a_plateau_over_a_lone_peak() -> None:
+    # 900 points at 2 ms between 500 and 600 is a peak three profiles' noise can make;
+    # 880 and 860 at 8 and 16 ms a plateau: smoothed (1/4, 1/2, 1/4) 2 ms reads 725
+    # and 8 ms 805.
+    exposures = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0)
+    points = (100.0, 500.0, 900.0, 600.0, 880.0, 860.0, 300.0, 100.0)
+    assert most_points_exposure(exposures, points) == 8.0
+    assert most_points_exposure((1.0, 2.0), (5.0, 5.0)) == 1.0  # a tie: the shorter

@@ -5,7 +5,11 @@ A coarse log-spaced sweep of exposures (8 by default) over a few profiles of the
 part (5, spread over its scan range like Ta/Tb's), every frame through the same
 pipeline as a fixed run. The criterion is the most effective points: the mean
 number of points per frame at an exposure (with every frame of a fixed run valid,
-that is R_eff times the columns); ties go to the shorter exposure. The exposure
+that is R_eff times the columns), picked robustly (:func:`most_points_exposure`): on
+the counts smoothed over each exposure's neighbours (weights 1/4, 1/2, 1/4 in log
+exposure), so a plateau wins over a lone peak a few profiles' noise made (picked raw,
+best_fixed flipped between 2.9 and 4.7 ms across seeds, issue 23), over 9 profiles;
+ties go to the shorter exposure. The exposure
 with the lowest truth RMSE (normal distance, :mod:`stripescan.scan.metrics`) over
 the same frames is reported beside it, and the *oracle* (``oracle_ms``,
 :func:`oracle_exposure`): the lowest truth RMSE among the exposures that give at least
@@ -29,7 +33,7 @@ from stripescan.scan.pipeline import PipelineConfig, initial_state, process_fram
 from stripescan.stripe import BpnnModel
 
 SWEEP_EXPOSURES = 8
-SWEEP_PROFILES = 5
+SWEEP_PROFILES = 9
 
 
 @dataclass(frozen=True)
@@ -107,12 +111,22 @@ def fixed_sweep(rig: Rig, part: Part, exposures_ms: tuple[float, ...],
     return FixedSweep(
         exposures_ms=tuple(exposures_ms), stages_mm=tuple(stages_mm),
         points_per_frame=tuple(float(v) for v in per_frame), truth_rmse_mm=tuple(rmse),
-        best_points_ms=float(exposures_ms[int(np.argmax(per_frame))]),
+        best_points_ms=most_points_exposure(tuple(exposures_ms), tuple(per_frame)),
         best_rmse_ms=min(finite)[1] if finite else None, frames=len(taken),
         oracle_ms=oracle_exposure(tuple(exposures_ms), tuple(float(v) for v in per_frame),
                                   tuple(rmse)),
         time_s=scan_time_s([e for e, _ in taken], [y for _, y in taken],
                            frame_rate_hz=rig.camera.frame_rate_hz, stage_speed_mm_s=stage))
+
+
+def most_points_exposure(exposures_ms: tuple[float, ...],
+                         points_per_frame: tuple[float, ...]) -> float:
+    """The exposure with the most points per frame after smoothing the counts over
+    each exposure's neighbours (1/4, 1/2, 1/4; the ends repeated), ms (module doc)."""
+    n = np.asarray(points_per_frame, dtype=np.float64)
+    padded = np.concatenate([n[:1], n, n[-1:]])
+    smooth = 0.25 * padded[:-2] + 0.5 * padded[1:-1] + 0.25 * padded[2:]
+    return float(exposures_ms[int(np.argmax(smooth))])
 
 
 ORACLE_MIN_POINTS = 0.5

@@ -7,7 +7,7 @@ The runs, by label (:data:`RUN_LABELS`, in this order):
   profiles (:func:`stripescan.scan.settle.find_ta_tb`);
 - ``best_fixed``: fixed at the exposure with the most points per frame over a
   coarse sweep (:mod:`stripescan.experiments.baselines`, 8 exposures log-spaced from Ta/2
-  to 2 Tb, 5 profiles; the sweep's cost is reported apart, as ``best_fixed_sweep``);
+  to 2 Tb, 9 profiles, the counts smoothed over neighbouring exposures; the sweep's cost is reported apart, as ``best_fixed_sweep``);
 - ``fixed_oracle``: fixed at the sweep's oracle exposure (simulation only: the lowest
   truth RMSE among the exposures with at least half the most points per frame), the
   ceiling of fixed exposure;
@@ -52,7 +52,8 @@ MULTI_EXPOSURES = 3
 
 ENTRY_METRICS = ("R_eff", "R_in", "in_band_fraction", "points", "frames", "frames_per_profile",
                  "points_per_frame", "scan_time_s", "truth_rmse_mm", "truth_bias_mm",
-                 "truth_std_mm", "truth_p95_mm", "truth_vertical_rmse_mm", "coverage", "holes")
+                 "truth_std_mm", "truth_p95_mm", "truth_vertical_rmse_mm", "coverage", "holes",
+                 "saturated_share", "out_of_band")
 """The metrics each run's line of compare.json carries."""
 
 

@@ -369,7 +369,7 @@ def _finish(run: _Run, status: str, error: str | None, *, abort: Callable[[], bo
     points, props = run.cloud.points(), run.cloud.properties()
     result = ScanResult(config=run.config, status=status, error=error,  # type: ignore[arg-type]
                         records=run.records, points=points, point_props=props,
-                        metrics=_metrics(run, points, None))
+                        metrics=_metrics(run, points, None, props))
     if run.recorder is not None:
         write_outputs(result, run.recorder.dir, points=False, mesh=False, frames=False)
     progress = on_surface or (lambda _f: None)
@@ -377,7 +377,7 @@ def _finish(run: _Run, status: str, error: str | None, *, abort: Callable[[], bo
     t_surface = time.monotonic()
     mesh_end, metrics_end = SURFACE_STEPS
     note = _build_surface(result, run, abort, reason, lambda f: progress(mesh_end * f))
-    result.metrics = _metrics(run, points, result.surface)
+    result.metrics = _metrics(run, points, result.surface, props)
     progress(metrics_end)
     result.metrics["surface_s"] = time.monotonic() - t_surface
     result.metrics["surface"] = note
@@ -417,8 +417,11 @@ def _build_surface(result: ScanResult, run: _Run, abort: Callable[[], bool],
     return "built" if result.surface is not None else None
 
 
-def _metrics(run: _Run, points: Any, surface: Surface | None) -> dict[str, Any]:
-    """All metrics of the run so far (surface metrics only with a surface)."""
+def _metrics(run: _Run, points: Any, surface: Surface | None,
+             props: dict[str, Any]) -> dict[str, Any]:
+    """All metrics of the run so far (surface metrics only with a surface);
+    ``saturated_share``: the share of its centres on a clipped (255 DN) pixel, where
+    over-exposure costs accuracy (issue 23)."""
     m = run.motion
     last = max((r.stage_mm for r in run.records), default=m.start_mm)
     scanned = (m.start_mm, min(m.stop_mm, last))
@@ -434,6 +437,8 @@ def _metrics(run: _Run, points: Any, surface: Surface | None) -> dict[str, Any]:
     if run.exposures_ms:
         metrics["exposures_ms"] = list(run.exposures_ms)
     metrics["corrupt_frames"] = run.corrupt
+    gray = np.asarray(props.get("intensity", ()))
+    metrics["saturated_share"] = float(np.mean(gray >= 255)) if gray.size else None
     if run.controller.selects_by_band and run.config.mode == "adaptive":
         metrics["out_of_band"] = _out_of_band(run)
     if run.recorder is not None and run.recorder.frames_kept is not None:
