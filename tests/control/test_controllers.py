@@ -272,13 +272,13 @@ def test_secant_corrects_in_band_and_holds_near_the_target() -> None:
 
 
 def test_registry() -> None:
-    assert set(CONTROLLERS) == {"linear", "secant", "intensity"}
+    assert set(CONTROLLERS) == {"linear", "secant", "intensity", "clip_share"}
     assert ASW_CONTROLLERS == ("linear", "secant")
     assert isinstance(make_controller(), LinearIteration)  # the paper's method is the default
     assert isinstance(make_controller("secant"), SecantController)
     cfg = ControlConfig(target_px=9.0)
     assert make_controller("linear", cfg).config is cfg
-    with pytest.raises(ValueError, match="unknown controller 'pid'; choose one of intensity, linear, secant"):
+    with pytest.raises(ValueError, match="unknown controller 'pid'; choose one of clip_share, intensity, linear, secant"):
         make_controller("pid")
 
 

@@ -17,6 +17,7 @@ from stripescan.control.controllers import (
     in_band,
     start_state,
 )
+from stripescan.control.clipshare import ClipShareController, clip_statistics
 from stripescan.control.intensity import IntensityController, peak_statistics
 from stripescan.control.plants import (
     AffinePlant,
@@ -50,6 +51,8 @@ __all__ = [
     "DriftingPlant",
     "FrameKind",
     "IntensityController",
+    "ClipShareController",
+    "clip_statistics",
     "LinearIteration",
     "Measurement",
     "NoisyPlant",

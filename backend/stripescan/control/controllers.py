@@ -38,7 +38,7 @@ from typing import Literal, Protocol
 import numpy as np
 import numpy.typing as npt
 
-ControllerName = Literal["linear", "secant", "intensity"]
+ControllerName = Literal["linear", "secant", "intensity", "clip_share"]
 Action = Literal["start", "hold", "correct", "iterate", "secant", "recover_up", "recover_down",
                  "cap_hold"]
 FrameKind = Literal["in_band", "out_of_band", "dark", "bright"]
@@ -105,6 +105,11 @@ class ControlConfig:
             most half of it in log exposure, so the run cannot cycle between a dark
             and a saturated exposure (issue 23: x4 up / x0.5 down cycled on
             aluminum_stamped).
+        clip_share: clip_share only: the share of the lit columns it lets reach the
+            clip level (``saturation_dn``); it also reads ``spot_threshold_dn``,
+            ``min_spot_fraction``, ``recover_up_factor``, ``intensity_gain``,
+            ``tolerance_dn``, ``intensity_max_step`` and the band's top (its width
+            guard), :mod:`stripescan.control.clipshare`.
     """
 
     target_px: float = DEFAULT_TARGET_PX
@@ -132,6 +137,7 @@ class ControlConfig:
     saturated_step: float = 0.5
     saturation_dn: float = 255.0
     intensity_max_step: float = 2.0
+    clip_share: float = 0.05
 
     def __post_init__(self) -> None:
         lo, hi = self.band_px
@@ -167,6 +173,9 @@ class ControlConfig:
             raise ValueError("intensity_gain must be in (0, 1] and saturated_step in (0, 1)")
         if self.tolerance_dn < 0:
             raise ValueError(f"tolerance_dn must not be negative, got {self.tolerance_dn}")
+        if not 0 < self.clip_share < 1 or not self.intensity_max_step > 1:
+            raise ValueError(f"clip_share must be in (0, 1) and intensity_max_step above 1, "
+                             f"got {self.clip_share} and {self.intensity_max_step}")
 
 
 @dataclass(frozen=True)

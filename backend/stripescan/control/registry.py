@@ -11,12 +11,14 @@ from stripescan.control.controllers import (
     LinearIteration,
     SecantController,
 )
+from stripescan.control.clipshare import ClipShareController
 from stripescan.control.intensity import IntensityController
 
 CONTROLLERS: dict[str, Callable[[ControlConfig], Controller]] = {
     "linear": LinearIteration,
     "secant": SecantController,
     "intensity": IntensityController,
+    "clip_share": ClipShareController,
 }
 """Controllers by name; "linear" (the paper's eq. 13) is the default."""
 

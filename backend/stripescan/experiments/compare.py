@@ -17,7 +17,8 @@ The runs, by label (:data:`RUN_LABELS`, in this order):
   controller (``adaptive_secant``); these two (:data:`PAPER_RUNS`) drop their
   out-of-band frames as the paper does (R_eff, R_in, dropped frames), where an
   operator's adaptive scan retakes them (``ScanConfig.out_of_band``);
-- ``multi_exposure``: 3 exposures per profile log-spaced from Ta to Tb.
+- ``multi_exposure``: 3 exposures per profile log-spaced from Ta to Tb;
+- ``clip_share``: adaptive under our controller (:mod:`stripescan.control.clipshare`).
 
 Every adaptive and multi-exposure run starts at (or is centred on) sqrt(Ta Tb).
 """
@@ -42,7 +43,7 @@ from stripescan.scan.metrics import truth_normal_errors
 from stripescan.scan.settle import find_ta_tb
 
 RunLabel = Literal["Ta", "Tb", "best_fixed", "fixed_oracle", "intensity", "adaptive", "adaptive_secant",
-                   "multi_exposure"]
+                   "multi_exposure", "clip_share"]
 
 RUN_LABELS: tuple[str, ...] = get_args(RunLabel)
 """Every run a comparison offers, in the order it runs them."""
@@ -59,7 +60,8 @@ ENTRY_METRICS = ("R_eff", "R_in", "in_band_fraction", "points", "frames", "frame
 
 def controller_label(name: str) -> str:
     """The comparison label of an adaptive run under controller ``name``."""
-    return {"linear": "adaptive", "intensity": "intensity"}.get(name, f"adaptive_{name}")
+    return {"linear": "adaptive", "intensity": "intensity",
+            "clip_share": "clip_share"}.get(name, f"adaptive_{name}")
 
 
 def check_labels(labels: Sequence[str]) -> tuple[str, ...]:
@@ -108,7 +110,7 @@ def run_config(label: str, base: ScanConfig, ta_ms: float, tb_ms: float, *,
         ratio = max((tb_ms / ta_ms) ** (1.0 / (n - 1)), 1.0)
         return replace(base, mode="multi_exposure", exposure_ms=mid, exposures=n,
                        exposure_ratio=ratio, label=f"multi-exposure {n} x ({ta_ms:.3g}..{tb_ms:.3g} ms)")
-    name = {"adaptive": "linear", "intensity": "intensity"}.get(label)
+    name = {"adaptive": "linear", "intensity": "intensity", "clip_share": "clip_share"}.get(label)
     if name is None and label.startswith("adaptive_"):
         name = label.removeprefix("adaptive_")
     if name is None:

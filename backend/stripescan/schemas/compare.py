@@ -30,12 +30,12 @@ class CompareCreate(_RunRequest):
         default=scan_default("controller"), description="of the adaptive run when `runs` is left out"
     )
     runs: list[RunLabel] | None = Field(
-        default=None, min_length=1, max_length=8,
+        default=None, min_length=1, max_length=9,
         description="the runs to queue, by label: Ta, Tb, best_fixed (fixed at the exposure "
         "with the most points per frame over a sweep), fixed_oracle (fixed at the sweep's "
         "exposure of lowest truth RMSE among those with at least half the most points; a "
         "simulated part's only), intensity (auto-exposure), adaptive "
-        "(linear), adaptive_secant, multi_exposure (3 exposures Ta..Tb); null: Ta, Tb and an "
+        "(linear), adaptive_secant, multi_exposure (3 exposures Ta..Tb), clip_share (ours); null: Ta, Tb and an "
         "adaptive run under `controller`",
     )
     step_mm: Float | None = Field(default=scan_default("step_mm"), ge=STEP_LIMITS_MM[0], le=STEP_LIMITS_MM[1])

@@ -1,0 +1,113 @@
+"""``clip_share``: our controller, exposure set by the share of the stripe at the clip level.
+
+Why (docs/control.md, "clip_share"): over-exposure is what costs accuracy. A column
+whose peak clips at 255 DN has lost the top of its profile and, with blooming, spills
+charge along the stripe; its centre is 15-30 % worse per x1.39 exposure step. Under-
+exposure costs points: a column whose peak stays under theta_g gives none. The
+exposure that balances the two lets only the brightest few columns of a frame touch
+the clip level. Gray above the black clamp grows linearly with exposure, so one frame
+tells how far that is: the ``(1 - clip_share)`` quantile q of the lit columns' peaks
+reaches 255 DN at ``T * 255 / q``.
+
+Per frame, from the column peaks and the BPNN's ASW:
+
+- lit columns: peaks at least ``spot_threshold_dn`` (theta_g); fewer than
+  ``min_spot_fraction`` of the columns lit: step up;
+- more than ``clip_share`` of the lit columns clipped: step down by the share that
+  should clip over the share that does (``clip_share / clipped``), since how far
+  over a clipped column is cannot be read;
+- else the step ``(saturation_dn / q) ** intensity_gain`` that brings the quantile
+  to the clip level; within ``tolerance_dn`` of it: hold;
+- the width guard: a stripe wider than the band's top (the BPNN's ASW, which sees
+  blooming the peaks cannot: a clipped column is 255 however far over it is) is
+  never stepped up, and is stepped down by ``band_top / ASW``.
+
+Every step is bounded as the intensity baseline's is (x2, halved on a reversal:
+:func:`stripescan.control.intensity.bounded_log_step`) and clamped to the camera's
+limits. Like a fixed run, every frame with centres gives points (``selects_by_band``
+is False). Its parameters are the sensor's: theta_g, the clip level and the band
+(the sensor profile's favourite width +-20 %); ``clip_share`` (5 %) is a design
+constant, not fitted to a part.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from stripescan.control.controllers import (
+    Action,
+    ControlConfig,
+    ControlState,
+    Measurement,
+    clamp_exposure,
+    start_state,
+)
+from stripescan.control.intensity import bounded_log_step
+
+
+def clip_statistics(column_peaks_dn: np.ndarray, config: ControlConfig
+                    ) -> tuple[float, float, float | None]:
+    """(lit share of the columns, clipped share of the lit ones, the ``1 - clip_share``
+    quantile of the lit peaks in DN, None without lit columns) of one frame."""
+    peaks = np.asarray(column_peaks_dn, dtype=np.float64).ravel()
+    lit = peaks[peaks >= config.spot_threshold_dn]
+    if not peaks.size or not lit.size:
+        return 0.0, 0.0, None
+    clipped = float(np.mean(lit >= config.saturation_dn))
+    q = float(np.quantile(lit, 1.0 - config.clip_share))
+    return lit.size / peaks.size, clipped, q
+
+
+@dataclass(frozen=True)
+class ClipShareController:
+    """Exposure by the clipped share of the stripe (module doc): a pure step."""
+
+    config: ControlConfig = field(default_factory=ControlConfig)
+
+    @property
+    def uses_wide_asw(self) -> bool:
+        return False
+
+    @property
+    def selects_by_band(self) -> bool:
+        return False
+
+    def initial_state(self, exposure_ms: float) -> ControlState:
+        return start_state(exposure_ms, self.config)
+
+    def step(self, state: ControlState, measurement: Measurement) -> tuple[ControlState, float]:
+        """One frame's step (module doc).
+
+        Raises:
+            ValueError: the measurement has no column peaks, or a bad exposure.
+        """
+        cfg = self.config
+        t = measurement.exposure_ms
+        if not (np.isfinite(t) and t > 0):
+            raise ValueError(f"measurement.exposure_ms must be positive and finite, got {t}")
+        if measurement.column_peaks_dn is None:
+            raise ValueError("clip_share needs the frame's column peaks "
+                             "(Measurement.column_peaks_dn)")
+        lit, clipped, q = clip_statistics(measurement.column_peaks_dn, cfg)
+        action: Action
+        if q is None or lit < cfg.min_spot_fraction:
+            ratio, action = cfg.recover_up_factor, "recover_up"
+        elif clipped > cfg.clip_share:
+            ratio, action = cfg.clip_share / clipped, "recover_down"
+        elif q >= cfg.saturation_dn - cfg.tolerance_dn:
+            ratio, action = 1.0, "hold"
+        else:
+            ratio, action = (cfg.saturation_dn / q) ** cfg.intensity_gain, "iterate"
+        top = cfg.band_px[1]
+        asw = measurement.asw_px
+        if asw is not None and asw > top and q is not None:  # the width guard
+            ratio, action = min(ratio, top / asw), "recover_down"
+        if action == "hold":
+            return replace(state, exposure_ms=t, iterations=0, in_band=True, action="hold",
+                           log_step=0.0), t
+        step = bounded_log_step(float(np.log(ratio)), state.log_step, cfg.intensity_max_step)
+        nxt = clamp_exposure(t * float(np.exp(step)), cfg)
+        return replace(state, exposure_ms=nxt, iterations=state.iterations + 1, in_band=False,
+                       action=action, log_step=float(np.log(nxt / t))), nxt
