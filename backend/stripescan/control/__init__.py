@@ -1,5 +1,6 @@
 """Exposure control (paper sec. 5): pure controller steps over frozen state."""
 
+from stripescan.control.clipshare import ClipShareController, clip_statistics
 from stripescan.control.controllers import (
     DEFAULT_BAND_PX,
     DEFAULT_TARGET_PX,
@@ -17,7 +18,6 @@ from stripescan.control.controllers import (
     in_band,
     start_state,
 )
-from stripescan.control.clipshare import ClipShareController, clip_statistics
 from stripescan.control.intensity import IntensityController, peak_statistics
 from stripescan.control.plants import (
     AffinePlant,

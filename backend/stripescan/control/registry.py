@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from stripescan.control.clipshare import ClipShareController
 from stripescan.control.controllers import (
     ControlConfig,
     Controller,
@@ -11,7 +12,6 @@ from stripescan.control.controllers import (
     LinearIteration,
     SecantController,
 )
-from stripescan.control.clipshare import ClipShareController
 from stripescan.control.intensity import IntensityController
 
 CONTROLLERS: dict[str, Callable[[ControlConfig], Controller]] = {
