@@ -89,3 +89,34 @@ def test_a_verdict_needs_two_runs_with_a_truth() -> None:
     a = matched_run([1.0], [1], [0.001])
     v = comparison_verdict({"A": a, "B": a}, {"A": 0.001, "B": None})
     assert v["pick"] is None and v["text"].startswith("no verdict")
+
+
+def test_study_rows_get_the_matched_rmse_against_the_reference_of_their_seed() -> None:
+    from stripescan.experiments.matched import MATCHED_KEY, match_rows
+    from stripescan.experiments.summary import summarize
+
+    # Per seed: the reference measures the dull half at 3 um, "wide" every column (10 um
+    # shiny, 2 um dull): on the shared points wide reads 2 um against 3 um, every seed.
+    sw, cw = _grid(np.ones(COLUMNS.size, bool))
+    sr, cr = _grid(EASY)
+    rows = []
+    for seed in range(3):
+        wide = matched_run(sw, cw, np.where(cw >= 100, 0.002, 0.010) + 0.0001 * seed)
+        ref = matched_run(sr, cr, np.full(cr.size, 0.003))
+        for label, run in (("ref", ref), ("wide", wide)):
+            rows.append({"part": "p", "variant": "v", "label": label, "seed": seed,
+                         "truth_rmse_mm": float(np.sqrt(run.mse.mean())), MATCHED_KEY: run})
+    out = match_rows(rows, reference="ref")
+    assert all(MATCHED_KEY not in r for r in out)
+    wide_rows = [r for r in out if r["label"] == "wide"]
+    assert [r["matched_rmse_mm"] for r in wide_rows] == pytest.approx(
+        [0.002, 0.0021, 0.0022])
+    assert all(r["matched_reference_rmse_mm"] == pytest.approx(0.003) for r in wide_rows)
+    assert all(r["matched_shared"] == PROFILES.size * 100 for r in wide_rows)
+    assert "matched_rmse_mm" not in next(r for r in out if r["label"] == "ref")
+    summary = {(s.label, s.metric): s for s in summarize(out, reference="ref")}
+    # plain RMSE says the reference is better; matched says wide is
+    assert summary[("wide", "truth_rmse_mm")].verdict == "worse"
+    matched = summary[("wide", "matched_rmse_mm")]
+    assert matched.verdict == "better"
+    assert matched.difference is not None and matched.difference.mean == pytest.approx(-0.0009)

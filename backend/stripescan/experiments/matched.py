@@ -34,6 +34,9 @@ _COLUMN_BITS = 20
 BOOTSTRAP = 2000
 """Resamples of the profile bootstrap."""
 
+MATCHED_KEY = "_matched"
+"""A study row's :class:`MatchedRun` until :func:`match_rows` turns it into columns."""
+
 
 @dataclass(frozen=True)
 class MatchedRun:
@@ -188,3 +191,24 @@ def comparison_verdict(runs: Mapping[str, MatchedRun],
             f"{(rival['difference_mm'] or 0.0) * um:+.2f} um ({span})")
     return {"pick": None, "metric": "matched truth RMSE", "text": text,
             "against": against[best]}
+
+
+def match_rows(rows: Sequence[dict[str, Any]], *, reference: str) -> list[dict[str, Any]]:
+    """A study's rows with the matched truth RMSE against ``reference``'s run of the same
+    part, variant and seed: ``matched_rmse_mm`` (the row's RMSE on the (profile,
+    column) pairs both measured), ``matched_reference_rmse_mm`` (the reference's on
+    them) and ``matched_shared`` (how many); the rows' :data:`MATCHED_KEY` is dropped
+    (study.csv keeps numbers only). The reference's own row gets none."""
+    runs = {(r["part"], r["variant"], r["label"], int(r["seed"])): r.get(MATCHED_KEY)
+            for r in rows}
+    out = []
+    for r in rows:
+        row = {k: v for k, v in r.items() if k != MATCHED_KEY}
+        own = r.get(MATCHED_KEY)
+        ref = runs.get((r["part"], r["variant"], reference, int(r["seed"])))
+        if r["label"] != reference and own is not None and ref is not None:
+            m = matched_rmse(own, ref)
+            row.update(matched_rmse_mm=m["rmse_a_mm"], matched_reference_rmse_mm=m["rmse_b_mm"],
+                       matched_shared=m["shared"])
+        out.append(row)
+    return out

@@ -30,6 +30,8 @@ DIRECTIONS: dict[str, Direction] = {
     "coverage": "higher",
     "R_in": "lower",
     "truth_rmse_mm": "lower",
+    "matched_rmse_mm": "lower",
+    "saturated_share": "lower",
     "truth_p95_mm": "lower",
     "truth_max_mm": "lower",
     "frames": "lower",

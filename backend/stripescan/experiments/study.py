@@ -31,10 +31,12 @@ from stripescan.devices.factory import simulated_rig
 from stripescan.devices.protocols import Faults, Rig
 from stripescan.experiments.baselines import find_best_fixed
 from stripescan.experiments.compare import RUN_LABELS, best_fixed_sweep_ms, comparison_runs
+from stripescan.experiments.matched import MATCHED_KEY, run_points
 from stripescan.parts import Part, load_part
 from stripescan.parts.material import physical_speckle_contrast
 from stripescan.recording.records import ScanConfig
 from stripescan.scan.engine import run_scan
+from stripescan.scan.metrics import truth_normal_errors
 from stripescan.scan.settle import find_ta_tb
 from stripescan.stripe import BpnnModel, default_model
 
@@ -224,6 +226,9 @@ def scan_task(task: ScanTask,
         "exposure_ms": config.exposure_ms, "status": result.status, "error": result.error,
     }
     row.update(metric_row(result.metrics))
+    # the run's points keyed by (profile, column), for the matched RMSE (match_rows)
+    row[MATCHED_KEY] = run_points(result.records, result.point_props,
+                                  truth_normal_errors(result.points, _part(task.part)))
     return row
 
 

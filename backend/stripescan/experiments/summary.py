@@ -23,7 +23,7 @@ from stripescan.experiments.study import IDENTITY
 
 SUMMARY_METRICS: tuple[str, ...] = (
     "R_eff", "R_in", "points", "points_per_frame", "frames", "scan_time_s", "truth_rmse_mm",
-    "truth_bias_mm", "truth_p95_mm", "coverage")
+    "truth_bias_mm", "truth_p95_mm", "coverage", "matched_rmse_mm", "saturated_share")
 """The metrics summary.md reports, in order, where the rows have them."""
 
 
@@ -69,7 +69,13 @@ def summarize(rows: Sequence[dict[str, Any]], *, reference: str,
             mean = mean_interval([_number(r.get(metric)) for r in by_seed.values()])
             ref = groups.get((part, variant, reference))
             diff = None
-            if ref is not None and label != reference:
+            if metric == "matched_rmse_mm" and label != reference:
+                # on the points each seed's pair shares: against the reference's RMSE there
+                seeds = sorted(by_seed)
+                diff = paired_difference(
+                    [_number(by_seed[s].get(metric)) for s in seeds],
+                    [_number(by_seed[s].get("matched_reference_rmse_mm")) for s in seeds])
+            elif ref is not None and label != reference:
                 seeds = sorted(set(by_seed) & set(ref))
                 diff = paired_difference([_number(by_seed[s].get(metric)) for s in seeds],
                                          [_number(ref[s].get(metric)) for s in seeds])
