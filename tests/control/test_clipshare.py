@@ -23,14 +23,14 @@ def test_statistics_are_lit_share_clipped_share_and_the_quantile() -> None:
     # 100 lit columns 101..200 DN, 5 of them raised to 255, and 100 dark ones.
     lit = list(np.arange(101, 201, dtype=float))
     lit[-5:] = [255.0] * 5
-    share, clipped, q = clip_statistics(frame_peaks(lit, 100), ControlConfig())
+    share, clipped, q = clip_statistics(frame_peaks(lit, 100), ControlConfig(clip_share=0.05))
     assert share == pytest.approx(0.5) and clipped == pytest.approx(0.05)
     assert q == pytest.approx(np.quantile(np.array(lit), 0.95))
     assert clip_statistics(frame_peaks([], 50), ControlConfig()) == (0.0, 0.0, None)
 
 
 def test_the_quantile_is_brought_to_the_clip_level_in_bounded_steps() -> None:
-    ctl = make_controller("clip_share")
+    ctl = make_controller("clip_share", ControlConfig(clip_share=0.05))
     assert isinstance(ctl, ClipShareController) and not ctl.selects_by_band
     s0 = ctl.initial_state(1.0)
     # No column clipped, the 95 % quantile at 204 DN: T (255 / 204) ** 0.8.
@@ -60,7 +60,7 @@ def test_the_quantile_is_brought_to_the_clip_level_in_bounded_steps() -> None:
 def test_the_width_guard_steps_down_a_stripe_wider_than_the_band() -> None:
     """Every lit column clipped by no more than 5 % can still bloom: a 15 px stripe over
     a band ending at 12 px is stepped down by 12 / 15, never up."""
-    ctl = make_controller("clip_share", ControlConfig(band_px=(8.0, 12.0)))
+    ctl = make_controller("clip_share", ControlConfig(band_px=(8.0, 12.0), clip_share=0.05))
     s0 = ctl.initial_state(2.0)
     peaks = frame_peaks([204.0] * 60, 40)  # alone, a step up
     state, nxt = ctl.step(s0, Measurement(15.0, 2.0, column_peaks_dn=peaks))
@@ -72,6 +72,7 @@ def test_the_width_guard_steps_down_a_stripe_wider_than_the_band() -> None:
 def test_config_is_checked_and_peaks_are_needed() -> None:
     with pytest.raises(ValueError, match="clip_share must be in"):
         ControlConfig(clip_share=0.0)
+    assert ControlConfig().clip_share == 0.15  # chosen on seeds 200 and 201 (docs/control.md)
     ctl = ClipShareController()
     with pytest.raises(ValueError, match="needs the frame's column peaks"):
         ctl.step(ctl.initial_state(1.0), Measurement(10.0, 1.0))

@@ -26,8 +26,9 @@ Every step is bounded as the intensity baseline's is (x2, halved on a reversal:
 :func:`stripescan.control.intensity.bounded_log_step`) and clamped to the camera's
 limits. Like a fixed run, every frame with centres gives points (``selects_by_band``
 is False). Its parameters are the sensor's: theta_g, the clip level and the band
-(the sensor profile's favourite width +-20 %); ``clip_share`` (5 %) is a design
-constant, not fitted to a part.
+(the sensor profile's favourite width +-20 %); ``clip_share`` (15 %) is a design
+constant, chosen among 2, 5, 15 and 30 % on seeds 200 and 201 of the four sample
+parts (not the study's seeds), not fitted to a part.
 """
 
 from __future__ import annotations

@@ -137,7 +137,7 @@ class ControlConfig:
     saturated_step: float = 0.5
     saturation_dn: float = 255.0
     intensity_max_step: float = 2.0
-    clip_share: float = 0.05
+    clip_share: float = 0.15
 
     def __post_init__(self) -> None:
         lo, hi = self.band_px
