@@ -148,7 +148,7 @@ def study_rows(runs: Path, *, seeds: int, workers: int, scheduler: str | None,
                      base=ScanConfig(part="", **(QUICK if quick else {"step_mm": STEP_MM})),
                      runs_dir=(runs / "runs").resolve())
     with study_client(workers=workers, scheduler=scheduler) as client:
-        rows = run_study(spec, client, progress=sys.stderr)
+        rows = run_study(spec, client, progress=sys.stderr, reference=REFERENCE)
     runs.mkdir(parents=True, exist_ok=True)
     write_csv(rows, runs / "study.csv")
     (runs / "summary.md").write_text(summary_markdown(summarize(rows, reference=REFERENCE),

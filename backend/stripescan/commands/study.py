@@ -11,7 +11,6 @@ from pathlib import Path
 
 from stripescan.commands import UsageError, emit, require_extra
 from stripescan.commands.measure import measure_runs, read_job_file
-from stripescan.experiments.matched import match_rows
 from stripescan.experiments.study import (
     StudyError,
     StudySpec,
@@ -120,8 +119,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         with study_client(workers=args.workers, scheduler=args.scheduler,
                           timeout_s=args.connect_timeout_s) as client:
-            rows = match_rows(run_study(spec, client, progress=sys.stderr),
-                              reference=reference)
+            rows = run_study(spec, client, progress=sys.stderr, reference=reference)
     except TaskError as exc:  # the input was fine, a scan failed
         print(f"stripescan study: failed: {exc}", file=sys.stderr)
         return 1

@@ -193,12 +193,14 @@ def comparison_verdict(runs: Mapping[str, MatchedRun],
             "against": against[best]}
 
 
-def match_rows(rows: Sequence[dict[str, Any]], *, reference: str) -> list[dict[str, Any]]:
+def match_rows(rows: Sequence[dict[str, Any]], *,
+               reference: str | None) -> list[dict[str, Any]]:
     """A study's rows with the matched truth RMSE against ``reference``'s run of the same
     part, variant and seed: ``matched_rmse_mm`` (the row's RMSE on the (profile,
     column) pairs both measured), ``matched_reference_rmse_mm`` (the reference's on
     them) and ``matched_shared`` (how many); the rows' :data:`MATCHED_KEY` is dropped
-    (study.csv keeps numbers only). The reference's own row gets none."""
+    (study.csv keeps numbers only). The reference's own row gets none, nor does any
+    row without a ``reference``."""
     runs = {(r["part"], r["variant"], r["label"], int(r["seed"])): r.get(MATCHED_KEY)
             for r in rows}
     out = []
@@ -206,7 +208,8 @@ def match_rows(rows: Sequence[dict[str, Any]], *, reference: str) -> list[dict[s
         row = {k: v for k, v in r.items() if k != MATCHED_KEY}
         own = r.get(MATCHED_KEY)
         ref = runs.get((r["part"], r["variant"], reference, int(r["seed"])))
-        if r["label"] != reference and own is not None and ref is not None:
+        if reference is not None and r["label"] != reference and own is not None \
+                and ref is not None:
             m = matched_rmse(own, ref)
             row.update(matched_rmse_mm=m["rmse_a_mm"], matched_reference_rmse_mm=m["rmse_b_mm"],
                        matched_shared=m["shared"])

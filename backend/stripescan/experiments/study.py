@@ -31,7 +31,7 @@ from stripescan.devices.factory import simulated_rig
 from stripescan.devices.protocols import Faults, Rig
 from stripescan.experiments.baselines import find_best_fixed
 from stripescan.experiments.compare import RUN_LABELS, best_fixed_sweep_ms, comparison_runs
-from stripescan.experiments.matched import MATCHED_KEY, run_points
+from stripescan.experiments.matched import MATCHED_KEY, match_rows, run_points
 from stripescan.parts import Part, load_part
 from stripescan.parts.material import physical_speckle_contrast
 from stripescan.recording.records import ScanConfig
@@ -266,8 +266,8 @@ def study_client(*, workers: int = 2, scheduler: str | None = None,
         yield client
 
 
-def run_study(spec: StudySpec, client: Any, *,
-              progress: IO[str] | None = None) -> list[dict[str, Any]]:
+def run_study(spec: StudySpec, client: Any, *, progress: IO[str] | None = None,
+              reference: str | None = None) -> list[dict[str, Any]]:
     """Run every scan of ``spec`` on ``client``; their rows in grid order.
 
     Args:
@@ -275,6 +275,8 @@ def run_study(spec: StudySpec, client: Any, *,
         client: a ``distributed.Client`` (:func:`study_client`).
         progress: where a one-line progress report is rewritten as scans finish
             (None: silent).
+        reference: the label each row's matched truth RMSE is taken against
+            (:func:`stripescan.experiments.matched.match_rows`; None: none).
 
     Raises:
         StudyError: a bad grid.
@@ -305,7 +307,7 @@ def run_study(spec: StudySpec, client: Any, *,
                 other.cancel()
             raise TaskError(f"{tasks[i].name}: {type(exc).__name__}: {exc}") from exc
         show(tasks[i])
-    return [r for r in rows if r is not None]
+    return match_rows([r for r in rows if r is not None], reference=reference)
 
 
 def _progress_line(stream: IO[str] | None, total: int) -> Callable[[ScanTask], None]:
