@@ -119,3 +119,54 @@ def test_results_says_where_asw_control_wins_ties_and_loses_against_each_rival()
     assert "wins on R_eff on all four parts" in linear
     assert "loses on truth RMSE on aluminum_stamped" in linear
     assert "ties on truth RMSE on mickey_mouse, brown_convex, pink_concave" in linear
+
+
+def test_the_exposure_study_section_says_what_its_rows_say(tmp_path: Path) -> None:
+    """examples/exposure_study.py on synthetic study rows (3 seeds): clip_share 6.0 um
+    on every part, intensity 6.5 (worse by 0.5 um, every seed), best_fixed and
+    multi_exposure 7.0, the oracle 6.1; the acceptance lines count what the numbers
+    say, and the section replaces an older one in place."""
+    import importlib.util
+    import json
+
+    from stripescan.experiments.summary import write_csv
+
+    script = next(p for p in EXAMPLES if p.stem == "exposure_study")
+    spec = importlib.util.spec_from_file_location("exposure_study", script)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    rmse = {"clip_share": 6.0, "intensity": 6.5, "best_fixed": 7.0, "multi_exposure": 7.0,
+            "fixed_oracle": 6.1}
+    ppf = {"clip_share": 900.0, "intensity": 850.0, "best_fixed": 800.0,
+           "multi_exposure": 400.0, "fixed_oracle": 820.0}
+    rows = []
+    for part in mod.PARTS:
+        for label, um in rmse.items():
+            for seed in range(3):
+                jitter = 0.01 * seed
+                row = {"part": part, "variant": "default", "label": label, "seed": seed,
+                       "truth_rmse_mm": (um + jitter) / 1000, "points_per_frame": ppf[label] + seed,
+                       "coverage": 0.95, "saturated_share": 0.1}
+                if label != "clip_share":
+                    row.update(matched_rmse_mm=(um + jitter) / 1000,
+                               matched_reference_rmse_mm=(6.0 + jitter) / 1000)
+                rows.append(row)
+    study = tmp_path / "study"
+    study.mkdir()
+    write_csv(rows, study / "study.csv")
+    (study / "study.json").write_text(json.dumps({"spec": {"seeds": [0, 1, 2],
+                                                           "base": {"step_mm": None}}}))
+    results = tmp_path / "results.md"
+    results.write_text(f"# Results\n\nintro\n\n{mod.HEADING}\n\nold text\n\n## Later\n\nkept\n")
+    out = subprocess.run([sys.executable, str(script), "--study", str(study), "--results",
+                          str(results)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    text = results.read_text()
+    assert "old text" not in text and text.endswith("## Later\n\nkept\n")
+    assert "| intensity | 6.51 ± 0.02 | +0.50 [+0.50, +0.50] worse |" in text
+    assert ("- clip_share better than intensity, best_fixed, multi_exposure on truth_rmse_mm "
+            "on 4 of 4 parts") in text
+    assert "on matched_rmse_mm on 4 of 4 parts" in text
+    assert "- points per captured frame above intensity and multi_exposure on 4 of 4" in text
+    assert "- mickey_mouse: clip_share 6.01 µm, fixed_oracle 6.11 µm (-0.10 µm" in text
