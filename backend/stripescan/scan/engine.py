@@ -169,9 +169,14 @@ def _failed_at_start(config: ScanConfig, part: Part, error: str,
 def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None,
            model: BpnnModel | None) -> _Run:
     """Everything a run needs before its first frame."""
+    profile = rig.calibration.sensor_profile
+    # the spot level of the intensity and clip-share rules: the sensor's theta_g
+    # (the default's 70 DN without a profile)
     cc = ControlConfig(target_px=config.target_px, band_px=config.band_px,
                        exposure_limits_ms=rig.camera.exposure_limits_ms,
-                       target_dn=config.target_dn)
+                       target_dn=config.target_dn,
+                       spot_threshold_dn=(ControlConfig.spot_threshold_dn if profile is None
+                                          else profile.theta_g_dn))
     controller = make_controller(config.controller, cc)
     motion = motion_plan(config, part, frame_rate_hz=rig.camera.frame_rate_hz,
                          max_holds=cc.max_iterations, by_band=controller.selects_by_band)
@@ -179,7 +184,7 @@ def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None,
     # it has one, else today's constants (PipelineConfig's defaults)
     pipeline = PipelineConfig(mode=config.mode, control=cc, asw_method=config.asw_method,
                               interval=config.interval, centres=config.centres, model=model,
-                              **profile_thresholds(rig.calibration.sensor_profile))
+                              **profile_thresholds(profile))
     exposures = (multi_exposures_ms(config.exposure_ms, config.exposures, config.exposure_ratio,
                                     cc.exposure_limits_ms)
                  if config.mode == "multi_exposure" else ())
