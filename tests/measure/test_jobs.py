@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from stripescan.cli import main
@@ -118,3 +119,25 @@ def test_the_example_job_passes_on_the_part_in_place_and_moved(
         assert [(t["name"], t["error"], t["ok"]) for t in out["tools"][1:]] == \
             [(t["name"], None, True) for t in job.tools[1:]]
         assert out["ok"] is True
+
+
+def test_a_volume_tool_sets_its_cells_for_sparse_profiles() -> None:
+    """Profiles 0.5 mm apart fill two 0.2 mm cells in five: the default cells are refused
+    with the coverage they found, ``cell_mm`` 1.0 measures the plane's exact volume
+    (z = 3 + 0.1 x over x 0..10, y 0..10: 10 * 10 * 3.5 mm3), and a cell_mm that is not
+    a positive number is that tool's error alone."""
+    x, y = np.meshgrid(np.arange(-2.0, 12.0, 0.1), np.arange(-2.0, 12.01, 0.5))
+    cloud = Cloud.of(np.stack([x, y, 3.0 + 0.1 * x], axis=-1).reshape(-1, 3))
+    box = {"x_mm": [0.0, 10.0], "y_mm": [0.0, 10.0]}
+    tools = [{"name": "fine", "type": "volume", "region": box},
+             {"name": "coarse", "type": "volume", "region": box, "cell_mm": 1.0,
+              "nominal": {"volume_mm3": 350.0}, "tolerance": {"volume_mm3": [-0.5, 0.5]}},
+             {"name": "zero", "type": "volume", "region": box, "cell_mm": 0},
+             {"name": "word", "type": "volume", "region": box, "cell_mm": "1"}]
+    by = {t["name"]: t for t in run_job(parse_job(job_of(*tools)), cloud)["tools"]}
+    assert by["fine"]["error"] == ("region x [0, 10] y [0, 10] mm: 40% of its 0.2 mm cells "
+                                   "hold points, too few (at least 50%)")
+    assert by["coarse"]["error"] is None and by["coarse"]["ok"] is True
+    assert by["coarse"]["values"]["volume_mm3"] == pytest.approx(350.0, abs=0.5)
+    assert by["zero"]["error"] == "cell_mm: must be positive"
+    assert by["word"]["error"] == "cell_mm: must be a number"

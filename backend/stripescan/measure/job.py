@@ -155,11 +155,14 @@ def _angle(cloud: Cloud, tool: Mapping[str, Any]) -> Measurement:
 
 
 def _volume(cloud: Cloud, tool: Mapping[str, Any]) -> Measurement:
+    cell = _number(tool.get("cell_mm", 0.2), "cell_mm")
+    if not cell > 0:
+        raise MeasureError("cell_mm: must be positive")
     if "regions" in tool:
         region, reference = _regions(tool, 2)
-        return measure_volume(cloud, region, reference=reference)
+        return measure_volume(cloud, region, reference=reference, cell_mm=cell)
     plane = _number(tool.get("plane_z_mm", 0.0), "plane_z_mm")
-    return measure_volume(cloud, region_of(tool.get("region")), plane_z_mm=plane)
+    return measure_volume(cloud, region_of(tool.get("region")), plane_z_mm=plane, cell_mm=cell)
 
 
 TOOLS: dict[str, Callable[[Cloud, Mapping[str, Any]], Measurement]] = {
