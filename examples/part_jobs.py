@@ -34,8 +34,10 @@ SCANS: dict[str, dict[str, Any]] = {
     "brown_convex": {"mode": "fixed", "exposure_ms": 2.0},
     "pink_concave": {"mode": "fixed", "exposure_ms": 2.0},
 }
-"""Each job's scan: a fixed exposure near the part's settled Ta (docs/results.md) at
-the study's 0.5 mm spacing over the part's own range."""
+"""Each job's scan: a fixed 2.0 ms exposure at the study's 0.5 mm spacing over the
+part's own range. 2.0 ms is the settled Ta of Mickey, the brown and the pink part
+(docs/results.md); aluminium's Ta settles at 0.5 ms, where half the part gives no
+stripe, so its job starts where the controllers start there (2.06 ms)."""
 
 Box = tuple[tuple[float, float], tuple[float, float]]
 
@@ -53,12 +55,27 @@ def mean_height(part: Part, box: Box) -> float:
     return float(np.nanmean(_grid(part, box)[2]))
 
 
-def plane_slope_deg(part: Part, box: Box, axis: str) -> float:
-    """atan of the least-squares plane's slope along ``axis`` over a rectangle, deg."""
+def plane(part: Part, box: Box) -> np.ndarray:
+    """(c0, cx, cy) of the least-squares plane z = c0 + cx x + cy y through the true
+    surface over a rectangle."""
     x, y, z = _grid(part, box)
     a = np.column_stack([np.ones(z.size), x.ravel(), y.ravel()])
-    c = np.linalg.lstsq(a, z.ravel(), rcond=None)[0]
+    return np.linalg.lstsq(a, z.ravel(), rcond=None)[0]
+
+
+def plane_slope_deg(part: Part, box: Box, axis: str) -> float:
+    """atan of the least-squares plane's slope along ``axis`` over a rectangle, deg."""
+    c = plane(part, box)
     return math.degrees(math.atan(c[1] if axis == "x" else c[2]))
+
+
+def step_height(part: Part, ref: Box, target: Box) -> float:
+    """The step tool's definition on the true surface: the mean over the target of z
+    minus the reference region's plane (vertical), mm. Over a sloped reference that
+    plane is extrapolated, so the step differs from the two regions' mean heights."""
+    c = plane(part, ref)
+    x, y, z = _grid(part, target)
+    return float(np.nanmean(z - (c[0] + c[1] * x + c[2] * y)))
 
 
 def crossing_width(part: Part, *, level: float, at: float, span: tuple[float, float],
@@ -118,7 +135,7 @@ def height_tool(part: Part, name: str, box: Box) -> dict[str, Any]:
 
 
 def step_tool(part: Part, name: str, ref: Box, target: Box) -> dict[str, Any]:
-    step = mean_height(part, target) - mean_height(part, ref)
+    step = step_height(part, ref, target)
     return {"name": name, "type": "step", "regions": [region(ref), region(target)],
             "nominal": {"step_mm": round(step, 4)}, "tolerance": tol("step_mm", 0.01)}
 
@@ -195,10 +212,12 @@ def aluminum_stamped(part: Part) -> list[dict[str, Any]]:
 
 
 def brown_convex(part: Part) -> list[dict[str, Any]]:
-    """A barrel z = 2 + 18 sqrt(1 - (x/140)^2 - ((y-36)/34)^2) (the ``dome`` recipe)."""
+    """A barrel z = 2 + 18 sqrt(1 - (x/140)^2 - ((y-36)/34)^2) (the ``dome`` recipe). It
+    has no flat area in the scan range, so its step is the crown against the near
+    flank's plane, extrapolated to the crown (negative: the crown lies below it)."""
     return [
         height_tool(part, "crown", ((-2.0, 2.0), (35.0, 37.0))),
-        step_tool(part, "crown_over_flank", ((-2.0, 2.0), (14.0, 16.0)), ((-2.0, 2.0), (35.0, 37.0))),
+        step_tool(part, "crown_from_flank_plane", ((-2.0, 2.0), (14.0, 16.0)), ((-2.0, 2.0), (35.0, 37.0))),
         width_tool(part, "width_at_15", level=15.0, at=0.0, span=(5.0, 65.0), along=True),
         angle_tool(part, "near_flank", ((-5.0, 5.0), (14.0, 16.0)), "y"),
         angle_tool(part, "side_slope", ((30.0, 40.0), (34.0, 38.0)), "x"),

@@ -37,6 +37,21 @@ def read_job_file(path: Path) -> Any:
         raise UsageError(f"--job {path}: {exc}") from None
 
 
+def read_jobs(path: Path) -> list[Job]:
+    """The job of a file, or every ``*.json`` job of a folder (by name); UsageError when
+    one cannot be read, the folder holds none, or two jobs inspect one part."""
+    if not path.is_dir():
+        return [read_job_file(path)]
+    jobs = [read_job_file(f) for f in sorted(path.glob("*.json"))]
+    if not jobs:
+        raise UsageError(f"--job {path}: the folder holds no *.json job")
+    parts = [j.part for j in jobs]
+    twice = sorted({p for p in parts if parts.count(p) > 1})
+    if twice:
+        raise UsageError(f"--job {path}: more than one job inspects {', '.join(twice)}")
+    return jobs
+
+
 def _text(out: dict[str, Any]) -> str:
     lines = [f"job {out['job']}: {'OK' if out['ok'] else 'NG'}"]
     for t in out["tools"]:
@@ -65,26 +80,34 @@ def run(args: argparse.Namespace) -> int:
 # -- stripescan study --job: the job on every kept scan -----------------------------
 
 
-def measure_runs(job: Job, spec: StudySpec, out: Path) -> list[str]:
-    """Measure ``job`` on each kept run of its part under ``out/runs``; write
+def _measured_row(job: Job, folder: Path, **identity: Any) -> dict[str, Any]:
+    """One scan's row: its identity, the job's values, OK/NG and the tools' errors."""
+    row: dict[str, Any] = {**identity, "values": {}, "error": None}
+    try:
+        result = run_job(job, read_cloud(folder))
+    except (OSError, ValueError) as exc:
+        row["error"] = str(exc)
+        return row
+    row["values"] = measured_values(result)
+    row["ok"] = result["ok"]
+    errors = [f"{t['name']}: {t['error']}" for t in result["tools"] if t["error"]]
+    row["error"] = "; ".join(errors) or None
+    return row
+
+
+def measure_runs(jobs: list[Job], spec: StudySpec, out: Path) -> list[str]:
+    """Measure each job on every kept run of its part under ``out/runs``; write
     repeatability.csv (a row a scan, a column a value) and repeatability.md; their names."""
     rows: list[dict[str, Any]] = []
     assert spec.runs_dir is not None
-    for variant in sorted(p.name for p in spec.runs_dir.iterdir() if p.is_dir()):
-        for label in spec.labels:
-            for seed in spec.seeds:
-                folder = spec.runs_dir / variant / job.part / label / f"seed{seed}"
-                row: dict[str, Any] = {"variant": variant, "part": job.part, "label": label,
-                                       "seed": seed, "values": {}, "error": None}
-                try:
-                    result = run_job(job, read_cloud(folder))
-                    row["values"] = measured_values(result)
-                    row["ok"] = result["ok"]
-                    errors = [f"{t['name']}: {t['error']}" for t in result["tools"] if t["error"]]
-                    row["error"] = "; ".join(errors) or None
-                except (OSError, ValueError) as exc:
-                    row["error"] = str(exc)
-                rows.append(row)
+    variants = sorted(p.name for p in spec.runs_dir.iterdir() if p.is_dir())
+    for job in jobs:
+        for variant in variants:
+            for label in spec.labels:
+                for seed in spec.seeds:
+                    folder = spec.runs_dir / variant / job.part / label / f"seed{seed}"
+                    rows.append(_measured_row(job, folder, variant=variant, part=job.part,
+                                              label=label, seed=seed))
     columns = list(dict.fromkeys(k for r in rows for k in r["values"]))
     with (out / "repeatability.csv").open("w", newline="") as f:
         writer = csv.writer(f)

@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from stripescan.commands import UsageError, emit, require_extra
-from stripescan.commands.measure import measure_runs, read_job_file
+from stripescan.commands.measure import measure_runs, read_jobs
 from stripescan.experiments.study import (
     StudyError,
     StudySpec,
@@ -49,9 +49,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stop-mm", type=float, default=None,
                    help="scan range end of every part, mm (default: each part's)")
     p.add_argument("--job", type=Path, default=None, metavar="JOB",
-                   help="measure this job (docs/measure.md) on every scan of its part: "
-                        "repeatability.csv and repeatability.md (keeps the runs; a local "
-                        "cluster or a shared disk)")
+                   help="measure this job (docs/measure.md), or each job of this folder, "
+                        "on every scan of its part: repeatability.csv and repeatability.md "
+                        "(keeps the runs; a local cluster or a shared disk)")
     p.add_argument("--keep-runs", action="store_true",
                    help="write each scan's files under OUT/runs/<variant>/<part>/<label>/seed<N> "
                         "(on the workers' disks)")
@@ -113,9 +113,11 @@ def spec_of(args: argparse.Namespace) -> tuple[StudySpec, str]:
 def run(args: argparse.Namespace) -> int:
     require_extra("distributed", "study", what="a study")
     spec, reference = spec_of(args)
-    job = None if args.job is None else read_job_file(args.job)
-    if job is not None and job.part not in spec.parts:
-        raise UsageError(f"--job {args.job}: its part {job.part} is not one of --parts")
+    jobs = [] if args.job is None else read_jobs(args.job)
+    for job in jobs:
+        if job.part not in spec.parts:
+            raise UsageError(f"--job {args.job}: the part {job.part} of job {job.name} is "
+                             f"not one of --parts")
     try:
         with study_client(workers=args.workers, scheduler=args.scheduler,
                           timeout_s=args.connect_timeout_s) as client:
@@ -133,8 +135,8 @@ def run(args: argparse.Namespace) -> int:
     payload = {"spec": spec.to_dict(), "reference": reference, "scans": len(rows),
                "scheduler": args.scheduler, "workers": None if args.scheduler else args.workers,
                "files": ["study.csv", "summary.md"]}
-    if job is not None:
-        payload["files"] += measure_runs(job, spec, args.out)
+    if jobs:
+        payload["files"] += measure_runs(jobs, spec, args.out)
     write_json_atomic(args.out / "study.json", payload)
     emit(args, payload, f"{args.out}: {len(rows)} scans -> study.csv, summary.md, study.json")
     return 0

@@ -1,5 +1,13 @@
 """Repeatability: a job's values over repeated scans (seeds) of each run label, and which
-label measures most repeatably (docs/measure.md, ``stripescan study --job``)."""
+label measures most repeatably (docs/measure.md, ``stripescan study --job``).
+
+A value's spread under one label is its sample standard deviation s over the n scans
+(ddof = 1), with the chi-square interval s * sqrt((n - 1) / chi2(1 - a/2, n - 1)) ..
+s * sqrt((n - 1) / chi2(a/2, n - 1)) (normal errors). A label is called more repeatable
+than another only where the F test of their variances says so: s_other^2 / s_best^2 above
+F(1 - a/2, n_other - 1, n_best - 1); with three seeds a side that takes a ratio of
+standard deviations above 6.2.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +16,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy import stats
+
+CONFIDENCE = 0.95
+"""Of the standard deviations' intervals and of the F test between labels."""
 
 
 @dataclass(frozen=True)
@@ -19,6 +31,7 @@ class Spread:
         value: ``tool.value`` (e.g. ``groove.depth_mm``).
         n: scans that gave it.
         mean, std, range: over those scans (std with n - 1; NaN under two).
+        low, high: the std's chi-square interval at :data:`CONFIDENCE` (NaN under two).
     """
 
     part: str
@@ -28,6 +41,8 @@ class Spread:
     mean: float
     std: float
     range: float
+    low: float = float("nan")
+    high: float = float("nan")
 
 
 def measured_values(result: Mapping[str, Any]) -> dict[str, float]:
@@ -45,35 +60,68 @@ def spreads(rows: Sequence[Mapping[str, Any]]) -> list[Spread]:
     out = []
     for (part, label, key), vals in groups.items():
         a = np.asarray(vals)
-        std = float(a.std(ddof=1)) if len(a) > 1 else float("nan")
+        std, low, high = _std_interval(a)
         out.append(Spread(part, label, key, len(a), float(a.mean()), std,
-                          float(a.max() - a.min())))
+                          float(a.max() - a.min()), low, high))
     return out
 
 
+def _std_interval(a: np.ndarray) -> tuple[float, float, float]:
+    """The sample standard deviation of ``a`` and its chi-square interval (NaN under two)."""
+    if len(a) < 2:
+        return float("nan"), float("nan"), float("nan")
+    std, dof = float(a.std(ddof=1)), len(a) - 1
+    alpha = 1.0 - CONFIDENCE
+    return (std, std * float(np.sqrt(dof / stats.chi2.ppf(1 - alpha / 2, dof))),
+            std * float(np.sqrt(dof / stats.chi2.ppf(alpha / 2, dof))))
+
+
 TIE = "tie"
-"""What :func:`most_repeatable` says where the smallest spread is shared (the same
-scans, e.g. labels whose runs came out identical)."""
+"""What :func:`most_repeatable` says where no label's spread is smaller than every
+other's by the F test (the intervals do not separate them; also labels whose runs came
+out identical)."""
 
 
-def most_repeatable(found: Sequence[Spread]) -> dict[str, str]:
-    """Per ``part/tool.value``, the label of the smallest standard deviation, or
-    :data:`TIE` where two labels share it (to 1e-12 relative)."""
+def smaller_spread(best: Spread, other: Spread) -> bool:
+    """Whether ``best``'s variance is below ``other``'s by the two-sided F test at
+    :data:`CONFIDENCE` (a zero spread is below any non-zero one)."""
+    if best.n < 2 or other.n < 2 or not other.std > best.std:
+        return False
+    if best.std == 0.0:
+        return True
+    crit = float(stats.f.ppf(0.5 + CONFIDENCE / 2, other.n - 1, best.n - 1))
+    return (other.std / best.std) ** 2 > crit
+
+
+def contenders(found: Sequence[Spread]) -> dict[str, list[str]]:
+    """Per ``part/tool.value``, the label of the smallest standard deviation first, then
+    the labels whose spread the F test cannot put above it (:func:`smaller_spread`)."""
     by: dict[str, list[Spread]] = {}
     for s in found:
         if np.isfinite(s.std):
             by.setdefault(f"{s.part}/{s.value}", []).append(s)
-    out: dict[str, str] = {}
+    out: dict[str, list[str]] = {}
     for key, group in by.items():
         group = sorted(group, key=lambda s: s.std)
-        tied = len(group) > 1 and group[1].std - group[0].std <= 1e-12 * max(group[1].std, 1e-30)
-        out[key] = TIE if tied else group[0].label
+        out[key] = [group[0].label] + [s.label for s in group[1:]
+                                       if not smaller_spread(group[0], s)]
+    return out
+
+
+def most_repeatable(found: Sequence[Spread]) -> dict[str, str]:
+    """Per ``part/tool.value``, the label of the smallest standard deviation where the F
+    test puts it below every other label's, else :data:`TIE` (a value one label alone
+    has gives no verdict)."""
+    out = {}
+    for key, labels in contenders(found).items():
+        alone = sum(1 for s in found if f"{s.part}/{s.value}" == key and np.isfinite(s.std)) < 2
+        out[key] = TIE if alone or len(labels) > 1 else labels[0]
     return out
 
 
 def verdict(found: Sequence[Spread]) -> str | None:
-    """The label that is most repeatable for the most values; None without any value
-    one label wins, or when two labels win as many."""
+    """The label that is most repeatable (by the F test) for the most values; None
+    without any value one label wins, or when two labels win as many."""
     wins = [w for w in most_repeatable(found).values() if w != TIE]
     if not wins:
         return None
@@ -84,14 +132,17 @@ def verdict(found: Sequence[Spread]) -> str | None:
 
 
 def markdown(found: Sequence[Spread], *, seeds: int) -> str:
-    """A table per part: each value's standard deviation and range per label (um for
-    mm values, deg, mm3), and the verdict."""
+    """A table per part: each value's standard deviation, its interval and range per
+    label (um for mm values, deg, mm3), the label the F test puts below all others
+    (:func:`most_repeatable`), and the verdict."""
     lines: list[str] = []
     labels = list(dict.fromkeys(s.label for s in found))
     best = most_repeatable(found)
+    close = contenders(found)
     for part in dict.fromkeys(s.part for s in found):
         lines += [f"### {part} ({seeds} seeds)", "",
-                  "| value | " + " | ".join(f"{lb}: std, range" for lb in labels) + " | most repeatable |",
+                  "| value | " + " | ".join(f"{lb}: std [95 % CI], range" for lb in labels)
+                  + " | most repeatable |",
                   "| --- |" + " --- |" * (len(labels) + 1)]
         by = {(s.label, s.value): s for s in found if s.part == part}
         for value in dict.fromkeys(s.value for s in found if s.part == part):
@@ -99,10 +150,22 @@ def markdown(found: Sequence[Spread], *, seeds: int) -> str:
             cells = []
             for lb in labels:
                 s = by.get((lb, value))
-                cells.append("-" if s is None else f"{s.std * scale:.2f}, {s.range * scale:.2f} {unit}")
-            lines.append(f"| {value} | " + " | ".join(cells) + f" | {best.get(f'{part}/{value}', '-')} |")
+                cells.append("-" if s is None else _cell(s, scale, unit))
+            key = f"{part}/{value}"
+            won = best.get(key, "-")
+            if won == TIE:
+                won = f"{TIE} ({', '.join(close[key])})"
+            lines.append(f"| {value} | " + " | ".join(cells) + f" | {won} |")
         lines.append("")
     winner = verdict(found)
-    lines.append("Most repeatable overall (smallest spread for the most values): "
-                 + (f"**{winner}**." if winner else "no label (tied, or no spread)."))
+    lines.append("Most repeatable overall (below every other label by the F test for the "
+                 "most values): " + (f"**{winner}**." if winner else
+                                     "no label (no value separates the labels)."))
     return "\n".join(lines) + "\n"
+
+
+def _cell(s: Spread, scale: float, unit: str) -> str:
+    if not np.isfinite(s.std):
+        return f"n = {s.n}"
+    return (f"{s.std * scale:.2f} [{s.low * scale:.2f}, {s.high * scale:.2f}], "
+            f"{s.range * scale:.2f} {unit}")
