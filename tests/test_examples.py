@@ -119,3 +119,32 @@ def test_results_says_where_asw_control_wins_ties_and_loses_against_each_rival()
     assert "wins on R_eff on all four parts" in linear
     assert "loses on truth RMSE on aluminum_stamped" in linear
     assert "ties on truth RMSE on mickey_mouse, brown_convex, pink_concave" in linear
+
+
+def test_part_accuracy_gives_each_labels_deviation_from_the_nominals(tmp_path: Path) -> None:
+    """examples/part_accuracy.py on a hand-made study: label a is 1, 3 and 2 um above a
+    1 mm nominal (mean 2, t(0.975, 2) 4.303 * 1 / sqrt(3) = 2.48), label b 20 um above,
+    no value, then on it (mean 10, t(0.975, 1) 12.706 * 14.14 / sqrt(2) = 127.1): in a
+    +-10 um tolerance 3 of 3 and 1 of 3."""
+    import importlib.util
+    import json
+
+    script = next(p for p in EXAMPLES if p.stem == "part_accuracy")
+    spec = importlib.util.spec_from_file_location("part_accuracy", script)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    jobs = tmp_path / "jobs"
+    jobs.mkdir()
+    (jobs / "p.json").write_text(json.dumps({"name": "j", "part": "p", "tools": [
+        {"name": "t", "type": "step", "nominal": {"step_mm": 1.0},
+         "tolerance": {"step_mm": [-0.01, 0.01]}}]}))
+    study = tmp_path / "study"
+    study.mkdir()
+    rows = [("a", "1.001"), ("a", "1.003"), ("a", "1.002"), ("b", "1.02"), ("b", ""),
+            ("b", "1.0")]
+    (study / "repeatability.csv").write_text(
+        "variant,part,label,seed,ok,error,t.step_mm\n"
+        + "".join(f"default,p,{lb},{i},,,{v}\n" for i, (lb, v) in enumerate(rows)))
+    text = mod.main(study, jobs)
+    assert "| t.step_mm | 1 | +2.0 ± 2.5, 3/3 | +10.0 ± 127.1, 1/3 |" in text
