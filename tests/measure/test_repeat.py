@@ -44,7 +44,7 @@ def test_spreads_their_intervals_and_the_verdict() -> None:
     assert verdict(found) == "a"
     text = markdown(found, seeds=3)
     assert "| t.step_mm | 0.50 [0.26, 3.14], 1.00 um | 10.00 [5.21, 62.85], 20.00 um | a |" in text
-    assert text.rstrip().endswith("**a**.")
+    assert text.rstrip().endswith("**a**; values won: a 2, of 2.")
     near = spreads(rows("c", c) + rows("b", b))  # stds 5x apart: within the intervals
     assert set(most_repeatable(near).values()) == {TIE} and verdict(near) is None
     assert contenders(near)["p/t.step_mm"] == ["c", "b"]
@@ -58,7 +58,8 @@ def test_identical_runs_are_a_tie() -> None:
     found = spreads(rows("a", [1.0, 1.01]) + rows("b", [1.0, 1.01]))
     assert set(most_repeatable(found).values()) == {TIE}
     assert verdict(found) is None
-    assert "no label (no value separates the labels)" in markdown(found, seeds=2)
+    assert markdown(found, seeds=2).rstrip().endswith(
+        "no label (no value separates the labels); values won: none, of 2.")
     assert not smaller_spread(found[0], found[0])
 
 

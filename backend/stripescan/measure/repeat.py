@@ -158,9 +158,12 @@ def markdown(found: Sequence[Spread], *, seeds: int) -> str:
             lines.append(f"| {value} | " + " | ".join(cells) + f" | {won} |")
         lines.append("")
     winner = verdict(found)
+    won = [w for w in best.values() if w != TIE]
+    tally = ", ".join(f"{lb} {won.count(lb)}" for lb in labels if lb in won) or "none"
     lines.append("Most repeatable overall (below every other label by the F test for the "
-                 "most values): " + (f"**{winner}**." if winner else
-                                     "no label (no value separates the labels)."))
+                 "most values): " + (f"**{winner}**" if winner else
+                                     "no label (no value separates the labels)")
+                 + f"; values won: {tally}, of {len(best)}.")
     return "\n".join(lines) + "\n"
 
 
