@@ -158,8 +158,8 @@ def markdown(found: Sequence[Spread], *, seeds: int) -> str:
             lines.append(f"| {value} | " + " | ".join(cells) + f" | {won} |")
         lines.append("")
     winner = verdict(found)
-    won = [w for w in best.values() if w != TIE]
-    tally = ", ".join(f"{lb} {won.count(lb)}" for lb in labels if lb in won) or "none"
+    wins = [w for w in best.values() if w != TIE]
+    tally = ", ".join(f"{lb} {wins.count(lb)}" for lb in labels if lb in wins) or "none"
     lines.append("Most repeatable overall (below every other label by the F test for the "
                  "most values): " + (f"**{winner}**" if winner else
                                      "no label (no value separates the labels)")
