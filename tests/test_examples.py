@@ -170,3 +170,32 @@ def test_the_exposure_study_section_says_what_its_rows_say(tmp_path: Path) -> No
     assert "on matched_rmse_mm on 4 of 4 parts" in text
     assert "- points per captured frame above intensity and multi_exposure on 4 of 4" in text
     assert "- mickey_mouse: clip_share 6.01 µm, fixed_oracle 6.11 µm (-0.10 µm" in text
+
+
+def test_part_accuracy_gives_each_labels_deviation_from_the_nominals(tmp_path: Path) -> None:
+    """examples/part_accuracy.py on a hand-made study: label a is 1, 3 and 2 um above a
+    1 mm nominal (mean 2, t(0.975, 2) 4.303 * 1 / sqrt(3) = 2.48), label b 20 um above,
+    no value, then on it (mean 10, t(0.975, 1) 12.706 * 14.14 / sqrt(2) = 127.1): in a
+    +-10 um tolerance 3 of 3 and 1 of 3."""
+    import importlib.util
+    import json
+
+    script = next(p for p in EXAMPLES if p.stem == "part_accuracy")
+    spec = importlib.util.spec_from_file_location("part_accuracy", script)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    jobs = tmp_path / "jobs"
+    jobs.mkdir()
+    (jobs / "p.json").write_text(json.dumps({"name": "j", "part": "p", "tools": [
+        {"name": "t", "type": "step", "nominal": {"step_mm": 1.0},
+         "tolerance": {"step_mm": [-0.01, 0.01]}}]}))
+    study = tmp_path / "study"
+    study.mkdir()
+    rows = [("a", "1.001"), ("a", "1.003"), ("a", "1.002"), ("b", "1.02"), ("b", ""),
+            ("b", "1.0")]
+    (study / "repeatability.csv").write_text(
+        "variant,part,label,seed,ok,error,t.step_mm\n"
+        + "".join(f"default,p,{lb},{i},,,{v}\n" for i, (lb, v) in enumerate(rows)))
+    text = mod.main(study, jobs)
+    assert "| t.step_mm | 1 | +2.0 ± 2.5, 3/3 | +10.0 ± 127.1, 1/3 |" in text
