@@ -80,10 +80,14 @@ def test_sensitivity_says_a_conclusion_holds_only_where_every_setting_agrees() -
     assert rmse.endswith("| holds |") and "ties / ties" in rmse
     assert depends == ["R_eff against Ta: blooming_0"]
     said = mod.reading(rows)
-    # 2 parts x 6 rivals x 3 metrics; only R_eff against Ta moves, from a win to a tie
-    assert any(line.startswith("- `blooming_0` (blooming 0): keeps 34 of 36 verdicts of the "
-                               "default; 0 turn") for line in said)
-    assert any(line.startswith("- `blur_1.5` (lens blur 1.5 px): keeps 36 of 36") for line in said)
+    # 2 parts x every rival x 3 metrics; only R_eff against Ta moves, from a win to a tie
+    from stripescan.experiments.study import known_labels
+
+    cells = 2 * (len(known_labels()) - 1) * 3
+    assert any(line.startswith(f"- `blooming_0` (blooming 0): keeps {cells - 2} of {cells} "
+                               "verdicts of the default; 0 turn") for line in said)
+    assert any(line.startswith(f"- `blur_1.5` (lens blur 1.5 px): keeps {cells} of {cells}")
+               for line in said)
     assert "- on truth_rmse_mm, the linear iteration against `Ta`: ties on aluminum_stamped; " \
            "ties on pink_concave." in said
 

@@ -78,6 +78,7 @@ class DeviceRig(RigLifecycle):
         self.kind = kind
         self._laser_on = False
         self._index = 0
+        self._at_mm: float | None = None  # where the last move left the stage
 
     def capture(self, exposure_ms: float, stage_mm: float | None = None) -> Frame:
         """Move the stage (blocking, confirmed), set the exposure, take one frame.
@@ -92,8 +93,13 @@ class DeviceRig(RigLifecycle):
             raise ValueError(f"exposure_ms must be finite, got {exposure_ms}")
         lo, hi = self.camera.exposure_limits_ms
         exposure_ms = float(min(max(exposure_ms, lo), hi))
-        if stage_mm is not None and self.stage.move_to(stage_mm) > 0:
-            self.camera.flush()
+        # a frame taken again at the same position (a retake) does not move the stage
+        moving = stage_mm is not None and (self._at_mm is None
+                                           or abs(stage_mm - self._at_mm) > 1e-9)
+        if moving and stage_mm is not None:
+            if self.stage.move_to(stage_mm) > 0:
+                self.camera.flush()
+            self._at_mm = stage_mm
         used_ms = self.camera.set_exposure_ms(exposure_ms)
         if self.laser is not None and not self._laser_on:
             self.laser.set_on(True)
