@@ -5,6 +5,9 @@ the real pyserial stack; a thread reads the master side byte by byte, answers
 real-time bytes (``?``, 0x85, ``!``, ``~``, 0x18) at once and lines with
 ``ok``/``error:N``. Motion is a straight line at the feed rate over wall time,
 so status reports show ``MPos`` advancing until the move ends and GRBL is Idle.
+
+Axes are X, Y, Z (stock GRBL 1.1) or, with ``axes="XYZA"``, a 4-axis firmware's
+(grblHAL, Grbl-Mega-5X: A is a rotary axis in degrees, reported as a fourth value).
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from dataclasses import dataclass, field
 
 BANNER = b"\r\nGrbl 1.1h ['$' for help]\r\n"
 UNLOCK_MSG = b"[MSG:'$H'|'$X' to unlock]\r\n"
-AXES = "XYZ"
+AXES = "XYZABC"
 
 
 @dataclass
@@ -62,16 +65,25 @@ class GrblEmulator:
     """GRBL 1.1 on a pty: jogs, G0/G1, ``$H``, ``$X``, soft limits, faults.
 
     Attributes:
-        travel: machine travel per axis (min, max), machine mm; outside: soft limit.
+        travel: machine travel of every axis (min, max), machine units; outside: soft
+            limit.
+        axes: the axis letters it has, in report order (``XYZ``, ``XYZA``).
+        axis_travel: travel of single axes, overriding ``travel`` (``{"A": (-10, 370)}``).
+        soft_limits: $20: moves beyond the travel are refused (jog: ``error:15``;
+            G0/G1: ``ALARM:2``); off, any axis turns without end (a turntable).
         homing: homing enabled ($22=1): boots in Alarm until ``$H`` or ``$X``.
         homing_s: how long ``$H`` takes, s.
-        wco: work coordinate offset per axis (MPos - WPos), mm.
+        wco: work coordinate offset per axis (MPos - WPos), machine units (missing
+            trailing axes: 0).
         faults: see :class:`Faults`.
         realtime: every real-time byte received, in order.
         lines: every line received, in order.
     """
 
     travel: tuple[float, float] = (0.0, 200.0)
+    axes: str = "XYZ"
+    axis_travel: dict[str, tuple[float, float]] = field(default_factory=dict)
+    soft_limits: bool = True
     homing: bool = False
     homing_s: float = 0.05
     wco: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -83,7 +95,7 @@ class GrblEmulator:
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)  # no echo, no line editing before pyserial opens it
         self.port = os.ttyname(self._slave)
-        self.mpos = [0.0, 0.0, 0.0]
+        self.mpos = [0.0] * len(self.axes)
         self.state = "Alarm" if self.homing else "Idle"
         self.move: _Move | None = None
         self._reports = 0
@@ -159,9 +171,22 @@ class GrblEmulator:
     def _report(self) -> bytes:
         mpos = ",".join(f"{v:.3f}" for v in self.mpos)
         feed = self.move.feed_mm_min if self.move else 0.0
-        wco = f"|WCO:{','.join(f'{v:.3f}' for v in self.wco)}" if self._reports % 10 == 0 else ""
+        offsets = ",".join(f"{self._offset(i):.3f}" for i in range(len(self.axes)))
+        wco = f"|WCO:{offsets}" if self._reports % 10 == 0 else ""
         self._reports += 1
         return f"<{self.state}|MPos:{mpos}|FS:{feed:.0f},0{wco}>\r\n".encode()
+
+    def _offset(self, i: int) -> float:
+        return self.wco[i] if i < len(self.wco) else 0.0
+
+    def _inside(self, target: list[float]) -> bool:
+        if not self.soft_limits:
+            return True
+        for letter, v in zip(self.axes, target, strict=True):
+            lo, hi = self.axis_travel.get(letter, self.travel)
+            if not lo <= v <= hi:
+                return False
+        return True
 
     # -- motion ---------------------------------------------------------------------
     def _advance(self) -> None:
@@ -193,7 +218,7 @@ class GrblEmulator:
             if not self.homing:
                 return b"error:5\r\n"
             time.sleep(self.homing_s)
-            self.mpos, self.state = [0.0, 0.0, 0.0], "Idle"
+            self.mpos, self.state = [0.0] * len(self.axes), "Idle"
             return b"ok\r\n"
         if line == "$X":
             self.state = "Idle" if self.state == "Alarm" else self.state
@@ -212,15 +237,16 @@ class GrblEmulator:
         target = list(self.mpos)
         feed = None
         for letter, value in re.findall(r"([A-Z])(-?\d+(?:\.\d*)?)", words):
-            if letter in AXES:
-                i = AXES.index(letter)
-                target[i] = float(value) + self.wco[i]
+            if letter in self.axes:
+                i = self.axes.index(letter)
+                target[i] = float(value) + self._offset(i)
             elif letter == "F":
                 feed = float(value)
+            elif letter in AXES:  # an axis this firmware does not have
+                return b"error:20\r\n"
         if feed is None or feed <= 0:
             return b"error:22\r\n"
-        lo, hi = self.travel
-        if not all(lo <= v <= hi for v in target):
+        if not self._inside(target):
             if jog:
                 return b"error:15\r\n"
             self.state = "Alarm"
