@@ -186,3 +186,10 @@ def test_close_during_a_move_cancels_and_holds(emulator: GrblEmulator) -> None:
     cancel = emulator.realtime.index(b"\x85")
     assert b"!" in emulator.realtime[cancel:]
     assert emulator.move is None
+
+
+def test_abort_after_close_is_a_no_op(emulator: GrblEmulator) -> None:
+    stage = connect(emulator)
+    stage.close()
+    stage.abort()  # a run's abort racing the end of its scan: nothing to cancel, no error
+    assert b"\x85" not in emulator.realtime

@@ -210,9 +210,13 @@ class GrblAxis:
     def abort(self) -> None:
         """Cancel the running move (jog-cancel 0x85); its move raises DeviceError.
 
-        Safe from any thread."""
-        self._abort.set()
-        self._write(JOG_CANCEL)
+        Safe from any thread; a no-op once closed. The flag and the byte go together
+        under the write lock, so a move that sees the flag and closes the port (its
+        run ends) cannot close it before the byte is out."""
+        with self._write_lock:
+            self._abort.set()
+            if self._port.is_open:
+                self._write_locked(JOG_CANCEL)
 
     def close(self) -> None:
         """Stop any move (jog-cancel and feed hold) and close the port."""
@@ -224,7 +228,8 @@ class GrblAxis:
         # Let a move running on another thread see the abort before the port goes.
         locked = self._io_lock.acquire(timeout=2 * self.timeouts.command_s)
         try:
-            self._port.close()
+            with self._write_lock:
+                self._port.close()
         finally:
             if locked:
                 self._io_lock.release()
@@ -385,12 +390,15 @@ class GrblAxis:
 
     def _write(self, data: bytes) -> None:
         with self._write_lock:
-            try:
-                self._port.write(data)
-                self._port.flush()
-            except (serial.SerialException, OSError) as exc:
-                raise DeviceError(f"{self._who}: serial port {self.port_name} failed: "
-                                  f"{exc}") from exc
+            self._write_locked(data)
+
+    def _write_locked(self, data: bytes) -> None:
+        try:
+            self._port.write(data)
+            self._port.flush()
+        except (serial.SerialException, OSError) as exc:
+            raise DeviceError(f"{self._who}: serial port {self.port_name} failed: "
+                              f"{exc}") from exc
 
 
 class GrblStage(GrblAxis):
