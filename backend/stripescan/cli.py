@@ -28,6 +28,7 @@ COMMANDS: dict[str, str] = {
     "asw": "average stripe width of stripe image files (simulated or real)",
     "centers": "sub-pixel stripe centres of stripe image files",
     "calibrate": "calibrate camera, laser plane and scan direction from a manifest of images",
+    "grab": "take one frame from a GenICam camera (Aravis) to a PNG, with what the camera reports",
     "render": "render one simulated frame of a sample part to a PNG",
     "measure": "measure a job's tools (height, step, groove, ...) on a run's cloud: values, OK/NG",
     "parts": "list the parts (sample and own); 'parts add FILE' adds an own part (STL, height map)",

@@ -20,15 +20,21 @@ class RigKind(StrEnum):
       renders each frame at the position the stage confirmed.
     - ``v4l2_grbl``: a V4L2 camera and a GRBL stage, with a measured calibration.
     - ``replay``: a recorded run folder (kept frames) played back.
+    - ``genicam_grbl``: a GenICam camera (Aravis) and a GRBL stage, with a measured
+      calibration.
+    - ``genicam_simulated_stage``: a GenICam camera on a simulated stage that moves
+      instantly (trying a camera out: the calibration file's, or a nominal one).
     """
 
     SIMULATED = "simulated"
     GRBL_SIMULATED = "grbl_simulated"
     V4L2_GRBL = "v4l2_grbl"
     REPLAY = "replay"
+    GENICAM_GRBL = "genicam_grbl"
+    GENICAM_SIMULATED_STAGE = "genicam_simulated_stage"
 
 
-NEEDS_CALIBRATION = ("rig v4l2_grbl needs a calibration file: set calibration_path "
+NEEDS_CALIBRATION = ("rig {kind} needs a calibration file: set calibration_path "
                      "(STRIPESCAN_CALIBRATION_PATH) to a calibration.json")
 NEEDS_RECORDING = ("rig replay needs a recorded run: set replay_dir "
                    "(STRIPESCAN_REPLAY_DIR) to a run folder that kept its frames")
@@ -37,7 +43,7 @@ NEEDS_RECORDING = ("rig replay needs a recorded run: set replay_dir "
 def check_needs(kind: str, *, calibration_path: Path | None, replay_dir: Path | None) -> None:
     """Refuse device settings a kind cannot start without (ValueError, one line): the
     one check, made by the settings at start-up and by the factory's builders."""
-    if kind == RigKind.V4L2_GRBL and calibration_path is None:
-        raise ValueError(NEEDS_CALIBRATION)
+    if kind in (RigKind.V4L2_GRBL, RigKind.GENICAM_GRBL) and calibration_path is None:
+        raise ValueError(NEEDS_CALIBRATION.format(kind=kind))
     if kind == RigKind.REPLAY and replay_dir is None:
         raise ValueError(NEEDS_RECORDING)

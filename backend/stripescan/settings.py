@@ -82,6 +82,8 @@ class Settings(BaseSettings):
         rig: the sensor and stage the workstation drives (``simulated``: the physical
             simulator; ``grbl_simulated``: a GRBL stage carrying the simulated part;
             ``v4l2_grbl``: a V4L2 camera and a GRBL stage; ``replay``: a recorded run;
+            ``genicam_grbl``, ``genicam_simulated_stage``: a GenICam camera on a GRBL or
+            a simulated stage;
             :class:`~stripescan.rigkinds.RigKind`, docs/hardware.md). The device
             settings below are the source of the rig factory's
             ``stripescan.devices.DeviceConfig`` (``device_config``), checked here once.
@@ -99,6 +101,14 @@ class Settings(BaseSettings):
             None: 2 + the one queued (``STRIPESCAN_CAMERA_DISCARD_FRAMES``).
         laser_channel: the channel of a colour camera the stripe is read from, red,
             green or gray (``STRIPESCAN_LASER_CHANNEL``).
+        genicam_device: the GenICam camera's Aravis device id or IP address; None: the
+            first one found (``STRIPESCAN_GENICAM_DEVICE``). Its discards after an
+            exposure change are camera_discard_frames (None: 2 besides the queued ones).
+        genicam_pixel_format: Mono8, or a Bayer 8-bit format read at laser_channel
+            (``STRIPESCAN_GENICAM_PIXEL_FORMAT``).
+        genicam_buffers: the GenICam stream's pool of buffers (``STRIPESCAN_GENICAM_BUFFERS``).
+        genicam_frame_rate_hz: frame rate asked of the GenICam camera; None: its own.
+        genicam_gain: gain asked of the GenICam camera (its unit); None: left as it is.
         calibration_path: the sensor's calibration.json; required by ``v4l2_grbl``; for
             ``grbl_simulated`` None uses the simulator's truth (``STRIPESCAN_CALIBRATION_PATH``).
         replay_dir: the run folder (with kept frames) that the ``replay`` rig plays
@@ -163,6 +173,12 @@ class Settings(BaseSettings):
     camera_device: int | str = 0
     camera_discard_frames: int | None = Field(default=None, ge=0, le=100)
     laser_channel: Literal["red", "green", "gray"] = "red"
+    genicam_device: str | None = None
+    genicam_pixel_format: Literal["Mono8", "BayerRG8", "BayerGR8", "BayerGB8", "BayerBG8"] = \
+        "Mono8"
+    genicam_buffers: int = Field(default=8, ge=2, le=256)
+    genicam_frame_rate_hz: float | None = Field(default=None, gt=0.0, le=10_000.0)
+    genicam_gain: float | None = None
     calibration_path: Path | None = None
     replay_dir: Path | None = None
     shutdown_grace_s: float = Field(default=30.0, ge=5.0, le=600.0)

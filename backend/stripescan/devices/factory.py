@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from stripescan.devices.devicerig import DeviceRig
+from stripescan.devices.genicam import GenicamCamera, GenicamRig, PixelFormat
 from stripescan.devices.grbl import GrblStage, GrblTimeouts
 from stripescan.devices.protocols import (
     DeviceError,
@@ -43,6 +44,7 @@ from stripescan.sim import (
     SimulatorCamera,
     make_calibration,
 )
+from stripescan.sim.rig import SimulatedStage
 
 if TYPE_CHECKING:
     from stripescan.settings import Settings
@@ -78,6 +80,11 @@ class DeviceConfig:
             grbl_simulated, None uses the simulator's true calibration).
         grbl_timeouts: the GRBL driver's waiting times (None: its defaults).
         replay_dir: the recorded run the ``replay`` rig plays back.
+        genicam_device: the GenICam camera's Aravis device id (None: the first found).
+        genicam_pixel_format: Mono8 or a Bayer 8-bit format (read at ``laser_channel``).
+        genicam_buffers: the GenICam stream's pool of buffers.
+        genicam_frame_rate_hz: frame rate asked of the GenICam camera (None: its own).
+        genicam_gain: gain asked of the GenICam camera (None: left as it is).
     """
 
     serial_port: str = "/dev/ttyUSB0"
@@ -93,6 +100,11 @@ class DeviceConfig:
     calibration_path: Path | None = None
     grbl_timeouts: GrblTimeouts | None = None
     replay_dir: Path | None = None
+    genicam_device: str | None = None
+    genicam_pixel_format: PixelFormat = "Mono8"
+    genicam_buffers: int = 8
+    genicam_frame_rate_hz: float | None = None
+    genicam_gain: float | None = None
 
 
 def device_config(settings: Settings) -> DeviceConfig:
@@ -188,6 +200,63 @@ def v4l2_grbl_factory(cfg: DeviceConfig) -> RigFactory:
     return make
 
 
+def genicam_camera(cfg: DeviceConfig, resolution: tuple[int, int] | None) -> GenicamCamera:
+    """The GenICam camera the device settings name, at ``resolution`` (rows, cols) or
+    its own region (None)."""
+    return GenicamCamera(cfg.genicam_device, resolution=resolution,
+                         pixel_format=cfg.genicam_pixel_format, laser_channel=cfg.laser_channel,
+                         discard_frames=cfg.camera_discard_frames, buffers=cfg.genicam_buffers,
+                         frame_rate_hz=cfg.genicam_frame_rate_hz, gain=cfg.genicam_gain)
+
+
+def genicam_grbl_factory(cfg: DeviceConfig) -> RigFactory:
+    """Rigs of a GenICam camera and a GRBL stage (the seed is ignored)."""
+    check_needs(RigKind.GENICAM_GRBL, calibration_path=cfg.calibration_path,
+                replay_dir=cfg.replay_dir)
+    assert cfg.calibration_path is not None
+    calibration = load_calibration(cfg.calibration_path)
+
+    def make(part: Part, seed: int, faults: Faults | None) -> Rig:
+        _refuse_faults(RigKind.GENICAM_GRBL, faults)
+        camera = genicam_camera(cfg, (calibration.height, calibration.width))
+        try:
+            stage = _grbl_stage(cfg)
+        except BaseException:
+            camera.close()
+            raise
+        try:
+            return GenicamRig(camera, stage, calibration, kind=RigKind.GENICAM_GRBL)
+        except BaseException:
+            camera.close()
+            stage.close()
+            raise
+
+    return make
+
+
+def genicam_simulated_stage_factory(cfg: DeviceConfig) -> RigFactory:
+    """Rigs of a GenICam camera on a simulated stage (``stage_limits_mm``, instant
+    moves): the calibration file's, or without one the simulator's geometry at the
+    camera's region (nominal points: for trying a camera out)."""
+    calibration = load_calibration(cfg.calibration_path) if cfg.calibration_path else None
+
+    def make(part: Part, seed: int, faults: Faults | None) -> Rig:
+        _refuse_faults(RigKind.GENICAM_SIMULATED_STAGE, faults)
+        size = None if calibration is None else (calibration.height, calibration.width)
+        camera = genicam_camera(cfg, size)
+        try:
+            rows, cols = camera.resolution
+            used = calibration or make_calibration(SensorModel(width=cols, height=rows),
+                                                   Optics(), RigGeometry())
+            return GenicamRig(camera, SimulatedStage(cfg.stage_limits_mm), used,
+                              kind=RigKind.GENICAM_SIMULATED_STAGE)
+        except BaseException:
+            camera.close()
+            raise
+
+    return make
+
+
 def replay_factory(cfg: DeviceConfig) -> RigFactory:
     """Rigs that play back the recorded run ``cfg.replay_dir`` (its own calibration,
     or ``cfg.calibration_path``'s: a recording triangulated with another calibration)."""
@@ -232,6 +301,8 @@ _KINDS: dict[str, RigKindSpec] = {spec.name: spec for spec in (
     RigKindSpec(RigKind.GRBL_SIMULATED, grbl_simulated_factory, simulated_camera=True),
     RigKindSpec(RigKind.V4L2_GRBL, v4l2_grbl_factory),
     RigKindSpec(RigKind.REPLAY, replay_factory),
+    RigKindSpec(RigKind.GENICAM_GRBL, genicam_grbl_factory),
+    RigKindSpec(RigKind.GENICAM_SIMULATED_STAGE, genicam_simulated_stage_factory),
 )}
 """The registry: every :class:`RigKind` and the kinds registered since (tests)."""
 
