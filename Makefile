@@ -4,14 +4,16 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint typecheck pytest chromium train bench docs clean
+.PHONY: run test lint typecheck pytest chromium genicam train bench docs clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml | genicam
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	# torch first, pinned: this version installs from the CPU-only wheel on disk.
 	$(BIN)/pip install -q torch==2.13.0
 	$(BIN)/pip install -q -e '.[dev,train,study,plots]'
+	$(BIN)/pip install -q -e '.[genicam]' \
+	  || echo "PyGObject did not build (no Aravis or girepository): the GenICam tests will skip"
 	touch $(STAMP)
 
 run: $(STAMP)
@@ -23,13 +25,25 @@ chromium:
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium) \
 	  || (sudo apt-get update -qq && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium); }
 
+# Aravis and what PyGObject builds against (the GenICam camera and its tests' fake camera).
+GENICAM_DEBS := aravis-tools gir1.2-aravis-0.8 libgirepository1.0-dev libcairo2-dev pkg-config
+
+genicam:
+	@dpkg -s $(GENICAM_DEBS) >/dev/null 2>&1 || { \
+	  echo "installing Debian's Aravis for the GenICam camera and its tests"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(GENICAM_DEBS)) \
+	  || (sudo apt-get update -qq && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(GENICAM_DEBS)) \
+	  || echo "could not install $(GENICAM_DEBS): the GenICam tests will skip"; }
+
 lint: $(STAMP)
 	$(BIN)/ruff check backend tests examples docs
 
 typecheck: $(STAMP)
 	$(BIN)/mypy backend/stripescan
 
-pytest: $(STAMP) chromium
+pytest: $(STAMP) chromium genicam
+	@$(BIN)/python -c "import gi" 2>/dev/null || $(BIN)/pip install -q -e '.[genicam]' \
+	  || echo "PyGObject did not build: the GenICam tests will skip"
 	$(BIN)/pytest -q
 
 # The suite leaves the checkout as it was: screenshots and artefacts go to test-artifacts/
