@@ -152,7 +152,7 @@ def test_200_frames_through_the_rig_arrive_in_order(fake: FakeCamera, tmp_path: 
     numbers = [f.index for f in frames]
     assert numbers == list(range(numbers[0], numbers[0] + 200))  # in order, none lost
     assert all(np.diff([f.timestamp_s for f in frames]) > 0)
-    assert report["delivered"] == 200 and report["skipped"] == 0
+    assert report["delivered"] == 200 and report["skipped"] == report["out_of_order"] == 0
     assert report["broken_total"] == 0 and report["stream"]["n_missing_packets"] == 0
     for frame, block_id in zip(frames, ids, strict=True):
         assert frame.exposure_ms == 5.0
@@ -171,6 +171,9 @@ def test_lost_packets_are_counted_and_no_broken_frame_passes(lossy_fake: FakeCam
     assert report["delivered"] == 100
     assert report["broken_total"] > 0 and report["broken"].get("missing_packets", 0) > 0
     assert report["stream"]["n_missing_packets"] > 0
+    # Each broken buffer is a frame id never delivered; ids only go forward.
+    assert report["skipped"] >= report["broken_total"] and report["out_of_order"] == 0
+    assert report["skipped"] < 100
     for frame, block_id in zip(frames, ids, strict=True):
         assert np.array_equal(frame.image, fake_pattern(block_id, 64, 64, 5000.0))
     assert all(np.diff([f.index for f in frames]) > 0)

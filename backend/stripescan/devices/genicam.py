@@ -8,7 +8,7 @@ The camera runs in continuous acquisition into a bounded pool of buffers (``buff
 :meth:`GenicamCamera.read` pops the next complete buffer in order. Buffers that arrive
 broken (missing packets, a wrong size, a timeout) are counted by status and never
 returned, and gaps in the camera's frame ids (frames it sent that never arrived, or
-found no free buffer) are counted as skipped (:meth:`GenicamCamera.report`). After an
+found no free buffer, or came broken) are counted as skipped (:meth:`GenicamCamera.report`). After an
 exposure change the frames already queued were exposed before it and are dropped
 (``stale``), and the next ``discard_frames`` (default :data:`DISCARD_FRAMES`) too: the
 one being exposed and the one being read out when the new value arrived.
@@ -95,7 +95,8 @@ class StreamCounts:
     Attributes:
         delivered: complete frames returned by ``read``.
         broken: buffers dropped, by Aravis status (``missing_packets``, ``timeout``, ...).
-        skipped: camera frame ids never seen (lost on the way or no free buffer).
+        skipped: camera frame ids never seen in a complete buffer (broken, lost on the
+            way, or sent while no buffer was free).
         stale: complete frames dropped because they were queued before an exposure
             change or a flush.
         discarded: complete frames dropped after an exposure change or a flush
@@ -374,10 +375,8 @@ class GenicamCamera:
                               f"({self._counts_text()})")
         try:
             if buffer.get_status() != self._ar.BufferStatus.SUCCESS:
-                self.counts.broken[_status(buffer)] += 1
-                if buffer.get_frame_id():
-                    self._track(buffer)
-                return None
+                self.counts.broken[_status(buffer)] += 1  # its id is unreliable (a lost
+                return None  # leader leaves the buffer's previous one): not followed
             if not self._track(buffer):
                 return None
             image = self._image(buffer)
