@@ -120,8 +120,9 @@ def test_constraints_pin_the_runtime_dependencies_and_no_extra() -> None:
         assert req.specifier.contains(pins[name]), (name, pins[name], str(req.specifier))
     extras = [Requirement(r) for name, reqs in project["optional-dependencies"].items()
               if name != "dev" for r in reqs]
-    assert {canonicalize_name(r.name) for r in extras} == {"torch", "dask", "matplotlib"}
-    for name in ("torch", "sympy", "dask", "distributed", "matplotlib"):
+    assert {canonicalize_name(r.name) for r in extras} == {"torch", "dask", "matplotlib",
+                                                            "pygobject"}
+    for name in ("torch", "sympy", "dask", "distributed", "matplotlib", "pygobject"):
         assert name not in pins
     assert list(pins) == sorted(pins)
 
