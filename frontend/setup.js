@@ -19,9 +19,6 @@ const CHOICE_TEXT = {
   "asw-method": { bpnn: "BPNN", gf: "Gaussian fit" },
 };
 
-/** The paper's set point and band (sec. 6.2): a named preset beside the sensor's own. */
-const PAPER_SET_POINT = { favourite_px: 10, band_px: [8, 12] };
-
 const RUN_TEXT = {
   Ta: "Ta fixed (the brightest profile's exposure)",
   Tb: "Tb fixed (the darkest profile's)",
@@ -57,12 +54,16 @@ export class SetupForm {
         this._showError(err);
       }
     });
-    // The sensor profile's band (what a scan naming none takes) or the paper's preset.
-    this.sensorSetPoint = PAPER_SET_POINT;
+    // The sensor profile's band (what a scan naming none takes) or the paper's preset,
+    // both from /api/config (applyConfig).
+    this.sensorSetPoint = null;
+    this.paperSetPoint = null;
     for (const [id, pick] of [["sensor-band-btn", () => this.sensorSetPoint],
-      ["paper-band-btn", () => PAPER_SET_POINT]]) {
+      ["paper-band-btn", () => this.paperSetPoint]]) {
       document.getElementById(id)?.addEventListener("click", () => {
-        this.applySetPoint(pick());
+        const point = pick();
+        if (!point) return;
+        this.applySetPoint(point);
         form.dispatchEvent(new Event("change"));
       });
     }
@@ -92,6 +93,8 @@ export class SetupForm {
     this._input("label").maxLength = limits.label_chars;
     this.applySetPoint({ favourite_px: defaults.target_px, band_px: defaults.band_px });
     this.sensorSetPoint = { favourite_px: defaults.target_px, band_px: defaults.band_px };
+    const paper = cfg.presets?.paper;
+    this.paperSetPoint = paper ? { favourite_px: paper.target_px, band_px: paper.band_px } : null;
     const runs = document.getElementById("compare-run-list");
     if (runs) {
       runs.replaceChildren(...(cfg.compare_runs ?? []).map((label) => el("label", {},

@@ -91,7 +91,7 @@ def test_compare_queues_the_runs_asked_for_by_label(client: TestClient) -> None:
     ta, tb = body["ta_ms"], body["tb_ms"]
     sweep = find_best_fixed("plate_matt_ceramic", exposures_ms=best_fixed_sweep_ms(ta, tb))
     assert body["best_fixed_sweep"]["best_points_ms"] == sweep.best_points_ms
-    assert body["best_fixed_sweep"]["frames"] == 40
+    assert body["best_fixed_sweep"]["frames"] == 8 * 9  # 8 exposures x 9 profiles
     fixed, intensity, multi = body["scans"]
     assert (fixed["mode"], fixed["exposure_ms"]) == ("fixed", sweep.best_points_ms)
     assert (intensity["mode"], intensity["controller"]) == ("adaptive", "intensity")

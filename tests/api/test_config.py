@@ -31,7 +31,8 @@ def test_config_is_the_constants_the_api_checks_with(client: TestClient) -> None
     assert r.status_code == 200
     body = r.json()
     assert set(body) == {"defaults", "limits", "controllers", "asw_methods", "compare_runs",
-                         "materials", "rig_kinds", "theta_g", "theta_w_px", "sensor"}
+                         "materials", "rig_kinds", "theta_g", "theta_w_px", "sensor",
+                         "presets"}
     defaults, limits = body["defaults"], body["limits"]
     assert defaults == {
         "band_px": list(DEFAULT_BAND_PX), "target_px": DEFAULT_TARGET_PX,

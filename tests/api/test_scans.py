@@ -97,15 +97,18 @@ def test_unknown_part_is_404_with_the_known_ones(client: TestClient) -> None:
         # A band reaching theta_w or starting at 3 px or below, or a set point on the
         # band's edge, used to be accepted and then failed the run in the controller.
         ({"band_px": [8, 28]}, "band_px", "got [8, 28]"),
-        ({"target_px": 20}, "target_px", "must lie strictly inside band_px [8, 12], got 20"),
-        ({"target_px": 12}, "target_px", "must lie strictly inside band_px [8, 12], got 12"),
+        # a set point alone: inside the sensor profile's band (the default's 8..12)
+        ({"target_px": 20}, "target_px", "must lie strictly inside band_px [8, 12] (the "
+         "sensor profile's band, default), got 20"),
+        ({"target_px": 12}, "target_px", "must lie strictly inside band_px [8, 12] (the "
+         "sensor profile's band, default), got 12"),
         # A band given alone must hold the default 10 px (a default is validated too).
         ({"band_px": [5.6, 8.4]}, "target_px",
          "must lie strictly inside band_px [5.6, 8.4], got 10"),
         ({"seed": True}, "seed", "must be an integer, not a boolean"),
         ({"label": "x" * 81}, "label", "at most 80 characters"),
         ({"mode": "auto"}, "mode", "'adaptive', 'fixed' or 'multi_exposure'"),
-        ({"controller": "pid"}, "controller", "'linear', 'secant' or 'intensity'"),
+        ({"controller": "pid"}, "controller", "'linear', 'secant', 'intensity' or 'clip_share'"),
         ({"step_mm": 0.001}, "step_mm", "greater than or equal to 0.02"),
         ({"speed_mm_s": 1000}, "speed_mm_s", "less than or equal to 100"),
         ({"start_mm": 20, "stop_mm": 10}, "stop_mm", "must be greater than start_mm (20), got 10"),

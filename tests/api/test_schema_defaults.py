@@ -14,8 +14,12 @@ def test_a_scan_request_left_empty_is_the_default_scan_configuration() -> None:
     config = dataclasses.asdict(ScanConfig(part="plate_matt_ceramic"))
     shared = set(body) & set(config)
     assert len(shared) >= 18  # every field an operator sets
+    # the band and set point a request leaves out are the active sensor profile's
+    # (issue 23), resolved when the run is queued: none in the request
+    assert body["band_px"] is None and body["target_px"] is None
+    shared -= {"band_px", "target_px"}
     assert {k: body[k] for k in shared} == {k: config[k] for k in shared}
-    assert set(body) - shared == {"faults"}  # the one field a run's config does not carry
+    assert set(body) - shared == {"faults", "band_px", "target_px"}
 
 
 def test_a_comparison_request_shares_them_too() -> None:

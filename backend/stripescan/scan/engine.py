@@ -170,13 +170,9 @@ def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None,
            model: BpnnModel | None) -> _Run:
     """Everything a run needs before its first frame."""
     profile = rig.calibration.sensor_profile
-    # the spot level of the intensity and clip-share rules: the sensor's theta_g
-    # (the default's 70 DN without a profile)
     cc = ControlConfig(target_px=config.target_px, band_px=config.band_px,
                        exposure_limits_ms=rig.camera.exposure_limits_ms,
-                       target_dn=config.target_dn,
-                       spot_threshold_dn=(ControlConfig.spot_threshold_dn if profile is None
-                                          else profile.theta_g_dn))
+                       target_dn=config.target_dn)
     controller = make_controller(config.controller, cc)
     motion = motion_plan(config, part, frame_rate_hz=rig.camera.frame_rate_hz,
                          max_holds=cc.max_iterations, by_band=controller.selects_by_band)

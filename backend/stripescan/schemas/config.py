@@ -51,6 +51,13 @@ class SensorPublic(BaseModel):
     source: str = Field(description='"default", or the calibration it comes from')
 
 
+class SetPointPresetPublic(BaseModel):
+    """A named band and set point the form offers beside the sensor's."""
+
+    band_px: tuple[float, float] = Field(description="ASW band, px")
+    target_px: float = Field(description="C_set, px")
+
+
 class ConfigPublic(BaseModel):
     """The workstation's defaults, limits and choices, for forms (``GET /api/config``)."""
 
@@ -71,6 +78,9 @@ class ConfigPublic(BaseModel):
     theta_w_px: float = Field(description="widest profile that gives a centre (the sensor "
                                           "profile's), px")
     sensor: SensorPublic
+    presets: dict[str, SetPointPresetPublic] = Field(
+        default_factory=dict, description='named bands and set points: "paper", the paper\'s '
+                                          "[8, 12] px around 10 px (sec. 6.2)")
 
 
 class ViewerShow(BaseModel):

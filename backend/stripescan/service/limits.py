@@ -67,7 +67,8 @@ def set_point_of(limits: RunLimits, band_px: tuple[float, float] | None,
     band = limits.band_px if band_px is None else (float(band_px[0]), float(band_px[1]))
     target = limits.favourite_px if target_px is None else float(target_px)
     if not band[0] < target < band[1]:
-        whose = "" if band_px is not None else f" (the sensor profile's, {limits.theta_w_source})"
+        source = limits.theta_w_source.removeprefix("sensor profile, ")
+        whose = "" if band_px is not None else f" (the sensor profile's band, {source})"
         raise InvalidRequest("target_px", f"must lie strictly inside band_px [{band[0]:g}, "
                              f"{band[1]:g}]{whose}, got {target:g}")
     return band, target

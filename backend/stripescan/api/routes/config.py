@@ -26,6 +26,7 @@ from stripescan.schemas.config import (
     ConfigLimitsPublic,
     ConfigPublic,
     SensorPublic,
+    SetPointPresetPublic,
 )
 from stripescan.schemas.scans import ScanCreate
 from stripescan.service.messages import messages_json_schema
@@ -62,6 +63,7 @@ CONFIG = ConfigPublic(
     compare_runs=list(RUN_LABELS),
     materials=sorted(PRESETS),
     rig_kinds=[kind.value for kind in RigKind],
+    presets={"paper": SetPointPresetPublic(band_px=DEFAULT_BAND_PX, target_px=DEFAULT_TARGET_PX)},
     theta_g=THETA_G,
     theta_w_px=THETA_W_PX,
     sensor=SensorPublic(width_px=DEFAULT_PROFILE.width_px, height_px=DEFAULT_PROFILE.height_px,
