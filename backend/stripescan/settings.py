@@ -9,6 +9,7 @@ keyword argument, which wins. Nothing else in the package reads ``os.environ``.
 from __future__ import annotations
 
 import ipaddress
+import platform
 from pathlib import Path
 from typing import Literal
 
@@ -52,6 +53,13 @@ class Settings(BaseSettings):
         viser_port: TCP port of the 3D viewer (viser); it must be free.
         data_dir: directory of the run database and the run files (relative: to the
             working directory).
+        database_url: the history's database (``STRIPESCAN_DATABASE_URL``): None keeps
+            it in ``data_dir/stripescan.db`` (SQLite); ``postgresql+psycopg://user@host/db``
+            puts it on a PostgreSQL server that several stations share
+            (docs/deployment.md).
+        station: this workstation's name in a shared history (``STRIPESCAN_STATION``;
+            the host name by default): every run it makes names it, and only it changes
+            or deletes them.
         token: shared secret every mutating request and every websocket must carry;
             required when ``host`` is not a loopback address.
         realtime: the simulated camera delivers frames at its frame rate; False runs
@@ -136,6 +144,8 @@ class Settings(BaseSettings):
     port: int = Field(default=8000, ge=1, le=65535)
     viser_port: int = Field(default=8080, ge=1, le=65535)
     data_dir: Path = Path("data")
+    database_url: str | None = None
+    station: str = Field(default_factory=lambda: platform.node() or "station", min_length=1, max_length=200)
     token: SecretStr | None = None
     realtime: bool = True
     # -- request limits (issue 14) --

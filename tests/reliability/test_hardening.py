@@ -11,6 +11,7 @@ from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
+from sqlalchemy import event
 from tests.api.conftest import SHORT, make_settings, start, wait_status
 
 from stripescan.api import create_app
@@ -71,19 +72,16 @@ def test_compare_faults_and_setpoint_numbers_are_strict(tmp_path: Path) -> None:
 
 class _FullDisk:
     """The run database on a disk that is full while ``run_dir`` holds files: every
-    write fails as SQLite's does (``database or disk is full``)."""
+    write fails as SQLite's does (``database or disk is full``), on every connection of
+    the store's engine."""
 
-    def __init__(self, db: sqlite3.Connection, run_dir: Path) -> None:
-        self._db, self._run_dir = db, run_dir
+    def __init__(self, run_dir: Path) -> None:
+        self._run_dir = run_dir
 
-    def execute(self, sql: str, *args: Any) -> Any:
-        writes = sql.lstrip().split(" ", 1)[0].upper() in ("INSERT", "UPDATE", "DELETE")
+    def __call__(self, _conn: Any, _cursor: Any, statement: str, *_args: Any) -> None:
+        writes = statement.lstrip().split(" ", 1)[0].upper() in ("INSERT", "UPDATE", "DELETE")
         if writes and self._run_dir.exists():
             raise sqlite3.OperationalError("database or disk is full")
-        return self._db.execute(sql, *args)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._db, name)
 
 
 def test_a_run_can_be_deleted_while_the_disk_is_full(client: TestClient,
@@ -93,12 +91,14 @@ def test_a_run_can_be_deleted_while_the_disk_is_full(client: TestClient,
     store: Store = client.app.state.manager.store  # type: ignore[attr-defined]
     run_dir = store.run_dir(scan["id"])
     assert (run_dir / "cloud.ply").is_file()
-    monkeypatch.setattr(store, "_db", _FullDisk(store._db, run_dir))
+    full = _FullDisk(run_dir)
+    event.listen(store.engine, "before_cursor_execute", full)
     assert client.post("/api/scans", json=SHORT).status_code == 503  # the disk is full
     r = client.delete(f"/api/scans/{scan['id']}")
     assert r.status_code == 204, r.text
     assert not run_dir.exists()
     assert client.get(f"/api/scans/{scan['id']}").status_code == 404
+    event.remove(store.engine, "before_cursor_execute", full)
 
 
 def test_temporary_files_a_kill_left_are_removed_at_start(tmp_path: Path) -> None:

@@ -20,7 +20,7 @@ from stripescan.api import create_app
 from stripescan.cli import main
 from stripescan.commands import serve
 from stripescan.recording import outputs
-from stripescan.store import RunState, Store
+from stripescan.store import DB_ERRORS, RunState, Store
 
 ENOSPC = OSError(errno.ENOSPC, "No space left on device")
 
@@ -68,7 +68,7 @@ def test_serve_refuses_a_broken_run_database(tmp_path: Path,
         f"stripescan serve: error: --data-dir {data_dir}: the run database stripescan.db "
         "cannot be opened (file is not a database)\n"
     )
-    with pytest.raises(sqlite3.DatabaseError):
+    with pytest.raises(DB_ERRORS):
         Store(data_dir)
     (data_dir / "stripescan.db").unlink()
     Store(data_dir).close()  # the failed opens released the directory

@@ -99,7 +99,7 @@ def _start_viewer(settings: Settings) -> Viewer:
 @asynccontextmanager
 async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     settings: Settings = app.state.settings
-    store = Store(settings.data_dir)
+    store = Store(settings.data_dir, settings.database_url, station=settings.station)
     viewer: Viewer | None = None
     manager: ScanManager | None = None
     warm_stop = threading.Event()

@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import signal
 import socket
-import sqlite3
 import sys
 import tempfile
 from pathlib import Path
@@ -94,12 +93,22 @@ def check_port_free(host: str, port: int, what: str) -> None:
             ) from None
 
 
-def check_data_dir(data_dir: Path) -> None:
+def check_data_dir(data_dir: Path, url: str | None = None, station: str | None = None) -> None:
     """Raise UsageError unless ``data_dir`` is a directory this process can write, whose
-    run database opens, and that no other server holds."""
-    from stripescan.store import DB_NAME, Store, StoreInUse
+    history (``url``, else the folder's own SQLite file) opens, and that no other server
+    holds."""
+    from stripescan.store import (
+        DB_ERRORS,
+        DB_NAME,
+        BadDatabaseURL,
+        Store,
+        StoreInUse,
+        db_message,
+        shown_url,
+    )
 
     where = f"--data-dir {data_dir}"
+    history = f"the run database {DB_NAME}" if url is None else f"the history {shown_url(url)}"
     if data_dir.exists() and not data_dir.is_dir():
         raise UsageError(f"{where}: not a directory")
     try:
@@ -107,11 +116,13 @@ def check_data_dir(data_dir: Path) -> None:
         with tempfile.TemporaryFile(dir=data_dir) as probe:
             probe.write(b"stripescan")
             probe.flush()
-        Store(data_dir).close()
+        Store(data_dir, url, station=station).close()
     except OSError as exc:
         raise UsageError(f"{where}: cannot write there ({exc.strerror or exc})") from None
-    except sqlite3.Error as exc:
-        raise UsageError(f"{where}: the run database {DB_NAME} cannot be opened ({exc})") from None
+    except BadDatabaseURL as exc:
+        raise UsageError(f"STRIPESCAN_DATABASE_URL: {exc}") from None
+    except DB_ERRORS as exc:
+        raise UsageError(f"{where}: {history} cannot be opened ({db_message(exc)})") from None
     except StoreInUse as exc:
         raise UsageError(str(exc)) from None
 
@@ -149,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
     check_port_free(settings.host, settings.port, "port")
     if settings.viewer:
         check_port_free(settings.host, settings.viser_port, "viser_port")
-    check_data_dir(settings.data_dir)
+    check_data_dir(settings.data_dir, settings.database_url, settings.station)
     app = create_app(settings)
     server = WorkstationServer(uvicorn_config(app, settings, log_level=args.log_level))
     print(operator_banner(settings), flush=True)

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import logging
 import queue
-import sqlite3
 import threading
 from collections import deque
 from collections.abc import Callable, Iterator
@@ -40,7 +39,16 @@ from stripescan.service.errors import Unavailable
 from stripescan.service.messages import EndMessage, StateMessage
 from stripescan.service.publisher import LiveRun, RunPublisher, row_name
 from stripescan.service.runview import RunViews
-from stripescan.store import RunRow, RunState, Store, TransitionError, to_jsonable, utc_now
+from stripescan.store import (
+    DB_ERRORS,
+    RunRow,
+    RunState,
+    Store,
+    TransitionError,
+    db_message,
+    to_jsonable,
+    utc_now,
+)
 from stripescan.stripe import BpnnModel
 
 TOO_LATE = ("too late: acquisition had finished; the run's surface is being built and the "
@@ -59,12 +67,16 @@ NOT_STARTED_ERROR = "the server stopped before the run started"
 CRASH_ERROR = "the server stopped before the run ended"
 
 
-def storage_error(exc: OSError | sqlite3.Error) -> str:
+STORAGE_ERRORS: tuple[type[Exception], ...] = (OSError, *DB_ERRORS)
+"""What a failed write of a run's files or of the history raises."""
+
+
+def storage_error(exc: Exception) -> str:
     """Why the run store could not be written, in one line."""
     if isinstance(exc, OSError):
         where = f" ({exc.filename})" if exc.filename else ""
         return f"could not write the run's data: {exc.strerror or exc}{where}"
-    return f"could not write the run database: {exc}"
+    return f"could not write the run database: {db_message(exc)}"
 
 
 @contextmanager
@@ -72,7 +84,7 @@ def writing() -> Iterator[None]:
     """Turn a storage failure of a request into 503 (Unavailable) with the reason."""
     try:
         yield
-    except (OSError, sqlite3.Error) as exc:
+    except STORAGE_ERRORS as exc:
         raise Unavailable(storage_error(exc)) from None
 
 
@@ -222,7 +234,7 @@ class RunQueue:
             for run_id, end in list(self._unrecorded.items()):
                 try:
                     self.store.transition(run_id, end.status, **end.fields)
-                except (OSError, sqlite3.Error):
+                except STORAGE_ERRORS:
                     return
                 except (KeyError, TransitionError):
                     pass
@@ -378,7 +390,7 @@ class RunQueue:
         with self.lock:
             try:
                 row = self.store.transition(run_id, end.status, **end.fields)
-            except (OSError, sqlite3.Error) as exc:
+            except STORAGE_ERRORS as exc:
                 # Shown as ended now; written before the next run or at shutdown. If the
                 # database never takes it, the next start marks the run interrupted.
                 log.error("scan %s ended %s, but it could not be recorded: %s", run_id,
@@ -443,7 +455,7 @@ class RunQueue:
             status, error = RunState(result.status), result.error
             metrics = to_jsonable(result.metrics)
             frames, points = len(result.records), int(result.points.shape[0])
-        except (OSError, sqlite3.Error) as exc:
+        except STORAGE_ERRORS as exc:
             log.error("scan %s failed: %s", row.id, storage_error(exc))
             status, error, metrics = RunState.FAILED, storage_error(exc), {}
             frames, points = len(live.trace), live.points

@@ -1,6 +1,8 @@
-"""Persistence of runs: SQLite metadata and the run files under one data directory."""
+"""Persistence of runs: the history database (SQLite in the data folder, or a shared
+PostgreSQL) and the run files under one data directory."""
 
-from stripescan.store.db import DB_NAME, RUN_FILES, Store, StoreInUse
+from stripescan.store.db import RUN_FILES, Store, StoreInUse
+from stripescan.store.engine import DB_ERRORS, DB_NAME, BadDatabaseURL, db_message, shown_url
 from stripescan.store.jobs import JobBook, JobRow, JobRun
 from stripescan.store.recipes import Recipe, RecipeBook
 from stripescan.store.rows import (
@@ -22,6 +24,8 @@ from stripescan.store.states import (
 
 __all__ = [
     "ACTIVE",
+    "BadDatabaseURL",
+    "DB_ERRORS",
     "DB_NAME",
     "FINAL",
     "JobBook",
@@ -37,9 +41,11 @@ __all__ = [
     "StoreInUse",
     "TransitionError",
     "check_transition",
+    "db_message",
     "is_run_id",
     "new_run_id",
     "read_csv_rows",
+    "shown_url",
     "to_jsonable",
     "utc_now",
 ]

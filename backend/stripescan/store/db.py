@@ -1,25 +1,31 @@
-"""Runs kept in SQLite (``<data_dir>/stripescan.db``) and their files (``<data_dir>/runs/<id>/``).
+"""Runs kept in the history database and their files (``<data_dir>/runs/<id>/``).
 
 The table ``runs`` (and ``recipes``, store/recipes.py; ``jobs`` and ``job_runs``,
-store/jobs.py). The database runs in WAL
-mode so readers never wait for the scan's writes; one connection is shared by all
-threads behind a lock (the scan runs in a worker thread, the API in the event loop
-and its thread pool). Run ids are uuid4 hex; anything else is refused before a query or a path is built from it.
+store/jobs.py), through SQLAlchemy Core (store/tables.py) on the database of
+store/engine.py: SQLite in the data folder by default (WAL: readers never wait for the
+scan's writes), or a shared PostgreSQL server. The schema is Alembic's
+(store/migrate.py), brought to the newest revision when the store opens. All threads
+share the store behind one lock (the scan runs in a worker thread, the API in the event
+loop and its thread pool). Run ids are uuid4 hex; anything else is refused before a
+query or a path is built from it.
 """
 
 from __future__ import annotations
 
 import fcntl
+import platform
 import shutil
-import sqlite3
 import threading
-from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+import sqlalchemy as sa
+
 from stripescan import atomic
+from stripescan.store.engine import DB_ERRORS, Database, open_engine, sqlite_url
 from stripescan.store.jobs import JobBook
+from stripescan.store.migrate import upgrade
 from stripescan.store.recipes import RecipeBook
 from stripescan.store.rows import (
     RunRow,
@@ -32,6 +38,7 @@ from stripescan.store.rows import (
     utc_now,
 )
 from stripescan.store.states import ACTIVE, FINAL, RunState, TransitionError, check_transition
+from stripescan.store.tables import runs
 
 RUN_FILES: tuple[str, ...] = ("cloud.ply", "mesh.ply", "report.json", "frames.csv")
 """The files a run may have, in the order the API lists them."""
@@ -41,38 +48,11 @@ SWEEP_DEPTH = 2
 directory itself (retention.json), its folders (calibrations/, parts/) and theirs
 (runs/<id>/, calibrations/<id>/); not a run's frames/."""
 
-DB_NAME = "stripescan.db"
 LOCK_NAME = "stripescan.lock"
 
 
 class StoreInUse(RuntimeError):
     """Another process holds the data directory."""
-
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS runs (
-    id TEXT PRIMARY KEY,
-    created_at TEXT NOT NULL,
-    started_at TEXT,
-    ended_at TEXT,
-    part TEXT NOT NULL,
-    mode TEXT NOT NULL,
-    controller TEXT NOT NULL,
-    exposure_ms REAL NOT NULL,
-    label TEXT,
-    config TEXT NOT NULL,
-    status TEXT NOT NULL,
-    progress REAL NOT NULL DEFAULT 0,
-    frames INTEGER NOT NULL DEFAULT 0,
-    points INTEGER NOT NULL DEFAULT 0,
-    metrics TEXT NOT NULL DEFAULT '{}',
-    error TEXT,
-    comparison_id TEXT
-);
-CREATE INDEX IF NOT EXISTS runs_status ON runs (status);
-CREATE INDEX IF NOT EXISTS runs_part ON runs (part);
-CREATE INDEX IF NOT EXISTS runs_created ON runs (created_at);
-CREATE INDEX IF NOT EXISTS runs_comparison ON runs (comparison_id);
-"""
 
 _COLUMNS = (
     "id", "created_at", "started_at", "ended_at", "part", "mode", "controller", "exposure_ms",
@@ -92,14 +72,24 @@ class Store:
     system when the process dies), so a second server cannot mark the first one's
     runs interrupted.
 
+    Args:
+        data_dir: the station's data folder (its run files; its history too when
+            ``url`` is None).
+        url: the history's database (None: ``<data_dir>/stripescan.db``).
+        station: this workstation's name in the history (None: the host name).
+
     Raises:
         StoreInUse: another process has the data directory open.
+        BadDatabaseURL: ``url`` names no database the store can use.
     """
 
-    def __init__(self, data_dir: Path) -> None:
+    def __init__(self, data_dir: Path, url: str | None = None, *,
+                 station: str | None = None) -> None:
         self.data_dir = Path(data_dir)
+        self.station = station or platform.node() or "station"
         self.runs_dir = self.data_dir / "runs"
         self.runs_dir.mkdir(parents=True, exist_ok=True)
+        self.url = url or sqlite_url(self.data_dir)
         self._lock_file = open(self.data_dir / LOCK_NAME, "a+")  # noqa: SIM115
         try:
             fcntl.flock(self._lock_file.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -110,24 +100,19 @@ class Store:
             ) from None
         self._lock = threading.RLock()
         try:
-            self._db = sqlite3.connect(
-                self.data_dir / DB_NAME, check_same_thread=False, isolation_level=None,
-                timeout=10.0,
-            )
+            self.engine = open_engine(self.url)
         except BaseException:
             self._lock_file.close()
             raise
         try:
-            self._db.row_factory = sqlite3.Row
-            self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute("PRAGMA synchronous=NORMAL")
-            self._db.executescript(_SCHEMA)
-            self.recipes = RecipeBook(self._db, self._lock)
-            self.jobs = JobBook(self._db, self._lock)
+            upgrade(self.engine)
         except BaseException:  # not a database, or not writable: release the directory
-            self._db.close()
+            self.engine.dispose()
             self._lock_file.close()
             raise
+        self._db = Database(self.engine, self._lock)
+        self.recipes = RecipeBook(self._db)
+        self.jobs = JobBook(self._db)
         self.remove_temp_files()
 
     def remove_temp_files(self) -> list[Path]:
@@ -139,19 +124,13 @@ class Store:
 
     def close(self) -> None:
         with self._lock:
-            self._db.close()
+            self.engine.dispose()
             self._lock_file.close()
 
-    @contextmanager
-    def _transaction(self) -> Iterator[sqlite3.Connection]:
-        with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
-            try:
-                yield self._db
-            except BaseException:
-                self._db.execute("ROLLBACK")
-                raise
-            self._db.execute("COMMIT")
+    def _tie(self) -> Any:
+        """What orders runs made in the same microsecond: SQLite's rowid (the order of
+        inserts); PostgreSQL has none and takes the id."""
+        return sa.literal_column("rowid") if self._db.dialect == "sqlite" else runs.c.id
 
     # -- files ---------------------------------------------------------------------------
 
@@ -208,12 +187,9 @@ class Store:
             status=RunState.QUEUED,
             comparison_id=comparison_id,
         )
-        values = [_db_value(k, getattr(row, k)) for k in _COLUMNS]
-        with self._transaction() as db:
-            db.execute(
-                f"INSERT INTO runs ({', '.join(_COLUMNS)}) VALUES ({', '.join('?' * len(_COLUMNS))})",
-                values,
-            )
+        values = {k: _db_value(k, getattr(row, k)) for k in _COLUMNS}
+        with self._db.begin() as conn:
+            conn.execute(sa.insert(runs).values(values))
         self.run_dir(row.id).mkdir(parents=True, exist_ok=True)
         return row
 
@@ -221,9 +197,9 @@ class Store:
         """The run, or None (also for anything that is not a run id)."""
         if not is_run_id(run_id):
             return None
-        with self._lock:
-            record = self._db.execute("SELECT * FROM runs WHERE id = ?", (run_id,)).fetchone()
-        return _row(record) if record is not None else None
+        with self._db.begin() as conn:
+            record = conn.execute(sa.select(runs).where(runs.c.id == run_id)).first()
+        return _row(record._mapping) if record is not None else None
 
     def list_runs(
         self,
@@ -236,54 +212,40 @@ class Store:
         offset: int = 0,
     ) -> tuple[list[RunRow], int]:
         """Runs matching every filter given, newest first, and how many match in all."""
-        where: list[str] = []
-        args: list[Any] = []
-        for column, value in (
+        where = [runs.c[column] == _db_value(column, value) for column, value in (
             ("part", part), ("status", status), ("mode", mode), ("comparison_id", comparison_id)
-        ):
-            if value is not None:
-                where.append(f"{column} = ?")
-                args.append(_db_value(column, value))
-        clause = f" WHERE {' AND '.join(where)}" if where else ""
-        with self._lock:
-            count = int(self._db.execute(f"SELECT COUNT(*) FROM runs{clause}", args).fetchone()[0])
-            records = self._db.execute(
-                f"SELECT * FROM runs{clause} ORDER BY created_at DESC, rowid DESC LIMIT ? OFFSET ?",
-                [*args, limit, offset],
-            ).fetchall()
-        return [_row(r) for r in records], count
+        ) if value is not None]
+        query = sa.select(runs).where(*where).order_by(runs.c.created_at.desc(), self._tie().desc()).limit(limit)
+        with self._db.begin() as conn:
+            count = int(conn.execute(
+                sa.select(sa.func.count()).select_from(runs).where(*where)).scalar_one())
+            records = conn.execute(query.offset(offset)).all()
+        return [_row(r._mapping) for r in records], count
 
     def ids_in(self, states: frozenset[RunState]) -> list[str]:
         """Ids of the runs in any of ``states``, oldest first."""
-        marks = ", ".join("?" * len(states))
-        with self._lock:
-            records = self._db.execute(
-                f"SELECT id FROM runs WHERE status IN ({marks}) ORDER BY created_at, rowid",
-                [s.value for s in states],
-            ).fetchall()
-        return [r["id"] for r in records]
+        query = (sa.select(runs.c.id).where(runs.c.status.in_([s.value for s in states]))
+                 .order_by(runs.c.created_at, self._tie()))
+        with self._db.begin() as conn:
+            return [str(r) for r in conn.execute(query).scalars()]
 
     def count_now(self, state: RunState) -> int:
         """:meth:`count` on a connection of its own, without the store's lock (a writer
         never blocks a WAL reader): /api/health answers while a run folder is deleted."""
         try:
-            db = sqlite3.connect(f"file:{self.data_dir / DB_NAME}?mode=ro", uri=True,
-                                 timeout=0.1)
-            try:
-                return int(db.execute("SELECT COUNT(*) FROM runs WHERE status = ?",
-                                      (state.value,)).fetchone()[0])
-            finally:
-                db.close()
-        except sqlite3.Error:  # busy (a WAL recovery): rare, and then the locked way
+            with self.engine.connect() as conn:
+                return self._count(conn, state)
+        except DB_ERRORS:  # busy (a WAL recovery): rare, and then the locked way
             return self.count(state)
 
     def count(self, state: RunState) -> int:
-        with self._lock:
-            return int(
-                self._db.execute(
-                    "SELECT COUNT(*) FROM runs WHERE status = ?", (state.value,)
-                ).fetchone()[0]
-            )
+        with self._db.begin() as conn:
+            return self._count(conn, state)
+
+    @staticmethod
+    def _count(conn: sa.Connection, state: RunState) -> int:
+        query = sa.select(sa.func.count()).select_from(runs).where(runs.c.status == state.value)
+        return int(conn.execute(query).scalar_one())
 
     def update(self, run_id: str, **fields: Any) -> None:
         """Set progress fields of a run (not its status: see :meth:`transition`)."""
@@ -292,12 +254,9 @@ class Store:
             raise ValueError(f"cannot update {', '.join(sorted(unknown))}")
         if not fields or not is_run_id(run_id):
             return
-        sets = ", ".join(f"{k} = ?" for k in fields)
-        with self._transaction() as db:
-            db.execute(
-                f"UPDATE runs SET {sets} WHERE id = ?",
-                [*(_db_value(k, v) for k, v in fields.items()), run_id],
-            )
+        values = {k: _db_value(k, v) for k, v in fields.items()}
+        with self._db.begin() as conn:
+            conn.execute(sa.update(runs).where(runs.c.id == run_id).values(values))
 
     def transition(self, run_id: str, new: RunState, **fields: Any) -> RunRow:
         """Move a run to state ``new`` (and set ``fields``) if its current state allows it.
@@ -309,19 +268,16 @@ class Store:
         unknown = set(fields) - _UPDATABLE
         if unknown:
             raise ValueError(f"cannot update {', '.join(sorted(unknown))}")
-        with self._transaction() as db:
-            record = db.execute("SELECT * FROM runs WHERE id = ?", (run_id,)).fetchone()
-            if record is None:
+        this = runs.c.id == run_id
+        with self._db.begin() as conn:
+            status = conn.execute(sa.select(runs.c.status).where(this).with_for_update()).scalar()
+            if status is None:
                 raise KeyError(run_id)
-            check_transition(run_id, RunState(record["status"]), new)
-            values = {"status": new, **fields}
-            sets = ", ".join(f"{k} = ?" for k in values)
-            db.execute(
-                f"UPDATE runs SET {sets} WHERE id = ?",
-                [*(_db_value(k, v) for k, v in values.items()), run_id],
-            )
-            record = db.execute("SELECT * FROM runs WHERE id = ?", (run_id,)).fetchone()
-        return _row(record)
+            check_transition(run_id, RunState(status), new)
+            values = {k: _db_value(k, v) for k, v in {"status": new, **fields}.items()}
+            conn.execute(sa.update(runs).where(this).values(values))
+            record = conn.execute(sa.select(runs).where(this)).one()
+        return _row(record._mapping)
 
     def delete(self, run_id: str) -> None:
         """Remove a run that has ended, with its files (the files first: a full disk
@@ -332,19 +288,19 @@ class Store:
             KeyError: no such run.
             TransitionError: the run is queued or running.
         """
+        this = runs.c.id == run_id
         with self._lock:
-            record = self._db.execute(
-                "SELECT status FROM runs WHERE id = ?", (run_id,)
-            ).fetchone()
-            if record is None:
+            with self._db.begin() as conn:
+                status = conn.execute(sa.select(runs.c.status).where(this)).scalar()
+            if status is None:
                 raise KeyError(run_id)
-            state = RunState(record["status"])
+            state = RunState(status)
             if state not in FINAL:
                 raise TransitionError(f"scan {run_id} is {state.value}: abort it before deleting")
             # The files first: on a full disk they free the room the database needs.
             shutil.rmtree(self.run_dir(run_id), ignore_errors=True)
-            with self._transaction() as db:
-                db.execute("DELETE FROM runs WHERE id = ?", (run_id,))
+            with self._db.begin() as conn:
+                conn.execute(sa.delete(runs).where(this))
 
     def mark_interrupted(self, reason: str,
                          points_in: Callable[[Path], int | None] | None = None) -> list[str]:

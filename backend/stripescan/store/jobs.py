@@ -9,30 +9,15 @@ the measurement as JSON with its overall verdict). Ids are uuid4 hex, like the r
 from __future__ import annotations
 
 import json
-import sqlite3
-import threading
+from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
 
-SCHEMA = """
-CREATE TABLE IF NOT EXISTS jobs (
-    id          TEXT PRIMARY KEY,
-    name        TEXT NOT NULL,
-    part        TEXT NOT NULL,
-    body        TEXT NOT NULL,
-    created_at  TEXT NOT NULL
-);
-CREATE TABLE IF NOT EXISTS job_runs (
-    run_id      TEXT PRIMARY KEY,
-    job_id      TEXT NOT NULL,
-    created_at  TEXT NOT NULL,
-    measured_at TEXT,
-    ok          INTEGER,
-    result      TEXT
-);
-CREATE INDEX IF NOT EXISTS job_runs_job ON job_runs (job_id, created_at);
-"""
+import sqlalchemy as sa
+
+from stripescan.store.engine import Database
+from stripescan.store.tables import job_runs, jobs
 
 
 @dataclass(frozen=True)
@@ -58,12 +43,12 @@ class JobRun:
     result: dict[str, Any] | None
 
 
-def _job(row: sqlite3.Row) -> JobRow:
+def _job(row: Mapping[Any, Any]) -> JobRow:
     return JobRow(id=row["id"], name=row["name"], part=row["part"], body=json.loads(row["body"]),
                   created_at=datetime.fromisoformat(row["created_at"]))
 
 
-def _run(row: sqlite3.Row) -> JobRun:
+def _run(row: Mapping[Any, Any]) -> JobRun:
     return JobRun(run_id=row["run_id"], job_id=row["job_id"],
                   created_at=datetime.fromisoformat(row["created_at"]),
                   measured_at=None if row["measured_at"] is None
@@ -73,74 +58,69 @@ def _run(row: sqlite3.Row) -> JobRun:
 
 
 class JobBook:
-    """The jobs of one run database (it shares the store's connection and lock)."""
+    """The jobs of one run database (it shares the store's engine and lock)."""
 
-    def __init__(self, db: sqlite3.Connection, lock: threading.RLock) -> None:
+    def __init__(self, db: Database) -> None:
         self._db = db
-        self._lock = lock
-        with self._lock:
-            self._db.executescript(SCHEMA)
 
     def save(self, job_id: str, body: dict[str, Any], now: datetime) -> JobRow:
-        with self._lock:
-            self._db.execute("INSERT INTO jobs (id, name, part, body, created_at) "
-                             "VALUES (?, ?, ?, ?, ?)",
-                             (job_id, body["name"], body["part"], json.dumps(body),
-                              now.isoformat()))
+        with self._db.begin() as conn:
+            conn.execute(sa.insert(jobs).values(id=job_id, name=body["name"], part=body["part"],
+                                                body=json.dumps(body),
+                                                created_at=now.isoformat()))
         found = self.get(job_id)
         assert found is not None
         return found
 
     def get(self, job_id: str) -> JobRow | None:
-        with self._lock:
-            row = self._db.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
-        return None if row is None else _job(row)
+        with self._db.begin() as conn:
+            row = conn.execute(sa.select(jobs).where(jobs.c.id == job_id)).first()
+        return None if row is None else _job(row._mapping)
 
     def list_jobs(self) -> list[JobRow]:
         """Every job, oldest first."""
-        with self._lock:
-            rows = self._db.execute("SELECT * FROM jobs ORDER BY created_at, id").fetchall()
-        return [_job(r) for r in rows]
+        with self._db.begin() as conn:
+            rows = conn.execute(sa.select(jobs).order_by(jobs.c.created_at, jobs.c.id)).all()
+        return [_job(r._mapping) for r in rows]
 
     def add_run(self, run_id: str, job_id: str, now: datetime) -> None:
-        with self._lock:
-            self._db.execute("INSERT INTO job_runs (run_id, job_id, created_at) VALUES (?, ?, ?)",
-                             (run_id, job_id, now.isoformat()))
+        with self._db.begin() as conn:
+            conn.execute(sa.insert(job_runs).values(run_id=run_id, job_id=job_id,
+                                                    created_at=now.isoformat()))
 
     def job_of(self, run_id: str) -> str | None:
         """The job a run was started for (None: none)."""
-        with self._lock:
-            row = self._db.execute("SELECT job_id FROM job_runs WHERE run_id = ?",
-                                   (run_id,)).fetchone()
-        return None if row is None else str(row["job_id"])
+        with self._db.begin() as conn:
+            job_id = conn.execute(sa.select(job_runs.c.job_id)
+                                  .where(job_runs.c.run_id == run_id)).scalar()
+        return None if job_id is None else str(job_id)
 
     def set_result(self, run_id: str, result: dict[str, Any], ok: bool | None,
                    now: datetime) -> None:
-        with self._lock:
-            self._db.execute("UPDATE job_runs SET result = ?, ok = ?, measured_at = ? "
-                             "WHERE run_id = ?",
-                             (json.dumps(result), None if ok is None else int(ok),
-                              now.isoformat(), run_id))
+        with self._db.begin() as conn:
+            conn.execute(sa.update(job_runs).where(job_runs.c.run_id == run_id).values(
+                result=json.dumps(result), ok=None if ok is None else int(ok),
+                measured_at=now.isoformat()))
 
     def runs(self, job_id: str) -> list[JobRun]:
         """The job's runs, oldest first."""
-        with self._lock:
-            rows = self._db.execute("SELECT * FROM job_runs WHERE job_id = ? "
-                                    "ORDER BY created_at, run_id", (job_id,)).fetchall()
-        return [_run(r) for r in rows]
+        with self._db.begin() as conn:
+            rows = conn.execute(sa.select(job_runs).where(job_runs.c.job_id == job_id)
+                                .order_by(job_runs.c.created_at, job_runs.c.run_id)).all()
+        return [_run(r._mapping) for r in rows]
 
     def run(self, run_id: str) -> JobRun | None:
-        with self._lock:
-            row = self._db.execute("SELECT * FROM job_runs WHERE run_id = ?",
-                                   (run_id,)).fetchone()
-        return None if row is None else _run(row)
+        with self._db.begin() as conn:
+            row = conn.execute(sa.select(job_runs).where(job_runs.c.run_id == run_id)).first()
+        return None if row is None else _run(row._mapping)
 
     def verdicts(self, limit: int = 1000) -> list[tuple[str, str, str, bool | None, bool]]:
         """(run id, job id, job name, ok, measured) of the newest job runs."""
-        with self._lock:
-            rows = self._db.execute(
-                "SELECT r.run_id, r.job_id, j.name, r.ok, r.measured_at FROM job_runs r "
-                "JOIN jobs j ON j.id = r.job_id ORDER BY r.created_at DESC LIMIT ?",
-                (limit,)).fetchall()
-        return [(r["run_id"], r["job_id"], r["name"], None if r["ok"] is None else bool(r["ok"]),
-                 r["measured_at"] is not None) for r in rows]
+        r, j = job_runs, jobs
+        query = (sa.select(r.c.run_id, r.c.job_id, j.c.name, r.c.ok, r.c.measured_at)
+                 .join_from(r, j, j.c.id == r.c.job_id)
+                 .order_by(r.c.created_at.desc()).limit(limit))
+        with self._db.begin() as conn:
+            rows = conn.execute(query).all()
+        return [(x.run_id, x.job_id, x.name, None if x.ok is None else bool(x.ok),
+                 x.measured_at is not None) for x in rows]

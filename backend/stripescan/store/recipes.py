@@ -8,24 +8,15 @@ its id). Ids are uuid4 hex, like the runs'.
 from __future__ import annotations
 
 import json
-import sqlite3
-import threading
+from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
 
-SCHEMA = """
-CREATE TABLE IF NOT EXISTS recipes (
-    id          TEXT PRIMARY KEY,
-    part        TEXT NOT NULL,
-    name        TEXT NOT NULL,
-    setup       TEXT NOT NULL,
-    created_at  TEXT NOT NULL,
-    updated_at  TEXT NOT NULL,
-    UNIQUE (part, name)
-);
-CREATE INDEX IF NOT EXISTS recipes_part ON recipes (part);
-"""
+import sqlalchemy as sa
+
+from stripescan.store.engine import Database
+from stripescan.store.tables import recipes
 
 
 @dataclass(frozen=True)
@@ -49,7 +40,7 @@ class Recipe:
     updated_at: datetime
 
 
-def _recipe(row: sqlite3.Row) -> Recipe:
+def _recipe(row: Mapping[Any, Any]) -> Recipe:
     return Recipe(id=row["id"], part=row["part"], name=row["name"],
                   setup=json.loads(row["setup"]),
                   created_at=datetime.fromisoformat(row["created_at"]),
@@ -57,57 +48,52 @@ def _recipe(row: sqlite3.Row) -> Recipe:
 
 
 class RecipeBook:
-    """The recipes of one run database (it shares the store's connection and lock).
+    """The recipes of one run database (it shares the store's engine and lock)."""
 
-    Args:
-        db: the store's connection (autocommit, ``sqlite3.Row`` rows).
-        lock: the store's lock, held around every statement.
-    """
-
-    def __init__(self, db: sqlite3.Connection, lock: threading.RLock) -> None:
+    def __init__(self, db: Database) -> None:
         self._db = db
-        self._lock = lock
-        with self._lock:
-            self._db.executescript(SCHEMA)
 
     def save(self, recipe_id: str, part: str, name: str, setup: dict[str, Any],
              now: datetime) -> Recipe:
         """Save a setup under ``name`` for ``part`` (replacing the setup of that name,
         which keeps its id); the recipe as stored."""
         stamp = now.isoformat()
-        with self._lock:
-            self._db.execute(
-                "INSERT INTO recipes (id, part, name, setup, created_at, updated_at) "
-                "VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (part, name) DO UPDATE SET "
-                "setup = excluded.setup, updated_at = excluded.updated_at",
-                (recipe_id, part, name, json.dumps(setup), stamp, stamp))
-            row = self._db.execute("SELECT * FROM recipes WHERE part = ? AND name = ?",
-                                   (part, name)).fetchone()
-        return _recipe(row)
+        insert = self._db.insert(recipes).values(
+            id=recipe_id, part=part, name=name, setup=json.dumps(setup), created_at=stamp,
+            updated_at=stamp)
+        insert = insert.on_conflict_do_update(
+            index_elements=["part", "name"],
+            set_={"setup": insert.excluded.setup, "updated_at": insert.excluded.updated_at})
+        with self._db.begin() as conn:
+            conn.execute(insert)
+            row = conn.execute(sa.select(recipes).where(
+                recipes.c.part == part, recipes.c.name == name)).one()
+        return _recipe(row._mapping)
 
     def get(self, recipe_id: str) -> Recipe | None:
-        with self._lock:
-            row = self._db.execute("SELECT * FROM recipes WHERE id = ?", (recipe_id,)).fetchone()
-        return None if row is None else _recipe(row)
+        with self._db.begin() as conn:
+            row = conn.execute(sa.select(recipes).where(recipes.c.id == recipe_id)).first()
+        return None if row is None else _recipe(row._mapping)
 
     def list(self, part: str | None = None) -> list[Recipe]:
         """Recipes (of one part), by part then name."""
-        with self._lock:
-            if part is None:
-                rows = self._db.execute("SELECT * FROM recipes ORDER BY part, name").fetchall()
-            else:
-                rows = self._db.execute("SELECT * FROM recipes WHERE part = ? ORDER BY name",
-                                        (part,)).fetchall()
-        return [_recipe(r) for r in rows]
+        query = sa.select(recipes)
+        if part is None:
+            query = query.order_by(recipes.c.part, recipes.c.name)
+        else:
+            query = query.where(recipes.c.part == part).order_by(recipes.c.name)
+        with self._db.begin() as conn:
+            rows = conn.execute(query).all()
+        return [_recipe(r._mapping) for r in rows]
 
     def delete(self, recipe_id: str) -> bool:
         """Delete a recipe; False when there was none."""
-        with self._lock:
-            cur = self._db.execute("DELETE FROM recipes WHERE id = ?", (recipe_id,))
+        with self._db.begin() as conn:
+            cur = conn.execute(sa.delete(recipes).where(recipes.c.id == recipe_id))
         return cur.rowcount > 0
 
     def delete_part(self, part: str) -> int:
         """Delete every recipe of a part; how many."""
-        with self._lock:
-            cur = self._db.execute("DELETE FROM recipes WHERE part = ?", (part,))
-        return cur.rowcount
+        with self._db.begin() as conn:
+            cur = conn.execute(sa.delete(recipes).where(recipes.c.part == part))
+        return int(cur.rowcount)

@@ -1,5 +1,5 @@
-"""One run as the store keeps it (:class:`RunRow`), its id, its values as SQLite keeps
-them, and the CSV rows of a run's frames."""
+"""One run as the store keeps it (:class:`RunRow`), its id, its values as the database
+keeps them (ISO times and JSON as text), and the CSV rows of a run's frames."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ import io
 import json
 import math
 import re
-import sqlite3
 import uuid
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -98,7 +97,7 @@ def _parse_time(value: str | None) -> datetime | None:
     return datetime.fromisoformat(value) if value else None
 
 
-def _row(record: sqlite3.Row) -> RunRow:
+def _row(record: Mapping[Any, Any]) -> RunRow:
     return RunRow(
         id=record["id"],
         created_at=datetime.fromisoformat(record["created_at"]),
