@@ -13,7 +13,7 @@ SCAN_FIELDS = {
     "id", "part", "mode", "controller", "exposure_ms", "label", "status", "progress", "frames",
     "points", "created_at", "started_at", "ended_at", "error", "metrics", "files",
     "comparison_id", "config", "disk_bytes", "files_deleted_at", "phase",
-    "abort_requested_at", "surface_progress",
+    "abort_requested_at", "surface_progress", "station",
 }
 
 

@@ -201,6 +201,8 @@ class ScanPublic(BaseModel):
     abort_requested_at: datetime | None = Field(
         None, description="when the server took an abort of the run (null: none; kept while "
         "the workstation runs)")
+    station: str = Field("", description="the workstation that made the run and keeps its "
+                         "files (STRIPESCAN_STATION); only it changes or deletes the run")
 
 
 class ScansPublic(BaseModel):

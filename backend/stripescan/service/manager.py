@@ -223,6 +223,10 @@ class ScanManager:
                 when = note.deleted_at.strftime("%Y-%m-%d %H:%M")
                 raise Gone(f"scan {run_id}'s {name} was deleted on {when} UTC to free disk "
                            "space; its metrics are kept")
+            if row.station != self.store.station:
+                raise NotFound(f"scan {run_id} was made on station {row.station!r}: its {name} "
+                               f"is kept there, not on this station ({self.store.station!r}); "
+                               "download it from that station")
             raise NotFound(f"scan {run_id} has no file {name!r} (yet)")
         return row, path
 

@@ -53,6 +53,7 @@ class RunViews:
             files_deleted_at=note.deleted_at if note is not None else None,
             phase=phase(row.status, live), abort_requested_at=abort_time,
             surface_progress=live.surface_progress if live is not None else None,
+            station=row.station,
         )
 
 

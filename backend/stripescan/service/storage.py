@@ -137,7 +137,8 @@ class StorageKeeper:
         keep_runs, keep_gb = self.retention.keep_runs, self.retention.keep_gb
         if keep_runs is None and keep_gb is None:
             return []
-        rows, _ = self.store.list_runs(limit=2**31 - 1)  # newest first
+        # newest first; this station's only: another's runs and files are its own to keep
+        rows, _ = self.store.list_runs(station=self.store.station, limit=2**31 - 1)
         needed = reprocess_sources(self.store)
         ended = [r for r in rows if r.status in FINAL and r.id not in needed]
         doomed = ended[keep_runs:] if keep_runs is not None else []

@@ -1,7 +1,7 @@
 """Persistence of runs: the history database (SQLite in the data folder, or a shared
 PostgreSQL) and the run files under one data directory."""
 
-from stripescan.store.db import RUN_FILES, Store, StoreInUse
+from stripescan.store.db import RUN_FILES, OtherStation, Store, StoreInUse
 from stripescan.store.engine import DB_ERRORS, DB_NAME, BadDatabaseURL, db_message, shown_url
 from stripescan.store.jobs import JobBook, JobRow, JobRun
 from stripescan.store.recipes import Recipe, RecipeBook
@@ -31,6 +31,7 @@ __all__ = [
     "JobBook",
     "JobRow",
     "JobRun",
+    "OtherStation",
     "RUN_FILES",
     "TRANSITIONS",
     "Recipe",

@@ -54,10 +54,16 @@ LOCK_NAME = "stripescan.lock"
 class StoreInUse(RuntimeError):
     """Another process holds the data directory."""
 
+
+class OtherStation(TransitionError):
+    """The run belongs to another station of a shared history: only it changes or
+    deletes the run (the API answers 409 with this reason)."""
+
+
 _COLUMNS = (
     "id", "created_at", "started_at", "ended_at", "part", "mode", "controller", "exposure_ms",
     "label", "config", "status", "progress", "frames", "points", "metrics", "error",
-    "comparison_id",
+    "comparison_id", "station",
 )
 _UPDATABLE = frozenset(
     {"started_at", "ended_at", "progress", "frames", "points", "metrics", "error"}
@@ -105,7 +111,7 @@ class Store:
             self._lock_file.close()
             raise
         try:
-            upgrade(self.engine)
+            upgrade(self.engine, station=self.station)
         except BaseException:  # not a database, or not writable: release the directory
             self.engine.dispose()
             self._lock_file.close()
@@ -186,6 +192,7 @@ class Store:
             config=to_jsonable(dict(config)),
             status=RunState.QUEUED,
             comparison_id=comparison_id,
+            station=self.station,
         )
         values = {k: _db_value(k, getattr(row, k)) for k in _COLUMNS}
         with self._db.begin() as conn:
@@ -208,12 +215,15 @@ class Store:
         status: RunState | None = None,
         mode: str | None = None,
         comparison_id: str | None = None,
+        station: str | None = None,
         limit: int = 100,
         offset: int = 0,
     ) -> tuple[list[RunRow], int]:
-        """Runs matching every filter given, newest first, and how many match in all."""
+        """Runs matching every filter given (of every station unless ``station`` names
+        one), newest first, and how many match in all."""
         where = [runs.c[column] == _db_value(column, value) for column, value in (
-            ("part", part), ("status", status), ("mode", mode), ("comparison_id", comparison_id)
+            ("part", part), ("status", status), ("mode", mode),
+            ("comparison_id", comparison_id), ("station", station),
         ) if value is not None]
         query = sa.select(runs).where(*where).order_by(runs.c.created_at.desc(), self._tie().desc()).limit(limit)
         with self._db.begin() as conn:
@@ -223,8 +233,9 @@ class Store:
         return [_row(r._mapping) for r in records], count
 
     def ids_in(self, states: frozenset[RunState]) -> list[str]:
-        """Ids of the runs in any of ``states``, oldest first."""
-        query = (sa.select(runs.c.id).where(runs.c.status.in_([s.value for s in states]))
+        """Ids of this station's runs in any of ``states``, oldest first."""
+        query = (sa.select(runs.c.id).where(runs.c.station == self.station,
+                                            runs.c.status.in_([s.value for s in states]))
                  .order_by(runs.c.created_at, self._tie()))
         with self._db.begin() as conn:
             return [str(r) for r in conn.execute(query).scalars()]
@@ -242,9 +253,10 @@ class Store:
         with self._db.begin() as conn:
             return self._count(conn, state)
 
-    @staticmethod
-    def _count(conn: sa.Connection, state: RunState) -> int:
-        query = sa.select(sa.func.count()).select_from(runs).where(runs.c.status == state.value)
+    def _count(self, conn: sa.Connection, state: RunState) -> int:
+        """How many of this station's runs are in ``state``."""
+        query = sa.select(sa.func.count()).select_from(runs).where(
+            runs.c.station == self.station, runs.c.status == state.value)
         return int(conn.execute(query).scalar_one())
 
     def update(self, run_id: str, **fields: Any) -> None:
@@ -256,13 +268,15 @@ class Store:
             return
         values = {k: _db_value(k, v) for k, v in fields.items()}
         with self._db.begin() as conn:
-            conn.execute(sa.update(runs).where(runs.c.id == run_id).values(values))
+            conn.execute(sa.update(runs).where(
+                runs.c.id == run_id, runs.c.station == self.station).values(values))
 
     def transition(self, run_id: str, new: RunState, **fields: Any) -> RunRow:
         """Move a run to state ``new`` (and set ``fields``) if its current state allows it.
 
         Raises:
             KeyError: no such run.
+            OtherStation: another station holds the run.
             TransitionError: the current state forbids the change.
         """
         unknown = set(fields) - _UPDATABLE
@@ -270,9 +284,11 @@ class Store:
             raise ValueError(f"cannot update {', '.join(sorted(unknown))}")
         this = runs.c.id == run_id
         with self._db.begin() as conn:
-            status = conn.execute(sa.select(runs.c.status).where(this).with_for_update()).scalar()
-            if status is None:
+            found = conn.execute(sa.select(runs.c.status, runs.c.station).where(this)
+                                 .with_for_update()).first()
+            if found is None:
                 raise KeyError(run_id)
+            status = self._own(run_id, found.station, found.status)
             check_transition(run_id, RunState(status), new)
             values = {k: _db_value(k, v) for k, v in {"status": new, **fields}.items()}
             conn.execute(sa.update(runs).where(this).values(values))
@@ -286,21 +302,29 @@ class Store:
 
         Raises:
             KeyError: no such run.
+            OtherStation: another station holds the run.
             TransitionError: the run is queued or running.
         """
         this = runs.c.id == run_id
         with self._lock:
             with self._db.begin() as conn:
-                status = conn.execute(sa.select(runs.c.status).where(this)).scalar()
-            if status is None:
+                found = conn.execute(sa.select(runs.c.status, runs.c.station).where(this)).first()
+            if found is None:
                 raise KeyError(run_id)
-            state = RunState(status)
+            state = RunState(self._own(run_id, found.station, found.status))
             if state not in FINAL:
                 raise TransitionError(f"scan {run_id} is {state.value}: abort it before deleting")
             # The files first: on a full disk they free the room the database needs.
             shutil.rmtree(self.run_dir(run_id), ignore_errors=True)
             with self._db.begin() as conn:
                 conn.execute(sa.delete(runs).where(this))
+
+    def _own(self, run_id: str, station: str, status: str) -> str:
+        """``status``, when the run is this station's (OtherStation else)."""
+        if station != self.station:
+            raise OtherStation(f"scan {run_id} belongs to station {station!r}: only that "
+                               f"station changes or deletes it (this is {self.station!r})")
+        return status
 
     def mark_interrupted(self, reason: str,
                          points_in: Callable[[Path], int | None] | None = None) -> list[str]:

@@ -43,10 +43,12 @@ def current(engine: sa.Engine) -> str | None:
         return MigrationContext.configure(conn).get_current_revision()
 
 
-def upgrade(engine: sa.Engine, revision: str = "head") -> None:
+def upgrade(engine: sa.Engine, revision: str = "head", *, station: str | None = None) -> None:
     """Bring the database to ``revision`` (every row kept; a history of the store before
-    Alembic is taken from its tables as they are)."""
+    Alembic is taken from its tables as they are; ``station``: the name its runs take
+    when they get one, revision 0002)."""
     config = alembic_config()
+    config.attributes["station"] = station
     with engine.begin() as conn:
         if conn.dialect.name == "postgresql":
             conn.exec_driver_sql(f"SELECT pg_advisory_xact_lock({UPGRADE_LOCK})")
@@ -65,12 +67,14 @@ class Copied:
     """Rows the target had already (the same key): left as they were."""
 
 
-def copy_history(source: sa.Engine, target: sa.Engine) -> list[Copied]:
+def copy_history(source: sa.Engine, target: sa.Engine, *,
+                 station: str | None = None) -> list[Copied]:
     """Copy every row of the source's history into the target, both brought to the
-    newest revision first; rows whose key the target has already are left (a copy made
-    again writes nothing). One transaction: the target has all of it or none."""
-    upgrade(source)
-    upgrade(target)
+    newest revision first (``station``: the source's, for its runs that have none yet);
+    rows whose key the target has already are left (a copy made again writes nothing).
+    One transaction: the target has all of it or none."""
+    upgrade(source, station=station)
+    upgrade(target, station=station)
     done: list[Copied] = []
     with source.connect() as src, target.begin() as dst:
         for table in HISTORY:

@@ -68,6 +68,8 @@ class RunRow:
         metrics: the run's metrics once it ended ({} before).
         error: why it failed or was interrupted, if it was.
         comparison_id: the comparison (Ta, Tb, adaptive) it belongs to, if any.
+        station: the workstation that made it and holds its files (the only one that
+            changes or deletes it).
     """
 
     id: str
@@ -87,6 +89,7 @@ class RunRow:
     metrics: dict[str, Any] = field(default_factory=dict)
     error: str | None = None
     comparison_id: str | None = None
+    station: str = ""
 
 
 def _iso(value: datetime | None) -> str | None:
@@ -116,6 +119,7 @@ def _row(record: Mapping[Any, Any]) -> RunRow:
         metrics=json.loads(record["metrics"]),
         error=record["error"],
         comparison_id=record["comparison_id"],
+        station=record["station"],
     )
 
 

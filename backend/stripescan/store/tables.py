@@ -40,6 +40,7 @@ runs = sa.Table(
     sa.Column("metrics", text(), nullable=False, server_default="{}"),
     sa.Column("error", text()),
     sa.Column("comparison_id", text()),
+    sa.Column("station", text(), nullable=False, server_default=""),
 )
 
 recipes = sa.Table(
