@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import pytest
 from scipy.optimize import curve_fit
+from tests.pg import MISSING, PgServer, pg_binaries, pg_server
 
 PAPER_EXPOSURES_MS = 0.25 * 2 ** (np.arange(13) / 2)
 """0.25 .. 16 ms in steps of sqrt(2), as ``stripescan setpoint`` sweeps."""
@@ -53,3 +54,33 @@ def paper_width_px(part_name: str, stage_mm: float, *, seed: int = 0, frames: in
 def paper_width() -> Callable[..., float]:
     """:func:`paper_width_px`, the paper's set point computed independently."""
     return paper_width_px
+
+
+@pytest.fixture(scope="session")
+def pg() -> Iterator[PgServer]:
+    """A real PostgreSQL server for the session (tests/pg.py), stopped at its end;
+    skipped, saying why, only where the server's binaries are not installed."""
+    bin_dir = pg_binaries()
+    if bin_dir is None:
+        pytest.skip(MISSING)
+    with pg_server(bin_dir) as server:
+        yield server
+
+
+@pytest.fixture
+def pg_url(pg: PgServer) -> Iterator[str]:
+    """The URL of a new empty database on the session's server, dropped afterwards."""
+    name = pg.create_database()
+    try:
+        yield pg.url(name)
+    finally:
+        pg.drop_database(name)
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def history_url(request: pytest.FixtureRequest) -> str | None:
+    """Each history a store keeps: None (SQLite in the data folder), then an empty
+    PostgreSQL database."""
+    if request.param == "sqlite":
+        return None
+    return str(request.getfixturevalue("pg_url"))

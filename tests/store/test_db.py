@@ -1,4 +1,5 @@
-"""The run store: the transition table, id checks, WAL, threads."""
+"""The run store: the transition table, id checks, WAL, threads; on SQLite and on a real
+PostgreSQL server (``history_url``, tests/conftest.py)."""
 
 from __future__ import annotations
 
@@ -24,8 +25,8 @@ from stripescan.store import (
 
 
 @pytest.fixture
-def store(tmp_path: Path):  # type: ignore[no-untyped-def]
-    s = Store(tmp_path)
+def store(tmp_path: Path, history_url: str | None):  # type: ignore[no-untyped-def]
+    s = Store(tmp_path, history_url)
     yield s
     s.close()
 
@@ -82,7 +83,8 @@ def test_only_run_ids_reach_the_database_or_the_disk(store: Store) -> None:
     assert store.files(rid) == []
 
 
-def test_wal_mode(store: Store, tmp_path: Path) -> None:
+def test_wal_mode(tmp_path: Path) -> None:
+    Store(tmp_path).close()
     db = sqlite3.connect(tmp_path / "stripescan.db")
     assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
     db.close()
