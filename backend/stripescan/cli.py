@@ -33,6 +33,7 @@ COMMANDS: dict[str, str] = {
     "parts": "list the parts (sample and own); 'parts add FILE' adds an own part (STL, height map)",
     "train": "regenerate the BPNN training data and retrain the model in models/",
     "bench": "measure rendering, stripe width, centre and scan speed",
+    "db": "the history's database: 'db upgrade' (newest schema), 'db copy --to URL' (PostgreSQL)",
 }
 
 

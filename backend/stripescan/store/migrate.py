@@ -79,12 +79,19 @@ def copy_history(source: sa.Engine, target: sa.Engine, *,
     with source.connect() as src, target.begin() as dst:
         for table in HISTORY:
             rows = [dict(r._mapping) for r in src.execute(sa.select(table))]
-            insert = _insert(dst, table)
-            copied = 0
-            for row in rows:
-                copied += dst.execute(insert, row).rowcount
+            # RETURNING says whether a row went in (a driver's rowcount may not).
+            insert = _insert(dst, table).returning(*table.primary_key.columns)
+            copied = sum(dst.execute(insert, row).first() is not None for row in rows)
             done.append(Copied(table.name, copied, len(rows) - copied))
     return done
+
+
+def count_rows(engine: sa.Engine) -> dict[str, int]:
+    """Rows of each table of the history (a table not made yet: 0)."""
+    present = set(sa.inspect(engine).get_table_names())
+    with engine.connect() as conn:
+        return {t.name: int(conn.execute(sa.select(sa.func.count()).select_from(t)).scalar_one())
+                if t.name in present else 0 for t in HISTORY}
 
 
 def _insert(conn: sa.Connection, table: sa.Table) -> sa.Insert:
