@@ -1,0 +1,63 @@
+"""Acceptance 1 of issue 27: two ``stripescan serve`` processes with their own data
+folders on one real PostgreSQL database. A scan finished on the first shows in the
+second's history within 5 s with its metrics; the second's download of its cloud.ply
+names the first station; the second cannot delete it (409 with the reason)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import IO, Any
+
+import httpx
+from tests.api.conftest import SHORT, wait_for
+from tests.reliability.conftest import ServerProcess, wait_ended
+
+
+def test_two_stations_share_one_history(pg_url: str, tmp_path: Path,
+                                        server_log: IO[bytes]) -> None:
+    line = ServerProcess(tmp_path / "line-1", server_log, STRIPESCAN_DATABASE_URL=pg_url,
+                         STRIPESCAN_STATION="line-1")
+    desk = ServerProcess(tmp_path / "desk", server_log, STRIPESCAN_DATABASE_URL=pg_url,
+                         STRIPESCAN_STATION="desk")
+    try:
+        line.start()
+        desk.start()
+        with httpx.Client(base_url=line.base_url, timeout=10) as a, \
+                httpx.Client(base_url=desk.base_url, timeout=10) as b:
+            sid = a.post("/api/scans", json=SHORT).json()["id"]
+            done = wait_ended(a, sid)
+            finished = time.monotonic()
+            assert done["status"] == "finished" and done["station"] == "line-1"
+
+            def listed() -> Any:
+                rows = b.get("/api/scans").json()["data"]
+                return next((r for r in rows if r["id"] == sid and r["metrics"]), None)
+
+            seen = wait_for(listed, 5.0, "the first station's scan in the second's history")
+            lag_s = time.monotonic() - finished
+            assert seen["metrics"] == done["metrics"] and seen["metrics"]["R_eff"] > 0
+            assert (seen["status"], seen["station"], seen["frames"]) == (
+                "finished", "line-1", done["frames"])
+            assert seen["files"] == [] and "cloud.ply" in done["files"]
+
+            r = b.get(f"/api/scans/{sid}/files/cloud.ply")
+            assert r.status_code == 404
+            assert r.json()["detail"] == (
+                f"scan {sid} was made on station 'line-1': its cloud.ply is kept there, not "
+                "on this station ('desk'); download it from that station")
+            assert a.get(f"/api/scans/{sid}/files/cloud.ply").status_code == 200
+
+            r = b.delete(f"/api/scans/{sid}")
+            assert r.status_code == 409
+            assert r.json()["detail"].startswith(
+                f"scan {sid} belongs to station 'line-1': only that station changes or "
+                "deletes it")
+            assert b.get(f"/api/scans/{sid}").json()["status"] == "finished"
+            assert b.get("/api/health").json()["scan_running"] is False
+            assert a.delete(f"/api/scans/{sid}").status_code == 204
+            assert b.get(f"/api/scans/{sid}").status_code == 404
+    finally:
+        line.kill()
+        desk.kill()
+    print(f"shared history: the desk saw the line's finished scan {lag_s:.3f} s after it ended")
