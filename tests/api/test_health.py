@@ -17,6 +17,10 @@ def test_health_answers_with_its_fields(client: TestClient, settings: Settings) 
         "queued": 0,
         "viser_port": settings.viser_port,
         "viewer": False,
+        "station": settings.station,
+        "history": "ok",
+        "history_error": None,
+        "unrecorded": 0,
     }
 
 

@@ -57,6 +57,7 @@ from stripescan.devices import RigFactory
 from stripescan.geometry.ply import vertex_count
 from stripescan.service.analysis import ImageMeasurer
 from stripescan.service.catalog import PartCatalog
+from stripescan.service.ends import record_kept_ends
 from stripescan.service.errors import Gone, InvalidRequest, NotFound, Unavailable
 from stripescan.service.events import EventBus
 from stripescan.service.heavy import ExportSlots, HeightMaps
@@ -64,7 +65,7 @@ from stripescan.service.manager import CRASH_ERROR, ScanManager, Viewer
 from stripescan.service.ownparts import OwnParts
 from stripescan.service.work import Busy, WorkPool
 from stripescan.settings import Settings
-from stripescan.store import Store, TransitionError
+from stripescan.store import DB_ERRORS, Store, TransitionError, db_message
 from stripescan.stripe import BpnnModel, read_model
 from stripescan.stripe.bpnn import MODEL_FILE
 
@@ -106,6 +107,9 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     warmer: threading.Thread | None = None
     app.state.work.stopping.clear()  # an app started again (tests) takes slow work again
     try:
+        recorded = record_kept_ends(store)
+        if recorded:
+            log.warning("%d run end(s) the history was away for recorded now", len(recorded))
         marked = store.mark_interrupted(CRASH_ERROR, points_in=vertex_count)
         if marked:
             log.warning("%d run(s) left by a previous server marked interrupted", len(marked))
@@ -202,7 +206,18 @@ def _error(status_code: int, detail: str, **extra: Any) -> JSONResponse:
     return JSONResponse({"detail": detail, **extra}, status_code=status_code)
 
 
+async def _history_away(_: Request, exc: Exception) -> JSONResponse:
+    """A read or write of the history failed (a database server away): 503 saying so."""
+    return _error(503, f"the history database is unreachable: {db_message(exc)}")
+
+
 def _install_error_handlers(app: FastAPI) -> None:
+    for error in DB_ERRORS:
+        app.add_exception_handler(error, _history_away)
+    _install_request_handlers(app)
+
+
+def _install_request_handlers(app: FastAPI) -> None:
     @app.exception_handler(RequestValidationError)
     async def _invalid(_: Request, exc: RequestValidationError) -> JSONResponse:
         found = exc.errors()

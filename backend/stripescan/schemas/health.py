@@ -15,3 +15,11 @@ class HealthPublic(BaseModel):
     queued: int
     viser_port: int
     viewer: bool = Field(description="the 3D viewer is running")
+    station: str = Field("", description="this workstation's name in the history "
+                         "(STRIPESCAN_STATION)")
+    history: Literal["ok", "unreachable"] = Field(
+        "ok", description="whether the history database answers (a shared PostgreSQL may "
+        "be away: scans go on and their ends are recorded when it is back)")
+    history_error: str | None = Field(None, description="why the history is unreachable")
+    unrecorded: int = Field(0, description="ended runs whose end the history has not "
+                            "taken yet (shown as ended; written when it takes them)")

@@ -65,7 +65,16 @@ from stripescan.service.queue import (
 from stripescan.service.runview import RigChooser, RunViews
 from stripescan.service.storage import StorageKeeper, reprocess_sources
 from stripescan.settings import Settings
-from stripescan.store import FINAL, RunRow, RunState, Store, TransitionError, new_run_id
+from stripescan.store import (
+    DB_ERRORS,
+    FINAL,
+    RunRow,
+    RunState,
+    Store,
+    TransitionError,
+    db_message,
+    new_run_id,
+)
 from stripescan.stripe import BpnnModel
 
 __all__ = ["CRASH_ERROR", "NOT_STARTED_ERROR", "SHUTDOWN_ERROR", "ScanManager", "Viewer",
@@ -139,9 +148,13 @@ class ScanManager:
     def queued_count(self) -> int:
         return self.store.count(RunState.QUEUED)
 
-    def health(self) -> tuple[str | None, int]:
-        """(the running run, how many are queued), taking no lock: /api/health."""
-        return self.queue.active_id_now, self.store.count_now(RunState.QUEUED)
+    def health(self) -> tuple[str | None, int, str | None]:
+        """(the running run, how many are queued, why the history is unreachable or
+        None), taking no lock: /api/health."""
+        try:
+            return self.queue.active_id_now, self.store.count_now(RunState.QUEUED), None
+        except DB_ERRORS as exc:
+            return self.queue.active_id_now, 0, db_message(exc)
 
     # -- reading --------------------------------------------------------------------------
 

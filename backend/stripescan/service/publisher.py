@@ -33,7 +33,7 @@ from stripescan.service.events import EventBus, Subscription
 from stripescan.service.last_preview import save_last_preview
 from stripescan.service.messages import EndMessage, FrameMessage, PreviewMessage, StateMessage
 from stripescan.service.preview import encode_preview
-from stripescan.store import RunRow, Store, to_jsonable
+from stripescan.store import DB_ERRORS, RunRow, Store, db_message, to_jsonable
 from stripescan.stripe import BpnnModel
 
 log = logging.getLogger(__name__)
@@ -224,8 +224,13 @@ class RunPublisher:
             self._preview(live, event)
         if now - live.last_saved >= PROGRESS_SAVE_S:
             live.last_saved = now
-            self.store.update(live.id, progress=live.progress, frames=len(live.trace),
-                              points=live.points)
+            try:
+                self.store.update(live.id, progress=live.progress, frames=len(live.trace),
+                                  points=live.points)
+            except DB_ERRORS as exc:  # the history is away: the scan goes on, its end
+                # carries the counts (service/queue.py records it when it is back)
+                log.warning("scan %s: progress not saved, the history is unreachable: %s",
+                            live.id, db_message(exc))
 
     def _preview(self, live: LiveRun, event: FrameEvent) -> None:
         try:

@@ -35,6 +35,7 @@ from stripescan.scan import ScanConfig, ScanResult, run_scan
 from stripescan.scan.reprocess import ReplayError, reprocess_run
 from stripescan.schemas.scans import ScanPublic
 from stripescan.service.catalog import PartCatalog
+from stripescan.service.ends import RETRY_S, End, UnrecordedEnds
 from stripescan.service.errors import Unavailable
 from stripescan.service.messages import EndMessage, StateMessage
 from stripescan.service.publisher import LiveRun, RunPublisher, row_name
@@ -120,14 +121,6 @@ class _Job:
     error: Exception | None = None
 
 
-@dataclass(frozen=True)
-class _End:
-    """How a run ended, as the store records it."""
-
-    status: RunState
-    fields: dict[str, Any]
-
-
 class RunQueue:
     """Runs scans one at a time on one rig, in the order they were asked for.
 
@@ -168,7 +161,7 @@ class RunQueue:
         self._active: _Active | None = None
         self._stopping = False
         self._thread: threading.Thread | None = None
-        self._unrecorded: dict[str, _End] = {}
+        self._unrecorded = UnrecordedEnds(store)
         self._abort_times: dict[str, datetime] = {}
         self._jobs: deque[_Job] = deque()
         self.last_rig: RigDescription | None = None
@@ -224,21 +217,19 @@ class RunQueue:
 
     def with_end(self, row: RunRow) -> RunRow:
         """The stored run, with its end if the database could not record it yet."""
-        with self.lock:
-            end = self._unrecorded.get(row.id)
+        end = self._unrecorded.get(row.id)
         return row if end is None else replace(row, status=end.status, **end.fields)
 
     def record_ends(self) -> None:
-        """Write the ends the database refused (a disk that has room again)."""
+        """Write the ends the database refused (a disk that has room again, a database
+        server back): service/ends.py."""
         with self.lock:
-            for run_id, end in list(self._unrecorded.items()):
-                try:
-                    self.store.transition(run_id, end.status, **end.fields)
-                except STORAGE_ERRORS:
-                    return
-                except (KeyError, TransitionError):
-                    pass
-                del self._unrecorded[run_id]
+            self._unrecorded.record()
+
+    @property
+    def unrecorded(self) -> int:
+        """Ended runs whose end the history has not taken yet."""
+        return len(self._unrecorded)
 
     # -- acting ---------------------------------------------------------------------------
 
@@ -351,7 +342,11 @@ class RunQueue:
 
     def _work(self) -> None:
         while True:
-            run_id = self._queue.get()
+            try:  # an end waits for the history: try it again every RETRY_S
+                run_id = self._queue.get(timeout=RETRY_S if self._unrecorded.retrying else None)
+            except queue.Empty:
+                self.record_ends()
+                continue
             self._run_jobs()
             if run_id == _WAKE:
                 continue
@@ -371,6 +366,9 @@ class RunQueue:
             try:
                 row = self.store.transition(run_id, RunState.RUNNING, started_at=utc_now())
             except (KeyError, TransitionError):
+                return None
+            except STORAGE_ERRORS as exc:  # it stays queued in the history
+                log.error("scan %s not started: %s", run_id, storage_error(exc))
                 return None
             self._active = _Active(id=run_id)
             return row, self._active
@@ -395,7 +393,7 @@ class RunQueue:
                 # database never takes it, the next start marks the run interrupted.
                 log.error("scan %s ended %s, but it could not be recorded: %s", run_id,
                           end.status.value, storage_error(exc))
-                self._unrecorded[run_id] = end
+                self._unrecorded.add(run_id, end)
             finally:
                 self._active = None
             self.publisher.run_ended(run_id, self._end_message(row))
@@ -447,7 +445,7 @@ class RunQueue:
             self.publisher.publish_state(row.id, self._state_message(row))
 
     def _scan(self, row: RunRow, active: _Active,
-              live: LiveRun) -> tuple[ScanResult | None, _End]:
+              live: LiveRun) -> tuple[ScanResult | None, End]:
         """Run the scan of ``row``; its result and how it ended."""
         result: ScanResult | None = None
         try:
@@ -469,6 +467,6 @@ class RunQueue:
         if status is RunState.ABORTED and active.shutdown:
             error = error or SHUTDOWN_ERROR
         progress = 1.0 if status is RunState.FINISHED else live.progress
-        return result, _End(status, {"ended_at": utc_now(), "progress": progress,
+        return result, End(status, {"ended_at": utc_now(), "progress": progress,
                                      "frames": frames, "points": points, "metrics": metrics,
                                      "error": error})

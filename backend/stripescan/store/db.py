@@ -246,7 +246,9 @@ class Store:
         try:
             with self.engine.connect() as conn:
                 return self._count(conn, state)
-        except DB_ERRORS:  # busy (a WAL recovery): rare, and then the locked way
+        except DB_ERRORS:  # SQLite busy (a WAL recovery): rare, and then the locked way
+            if self._db.dialect != "sqlite":
+                raise  # a server away: the caller says so
             return self.count(state)
 
     def count(self, state: RunState) -> int:

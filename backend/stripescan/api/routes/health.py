@@ -16,7 +16,7 @@ async def read_health(manager: ManagerDep, settings: SettingsDep,
                       viewer: ViewerDep) -> HealthPublic:
     """In the event loop, taking no lock (docs/architecture.md, "Locks"): it answers while
     every worker thread is busy and whatever lock a slow request holds."""
-    active, queued = manager.health()
+    active, queued, history_error = manager.health()
     return HealthPublic(
         status="ok",
         version=__version__,
@@ -25,4 +25,8 @@ async def read_health(manager: ManagerDep, settings: SettingsDep,
         queued=queued,
         viser_port=settings.viser_port,
         viewer=viewer is not None,
+        station=manager.store.station,
+        history="ok" if history_error is None else "unreachable",
+        history_error=history_error,
+        unrecorded=manager.queue.unrecorded,
     )
