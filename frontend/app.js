@@ -332,6 +332,17 @@ function setRigStatus(kind, text) {
   box.querySelector(".rig-text").textContent = text;
 }
 
+/** The history database (a shared PostgreSQL) away: scans go on, their ends wait. */
+function setHistoryStatus(health) {
+  const box = document.getElementById("history-status");
+  const away = health.history === "unreachable";
+  box.hidden = !away && !health.unrecorded;
+  if (box.hidden) return;
+  const waiting = health.unrecorded ? ` · ${health.unrecorded} run end(s) not recorded yet` : "";
+  box.textContent = away ? `history unreachable: scans go on${waiting}` : `history back${waiting}`;
+  box.title = health.history_error ?? "";
+}
+
 function setViewer(health) {
   const frame = document.getElementById("viewer-frame");
   const missing = document.getElementById("viewer-missing");
@@ -378,7 +389,8 @@ async function pollHealth() {
   const queued = health.queued ? ` · ${health.queued} queued` : "";
   if (health.scan_running) setRigStatus("scanning", `scanning${queued}`);
   else setRigStatus("idle", `rig idle${queued}`);
-  document.getElementById("rig-status").title = `stripescan ${health.version}`;
+  document.getElementById("rig-status").title = `stripescan ${health.version}` + (health.station ? ` · station ${health.station}` : "");
+  setHistoryStatus(health);
   await followRig(health);
 }
 
