@@ -8,6 +8,7 @@ import argparse
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 from stripescan.commands import UsageError, emit, require_extra
 from stripescan.commands.measure import measure_runs, read_job_file
@@ -52,6 +53,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="measure this job (docs/measure.md) on every scan of its part: "
                         "repeatability.csv and repeatability.md (keeps the runs; a local "
                         "cluster or a shared disk)")
+    p.add_argument("--history", action="store_true",
+                   help="record every scan as a run of the history: STRIPESCAN_DATABASE_URL "
+                        "(a lab's shared PostgreSQL, docs/deployment.md), else the data "
+                        "folder's stripescan.db; station STRIPESCAN_STATION")
     p.add_argument("--keep-runs", action="store_true",
                    help="write each scan's files under OUT/runs/<variant>/<part>/<label>/seed<N> "
                         "(on the workers' disks)")
@@ -110,6 +115,39 @@ def spec_of(args: argparse.Namespace) -> tuple[StudySpec, str]:
     return spec, reference
 
 
+def _record(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Record the study's scans in the history (UsageError naming why it cannot)."""
+    from stripescan.settings import Settings
+    from stripescan.store import (
+        DB_ERRORS,
+        BadDatabaseURL,
+        db_message,
+        new_run_id,
+        shown_url,
+        utc_now,
+    )
+    from stripescan.store.engine import open_engine, sqlite_url
+    from stripescan.store.studies import record_study
+
+    settings = Settings()
+    url = settings.database_url or sqlite_url(settings.data_dir)
+    study_id = new_run_id()
+    try:
+        engine = open_engine(url)
+        try:
+            ids = record_study(engine, rows, study_id=study_id, station=settings.station,
+                               when=utc_now())
+        finally:
+            engine.dispose()
+    except BadDatabaseURL as exc:
+        raise UsageError(f"--history: {exc}") from None
+    except DB_ERRORS as exc:
+        raise UsageError(f"--history: {shown_url(url)}: {db_message(exc)} (study.csv and "
+                         "summary.md are written)") from None
+    return {"url": shown_url(url), "study_id": study_id, "runs": ids,
+            "station": settings.station}
+
+
 def run(args: argparse.Namespace) -> int:
     require_extra("distributed", "study", what="a study")
     spec, reference = spec_of(args)
@@ -135,6 +173,8 @@ def run(args: argparse.Namespace) -> int:
                "files": ["study.csv", "summary.md"]}
     if job is not None:
         payload["files"] += measure_runs(job, spec, args.out)
+    if args.history:
+        payload["history"] = _record(rows)
     write_json_atomic(args.out / "study.json", payload)
     emit(args, payload, f"{args.out}: {len(rows)} scans -> study.csv, summary.md, study.json")
     return 0
