@@ -114,6 +114,7 @@ export class CalibrationView {
       const res = await api.get("/api/calibrations");
       this.list = res.data;
       this.active = res.active;
+      this.station = res.station ?? "";
     } catch (err) {
       showError("Loading the calibrations failed", err);
       return;
@@ -142,18 +143,20 @@ export class CalibrationView {
 
   _renderList() {
     document.getElementById("cal-empty").hidden = this.list.length > 0;
+    const own = new Set(this.list.filter((c) => !c.station || c.station === this.station).map((c) => c.id));
     this.table.replaceChildren(...this.list.map((c) => el("tr", { dataset: { id: c.id }, class: c.active ? "active" : "" },
       el("td", {}, el("a", { href: "#", onclick: (ev) => { ev.preventDefault(); this.open(c.id); } }, shortId(c.id)),
-        c.active ? el("span", { class: "badge", dataset: { status: "finished" } }, "active") : null),
+        c.active ? el("span", { class: "badge", dataset: { status: "finished" } }, "active") : null,
+        !own.has(c.id) ? el("span", { class: "badge", title: "made on another station of the shared history: its views stay there" }, `station ${c.station}`) : null),
       el("td", {}, c.source ?? "–"),
       el("td", {}, c.created ? new Date(c.created).toLocaleString() : "–"),
       el("td", { class: "num" }, fmt(c.rms_px, 3)),
       el("td", { class: "num" }, c.plane_sigma_mm === null ? "camera only" : fmt(c.plane_sigma_mm, 3)),
       el("td", { class: "num" }, `${c.views_used} / ${c.views}`),
       el("td", {},
-        el("button", { type: "button", class: "btn small", disabled: c.active || !c.laser_plane,
+        el("button", { type: "button", class: "btn small", disabled: c.active || !c.laser_plane || !own.has(c.id),
           onclick: () => this._act(() => api.post(`/api/calibrations/${c.id}/activate`), "Activating") }, "Activate"),
-        el("button", { type: "button", class: "btn small danger", disabled: c.active,
+        el("button", { type: "button", class: "btn small danger", disabled: c.active || !own.has(c.id),
           onclick: () => this._act(() => api.del(`/api/calibrations/${c.id}`), "Deleting") }, "Delete")),
     )));
     if (this.active) {

@@ -258,8 +258,9 @@ def test_a_left_over_incoming_folder_is_removed_at_start(tmp_path: Path) -> None
     left = tmp_path / "data" / "calibrations" / ".incoming-abc"
     left.mkdir(parents=True)
     (left / "x.png").write_bytes(b"x")
-    with TestClient(create_app(make_settings(tmp_path / "data"))) as c:
-        assert c.get("/api/calibrations").json() == {"data": [], "count": 0, "active": None}
+    with TestClient(create_app(make_settings(tmp_path / "data", station="vm"))) as c:
+        assert c.get("/api/calibrations").json() == {"data": [], "count": 0, "active": None,
+                                                     "station": "vm"}
     assert not left.exists()
 
 

@@ -80,8 +80,8 @@ def test_the_fixture_is_a_history_before_alembic(v0_dir: Path) -> None:
 
 def test_upgrade_keeps_every_row(v0_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
     done = _cli(capsys, "upgrade", "--data-dir", str(v0_dir))
-    assert done["revision"] == head() == "0002"
-    assert done["rows"] == {"runs": 13, "recipes": 3, "jobs": 2, "job_runs": 3}
+    assert done["revision"] == head() == "0003"
+    assert done["rows"] == {"runs": 13, "recipes": 3, "jobs": 2, "job_runs": 3, "calibrations": 0}
     store = Store(v0_dir, station=STATION)
     try:
         assert _as_read(store) == _expected()
@@ -97,7 +97,8 @@ def test_upgraded_and_copied_into_postgresql_row_by_row(
     assert copied["tables"] == {"runs": {"copied": 13, "present": 0},
                                 "recipes": {"copied": 3, "present": 0},
                                 "jobs": {"copied": 2, "present": 0},
-                                "job_runs": {"copied": 3, "present": 0}}
+                                "job_runs": {"copied": 3, "present": 0},
+                                "calibrations": {"copied": 0, "present": 0}}
     source, target = open_engine(sqlite_url(v0_dir)), open_engine(pg_url)
     try:
         assert current(target) == head()
@@ -112,7 +113,7 @@ def test_upgraded_and_copied_into_postgresql_row_by_row(
         shared.close()
     again = _cli(capsys, "copy", "--to", pg_url, "--data-dir", str(v0_dir))
     assert {t: c["copied"] for t, c in again["tables"].items()} == dict.fromkeys(
-        ("runs", "recipes", "jobs", "job_runs"), 0)
+        ("runs", "recipes", "jobs", "job_runs", "calibrations"), 0)
 
 
 def test_copy_of_a_history_not_yet_upgraded_upgrades_it_first(

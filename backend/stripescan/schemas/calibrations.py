@@ -55,11 +55,15 @@ class CalibrationSummary(BaseModel):
     views: int = Field(description="views in the manifest")
     laser_plane: bool = Field(description="it has a laser plane, so scans can use it")
     active: bool = Field(description="new scans use it by default")
+    station: str = Field("", description="the station that made it (STRIPESCAN_STATION); "
+                         "another station's is listed only: its views and images stay there")
 
 
 class CalibrationsPublic(BaseModel):
-    data: list[CalibrationSummary] = Field(description="newest first")
+    data: list[CalibrationSummary] = Field(description="this station's, newest first, then "
+                                           "the other stations' of a shared history")
     count: int
+    station: str = Field("", description="this station's name (STRIPESCAN_STATION)")
     active: CalibrationRef | None = Field(
         description="what the next scan uses by default (null: the rig's own calibration)")
 

@@ -193,13 +193,7 @@ def view_png(store: CalibrationStore, cal_id: str, index: int) -> bytes:
 
 def summary(store: CalibrationStore, cal_id: str) -> dict[str, Any]:
     """The listing's fields of one calibration."""
-    data = store.read(cal_id)
-    views = store.read(cal_id, "views.json")
-    return {"id": cal_id, "created": data.get("created"), "source": views.get("source"),
-            "rms_px": data["rms_px"], "plane_sigma_mm": data.get("plane_sigma_mm"),
-            "views_used": data["views_used"], "views": len(data["per_view"]),
-            "laser_plane": data.get("laser_plane_camera") is not None,
-            "active": store.active_id == cal_id}
+    return {**store.listing(cal_id), "active": store.active_id == cal_id}
 
 
 def detail(store: CalibrationStore, cal_id: str) -> dict[str, Any]:

@@ -19,11 +19,18 @@ the next start). ``active.json`` names the calibration new scans use by default
 (none: the rig's own). The first calibration with a laser plane becomes the
 default by itself; once the operator has chosen one (or the rig's own), a new
 calibration waits to be activated.
+
+Each calibration is also recorded in the history (``Store.calibrations``: its listing
+and calibration.json, by station), so the stations of a shared history list each
+other's; another station's is read-only here (its views stay on its station). The
+folder is the truth: a calibration the history could not take is recorded at the
+next start (:meth:`CalibrationStore.share`).
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import os
 import shutil
 import threading
@@ -36,7 +43,16 @@ from stripescan.calibrate import CalibrationResult, write_calibration
 from stripescan.geometry.calibration import Calibration
 from stripescan.geometry.sensorprofile import DEFAULT_PROFILE, SensorProfile
 from stripescan.service.errors import NotFound, Unavailable
-from stripescan.store import TransitionError, is_run_id, new_run_id
+from stripescan.store import (
+    DB_ERRORS,
+    CalibrationBook,
+    TransitionError,
+    db_message,
+    is_run_id,
+    new_run_id,
+)
+
+log = logging.getLogger(__name__)
 
 CALIBRATIONS_DIR = "calibrations"
 ACTIVE_FILE = "active.json"
@@ -59,9 +75,11 @@ class CalibrationStore:
 
     Args:
         data_dir: the workstation's data directory.
+        book: the history's calibrations (None: none recorded, none of other stations).
     """
 
-    def __init__(self, data_dir: Path) -> None:
+    def __init__(self, data_dir: Path, book: CalibrationBook | None = None) -> None:
+        self.book = book
         self.root = Path(data_dir) / CALIBRATIONS_DIR
         self.root.mkdir(parents=True, exist_ok=True)
         self._lock = threading.Lock()
@@ -91,7 +109,57 @@ class CalibrationStore:
             path = self.root / cal_id
             if (path / "calibration.json").is_file():
                 return path
+        other = self._other(cal_id)
+        if other is not None:
+            raise NotFound(f"calibration {cal_id} was made on station {other!r}: its views "
+                           "and images are kept there; it is used on that station")
         raise NotFound(f"calibration {cal_id!r} not found")
+
+    def _other(self, cal_id: str) -> str | None:
+        """The station of another station's calibration of that id (None: none)."""
+        if self.book is None or not is_run_id(cal_id):
+            return None
+        try:
+            row = self.book.get(cal_id)
+        except DB_ERRORS:
+            return None
+        return row.station if row is not None and row.station != self.book.station else None
+
+    def listing(self, cal_id: str) -> dict[str, Any]:
+        """What the list shows of one of this station's calibrations (``active`` aside)."""
+        data = self.read(cal_id)
+        views = self.read(cal_id, "views.json")
+        return {"id": cal_id, "created": data.get("created"), "source": views.get("source"),
+                "rms_px": data["rms_px"], "plane_sigma_mm": data.get("plane_sigma_mm"),
+                "views_used": data["views_used"], "views": len(data["per_view"]),
+                "laser_plane": data.get("laser_plane_camera") is not None,
+                "station": self.book.station if self.book is not None else ""}
+
+    def others(self) -> list[dict[str, Any]]:
+        """The other stations' calibrations of a shared history, as the list shows them
+        (none when the history does not answer)."""
+        if self.book is None:
+            return []
+        try:
+            rows = self.book.list(others=True)
+        except DB_ERRORS as exc:
+            log.warning("the other stations' calibrations are not listed: %s", db_message(exc))
+            return []
+        return [{**r.summary, "station": r.station, "active": False} for r in rows]
+
+    def share(self, cal_id: str | None = None) -> None:
+        """Record this station's calibrations (``cal_id``, else every one the history
+        lacks) in the history; a history that does not answer is logged, not raised."""
+        if self.book is None:
+            return
+        try:
+            wanted = [cal_id] if cal_id is not None else sorted(set(self.ids()) - self.book.ids())
+            for one in wanted:
+                listing = self.listing(one)
+                self.book.save(one, listing["created"] or "", listing, self.read(one))
+        except DB_ERRORS as exc:
+            log.warning("calibrations not recorded in the history yet (at the next start): %s",
+                        db_message(exc))
 
     def read(self, cal_id: str, name: str = "calibration.json") -> dict[str, Any]:
         """One of a calibration's JSON files, parsed."""
@@ -190,6 +258,7 @@ class CalibrationStore:
             # until the operator chooses (then active.json exists, also for the rig's own)
             if result.laser_plane_camera is not None and not (self.root / ACTIVE_FILE).exists():
                 write_json(self.root / ACTIVE_FILE, {"id": cal_id})
+        self.share(cal_id)
         return cal_id
 
     def activate(self, cal_id: str | None) -> None:
@@ -229,3 +298,9 @@ class CalibrationStore:
             trash = self.root / f"{INCOMING_PREFIX}{new_run_id()}"
             os.replace(folder, trash)  # gone from the listing at once
             shutil.rmtree(trash, ignore_errors=True)
+        if self.book is not None:
+            try:
+                self.book.delete(cal_id)
+            except DB_ERRORS as exc:
+                log.warning("calibration %s deleted, but still in the history: %s", cal_id,
+                            db_message(exc))

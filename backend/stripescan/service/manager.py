@@ -110,7 +110,8 @@ class ScanManager:
             settings.rig, device_config(settings))
         self.model = model
         self.parts = parts if parts is not None else PartCatalog(settings.part_dirs)
-        self.calibrations = CalibrationStore(settings.data_dir)
+        self.calibrations = CalibrationStore(settings.data_dir, store.calibrations)
+        self.calibrations.share()  # those made before the history kept calibrations
         self.publisher = RunPublisher(store=store, bus=bus, preview_fps=settings.preview_fps,
                                       viewer=viewer, model=model)
         self.storage = StorageKeeper(store=store, settings=settings)

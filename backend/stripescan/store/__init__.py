@@ -1,6 +1,7 @@
 """Persistence of runs: the history database (SQLite in the data folder, or a shared
 PostgreSQL) and the run files under one data directory."""
 
+from stripescan.store.calibrations import CalibrationBook, CalibrationRow
 from stripescan.store.db import RUN_FILES, OtherStation, Store, StoreInUse
 from stripescan.store.engine import DB_ERRORS, DB_NAME, BadDatabaseURL, db_message, shown_url
 from stripescan.store.jobs import JobBook, JobRow, JobRun
@@ -25,6 +26,8 @@ from stripescan.store.states import (
 __all__ = [
     "ACTIVE",
     "BadDatabaseURL",
+    "CalibrationBook",
+    "CalibrationRow",
     "DB_ERRORS",
     "DB_NAME",
     "FINAL",

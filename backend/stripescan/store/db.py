@@ -23,6 +23,7 @@ from typing import Any
 import sqlalchemy as sa
 
 from stripescan import atomic
+from stripescan.store.calibrations import CalibrationBook
 from stripescan.store.engine import DB_ERRORS, Database, open_engine, sqlite_url
 from stripescan.store.jobs import JobBook
 from stripescan.store.migrate import upgrade
@@ -119,6 +120,7 @@ class Store:
         self._db = Database(self.engine, self._lock)
         self.recipes = RecipeBook(self._db)
         self.jobs = JobBook(self._db)
+        self.calibrations = CalibrationBook(self._db, self.station)
         self.remove_temp_files()
 
     def remove_temp_files(self) -> list[Path]:

@@ -73,5 +73,14 @@ job_runs = sa.Table(
     sa.Column("result", text()),
 )
 
-HISTORY: tuple[sa.Table, ...] = (runs, recipes, jobs, job_runs)
+calibrations = sa.Table(
+    "calibrations", metadata,
+    sa.Column("id", text(), primary_key=True),
+    sa.Column("station", text(), nullable=False),
+    sa.Column("created_at", text(), nullable=False),
+    sa.Column("summary", text(), nullable=False),
+    sa.Column("body", text(), nullable=False),
+)
+
+HISTORY: tuple[sa.Table, ...] = (runs, recipes, jobs, job_runs, calibrations)
 """Every table of the history, in the order a copy writes them."""

@@ -93,12 +93,13 @@ class _Text:
 
 @router.get("", responses=errors({422: INVALID}))
 def read_calibrations(manager: ManagerDep) -> CalibrationsPublic:
-    """Calibrations, newest first, and the one the next scan uses."""
+    """Calibrations, newest first (this station's, then the other stations' of a shared
+    history: read-only here), and the one the next scan uses."""
     store = manager.calibrations
-    data = [calibrating.summary(store, i) for i in store.ids()]
+    data = [calibrating.summary(store, i) for i in store.ids()] + store.others()
     active = store.active_id
     return CalibrationsPublic.model_validate({
-        "data": data, "count": len(data),
+        "data": data, "count": len(data), "station": manager.store.station,
         "active": store.ref(active) if active is not None else None})
 
 
