@@ -391,6 +391,7 @@ async function pollHealth() {
   else setRigStatus("idle", `rig idle${queued}`);
   document.getElementById("rig-status").title = `stripescan ${health.version}` + (health.station ? ` · station ${health.station}` : "");
   setHistoryStatus(health);
+  history_.station = health.station ?? "";
   await followRig(health);
 }
 

@@ -324,10 +324,15 @@ export class HistoryView {
         : null,
     ));
     const actions = el("td", { class: "actions-cell" });
+    // Another station's run of a shared history (docs/deployment.md): listed, not acted on.
+    const elsewhere = Boolean(this.station && s.station && s.station !== this.station);
     actions.append(
       el("button", { type: "button", class: "btn link", title: "show in the Scan view", onclick: () => this.onOpen(s) }, active ? "watch" : "view"),
     );
-    if (active) {
+    if (elsewhere) {
+      actions.append(el("span", { class: "muted small", dataset: { station: s.station },
+        title: `made on station ${s.station}: its files are kept there, and only it changes or deletes the run` }, `on ${s.station}`));
+    } else if (active) {
       actions.append(el("button", { type: "button", class: "btn small danger", dataset: { action: "abort" }, onclick: () => this._abort(s) }, "Abort"));
     } else {
       if (s.config?.keep_frames && !s.files_deleted_at) actions.append(this._reprocessSelect(s));
