@@ -406,7 +406,8 @@ async function followRig(health) {
       id = data[0]?.id ?? null;
     }
     if (!id && health.queued) {
-      const { data } = await api.get("/api/scans?status=queued&limit=500");
+      const mine = health.station ? `&station=${encodeURIComponent(health.station)}` : "";
+      const { data } = await api.get(`/api/scans?status=queued&limit=500${mine}`);
       const oldest = data.reduce((a, b) => (a && a.created_at <= b.created_at ? a : b), null);
       id = oldest?.id ?? null;
     }

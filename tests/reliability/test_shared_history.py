@@ -55,6 +55,12 @@ def test_two_stations_share_one_history(pg_url: str, tmp_path: Path,
                 "deletes it")
             assert b.get(f"/api/scans/{sid}").json()["status"] == "finished"
             assert b.get("/api/health").json()["scan_running"] is False
+            r = b.post(f"/api/scans/{sid}/abort")
+            assert r.status_code == 409 and "belongs to station 'line-1'" in r.json()["detail"]
+            r = b.delete(f"/api/scans/{sid}/files")
+            assert r.status_code == 409 and "belongs to station 'line-1'" in r.json()["detail"]
+            assert [r["id"] for r in b.get("/api/scans?station=line-1").json()["data"]] == [sid]
+            assert b.get("/api/scans?station=desk").json() == {"data": [], "count": 0}
             assert a.delete(f"/api/scans/{sid}").status_code == 204
             assert b.get(f"/api/scans/{sid}").status_code == 404
     finally:

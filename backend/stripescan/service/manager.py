@@ -200,10 +200,11 @@ class ScanManager:
 
     def list_scans(self, *, part: str | None = None, status: RunState | None = None,
                    mode: str | None = None, comparison_id: str | None = None,
-                   limit: int = 100, offset: int = 0) -> ScansPublic:
+                   station: str | None = None, limit: int = 100,
+                   offset: int = 0) -> ScansPublic:
         rows, count = self.store.list_runs(part=part, status=status, mode=mode,
-                                           comparison_id=comparison_id, limit=limit,
-                                           offset=offset)
+                                           comparison_id=comparison_id, station=station,
+                                           limit=limit, offset=offset)
         return ScansPublic(data=[self.public(r) for r in rows], count=count)
 
     def _stored_records(self, run_id: str) -> list[dict[str, Any]]:

@@ -250,6 +250,7 @@ class RunQueue:
             TransitionError: the run has already ended.
         """
         with self.lock:
+            self.store.check_own(row)  # another station's run: 409 naming it
             if row.status is RunState.QUEUED:
                 with writing():
                     row = self.store.transition(run_id, RunState.ABORTED, ended_at=utc_now())

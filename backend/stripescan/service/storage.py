@@ -100,6 +100,7 @@ class StorageKeeper:
         Raises:
             TransitionError: the run is queued or running (409).
         """
+        self.store.check_own(row)  # another station's files are its own
         if row.status not in FINAL:
             raise TransitionError(f"scan {row.id} is {row.status.value}: its files can be "
                                   "deleted once it has ended")

@@ -323,6 +323,10 @@ class Store:
             with self._db.begin() as conn:
                 conn.execute(sa.delete(runs).where(this))
 
+    def check_own(self, row: RunRow) -> None:
+        """Raise OtherStation unless ``row`` is this station's run."""
+        self._own(row.id, row.station, row.status.value)
+
     def _own(self, run_id: str, station: str, status: str) -> str:
         """``status``, when the run is this station's (OtherStation else)."""
         if station != self.station:

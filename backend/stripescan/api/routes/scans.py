@@ -70,13 +70,15 @@ def read_scans(
     status: RunState | None = None,
     mode: Mode | None = None,
     comparison_id: str | None = None,
+    station: Annotated[str | None, Query(max_length=200, description=(
+        "only the runs of this station (a shared history lists every station's)"))] = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 100,
     offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,
 ) -> ScansPublic:
     """Runs, newest first."""
     return manager.list_scans(
-        part=part, status=status, mode=mode, comparison_id=comparison_id, limit=limit,
-        offset=offset,
+        part=part, status=status, mode=mode, comparison_id=comparison_id, station=station,
+        limit=limit, offset=offset,
     )
 
 
