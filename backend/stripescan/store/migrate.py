@@ -20,6 +20,8 @@ from alembic.script import ScriptDirectory
 from stripescan.store.tables import HISTORY
 
 MIGRATIONS = Path(__file__).resolve().parent / "migrations"
+BATCH = 1000
+"""Rows a copy writes per statement."""
 UPGRADE_LOCK = 27_0001
 """The PostgreSQL advisory lock key ``upgrade`` holds (issue 27, revision 1)."""
 
@@ -79,9 +81,11 @@ def copy_history(source: sa.Engine, target: sa.Engine, *,
     with source.connect() as src, target.begin() as dst:
         for table in HISTORY:
             rows = [dict(r._mapping) for r in src.execute(sa.select(table))]
-            # RETURNING says whether a row went in (a driver's rowcount may not).
+            # RETURNING says which rows went in (a driver's rowcount may not); in
+            # batches, as one statement of many rows each (SQLAlchemy's insertmanyvalues)
             insert = _insert(dst, table).returning(*table.primary_key.columns)
-            copied = sum(dst.execute(insert, row).first() is not None for row in rows)
+            copied = sum(len(dst.execute(insert, rows[i:i + BATCH]).all())
+                         for i in range(0, len(rows), BATCH))
             done.append(Copied(table.name, copied, len(rows) - copied))
     return done
 
