@@ -9,6 +9,9 @@ services:
       # The names operators reach it by, a JSON list: export STRIPESCAN_ALLOWED_HOSTS='["scanner.lab"]'
       STRIPESCAN_ALLOWED_HOSTS: ${STRIPESCAN_ALLOWED_HOSTS:-[]}
       STRIPESCAN_DATA_DIR: /data
+      # A lab's shared history on PostgreSQL (docs/deployment.md); the files stay in /data:
+      # STRIPESCAN_DATABASE_URL: postgresql+psycopg://stripescan@db.lab/stripescan
+      # STRIPESCAN_STATION: line-1
       # A real camera and stage (docs/hardware.md), with devices: and group_add: below:
       # STRIPESCAN_RIG: v4l2_grbl
       # STRIPESCAN_CAMERA_DEVICE: /dev/video0

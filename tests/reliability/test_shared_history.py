@@ -67,3 +67,34 @@ def test_two_stations_share_one_history(pg_url: str, tmp_path: Path,
         line.kill()
         desk.kill()
     print(f"shared history: the desk saw the line's finished scan {lag_s:.3f} s after it ended")
+
+
+def test_two_stations_finishing_at_once_twenty_times_lose_no_row(
+        pg_url: str, tmp_path: Path, server_log: IO[bytes]) -> None:
+    """Acceptance 4, end to end: both stations start a scan at the same moment, 20 times;
+    every run ends finished, in the history with its metrics and its own frames."""
+    stations = {name: ServerProcess(tmp_path / name, server_log, STRIPESCAN_DATABASE_URL=pg_url,
+                                    STRIPESCAN_STATION=name) for name in ("line-1", "line-2")}
+    made: dict[str, list[str]] = {name: [] for name in stations}
+    try:
+        for server in stations.values():
+            server.start()
+        clients = {name: httpx.Client(base_url=s.base_url, timeout=30)
+                   for name, s in stations.items()}
+        with clients["line-1"], clients["line-2"]:
+            for _ in range(20):
+                for name, http in clients.items():
+                    made[name].append(http.post("/api/scans", json=SHORT).json()["id"])
+                for name, http in clients.items():
+                    assert wait_ended(http, made[name][-1])["status"] == "finished"
+            for reader in clients.values():
+                rows = reader.get("/api/scans?limit=500").json()
+                assert rows["count"] == 40
+                for row in rows["data"]:
+                    assert row["status"] == "finished" and row["metrics"]["R_eff"] > 0, row
+                    assert row["id"] in made[row["station"]]
+                    csv = tmp_path / row["station"] / "runs" / row["id"] / "frames.csv"
+                    assert row["frames"] == len(csv.read_text().splitlines()) - 1 > 0
+    finally:
+        for server in stations.values():
+            server.kill()
