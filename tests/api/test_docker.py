@@ -190,7 +190,9 @@ def test_compose_shows_the_devices_and_groups_of_a_real_rig(service: dict[str, A
     # The commented settings beside them are Settings fields, with the devices' values.
     names = {line.split(":")[0].strip("# ").removeprefix("STRIPESCAN_").lower(): line
              for line in text.splitlines() if line.startswith("      # STRIPESCAN_")}
-    assert set(names) == {"rig", "camera_device", "serial_port", "calibration_path"}
+    assert set(names) == {"rig", "camera_device", "serial_port", "calibration_path",
+                          "database_url", "station"}  # and a shared history's (issue 27)
     assert set(names) <= set(Settings.model_fields)
     assert "v4l2_grbl" in names["rig"] and "/dev/video0" in names["camera_device"]
     assert "/dev/ttyUSB0" in names["serial_port"]
+    assert "postgresql+psycopg://" in names["database_url"]
