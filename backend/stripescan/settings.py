@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ipaddress
 import platform
+import re
 from pathlib import Path
 from typing import Literal
 
@@ -44,6 +45,16 @@ def _check_open_token(token: str) -> None:
         )
 
 
+STATION_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$"
+"""A station's name: also a folder's name under ``shared_data_root``."""
+
+
+def host_station(host: str) -> str:
+    """The station name of a host name (what the pattern refuses made ``-``)."""
+    name = re.sub(r"[^A-Za-z0-9._-]", "-", host)[:64].lstrip("._-")
+    return name or "station"
+
+
 class Settings(BaseSettings):
     """Where the workstation listens, where it keeps its runs, and who may act.
 
@@ -58,8 +69,12 @@ class Settings(BaseSettings):
             puts it on a PostgreSQL server that several stations share
             (docs/deployment.md).
         station: this workstation's name in a shared history (``STRIPESCAN_STATION``;
-            the host name by default): every run it makes names it, and only it changes
-            or deletes them.
+            the host name by default; letters, digits, ``.``, ``_``, ``-``, at most 64):
+            every run it makes names it, and only it changes or deletes them.
+        shared_data_root: where every station's data folder lies on a shared file
+            system, each named by its station (``<root>/<station>``,
+            ``STRIPESCAN_SHARED_DATA_ROOT``): another station's run files are served
+            from there. None: they are on that station only.
         token: shared secret every mutating request and every websocket must carry;
             required when ``host`` is not a loopback address.
         realtime: the simulated camera delivers frames at its frame rate; False runs
@@ -145,7 +160,9 @@ class Settings(BaseSettings):
     viser_port: int = Field(default=8080, ge=1, le=65535)
     data_dir: Path = Path("data")
     database_url: str | None = None
-    station: str = Field(default_factory=lambda: platform.node() or "station", min_length=1, max_length=200)
+    station: str = Field(default_factory=lambda: host_station(platform.node()),
+                         pattern=STATION_PATTERN)
+    shared_data_root: Path | None = None
     token: SecretStr | None = None
     realtime: bool = True
     # -- request limits (issue 14) --

@@ -98,3 +98,31 @@ def test_two_stations_finishing_at_once_twenty_times_lose_no_row(
     finally:
         for server in stations.values():
             server.kill()
+
+
+def test_a_shared_file_system_serves_the_other_stations_files(
+        pg_url: str, tmp_path: Path, server_log: IO[bytes]) -> None:
+    """With every data folder under one shared root (``<root>/<station>``), the desk serves
+    the line's cloud.ply as the line does; it still cannot delete the run."""
+    root = tmp_path / "lab"
+    line = ServerProcess(root / "line-1", server_log, STRIPESCAN_DATABASE_URL=pg_url,
+                         STRIPESCAN_STATION="line-1")
+    desk = ServerProcess(root / "desk", server_log, STRIPESCAN_DATABASE_URL=pg_url,
+                         STRIPESCAN_STATION="desk", STRIPESCAN_SHARED_DATA_ROOT=str(root))
+    try:
+        line.start()
+        desk.start()
+        with httpx.Client(base_url=line.base_url, timeout=10) as a, \
+                httpx.Client(base_url=desk.base_url, timeout=10) as b:
+            sid = a.post("/api/scans", json=SHORT).json()["id"]
+            done = wait_ended(a, sid)
+            seen = b.get(f"/api/scans/{sid}").json()
+            assert seen["files"] == done["files"] and "cloud.ply" in seen["files"]
+            there = b.get(f"/api/scans/{sid}/files/cloud.ply")
+            assert there.status_code == 200
+            assert there.content == a.get(f"/api/scans/{sid}/files/cloud.ply").content
+            assert there.content == (root / "line-1" / "runs" / sid / "cloud.ply").read_bytes()
+            assert b.delete(f"/api/scans/{sid}").status_code == 409
+    finally:
+        line.kill()
+        desk.kill()

@@ -100,7 +100,8 @@ def _start_viewer(settings: Settings) -> Viewer:
 @asynccontextmanager
 async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     settings: Settings = app.state.settings
-    store = Store(settings.data_dir, settings.database_url, station=settings.station)
+    store = Store(settings.data_dir, settings.database_url, station=settings.station,
+                  shared_root=settings.shared_data_root)
     viewer: Viewer | None = None
     manager: ScanManager | None = None
     warm_stop = threading.Event()

@@ -231,7 +231,7 @@ class ScanManager:
     def file(self, run_id: str, name: str) -> tuple[RunRow, Path]:
         """The run and the path of one of its files (404 when missing)."""
         row = self._row(run_id)
-        path = self.store.file_path(run_id, name)
+        path = self.store.path_of(row, name)
         if path is None:
             note = self.storage.deleted(run_id)
             if note is not None and name in note.removed:
@@ -241,7 +241,9 @@ class ScanManager:
             if row.station != self.store.station:
                 raise NotFound(f"scan {run_id} was made on station {row.station!r}: its {name} "
                                f"is kept there, not on this station ({self.store.station!r}); "
-                               "download it from that station")
+                               "download it from that station"
+                               + ("" if self.store.shared_root is None else
+                                  f" (not found under {self.store.shared_root / row.station})"))
             raise NotFound(f"scan {run_id} has no file {name!r} (yet)")
         return row, path
 

@@ -47,7 +47,7 @@ class RunViews:
             controller=row.controller, exposure_ms=row.exposure_ms, label=row.label,
             status=row.status, progress=progress, frames=frames, points=points,
             created_at=row.created_at, started_at=row.started_at, ended_at=row.ended_at,
-            error=row.error, metrics=row.metrics, files=self.store.files(row.id),
+            error=row.error, metrics=row.metrics, files=self.store.files_of(row),
             comparison_id=row.comparison_id, config=row.config,
             disk_bytes=self.storage.run_bytes(row),
             files_deleted_at=note.deleted_at if note is not None else None,

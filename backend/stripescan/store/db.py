@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import fcntl
 import platform
+import re
 import shutil
 import threading
 from collections.abc import Callable, Mapping
@@ -50,6 +51,8 @@ directory itself (retention.json), its folders (calibrations/, parts/) and their
 (runs/<id>/, calibrations/<id>/); not a run's frames/."""
 
 LOCK_NAME = "stripescan.lock"
+STATION_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
+"""A station name that is safe as a folder name (settings.STATION_PATTERN)."""
 
 
 class StoreInUse(RuntimeError):
@@ -84,6 +87,8 @@ class Store:
             ``url`` is None).
         url: the history's database (None: ``<data_dir>/stripescan.db``).
         station: this workstation's name in the history (None: the host name).
+        shared_root: every station's data folder on a shared file system, each named
+            by its station (another station's files are read from there), or None.
 
     Raises:
         StoreInUse: another process has the data directory open.
@@ -91,9 +96,10 @@ class Store:
     """
 
     def __init__(self, data_dir: Path, url: str | None = None, *,
-                 station: str | None = None) -> None:
+                 station: str | None = None, shared_root: Path | None = None) -> None:
         self.data_dir = Path(data_dir)
         self.station = station or platform.node() or "station"
+        self.shared_root = Path(shared_root) if shared_root is not None else None
         self.runs_dir = self.data_dir / "runs"
         self.runs_dir.mkdir(parents=True, exist_ok=True)
         self.url = url or sqlite_url(self.data_dir)
@@ -162,6 +168,22 @@ class Store:
     def files(self, run_id: str) -> list[str]:
         """Names of the run files written so far."""
         return [name for name in RUN_FILES if self.file_path(run_id, name) is not None]
+
+    def path_of(self, row: RunRow, name: str) -> Path | None:
+        """Path of one of a run's files: in this station's folder, or, for another
+        station's run, in that station's data folder under ``shared_root`` (None: not
+        there, or no shared root)."""
+        if row.station == self.station:
+            return self.file_path(row.id, name)
+        if (self.shared_root is None or name not in RUN_FILES or not is_run_id(row.id)
+                or not STATION_RE.match(row.station)):
+            return None
+        path = self.shared_root / row.station / "runs" / row.id / name
+        return path if path.is_file() else None
+
+    def files_of(self, row: RunRow) -> list[str]:
+        """Names of a run's files this station can serve (:meth:`path_of`)."""
+        return [name for name in RUN_FILES if self.path_of(row, name) is not None]
 
     # -- rows ----------------------------------------------------------------------------
 
