@@ -137,3 +137,28 @@ def test_to_jsonable() -> None:
 
     assert to_jsonable({"a": np.float32(1.5), "b": [np.int64(2), float("inf")],
                         "c": np.arange(2)}) == {"a": 1.5, "b": [2, None], "c": [0, 1]}
+
+
+def test_reads_wait_for_no_writer(tmp_path: Path) -> None:
+    """WAL: while another process holds the write lock, every read answers at once (a
+    read that began as a writer would wait the busy timeout, 10 s, then fail)."""
+    import time
+
+    store = Store(tmp_path)
+    try:
+        rid = _new(store)
+        other = sqlite3.connect(tmp_path / "stripescan.db", isolation_level=None)
+        other.execute("BEGIN IMMEDIATE")
+        other.execute("UPDATE runs SET frames = 7")
+        try:
+            start = time.monotonic()
+            assert store.get(rid).frames == 0  # type: ignore[union-attr]  # not committed
+            assert store.list_runs()[1] == 1 and store.ids_in(ACTIVE) == [rid]
+            assert store.count_now(RunState.QUEUED) == 1 == store.count(RunState.QUEUED)
+            assert store.recipes.list() == [] and store.jobs.list_jobs() == []
+            assert time.monotonic() - start < 2.0
+        finally:
+            other.execute("ROLLBACK")
+            other.close()
+    finally:
+        store.close()

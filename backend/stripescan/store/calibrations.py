@@ -53,7 +53,7 @@ class CalibrationBook:
             conn.execute(insert)
 
     def get(self, cal_id: str) -> CalibrationRow | None:
-        with self._db.begin() as conn:
+        with self._db.read() as conn:
             row = conn.execute(sa.select(calibrations).where(calibrations.c.id == cal_id)).first()
         return None if row is None else _calibration(row._mapping)
 
@@ -63,13 +63,13 @@ class CalibrationBook:
                                                  calibrations.c.id)
         if others:
             query = query.where(calibrations.c.station != self.station)
-        with self._db.begin() as conn:
+        with self._db.read() as conn:
             return [_calibration(r._mapping) for r in conn.execute(query)]
 
     def ids(self) -> set[str]:
         """Ids of this station's calibrations in the history."""
         query = sa.select(calibrations.c.id).where(calibrations.c.station == self.station)
-        with self._db.begin() as conn:
+        with self._db.read() as conn:
             return {str(i) for i in conn.execute(query).scalars()}
 
     def delete(self, cal_id: str) -> None:

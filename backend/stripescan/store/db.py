@@ -25,7 +25,7 @@ import sqlalchemy as sa
 
 from stripescan import atomic
 from stripescan.store.calibrations import CalibrationBook
-from stripescan.store.engine import DB_ERRORS, Database, open_engine, sqlite_url
+from stripescan.store.engine import DB_ERRORS, READ, Database, open_engine, sqlite_url
 from stripescan.store.jobs import JobBook
 from stripescan.store.migrate import upgrade
 from stripescan.store.recipes import RecipeBook
@@ -228,7 +228,7 @@ class Store:
         """The run, or None (also for anything that is not a run id)."""
         if not is_run_id(run_id):
             return None
-        with self._db.begin() as conn:
+        with self._db.read() as conn:
             record = conn.execute(sa.select(runs).where(runs.c.id == run_id)).first()
         return _row(record._mapping) if record is not None else None
 
@@ -250,7 +250,7 @@ class Store:
             ("comparison_id", comparison_id), ("station", station),
         ) if value is not None]
         query = sa.select(runs).where(*where).order_by(runs.c.created_at.desc(), self._tie().desc()).limit(limit)
-        with self._db.begin() as conn:
+        with self._db.read() as conn:
             count = int(conn.execute(
                 sa.select(sa.func.count()).select_from(runs).where(*where)).scalar_one())
             records = conn.execute(query.offset(offset)).all()
@@ -261,14 +261,14 @@ class Store:
         query = (sa.select(runs.c.id).where(runs.c.station == self.station,
                                             runs.c.status.in_([s.value for s in states]))
                  .order_by(runs.c.created_at, self._tie()))
-        with self._db.begin() as conn:
+        with self._db.read() as conn:
             return [str(r) for r in conn.execute(query).scalars()]
 
     def count_now(self, state: RunState) -> int:
         """:meth:`count` on a connection of its own, without the store's lock (a writer
         never blocks a WAL reader): /api/health answers while a run folder is deleted."""
         try:
-            with self.engine.connect() as conn:
+            with self.engine.connect().execution_options(**READ) as conn:
                 return self._count(conn, state)
         except DB_ERRORS:  # SQLite busy (a WAL recovery): rare, and then the locked way
             if self._db.dialect != "sqlite":
@@ -276,7 +276,7 @@ class Store:
             return self.count(state)
 
     def count(self, state: RunState) -> int:
-        with self._db.begin() as conn:
+        with self._db.read() as conn:
             return self._count(conn, state)
 
     def _count(self, conn: sa.Connection, state: RunState) -> int:
@@ -333,7 +333,7 @@ class Store:
         """
         this = runs.c.id == run_id
         with self._lock:
-            with self._db.begin() as conn:
+            with self._db.read() as conn:
                 found = conn.execute(sa.select(runs.c.status, runs.c.station).where(this)).first()
             if found is None:
                 raise KeyError(run_id)

@@ -61,8 +61,15 @@ def _sqlite_connect(dbapi_connection: Any, _record: Any) -> None:
         cursor.close()
 
 
+READ = {"stripescan_read": True}
+"""The execution option of a connection that only reads (:meth:`Database.read`)."""
+
+
 def _sqlite_begin(connection: sa.Connection) -> None:
-    connection.exec_driver_sql("BEGIN IMMEDIATE")
+    # A reader's transaction is deferred: it never takes the write lock, so in WAL mode
+    # it waits for no writer; a writer's takes the lock when it begins.
+    reads = connection.get_execution_options().get("stripescan_read", False)
+    connection.exec_driver_sql("BEGIN" if reads else "BEGIN IMMEDIATE")
 
 
 def open_engine(url: str) -> sa.Engine:
@@ -107,6 +114,13 @@ class Database:
         """A transaction under the store's lock: committed when the block ends, rolled
         back when it raises."""
         with self.lock, self.engine.begin() as conn:
+            yield conn
+
+    @contextmanager
+    def read(self) -> Iterator[sa.Connection]:
+        """A read under the store's lock (on SQLite a deferred transaction: it takes no
+        write lock, and no writer blocks it)."""
+        with self.lock, self.engine.connect().execution_options(**READ) as conn:
             yield conn
 
     def insert(self, table: sa.Table) -> Any:

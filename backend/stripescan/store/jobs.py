@@ -73,13 +73,13 @@ class JobBook:
         return found
 
     def get(self, job_id: str) -> JobRow | None:
-        with self._db.begin() as conn:
+        with self._db.read() as conn:
             row = conn.execute(sa.select(jobs).where(jobs.c.id == job_id)).first()
         return None if row is None else _job(row._mapping)
 
     def list_jobs(self) -> list[JobRow]:
         """Every job, oldest first."""
-        with self._db.begin() as conn:
+        with self._db.read() as conn:
             rows = conn.execute(sa.select(jobs).order_by(jobs.c.created_at, jobs.c.id)).all()
         return [_job(r._mapping) for r in rows]
 
@@ -90,7 +90,7 @@ class JobBook:
 
     def job_of(self, run_id: str) -> str | None:
         """The job a run was started for (None: none)."""
-        with self._db.begin() as conn:
+        with self._db.read() as conn:
             job_id = conn.execute(sa.select(job_runs.c.job_id)
                                   .where(job_runs.c.run_id == run_id)).scalar()
         return None if job_id is None else str(job_id)
@@ -104,13 +104,13 @@ class JobBook:
 
     def runs(self, job_id: str) -> list[JobRun]:
         """The job's runs, oldest first."""
-        with self._db.begin() as conn:
+        with self._db.read() as conn:
             rows = conn.execute(sa.select(job_runs).where(job_runs.c.job_id == job_id)
                                 .order_by(job_runs.c.created_at, job_runs.c.run_id)).all()
         return [_run(r._mapping) for r in rows]
 
     def run(self, run_id: str) -> JobRun | None:
-        with self._db.begin() as conn:
+        with self._db.read() as conn:
             row = conn.execute(sa.select(job_runs).where(job_runs.c.run_id == run_id)).first()
         return None if row is None else _run(row._mapping)
 
@@ -120,7 +120,7 @@ class JobBook:
         query = (sa.select(r.c.run_id, r.c.job_id, j.c.name, r.c.ok, r.c.measured_at)
                  .join_from(r, j, j.c.id == r.c.job_id)
                  .order_by(r.c.created_at.desc()).limit(limit))
-        with self._db.begin() as conn:
+        with self._db.read() as conn:
             rows = conn.execute(query).all()
         return [(x.run_id, x.job_id, x.name, None if x.ok is None else bool(x.ok),
                  x.measured_at is not None) for x in rows]

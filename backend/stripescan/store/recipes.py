@@ -71,7 +71,7 @@ class RecipeBook:
         return _recipe(row._mapping)
 
     def get(self, recipe_id: str) -> Recipe | None:
-        with self._db.begin() as conn:
+        with self._db.read() as conn:
             row = conn.execute(sa.select(recipes).where(recipes.c.id == recipe_id)).first()
         return None if row is None else _recipe(row._mapping)
 
@@ -82,7 +82,7 @@ class RecipeBook:
             query = query.order_by(recipes.c.part, recipes.c.name)
         else:
             query = query.where(recipes.c.part == part).order_by(recipes.c.name)
-        with self._db.begin() as conn:
+        with self._db.read() as conn:
             rows = conn.execute(query).all()
         return [_recipe(r._mapping) for r in rows]
 
