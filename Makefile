@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint typecheck pytest chromium genicam train bench docs clean
+.PHONY: run test lint typecheck pytest chromium genicam postgresql train bench docs clean
 
 $(STAMP): pyproject.toml | genicam
 	$(PYTHON) -m venv $(VENV)
@@ -35,13 +35,20 @@ genicam:
 	  || (sudo apt-get update -qq && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(GENICAM_DEBS)) \
 	  || echo "could not install $(GENICAM_DEBS): the GenICam tests will skip"; }
 
+# The store's tests run on a real PostgreSQL server too, started by them (tests/pg.py).
+postgresql:
+	@ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || { \
+	  echo "installing Debian's postgresql for the store's tests"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq postgresql) \
+	  || (sudo apt-get update -qq && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq postgresql); }
+
 lint: $(STAMP)
 	$(BIN)/ruff check backend tests examples docs
 
 typecheck: $(STAMP)
 	$(BIN)/mypy backend/stripescan
 
-pytest: $(STAMP) chromium genicam
+pytest: $(STAMP) chromium genicam postgresql
 	@$(BIN)/python -c "import gi" 2>/dev/null || $(BIN)/pip install -q -e '.[genicam]' \
 	  || echo "PyGObject did not build: the GenICam tests will skip"
 	$(BIN)/pytest -q

@@ -337,6 +337,17 @@ function setRigStatus(kind, text) {
   box.querySelector(".rig-text").textContent = text;
 }
 
+/** The history database (a shared PostgreSQL) away: scans go on, their ends wait. */
+function setHistoryStatus(health) {
+  const box = document.getElementById("history-status");
+  const away = health.history === "unreachable";
+  box.hidden = !away && !health.unrecorded;
+  if (box.hidden) return;
+  const waiting = health.unrecorded ? ` · ${health.unrecorded} run end(s) not recorded yet` : "";
+  box.textContent = away ? `history unreachable: scans go on${waiting}` : `history back${waiting}`;
+  box.title = health.history_error ?? "";
+}
+
 function setViewer(health) {
   const frame = document.getElementById("viewer-frame");
   const missing = document.getElementById("viewer-missing");
@@ -383,7 +394,9 @@ async function pollHealth() {
   const queued = health.queued ? ` · ${health.queued} queued` : "";
   if (health.scan_running) setRigStatus("scanning", `scanning${queued}`);
   else setRigStatus("idle", `rig idle${queued}`);
-  document.getElementById("rig-status").title = `stripescan ${health.version}`;
+  document.getElementById("rig-status").title = `stripescan ${health.version}` + (health.station ? ` · station ${health.station}` : "");
+  setHistoryStatus(health);
+  history_.station = health.station ?? "";
   await followRig(health);
 }
 
@@ -398,7 +411,8 @@ async function followRig(health) {
       id = data[0]?.id ?? null;
     }
     if (!id && health.queued) {
-      const { data } = await api.get("/api/scans?status=queued&limit=500");
+      const mine = health.station ? `&station=${encodeURIComponent(health.station)}` : "";
+      const { data } = await api.get(`/api/scans?status=queued&limit=500${mine}`);
       const oldest = data.reduce((a, b) => (a && a.created_at <= b.created_at ? a : b), null);
       id = oldest?.id ?? null;
     }

@@ -67,7 +67,16 @@ from stripescan.service.runview import RigChooser, RunViews
 from stripescan.service.storage import StorageKeeper, reprocess_sources
 from stripescan.service.verdicts import verdict_runs, view_verdict
 from stripescan.settings import Settings
-from stripescan.store import FINAL, RunRow, RunState, Store, TransitionError, new_run_id
+from stripescan.store import (
+    DB_ERRORS,
+    FINAL,
+    RunRow,
+    RunState,
+    Store,
+    TransitionError,
+    db_message,
+    new_run_id,
+)
 from stripescan.stripe import BpnnModel
 
 __all__ = ["CRASH_ERROR", "NOT_STARTED_ERROR", "SHUTDOWN_ERROR", "ScanManager", "Viewer",
@@ -103,7 +112,8 @@ class ScanManager:
             settings.rig, device_config(settings))
         self.model = model
         self.parts = parts if parts is not None else PartCatalog(settings.part_dirs)
-        self.calibrations = CalibrationStore(settings.data_dir)
+        self.calibrations = CalibrationStore(settings.data_dir, store.calibrations)
+        self.calibrations.share()  # those made before the history kept calibrations
         self.publisher = RunPublisher(store=store, bus=bus, preview_fps=settings.preview_fps,
                                       viewer=viewer, model=model)
         self.storage = StorageKeeper(store=store, settings=settings)
@@ -141,9 +151,13 @@ class ScanManager:
     def queued_count(self) -> int:
         return self.store.count(RunState.QUEUED)
 
-    def health(self) -> tuple[str | None, int]:
-        """(the running run, how many are queued), taking no lock: /api/health."""
-        return self.queue.active_id_now, self.store.count_now(RunState.QUEUED)
+    def health(self) -> tuple[str | None, int, str | None]:
+        """(the running run, how many are queued, why the history is unreachable or
+        None), taking no lock: /api/health."""
+        try:
+            return self.queue.active_id_now, self.store.count_now(RunState.QUEUED), None
+        except DB_ERRORS as exc:
+            return self.queue.active_id_now, 0, db_message(exc)
 
     # -- reading --------------------------------------------------------------------------
 
@@ -188,10 +202,11 @@ class ScanManager:
 
     def list_scans(self, *, part: str | None = None, status: RunState | None = None,
                    mode: str | None = None, comparison_id: str | None = None,
-                   limit: int = 100, offset: int = 0) -> ScansPublic:
+                   station: str | None = None, limit: int = 100,
+                   offset: int = 0) -> ScansPublic:
         rows, count = self.store.list_runs(part=part, status=status, mode=mode,
-                                           comparison_id=comparison_id, limit=limit,
-                                           offset=offset)
+                                           comparison_id=comparison_id, station=station,
+                                           limit=limit, offset=offset)
         return ScansPublic(data=[self.public(r) for r in rows], count=count)
 
     def _stored_records(self, run_id: str) -> list[dict[str, Any]]:
@@ -229,13 +244,19 @@ class ScanManager:
     def file(self, run_id: str, name: str) -> tuple[RunRow, Path]:
         """The run and the path of one of its files (404 when missing)."""
         row = self._row(run_id)
-        path = self.store.file_path(run_id, name)
+        path = self.store.path_of(row, name)
         if path is None:
             note = self.storage.deleted(run_id)
             if note is not None and name in note.removed:
                 when = note.deleted_at.strftime("%Y-%m-%d %H:%M")
                 raise Gone(f"scan {run_id}'s {name} was deleted on {when} UTC to free disk "
                            "space; its metrics are kept")
+            if row.station != self.store.station:
+                raise NotFound(f"scan {run_id} was made on station {row.station!r}: its {name} "
+                               f"is kept there, not on this station ({self.store.station!r}); "
+                               "download it from that station"
+                               + ("" if self.store.shared_root is None else
+                                  f" (not found under {self.store.shared_root / row.station})"))
             raise NotFound(f"scan {run_id} has no file {name!r} (yet)")
         return row, path
 

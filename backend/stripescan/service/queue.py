@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import logging
 import queue
-import sqlite3
 import threading
 from collections import deque
 from collections.abc import Callable, Iterator
@@ -36,11 +35,21 @@ from stripescan.scan import ScanConfig, ScanResult, run_scan
 from stripescan.scan.reprocess import ReplayError, reprocess_run
 from stripescan.schemas.scans import ScanPublic
 from stripescan.service.catalog import PartCatalog
+from stripescan.service.ends import RETRY_S, End, UnrecordedEnds
 from stripescan.service.errors import Unavailable
 from stripescan.service.messages import EndMessage, StateMessage
 from stripescan.service.publisher import LiveRun, RunPublisher, row_name
 from stripescan.service.runview import RunViews
-from stripescan.store import RunRow, RunState, Store, TransitionError, to_jsonable, utc_now
+from stripescan.store import (
+    DB_ERRORS,
+    RunRow,
+    RunState,
+    Store,
+    TransitionError,
+    db_message,
+    to_jsonable,
+    utc_now,
+)
 from stripescan.stripe import BpnnModel
 
 TOO_LATE = ("too late: acquisition had finished; the run's surface is being built and the "
@@ -59,12 +68,16 @@ NOT_STARTED_ERROR = "the server stopped before the run started"
 CRASH_ERROR = "the server stopped before the run ended"
 
 
-def storage_error(exc: OSError | sqlite3.Error) -> str:
+STORAGE_ERRORS: tuple[type[Exception], ...] = (OSError, *DB_ERRORS)
+"""What a failed write of a run's files or of the history raises."""
+
+
+def storage_error(exc: Exception) -> str:
     """Why the run store could not be written, in one line."""
     if isinstance(exc, OSError):
         where = f" ({exc.filename})" if exc.filename else ""
         return f"could not write the run's data: {exc.strerror or exc}{where}"
-    return f"could not write the run database: {exc}"
+    return f"could not write the run database: {db_message(exc)}"
 
 
 @contextmanager
@@ -72,7 +85,7 @@ def writing() -> Iterator[None]:
     """Turn a storage failure of a request into 503 (Unavailable) with the reason."""
     try:
         yield
-    except (OSError, sqlite3.Error) as exc:
+    except STORAGE_ERRORS as exc:
         raise Unavailable(storage_error(exc)) from None
 
 
@@ -106,14 +119,6 @@ class _Job:
     done: threading.Event = field(default_factory=threading.Event)
     result: Any = None
     error: Exception | None = None
-
-
-@dataclass(frozen=True)
-class _End:
-    """How a run ended, as the store records it."""
-
-    status: RunState
-    fields: dict[str, Any]
 
 
 class RunQueue:
@@ -156,7 +161,7 @@ class RunQueue:
         self._active: _Active | None = None
         self._stopping = False
         self._thread: threading.Thread | None = None
-        self._unrecorded: dict[str, _End] = {}
+        self._unrecorded = UnrecordedEnds(store)
         self._abort_times: dict[str, datetime] = {}
         self._jobs: deque[_Job] = deque()
         self.last_rig: RigDescription | None = None
@@ -212,21 +217,19 @@ class RunQueue:
 
     def with_end(self, row: RunRow) -> RunRow:
         """The stored run, with its end if the database could not record it yet."""
-        with self.lock:
-            end = self._unrecorded.get(row.id)
+        end = self._unrecorded.get(row.id)
         return row if end is None else replace(row, status=end.status, **end.fields)
 
     def record_ends(self) -> None:
-        """Write the ends the database refused (a disk that has room again)."""
+        """Write the ends the database refused (a disk that has room again, a database
+        server back): service/ends.py."""
         with self.lock:
-            for run_id, end in list(self._unrecorded.items()):
-                try:
-                    self.store.transition(run_id, end.status, **end.fields)
-                except (OSError, sqlite3.Error):
-                    return
-                except (KeyError, TransitionError):
-                    pass
-                del self._unrecorded[run_id]
+            self._unrecorded.record()
+
+    @property
+    def unrecorded(self) -> int:
+        """Ended runs whose end the history has not taken yet."""
+        return len(self._unrecorded)
 
     # -- acting ---------------------------------------------------------------------------
 
@@ -247,6 +250,7 @@ class RunQueue:
             TransitionError: the run has already ended.
         """
         with self.lock:
+            self.store.check_own(row)  # another station's run: 409 naming it
             if row.status is RunState.QUEUED:
                 with writing():
                     row = self.store.transition(run_id, RunState.ABORTED, ended_at=utc_now())
@@ -339,7 +343,11 @@ class RunQueue:
 
     def _work(self) -> None:
         while True:
-            run_id = self._queue.get()
+            try:  # an end waits for the history: try it again every RETRY_S
+                run_id = self._queue.get(timeout=RETRY_S if self._unrecorded.retrying else None)
+            except queue.Empty:
+                self.record_ends()
+                continue
             self._run_jobs()
             if run_id == _WAKE:
                 continue
@@ -360,6 +368,9 @@ class RunQueue:
                 row = self.store.transition(run_id, RunState.RUNNING, started_at=utc_now())
             except (KeyError, TransitionError):
                 return None
+            except STORAGE_ERRORS as exc:  # it stays queued in the history
+                log.error("scan %s not started: %s", run_id, storage_error(exc))
+                return None
             self._active = _Active(id=run_id)
             return row, self._active
 
@@ -378,12 +389,12 @@ class RunQueue:
         with self.lock:
             try:
                 row = self.store.transition(run_id, end.status, **end.fields)
-            except (OSError, sqlite3.Error) as exc:
+            except STORAGE_ERRORS as exc:
                 # Shown as ended now; written before the next run or at shutdown. If the
                 # database never takes it, the next start marks the run interrupted.
                 log.error("scan %s ended %s, but it could not be recorded: %s", run_id,
                           end.status.value, storage_error(exc))
-                self._unrecorded[run_id] = end
+                self._unrecorded.add(run_id, end)
             finally:
                 self._active = None
             self.publisher.run_ended(run_id, self._end_message(row))
@@ -435,7 +446,7 @@ class RunQueue:
             self.publisher.publish_state(row.id, self._state_message(row))
 
     def _scan(self, row: RunRow, active: _Active,
-              live: LiveRun) -> tuple[ScanResult | None, _End]:
+              live: LiveRun) -> tuple[ScanResult | None, End]:
         """Run the scan of ``row``; its result and how it ended."""
         result: ScanResult | None = None
         try:
@@ -443,7 +454,7 @@ class RunQueue:
             status, error = RunState(result.status), result.error
             metrics = to_jsonable(result.metrics)
             frames, points = len(result.records), int(result.points.shape[0])
-        except (OSError, sqlite3.Error) as exc:
+        except STORAGE_ERRORS as exc:
             log.error("scan %s failed: %s", row.id, storage_error(exc))
             status, error, metrics = RunState.FAILED, storage_error(exc), {}
             frames, points = len(live.trace), live.points
@@ -457,6 +468,6 @@ class RunQueue:
         if status is RunState.ABORTED and active.shutdown:
             error = error or SHUTDOWN_ERROR
         progress = 1.0 if status is RunState.FINISHED else live.progress
-        return result, _End(status, {"ended_at": utc_now(), "progress": progress,
+        return result, End(status, {"ended_at": utc_now(), "progress": progress,
                                      "frames": frames, "points": points, "metrics": metrics,
                                      "error": error})

@@ -100,6 +100,7 @@ class StorageKeeper:
         Raises:
             TransitionError: the run is queued or running (409).
         """
+        self.store.check_own(row)  # another station's files are its own
         if row.status not in FINAL:
             raise TransitionError(f"scan {row.id} is {row.status.value}: its files can be "
                                   "deleted once it has ended")
@@ -137,7 +138,8 @@ class StorageKeeper:
         keep_runs, keep_gb = self.retention.keep_runs, self.retention.keep_gb
         if keep_runs is None and keep_gb is None:
             return []
-        rows, _ = self.store.list_runs(limit=2**31 - 1)  # newest first
+        # newest first; this station's only: another's runs and files are its own to keep
+        rows, _ = self.store.list_runs(station=self.store.station, limit=2**31 - 1)
         needed = reprocess_sources(self.store)
         ended = [r for r in rows if r.status in FINAL and r.id not in needed]
         doomed = ended[keep_runs:] if keep_runs is not None else []

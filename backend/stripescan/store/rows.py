@@ -1,5 +1,5 @@
-"""One run as the store keeps it (:class:`RunRow`), its id, its values as SQLite keeps
-them, and the CSV rows of a run's frames."""
+"""One run as the store keeps it (:class:`RunRow`), its id, its values as the database
+keeps them (ISO times and JSON as text), and the CSV rows of a run's frames."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ import io
 import json
 import math
 import re
-import sqlite3
 import uuid
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -69,6 +68,8 @@ class RunRow:
         metrics: the run's metrics once it ended ({} before).
         error: why it failed or was interrupted, if it was.
         comparison_id: the comparison (Ta, Tb, adaptive) it belongs to, if any.
+        station: the workstation that made it and holds its files (the only one that
+            changes or deletes it).
     """
 
     id: str
@@ -88,6 +89,7 @@ class RunRow:
     metrics: dict[str, Any] = field(default_factory=dict)
     error: str | None = None
     comparison_id: str | None = None
+    station: str = ""
 
 
 def _iso(value: datetime | None) -> str | None:
@@ -98,7 +100,7 @@ def _parse_time(value: str | None) -> datetime | None:
     return datetime.fromisoformat(value) if value else None
 
 
-def _row(record: sqlite3.Row) -> RunRow:
+def _row(record: Mapping[Any, Any]) -> RunRow:
     return RunRow(
         id=record["id"],
         created_at=datetime.fromisoformat(record["created_at"]),
@@ -117,6 +119,7 @@ def _row(record: sqlite3.Row) -> RunRow:
         metrics=json.loads(record["metrics"]),
         error=record["error"],
         comparison_id=record["comparison_id"],
+        station=record["station"],
     )
 
 
