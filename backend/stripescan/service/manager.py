@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 from stripescan.devices import RigFactory, device_config, rig_factory
-from stripescan.experiments.compare import check_labels, comparison_runs
 from stripescan.geometry.sensorprofile import DEFAULT_PROFILE
 from stripescan.parts import Part, PartError, list_parts
 from stripescan.recording.replay import has_frames
@@ -434,17 +433,7 @@ class ScanManager:
         except ValueError as exc:  # the models check band and set point first; a safety net
             raise InvalidRequest("band_px", str(exc)) from None
         ta, tb, sweep = settled.ta_ms, settled.tb_ms, settled.sweep
-        base = ScanConfig(part=body.part, step_mm=body.step_mm, start_mm=body.start_mm,
-                          stop_mm=body.stop_mm, asw_method=body.asw_method, seed=body.seed,
-                          band_px=tuple(body.band_px), target_px=body.target_px,  # type: ignore[arg-type]
-                          calibration=calibration)
-        try:
-            runs = comparison_runs(base, ta, tb, (body.controller,),
-                                   labels=None if body.runs is None else check_labels(body.runs),
-                                   best_fixed_ms=None if sweep is None else sweep.best_points_ms,
-                                   oracle_ms=None if sweep is None else sweep.oracle_ms)
-        except ValueError as exc:  # fixed_oracle of a part without a truth
-            raise InvalidRequest("runs", str(exc)) from None
+        runs = rigjobs.comparison_configs(body, settled, calibration)
         comparison_id = new_run_id()
         scans = [self._enqueue(cfg, None, comparison_id) for _, cfg in runs]
         return ComparisonPublic(comparison_id=comparison_id, ta_ms=ta, tb_ms=tb, scans=scans,

@@ -13,12 +13,13 @@ from dataclasses import dataclass
 
 from stripescan.devices import RigFactory
 from stripescan.experiments.baselines import FixedSweep, find_best_fixed
-from stripescan.experiments.compare import best_fixed_sweep_ms
+from stripescan.experiments.compare import best_fixed_sweep_ms, check_labels, comparison_runs
 from stripescan.parts import Part
-from stripescan.scan import find_ta_tb
+from stripescan.scan import ScanConfig, find_ta_tb
 from stripescan.scan.setpoint import SetPointStudy, measure_set_point
 from stripescan.schemas.compare import CompareCreate
 from stripescan.schemas.setpoint import SetPointCreate
+from stripescan.service.errors import InvalidRequest
 from stripescan.stripe import BpnnModel
 
 
@@ -54,6 +55,27 @@ def settle(part: Part, body: CompareCreate, rigs: RigFactory,
         sweep = find_best_fixed(part, seed=body.seed, exposures_ms=best_fixed_sweep_ms(ta, tb),
                                 rig_factory=rigs, model=model)
     return Settled(ta, tb, sweep)
+
+
+def comparison_configs(body: CompareCreate, settled: Settled,
+                       calibration: str) -> list[tuple[str, ScanConfig]]:
+    """The (label, config) pairs a comparison queues once Ta, Tb and the sweep are known.
+
+    Raises:
+        InvalidRequest: a run its settling cannot give (fixed_oracle without a truth).
+    """
+    base = ScanConfig(part=body.part, step_mm=body.step_mm, start_mm=body.start_mm,
+                      stop_mm=body.stop_mm, asw_method=body.asw_method, seed=body.seed,
+                      band_px=(float(body.band_px[0]), float(body.band_px[1])),
+                      target_px=body.target_px, calibration=calibration)
+    sweep = settled.sweep
+    try:
+        return comparison_runs(base, settled.ta_ms, settled.tb_ms, (body.controller,),
+                               labels=None if body.runs is None else check_labels(body.runs),
+                               best_fixed_ms=None if sweep is None else sweep.best_points_ms,
+                               oracle_ms=None if sweep is None else sweep.oracle_ms)
+    except ValueError as exc:  # fixed_oracle of a part without a truth
+        raise InvalidRequest("runs", str(exc)) from None
 
 
 def set_point(part: Part, body: SetPointCreate, stages_mm: Sequence[float], rigs: RigFactory,
