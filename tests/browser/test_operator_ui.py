@@ -128,7 +128,9 @@ def test_form_and_api_errors_are_shown(workstation: Workstation, browser: Browse
     page.click(f'[data-part="{PART}"]')
     page.click("#compare-runs summary")
     boxes = page.locator('#compare-run-list input[name="compare-run"]')
-    assert boxes.count() == 7
+    from stripescan.experiments.compare import RUN_LABELS
+
+    assert boxes.count() == len(RUN_LABELS) == 9  # Ta .. clip_share
     for i in range(boxes.count()):
         boxes.nth(i).uncheck()
     page.click("#compare-btn")

@@ -120,17 +120,26 @@ def test_the_engine_does_not_use_or_control_on_a_corrupted_frame(tmp_path: Path,
     result = run_scan(ScanConfig(part=part.name, mode=mode, exposure_ms=2.0, start_mm=10,
                                  stop_mm=14, step_mm=0.5), rig=rig, out_dir=tmp_path)
     assert result.status == "finished"
-    assert result.metrics["corrupt_frames"] == 3
-    for r in result.records:
-        corrupt = r.index in (2, 5, 8)
+    records = result.records
+    bad = {r.index for r in records if (r.index + 1) % 3 == 0}  # every third capture
+    assert result.metrics["corrupt_frames"] == len(bad) >= 3
+    for r in records:
+        corrupt = r.index in bad
         assert r.used is not corrupt, r
         if corrupt:
             assert (r.asw_px, r.points, r.valid, r.in_band) == (None, 0, False, False)
             assert r.next_exposure_ms == r.exposure_ms  # the controller did not see it
         else:
             assert r.exposure_ms == pytest.approx(2.0, rel=0.1)  # not thrown off by it
+    if mode == "adaptive":
+        # an operator's adaptive scan takes a corrupted profile again where it was
+        # (issue 23): every stage position has a used frame
+        for r in records:
+            if r.index in bad and r.index + 1 < len(records):
+                assert records[r.index + 1].stage_mm == r.stage_mm
+        assert {r.stage_mm for r in records if r.used} == {r.stage_mm for r in records}
     frames = np.unique(PlyData.read(str(tmp_path / "cloud.ply"))["vertex"]["frame"])
-    assert not set(frames.tolist()) & {2, 5, 8}
+    assert not set(frames.tolist()) & bad
 
 
 def test_only_noise_counts_as_corrupt() -> None:

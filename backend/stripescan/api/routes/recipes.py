@@ -8,7 +8,7 @@ from fastapi import APIRouter, Path, Query, status
 from fastapi.responses import Response
 
 from stripescan.api.deps import ManagerDep, TokenDep
-from stripescan.api.responses import INVALID, UNAUTHORIZED, errors
+from stripescan.api.responses import INVALID, MALFORMED, TOO_LARGE, UNAUTHORIZED, errors
 from stripescan.schemas.common import PART_NAME_PATTERN
 from stripescan.schemas.recipes import RecipeCreate, RecipePublic, RecipesPublic
 from stripescan.service.errors import InvalidRequest, NotFound
@@ -34,7 +34,8 @@ def read_recipes(manager: ManagerDep, part: Annotated[str | None, Query(
 
 
 @router.post("", status_code=status.HTTP_201_CREATED,
-             responses=errors({401: UNAUTHORIZED, 422: INVALID}))
+             responses=errors({400: MALFORMED, 401: UNAUTHORIZED, 413: TOO_LARGE,
+                               422: INVALID}))
 def create_recipe(body: RecipeCreate, manager: ManagerDep,
                   _: TokenDep) -> RecipePublic:
     """Save a run setup under a name for its part (the same name again replaces it)."""
