@@ -171,8 +171,10 @@ def test_lost_packets_are_counted_and_no_broken_frame_passes(lossy_fake: FakeCam
     assert report["delivered"] == 100
     assert report["broken_total"] > 0 and report["broken"].get("missing_packets", 0) > 0
     assert report["stream"]["n_missing_packets"] > 0
-    # Each broken buffer is a frame id never delivered; ids only go forward.
-    assert report["skipped"] >= report["broken_total"] and report["out_of_order"] == 0
+    # Each broken buffer is a frame id never delivered (those after the last complete
+    # buffer show once another follows: broken_pending); ids only go forward.
+    assert report["skipped"] >= report["broken_total"] - report["broken_pending"]
+    assert report["out_of_order"] == 0
     assert report["skipped"] < 100
     for frame, block_id in zip(frames, ids, strict=True):
         assert np.array_equal(frame.image, fake_pattern(block_id, 64, 64, 5000.0))

@@ -103,6 +103,8 @@ class StreamCounts:
             (``discard_frames`` each).
         out_of_order: buffers whose id went backwards (dropped).
         timeouts: waits for a buffer that ended with none.
+        broken_pending: broken buffers since the last complete one: their ids show as
+            ``skipped`` only once a complete buffer follows them.
     """
 
     delivered: int = 0
@@ -112,6 +114,7 @@ class StreamCounts:
     discarded: int = 0
     out_of_order: int = 0
     timeouts: int = 0
+    broken_pending: int = 0
 
 
 def unwrap_id(previous: int | None, block_id: int) -> int:
@@ -375,6 +378,7 @@ class GenicamCamera:
                               f"({self._counts_text()})")
         try:
             if buffer.get_status() != self._ar.BufferStatus.SUCCESS:
+                self.counts.broken_pending += 1
                 self.counts.broken[_status(buffer)] += 1  # its id is unreliable (a lost
                 return None  # leader leaves the buffer's previous one): not followed
             if not self._track(buffer):
@@ -399,6 +403,7 @@ class GenicamCamera:
             return False
         if self._last_id is not None:
             self.counts.skipped += step - 1
+        self.counts.broken_pending = 0
         self._last_id = block_id
         self._number += step
         return True
@@ -428,7 +433,8 @@ class GenicamCamera:
                 "broken": dict(c.broken), "broken_total": sum(c.broken.values()),
                 "skipped": c.skipped, "stale": c.stale, "discarded": c.discarded,
                 "discard_frames": self.discard_frames, "out_of_order": c.out_of_order,
-                "timeouts": c.timeouts, "buffers": self.buffers, "stream": stats}
+                "timeouts": c.timeouts, "broken_pending": c.broken_pending,
+                "buffers": self.buffers, "stream": stats}
 
     def _counts_text(self) -> str:
         c = self.counts
