@@ -33,7 +33,7 @@ parts (not the study's seeds), not fitted to a part.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -42,10 +42,9 @@ from stripescan.control.controllers import (
     ControlConfig,
     ControlState,
     Measurement,
-    clamp_exposure,
     start_state,
 )
-from stripescan.control.intensity import bounded_log_step
+from stripescan.control.intensity import bounded_next, measured_peaks
 
 
 def clip_statistics(column_peaks_dn: np.ndarray, config: ControlConfig
@@ -85,13 +84,8 @@ class ClipShareController:
             ValueError: the measurement has no column peaks, or a bad exposure.
         """
         cfg = self.config
-        t = measurement.exposure_ms
-        if not (np.isfinite(t) and t > 0):
-            raise ValueError(f"measurement.exposure_ms must be positive and finite, got {t}")
-        if measurement.column_peaks_dn is None:
-            raise ValueError("clip_share needs the frame's column peaks "
-                             "(Measurement.column_peaks_dn)")
-        lit, clipped, q = clip_statistics(measurement.column_peaks_dn, cfg)
+        t, peaks = measured_peaks(measurement, "clip_share")
+        lit, clipped, q = clip_statistics(peaks, cfg)
         action: Action
         if q is None or lit < cfg.min_spot_fraction:
             ratio, action = cfg.recover_up_factor, "recover_up"
@@ -105,10 +99,4 @@ class ClipShareController:
         asw = measurement.asw_px
         if asw is not None and asw > top and q is not None:  # the width guard
             ratio, action = min(ratio, top / asw), "recover_down"
-        if action == "hold":
-            return replace(state, exposure_ms=t, iterations=0, in_band=True, action="hold",
-                           log_step=0.0), t
-        step = bounded_log_step(float(np.log(ratio)), state.log_step, cfg.intensity_max_step)
-        nxt = clamp_exposure(t * float(np.exp(step)), cfg)
-        return replace(state, exposure_ms=nxt, iterations=state.iterations + 1, in_band=False,
-                       action=action, log_step=float(np.log(nxt / t))), nxt
+        return bounded_next(state, t, None if action == "hold" else ratio, action, cfg)

@@ -52,6 +52,35 @@ def bounded_log_step(want: float, last: float, max_step: float) -> float:
     return float(np.clip(want, -limit, limit))
 
 
+def measured_peaks(measurement: Measurement, who: str) -> tuple[float, np.ndarray]:
+    """The frame's exposure and column peaks, checked for a controller on the peaks.
+
+    Raises:
+        ValueError: a bad exposure, or no column peaks (``who`` names the controller).
+    """
+    t = measurement.exposure_ms
+    if not (np.isfinite(t) and t > 0):
+        raise ValueError(f"measurement.exposure_ms must be positive and finite, got {t}")
+    if measurement.column_peaks_dn is None:
+        raise ValueError(f"{who} needs the frame's column peaks "
+                         "(Measurement.column_peaks_dn)")
+    return t, measurement.column_peaks_dn
+
+
+def bounded_next(state: ControlState, t: float, ratio: float | None, action: Action,
+                 config: ControlConfig) -> tuple[ControlState, float]:
+    """The next state and exposure of a controller on the peaks that wants ``ratio``
+    times the exposure ``t`` (None: hold, the frame is in target): the step bounded by
+    :func:`bounded_log_step` and clamped to the camera's limits."""
+    if ratio is None:
+        return replace(state, exposure_ms=t, iterations=0, in_band=True, action="hold",
+                       log_step=0.0), t
+    step = bounded_log_step(float(np.log(ratio)), state.log_step, config.intensity_max_step)
+    nxt = clamp_exposure(t * float(np.exp(step)), config)
+    return replace(state, exposure_ms=nxt, iterations=state.iterations + 1, in_band=False,
+                   action=action, log_step=float(np.log(nxt / t))), nxt
+
+
 def peak_statistics(column_peaks_dn: np.ndarray, config: ControlConfig) -> tuple[float, float | None]:
     """(spot fraction, percentile of the spots' peaks) of one frame.
 
@@ -96,25 +125,17 @@ class IntensityController:
             ValueError: the measurement has no column peaks, or a bad exposure.
         """
         cfg = self.config
-        t = measurement.exposure_ms
-        if not (np.isfinite(t) and t > 0):
-            raise ValueError(f"measurement.exposure_ms must be positive and finite, got {t}")
-        if measurement.column_peaks_dn is None:
-            raise ValueError("the intensity controller needs the frame's column peaks "
-                             "(Measurement.column_peaks_dn)")
-        fraction, p = peak_statistics(measurement.column_peaks_dn, cfg)
+        t, peaks = measured_peaks(measurement, "the intensity controller")
+        fraction, p = peak_statistics(peaks, cfg)
         action: Action
+        ratio: float | None
         if p is None or fraction < cfg.min_spot_fraction:
             ratio, action = cfg.recover_up_factor, "recover_up"
         elif p >= cfg.saturation_dn:
             ratio, action = cfg.saturated_step, "recover_down"
         elif abs(p - cfg.target_dn) <= cfg.tolerance_dn:
-            return replace(state, exposure_ms=t, iterations=0, in_band=True, action="hold",
-                           log_step=0.0), t
+            ratio, action = None, "hold"
         else:
             ratio = (cfg.target_dn / p) ** cfg.intensity_gain
             action = "iterate"
-        step = bounded_log_step(float(np.log(ratio)), state.log_step, cfg.intensity_max_step)
-        nxt = clamp_exposure(t * float(np.exp(step)), cfg)
-        return replace(state, exposure_ms=nxt, iterations=state.iterations + 1, in_band=False,
-                       action=action, log_step=float(np.log(nxt / t))), nxt
+        return bounded_next(state, t, ratio, action, cfg)
