@@ -133,7 +133,12 @@ export class SetupForm {
   }
 
   get motion() {
-    return this.form.elements.motion.value;
+    return this.turntable ? "step" : this.form.elements.motion.value;
+  }
+
+  /** The part sits on the turntable (a mesh part the operator, or its manifest, put there). */
+  get turntable() {
+    return Boolean(this.part?.mesh) && this.form.elements.stage.value === "turntable";
   }
 
   /** Show a part's defaults (its profile step and scan range). */
@@ -146,6 +151,12 @@ export class SetupForm {
       document.getElementById("setpoint-sweep").hidden = true;
     }
     this._input("step-mm").value = String(part.step_mm);
+    // a mesh part can turn on the turntable; one whose manifest puts it there starts there
+    document.getElementById("stage-field").hidden = !part.mesh;
+    this.form.elements.stage.value = part.turntable ? "turntable" : "linear";
+    this._input("step-deg").value = String(part.turntable?.step_deg ?? 1.8);
+    for (const id of ["start-deg", "stop-deg"]) this._input(id).value = "";
+    this._sync();
     const [r0, r1] = part.scan_range_mm;
     for (const [id, v] of [["start-mm", r0], ["stop-mm", r1]]) {
       const input = this._input(id);
@@ -164,6 +175,11 @@ export class SetupForm {
     document.getElementById("exposures-field").hidden = !multi;
     document.getElementById("exposure-label").textContent = adaptive
       ? "Start exposure (ms)" : multi ? "Centre exposure (ms)" : "Exposure (ms)";
+    const turntable = this.turntable;
+    document.getElementById("turntable-fields").hidden = !turntable;
+    for (const id of ["linear-motion", "linear-step-row", "linear-range-row"]) {
+      document.getElementById(id).hidden = turntable;
+    }
     this._input("step-mm").disabled = continuous;
     this._input("speed-mm-s").disabled = !continuous;
     this._input("adapt-speed").disabled = !(adaptive && continuous);
@@ -196,6 +212,18 @@ export class SetupForm {
     if (hi > size) throw new FormError(stop === null ? "start-mm" : "stop-mm", `Scan to: the part is ${size} mm long`);
     if (hi <= lo) throw new FormError(stop === null ? "start-mm" : "stop-mm", `Scan range: ${lo} to ${hi} mm is empty`);
     return { start_mm: start, stop_mm: stop };
+  }
+
+  /** A turntable run's angles: step, and the range (null where left empty: a full turn). */
+  turn() {
+    const step = this._number("step-deg", { range: [0.05, 90], label: "Step" });
+    const start = this._number("start-deg", { optional: true, range: [0, 359.99], label: "From" });
+    const stop = this._number("stop-deg", { optional: true, range: [0, 719.99], label: "to" });
+    const lo = start ?? 0;
+    if (stop !== null && !(lo < stop && stop < lo + 360)) {
+      throw new FormError("stop-deg", `to: must lie after ${lo} deg and less than a turn on (${lo + 360} deg), got ${stop}`);
+    }
+    return { stage: "turntable", step_deg: step, start_deg: start, stop_deg: stop };
   }
 
   /** The band and set point fields (Advanced), checked as the API checks them. */
@@ -233,8 +261,11 @@ export class SetupForm {
     const continuous = this.motion === "continuous";
     const limits = this._limits();
     const exposure = this._number("exposure-ms", { range: limits.exposure_ms, label: "Exposure" });
-    const step = continuous ? null : this._number("step-mm", { range: limits.step_mm, label: "Step" });
+    const turntable = this.turntable;
+    const step = continuous || turntable ? null : this._number("step-mm", { range: limits.step_mm, label: "Step" });
     const speed = continuous ? this._number("speed-mm-s", { range: limits.speed_mm_s, label: "Speed" }) : null;
+    const placement = turntable ? this.turn()
+      : { ...this.range(), ...(this.part.mesh ? { stage: "linear" } : {}) };
     const { band_px, target_px } = this.setPoint();
     const label = this._input("label").value.trim();
     if (label.length > limits.label_chars) {
@@ -255,7 +286,7 @@ export class SetupForm {
       out_of_band: this._input("out-of-band").value,
       keep_frames: this._input("keep-frames").checked,
       label: label || null,
-      ...this.range(),
+      ...placement,
     };
   }
 
@@ -263,6 +294,9 @@ export class SetupForm {
    * band and set point. */
   readCompare() {
     if (!this.part) throw new FormError("part-list", "Choose a part first");
+    if (this.turntable) {
+      throw new FormError("stage-field", "Compare: the comparison runs on the linear stage; put the part there (Part sits on: Linear stage)");
+    }
     const body = {
       part: this.part.name,
       controller: this._input("controller").value,

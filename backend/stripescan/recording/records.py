@@ -18,6 +18,8 @@ from stripescan.stripe import CenterMethod
 Mode = Literal["adaptive", "fixed", "multi_exposure"]
 AswMethod = Literal["bpnn", "gf"]
 OutOfBand = Literal["retake", "drop"]
+StageKind = Literal["turntable", "linear"]
+"""Where a run's part sits: on the turntable (a rotary run) or on the linear stage."""
 RunStatus = Literal["finished", "aborted", "failed"]
 
 
@@ -67,6 +69,11 @@ class ScanConfig:
             "drop" (the paper's effective images only, sec. 6.5: the frame gives no
             points). Fixed, intensity and multi-exposure runs use every frame anyway.
         retakes: the most retakes of one profile under "retake" in step mode.
+        step_deg, start_deg, stop_deg: a turntable run's angle step and range, deg
+            (None: the part's step, else 1.8 deg, and a full turn from 0); its frames'
+            ``stage_mm`` are plate angles in degrees (:mod:`stripescan.scan.rotary`).
+        stage: where the part sits: "turntable" or "linear" (None: where the part's
+            manifest puts it; "linear" scans a turntable part's top on the linear stage).
     """
 
     part: str
@@ -93,6 +100,10 @@ class ScanConfig:
     target_dn: float = 220.0
     out_of_band: OutOfBand = "retake"
     retakes: int = 3
+    step_deg: float | None = None
+    start_deg: float | None = None
+    stop_deg: float | None = None
+    stage: StageKind | None = None
 
 
 def scan_config_from_dict(data: Mapping[str, Any]) -> ScanConfig:
@@ -126,7 +137,7 @@ class FrameRecord:
 
     index: int = field(metadata=_doc("frame number in the run, from 0"))
     time_s: float = field(metadata=_doc("rig clock time since the run's start, s"))
-    stage_mm: float = field(metadata=_doc("stage position, mm"))
+    stage_mm: float = field(metadata=_doc("stage position, mm (a turntable's angle, deg)"))
     exposure_ms: float = field(metadata=_doc("exposure the frame was taken with, ms"))
     asw_px: float | None = field(
         metadata=_doc("average stripe width, px; null: no effective column")

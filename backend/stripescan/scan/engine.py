@@ -39,6 +39,7 @@ from stripescan.recording.records import FrameEvent, FrameRecord, ScanConfig, Sc
 from stripescan.scan.metrics import run_metrics, scan_time_s
 from stripescan.scan.motion import Motion, motion_plan, next_position
 from stripescan.scan.multiexposure import merge_profile, multi_exposures_ms
+from stripescan.scan.rotary import rotary_metrics, rotary_surface, turn_truth
 from stripescan.scan.pipeline import (
     FrameOutcome,
     PipelineConfig,
@@ -133,7 +134,12 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
         device = rig if rig is not None else make_rig(part, config.seed, None)
     except DeviceError as exc:  # the rig could not even be set up: a run of no frame
         return _failed_at_start(config, part, str(exc), out_dir)
-    run = _start(config, part, device, out_dir, model)
+    try:
+        run = _start(config, part, device, out_dir, model)
+    except BaseException:  # e.g. a range the rig cannot scan: its devices released
+        if rig is None:
+            device.close()
+        raise
     abort = should_abort or (lambda: False)
     try:
         status, error = _acquire(run, on_frame, abort, realtime)
@@ -175,7 +181,8 @@ def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None,
                        target_dn=config.target_dn)
     controller = make_controller(config.controller, cc)
     motion = motion_plan(config, part, frame_rate_hz=rig.camera.frame_rate_hz,
-                         max_holds=cc.max_iterations, by_band=controller.selects_by_band)
+                         max_holds=cc.max_iterations, by_band=controller.selects_by_band,
+                         rotary=rig.calibration.motion == "rotary")
     # theta_g, theta_w and the wide ASW's window: the calibration's sensor profile when
     # it has one, else today's constants (PipelineConfig's defaults)
     pipeline = PipelineConfig(mode=config.mode, control=cc, asw_method=config.asw_method,
@@ -405,9 +412,12 @@ def _build_surface(result: ScanResult, run: _Run, abort: Callable[[], bool],
     try:
         n = run.frames_per_profile  # a multi-exposure profile's points share one id
         continuous = run.motion.speed_mm_s is not None
-        result.surface = final_surface(result.points, result.point_props["frame"] // n,
-                                       step_y_mm=run.motion.spacing_mm * (n if continuous else 1),
-                                       on_progress=on_progress)
+        result.surface = (
+            rotary_surface(result.points, result.point_props, run.records, run.motion)
+            if run.motion.rotary else
+            final_surface(result.points, result.point_props["frame"] // n,
+                          step_y_mm=run.motion.spacing_mm * (n if continuous else 1),
+                          on_progress=on_progress))
     except (ValueError, MemoryError) as exc:  # a degenerate cloud gives no surface
         result.error = result.error or f"surface: {exc}"
         return f"failed: {exc}"
@@ -434,7 +444,10 @@ def _metrics(run: _Run, points: Any, surface: Surface | None,
                                                                                  m.stop_mm),
                           band_px=run.config.band_px, smooth=smooth,
                           frames_per_profile=run.frames_per_profile,
-                          scan_time=_scan_time(run))
+                          scan_time=_scan_time(run),
+                          truth=turn_truth(run.part) if m.rotary else None)
+    if m.rotary:
+        metrics.update(rotary_metrics(points, props, run.records, m, surface))
     if run.exposures_ms:
         metrics["exposures_ms"] = list(run.exposures_ms)
     metrics["corrupt_frames"] = run.corrupt

@@ -16,7 +16,7 @@ checks both). Signed: positive above the surface.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -115,7 +115,9 @@ def run_metrics(records: Sequence[FrameRecord], points: npt.NDArray[np.float64],
                 columns: int, surface: Surface | None, scan_range_mm: tuple[float, float],
                 band_px: tuple[float, float], smooth: tuple[float, float] | None = None,
                 cell_mm: float = 0.5, frames_per_profile: int = 1,
-                scan_time: float | None = None) -> dict[str, Any]:
+                scan_time: float | None = None,
+                truth: Callable[[npt.NDArray[np.float64]], npt.NDArray[np.float64]] | None = None,
+                ) -> dict[str, Any]:
     """All metrics of one run (ratios as fractions 0..1, lengths in mm, times in s).
 
     One meaning of valid in every mode: a frame is valid when its ASW is in the band
@@ -124,11 +126,15 @@ def run_metrics(records: Sequence[FrameRecord], points: npt.NDArray[np.float64],
     (:func:`used_profiles`): the used frames of a single-exposure run, the profiles
     of a multi-exposure run; ``points_per_frame``
     divides by every frame captured. ``scan_time``: the run's :func:`scan_time_s`.
+    ``truth``: the signed normal errors of points against a true surface that is not the
+    part's height field (a turntable run's object frame); then the errors are its, the
+    vertical RMSE is None, and the coverage of the scan plane is left to the caller.
     """
     n_total = len(records)
     n_valid = sum(1 for r in records if r.valid)
     n_eff = int(sum(r.points for r in records))
-    errors = truth_errors(points, part)
+    signed = truth(points) if truth is not None else truth_normal_errors(points, part)
+    errors = np.abs(signed) if truth is not None else truth_errors(points, part)
     finite = errors[np.isfinite(errors)]
     asws = np.array([r.asw_px for r in records if r.asw_px is not None], dtype=np.float64)
     out: dict[str, Any] = {
@@ -146,17 +152,19 @@ def run_metrics(records: Sequence[FrameRecord], points: npt.NDArray[np.float64],
         "asw_mean_px": float(asws.mean()) if asws.size else None,
         "asw_std_px": float(asws.std()) if asws.size else None,
         "band_px": list(band_px),
-        **error_summary(truth_normal_errors(points, part)),
-        "truth_vertical_rmse_mm": float(np.sqrt(np.mean(finite**2))) if finite.size else None,
+        **error_summary(signed),
+        "truth_vertical_rmse_mm": (float(np.sqrt(np.mean(finite**2)))
+                                   if finite.size and truth is None else None),
         "off_part_points": int(errors.size - finite.size),
     }
     out.update(profile_spacing(records))
     if smooth is not None:
         out["avr_px"], out["rmse_px"] = smooth
     if surface is not None:
-        x_range = (-part.size_mm[0] / 2, part.size_mm[0] / 2)
         out["mesh_vertices"] = int(surface.vertices.shape[0])
         out["mesh_faces"] = int(surface.faces.shape[0])
+    if surface is not None and truth is None:
+        x_range = (-part.size_mm[0] / 2, part.size_mm[0] / 2)
         # Coverage over the part's footprint inside the scanned range.
         out["coverage"] = coverage(surface, x_range, scan_range_mm, cell_mm)
         out["holes"] = holes(surface, x_range, scan_range_mm, cell_mm)

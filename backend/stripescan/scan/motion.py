@@ -1,4 +1,6 @@
-"""Stage motion of a scan: where each frame is taken (step mode or continuous)."""
+"""Stage motion of a scan: where each frame is taken (step mode or continuous), along a
+linear stage (mm) or round a turntable (degrees: a rotary run's positions are plate
+angles, :data:`FULL_TURN_DEG` a turn, step mode only)."""
 
 from __future__ import annotations
 
@@ -6,6 +8,11 @@ from dataclasses import dataclass
 
 from stripescan.parts import Part
 from stripescan.recording.records import ScanConfig
+
+FULL_TURN_DEG = 360.0
+DEFAULT_STEP_DEG = 1.8
+"""A turntable run's angle step when neither the run nor the part names one: 200 frames
+a turn, a stepper's full step on a 1:1 plate (FabScanPi's finest is 0.45 deg)."""
 
 
 @dataclass(frozen=True)
@@ -25,6 +32,7 @@ class Motion:
             out-of-band frames, flagged (ScanConfig.out_of_band "retake"): in step mode
             the stage holds (``adapt_speed``) at most ``max_holds`` retakes and the last
             take is kept; in continuous motion every frame is kept.
+        rotary: a turntable run: positions, steps and the range are degrees.
     """
 
     start_mm: float
@@ -35,6 +43,21 @@ class Motion:
     adapt_speed: bool = False
     max_holds: int = 5
     keep_out_of_band: bool = False
+    rotary: bool = False
+
+    @property
+    def profiles_per_turn(self) -> int:
+        """A rotary run's profiles in a full turn at its step."""
+        return max(2, round(FULL_TURN_DEG / self.step_mm))
+
+    @property
+    def full_turn(self) -> bool:
+        """A rotary run that goes all the way round (its last profile then joins its first)."""
+        return self.rotary and self.stop_mm - self.start_mm + self.step_mm >= FULL_TURN_DEG - 1e-6
+
+    def profile_of(self, position: float) -> int:
+        """The profile number of a stage position (its step from the start)."""
+        return round((position - self.start_mm) / self.step_mm)
 
     @property
     def spacing_mm(self) -> float:
@@ -54,21 +77,49 @@ class Motion:
         return min(1.0, (position_mm - self.start_mm) / max(self.stop_mm - self.start_mm, 1e-9))
 
 
-def motion_plan(config: ScanConfig, part: Part, *, frame_rate_hz: float,
-                max_holds: int = 5, by_band: bool = False) -> Motion:
-    """The stage motion of a run of ``config`` on ``part``; ``by_band``: its controller
-    selects frames by the ASW band (an ASW controller: ``out_of_band`` applies).
+def turn_range(config: ScanConfig, part: Part) -> tuple[float, float, float]:
+    """A turntable run's (start, stop, step), deg: the config's, else from 0 a full turn
+    at the part's step (:data:`DEFAULT_STEP_DEG` without one).
 
     Raises:
-        ValueError: a scan range outside the part or a step that is not positive.
+        ValueError: a step outside (0, 90] deg, or a range outside one turn from 0.
     """
-    start = part.scan_range_mm[0] if config.start_mm is None else config.start_mm
-    stop = part.scan_range_mm[1] if config.stop_mm is None else config.stop_mm
-    step = part.step_mm if config.step_mm is None else config.step_mm
-    if not 0 <= start < stop <= part.size_mm[1]:
-        raise ValueError(f"scan range [{start}, {stop}] mm is outside the part (0..{part.size_mm[1]})")
-    if step <= 0:
-        raise ValueError(f"step_mm must be positive, got {step}")
+    spec = part.turntable
+    step = config.step_deg if config.step_deg is not None else (
+        spec.step_deg if spec is not None else DEFAULT_STEP_DEG)
+    if not 0 < step <= 90:
+        raise ValueError(f"step_deg must be in (0, 90] deg, got {step}")
+    start = 0.0 if config.start_deg is None else config.start_deg
+    stop = start + FULL_TURN_DEG - step if config.stop_deg is None else config.stop_deg
+    if not 0 <= start < stop < start + FULL_TURN_DEG:
+        raise ValueError(f"turntable range [{start}, {stop}] deg: need 0 <= start_deg < "
+                         f"stop_deg < start_deg + 360")
+    return start, stop, step
+
+
+def motion_plan(config: ScanConfig, part: Part, *, frame_rate_hz: float,
+                max_holds: int = 5, by_band: bool = False, rotary: bool = False) -> Motion:
+    """The stage motion of a run of ``config`` on ``part``; ``by_band``: its controller
+    selects frames by the ASW band (an ASW controller: ``out_of_band`` applies);
+    ``rotary``: the rig turns the part (:func:`turn_range`; step mode only).
+
+    Raises:
+        ValueError: a scan range outside the part or a step that is not positive;
+            continuous motion on a turntable.
+    """
+    if rotary:
+        if config.speed_mm_s is not None:
+            raise ValueError("a turntable scan runs in step mode (speed_mm_s must be null)")
+        start, stop, step = turn_range(config, part)
+    else:
+        start = part.scan_range_mm[0] if config.start_mm is None else config.start_mm
+        stop = part.scan_range_mm[1] if config.stop_mm is None else config.stop_mm
+        step = part.step_mm if config.step_mm is None else config.step_mm
+        if not 0 <= start < stop <= part.size_mm[1]:
+            raise ValueError(f"scan range [{start}, {stop}] mm is outside the part "
+                             f"(0..{part.size_mm[1]})")
+        if step <= 0:
+            raise ValueError(f"step_mm must be positive, got {step}")
     # "retake" holds a stepped stage for the exposure (at most config.retakes frames);
     # adapt_speed asks for it in either motion (at most max_holds frames)
     keep = by_band and config.mode == "adaptive" and config.out_of_band == "retake"
@@ -76,7 +127,8 @@ def motion_plan(config: ScanConfig, part: Part, *, frame_rate_hz: float,
     return Motion(start_mm=start, stop_mm=stop, step_mm=step, speed_mm_s=config.speed_mm_s,
                   frame_rate_hz=frame_rate_hz,
                   adapt_speed=config.adapt_speed or (retake and config.retakes > 0),
-                  max_holds=config.retakes if retake else max_holds, keep_out_of_band=keep)
+                  max_holds=config.retakes if retake else max_holds, keep_out_of_band=keep,
+                  rotary=rotary)
 
 
 def next_position(position_mm: float, holds: int, *, used: bool,

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any, get_type_hints
 from pydantic import BaseModel, Field, StrictBool, create_model
 
 from stripescan.control import ControllerName
-from stripescan.recording.records import AswMethod, FrameRecord, Mode, OutOfBand
+from stripescan.recording.records import AswMethod, FrameRecord, Mode, OutOfBand, StageKind
 from stripescan.schemas.common import (
     BAND_FIELD_DESCRIPTION,
     EXPOSURE_ENVELOPE_MS,
@@ -111,6 +111,21 @@ class ScanCreate(_RunRequest):
     stop_mm: Float | None = Field(
         default=scan_default("stop_mm"), ge=0.0, description="last stage position, mm (null: the part's)"
     )
+    stage: StageKind | None = Field(
+        default=scan_default("stage"),
+        description="where the part sits: 'turntable' (a mesh part turned a step per "
+        "profile: step_deg, start_deg, stop_deg) or 'linear' (the stage: step_mm, start_mm, "
+        "stop_mm); null: where the part's manifest puts it (/api/parts' turntable)")
+    step_deg: Float | None = Field(
+        default=scan_default("step_deg"), gt=0.0, le=90.0,
+        description="turntable: angle step per profile, deg (null: the part's, else 1.8)")
+    start_deg: Float | None = Field(
+        default=scan_default("start_deg"), ge=0.0, lt=360.0,
+        description="turntable: the first angle, deg (null: 0)")
+    stop_deg: Float | None = Field(
+        default=scan_default("stop_deg"), gt=0.0, lt=720.0,
+        description="turntable: the last angle, deg, less than start_deg + 360 (null: a "
+        "full turn, start_deg + 360 - step_deg)")
     adapt_speed: StrictBool = Field(
         default=scan_default("adapt_speed"), description="hold the profile while the exposure settles (beyond the paper)"
     )

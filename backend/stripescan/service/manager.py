@@ -51,6 +51,7 @@ from stripescan.service.events import EventBus, Subscription
 from stripescan.service.imports import reprocess_rotary
 from stripescan.service.jobs import JobService
 from stripescan.service.limits import RunLimits, check_request, run_limits, set_point_of
+from stripescan.service.placement import check_placement, check_range, rig_turns
 from stripescan.service.messages import EndMessage, StateMessage
 from stripescan.service.publisher import RunPublisher, Viewer, compact
 from stripescan.service.queue import (
@@ -64,7 +65,7 @@ from stripescan.service.queue import (
 )
 from stripescan.service.runview import RigChooser, RunViews
 from stripescan.service.storage import StorageKeeper, reprocess_sources
-from stripescan.service.verdicts import verdict_runs, view_verdict
+from stripescan.service.verdicts import MatchedRuns, verdict_runs, view_verdict
 from stripescan.settings import Settings
 from stripescan.store import (
     DB_ERRORS,
@@ -116,6 +117,7 @@ class ScanManager:
         self.publisher = RunPublisher(store=store, bus=bus, preview_fps=settings.preview_fps,
                                       viewer=viewer, model=model)
         self.storage = StorageKeeper(store=store, settings=settings)
+        self.matched = MatchedRuns()  # the compare view's verdicts, a cloud read once
         self.rigs_for = RigChooser(self.rigs, self.calibrations)
         """The rig factory of a run by its calibration (None or "rig": the rig's own)."""
         self.queue = RunQueue(store=store, publisher=self.publisher, rig_factory=self.rigs,
@@ -232,7 +234,8 @@ class ScanManager:
             return ComparePublic(runs=runs)
         return ComparePublic(runs=runs, verdict=VerdictPublic.model_validate(
             view_verdict(verdict_runs(judged, part_of=self._part_or_none,
-                                      cloud_of=lambda i: self.store.file_path(i, "cloud.ply")))))
+                                      cloud_of=lambda i: self.store.file_path(i, "cloud.ply")),
+                         matched_of=self.matched.get)))
 
     def _part_or_none(self, name: str) -> Part | None:
         try:
@@ -340,30 +343,19 @@ class ScanManager:
                 raise NotFound(f"unknown part {name!r} (deleted)") from None
             raise InvalidRequest("part", str(exc)) from None
 
-    @staticmethod
-    def _check_range(part: Part, start_mm: float | None, stop_mm: float | None) -> None:
-        start = part.scan_range_mm[0] if start_mm is None else start_mm
-        stop = part.scan_range_mm[1] if stop_mm is None else stop_mm
-        length = part.size_mm[1]
-        for name, value in (("start_mm", start), ("stop_mm", stop)):
-            if not 0.0 <= value <= length:
-                raise InvalidRequest(
-                    name, f"must lie on the part ({part.name}: 0..{length:g} mm), got {value:g}")
-        if stop <= start:
-            raise InvalidRequest("stop_mm", f"must be greater than start_mm ({start:g}), got {stop:g}")
-
     def create(self, body: ScanCreate, *, comparison_id: str | None = None) -> ScanPublic:
         """Queue a run; the worker starts it when the rig is free (FIFO)."""
         if body.faults is not None and not self.settings.allow_fault_injection:
             raise InvalidRequest("faults", FAULTS_REFUSED)
         part = self._part(body.part)
-        self._check_range(part, body.start_mm, body.stop_mm)
+        config = check_placement(part, ScanConfig(**body.model_dump(
+            exclude={"faults", "band_px", "target_px"})),
+                                 rig_turns(self.settings.rig))
         calibration = self.resolve_calibration(body.calibration)
         limits = self.run_limits(calibration)
         band, target = set_point_of(limits, body.band_px, body.target_px)
         check_request(limits, band_px=band, exposure_ms=body.exposure_ms)
-        config = ScanConfig(**{**body.model_dump(exclude={"faults"}), "band_px": band,
-                               "target_px": target, "calibration": calibration})
+        config = replace(config, band_px=band, target_px=target, calibration=calibration)
         return self._enqueue(config, body.faults.model_dump() if body.faults else None,
                              comparison_id)
 
@@ -420,7 +412,7 @@ class ScanManager:
     def compare(self, body: CompareCreate) -> ComparisonPublic:
         """Find Ta and Tb of the part, then queue Ta-fixed, Tb-fixed and adaptive runs."""
         part = self._part(body.part)
-        self._check_range(part, body.start_mm, body.stop_mm)
+        check_range(part, body.start_mm, body.stop_mm)
         calibration = self.resolve_calibration(None)
         check_request(self.run_limits(calibration), band_px=body.band_px)
         try:

@@ -1,8 +1,16 @@
 """The compare view's verdict: which of the runs shown to pick for their part, and why
-(:func:`stripescan.experiments.matched.comparison_verdict` on the runs' files)."""
+(:func:`stripescan.experiments.matched.comparison_verdict` on the runs' files).
+
+A run's matched errors come from its whole cloud.ply (a 300-profile run: 300 000
+points); :class:`MatchedRuns` keeps the last ones computed, keyed by the run and its
+cloud's size and modification time, so that the page's poll of a compare view reads
+each cloud once, not at every fetch.
+"""
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -66,16 +74,50 @@ def _matched(run: VerdictRun) -> MatchedRun | None:
     return matched_run(stage, props["column"], truth_normal_errors(points, run.part))
 
 
-def view_verdict(runs: Sequence[VerdictRun]) -> dict[str, Any]:
+class MatchedRuns:
+    """The matched errors of the last ``size`` runs judged (module doc); thread-safe."""
+
+    def __init__(self, size: int = 64) -> None:
+        self._size = size
+        self._lock = threading.Lock()
+        self._kept: OrderedDict[tuple[Any, ...], MatchedRun | None] = OrderedDict()
+
+    def get(self, run: VerdictRun) -> MatchedRun | None:
+        """The run's matched errors, computed once per version of its cloud."""
+        if run.cloud is None:
+            return _matched(run)
+        try:
+            stat = run.cloud.stat()
+        except OSError:
+            return None
+        key = (run.run_id, str(run.cloud), stat.st_size, stat.st_mtime_ns,
+               run.part.name if run.part is not None else None, run.truth_rmse_mm)
+        with self._lock:
+            if key in self._kept:
+                self._kept.move_to_end(key)
+                return self._kept[key]
+        value = _matched(run)  # outside the lock: reading a cloud takes a while
+        with self._lock:
+            self._kept[key] = value
+            while len(self._kept) > self._size:
+                self._kept.popitem(last=False)
+        return value
+
+
+def view_verdict(runs: Sequence[VerdictRun], *,
+                 matched_of: Callable[[VerdictRun], MatchedRun | None] | None = None,
+                 ) -> dict[str, Any]:
     """The verdict of the runs of one compare view (``pick``: a run id or None;
     ``text``: what to pick and why, in the page's run names; ``against``: the
-    picked, else plainly best, run's matched differences)."""
+    picked, else plainly best, run's matched differences); ``matched_of``: the
+    matched errors of a run (a :meth:`MatchedRuns.get`; None: computed afresh)."""
     parts = {r.part.name for r in runs if r.part is not None}
     if len(parts) > 1:
         return {"pick": None, "metric": "matched truth RMSE", "against": [],
                 "text": f"no verdict: the runs are of {len(parts)} parts "
                         f"({', '.join(sorted(parts))}); compare runs of one part"}
-    matched = {r.name: m for r in runs if (m := _matched(r)) is not None}
+    of = matched_of or _matched
+    matched = {r.name: m for r in runs if (m := of(r)) is not None}
     verdict = comparison_verdict(matched, {r.name: r.truth_rmse_mm for r in runs
                                            if r.name in matched})
     by_name = {r.name: r.run_id for r in runs}
