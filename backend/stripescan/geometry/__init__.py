@@ -1,7 +1,13 @@
 """Geometry: calibration, triangulation, surfaces, meshes and PLY files (paper sec. 2, 6.3)."""
 
 from stripescan.geometry.calibration import Calibration, look_at_rotation
-from stripescan.geometry.mesh import cluster_mesh, grid_mesh, live_grid_mm, strip_surface
+from stripescan.geometry.mesh import (
+    cluster_mesh,
+    grid_mesh,
+    live_grid_mm,
+    ring_strip,
+    strip_surface,
+)
 from stripescan.geometry.ply import (
     PlyPointAppender,
     read_ply_mesh,
@@ -39,6 +45,7 @@ __all__ = [
     "profile_surface",
     "read_ply_mesh",
     "read_ply_points",
+    "ring_strip",
     "strip_surface",
     "triangulate",
     "triangulate_sensor",

@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import numpy.typing as npt
 
+from stripescan.geometry.strips import zipper_triangles
 from stripescan.geometry.surface import delaunay_surface
 
 HeightFn = Callable[[npt.NDArray[np.float64], npt.NDArray[np.float64]], npt.ArrayLike]
@@ -136,3 +137,32 @@ def strip_surface(
     if not len(surface.faces):
         return None
     return surface.vertices, surface.faces
+
+
+def ring_strip(
+    profiles: Sequence[npt.NDArray[np.float64]], grid_mm: float
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]] | None:
+    """One strip of a turn's growing surface: consecutive angular profiles (object frame,
+    mm; each a curve up the part) zipped together by height
+    (:func:`~stripescan.geometry.strips.zipper_triangles`), thinned along each profile to
+    about ``grid_mm``, triangles with an edge over three times the larger of the spacing
+    along and between profiles dropped. None: nothing to draw."""
+    kept = [p[np.argsort(p[:, 2], kind="stable")] for p in profiles if len(p) > 1]
+    if len(kept) < 2:
+        return None
+    along = np.concatenate([np.linalg.norm(np.diff(p, axis=0), axis=1) for p in kept])
+    dz = float(np.median(along[along > 0])) if np.any(along > 0) else grid_mm
+    stride = max(1, round(grid_mm / dz)) if dz > 0 else 1
+    kept = [np.vstack([p[::stride], p[-1:]]) if (len(p) - 1) % stride else p[::stride]
+            for p in kept]
+    points = np.concatenate(kept)
+    starts = np.cumsum([0] + [len(p) for p in kept[:-1]])
+    tri = zipper_triangles(points[:, 2], starts)
+    if not len(tri):
+        return None
+    a, b, c = (points[tri[:, k]] for k in range(3))
+    edges = np.stack([np.linalg.norm(b - a, axis=1), np.linalg.norm(c - a, axis=1),
+                      np.linalg.norm(c - b, axis=1)], axis=1)
+    limit = 3.0 * max(dz * stride, float(np.median(edges.max(axis=1))))
+    tri = tri[edges.max(axis=1) <= limit]
+    return (points, tri) if len(tri) else None

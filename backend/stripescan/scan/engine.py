@@ -39,7 +39,6 @@ from stripescan.recording.records import FrameEvent, FrameRecord, ScanConfig, Sc
 from stripescan.scan.metrics import run_metrics, scan_time_s
 from stripescan.scan.motion import Motion, motion_plan, next_position
 from stripescan.scan.multiexposure import merge_profile, multi_exposures_ms
-from stripescan.scan.rotary import rotary_metrics, rotary_surface, turn_truth
 from stripescan.scan.pipeline import (
     FrameOutcome,
     PipelineConfig,
@@ -51,6 +50,7 @@ from stripescan.scan.pipeline import (
     process_frame,
     profile_thresholds,
 )
+from stripescan.scan.rotary import rotary_metrics, rotary_surface, turn_truth
 from stripescan.stripe import BpnnModel
 
 __all__ = ["is_corrupt", "measure_frame", "replay_scan", "report", "run_scan",

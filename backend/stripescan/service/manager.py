@@ -51,8 +51,8 @@ from stripescan.service.events import EventBus, Subscription
 from stripescan.service.imports import reprocess_rotary
 from stripescan.service.jobs import JobService
 from stripescan.service.limits import RunLimits, check_request, run_limits, set_point_of
-from stripescan.service.placement import check_placement, check_range, rig_turns
 from stripescan.service.messages import EndMessage, StateMessage
+from stripescan.service.placement import check_placement, check_range, rig_turns
 from stripescan.service.publisher import RunPublisher, Viewer, compact
 from stripescan.service.queue import (
     CRASH_ERROR,

@@ -89,7 +89,7 @@ def check_placement(part: Part, config: ScanConfig, rig_turns: bool | None) -> S
     if not rotary:
         check_range(part, config.start_mm, config.stop_mm)
         return replace(config, stage="linear")
-    if part.mesh is None:
+    if part.mesh_path is None:
         raise InvalidRequest("stage", f"{part.name} has no mesh: only a mesh part (an STL) "
                                       "can be turned on the turntable")
     try:

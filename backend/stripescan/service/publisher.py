@@ -51,7 +51,7 @@ class Viewer(Protocol):
 
     def begin_run(self, run_id: str, label: str, part_name: str | None, *,
                   band_px: tuple[float, float] = ...,
-                  bounds_mm: Bounds | None = ...) -> None: ...
+                  bounds_mm: Bounds | None = ..., rotary: bool = ...) -> None: ...
 
     def add_points(
         self, run_id: str, points: npt.NDArray[np.float64], asw_px: npt.NDArray[np.float64]
@@ -194,11 +194,12 @@ class RunPublisher:
         return live
 
     def show_start(self, run_id: str, label: str, part: str,
-                   band_px: tuple[float, float]) -> None:
-        """A new run in the 3D view, its points coloured against the run's band."""
+                   band_px: tuple[float, float], *, rotary: bool = False) -> None:
+        """A new run in the 3D view, its points coloured against the run's band
+        (``rotary``: a turn, its surface growing round the axis)."""
         if self.viewer is not None:
-            self._safely("begin_run", partial(self.viewer.begin_run, band_px=band_px), run_id,
-                         label, part)
+            self._safely("begin_run", partial(self.viewer.begin_run, band_px=band_px,
+                                              rotary=rotary), run_id, label, part)
 
     def frame(self, live: LiveRun, event: FrameEvent) -> None:
         """One frame of the running scan (called from the worker, never waits)."""
@@ -302,9 +303,10 @@ class RunPublisher:
             x, y, z = ((float(a), float(b)) for a, b in zip(lo, hi, strict=True))
             bounds: Bounds = (x, y, z)
             self.viewer.begin_run(row.id, row_name(row), None, band_px=band_px,
-                                  bounds_mm=bounds)
+                                  bounds_mm=bounds, rotary=True)
         else:
-            self.viewer.begin_run(row.id, row_name(row), row.part, band_px=band_px)
+            self.viewer.begin_run(row.id, row_name(row), row.part, band_px=band_px,
+                                  rotary=row.config.get("stage") == "turntable")
         self.viewer.add_points(row.id, points, asw_px)
         if mesh is not None and mesh[1].shape[0]:
             self.viewer.set_surface(row.id, *mesh)

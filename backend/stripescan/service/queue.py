@@ -383,7 +383,8 @@ class RunQueue:
         with self.lock:
             live = self.publisher.run_started(run_id, self._state_message(row))
         band = row.config.get("band_px", DEFAULT_BAND_PX)
-        self.publisher.show_start(run_id, label, row.part, (float(band[0]), float(band[1])))
+        self.publisher.show_start(run_id, label, row.part, (float(band[0]), float(band[1])),
+                                  rotary=row.config.get("stage") == "turntable")
         result, end = self._scan(row, active, live)
         self.publisher.save_preview(live, self.store.run_dir(run_id))
         with self.lock:

@@ -13,7 +13,7 @@ import time
 import numpy as np
 import numpy.typing as npt
 
-from stripescan.geometry import strip_surface
+from stripescan.geometry import ring_strip, strip_surface
 from stripescan.viewer._base import ViewerBase
 from stripescan.viewer._run import (
     LIVE_PATCH_INTERVAL_S,
@@ -66,7 +66,8 @@ class LiveSurface(ViewerBase):
         """Triangulate one strip (outside the lock) and add it to the scene."""
         try:
             try:
-                strip = strip_surface(profiles, run.live_grid_mm)
+                grow = ring_strip if run.rotary else strip_surface
+                strip = grow(profiles, run.live_grid_mm)
             except (ValueError, RuntimeError, MemoryError):
                 strip = None  # a degenerate strip (e.g. one line of points) draws nothing
             with self._lock:

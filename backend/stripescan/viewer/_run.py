@@ -83,6 +83,7 @@ class RunState:
     # last profile of the previous strip), and the strips sent (node, vertices m, faces).
     live_profiles: list[npt.NDArray[np.float64]] = field(default_factory=list)
     live_grid_mm: float = 0.0
+    rotary: bool = False  # a turn: its live strips zip angular profiles (ring_strip)
     live_new: int = 0
     live_busy: bool = False
     live_last_s: float = float("-inf")

@@ -139,7 +139,7 @@ class SceneViewer(ViewerGui):
 
     def begin_run(self, run_id: str, label: str, part_name: str | None, *,
                   band_px: tuple[float, float] = DEFAULT_BAND_PX,
-                  bounds_mm: Bounds | None = None) -> None:
+                  bounds_mm: Bounds | None = None, rotary: bool = False) -> None:
         """Add a run: an empty cloud and the part's true surface as reference.
 
         The new run is shown alone (overlay layout) and the camera frames it.
@@ -156,6 +156,8 @@ class SceneViewer(ViewerGui):
             band_px: the run's ASW band (lo, hi), px, for the colours by width.
             bounds_mm: ((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)) of a run without a
                 part, mm (its points': it is moved to lie where a part would).
+            rotary: a turn (live or imported): its growing surface zips angular
+                profiles round the axis instead of strips along a stage.
 
         Raises:
             stripescan.parts.PartError: unknown part.
@@ -164,7 +166,7 @@ class SceneViewer(ViewerGui):
         lo, hi = (float(v) for v in band_px)
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise ValueError(f"band_px: must be (lo, hi) with lo < hi, got {tuple(band_px)}")
-        size_mm, z_range, offset = self._extent(part_name, bounds_mm)
+        size_mm, z_range, offset = self._extent(part_name, bounds_mm, rotary=rotary)
         server = self._need_server()
         with self._lock:
             if run_id in self._runs:
@@ -190,18 +192,21 @@ class SceneViewer(ViewerGui):
                 ),
             )
             run.live_grid_mm = live_grid_mm(run.size_mm, self._max_surface_faces)
+            run.rotary = rotary
             self._add_reference_and_checkbox(server, run)
             self._runs[run_id] = run
             self._show(server, [run_id], "overlay")
 
-    def _extent(self, part_name: str | None, bounds_mm: Bounds | None,
+    def _extent(self, part_name: str | None, bounds_mm: Bounds | None, *, rotary: bool = False,
                 ) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
         """(size_mm, z_range_mm, offset_mm) of a run: its part's, else its bounds' (moved
-        so that x is centred and y starts at 0, as a part lies)."""
+        so that x is centred and y starts at 0, as a part lies); a turn of a part (its
+        object frame's origin on the axis) is moved to the middle of the part's footprint."""
         if part_name is not None:
             part = load_part(part_name, parts_dir=self._parts_dir)
-            return ((float(part.size_mm[0]), float(part.size_mm[1])),
-                    (0.0, max(float(part.z_max_mm), 1.0)), (0.0, 0.0))
+            sx, sy = float(part.size_mm[0]), float(part.size_mm[1])
+            return ((sx, sy), (0.0, max(float(part.z_max_mm), 1.0)),
+                    (0.0, sy / 2.0 if rotary else 0.0))
         if bounds_mm is None:
             raise ValueError("a run without a part needs its bounds_mm")
         (x0, x1), (y0, y1), (z0, z1) = (tuple(map(float, b)) for b in bounds_mm)
@@ -210,7 +215,7 @@ class SceneViewer(ViewerGui):
 
     def _add_reference_and_checkbox(self, server: viser.ViserServer, run: RunState) -> None:
         """The run's faint true surface and its checkbox in the panel (under the lock)."""
-        if run.part_name is not None:
+        if run.part_name is not None and not run.rotary:  # a turn's truth is no height field
             vertices_m, faces = self._reference_mesh(run.part_name)
             run.reference = server.scene.add_mesh_simple(
                 f"{run.node}/reference", vertices_m, faces, color=REFERENCE_RGB, opacity=0.25,
