@@ -9,6 +9,14 @@
 ```
 
 Paths are relative to the manifest's folder. ``columns`` x ``rows`` are inner corners.
+
+A turntable calibration (docs/calibration.md "The turntable's axis") gives the plate's
+angle of each view of the board standing on the plate, ``"turntable_deg"`` (degrees,
+growing as the plate turns clockwise seen from above), and the board origin's height
+above the plate: ``"turntable": {"board_origin_height_mm": 44.0}`` (default 0). Views of
+one ``placement`` show the board standing still on the plate; at least
+:data:`MIN_TURNTABLE_VIEWS` turntable views spanning :data:`MIN_TURNTABLE_SPAN_DEG` are
+needed.
 """
 
 from __future__ import annotations
@@ -31,10 +39,17 @@ MAX_TOTAL_PIXELS = 400_000_000
 the limit takes about a minute, never hours."""
 LaserChannel = Literal["red", "gray"]
 LASER_CHANNELS: tuple[LaserChannel, ...] = ("red", "gray")
-_VIEW_KEYS = frozenset({"board", "laser", "laser_off", "stage_mm", "reference", "placement"})
+MIN_TURNTABLE_VIEWS = 3
+"""Fewest turntable views (``turntable_deg``) an axis is fitted from."""
+MIN_TURNTABLE_SPAN_DEG = 30.0
+"""The turntable views' angles must span at least this much (a shorter arc leaves the
+axis's position poorly defined)."""
+_VIEW_KEYS = frozenset({"board", "laser", "laser_off", "stage_mm", "reference", "placement",
+                        "turntable_deg"})
+_TURNTABLE_KEYS = frozenset({"board_origin_height_mm"})
 _PATTERN_KEYS = frozenset({"columns", "rows", "square_mm", "board_thickness_mm",
                            "board_margin_mm"})
-_TOP_KEYS = frozenset({"pattern", "laser_channel", "views"})
+_TOP_KEYS = frozenset({"pattern", "laser_channel", "views", "turntable"})
 
 
 class CalibrationError(ValueError):
@@ -66,6 +81,8 @@ class ViewSpec:
         stage_mm: the stage position of the view, mm, or None.
         reference: the board lies flat on the stage (its plane is the stage top).
         placement: views of one placement differ by the stage's motion only.
+        turntable_deg: the plate's angle of the view, degrees, or None (not a
+            turntable view).
     """
 
     name: str
@@ -75,16 +92,40 @@ class ViewSpec:
     stage_mm: float | None
     reference: bool
     placement: str
+    turntable_deg: float | None = None
+
+
+@dataclass(frozen=True)
+class TurntableSpec:
+    """The manifest's ``turntable`` block.
+
+    Attributes:
+        board_origin_height_mm: height of the board's origin (its first inner corner)
+            above the plate's top, mm: the turntable frame's origin lies this far below
+            it on the axis.
+    """
+
+    board_origin_height_mm: float = 0.0
 
 
 @dataclass(frozen=True)
 class Manifest:
-    """A parsed calibration manifest."""
+    """A parsed calibration manifest.
+
+    Attributes:
+        turntable: the turntable block, None when no view has ``turntable_deg``.
+    """
 
     path: Path
     pattern: Pattern
     laser_channel: LaserChannel
     views: tuple[ViewSpec, ...]
+    turntable: TurntableSpec | None = None
+
+    @property
+    def turntable_views(self) -> list[int]:
+        """Indices of the views with a plate angle."""
+        return [i for i, v in enumerate(self.views) if v.turntable_deg is not None]
 
 
 def read_manifest(path: str | Path) -> Manifest:
@@ -125,7 +166,30 @@ def _manifest(path: Path, data: Any) -> Manifest:
     references = [s.name for s in specs if s.reference]
     if len(references) > 1:
         raise CalibrationError(f"{len(references)} views say reference: true; at most one may")
-    return Manifest(path=path, pattern=pattern, laser_channel=channel, views=specs)
+    return Manifest(path=path, pattern=pattern, laser_channel=channel, views=specs,
+                    turntable=_turntable(data.get("turntable"), specs))
+
+
+def _turntable(data: Any, specs: tuple[ViewSpec, ...]) -> TurntableSpec | None:
+    """The turntable block, checked against the views' angles (None: no turntable)."""
+    angles = [s.turntable_deg for s in specs if s.turntable_deg is not None]
+    if data is None and not angles:
+        return None
+    if data is None:
+        data = {}
+    _check_keys("turntable", data, _TURNTABLE_KEYS, required=())
+    height = _number("turntable.board_origin_height_mm", data.get("board_origin_height_mm", 0.0),
+                     minimum=-1e4, strict=False)
+    if len(angles) < MIN_TURNTABLE_VIEWS:
+        raise CalibrationError(
+            f"{len(angles)} view{'s' * (len(angles) != 1)} with turntable_deg; the turntable's "
+            f"axis needs at least {MIN_TURNTABLE_VIEWS}")
+    span = max(angles) - min(angles)
+    if span < MIN_TURNTABLE_SPAN_DEG:
+        raise CalibrationError(
+            f"the turntable views span {span:g} deg; the axis needs at least "
+            f"{MIN_TURNTABLE_SPAN_DEG:g} deg between the first and last plate angle")
+    return TurntableSpec(board_origin_height_mm=height)
 
 
 def _check_images(specs: tuple[ViewSpec, ...]) -> None:
@@ -216,6 +280,14 @@ def _view(folder: Path, i: int, data: Any) -> ViewSpec:
         raise CalibrationError(f"{where}.reference must be true or false, got {reference!r}")
     if reference and laser is None:
         raise CalibrationError(f"{where}: a reference view needs a laser image")
+    turntable = data.get("turntable_deg")
+    if turntable is not None:
+        turntable = _number(f"{where}.turntable_deg", turntable, minimum=-1e4, strict=False)
+        if turntable > 1e4:
+            raise CalibrationError(f"{where}.turntable_deg must be <= 10000, got {turntable!r}")
+        if stage is not None:
+            raise CalibrationError(f"{where}: stage_mm and turntable_deg together; a view is "
+                                   "on the linear stage or on the turntable")
     placement = data.get("placement", "stage")
     if not isinstance(placement, str) or not placement:
         raise CalibrationError(f"{where}.placement must be a non-empty string")
@@ -228,4 +300,5 @@ def _view(folder: Path, i: int, data: Any) -> ViewSpec:
                                                     minimum=-1e6, strict=False),
         reference=reference,
         placement=placement,
+        turntable_deg=turntable,
     )

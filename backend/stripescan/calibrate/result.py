@@ -10,6 +10,7 @@ import numpy as np
 import numpy.typing as npt
 
 from stripescan import atomic
+from stripescan.calibrate.turntablefit import TurntableResult
 from stripescan.geometry.calibration import Calibration
 
 FloatArray = npt.NDArray[np.float64]
@@ -29,6 +30,10 @@ class ViewReport:
         stripe: "horizontal" or "vertical" (how the stripe ran), or None.
         laser_reason: why its laser line was dropped from the plane ("" when used).
         width_limit_px: the stripe-width limit (theta_w) of its centres, px, or None.
+        turntable_deg: the plate's angle of a turntable view, or None.
+        axis_rms_px, axis_rms_mm: a turntable view's residuals under the axis fit (px:
+            reprojection; mm: its corners by the axis model against its own pose), or
+            None (not a turntable view, or not used by the fit).
     """
 
     image: str
@@ -39,6 +44,9 @@ class ViewReport:
     stripe: str | None = None
     laser_reason: str = ""
     width_limit_px: float | None = None
+    turntable_deg: float | None = None
+    axis_rms_px: float | None = None
+    axis_rms_mm: float | None = None
 
     @property
     def laser_used(self) -> bool | None:
@@ -54,6 +62,10 @@ class ViewReport:
             out["laser_used"] = self.laser_used
             out["laser_reason"] = self.laser_reason
             out["width_limit_px"] = self.width_limit_px
+        if self.turntable_deg is not None:
+            out["turntable_deg"] = self.turntable_deg
+            out["axis_rms_px"] = self.axis_rms_px
+            out["axis_rms_mm"] = self.axis_rms_mm
         return out
 
 
@@ -72,7 +84,8 @@ class CalibrationResult:
         plane_sigma_mm: RMS distance of the laser points from the plane, mm.
         laser_points: (N, 3) camera-frame laser points the plane used, mm.
         scan_dir_camera: (3,) scan direction in the camera frame, or None.
-        stage_top: "reference view" or "first laser view" (None: camera only).
+        stage_top: "reference view", "first laser view" or "turntable" (a rotary
+            calibration: the sensor frame is the turntable frame); None: camera only.
         manifest: the manifest's file name.
         created: ISO 8601 date and time (UTC) of the calibration.
         corners_px: per manifest view, (columns x rows, 2) pixel (col, row) corners
@@ -97,6 +110,7 @@ class CalibrationResult:
     created: str
     corners_px: tuple[FloatArray | None, ...] = field(default=(), repr=False)
     stripes_px: dict[int, FloatArray] = field(default_factory=dict, repr=False)
+    turntable: TurntableResult | None = None
 
     @property
     def views_used(self) -> int:
@@ -127,6 +141,8 @@ class CalibrationResult:
                                 zip(("fx", "fy", "cx", "cy"), self.std_intrinsics, strict=True)}
         out["created"] = self.created
         out["manifest"] = self.manifest
+        if self.turntable is not None:
+            out["turntable"] = self.turntable.to_dict()
         return out
 
 

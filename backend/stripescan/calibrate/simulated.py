@@ -213,3 +213,122 @@ def simulated_calibration(seed: int = 0, *, board_views: int = 12, laser_views: 
         truth = Calibration.from_dict(json.loads((Path(folder) / "truth.json").read_text())[
             "calibration"])
     return SimulatedCalibration(result, truth, calibration_errors(result, truth, seed=seed))
+
+
+@dataclass(frozen=True)
+class TurntableErrors:
+    """A measured turntable calibration against the simulated turntable's truth.
+
+    Attributes:
+        seed: the set's noise seed.
+        axis_deg: angle between the joint fit's axis and the true one, deg (a flipped
+            axis shows as about 180).
+        axis_mm: distance from the true axis of the fitted axis where it crosses the
+            true plate top, mm.
+        origin_mm: distance between the fitted and true turntable origins, mm (the
+            height along the axis included).
+        circle_axis_deg, circle_axis_mm: the same two for the circle fit.
+        normal_deg: angle between the measured and true laser plane normals, deg.
+        offset_points_mm: mean distance of the measured plane from the true one at the
+            laser points, mm.
+        field_rms_mm: RMS distance between the turntable-frame points the two rotary
+            calibrations triangulate from the same pixels (the true laser plane seen on
+            the plate's cylinder, radius <= 60 mm, 0-60 mm high), mm: what a scan sees.
+        rms_px: the intrinsics fit's RMS reprojection error, px.
+        axis_rms_px, axis_rms_mm: the joint axis fit's RMS residuals.
+        views: turntable views the axis fit used.
+    """
+
+    seed: int
+    axis_deg: float
+    axis_mm: float
+    origin_mm: float
+    circle_axis_deg: float
+    circle_axis_mm: float
+    normal_deg: float
+    offset_points_mm: float
+    field_rms_mm: float
+    rms_px: float
+    axis_rms_px: float
+    axis_rms_mm: float
+    views: int
+
+    def to_dict(self) -> dict[str, float | int]:
+        return asdict(self)
+
+
+def axis_gap_mm(direction_c: FloatArray, point_c: FloatArray, true_origin_c: FloatArray,
+                true_axis_c: FloatArray) -> float:
+    """Distance from the true origin of the point where the axis (direction, point)
+    crosses the true plate top (the plane through the true origin normal to the true
+    axis), camera frame, mm."""
+    s = float((true_origin_c - point_c) @ true_axis_c / (direction_c @ true_axis_c))
+    return float(np.linalg.norm(point_c + s * direction_c - true_origin_c))
+
+
+def turntable_errors(result: CalibrationResult, truth: Calibration, *,
+                     seed: int = 0) -> TurntableErrors:
+    """Compare a measured rotary calibration with the simulated turntable's truth.
+
+    Raises:
+        ValueError: ``result`` has no turntable or no laser plane.
+    """
+    tt, cal = result.turntable, result.calibration
+    if tt is None or cal is None or result.laser_plane_camera is None:
+        raise ValueError("the calibration has no turntable axis or laser plane to compare")
+    true_axis, true_origin = truth.R.T[:, 2], -truth.R.T @ truth.t
+    circle_axis, circle_origin = tt.circle[0], tt.circle[1]
+    n_m, d_m = result.laser_plane_camera
+    measured, true = (np.asarray(n_m, dtype=np.float64), float(d_m)), plane_camera(truth)
+    rows, cols, X_true = field_pixels(truth, heights_mm=(0.0, 60.0), step_px=FIELD_STEP_PX)
+    near = np.hypot(X_true[:, 0], X_true[:, 1]) <= 60.0
+    diff = cal.pixel_to_laser_plane(rows[near], cols[near]) - X_true[near]
+    return TurntableErrors(
+        seed=seed, axis_deg=angle_deg(tt.axis_camera, true_axis),
+        axis_mm=axis_gap_mm(tt.axis_camera, tt.turntable.t, true_origin, true_axis),
+        origin_mm=float(np.linalg.norm(tt.turntable.t - true_origin)),
+        circle_axis_deg=angle_deg(circle_axis, true_axis),
+        circle_axis_mm=axis_gap_mm(circle_axis, circle_origin, true_origin, true_axis),
+        normal_deg=angle_deg(measured[0], true[0]),
+        offset_points_mm=float(plane_gap_mm(result.laser_points, measured, true).mean()),
+        field_rms_mm=float(np.sqrt(np.mean(np.sum(diff**2, axis=1)))),
+        rms_px=result.rms_px, axis_rms_px=tt.rms_px, axis_rms_mm=tt.rms_mm,
+        views=len(tt.views))
+
+
+@dataclass(frozen=True)
+class SimulatedTurntableCalibration:
+    """A calibration of a rendered turntable set, its truth and the errors."""
+
+    result: CalibrationResult
+    truth: Calibration
+    errors: TurntableErrors
+
+    @property
+    def calibration(self) -> Calibration:
+        """The measured rotary calibration."""
+        assert self.result.calibration is not None
+        return self.result.calibration
+
+
+def simulated_turntable_calibration(seed: int = 0, *, poses: int = 12, span_deg: float = 180.0,
+                                    board_views: int = 12,
+                                    limits: CalibrationLimits | None = None
+                                    ) -> SimulatedTurntableCalibration:
+    """Render a turntable calibration set (``calibrate.turntableset``, in a temporary
+    folder), calibrate it and compare with the simulated turntable's truth.
+
+    Raises:
+        ValueError: counts out of range (``render_turntable_set``).
+        CalibrationError: the calibration refused the set.
+    """
+    from stripescan.calibrate.turntableset import render_turntable_set
+
+    with tempfile.TemporaryDirectory(prefix="stripescan-simturn-") as folder:
+        manifest = render_turntable_set(Path(folder), seed=seed, poses=poses,
+                                        span_deg=span_deg, board_views=board_views)
+        result = run_calibration(manifest, limits=limits)
+        truth = Calibration.from_dict(json.loads((Path(folder) / "truth.json").read_text())[
+            "calibration"])
+    return SimulatedTurntableCalibration(result, truth,
+                                         turntable_errors(result, truth, seed=seed))

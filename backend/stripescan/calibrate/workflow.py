@@ -22,6 +22,8 @@ import numpy.typing as npt
 from stripescan.calibrate.manifest import CalibrationError, Manifest, read_manifest
 from stripescan.calibrate.result import CalibrationResult, ViewReport
 from stripescan.calibrate.sensor import laser_and_stage, read_image
+from stripescan.calibrate.turntablefit import TurntableResult, fit_turntable
+from stripescan.geometry.calibration import Calibration
 from stripescan.geometry.chessboard import (
     CameraFit,
     board_points_mm,
@@ -29,6 +31,7 @@ from stripescan.geometry.chessboard import (
     find_corners,
 )
 from stripescan.geometry.sensorframe import measured_calibration
+from stripescan.geometry.turntable import turntable_calibration
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -174,7 +177,8 @@ def run_calibration(
     fit, idx = _camera(m, corners, size, limits)
     reports = _view_reports(m, corners, fit, idx, limits)
     laser = [i for i, v in enumerate(m.views) if v.laser is not None]
-    plane = sigma = scan_dir = stage_top = calibration = None
+    plane = sigma = scan_dir = stage_top = None
+    calibration: Calibration | None = None
     points = np.zeros((0, 3))
     stripes: dict[int, FloatArray] = {}
     if laser:
@@ -186,18 +190,47 @@ def run_calibration(
         plane, sigma, points = sensor.plane, sensor.sigma_mm, sensor.points
         stripes = sensor.stripes_px
         scan_dir, stage_top = sensor.scan_dir_c, sensor.stage_top
-        try:
-            calibration = measured_calibration(
-                fit.K, fit.dist, size, laser_normal_c=plane[0], laser_d_mm=plane[1],
-                stage_up_c=sensor.stage_up_c, stage_height_mm=sensor.stage_height_mm,
-                scan_dir_c=scan_dir)
-        except ValueError as exc:
-            raise CalibrationError(str(exc)) from None
+        if m.turntable is None:
+            try:
+                calibration = measured_calibration(
+                    fit.K, fit.dist, size, laser_normal_c=plane[0], laser_d_mm=plane[1],
+                    stage_up_c=sensor.stage_up_c, stage_height_mm=sensor.stage_height_mm,
+                    scan_dir_c=scan_dir)
+            except ValueError as exc:
+                raise CalibrationError(str(exc)) from None
+    turntable = None
+    if m.turntable is not None:
+        turntable, reports = _turntable(m, corners, fit, idx, plane, reports)
+        if plane is not None:
+            calibration = turntable_calibration(
+                (float(fit.K[0, 0]), float(fit.K[1, 1]), float(fit.K[0, 2]), float(fit.K[1, 2])),
+                tuple(float(v) for v in fit.dist), width=size[0], height=size[1],
+                laser_normal_c=plane[0], laser_d_mm=plane[1], turntable=turntable.turntable)
+            stage_top = "turntable"
     return CalibrationResult(
         calibration=calibration, K=fit.K, dist=fit.dist, size_wh=size,
         std_intrinsics=fit.std_intrinsics, rms_px=fit.rms_px, views=tuple(reports),
         laser_plane_camera=plane, plane_sigma_mm=sigma, laser_points=points,
         scan_dir_camera=scan_dir, stage_top=stage_top, manifest=m.path.name,
         created=dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-        corners_px=tuple(corners), stripes_px=stripes,
+        corners_px=tuple(corners), stripes_px=stripes, turntable=turntable,
     )
+
+
+def _turntable(m: Manifest, corners: list[FloatArray | None], fit: CameraFit, idx: list[int],
+               plane: tuple[FloatArray, float] | None, reports: list[ViewReport]
+               ) -> tuple[TurntableResult, list[ViewReport]]:
+    """The turntable's axis, and the view reports with their axis residuals."""
+    used = [False] * len(m.views)
+    for k, i in enumerate(idx):
+        used[i] = bool(fit.used[k])
+    result = fit_turntable(m, corners, fit.K, fit.dist, used, plane)
+    by_view = {v.view: v for v in result.views}
+    out = []
+    for i, r in enumerate(reports):
+        deg = m.views[i].turntable_deg
+        v = by_view.get(i)
+        out.append(r if deg is None else replace(
+            r, turntable_deg=deg, axis_rms_px=None if v is None else v.rms_px,
+            axis_rms_mm=None if v is None else v.rms_mm))
+    return result, out
