@@ -49,7 +49,9 @@ _VIEW_KEYS = frozenset({"board", "laser", "laser_off", "stage_mm", "reference", 
 _TURNTABLE_KEYS = frozenset({"board_origin_height_mm"})
 _PATTERN_KEYS = frozenset({"columns", "rows", "square_mm", "board_thickness_mm",
                            "board_margin_mm"})
-_TOP_KEYS = frozenset({"pattern", "laser_channel", "views", "turntable"})
+_TOP_KEYS = frozenset({"pattern", "laser_channel", "views", "turntable", "distortion"})
+Distortion = Literal["full", "radial"]
+DISTORTIONS: tuple[Distortion, ...] = ("full", "radial")
 
 
 class CalibrationError(ValueError):
@@ -114,6 +116,9 @@ class Manifest:
 
     Attributes:
         turntable: the turntable block, None when no view has ``turntable_deg``.
+        distortion: the lens model fitted: "full" (k1, k2, p1, p2, k3, the default) or
+            "radial" (k1, k2 only: a long lens whose tangential and k3 terms the views
+            cannot tell from the principal point).
     """
 
     path: Path
@@ -121,6 +126,7 @@ class Manifest:
     laser_channel: LaserChannel
     views: tuple[ViewSpec, ...]
     turntable: TurntableSpec | None = None
+    distortion: Distortion = "full"
 
     @property
     def turntable_views(self) -> list[int]:
@@ -166,8 +172,12 @@ def _manifest(path: Path, data: Any) -> Manifest:
     references = [s.name for s in specs if s.reference]
     if len(references) > 1:
         raise CalibrationError(f"{len(references)} views say reference: true; at most one may")
+    distortion = data.get("distortion", "full")
+    if distortion not in DISTORTIONS:
+        raise CalibrationError(f"distortion must be 'full' or 'radial', got {distortion!r}")
     return Manifest(path=path, pattern=pattern, laser_channel=channel, views=specs,
-                    turntable=_turntable(data.get("turntable"), specs))
+                    turntable=_turntable(data.get("turntable"), specs),
+                    distortion="radial" if distortion == "radial" else "full")
 
 
 def _turntable(data: Any, specs: tuple[ViewSpec, ...]) -> TurntableSpec | None:

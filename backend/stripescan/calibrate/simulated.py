@@ -312,7 +312,7 @@ class SimulatedTurntableCalibration:
 
 
 def simulated_turntable_calibration(seed: int = 0, *, poses: int = 12, span_deg: float = 180.0,
-                                    board_views: int = 12,
+                                    board_views: int = 12, distortion: str = "radial",
                                     limits: CalibrationLimits | None = None
                                     ) -> SimulatedTurntableCalibration:
     """Render a turntable calibration set (``calibrate.turntableset``, in a temporary
@@ -326,7 +326,8 @@ def simulated_turntable_calibration(seed: int = 0, *, poses: int = 12, span_deg:
 
     with tempfile.TemporaryDirectory(prefix="stripescan-simturn-") as folder:
         manifest = render_turntable_set(Path(folder), seed=seed, poses=poses,
-                                        span_deg=span_deg, board_views=board_views)
+                                        span_deg=span_deg, board_views=board_views,
+                                        distortion=distortion)
         result = run_calibration(manifest, limits=limits)
         truth = Calibration.from_dict(json.loads((Path(folder) / "truth.json").read_text())[
             "calibration"])

@@ -221,7 +221,8 @@ def _turntable_views(out: Path, rig: TurntableRig, board: bd.Chessboard,
 
 
 def render_turntable_set(out_dir: Path, *, seed: int = 0, poses: int = 12,
-                         span_deg: float = 180.0, board_views: int = 12) -> Path:
+                         span_deg: float = 180.0, board_views: int = 12,
+                         distortion: str = "radial") -> Path:
     """Write a simulated turntable calibration set: PNGs, manifest.json, truth.json.
 
     Args:
@@ -230,6 +231,8 @@ def render_turntable_set(out_dir: Path, *, seed: int = 0, poses: int = 12,
         poses: turntable views (plate angles evenly over ``span_deg``, from 0).
         span_deg: the plate angles' span, deg.
         board_views: board-only views for the intrinsics (at most 13).
+        distortion: the manifest's lens model ("radial": the simulated lens has none,
+            and a 12 mm lens's tangential terms trade with the principal point).
 
     Returns:
         The manifest's path. truth.json holds the true rotary ``calibration``, the
@@ -255,6 +258,7 @@ def render_turntable_set(out_dir: Path, *, seed: int = 0, poses: int = 12,
                             "square_mm": board.square_mm, "board_thickness_mm": board.thickness_mm,
                             "board_margin_mm": board.margin_mm},
                 "laser_channel": "gray", "turntable": {"board_origin_height_mm": height},
+                "distortion": distortion,
                 "views": views + turn}
     cal = rig.calibration
     truth = {"calibration": cal.to_dict(), "seed": seed,

@@ -25,6 +25,7 @@ from stripescan.calibrate.sensor import laser_and_stage, read_image
 from stripescan.calibrate.turntablefit import TurntableResult, fit_turntable
 from stripescan.geometry.calibration import Calibration
 from stripescan.geometry.chessboard import (
+    RADIAL_ONLY,
     CameraFit,
     board_points_mm,
     calibrate_camera,
@@ -129,7 +130,8 @@ def _camera(m: Manifest, corners: list[FloatArray | None], size: tuple[int, int]
         fit = calibrate_camera([obj] * len(image), image, size,
                                outlier_factor=limits.outlier_factor,
                                outlier_floor_px=limits.outlier_floor_px,
-                               min_views=limits.min_board_views)
+                               min_views=limits.min_board_views,
+                               flags=RADIAL_ONLY if m.distortion == "radial" else 0)
     except (ValueError, cv2.error) as exc:
         raise CalibrationError(f"camera calibration failed: {exc}") from None
     of = np.array([slot[m.views[i].board] for i in idx], dtype=np.int64)

@@ -91,14 +91,19 @@ def reprojection_rms_px(
     return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
 
 
+RADIAL_ONLY = cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3
+"""``calibrate_camera`` flags of a radial-only lens model (k1, k2; p1 = p2 = k3 = 0)."""
+
+
 def _calibrate(
     object_mm: Sequence[FloatArray], image_px: Sequence[FloatArray], size_wh: tuple[int, int],
+    flags: int = 0,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     obj = [np.asarray(o, dtype=np.float32) for o in object_mm]
     img = [np.asarray(p, dtype=np.float32).reshape(-1, 1, 2) for p in image_px]
     # the initial K and dist are ignored without CALIB_USE_INTRINSIC_GUESS
     _, K, dist, rvecs, tvecs, std_in, _, _ = cv2.calibrateCameraExtended(
-        obj, img, size_wh, np.eye(3), np.zeros(5))
+        obj, img, size_wh, np.eye(3), np.zeros(5), flags=flags)
     return (np.asarray(K, dtype=np.float64), np.asarray(dist, dtype=np.float64).ravel()[:5],
             np.asarray(std_in, dtype=np.float64).ravel()[:4],
             np.asarray(rvecs, dtype=np.float64).reshape(-1, 3),
@@ -113,6 +118,7 @@ def calibrate_camera(
     outlier_factor: float = 3.0,
     outlier_floor_px: float = 0.5,
     min_views: int = 3,
+    flags: int = 0,
 ) -> CameraFit:
     """Intrinsics and distortion from chessboard views, outlier views dropped.
 
@@ -126,6 +132,7 @@ def calibrate_camera(
         size_wh: image (width, height), px.
         outlier_factor, outlier_floor_px: the outlier rule above.
         min_views: fewest views a fit may use.
+        flags: OpenCV calibration flags (0: k1, k2, p1, p2, k3; :data:`RADIAL_ONLY`).
 
     Returns:
         The :class:`CameraFit`; per-view errors are true RMS distances
@@ -139,7 +146,7 @@ def calibrate_camera(
     while True:
         keep = [int(i) for i in np.flatnonzero(used)]
         K, dist, std_in, rv, tv = _calibrate([obj[i] for i in keep], [img[i] for i in keep],
-                                             size_wh)
+                                             size_wh, flags)
         rvecs, tvecs = np.zeros((used.size, 3)), np.zeros((used.size, 3))
         rvecs[keep], tvecs[keep] = rv, tv
         for i in np.flatnonzero(~used):
