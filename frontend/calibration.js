@@ -203,6 +203,14 @@ export class CalibrationView {
       ["scan direction", r.scan_dir_camera ? `(${r.scan_dir_camera.map((v) => fmt(v, 4)).join(", ")})` : "–"],
       ["stage top", r.stage_top ?? "–"],
     ];
+    const t = r.turntable;
+    if (t) {
+      rows.push(
+        ["turntable axis", `(${t.axis_camera.map((v) => fmt(v, 5)).join(", ")}) camera frame`],
+        ["turntable origin", `(${t.t_camera_turntable_mm.map((v) => fmt(v, 3)).join(", ")}) mm, board origin ${fmt(t.board_origin_height_mm, 2)} mm above the plate`],
+        ["axis fit", `${t.view_count} views over ${fmt(t.span_deg, 1)}°, RMS ${fmt(t.rms_px, 3)} px, ${fmt(t.rms_mm, 4)} mm (circle fit ${fmt(t.circle_fit.rms_px, 3)} px)`],
+      );
+    }
     document.querySelector("#cal-camera tbody").replaceChildren(
       ...rows.map(([k, v]) => el("tr", {}, el("th", {}, k), el("td", {}, v))));
     document.getElementById("cal-sigma").textContent = cal.plane_sigma_mm === null ? "no laser plane"
@@ -216,6 +224,8 @@ export class CalibrationView {
       el("td", { class: v.used && v.laser_used !== false ? "ok-text" : "bad-text" }, viewStatus(v)),
       el("td", { class: "num" }, String(v.corners)),
       el("td", { class: "num" }, v.stripe_points ? String(v.stripe_points) : "–"),
+      el("td", { class: "num" }, v.turntable_deg == null ? "–" : fmt(v.turntable_deg, 2)),
+      el("td", { class: "num" }, v.axis_rms_px == null ? "–" : `${fmt(v.axis_rms_px, 3)} px / ${fmt(v.axis_rms_mm, 4)} mm`),
     )));
     document.getElementById("cal-gallery").replaceChildren(...cal.per_view.map((v) => el("figure", {},
       el("img", { src: v.image_url, alt: `view ${v.index}: ${v.image} with its detected corners`, loading: "lazy" }),

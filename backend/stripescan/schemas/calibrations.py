@@ -85,6 +85,12 @@ class CalibrationViewPublic(BaseModel):
                               "('' when used or a board view)")
     width_limit_px: float | None = Field(default=None, description="the stripe-width limit "
                                          "(theta_w) of its centres, px (null: a board view)")
+    turntable_deg: float | None = Field(default=None, description="the plate's angle of a "
+                                        "turntable view, deg (null: not one)")
+    axis_rms_px: float | None = Field(default=None, description="a turntable view's RMS "
+                                      "reprojection error under the axis fit, px")
+    axis_rms_mm: float | None = Field(default=None, description="a turntable view's corners "
+                                      "by the axis fit against its own pose, RMS mm")
     image_url: str = Field(description="the view with its corners and stripe drawn (PNG)")
 
 
