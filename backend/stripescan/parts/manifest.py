@@ -17,6 +17,11 @@ Format (``sample_parts/*.toml``; see docs/parts.md)::
     start_mm = 5.0                       # stage positions (part y under the laser), mm
     stop_mm = 65.0
     step_mm = 0.2
+    [turntable]                          # optional, mesh parts only: scanned on a turntable
+    step_deg = 1.8                       # plate angle between profiles, deg
+    range_deg = 360.0                    # the turn a scan covers, deg
+    axis_mm = [0.0, 35.0]                # the turntable's axis, mesh (x, y), mm (default:
+                                         # the footprint's centre); the mesh's z = 0 on the plate
 
 The footprint is x in [-size_x/2, size_x/2], y in [0, size_y]; off the footprint
 there is no surface (the stage top is a black absorber).
@@ -52,6 +57,22 @@ SAMPLE_PARTS_DIR = resources.parts_dir()
 _NAME_RE = re.compile(r"^[a-z0-9_]{1,64}$")
 
 
+@dataclass(frozen=True)
+class TurntableSpec:
+    """How a mesh part is scanned on a turntable (the manifest's ``[turntable]``).
+
+    Attributes:
+        step_deg: plate angle between profiles, deg.
+        range_deg: the turn a scan covers, deg (a full turn by default).
+        axis_mm: the turntable's axis in the mesh's (x, y), mm (after ``scale``); the
+            mesh's z = 0 stands on the plate.
+    """
+
+    step_deg: float = 1.8
+    range_deg: float = 360.0
+    axis_mm: tuple[float, float] = (0.0, 0.0)
+
+
 class PartError(ValueError):
     """A part manifest is wrong; the message names the file and the field."""
 
@@ -69,6 +90,10 @@ class Part:
         scan_range_mm: (start, stop) stage positions of a full scan, mm.
         step_mm: default profile spacing of a scan, mm.
         source: path of the manifest.
+        mesh_path: the mesh file of a ``mesh`` part (None for the other kinds).
+        mesh_scale: the manifest's ``scale`` of the mesh's coordinates (to mm).
+        turntable: how it is scanned on a turntable (None: not a turntable part; a
+            linear scan of a turntable part is ``dataclasses.replace(part, turntable=None)``).
     """
 
     name: str
@@ -81,6 +106,9 @@ class Part:
     source: Path | None = None
     _surface: Any = field(default=None, repr=False, compare=False)
     z_max_mm: float = 0.0
+    mesh_path: Path | None = None
+    mesh_scale: float = 1.0
+    turntable: TurntableSpec | None = None
 
     def height(self, x: npt.ArrayLike, y: npt.ArrayLike) -> Array:
         """Top surface height (mm) at part coordinates, NaN off the footprint."""
@@ -142,7 +170,8 @@ def parse_manifest(data: dict[str, Any], *, base_dir: Path, source: Path | None 
     Raises:
         PartError: naming the first wrong field.
     """
-    known_top = {"name", "description", "size_mm", "geometry", "material", "scan", "paper"}
+    known_top = {"name", "description", "size_mm", "geometry", "material", "scan", "paper",
+                 "turntable"}
     for key in data:
         if key not in known_top:
             raise PartError(f"{key}: unknown field (known: {', '.join(sorted(known_top))})")
@@ -159,12 +188,39 @@ def parse_manifest(data: dict[str, Any], *, base_dir: Path, source: Path | None 
     material = _material(_need(data, "material", "part", dict))
     start, stop, step = _scan_range(_need(data, "scan", "part", dict), sy)
     z_max = _check_heights(surface, (sx, sy))
+    mesh = (base_dir / geo["file"]).resolve() if kind == "mesh" else None
     return Part(
         name=name, description=description, size_mm=(sx, sy),
         kind=kind,  # type: ignore[arg-type]
         material=material, scan_range_mm=(start, stop), step_mm=step, source=source,
-        _surface=surface, z_max_mm=z_max,
+        _surface=surface, z_max_mm=z_max, mesh_path=mesh,
+        mesh_scale=float(geo.get("scale", 1.0)),
+        turntable=_turntable(data.get("turntable"), kind, (sx, sy)),
     )
+
+
+def _turntable(table: Any, kind: str, size_mm: tuple[float, float]) -> TurntableSpec | None:
+    """The manifest's optional ``turntable`` table."""
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        raise PartError("turntable: must be a table")
+    if kind != "mesh":
+        raise PartError(f"turntable: only a mesh part can be scanned on a turntable, this "
+                        f"one is {kind}")
+    for key in table:
+        if key not in ("step_deg", "range_deg", "axis_mm"):
+            raise PartError(f"turntable.{key}: unknown field (known: axis_mm, range_deg, "
+                            f"step_deg)")
+    step = float(table.get("step_deg", 1.8))
+    turn = float(table.get("range_deg", 360.0))
+    if not 0.01 <= step <= 90.0:
+        raise PartError(f"turntable.step_deg: must be within [0.01, 90] deg, got {step}")
+    if not step <= turn <= 360.0:
+        raise PartError(f"turntable.range_deg: must be within [step_deg, 360] deg, got {turn}")
+    axis = (_pair(table, "axis_mm", "turntable") if "axis_mm" in table
+            else (0.0, size_mm[1] / 2))
+    return TurntableSpec(step_deg=step, range_deg=turn, axis_mm=axis)
 
 
 def _surface(geo: dict[str, Any], kind: str, base_dir: Path, size_mm: tuple[float, float]) -> Any:

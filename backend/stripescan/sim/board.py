@@ -37,7 +37,7 @@ from scipy.ndimage import gaussian_filter
 from stripescan.geometry.calibration import Calibration
 from stripescan.parts.manifest import Part
 from stripescan.parts.material import Material
-from stripescan.sim.render import Scene, band_electrons, band_speckle, lit_stripe
+from stripescan.sim.render import Scene, band_electrons, band_speckle, lit_cut, scene_cut
 from stripescan.sim.sensor import SensorModel
 
 Array = npt.NDArray[np.float64]
@@ -294,14 +294,15 @@ def stripe_on_board(scene: Scene, albedo: Image32, *, exposure_ms: float,
     Each band pixel is scaled by its albedo over the paper's (``albedo`` (H, W)), then
     the sheet's static speckle field multiplies it (:func:`render.band_speckle`).
     """
-    lit, shape, e0, _ = lit_stripe(scene, exposure_ms=exposure_ms, stage_mm=stage_mm)
+    cut = scene_cut(scene, stage_mm)
+    lit, shape, e0, _ = lit_cut(scene, cut, exposure_ms=exposure_ms)
     amp = e0 * shape.sigma_row_px / shape.sigma_px
     rows, signal = band_electrons(scene, lit.row_px, amp, shape)
     inside = (rows >= 0) & (rows < scene.sensor.height)
     cols = np.broadcast_to(lit.columns[None, :], rows.shape)
     local = albedo[np.clip(rows, 0, scene.sensor.height - 1), cols]
     signal = np.where(inside, signal * local / np.float32(scene.part.material.albedo), 0.0)
-    speckle = band_speckle(scene, lit, shape, rows, stage_mm)
+    speckle = band_speckle(scene, lit, shape, rows, cut.field_uv)
     if speckle is not None:
         signal = signal * speckle
     return StripeBand(columns=lit.columns, rows=rows, electrons=signal.astype(np.float32),

@@ -2,13 +2,13 @@
 
 Physics, per image column (all columns at once, vectorised):
 
-1. The laser plane cuts the part along a profile; it is sampled densely in x.
+1. The laser plane cuts the part along a profile, sampled densely along the line
+   (the part's geometry is behind :class:`~stripescan.sim.cut.Cut`: a height
+   field's, or a turntable part's, :mod:`stripescan.sim.turntable_render`).
 2. Laser shadow: inside the plane, a sample is lit when no other sample lies
-   between it and the fan's apex (the apex's view angle must keep growing
-   outward: a running maximum).
-3. Camera occlusion (self-block): the ray from the sample to the camera centre
-   is marched over the height field; a sample is hidden when the ray passes
-   under the surface.
+   between it and the fan's apex (a running maximum of the apex's view angle).
+3. Camera occlusion: the ray from the sample to the camera centre is marched
+   through the part; a sample is hidden when the ray passes inside it.
 4. Each image column's surface point is found on the lit, visible profile
    (interpolation, then Newton steps on col(x) = c, so the ground truth is the
    exact projection of an exact surface point).
@@ -44,7 +44,7 @@ from stripescan.devices.protocols import FrameTruth
 from stripescan.geometry.calibration import Calibration
 from stripescan.parts.manifest import Part
 from stripescan.sim.laser import LaserModel
-from stripescan.sim.occlusion import camera_visible, laser_lit
+from stripescan.sim.cut import Cut, FieldUV, height_cut
 from stripescan.sim.radiometry import band_half_rows, brdf, scatter_profile
 from stripescan.sim.sensor import SensorModel
 from stripescan.sim.speckle import SpeckleField
@@ -159,21 +159,16 @@ class StripeShape:
     across_mm_per_px: Array
 
 
-def _laser_profile(scene: Scene, stage_mm: float, apex: Array) -> _Profile:
-    """Steps 1-3: sample the profile in the laser plane, its shadow and occlusion.
-
-    Args:
-        stage_mm: the laser crosses the part at part y = stage_mm.
-        apex: (3,) the fan's apex, sensor frame, mm.
-    """
-    xs = scene.x_samples_mm
-    zs = scene.part.height(xs, np.full_like(xs, stage_mm))
-    on_part = np.isfinite(zs)
-    lit = laser_lit(xs, zs, apex)
-    P = np.stack([xs, np.zeros_like(xs), np.nan_to_num(zs)], axis=-1)
+def _laser_profile(scene: Scene, cut: Cut) -> _Profile:
+    """Steps 1-3: sample the profile in the laser plane, its shadow and occlusion."""
+    xs = cut.along_mm
+    P = cut.point_at(xs)
+    on_part = np.isfinite(P).all(axis=-1)
+    lit = cut.lit(P) & on_part
+    P = np.nan_to_num(P)  # off the part: the line's point in the plane (on the stage top)
     seen = np.zeros_like(lit)
     if lit.any():
-        seen[lit] = camera_visible(scene.part, scene.calibration, P[lit], stage_mm)
+        seen[lit] = cut.seen(P[lit])
     rows_s, cols_s, _ = scene.calibration.project_sensor(P)
     good = on_part & lit & seen
     status = np.where(~on_part, OFF_PART, np.where(~lit, LASER_SHADOW,
@@ -214,64 +209,57 @@ def _column_guess(profile: _Profile, width: int) -> tuple[
     return reason, ci, x[ci]
 
 
-def _newton_columns(scene: Scene, columns: npt.NDArray[np.int64], x_mm: Array,
-                    stage_mm: float) -> Array:
+def _newton_columns(cal: Calibration, cut: Cut, columns: npt.NDArray[np.int64],
+                    x_mm: Array) -> Array:
     """Step 4b: three Newton steps on col(x) = c, so each point projects onto its column.
 
     Args:
+        cut: the laser plane's cut.
         columns: (K,) target image columns.
-        x_mm: (K,) starting sensor x of the points, mm.
-        stage_mm: stage position, mm.
+        x_mm: (K,) starting line parameters of the points, mm.
 
     Returns:
-        (K,) refined sensor x, mm.
+        (K,) refined line parameters, mm.
     """
-    part, cal = scene.part, scene.calibration
     x = x_mm
-    y_part = np.full_like(x, stage_mm)
     for _ in range(3):
-        z = part.height(x, y_part)
-        Pc = np.stack([x, np.zeros_like(x), z], axis=-1)
-        _, c0, _ = cal.project_sensor(Pc)
-        z1 = part.height(x + 1e-4, y_part)
-        _, c1, _ = cal.project_sensor(np.stack([x + 1e-4, np.zeros_like(x), z1], axis=-1))
+        _, c0, _ = cal.project_sensor(cut.point_at(x))
+        _, c1, _ = cal.project_sensor(cut.point_at(x + 1e-4))
         slope = (c1 - c0) / 1e-4
         x = x - np.where(np.abs(slope) > 1e-9, (c0 - columns) / slope, 0.0)
     return x
 
 
-def _surface_columns(scene: Scene, profile: _Profile, stage_mm: float) -> tuple[
+def _surface_columns(scene: Scene, profile: _Profile, cut: Cut) -> tuple[
         _SurfaceColumns, npt.NDArray[np.uint8]]:
     """Step 4: the exact surface point of every image column that shows one.
 
     Args:
         profile: the sampled profile (steps 1-3).
-        stage_mm: stage position, mm.
+        cut: the laser plane's cut.
 
     Returns:
         The columns inside the image, and reason (W,) uint8: OFF_PART where the
         refined point left the part, OUTSIDE_IMAGE where it projects off the image.
     """
     reason, ci_guess, x = _column_guess(profile, scene.sensor.width)
-    x = _newton_columns(scene, ci_guess, x, stage_mm)
-    z = scene.part.height(x, np.full_like(x, stage_mm))
-    fin = np.isfinite(z)
-    ci, x, z = ci_guess[fin], x[fin], z[fin]
+    P = cut.point_at(_newton_columns(scene.calibration, cut, ci_guess, x))
+    fin = np.isfinite(P).all(axis=-1)
+    ci, Ps = ci_guess[fin], P[fin]
     reason[np.setdiff1d(ci_guess, ci)] = OFF_PART
-    Ps = np.stack([x, np.zeros_like(x), z], axis=-1)
     r0, _, depth = scene.calibration.project_sensor(Ps)
     in_img = (r0 >= 0) & (r0 <= scene.sensor.height - 1) & (depth > 0)
     reason[ci[~in_img]] = OUTSIDE_IMAGE
     return _SurfaceColumns(columns=ci[in_img], point_s=Ps[in_img], row_px=r0[in_img]), reason
 
 
-def _facing_columns(scene: Scene, surface: _SurfaceColumns, stage_mm: float, apex: Array,
+def _facing_columns(scene: Scene, surface: _SurfaceColumns, cut: Cut, apex: Array,
                     reason: npt.NDArray[np.uint8]) -> tuple[LitColumns, npt.NDArray[np.uint8]]:
     """Step 5a: keep the points whose surface faces both the laser and the camera.
 
     Args:
         surface: the columns' surface points (step 4).
-        stage_mm: stage position, mm.
+        cut: the laser plane's cut (its normals).
         apex: (3,) the fan's apex, sensor frame, mm.
         reason: (W,) uint8 codes so far (not changed).
 
@@ -281,7 +269,7 @@ def _facing_columns(scene: Scene, surface: _SurfaceColumns, stage_mm: float, ape
         away from the camera.
     """
     ci, Ps, r0 = surface.columns, surface.point_s, surface.row_px
-    n = scene.part.normal(Ps[:, 0], np.full(len(ci), stage_mm))
+    n = cut.normal_at(Ps) if len(ci) else np.zeros((0, 3))
     to_l = apex - Ps
     d_laser = np.linalg.norm(to_l, axis=-1)
     l_dir = to_l / d_laser[:, None]
@@ -332,8 +320,9 @@ def _stripe_shape(scene: Scene, lit: LitColumns, sigma_u_mm: Array) -> StripeSha
         lit: the facing columns.
         sigma_u_mm: (K,) sigma of the beam across the line, mm.
     """
-    n, nl = lit.normal, lit.cos_in
-    line_t = np.stack([np.ones_like(nl), np.zeros_like(nl), -n[:, 0] / n[:, 2]], axis=-1)
+    n = lit.normal
+    # The line's tangent: in the laser plane and on the surface.
+    line_t = np.cross(n, np.asarray(scene.calibration.laser_normal_s, dtype=np.float64))
     across = np.cross(n, line_t)
     across /= np.linalg.norm(across, axis=-1, keepdims=True)
     eps = 1e-3
@@ -374,30 +363,29 @@ def band_electrons(scene: Scene, row_px: Array, amp_e: Array, shape: StripeShape
 
 
 def band_speckle(scene: Scene, lit: LitColumns, shape: StripeShape, rows: npt.NDArray[np.int64],
-                 stage_mm: float) -> npt.NDArray[np.float32] | None:
+                 field_uv: FieldUV) -> npt.NDArray[np.float32] | None:
     """The part's speckle at the surface point each band pixel sees, (2B+1, K) float32.
 
     A band pixel ``dr`` rows from the stripe's centre sees the surface point
-    ``dr`` steps of ``across_mm_per_px`` away; the field is sampled at its part
-    (x, y). None when the scene has no speckle.
+    ``dr`` steps of ``across_mm_per_px`` away; the field is sampled where
+    ``field_uv`` puts that point (a height field's part (x, y): :func:`height_cut`).
+    None when the scene has no speckle.
 
     Args:
         lit: the facing columns.
         shape: the stripe's cross-section.
         rows: (2B+1, K) image rows of the band.
-        stage_mm: stage position, mm.
+        field_uv: the field's coordinates of sensor-frame points.
     """
     if scene.speckle is None:
         return None
-    dr = rows - lit.row_px[None, :]
-    p_part = scene.calibration.sensor_to_part(lit.point_s, stage_mm)
-    step = shape.across_mm_per_px
-    return scene.speckle.sample(p_part[None, :, 0] + dr * step[None, :, 0],
-                                p_part[None, :, 1] + dr * step[None, :, 1])
+    dr = (rows - lit.row_px[None, :])[..., None]
+    u, v = field_uv(lit.point_s[None, :, :] + dr * shape.across_mm_per_px[None, :, :])
+    return scene.speckle.sample(u, v)
 
 
 def _expose_band(scene: Scene, background: npt.NDArray[np.uint8], lit: LitColumns,
-                 e0: Array, shape: StripeShape, exposure_ms: float, stage_mm: float,
+                 e0: Array, shape: StripeShape, exposure_ms: float, field_uv: FieldUV,
                  rng: np.random.Generator) -> tuple[npt.NDArray[np.uint8], Array]:
     """Step 7: the band of rows around the stripe, through speckle and the sensor.
 
@@ -409,7 +397,7 @@ def _expose_band(scene: Scene, background: npt.NDArray[np.uint8], lit: LitColumn
         e0: (K,) electrons at the peak of a pixel-sized line, e-.
         shape: the stripe's cross-section.
         exposure_ms: exposure time, ms.
-        stage_mm: stage position, mm.
+        field_uv: where the speckle field is sampled (:func:`band_speckle`).
         rng: noise source.
 
     Returns:
@@ -420,7 +408,7 @@ def _expose_band(scene: Scene, background: npt.NDArray[np.uint8], lit: LitColumn
     image = background.copy()
     amp = e0 * shape.sigma_row_px / shape.sigma_px
     rows, signal = band_electrons(scene, r0, amp, shape)
-    speckle = band_speckle(scene, lit, shape, rows, stage_mm)
+    speckle = band_speckle(scene, lit, shape, rows, field_uv)
     if speckle is not None:
         signal *= speckle
     signal += np.float32(sensor.dark_current_e_s * exposure_ms * 1e-3)
@@ -435,15 +423,9 @@ def _expose_band(scene: Scene, background: npt.NDArray[np.uint8], lit: LitColumn
 
 def _frame_truth(scene: Scene, lit: LitColumns, sigma_px: Array, peak_e: Array,
                  reason: npt.NDArray[np.uint8], stage_mm: float) -> FrameTruth:
-    """The ground truth of the frame: the lit columns spread over all W columns.
-
-    Args:
-        lit: the columns that show the stripe.
-        sigma_px: (K,) sigma of the stripe core, px.
-        peak_e: (K,) expected peak electrons, e-.
-        reason: (W,) uint8 codes of the steps (not changed).
-        stage_mm: stage position, mm.
-    """
+    """The ground truth of the frame: the lit columns spread over all W columns
+    (``sigma_px`` (K,) the core's sigma, px; ``peak_e`` (K,) expected peak electrons;
+    ``reason`` (W,) the steps' codes, not changed; ``stage_mm``: the part frame's)."""
     W, ci = scene.sensor.width, lit.columns
     truth_row = np.full(W, np.nan)
     truth_row[ci] = lit.row_px
@@ -465,7 +447,7 @@ def _frame_truth(scene: Scene, lit: LitColumns, sigma_px: Array, peak_e: Array,
 
 def render(scene: Scene, *, exposure_ms: float, stage_mm: float, rng: np.random.Generator,
            background: npt.NDArray[np.uint8]) -> tuple[npt.NDArray[np.uint8], FrameTruth]:
-    """Render one frame.
+    """Render one frame of a height field part.
 
     Args:
         scene: rig and part.
@@ -477,21 +459,41 @@ def render(scene: Scene, *, exposure_ms: float, stage_mm: float, rng: np.random.
     Returns:
         (image (H, W) uint8, truth).
     """
-    lit, shape, e0, reason = lit_stripe(scene, exposure_ms=exposure_ms, stage_mm=stage_mm)
-    image, peak_e = _expose_band(scene, background, lit, e0, shape, exposure_ms, stage_mm,
+    return render_cut(scene, scene_cut(scene, stage_mm), exposure_ms=exposure_ms,
+                      stage_mm=stage_mm, rng=rng, background=background)
+
+
+def render_cut(scene: Scene, cut: Cut, *, exposure_ms: float, stage_mm: float,
+               rng: np.random.Generator, background: npt.NDArray[np.uint8]) -> tuple[
+                   npt.NDArray[np.uint8], FrameTruth]:
+    """:func:`render` from the laser plane's cut through the part (any geometry; the
+    cut's ``along_mm``, not ``scene.x_samples_mm``); ``stage_mm`` (a rotary stage's
+    angle, deg) gives the truth's part frame."""
+    lit, shape, e0, reason = lit_cut(scene, cut, exposure_ms=exposure_ms)
+    image, peak_e = _expose_band(scene, background, lit, e0, shape, exposure_ms, cut.field_uv,
                                  rng)
     truth = _frame_truth(scene, lit, shape.sigma_px, peak_e, reason, stage_mm)
     return image, truth
 
 
-def lit_stripe(scene: Scene, *, exposure_ms: float, stage_mm: float) -> tuple[
+def lit_cut(scene: Scene, cut: Cut, *, exposure_ms: float) -> tuple[
         LitColumns, StripeShape, Array, npt.NDArray[np.uint8]]:
-    """Steps 1-6 (no noise): the lit columns, the stripe's shape, e0 (K,) electrons at
-    the peak of a pixel-sized line (e-) and reason (W,) uint8 codes per column.
-
-    For callers that expose the frame themselves (the calibration targets)."""
+    """Steps 1-6 (no noise) on a cut: the lit columns, the stripe's shape, e0 (K,)
+    electrons at the peak of a pixel-sized line (e-) and reason (W,) uint8 codes."""
     apex = np.asarray(scene.laser.position_s, dtype=np.float64)
-    surface, reason = _surface_columns(scene, _laser_profile(scene, stage_mm, apex), stage_mm)
-    lit, reason = _facing_columns(scene, surface, stage_mm, apex, reason)
+    surface, reason = _surface_columns(scene, _laser_profile(scene, cut), cut)
+    lit, reason = _facing_columns(scene, surface, cut, apex, reason)
     sigma_u_mm, e0 = _expected_electrons(scene, lit, exposure_ms)
     return lit, _stripe_shape(scene, lit, sigma_u_mm), e0, reason
+
+
+def lit_stripe(scene: Scene, *, exposure_ms: float, stage_mm: float) -> tuple[
+        LitColumns, StripeShape, Array, npt.NDArray[np.uint8]]:
+    """:func:`lit_cut` on a height field part at ``stage_mm`` (for callers that expose
+    the frame themselves: the calibration targets)."""
+    return lit_cut(scene, scene_cut(scene, stage_mm), exposure_ms=exposure_ms)
+
+
+def scene_cut(scene: Scene, stage_mm: float) -> Cut:
+    return height_cut(scene.part, scene.calibration, scene.x_samples_mm, stage_mm,
+                      np.asarray(scene.laser.position_s, dtype=np.float64))

@@ -157,10 +157,7 @@ class SimulatedRig(RigLifecycle):
         self.camera = SimulatedCamera(self.sensor)
         self.stage = SimulatedStage((0.0, part.size_mm[1]), faults=self.faults)
         self.stage.move_to(part.scan_range_mm[0])
-        self._rng = np.random.default_rng(seed)
-        self._clock = _Clock()
-        self._index = 0
-        self._truths: OrderedDict[int, FrameTruth] = OrderedDict()
+        self._start(seed)
         speckle = rig_speckle(part.material.speckle_contrast,
                               wavelength_nm=self.laser.wavelength_nm,
                               f_number=self.optics.f_number, focal_mm=self.optics.focal_mm,
@@ -171,6 +168,18 @@ class SimulatedRig(RigLifecycle):
                             line_samples(self.calibration), speckle)
         self._backgrounds = self._dark_frames(3)
 
+    def _start(self, seed: int) -> None:
+        """The noise source, the clock and the kept truths of a new rig."""
+        self._rng = np.random.default_rng(seed)
+        self._clock = _Clock()
+        self._index = 0
+        self._truths: OrderedDict[int, FrameTruth] = OrderedDict()
+
+    def _render(self, exposure_ms: float, position: float,
+                background: np.ndarray) -> tuple[np.ndarray, FrameTruth]:
+        """One frame and its truth at a stage position (the linear stage's, mm)."""
+        return render(self._scene, exposure_ms=exposure_ms, stage_mm=position, rng=self._rng,
+                      background=background)
 
     def _dark_frames(self, count: int) -> list[np.ndarray]:
         """Dark frames with the sensor's noise, reused (with a random pick) as the base
@@ -205,8 +214,7 @@ class SimulatedRig(RigLifecycle):
             raise DeviceError(f"camera: frame {index} dropped (transfer timeout)")
         position = self.stage.position_mm
         bg = self._backgrounds[int(self._rng.integers(len(self._backgrounds)))]
-        image, truth = render(self._scene, exposure_ms=exposure_ms, stage_mm=position,
-                              rng=self._rng, background=bg)
+        image, truth = self._render(exposure_ms, position, bg)
         if f.corrupt_frame_every and index % f.corrupt_frame_every == 0:
             image = self._rng.integers(0, 256, image.shape, dtype=np.uint8)
         image.setflags(write=False)
