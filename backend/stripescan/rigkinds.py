@@ -15,7 +15,9 @@ from pathlib import Path
 class RigKind(StrEnum):
     """The rigs a workstation can be set up with (docs/hardware.md).
 
-    - ``simulated``: the physical simulator of camera, laser and stage.
+    - ``simulated``: the physical simulator of camera, laser and stage: a turntable
+      for a part with a ``[turntable]`` table, the linear stage otherwise.
+    - ``simulated_turntable``: the simulator with a turntable, for any mesh part.
     - ``grbl_simulated``: a GRBL stage carries the (simulated) part; the simulator
       renders each frame at the position the stage confirmed.
     - ``v4l2_grbl``: a V4L2 camera and a GRBL stage, with a measured calibration.
@@ -32,6 +34,7 @@ class RigKind(StrEnum):
     REPLAY = "replay"
     GENICAM_GRBL = "genicam_grbl"
     GENICAM_SIMULATED_STAGE = "genicam_simulated_stage"
+    SIMULATED_TURNTABLE = "simulated_turntable"
 
 
 NEEDS_CALIBRATION = ("rig {kind} needs a calibration file: set calibration_path "

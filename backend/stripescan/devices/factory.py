@@ -45,6 +45,8 @@ from stripescan.sim import (
     make_calibration,
 )
 from stripescan.sim.rig import SimulatedStage
+from stripescan.sim.turntable import TurntableGeometry
+from stripescan.sim.turntable_rig import SimulatedTurntableRig, turntable_laser
 
 if TYPE_CHECKING:
     from stripescan.settings import Settings
@@ -123,13 +125,41 @@ def simulated_rig(part: Part, seed: int = 0, faults: Faults | None = None, *,
     """The physical simulator of the sensor with the part on its stage; ``sensor``,
     ``optics``, ``laser``: overrides of its models' fields (a study's variants).
 
+    A part with a ``[turntable]`` table (``part.turntable`` set) gets the turntable
+    (:func:`simulated_turntable_rig`), any other the linear stage; a linear scan of a
+    turntable part is made with ``dataclasses.replace(part, turntable=None)``.
+
     Raises:
         TypeError: an override names a field the model does not have.
     """
+    if part.turntable is not None:
+        return simulated_turntable_rig(part, seed, faults, sensor=sensor, optics=optics,
+                                       laser=laser)
     return SimulatedRig(part, seed=seed, faults=faults,
                         sensor=replace(SensorModel(), **dict(sensor or {})),
                         optics=replace(Optics(), **dict(optics or {})),
                         laser=replace(LaserModel(), **dict(laser or {})))
+
+
+def simulated_turntable_rig(part: Part, seed: int = 0, faults: Faults | None = None, *,
+                            sensor: Overrides = None, optics: Overrides = None,
+                            laser: Overrides = None) -> Rig:
+    """The simulator with a turntable (:class:`~stripescan.sim.turntable_rig.
+    SimulatedTurntableRig`: stage positions are plate angles, deg) and the mesh part
+    on its plate; overrides as :func:`simulated_rig`'s (the laser's apex stays the
+    turntable's).
+
+    Raises:
+        DeviceError: the part has no mesh (the turntable needs a mesh part).
+        TypeError: an override names a field the model does not have.
+    """
+    if part.mesh_path is None:
+        raise DeviceError(f"rig simulated_turntable: part {part.name!r} is {part.kind}; the "
+                          f"turntable needs a mesh part")
+    return SimulatedTurntableRig(
+        part, seed=seed, faults=faults, sensor=replace(SensorModel(), **dict(sensor or {})),
+        optics=replace(Optics(), **dict(optics or {})),
+        laser=replace(turntable_laser(TurntableGeometry()), **dict(laser or {})))
 
 
 def load_calibration(path: Path) -> Calibration:
@@ -303,6 +333,7 @@ _KINDS: dict[str, RigKindSpec] = {spec.name: spec for spec in (
     RigKindSpec(RigKind.REPLAY, replay_factory),
     RigKindSpec(RigKind.GENICAM_GRBL, genicam_grbl_factory),
     RigKindSpec(RigKind.GENICAM_SIMULATED_STAGE, genicam_simulated_stage_factory),
+    RigKindSpec(RigKind.SIMULATED_TURNTABLE, lambda _: simulated_turntable_rig),
 )}
 """The registry: every :class:`RigKind` and the kinds registered since (tests)."""
 

@@ -153,14 +153,17 @@ def _cast_group(rbuf: Array, window: tuple[int, int], tri: Array,
 
 
 def part_radial_map(part: Part) -> RadialMap:
-    """The radial map of a mesh part about its turntable axis (cached per mesh file).
+    """The radial map of a mesh part about its turntable axis (``part.turntable.axis_mm``;
+    a part without a ``[turntable]`` table stands at its footprint's centre), cached per
+    mesh file.
 
     Raises:
         ValueError: the part has no mesh (a turntable needs a mesh part).
     """
     if part.mesh_path is None:
         raise ValueError(f"part {part.name!r} is {part.kind}: the turntable needs a mesh part")
-    axis = part.turntable.axis_mm if part.turntable is not None else (0.0, 0.0)
+    axis = (part.turntable.axis_mm if part.turntable is not None
+            else (0.0, part.size_mm[1] / 2))
     path = Path(part.mesh_path)
     return _cached(str(path), path.stat().st_mtime, part.mesh_scale, axis)
 

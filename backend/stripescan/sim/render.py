@@ -43,8 +43,8 @@ import numpy.typing as npt
 from stripescan.devices.protocols import FrameTruth
 from stripescan.geometry.calibration import Calibration
 from stripescan.parts.manifest import Part
-from stripescan.sim.laser import LaserModel
 from stripescan.sim.cut import Cut, FieldUV, height_cut
+from stripescan.sim.laser import LaserModel
 from stripescan.sim.radiometry import band_half_rows, brdf, scatter_profile
 from stripescan.sim.sensor import SensorModel
 from stripescan.sim.speckle import SpeckleField
@@ -495,5 +495,6 @@ def lit_stripe(scene: Scene, *, exposure_ms: float, stage_mm: float) -> tuple[
 
 
 def scene_cut(scene: Scene, stage_mm: float) -> Cut:
+    """The cut of the scene's height field part at ``stage_mm`` (:func:`height_cut`)."""
     return height_cut(scene.part, scene.calibration, scene.x_samples_mm, stage_mm,
                       np.asarray(scene.laser.position_s, dtype=np.float64))

@@ -22,11 +22,18 @@ from stripescan.sim.laser import LaserModel
 from stripescan.sim.render import Optics, Scene, render_cut
 from stripescan.sim.rig import SimulatedCamera, SimulatedRig
 from stripescan.sim.sensor import SensorModel
-from stripescan.sim.speckle import image_grain_um, part_seed, speckle_field
+from stripescan.sim.speckle import SpeckleField, image_grain_um, part_seed, speckle_field
 from stripescan.sim.turntable import TurntableGeometry, make_turntable_calibration
 from stripescan.sim.turntable_render import along_samples, radial_cut
 
 FULL_TURN_DEG = 360.0
+
+
+def turntable_laser(geometry: TurntableGeometry) -> LaserModel:
+    """The turntable's default laser: the linear rig's, its apex the geometry's, focused
+    at the aim point (the axis' distance less the aim radius)."""
+    return LaserModel(focus_mm=geometry.laser_distance_mm - geometry.aim_radius_mm,
+                      position_s=geometry.laser_apex_t)
 
 
 class SimulatedTurntable:
@@ -105,6 +112,8 @@ class SimulatedTurntableRig(SimulatedRig):
     """
 
     kind = "simulated_turntable"
+    geometry: TurntableGeometry  # type: ignore[assignment]
+    stage: SimulatedTurntable  # type: ignore[assignment]
 
     def __init__(self, part: Part, *, seed: int = 0, sensor: SensorModel | None = None,
                  laser: LaserModel | None = None, optics: Optics | None = None,
@@ -114,14 +123,13 @@ class SimulatedTurntableRig(SimulatedRig):
         self.radial = part_radial_map(part)  # ValueError: not a mesh part
         self.sensor = sensor or SensorModel()
         self.optics = optics or Optics()
-        self.geometry = geometry or TurntableGeometry()  # type: ignore[assignment]
+        self.geometry = geometry or TurntableGeometry()
         g = self.geometry
-        laser = laser or LaserModel(focus_mm=g.laser_distance_mm - g.aim_radius_mm)
-        self.laser = replace(laser, position_s=g.laser_apex_t)
+        self.laser = replace(laser or turntable_laser(g), position_s=g.laser_apex_t)
         self.faults = faults or Faults()
         self.calibration = make_turntable_calibration(self.sensor, self.optics, g)
         self.camera = SimulatedCamera(self.sensor)
-        self.stage = SimulatedTurntable(faults=self.faults)  # type: ignore[assignment]
+        self.stage = SimulatedTurntable(faults=self.faults)
         self._start(seed)
         self._apex = np.asarray(g.laser_apex_t, dtype=np.float64)
         self._scene = Scene(part, self.calibration, self.laser, self.sensor, self.optics,
@@ -129,7 +137,7 @@ class SimulatedTurntableRig(SimulatedRig):
                             self._speckle(seed))
         self._backgrounds = self._dark_frames(3)
 
-    def _speckle(self, seed: int):  # type: ignore[no-untyped-def]
+    def _speckle(self, seed: int) -> SpeckleField | None:
         """The part's speckle on its unrolled surface (u across the line: stretched by
         the camera's view from the normal of a surface facing the laser)."""
         g, o = self.geometry, self.optics
