@@ -86,8 +86,9 @@ def test_stripe_centroid_sits_on_the_truth_row(rig: SimulatedTurntableRig) -> No
     vals = np.maximum(vals - np.median(frame.image), 0.0)
     centroid = (vals * rows).sum(axis=0) / vals.sum(axis=0)
     err = centroid - t.row[cols]
-    assert np.median(np.abs(err)) < 0.1
-    assert np.percentile(np.abs(err), 95) < 0.35
+    # Measured over four angles: median 0.03 px, 95th percentile 0.10 px.
+    assert np.median(np.abs(err)) < 0.06
+    assert np.percentile(np.abs(err), 95) < 0.2
 
 
 def test_truth_rows_triangulate_to_the_truth_points(rig: SimulatedTurntableRig) -> None:
