@@ -144,6 +144,11 @@ class Part:
             "material": self.material.name,
             "scan_range_mm": list(self.scan_range_mm),
             "step_mm": self.step_mm,
+            "mesh": self.mesh_path is not None,
+            "turntable": (None if self.turntable is None else
+                          {"step_deg": self.turntable.step_deg,
+                           "range_deg": self.turntable.range_deg,
+                           "axis_mm": list(self.turntable.axis_mm)}),
         }
 
 

@@ -50,7 +50,7 @@ from stripescan.scan.pipeline import (
     process_frame,
     profile_thresholds,
 )
-from stripescan.scan.rotary import rotary_metrics, rotary_surface, turn_truth
+from stripescan.scan.rotary import placed, rotary_metrics, rotary_surface, turn_truth
 from stripescan.stripe import BpnnModel
 
 __all__ = ["is_corrupt", "measure_frame", "replay_scan", "report", "run_scan",
@@ -128,7 +128,7 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
         stripescan.parts.PartError: unknown or broken part (before anything runs).
         ValueError: a scan range outside the part.
     """
-    part = part if part is not None else load_part(config.part)
+    part = placed(part if part is not None else load_part(config.part), config.stage)
     make_rig = rig_factory or simulated_rig
     try:
         device = rig if rig is not None else make_rig(part, config.seed, None)

@@ -90,7 +90,9 @@ def turn_range(config: ScanConfig, part: Part) -> tuple[float, float, float]:
     if not 0 < step <= 90:
         raise ValueError(f"step_deg must be in (0, 90] deg, got {step}")
     start = 0.0 if config.start_deg is None else config.start_deg
-    stop = start + FULL_TURN_DEG - step if config.stop_deg is None else config.stop_deg
+    turn = spec.range_deg if spec is not None else FULL_TURN_DEG
+    default_stop = start + (FULL_TURN_DEG - step if turn >= FULL_TURN_DEG - 1e-9 else turn)
+    stop = default_stop if config.stop_deg is None else config.stop_deg
     if not 0 <= start < stop < start + FULL_TURN_DEG:
         raise ValueError(f"turntable range [{start}, {stop}] deg: need 0 <= start_deg < "
                          f"stop_deg < start_deg + 360")

@@ -15,6 +15,7 @@ adaptive run's retakes share their profile's angle.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -22,7 +23,7 @@ import numpy.typing as npt
 
 from stripescan.geometry.surface import Surface
 from stripescan.geometry.turntable import turn_coverage, turn_surface
-from stripescan.parts.manifest import Part
+from stripescan.parts.manifest import Part, TurntableSpec
 from stripescan.parts.meshdistance import MeshDistance
 from stripescan.parts.upload import read_stl
 from stripescan.recording.records import FrameRecord
@@ -33,6 +34,19 @@ MAX_TRUTH_TRIANGLES = 2_000_000
 
 IntArray = npt.NDArray[np.int64]
 FloatArray = npt.NDArray[np.float64]
+
+
+def placed(part: Part, stage: str | None) -> Part:
+    """The part where a run's ``stage`` puts it: "linear" takes a turntable part off the
+    plate (its top scanned on the stage), "turntable" puts a mesh part on it at the
+    default step (:class:`~stripescan.parts.manifest.TurntableSpec`); None leaves it
+    where its manifest does. The simulated rig turns the part iff ``part.turntable``."""
+    if stage == "linear" and part.turntable is not None:
+        return replace(part, turntable=None)
+    if stage == "turntable" and part.turntable is None and part.mesh_path is not None:
+        return replace(part, turntable=TurntableSpec(
+            axis_mm=(0.0, part.size_mm[1] / 2.0)))
+    return part
 
 
 def turn_truth(part: Part) -> Callable[[FloatArray], FloatArray]:

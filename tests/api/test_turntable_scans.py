@@ -1,0 +1,63 @@
+"""Turntable scans through the API (issue 25): a mesh part turned a step per profile,
+its report a turn's, its cloud and mesh read back by plyfile; requests that do not fit
+where the part sits are 422 naming the field."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from plyfile import PlyData
+from tests.api.conftest import start, wait_status
+
+
+def test_parts_say_which_can_turn(client: TestClient) -> None:
+    parts = {p["name"]: p for p in client.get("/api/parts").json()["data"]}
+    assert parts["vase_thread"]["mesh"] is True
+    assert parts["vase_thread"]["turntable"]["step_deg"] == 1.8
+    assert parts["mickey_mouse"]["mesh"] is True and parts["mickey_mouse"]["turntable"] is None
+    assert parts["sphere"]["mesh"] is False
+
+
+def test_a_turn_of_the_vase_is_closed_and_its_files_parse(client: TestClient) -> None:
+    scan = start(client, {"part": "vase_thread", "mode": "fixed", "exposure_ms": 2.0,
+                          "step_deg": 7.2})
+    done = wait_status(client, scan["id"], timeout_s=240.0)
+    assert done["status"] == "finished", done
+    m = done["metrics"]
+    assert m["motion"] == "rotary" and m["stage_unit"] == "deg"
+    assert m["profiles_per_turn"] == 50 and done["frames"] == 50
+    assert m["closed"] is True and m["joined_share"] == 1.0
+    assert m["truth_rmse_mm"] < 0.03
+    cloud = PlyData.read(io.BytesIO(client.get(f"/api/scans/{scan['id']}/files/cloud.ply").content))
+    v = cloud["vertex"]
+    assert v.count == done["points"]
+    radius = np.hypot(np.asarray(v["x"]), np.asarray(v["y"]))
+    assert 7.0 < radius.min() and radius.max() < 22.5  # round the axis, on the vase
+    mesh = PlyData.read(io.BytesIO(client.get(f"/api/scans/{scan['id']}/files/mesh.ply").content))
+    assert mesh["face"].count == m["mesh_faces"] > 1000
+
+
+def test_the_vase_top_on_the_linear_stage(client: TestClient) -> None:
+    scan = start(client, {"part": "vase_thread", "mode": "fixed", "exposure_ms": 2.0,
+                          "stage": "linear", "step_mm": 2.0})
+    done = wait_status(client, scan["id"], timeout_s=240.0)
+    assert done["status"] == "finished", done
+    assert "motion" not in done["metrics"] and done["metrics"]["points"] > 0
+
+
+@pytest.mark.parametrize(("body", "field"), [
+    ({"part": "vase_thread", "step_mm": 0.5}, "step_mm"),
+    ({"part": "vase_thread", "stage": "linear", "step_deg": 2.0}, "step_deg"),
+    ({"part": "sphere", "step_deg": 2.0}, "step_deg"),
+    ({"part": "sphere", "stage": "turntable"}, "stage"),
+    ({"part": "vase_thread", "start_deg": 10.0, "stop_deg": 5.0}, "stop_deg"),
+    ({"part": "vase_thread", "step_deg": 0.0}, "step_deg"),
+])
+def test_requests_that_do_not_fit_where_the_part_sits_are_422(
+        client: TestClient, body: dict, field: str) -> None:
+    r = client.post("/api/scans", json=body)
+    assert r.status_code == 422, r.text
+    assert field in r.text, r.text
