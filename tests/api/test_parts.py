@@ -15,7 +15,7 @@ def test_parts_lists_every_sample_part(client: TestClient) -> None:
     first = body["data"][0]
     assert set(first) == {
         "name", "description", "kind", "size_mm", "height_mm", "material", "scan_range_mm",
-        "step_mm", "thumbnail_url", "user",
+        "step_mm", "thumbnail_url", "user", "mesh", "turntable",
     }
 
 

@@ -74,3 +74,22 @@ def test_a_turntable_range_outside_a_turn_and_continuous_motion_are_refused() ->
                  part=part)
     with pytest.raises(ValueError, match="step mode"):
         run_scan(ScanConfig(part=part.name, mode="fixed", speed_mm_s=5.0), part=part)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_turn_with_the_measured_axis_is_within_1_3_times_the_true_axis_error(seed: int) -> None:
+    """Acceptance 2's second half: the axis calibrated from 12 board poses over 180 deg
+    (calibrate.simulated), the same turn triangulated with it and with the true one."""
+    from stripescan.calibrate.simulated import simulated_turntable_calibration
+    from stripescan.devices.factory import simulated_rig, with_calibration
+
+    measured = simulated_turntable_calibration(seed)
+    assert measured.calibration.motion == "rotary"
+    part = load_part("vase_thread")
+    config = ScanConfig(part=part.name, mode="fixed", exposure_ms=2.0, step_deg=3.6, seed=seed)
+    true = run_scan(config, part=part, rig_factory=simulated_rig).metrics
+    got = run_scan(config, part=part, rig_factory=with_calibration(
+        simulated_rig, measured.calibration, name="measured")).metrics
+    assert got["calibration"] == "measured" and got["closed"] is True
+    assert got["truth_rmse_mm"] <= 1.3 * true["truth_rmse_mm"], (got["truth_rmse_mm"],
+                                                                 true["truth_rmse_mm"])
