@@ -70,7 +70,7 @@ def test_bad_recipes_are_refused(client: TestClient) -> None:
         ({"name": "x", "setup": {**SETUP, "part": "no_such_part"}},
          "setup.part: unknown part 'no_such_part'"),
         ({"name": "x", "setup": {**SETUP, "stop_mm": 500.0}},
-         "setup.stop_mm: must lie on the part (sphere: 0..70 mm), got 500"),
+         "setup.stop_mm: must lie on the part (sphere: stage mm 0..70), got 500"),
         ({"name": "x", "setup": SETUP, "colour": "red"}, "colour: Extra inputs are not permitted"),
     ]
     for body, detail in cases:

@@ -112,7 +112,7 @@ def test_unknown_part_is_404_with_the_known_ones(client: TestClient) -> None:
         ({"step_mm": 0.001}, "step_mm", "greater than or equal to 0.02"),
         ({"speed_mm_s": 1000}, "speed_mm_s", "less than or equal to 100"),
         ({"start_mm": 20, "stop_mm": 10}, "stop_mm", "must be greater than start_mm (20), got 10"),
-        ({"stop_mm": 500}, "stop_mm", "must lie on the part (plate_matt_ceramic: 0..70 mm), got 500"),
+        ({"stop_mm": 500}, "stop_mm", "must lie on the part (plate_matt_ceramic: stage mm 0..70), got 500"),
         ({"asw_method": "magic"}, "asw_method", "'bpnn' or 'gf'"),
         ({"part": "../etc/passwd"}, "part", "should match pattern"),
         ({"colour": "red"}, "colour", "Extra inputs are not permitted"),

@@ -9,9 +9,11 @@ from fastapi.responses import Response
 
 from stripescan.api.deps import ManagerDep, TokenDep
 from stripescan.api.responses import INVALID, MALFORMED, TOO_LARGE, UNAUTHORIZED, errors
+from stripescan.recording.records import ScanConfig
 from stripescan.schemas.common import PART_NAME_PATTERN
 from stripescan.schemas.recipes import RecipeCreate, RecipePublic, RecipesPublic
 from stripescan.service.errors import InvalidRequest, NotFound
+from stripescan.service.placement import check_placement, rig_turns
 from stripescan.store import Recipe, is_run_id, new_run_id, utc_now
 
 router = APIRouter(prefix="/api/recipes", tags=["recipes"])
@@ -44,11 +46,11 @@ def create_recipe(body: RecipeCreate, manager: ManagerDep,
         part = manager.parts.find(setup.part)
     except NotFound as exc:
         raise InvalidRequest("setup.part", str(exc)) from None
-    length = part.size_mm[1]
-    for name, value in (("start_mm", setup.start_mm), ("stop_mm", setup.stop_mm)):
-        if value is not None and value > length:
-            raise InvalidRequest(f"setup.{name}", f"must lie on the part ({part.name}: "
-                                 f"0..{length:g} mm), got {value:g}")
+    try:  # the setup must fit where its part sits, as POST /api/scans holds it
+        check_placement(part, ScanConfig(**setup.model_dump(
+            exclude={"faults", "band_px", "target_px"})), rig_turns(manager.settings.rig))
+    except InvalidRequest as exc:
+        raise InvalidRequest(f"setup.{exc.field}", str(exc)[len(exc.field) + 2:]) from None
     recipe = manager.store.recipes.save(new_run_id(), setup.part, body.name,
                                         setup.model_dump(mode="json"), utc_now())
     return _public(recipe)
