@@ -37,6 +37,21 @@ class RigKind(StrEnum):
     SIMULATED_TURNTABLE = "simulated_turntable"
 
 
+TURNTABLE_KINDS = frozenset({RigKind.V4L2_GRBL, RigKind.GENICAM_GRBL})
+"""Kinds whose GRBL controller may drive a turntable instead of the stage
+(``Settings.stage_kind``)."""
+
+
+def rig_turns(kind: str, stage_kind: str = "linear") -> bool | None:
+    """Whether a workstation's rig turns the part: True (a turntable rig), False (a
+    linear stage), or None (the simulator and a replay: the part's placement decides)."""
+    if kind == RigKind.SIMULATED_TURNTABLE:
+        return True
+    if kind in (RigKind.SIMULATED, RigKind.REPLAY):
+        return None
+    return kind in TURNTABLE_KINDS and stage_kind == "turntable"
+
+
 NEEDS_CALIBRATION = ("rig {kind} needs a calibration file: set calibration_path "
                      "(STRIPESCAN_CALIBRATION_PATH) to a calibration.json")
 NEEDS_RECORDING = ("rig replay needs a recorded run: set replay_dir "

@@ -18,7 +18,7 @@ from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from stripescan import resources
-from stripescan.rigkinds import RigKind, check_needs
+from stripescan.rigkinds import TURNTABLE_KINDS, RigKind, check_needs
 
 MIB = 1024 * 1024
 MIN_OPEN_TOKEN_CHARS = 16
@@ -119,6 +119,15 @@ class Settings(BaseSettings):
         stage_home: home the stage (``$H``) before every run (``STRIPESCAN_STAGE_HOME``).
         stage_mm_per_unit: stage mm per GRBL unit; negative reverses the direction
             (``STRIPESCAN_STAGE_MM_PER_UNIT``).
+        stage_kind: what the GRBL controller drives for ``v4l2_grbl`` and
+            ``genicam_grbl``: the linear stage, or a turntable (``STRIPESCAN_STAGE_KIND``;
+            then the calibration must be rotary: docs/calibration.md, the turntable's axis).
+        turntable_axis: the turntable's GRBL axis, X, Y, Z or A (``STRIPESCAN_TURNTABLE_AXIS``).
+        turntable_units_per_deg: GRBL units per degree of the plate; negative reverses
+            it (``STRIPESCAN_TURNTABLE_UNITS_PER_DEG``; docs/hardware.md).
+        turntable_feed_deg_min: the turntable's feed, deg/min (``STRIPESCAN_TURNTABLE_FEED_DEG_MIN``).
+        turntable_direction: which way it turns to an angle: shortest, positive or
+            negative (``STRIPESCAN_TURNTABLE_DIRECTION``).
         camera_device: the V4L2 camera, ``/dev/video0`` or its index (``STRIPESCAN_CAMERA_DEVICE``).
         camera_discard_frames: frames dropped after an exposure change until it shows;
             None: 2 + the one queued (``STRIPESCAN_CAMERA_DISCARD_FRAMES``).
@@ -197,6 +206,11 @@ class Settings(BaseSettings):
     stage_limits_mm: tuple[float, float] = (0.0, 200.0)
     stage_home: bool = False
     stage_mm_per_unit: float = 1.0
+    stage_kind: Literal["linear", "turntable"] = "linear"
+    turntable_axis: Literal["X", "Y", "Z", "A"] = "A"
+    turntable_units_per_deg: float = 1.0
+    turntable_feed_deg_min: float = Field(default=1800.0, gt=0.0, le=1_000_000.0)
+    turntable_direction: Literal["shortest", "positive", "negative"] = "shortest"
     camera_device: int | str = 0
     camera_discard_frames: int | None = Field(default=None, ge=0, le=100)
     laser_channel: Literal["red", "green", "gray"] = "red"
@@ -246,6 +260,12 @@ class Settings(BaseSettings):
             raise ValueError(f"stage_limits_mm: need lo < hi, got [{lo}, {hi}]")
         if self.stage_mm_per_unit == 0:
             raise ValueError("stage_mm_per_unit must not be 0")
+        if self.turntable_units_per_deg == 0:
+            raise ValueError("turntable_units_per_deg must not be 0")
+        if self.stage_kind == "turntable" and self.rig not in TURNTABLE_KINDS:
+            raise ValueError(f"stage_kind turntable: rig {self.rig} has no GRBL turntable "
+                             f"(one of {', '.join(sorted(TURNTABLE_KINDS))}; the simulator's "
+                             f"is simulated_turntable)")
         check_needs(self.rig, calibration_path=self.calibration_path,
                     replay_dir=self.replay_dir)
 

@@ -259,3 +259,45 @@ def test_the_laser_channel_of_a_bayer_frame(pattern: str) -> None:
     inner = (slice(2, -2), slice(2, cols // 2 - 2)), (slice(2, -2), slice(cols // 2 + 2, -2))
     assert np.all(got[inner[0]] == 0) and np.all(got[inner[1]] == 200)
     assert np.all(bayer_channel(mosaic, pattern, "green")[inner[1]] == 30)
+
+
+def _rotary_calibration_file(tmp_path: Path, rows: int, cols: int) -> Path:
+    from stripescan.sim.turntable import TurntableGeometry, make_turntable_calibration
+
+    path = tmp_path / f"rotary_{rows}x{cols}.json"
+    make_turntable_calibration(SensorModel(width=cols, height=rows), Optics(),
+                               TurntableGeometry()).save(path)
+    return path
+
+
+def test_a_turn_on_a_genicam_camera_and_a_grbl_turntable(fake: FakeCamera,
+                                                        tmp_path: Path) -> None:
+    """genicam_grbl with stage_kind turntable: the GRBL emulator's A axis turns to each
+    profile's angle, a frame of the fake camera is taken there, and the run's frames
+    carry the angles the controller confirmed (the fake camera shows no stripe: the
+    run has frames, not points)."""
+    from tests.devices.grbl_emulator import GrblEmulator
+    from tests.devices.test_grbl import FAST
+
+    from stripescan.recording.records import ScanConfig
+    from stripescan.scan import run_scan
+
+    with GrblEmulator(axes="XYZA", soft_limits=False) as emu:
+        config = DeviceConfig(genicam_device=fake.device_id, serial_port=emu.port,
+                              stage_kind="turntable", turntable_axis="A",
+                              turntable_feed_deg_min=36_000.0, grbl_timeouts=FAST,
+                              calibration_path=_rotary_calibration_file(tmp_path, 512, 512))
+        factory = rig_factory("genicam_grbl", config)
+        result = run_scan(ScanConfig(part="vase_thread", mode="fixed", exposure_ms=2.0,
+                                     stage="turntable", step_deg=36.0),
+                          rig_factory=factory)
+        assert result.status == "finished", result.error
+        assert [round(r.stage_mm, 3) for r in result.records] == [36.0 * k for k in range(10)]
+        assert result.metrics["motion"] == "rotary"
+        assert emu.mpos[3] == pytest.approx(324.0, abs=1e-3)
+        jogs = [line for line in emu.lines if line.startswith("$J=")]
+        assert [j.split()[2] for j in jogs] == [f"A{36.0 * k:.4f}" for k in range(10)]
+    # a linear calibration on a turntable is refused with one line
+    with pytest.raises(ValueError, match="linear, but the GRBL controller drives a turntable"):
+        rig_factory("genicam_grbl", DeviceConfig(
+            stage_kind="turntable", calibration_path=_calibration_file(tmp_path, 512, 512)))

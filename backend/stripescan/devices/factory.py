@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 from stripescan.devices.devicerig import DeviceRig
 from stripescan.devices.genicam import GenicamCamera, GenicamRig, PixelFormat
 from stripescan.devices.grbl import GrblStage, GrblTimeouts
+from stripescan.devices.grbl_rotary import Direction, GrblTurntable, TurntableStage
 from stripescan.devices.protocols import (
     DeviceError,
     Faults,
@@ -75,6 +76,11 @@ class DeviceConfig:
         stage_limits_mm: soft limits of the stage, mm (work coordinates).
         stage_home: home the stage ($H) when a rig is made.
         stage_mm_per_unit: stage mm per GRBL unit (negative: reversed).
+        stage_kind: what the GRBL controller of ``v4l2_grbl`` / ``genicam_grbl`` drives:
+            the linear stage or a turntable (then the calibration must be rotary).
+        turntable_axis, turntable_units_per_deg, turntable_feed_deg_min,
+            turntable_direction: the GRBL turntable's axis, GRBL units per degree, feed
+            (deg/min) and way round (:class:`~stripescan.devices.grbl_rotary.GrblTurntable`).
         camera_device: V4L2 device path or index.
         camera_discard_frames: frames dropped after an exposure change (None: 2 + buffer).
         laser_channel: colour channel of a colour camera (red, green, gray).
@@ -96,6 +102,11 @@ class DeviceConfig:
     stage_limits_mm: tuple[float, float] = (0.0, 200.0)
     stage_home: bool = False
     stage_mm_per_unit: float = 1.0
+    stage_kind: str = "linear"
+    turntable_axis: str = "A"
+    turntable_units_per_deg: float = 1.0
+    turntable_feed_deg_min: float = 1800.0
+    turntable_direction: Direction = "shortest"
     camera_device: int | str = 0
     camera_discard_frames: int | None = None
     laser_channel: LaserChannel = "red"
@@ -203,31 +214,61 @@ def grbl_simulated_factory(cfg: DeviceConfig) -> RigFactory:
     return make
 
 
-def v4l2_grbl_factory(cfg: DeviceConfig) -> RigFactory:
-    """Rigs of a V4L2 camera and a GRBL stage (the seed is ignored)."""
-    check_needs(RigKind.V4L2_GRBL, calibration_path=cfg.calibration_path,
-                replay_dir=cfg.replay_dir)
+def _grbl_turntable(cfg: DeviceConfig) -> TurntableStage:
+    return TurntableStage(GrblTurntable(
+        cfg.serial_port, baud=cfg.serial_baud, axis=cfg.turntable_axis,
+        units_per_deg=cfg.turntable_units_per_deg, feed_deg_min=cfg.turntable_feed_deg_min,
+        direction=cfg.turntable_direction, home=cfg.stage_home, timeouts=cfg.grbl_timeouts))
+
+
+def _device_calibration(kind: RigKind, cfg: DeviceConfig) -> Calibration:
+    """The calibration file a camera + GRBL kind needs, rotary for a turntable.
+
+    Raises:
+        ValueError: no file, not a calibration, or its motion not the stage's.
+    """
+    check_needs(kind, calibration_path=cfg.calibration_path, replay_dir=cfg.replay_dir)
     assert cfg.calibration_path is not None
     calibration = load_calibration(cfg.calibration_path)
+    turntable = cfg.stage_kind == "turntable"
+    if turntable != (calibration.motion == "rotary"):
+        raise ValueError(f"calibration {cfg.calibration_path}: {calibration.motion}, but the "
+                         f"GRBL controller drives a {'turntable' if turntable else 'linear stage'}"
+                         f" (stage_kind {cfg.stage_kind}; a turntable's calibration has its "
+                         f"axis: docs/calibration.md)")
+    return calibration
+
+
+def _camera_on_grbl(kind: RigKind, cfg: DeviceConfig, calibration: Calibration,
+                    open_camera: Callable[[], Any], rig_class: type[DeviceRig]) -> RigFactory:
+    """Rigs of a camera (``open_camera()``) and the GRBL stage or turntable the device
+    settings name; whatever was opened is closed again when a later step fails."""
 
     def make(part: Part, seed: int, faults: Faults | None) -> Rig:
-        _refuse_faults("v4l2_grbl", faults)
-        camera = V4l2Camera(cfg.camera_device, discard_frames=cfg.camera_discard_frames,
-                            laser_channel=cfg.laser_channel,
-                            resolution=(calibration.height, calibration.width))
+        _refuse_faults(kind, faults)
+        camera = open_camera()
         try:
-            stage = _grbl_stage(cfg)
+            stage = _grbl_turntable(cfg) if cfg.stage_kind == "turntable" else _grbl_stage(cfg)
         except BaseException:
             camera.close()
             raise
         try:
-            return DeviceRig(camera, stage, calibration, kind=RigKind.V4L2_GRBL)
+            return rig_class(camera, stage, calibration, kind=kind)
         except BaseException:
             camera.close()
             stage.close()
             raise
 
     return make
+
+
+def v4l2_grbl_factory(cfg: DeviceConfig) -> RigFactory:
+    """Rigs of a V4L2 camera and a GRBL stage or turntable (the seed is ignored)."""
+    calibration = _device_calibration(RigKind.V4L2_GRBL, cfg)
+    return _camera_on_grbl(RigKind.V4L2_GRBL, cfg, calibration, lambda: V4l2Camera(
+        cfg.camera_device, discard_frames=cfg.camera_discard_frames,
+        laser_channel=cfg.laser_channel, resolution=(calibration.height, calibration.width)),
+        DeviceRig)
 
 
 def genicam_camera(cfg: DeviceConfig, resolution: tuple[int, int] | None) -> GenicamCamera:
@@ -240,28 +281,10 @@ def genicam_camera(cfg: DeviceConfig, resolution: tuple[int, int] | None) -> Gen
 
 
 def genicam_grbl_factory(cfg: DeviceConfig) -> RigFactory:
-    """Rigs of a GenICam camera and a GRBL stage (the seed is ignored)."""
-    check_needs(RigKind.GENICAM_GRBL, calibration_path=cfg.calibration_path,
-                replay_dir=cfg.replay_dir)
-    assert cfg.calibration_path is not None
-    calibration = load_calibration(cfg.calibration_path)
-
-    def make(part: Part, seed: int, faults: Faults | None) -> Rig:
-        _refuse_faults(RigKind.GENICAM_GRBL, faults)
-        camera = genicam_camera(cfg, (calibration.height, calibration.width))
-        try:
-            stage = _grbl_stage(cfg)
-        except BaseException:
-            camera.close()
-            raise
-        try:
-            return GenicamRig(camera, stage, calibration, kind=RigKind.GENICAM_GRBL)
-        except BaseException:
-            camera.close()
-            stage.close()
-            raise
-
-    return make
+    """Rigs of a GenICam camera and a GRBL stage or turntable (the seed is ignored)."""
+    calibration = _device_calibration(RigKind.GENICAM_GRBL, cfg)
+    return _camera_on_grbl(RigKind.GENICAM_GRBL, cfg, calibration, lambda: genicam_camera(
+        cfg, (calibration.height, calibration.width)), GenicamRig)
 
 
 def genicam_simulated_stage_factory(cfg: DeviceConfig) -> RigFactory:

@@ -403,6 +403,8 @@ class GenicamCamera:
             return False
         if self._last_id is not None:
             self.counts.skipped += step - 1
+        else:  # broken buffers before the first complete one: frames never delivered
+            self.counts.skipped += self.counts.broken_pending
         self.counts.broken_pending = 0
         self._last_id = block_id
         self._number += step

@@ -173,3 +173,39 @@ class GrblTurntable(GrblAxis):
                 raise DeviceError(f"turntable: {target_deg:.3f} deg is outside the limits "
                                   f"[{lo}, {hi}] deg (nothing sent)")
         return target_deg
+
+
+class TurntableStage:
+    """A :class:`GrblTurntable` as the scan loop's stage (the Stage protocol): on a
+    rotary rig the protocol's ``mm`` are the plate's degrees. ``move_to`` turns to an
+    angle (any value, read modulo 360, the table's ``direction``) and returns the
+    degrees turned; ``position_mm`` is the angle in [0, 360); the limits are one turn.
+    """
+
+    def __init__(self, table: GrblTurntable) -> None:
+        self.table = table
+
+    @property
+    def position_mm(self) -> float:
+        return self.table.angle_deg
+
+    @property
+    def limits_mm(self) -> tuple[float, float]:
+        return (0.0, FULL_TURN_DEG)
+
+    @property
+    def max_speed_mm_s(self) -> float:
+        return self.table.max_speed_deg_s
+
+    @property
+    def speed_mm_s(self) -> float:
+        return self.table.max_speed_deg_s
+
+    def move_to(self, position_mm: float) -> float:
+        return abs(self.table.rotate_to(position_mm))
+
+    def abort(self) -> None:
+        self.table.abort()
+
+    def close(self) -> None:
+        self.table.close()

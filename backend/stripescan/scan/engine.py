@@ -87,6 +87,7 @@ class _Run:
     corrupt: int = 0
     loop_s: float = 0.0
     exposures_ms: tuple[float, ...] = ()
+    stage_speed: float | None = None  # the stage's scan speed as the run started
 
     @property
     def frames_per_profile(self) -> int:
@@ -195,7 +196,8 @@ def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None,
                 if out_dir is not None else None)
     return _Run(config=config, part=part, rig=rig, controller=controller, pipeline=pipeline,
                 state=initial_state(controller, config.exposure_ms), motion=motion,
-                recorder=recorder, exposures_ms=exposures)
+                recorder=recorder, exposures_ms=exposures,
+                stage_speed=scan_speed_mm_s(rig.stage))
 
 
 def _acquire(run: _Run, on_frame: FrameCallback | None, should_abort: Callable[[], bool],
@@ -482,7 +484,8 @@ def _out_of_band(run: _Run) -> dict[str, Any]:
 
 
 def _scan_time(run: _Run) -> float:
-    """The run's frames on the rig's clock, s (:func:`stripescan.scan.metrics.scan_time_s`)."""
-    speed = scan_speed_mm_s(run.rig.stage)
+    """The run's frames on the rig's clock, s (:func:`stripescan.scan.metrics.scan_time_s`),
+    from the camera's rate and the stage's speed as the run started: the rig a run made is
+    closed before its metrics (a closed GenICam camera has no rate to read)."""
     return scan_time_s([r.exposure_ms for r in run.records], [r.stage_mm for r in run.records],
-                       frame_rate_hz=run.rig.camera.frame_rate_hz, stage_speed_mm_s=speed)
+                       frame_rate_hz=run.motion.frame_rate_hz, stage_speed_mm_s=run.stage_speed)

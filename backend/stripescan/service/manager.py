@@ -52,7 +52,7 @@ from stripescan.service.imports import reprocess_rotary
 from stripescan.service.jobs import JobService
 from stripescan.service.limits import RunLimits, check_request, run_limits, set_point_of
 from stripescan.service.messages import EndMessage, StateMessage
-from stripescan.service.placement import check_placement, check_range, rig_turns
+from stripescan.service.placement import check_placement, check_range
 from stripescan.service.publisher import RunPublisher, Viewer, compact
 from stripescan.service.queue import (
     CRASH_ERROR,
@@ -350,7 +350,7 @@ class ScanManager:
         part = self._part(body.part)
         config = check_placement(part, ScanConfig(**body.model_dump(
             exclude={"faults", "band_px", "target_px"})),
-                                 rig_turns(self.settings.rig))
+                                 kind=self.settings.rig, stage_kind=self.settings.stage_kind)
         calibration = self.resolve_calibration(body.calibration)
         limits = self.run_limits(calibration)
         band, target = set_point_of(limits, body.band_px, body.target_px)

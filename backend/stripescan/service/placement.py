@@ -15,26 +15,13 @@ from dataclasses import replace
 
 from stripescan.parts.manifest import Part
 from stripescan.recording.records import ScanConfig
+from stripescan.rigkinds import RigKind, rig_turns
 from stripescan.scan.motion import turn_range
 from stripescan.service.errors import InvalidRequest
 
+SIMULATED_KINDS = frozenset({RigKind.SIMULATED, RigKind.SIMULATED_TURNTABLE})
 LINEAR_FIELDS = ("step_mm", "start_mm", "stop_mm", "speed_mm_s")
 TURNTABLE_FIELDS = ("step_deg", "start_deg", "stop_deg")
-
-
-TURNING_KINDS = frozenset({"simulated_turntable"})
-"""Rig kinds that always turn the part."""
-CHOOSING_KINDS = frozenset({"simulated", "replay"})
-"""Rig kinds where the part's placement (or the request's ``stage``) decides: the
-simulator has both stages; a replayed recording turned if its part did."""
-
-
-def rig_turns(kind: str) -> bool | None:
-    """Whether a workstation's rig kind turns the part: True, False, or None (the
-    part's placement decides)."""
-    if kind in TURNING_KINDS:
-        return True
-    return None if kind in CHOOSING_KINDS else False
 
 
 def turns(part: Part, stage: str | None, rig_turns: bool | None) -> bool:
@@ -73,13 +60,15 @@ def check_range(part: Part, start_mm: float | None, stop_mm: float | None) -> No
         raise InvalidRequest("stop_mm", f"must be greater than start_mm ({start:g}), got {stop:g}")
 
 
-def check_placement(part: Part, config: ScanConfig, rig_turns: bool | None) -> ScanConfig:
-    """The request's config with its ``stage`` settled (module doc).
+def check_placement(part: Part, config: ScanConfig, *, kind: str,
+                    stage_kind: str = "linear") -> ScanConfig:
+    """The request's config with its ``stage`` settled (module doc), for a workstation
+    whose rig is of ``kind`` (its GRBL driving ``stage_kind``).
 
     Raises:
         InvalidRequest: the first field that does not fit where the part sits.
     """
-    rotary = turns(part, config.stage, rig_turns)
+    rotary = turns(part, config.stage, rig_turns(kind, stage_kind))
     wrong = LINEAR_FIELDS if rotary else TURNTABLE_FIELDS
     for name in wrong:
         if getattr(config, name) is not None:
@@ -89,9 +78,9 @@ def check_placement(part: Part, config: ScanConfig, rig_turns: bool | None) -> S
     if not rotary:
         check_range(part, config.start_mm, config.stop_mm)
         return replace(config, stage="linear")
-    if part.mesh_path is None:
-        raise InvalidRequest("stage", f"{part.name} has no mesh: only a mesh part (an STL) "
-                                      "can be turned on the turntable")
+    if part.mesh_path is None and kind in SIMULATED_KINDS:  # a real object needs none
+        raise InvalidRequest("stage", f"{part.name} has no mesh: the simulated turntable "
+                                      "turns a mesh part (an STL) only")
     try:
         turn_range(config, part)
     except ValueError as exc:

@@ -13,7 +13,7 @@ from stripescan.recording.records import ScanConfig
 from stripescan.schemas.common import PART_NAME_PATTERN
 from stripescan.schemas.recipes import RecipeCreate, RecipePublic, RecipesPublic
 from stripescan.service.errors import InvalidRequest, NotFound
-from stripescan.service.placement import check_placement, rig_turns
+from stripescan.service.placement import check_placement
 from stripescan.store import Recipe, is_run_id, new_run_id, utc_now
 
 router = APIRouter(prefix="/api/recipes", tags=["recipes"])
@@ -48,7 +48,8 @@ def create_recipe(body: RecipeCreate, manager: ManagerDep,
         raise InvalidRequest("setup.part", str(exc)) from None
     try:  # the setup must fit where its part sits, as POST /api/scans holds it
         check_placement(part, ScanConfig(**setup.model_dump(
-            exclude={"faults", "band_px", "target_px"})), rig_turns(manager.settings.rig))
+            exclude={"faults", "band_px", "target_px"})), kind=manager.settings.rig,
+            stage_kind=manager.settings.stage_kind)
     except InvalidRequest as exc:
         raise InvalidRequest(f"setup.{exc.field}", str(exc)[len(exc.field) + 2:]) from None
     recipe = manager.store.recipes.save(new_run_id(), setup.part, body.name,
