@@ -294,18 +294,20 @@ export class SetupForm {
    * band and set point. */
   readCompare() {
     if (!this.part) throw new FormError("part-list", "Choose a part first");
-    if (this.turntable) {
-      throw new FormError("stage-field", "Compare: the comparison runs on the linear stage; put the part there (Part sits on: Linear stage)");
-    }
     const body = {
       part: this.part.name,
       controller: this._input("controller").value,
       asw_method: this._input("asw-method").value,
       ...this.setPoint(),
-      ...this.range(),
     };
-    if (this.motion === "step") body.step_mm = this._number("step-mm", { range: this._limits().step_mm, label: "Step" });
-    for (const k of ["start_mm", "stop_mm"]) if (body[k] === null) delete body[k];
+    if (this.turntable) {  // every run a full turn at the form's step
+      body.stage = "turntable";
+      body.step_deg = this.turn().step_deg;
+    } else {
+      Object.assign(body, this.range(), this.part.mesh ? { stage: "linear" } : {});
+      if (this.motion === "step") body.step_mm = this._number("step-mm", { range: this._limits().step_mm, label: "Step" });
+      for (const k of ["start_mm", "stop_mm"]) if (body[k] === null) delete body[k];
+    }
     const runs = this.compareRuns();
     if (document.getElementById("compare-run-list")?.childElementCount) {
       if (!runs.length) throw new FormError("compare-run-list", "Tick at least one run to compare");

@@ -61,3 +61,19 @@ def test_requests_that_do_not_fit_where_the_part_sits_are_422(
     r = client.post("/api/scans", json=body)
     assert r.status_code == 422, r.text
     assert field in r.text, r.text
+
+
+def test_a_comparison_on_the_turntable_settles_on_plate_angles_and_queues_turns(
+        client: TestClient) -> None:
+    r = client.post("/api/compare", json={"part": "vase_thread", "step_deg": 12.0,
+                                          "runs": ["Ta", "Tb", "clip_share"]})
+    assert r.status_code == 202, r.text
+    body = r.json()
+    assert 0 < body["ta_ms"] <= body["tb_ms"]
+    for scan in body["scans"]:
+        done = wait_status(client, scan["id"], timeout_s=240.0)
+        assert done["status"] == "finished", done
+        assert done["metrics"]["motion"] == "rotary" and done["frames"] >= 30
+        assert done["metrics"]["closed"] is True
+    r = client.post("/api/compare", json={"part": "vase_thread", "runs": ["best_fixed"]})
+    assert r.status_code == 422 and "linear stage only" in r.text, r.text

@@ -29,6 +29,7 @@ from stripescan.devices.factory import RigFactory, simulated_rig
 from stripescan.devices.protocols import Rig, scan_speed_mm_s
 from stripescan.parts import Part, load_part
 from stripescan.scan.metrics import scan_time_s, truth_normal_errors
+from stripescan.scan.motion import profile_positions
 from stripescan.scan.pipeline import PipelineConfig, initial_state, process_frame
 from stripescan.stripe import BpnnModel
 
@@ -81,9 +82,7 @@ def log_exposures_ms(lo_ms: float, hi_ms: float, count: int = SWEEP_EXPOSURES) -
 
 def sweep_profiles_mm(part: Part, count: int = SWEEP_PROFILES) -> tuple[float, ...]:
     """``count`` stage positions spread over 5..95 % of the part's scan range, mm."""
-    lo, hi = part.scan_range_mm
-    return tuple(float(y) for y in np.linspace(lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo),
-                                               count))
+    return profile_positions(part, count)
 
 
 def fixed_sweep(rig: Rig, part: Part, exposures_ms: tuple[float, ...],

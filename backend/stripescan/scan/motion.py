@@ -77,6 +77,17 @@ class Motion:
         return min(1.0, (position_mm - self.start_mm) / max(self.stop_mm - self.start_mm, 1e-9))
 
 
+def profile_positions(part: Part, count: int, *, rotary: bool = False) -> tuple[float, ...]:
+    """``count`` stage positions spread over the part: 5..95 % of its scan range (mm),
+    or on a turntable plate angles a turn apart in equal steps, the first half a step
+    from 0 (deg)."""
+    if rotary:
+        return tuple(FULL_TURN_DEG * (k + 0.5) / count for k in range(count))
+    lo, hi = part.scan_range_mm
+    span = hi - lo
+    return tuple(lo + span * (0.05 + 0.9 * k / max(count - 1, 1)) for k in range(count))
+
+
 def turn_range(config: ScanConfig, part: Part) -> tuple[float, float, float]:
     """A turntable run's (start, stop, step), deg: the config's, else from 0 a full turn
     at the part's step (:data:`DEFAULT_STEP_DEG` without one).

@@ -3,12 +3,11 @@ intersection profiles of a part — by default its most and least reflective one
 
 from __future__ import annotations
 
-import numpy as np
-
 from stripescan.control import DEFAULT_BAND_PX, DEFAULT_TARGET_PX, ControlConfig, make_controller
 from stripescan.devices.factory import RigFactory, simulated_rig
 from stripescan.devices.protocols import Rig
 from stripescan.parts import Part, load_part
+from stripescan.scan.motion import profile_positions
 from stripescan.scan.pipeline import (
     PipelineConfig,
     initial_state,
@@ -47,7 +46,8 @@ def find_ta_tb(part_name: str | Part, *, controller: str = "linear", seed: int =
                rig_factory: RigFactory | None = None,
                model: BpnnModel | None = None) -> tuple[float, float]:
     """Ta (most reflective profile: shortest settled exposure) and Tb (least
-    reflective: longest), from ``profiles`` positions spread over the scan range,
+    reflective: longest), from ``profiles`` positions spread over the scan range (a
+    turntable's: plate angles spread over a turn),
     settled to ``band_px`` around ``target_px``, on a rig of ``rig_factory`` (opened
     for the measurement and closed after it; ``part_name``: a part's name or manifest path, or the loaded part).
 
@@ -58,9 +58,9 @@ def find_ta_tb(part_name: str | Part, *, controller: str = "linear", seed: int =
     with (rig_factory or simulated_rig)(part, seed, None) as rig:  # closed at the end
         cc = ControlConfig(target_px=target_px, band_px=band_px,
                            exposure_limits_ms=rig.camera.exposure_limits_ms)
-        lo, hi = part.scan_range_mm
-        settled = [settle_exposure(rig, float(y), controller=controller, config=cc, model=model)
-                   for y in np.linspace(lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo), profiles)]
+        settled = [settle_exposure(rig, y, controller=controller, config=cc, model=model)
+                   for y in profile_positions(part, profiles,
+                                              rotary=rig.calibration.motion == "rotary")]
     found = [t for t in settled if t is not None]
     if not found:
         raise RuntimeError(f"{part.name}: adaptive control reached the band on no profile")

@@ -6,7 +6,7 @@ from pydantic import BaseModel, Field
 
 from stripescan.control import ControllerName
 from stripescan.experiments.compare import RunLabel
-from stripescan.recording.records import AswMethod
+from stripescan.recording.records import AswMethod, StageKind
 from stripescan.schemas.common import (
     BAND_FIELD_DESCRIPTION,
     PART_NAME_PATTERN,
@@ -41,6 +41,13 @@ class CompareCreate(_RunRequest):
     step_mm: Float | None = Field(default=scan_default("step_mm"), ge=STEP_LIMITS_MM[0], le=STEP_LIMITS_MM[1])
     start_mm: Float | None = Field(default=scan_default("start_mm"), ge=0.0)
     stop_mm: Float | None = Field(default=scan_default("stop_mm"), ge=0.0)
+    stage: StageKind | None = Field(
+        default=scan_default("stage"), description="where the part sits, as for a scan "
+        "(ScanCreate): on the turntable Ta and Tb settle on nine plate angles and every run "
+        "is a turn (best_fixed and fixed_oracle, sweeps against a height field, are linear "
+        "only: 422)")
+    step_deg: Float | None = Field(default=scan_default("step_deg"), gt=0.0, le=90.0,
+                                   description="turntable: angle step, deg (null: the part's)")
     band_px: tuple[Float, Float] = Field(
         default=scan_default("band_px"),
         description=f"{BAND_FIELD_DESCRIPTION}; Ta and Tb are settled into it, every run is "

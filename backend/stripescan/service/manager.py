@@ -52,7 +52,7 @@ from stripescan.service.imports import reprocess_rotary
 from stripescan.service.jobs import JobService
 from stripescan.service.limits import RunLimits, check_request, run_limits, set_point_of
 from stripescan.service.messages import EndMessage, StateMessage
-from stripescan.service.placement import check_placement, check_range
+from stripescan.service.placement import check_placement
 from stripescan.service.publisher import RunPublisher, Viewer, compact
 from stripescan.service.queue import (
     CRASH_ERROR,
@@ -412,7 +412,8 @@ class ScanManager:
     def compare(self, body: CompareCreate) -> ComparisonPublic:
         """Find Ta and Tb of the part, then queue Ta-fixed, Tb-fixed and adaptive runs."""
         part = self._part(body.part)
-        check_range(part, body.start_mm, body.stop_mm)
+        body = rigjobs.placed_compare(part, body, kind=self.settings.rig,
+                                      stage_kind=self.settings.stage_kind)
         calibration = self.resolve_calibration(None)
         check_request(self.run_limits(calibration), band_px=body.band_px)
         try:

@@ -16,10 +16,12 @@ from stripescan.experiments.baselines import FixedSweep, find_best_fixed
 from stripescan.experiments.compare import best_fixed_sweep_ms, check_labels, comparison_runs
 from stripescan.parts import Part
 from stripescan.scan import ScanConfig, find_ta_tb
+from stripescan.scan.rotary import placed
 from stripescan.scan.setpoint import SetPointStudy, measure_set_point
 from stripescan.schemas.compare import CompareCreate
 from stripescan.schemas.setpoint import SetPointCreate
 from stripescan.service.errors import InvalidRequest
+from stripescan.service.placement import check_placement
 from stripescan.stripe import BpnnModel
 
 
@@ -38,6 +40,27 @@ class Settled:
     sweep: FixedSweep | None
 
 
+LINEAR_ONLY_RUNS = frozenset({"best_fixed", "fixed_oracle"})
+"""Comparison runs whose sweep judges points against a height field: linear only."""
+
+
+def placed_compare(part: Part, body: CompareCreate, *, kind: str,
+                   stage_kind: str = "linear") -> CompareCreate:
+    """The comparison with its ``stage`` settled where its part sits (as a scan's:
+    :func:`~stripescan.service.placement.check_placement`).
+
+    Raises:
+        InvalidRequest: a field that does not fit there; a linear-only run on the turntable.
+    """
+    probe = ScanConfig(part=body.part, step_mm=body.step_mm, start_mm=body.start_mm,
+                       stop_mm=body.stop_mm, stage=body.stage, step_deg=body.step_deg)
+    placed = check_placement(part, probe, kind=kind, stage_kind=stage_kind)
+    if placed.stage == "turntable" and body.runs is not None and LINEAR_ONLY_RUNS & set(body.runs):
+        raise InvalidRequest("runs", f"{', '.join(sorted(LINEAR_ONLY_RUNS & set(body.runs)))}: "
+                             "linear stage only (their sweep is judged against a height field)")
+    return body.model_copy(update={"stage": placed.stage})
+
+
 def settle(part: Part, body: CompareCreate, rigs: RigFactory,
            model: BpnnModel | None) -> Settled:
     """Ta and Tb of ``part``, then the best-fixed sweep if asked for (a rig each, one
@@ -47,6 +70,7 @@ def settle(part: Part, body: CompareCreate, rigs: RigFactory,
         RuntimeError: the band was reached on no profile.
         ValueError: a band or set point the models refuse.
     """
+    part = placed(part, body.stage)
     ta, tb = find_ta_tb(part, controller=body.controller, seed=body.seed,
                         target_px=body.target_px, band_px=body.band_px, rig_factory=rigs,
                         model=model)
@@ -65,7 +89,8 @@ def comparison_configs(body: CompareCreate, settled: Settled,
         InvalidRequest: a run its settling cannot give (fixed_oracle without a truth).
     """
     base = ScanConfig(part=body.part, step_mm=body.step_mm, start_mm=body.start_mm,
-                      stop_mm=body.stop_mm, asw_method=body.asw_method, seed=body.seed,
+                      stop_mm=body.stop_mm, stage=body.stage, step_deg=body.step_deg,
+                      asw_method=body.asw_method, seed=body.seed,
                       band_px=(float(body.band_px[0]), float(body.band_px[1])),
                       target_px=body.target_px, calibration=calibration)
     sweep = settled.sweep
