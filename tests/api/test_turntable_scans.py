@@ -77,3 +77,38 @@ def test_a_comparison_on_the_turntable_settles_on_plate_angles_and_queues_turns(
         assert done["metrics"]["closed"] is True
     r = client.post("/api/compare", json={"part": "vase_thread", "runs": ["best_fixed"]})
     assert r.status_code == 422 and "linear stage only" in r.text, r.text
+
+
+def test_a_turntable_calibration_serves_turns_and_not_linear_scans(
+        client: TestClient, tmp_path) -> None:
+    """A rotary calibration (the simulated turntable's axis from board views at 12 plate
+    angles, uploaded as a real set would be) is used by the turns it fits: the active
+    one triangulates turntable scans and a linear scan keeps the rig's own; named for a
+    linear scan it is 422."""
+    import json
+
+    from stripescan.calibrate.turntableset import render_turntable_set
+
+    manifest = render_turntable_set(tmp_path / "set", seed=0)
+    names = json.loads(manifest.read_text())
+    parts = [("manifest", ("manifest.json", manifest.read_bytes(), "application/json"))]
+    parts += [("images", (p.name, p.read_bytes(), "image/png"))
+              for p in sorted(manifest.parent.glob("*.png"))]
+    r = client.post("/api/calibrations", files=parts)
+    assert r.status_code == 201, r.text[:400]
+    cal = r.json()
+    detail = client.get(f"/api/calibrations/{cal['id']}").json()
+    assert names["views"] and detail["result"]["motion"] == "rotary"
+    assert detail["result"]["turntable"]["view_count"] == 12
+    r = client.post(f"/api/calibrations/{cal['id']}/activate")
+    assert r.status_code == 200, r.text
+    turn = start(client, {"part": "vase_thread", "mode": "fixed", "step_deg": 12.0})
+    line = start(client, {"part": "sphere", "mode": "fixed", "step_mm": 4.0})
+    done = wait_status(client, turn["id"], timeout_s=240.0)
+    assert done["status"] == "finished" and done["metrics"]["closed"] is True
+    assert done["metrics"]["calibration"]["id"] == cal["id"]
+    assert done["metrics"]["truth_rmse_mm"] < 0.03
+    done = wait_status(client, line["id"], timeout_s=240.0)
+    assert done["status"] == "finished" and done["metrics"]["calibration"] == "rig"
+    r = client.post("/api/scans", json={"part": "sphere", "calibration": cal["id"]})
+    assert r.status_code == 422 and "is rotary" in r.text, r.text

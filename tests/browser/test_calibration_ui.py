@@ -134,3 +134,38 @@ def test_an_upload_shows_the_laser_view_it_dropped(workstation: Workstation, bro
 def test_no_script_errors(browser: Browser) -> None:
     unexpected = [e for e in browser.errors if "Failed to load resource" not in e]
     assert unexpected == []
+
+
+def test_a_turntable_set_shows_its_axis_and_each_views_plate_angle(
+        workstation: Workstation, browser: Browser, tmp_path: Path) -> None:
+    """The simulated turntable's board views at 12 plate angles over 180 deg, uploaded
+    from the page: the camera table gives the axis and its fit, each turntable view its
+    angle and its corners' residual against the fitted axis."""
+    from stripescan.calibrate.turntableset import render_turntable_set
+
+    manifest = render_turntable_set(tmp_path / "turn", seed=0)
+    page = _open(browser, workstation)
+    page.click("#tab-calibration")
+    page.set_input_files("#cal-manifest", str(manifest))
+    page.set_input_files("#cal-images", [str(p) for p in sorted(manifest.parent.glob("*.png"))])
+    page.click("#cal-upload")
+    page.wait_for_function("() => document.querySelectorAll('#cal-views tbody tr').length === 24"
+                           " && [...document.querySelectorAll('#cal-camera th')]"
+                           ".some((th) => th.textContent === 'turntable axis')",
+                           timeout=CALIBRATION_TIMEOUT_MS)
+    newest = workstation.get("/api/calibrations")["data"][0]
+    detail = workstation.get(f"/api/calibrations/{newest['id']}")
+    turntable = detail["result"]["turntable"]
+    camera = {page.locator("#cal-camera th").nth(i).inner_text():
+              page.locator("#cal-camera td").nth(i).inner_text()
+              for i in range(page.locator("#cal-camera th").count())}
+    axis = turntable["axis_camera"]
+    assert camera["turntable axis"] == f"({axis[0]:.5f}, {axis[1]:.5f}, {axis[2]:.5f}) camera frame"
+    assert camera["axis fit"].startswith("12 views over 180.0°")
+    rows = page.locator("#cal-views tbody tr")
+    assert rows.nth(0).locator("td").nth(6).inner_text() == "–"  # a board-only view
+    for k in (12, 17, 23):  # turntable views: their angle and residual against the axis
+        view = detail["per_view"][k]
+        cells = rows.nth(k).locator("td")
+        assert cells.nth(6).inner_text() == f"{view['turntable_deg']:.2f}"
+        assert cells.nth(7).inner_text().startswith(f"{view['axis_rms_px']:.3f} px")

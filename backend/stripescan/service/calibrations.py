@@ -42,7 +42,7 @@ from stripescan import atomic
 from stripescan.calibrate import CalibrationResult, write_calibration
 from stripescan.geometry.calibration import Calibration
 from stripescan.geometry.sensorprofile import DEFAULT_PROFILE, SensorProfile
-from stripescan.service.errors import NotFound, Unavailable
+from stripescan.service.errors import InvalidRequest, NotFound, Unavailable
 from stripescan.store import (
     DB_ERRORS,
     CalibrationBook,
@@ -260,6 +260,40 @@ class CalibrationStore:
                 write_json(self.root / ACTIVE_FILE, {"id": cal_id})
         self.share(cal_id)
         return cal_id
+
+    def resolve(self, name: str | None, motion: str | None = None) -> str:
+        """The calibration a new run uses: an id, or ``"rig"`` for the rig's own.
+
+        Args:
+            name: None (the active one when it has the run's ``motion``, else the rig's
+                own), ``"rig"``, or an id.
+            motion: the run's, "linear" or "rotary" (a turntable's); None: any.
+
+        Raises:
+            InvalidRequest: an unknown id, a camera-only calibration, or one of the other
+                motion (422).
+        """
+        if name is None:
+            active = self.active_id
+            if active is None:
+                return RIG
+            cal = self.calibration(active)
+            return active if cal is not None and motion in (None, cal.motion) else RIG
+        if name == RIG:
+            return RIG
+        try:
+            calibration = self.calibration(name)
+        except NotFound:
+            known = [*self.ids()[:5], RIG]
+            raise InvalidRequest("calibration", f"unknown calibration {name!r} (known: "
+                                 f"{', '.join(known)})") from None
+        if calibration is None:
+            raise InvalidRequest("calibration", f"calibration {name} has no laser plane (a "
+                                 "camera-only manifest): scans cannot use it")
+        if motion not in (None, calibration.motion):
+            raise InvalidRequest("calibration", f"calibration {name} is {calibration.motion}:"
+                                 f" a {motion} scan cannot use it")
+        return name
 
     def activate(self, cal_id: str | None) -> None:
         """Make ``cal_id`` the default of new scans (None: the rig's own calibration).

@@ -279,29 +279,9 @@ class ScanManager:
 
     # -- calibrations ---------------------------------------------------------------------
 
-    def resolve_calibration(self, name: str | None) -> str:
-        """The calibration a new run uses: an id, or ``"rig"`` for the rig's own.
-
-        Args:
-            name: None (the active one, else the rig's own), ``"rig"``, or an id.
-
-        Raises:
-            InvalidRequest: an unknown id, or a camera-only calibration (422).
-        """
-        if name is None:
-            return self.calibrations.active_id or RIG
-        if name == RIG:
-            return RIG
-        try:
-            calibration = self.calibrations.calibration(name)
-        except NotFound:
-            known = [*self.calibrations.ids()[:5], RIG]
-            raise InvalidRequest("calibration", f"unknown calibration {name!r} (known: "
-                                 f"{', '.join(known)})") from None
-        if calibration is None:
-            raise InvalidRequest("calibration", f"calibration {name} has no laser plane (a "
-                                 "camera-only manifest): scans cannot use it")
-        return name
+    def resolve_calibration(self, name: str | None, motion: str | None = None) -> str:
+        """The calibration a new run uses (:meth:`CalibrationStore.resolve`)."""
+        return self.calibrations.resolve(name, motion)
 
     def run_limits(self, calibration: str | None = None) -> RunLimits:
         """What a run on ``calibration`` (a resolved name; None: the active) is held to:
@@ -351,7 +331,7 @@ class ScanManager:
         config = check_placement(part, ScanConfig(**body.model_dump(
             exclude={"faults", "band_px", "target_px"})),
                                  kind=self.settings.rig, stage_kind=self.settings.stage_kind)
-        calibration = self.resolve_calibration(body.calibration)
+        calibration = self.resolve_calibration(body.calibration, _motion(config.stage))
         limits = self.run_limits(calibration)
         band, target = set_point_of(limits, body.band_px, body.target_px)
         check_request(limits, band_px=band, exposure_ms=body.exposure_ms)
@@ -414,7 +394,7 @@ class ScanManager:
         part = self._part(body.part)
         body = rigjobs.placed_compare(part, body, kind=self.settings.rig,
                                       stage_kind=self.settings.stage_kind)
-        calibration = self.resolve_calibration(None)
+        calibration = self.resolve_calibration(None, _motion(body.stage))
         check_request(self.run_limits(calibration), band_px=body.band_px)
         try:
             settled = self.queue.run_job(partial(rigjobs.settle, part, body,
@@ -491,3 +471,8 @@ class ScanManager:
             raise NotFound(f"scan {run_id!r} not found") from None
         self.storage.forget(run_id)
         self.publisher.forget(run_id)
+
+
+def _motion(stage: str | None) -> str:
+    """A run's calibration motion from where its part sits."""
+    return "rotary" if stage == "turntable" else "linear"
