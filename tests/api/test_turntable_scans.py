@@ -112,3 +112,25 @@ def test_a_turntable_calibration_serves_turns_and_not_linear_scans(
     assert done["status"] == "finished" and done["metrics"]["calibration"] == "rig"
     r = client.post("/api/scans", json={"part": "sphere", "calibration": cal["id"]})
     assert r.status_code == 422 and "is rotary" in r.text, r.text
+
+
+def test_an_own_stl_part_keeps_its_mesh_and_turns(client: TestClient, settings) -> None:
+    """An uploaded STL is rasterised for the linear stage and kept (in the part's frame)
+    so that it can turn: a turn of it is closed and its points lie on the mesh."""
+    from tests.api.test_own_parts import binary_stl, frustum, upload
+
+    r = upload(client, "frustum", binary_stl(frustum()), pitch_mm=0.5)
+    assert r.status_code == 201, r.text
+    part = r.json()
+    assert part["mesh"] is True and part["turntable"] is None
+    stl = settings.own_parts_dir / "frustum.stl"
+    assert stl.is_file()
+    scan = start(client, {"part": "frustum", "mode": "fixed", "exposure_ms": 2.0,
+                          "stage": "turntable", "step_deg": 12.0})
+    done = wait_status(client, scan["id"], timeout_s=240.0)
+    assert done["status"] == "finished", done
+    m = done["metrics"]
+    assert m["motion"] == "rotary" and m["closed"] is True
+    assert m["points"] > 1000 and m["truth_rmse_mm"] < 0.05
+    assert client.delete("/api/parts/frustum").status_code == 204
+    assert not stl.exists()

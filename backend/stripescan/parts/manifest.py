@@ -10,6 +10,8 @@ Format (``sample_parts/*.toml``; see docs/parts.md)::
     recipe = "plate"                    # analytic: a name in stripescan.parts.shapes.RECIPES
     params = { thickness_mm = 3.0 }     # analytic: keyword arguments of the recipe
     # heightmap: file = "x.png", cell_mm = 0.25, height_mm = 10.0, base_mm = 2.0
+    #            mesh = "x.stl" (optional: the STL it was rasterised from, in the part's
+    #            frame: it can then turn on the simulated turntable)
     # mesh:      file = "x.stl", cell_mm = 0.2, scale = 1.0
     [material]
     preset = "matt_ceramic"             # and/or explicit fields of Material
@@ -193,7 +195,7 @@ def parse_manifest(data: dict[str, Any], *, base_dir: Path, source: Path | None 
     material = _material(_need(data, "material", "part", dict))
     start, stop, step = _scan_range(_need(data, "scan", "part", dict), sy)
     z_max = _check_heights(surface, (sx, sy))
-    mesh = (base_dir / geo["file"]).resolve() if kind == "mesh" else None
+    mesh = _mesh_file(geo, kind, base_dir)
     return Part(
         name=name, description=description, size_mm=(sx, sy),
         kind=kind,  # type: ignore[arg-type]
@@ -202,6 +204,19 @@ def parse_manifest(data: dict[str, Any], *, base_dir: Path, source: Path | None 
         mesh_scale=float(geo.get("scale", 1.0)),
         turntable=_turntable(data.get("turntable"), kind, (sx, sy)),
     )
+
+
+def _mesh_file(geo: dict[str, Any], kind: str, base_dir: Path) -> Path | None:
+    """The part's mesh: a mesh part's ``file``, or a height map's ``mesh`` (the STL an
+    own part was rasterised from, kept so that it can turn on the turntable)."""
+    if kind == "mesh":
+        return (base_dir / geo["file"]).resolve()
+    if "mesh" not in geo:
+        return None
+    path = (base_dir / _need(geo, "mesh", "geometry", str)).resolve()
+    if not path.is_file():
+        raise PartError(f"geometry.mesh: no such file {path.name!r}")
+    return path
 
 
 def _turntable(table: Any, kind: str, size_mm: tuple[float, float]) -> TurntableSpec | None:

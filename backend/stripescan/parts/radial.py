@@ -146,8 +146,9 @@ def _cast_group(rbuf: Array, window: tuple[int, int], tri: Array,
             tx * e1[:, 1] - ty * e1[:, 0]
         v = (dx * qx + dy * qy) * inv
         t = (e2[:, 0] * qx + e2[:, 1] * qy + e2[:, 2] * qz) * inv
-    hit = ((np.abs(det) > 1e-12) & (u >= -1e-9) & (v >= -1e-9) & (u + v <= 1 + 1e-9) & (t > 0)
-           & (ii <= i1[:, None, None]) & (jj <= j1[:, None, None]))
+        # a ray parallel to a triangle (det 0) has NaN u, v: no hit, no warning
+        hit = ((np.abs(det) > 1e-12) & (u >= -1e-9) & (v >= -1e-9) & (u + v <= 1 + 1e-9)
+               & (t > 0) & (ii <= i1[:, None, None]) & (jj <= j1[:, None, None]))
     flat = ii * nt + jj % nt
     np.maximum.at(rbuf, flat[hit], t[hit])
 

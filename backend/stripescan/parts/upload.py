@@ -124,6 +124,24 @@ def _grid_size(size_x: float, size_y: float, cell_mm: float) -> tuple[int, int]:
     return nx, ny
 
 
+def centred_mesh(tri: Array) -> Array:
+    """The triangles moved as :func:`stl_heights` moves them (footprint centred on x = 0,
+    starting at y = 0, lowest point at z = 0): the part's frame."""
+    lo, hi = tri.reshape(-1, 3).min(axis=0), tri.reshape(-1, 3).max(axis=0)
+    return tri - np.array([(lo[0] + hi[0]) / 2, lo[1], lo[2]])
+
+
+def stl_bytes(tri: Array) -> bytes:
+    """(T, 3, 3) triangles as a binary STL (normals from the winding)."""
+    t = np.asarray(tri, dtype=np.float32).reshape(-1, 3, 3)
+    n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    rec = np.zeros(len(t), dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
+    rec["n"], rec["v"] = n, t
+    head = b"stripescan own part, the part's frame".ljust(80, b" ")
+    return head + np.uint32(len(t)).tobytes() + rec.tobytes()
+
+
 def stl_heights(tri: Array, *, cell_mm: float) -> Array:
     """The height grid (ny, nx) of a mesh's top surface, mm: the mesh moved so that its
     footprint is centred on x = 0 and starts at y = 0, its lowest point at z = 0; grid
@@ -135,7 +153,7 @@ def stl_heights(tri: Array, *, cell_mm: float) -> Array:
                           "1 mm each way (STL units are mm)")
     nx, ny = _grid_size(size_x, size_y, cell_mm)
     half = (nx - 1) * cell_mm / 2
-    moved = tri - np.array([(lo[0] + hi[0]) / 2, lo[1], lo[2]])
+    moved = centred_mesh(tri)
     ranges = {"x_range": (-half, half), "y_range": (0.0, (ny - 1) * cell_mm)}
     work = raster_cells(moved, cell_mm=cell_mm, **ranges)
     if work > MAX_RASTER_CELLS:
@@ -236,7 +254,7 @@ def check_spec(spec: PartSpec) -> None:
 
 
 def write_part(directory: Path, spec: PartSpec, z_mm: Array, *,
-               envelope: Envelope | None = None) -> Part:
+               envelope: Envelope | None = None, mesh: Array | None = None) -> Part:
     """Write the height grid and its manifest into ``directory`` and load the part back;
     nothing is left behind when it is refused.
 
@@ -245,6 +263,9 @@ def write_part(directory: Path, spec: PartSpec, z_mm: Array, *,
         spec: the part's name, material, pitch and scan range.
         z_mm: (rows, cols) heights, mm, row i at y = i cell, NaN: no surface.
         envelope: the sensor's field of view and depth range the part must fit.
+        mesh: (T, 3, 3) the triangles the grid was rasterised from, in the part's frame
+            (:func:`centred_mesh`), kept as ``<name>.stl`` beside it: the part can then
+            turn on the simulated turntable (None: a height map upload, no mesh).
     """
     check_spec(spec)
     rows, cols = z_mm.shape
@@ -255,12 +276,16 @@ def write_part(directory: Path, spec: PartSpec, z_mm: Array, *,
     start, stop = spec.scan_range_mm if spec.scan_range_mm is not None else (0.0, size[1])
     directory.mkdir(parents=True, exist_ok=True)
     grid_path, manifest = directory / f"{spec.name}.npy", directory / f"{spec.name}.toml"
+    mesh_path = directory / f"{spec.name}.stl"
     _atomic(grid_path, lambda f: np.save(f, z_mm.astype(np.float32)))
+    if mesh is not None:
+        _atomic(mesh_path, lambda f: f.write(stl_bytes(mesh)))
     text = "\n".join([
         f"name = {toml_string(spec.name)}",
         f"description = {toml_string(spec.description)}",
         f"size_mm = [{size[0]!r}, {size[1]!r}]", "", "[geometry]", 'kind = "heightmap"',
         f"file = {toml_string(grid_path.name)}", f"cell_mm = {spec.cell_mm!r}",
+        *([f"mesh = {toml_string(mesh_path.name)}"] if mesh is not None else []),
         "height_mm = 1.0", "base_mm = 0.0", "", "[material]",
         f"preset = {toml_string(spec.material)}", "", "[scan]", f"start_mm = {start!r}",
         f"stop_mm = {stop!r}", f"step_mm = {spec.step_mm!r}", ""])
@@ -270,6 +295,7 @@ def write_part(directory: Path, spec: PartSpec, z_mm: Array, *,
     except PartError as exc:
         manifest.unlink(missing_ok=True)
         grid_path.unlink(missing_ok=True)
+        mesh_path.unlink(missing_ok=True)
         raise UploadError(str(exc).removeprefix(f"{manifest.name}: ")) from None
 
 

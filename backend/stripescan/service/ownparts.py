@@ -24,6 +24,7 @@ from stripescan.parts.upload import (
     Envelope,
     PartSpec,
     UploadError,
+    centred_mesh,
     check_spec,
     heightmap_heights,
     read_stl,
@@ -123,12 +124,12 @@ class OwnParts:
             check_spec(spec)
             self._reserve(spec.name)
             try:
-                z = self._heights(upload)
+                z, mesh = self._heights(upload)
                 with self._lock:
                     if stop is not None and stop.is_set():
                         raise Unavailable(SHUTTING_DOWN)
                     return write_part(self.settings.own_parts_dir, spec, z,
-                                      envelope=self.envelope())
+                                      envelope=self.envelope(), mesh=mesh)
             finally:
                 with self._lock:
                     self._adding.discard(spec.name)
@@ -145,12 +146,15 @@ class OwnParts:
                                       "(or delete the own part of that name first)")
             self._adding.add(name)
 
-    def _heights(self, upload: Upload) -> np.ndarray:
+    def _heights(self, upload: Upload) -> tuple[np.ndarray, np.ndarray | None]:
+        """The upload's height grid, and an STL's triangles in the part's frame (kept so
+        that the part can turn; None for a height map)."""
         if is_heightmap(upload.file_name):
             return heightmap_heights(upload.data, file_name=upload.file_name,
-                                     height_mm=upload.height_mm)
+                                     height_mm=upload.height_mm), None
         triangles = read_stl(upload.data, max_triangles=self.settings.max_part_triangles)
-        return stl_heights(triangles, cell_mm=upload.spec.cell_mm)
+        return (stl_heights(triangles, cell_mm=upload.spec.cell_mm),
+                centred_mesh(np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)))
 
     def delete(self, name: str, *, store: Store, queue_lock: threading.RLock) -> None:
         """Delete an own part (its manifest and grid) and its recipes.
@@ -181,6 +185,7 @@ class OwnParts:
                                           "or running: delete it when the scan has ended")
             manifest.unlink(missing_ok=True)
             manifest.with_suffix(".npy").unlink(missing_ok=True)
+            manifest.with_suffix(".stl").unlink(missing_ok=True)
             store.recipes.delete_part(name)
 
 
