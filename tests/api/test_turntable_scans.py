@@ -66,7 +66,7 @@ def test_requests_that_do_not_fit_where_the_part_sits_are_422(
 def test_a_comparison_on_the_turntable_settles_on_plate_angles_and_queues_turns(
         client: TestClient) -> None:
     r = client.post("/api/compare", json={"part": "vase_thread", "step_deg": 12.0,
-                                          "runs": ["Ta", "Tb", "clip_share"]})
+                                          "runs": ["Ta", "Tb", "clip_share", "fixed_oracle"]})
     assert r.status_code == 202, r.text
     body = r.json()
     assert 0 < body["ta_ms"] <= body["tb_ms"]
@@ -75,8 +75,9 @@ def test_a_comparison_on_the_turntable_settles_on_plate_angles_and_queues_turns(
         assert done["status"] == "finished", done
         assert done["metrics"]["motion"] == "rotary" and done["frames"] >= 30
         assert done["metrics"]["closed"] is True
-    r = client.post("/api/compare", json={"part": "vase_thread", "runs": ["best_fixed"]})
-    assert r.status_code == 422 and "linear stage only" in r.text, r.text
+    sweep = body["best_fixed_sweep"]  # judged against the mesh: a truth on every angle
+    assert all(r is not None and r < 0.05 for r in sweep["truth_rmse_mm"]), sweep
+    assert min(sweep["exposures_ms"]) <= sweep["oracle_ms"] <= max(sweep["exposures_ms"])
 
 
 def test_a_turntable_calibration_serves_turns_and_not_linear_scans(

@@ -31,6 +31,7 @@ from stripescan.parts import Part, load_part
 from stripescan.scan.metrics import scan_time_s, truth_normal_errors
 from stripescan.scan.motion import profile_positions
 from stripescan.scan.pipeline import PipelineConfig, initial_state, process_frame
+from stripescan.scan.rotary import turn_truth
 from stripescan.stripe import BpnnModel
 
 SWEEP_EXPOSURES = 8
@@ -94,6 +95,9 @@ def fixed_sweep(rig: Rig, part: Part, exposures_ms: tuple[float, ...],
     ctrl = make_controller("linear", config.control)
     counts = np.zeros((len(exposures_ms), len(stages_mm)))
     errors: list[list[np.ndarray]] = [[] for _ in exposures_ms]
+    # a turn's points are judged against the mesh, a linear scan's against the height field
+    truth = (turn_truth(part) if rig.calibration.motion == "rotary"
+             else lambda p: truth_normal_errors(p, part))
     taken: list[tuple[float, float]] = []
     for j, stage in enumerate(stages_mm):
         for i, t in enumerate(exposures_ms):
@@ -102,7 +106,7 @@ def fixed_sweep(rig: Rig, part: Part, exposures_ms: tuple[float, ...],
             outcome, _ = process_frame(frame, initial_state(ctrl, t), controller=ctrl,
                                        calibration=rig.calibration, config=config)
             counts[i, j] = outcome.points.shape[0]
-            errors[i].append(truth_normal_errors(outcome.points, part))
+            errors[i].append(truth(outcome.points))
     per_frame = counts.mean(axis=1)
     rmse = [_rmse(np.concatenate(e)) for e in errors]
     finite = [(r, t) for r, t in zip(rmse, exposures_ms, strict=True) if r is not None]
@@ -168,5 +172,5 @@ def find_best_fixed(part_name: str | Part, *, seed: int = 0,
         exposures = exposures_ms or log_exposures_ms(*limits)
         cc = ControlConfig(exposure_limits_ms=limits)
         pipeline = PipelineConfig(mode="fixed", control=cc, smooth_every=0, model=model)
-        return fixed_sweep(rig, part, exposures, sweep_profiles_mm(part, profiles),
-                           pipeline=pipeline)
+        stages = profile_positions(part, profiles, rotary=rig.calibration.motion == "rotary")
+        return fixed_sweep(rig, part, exposures, stages, pipeline=pipeline)

@@ -43,9 +43,8 @@ class CompareCreate(_RunRequest):
     stop_mm: Float | None = Field(default=scan_default("stop_mm"), ge=0.0)
     stage: StageKind | None = Field(
         default=scan_default("stage"), description="where the part sits, as for a scan "
-        "(ScanCreate): on the turntable Ta and Tb settle on nine plate angles and every run "
-        "is a turn (best_fixed and fixed_oracle, sweeps against a height field, are linear "
-        "only: 422)")
+        "(ScanCreate): on the turntable Ta and Tb (and the best-fixed sweep) settle on nine "
+        "plate angles and every run is a turn")
     step_deg: Float | None = Field(default=scan_default("step_deg"), gt=0.0, le=90.0,
                                    description="turntable: angle step, deg (null: the part's)")
     band_px: tuple[Float, Float] = Field(

@@ -40,24 +40,17 @@ class Settled:
     sweep: FixedSweep | None
 
 
-LINEAR_ONLY_RUNS = frozenset({"best_fixed", "fixed_oracle"})
-"""Comparison runs whose sweep judges points against a height field: linear only."""
-
-
 def placed_compare(part: Part, body: CompareCreate, *, kind: str,
                    stage_kind: str = "linear") -> CompareCreate:
     """The comparison with its ``stage`` settled where its part sits (as a scan's:
     :func:`~stripescan.service.placement.check_placement`).
 
     Raises:
-        InvalidRequest: a field that does not fit there; a linear-only run on the turntable.
+        InvalidRequest: a field that does not fit there.
     """
     probe = ScanConfig(part=body.part, step_mm=body.step_mm, start_mm=body.start_mm,
                        stop_mm=body.stop_mm, stage=body.stage, step_deg=body.step_deg)
     placed = check_placement(part, probe, kind=kind, stage_kind=stage_kind)
-    if placed.stage == "turntable" and body.runs is not None and LINEAR_ONLY_RUNS & set(body.runs):
-        raise InvalidRequest("runs", f"{', '.join(sorted(LINEAR_ONLY_RUNS & set(body.runs)))}: "
-                             "linear stage only (their sweep is judged against a height field)")
     return body.model_copy(update={"stage": placed.stage})
 
 
