@@ -294,6 +294,9 @@ def test_a_turn_on_a_genicam_camera_and_a_grbl_turntable(fake: FakeCamera,
         assert result.status == "finished", result.error
         assert [round(r.stage_mm, 3) for r in result.records] == [36.0 * k for k in range(10)]
         assert result.metrics["motion"] == "rotary"
+        stream = result.metrics["camera_stream"]  # the camera's buffer counts, in the report
+        assert stream["device_id"] == fake.device_id and stream["delivered"] == 10
+        assert stream["broken_total"] == 0 and stream["out_of_order"] == 0
         assert emu.mpos[3] == pytest.approx(324.0, abs=1e-3)
         jogs = [line for line in emu.lines if line.startswith("$J=")]
         assert [j.split()[2] for j in jogs] == [f"A{36.0 * k:.4f}" for k in range(10)]
@@ -301,3 +304,23 @@ def test_a_turn_on_a_genicam_camera_and_a_grbl_turntable(fake: FakeCamera,
     with pytest.raises(ValueError, match="linear, but the GRBL controller drives a turntable"):
         rig_factory("genicam_grbl", DeviceConfig(
             stage_kind="turntable", calibration_path=_calibration_file(tmp_path, 512, 512)))
+
+
+def test_a_runs_report_counts_the_broken_buffers_of_a_lossy_camera(
+        lossy_fake: FakeCamera, tmp_path: Path) -> None:
+    """5 % of the packets lost: the run's report.json (read back by json) counts the
+    broken buffers, and every frame the run recorded was a complete one."""
+    from stripescan.recording.records import ScanConfig
+    from stripescan.scan import run_scan
+
+    config = DeviceConfig(genicam_device=lossy_fake.device_id, genicam_frame_rate_hz=100.0,
+                          calibration_path=_calibration_file(tmp_path, 64, 64))
+    result = run_scan(ScanConfig(part="plate_matt_ceramic", mode="fixed", exposure_ms=5.0,
+                                 step_mm=0.5, start_mm=0.0, stop_mm=40.0),
+                      rig_factory=rig_factory("genicam_simulated_stage", config),
+                      out_dir=tmp_path / "run")
+    assert result.status == "finished", result.error
+    report = json.loads((tmp_path / "run" / "report.json").read_text())
+    stream = report["metrics"]["camera_stream"]
+    assert stream["delivered"] >= len(result.records) == 81
+    assert stream["broken_total"] > 0 and stream["stream"]["n_missing_packets"] > 0

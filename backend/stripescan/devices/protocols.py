@@ -144,6 +144,14 @@ def scan_speed_mm_s(stage: Stage) -> float:
     return float(stage.max_speed_mm_s)
 
 
+def stream_report_of(rig: Any) -> dict[str, Any] | None:
+    """The buffer counts of a rig whose camera streams (a GenICam rig's ``stream_report``:
+    delivered, broken by reason, skipped, discarded; report.json's ``camera_stream``),
+    also through a rig wrapped with another calibration (its ``rig``); else None."""
+    report = getattr(getattr(rig, "rig", rig), "stream_report", None)
+    return dict(report) if isinstance(report, dict) else None
+
+
 @runtime_checkable
 class AbortableStage(Protocol):
     """A stage whose move in progress can be stopped from another thread (GRBL's

@@ -30,7 +30,7 @@ import numpy as np
 
 from stripescan.control import ControlConfig, Controller, make_controller
 from stripescan.devices.factory import RigFactory, simulated_rig
-from stripescan.devices.protocols import DeviceError, Frame, Rig, scan_speed_mm_s
+from stripescan.devices.protocols import DeviceError, Frame, Rig, scan_speed_mm_s, stream_report_of
 from stripescan.geometry import final_surface
 from stripescan.geometry.surface import Surface
 from stripescan.parts import Part, load_part
@@ -88,6 +88,7 @@ class _Run:
     loop_s: float = 0.0
     exposures_ms: tuple[float, ...] = ()
     stage_speed: float | None = None  # the stage's scan speed as the run started
+    camera_stream: dict[str, Any] | None = None  # a streaming camera's buffer counts
 
     @property
     def frames_per_profile(self) -> int:
@@ -149,6 +150,7 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
             run.recorder.abandon()  # what was queued before it is on disk
         raise
     finally:
+        run.camera_stream = stream_report_of(device)  # read before its camera is closed
         if rig is None:  # the rig this run made: release its devices (a serial port)
             device.close()
     reason = abort_reason or (lambda: None)
@@ -461,6 +463,8 @@ def _metrics(run: _Run, points: Any, surface: Surface | None,
         metrics["frames_kept"] = run.recorder.frames_kept
     used = run.rig.calibration_used  # a rig given another calibration
     metrics["calibration"] = used if used is not None else "rig"
+    if run.camera_stream is not None:  # a GenICam camera: delivered, broken, skipped...
+        metrics["camera_stream"] = run.camera_stream
     replay_log = run.rig.replay_log  # a rig that plays recorded frames
     if replay_log is not None:
         metrics["replay"] = dict(replay_log)
