@@ -22,6 +22,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--viewers", type=int, default=0,
                    help="instead: the frame rate of a served scan watched by this many "
                         "websocket viewers against none (docs/benchmarks.md, Load)")
+    p.add_argument("--setpoint", action="store_true",
+                   help="instead: POST /api/setpoint timed on four sample parts "
+                        "(docs/benchmarks.md, The set point)")
     p.add_argument("--surface-only", action="store_true",
                    help="only the headless scan and its final surface (strips vs Delaunay)")
 
@@ -168,6 +171,15 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--frames must be at least 10 and --repeats at least 1")
     if args.viewers < 0 or args.viewers > 500:
         raise UsageError("--viewers must be between 0 and 500")
+    if args.setpoint:
+        from stripescan.commands.setpointbench import setpoint_benchmark
+
+        timed = setpoint_benchmark()
+        emit(args, timed, "\n".join(
+            f"{name}: {t['median_s']:.2f} s median, {t['worst_s']:.2f} s worst, favourite "
+            f"{t['favourite_px']} px ({t['exposures_swept']} exposures)"
+            for name, t in timed.items()))
+        return 0
     if args.viewers:
         from stripescan.commands.loadbench import load_benchmark
 

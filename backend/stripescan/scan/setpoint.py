@@ -62,6 +62,11 @@ EXPOSURES_MS: tuple[float, ...] = tuple(float(0.25 * 2 ** (k / 2)) for k in rang
 """The paper method's sweep, ms: 0.25 to 16 ms in steps of sqrt(2) (the peak gray of
 a column rises by sqrt(2) a step, so some frame shows it just below saturation)."""
 
+SATURATED_STOP = 0.99
+"""The paper method's sweep stops after an exposure at which this share of the effective
+columns clips: a longer one adds no unsaturated bright column worth its frames (on 8
+parts x 2 seeds the favourite moved by at most 0.1 px, issue 24; docs/benchmarks.md)."""
+
 BRIGHTEST_FRACTION = 0.1
 """The share of the unsaturated columns (by peak gray) the paper method takes."""
 
@@ -187,9 +192,12 @@ def find_paper_set_point(rig: Rig, stages_mm: Sequence[float], *,
                          f"{len(exposures_ms)}")
     lo_ms, hi_ms = rig.camera.exposure_limits_ms
     theta = rig.calibration.profile.theta_g_dn if theta_g is None else theta_g
-    sweep = [(float(np.clip(t, lo_ms, hi_ms)),
-              _exposure_columns(rig, stages, float(t), frames, theta))
-             for t in exposures_ms]
+    sweep = []
+    for t in exposures_ms:  # up the exposures until nearly every column clips
+        columns = _exposure_columns(rig, stages, float(t), frames, theta)
+        sweep.append((float(np.clip(t, lo_ms, hi_ms)), columns))
+        if columns[2].size and columns[2].mean() >= SATURATED_STOP:
+            break
     unsat = [(peaks[~sat], widths[~sat]) for _, (peaks, widths, sat) in sweep]
     threshold, favourite = brightest_unsaturated_width(unsat, brightest_fraction)
     rows = tuple(ExposureRow(
