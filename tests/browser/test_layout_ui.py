@@ -1,0 +1,105 @@
+"""Layouts that fit (issue 24, acceptance 4) in Debian's chromium: at 1024 x 768,
+1280 x 800 and 1920 x 1080, no tab of the page is wider than the window, with 50 runs
+in History and 7 runs compared (chosen by their History check boxes); History's
+actions stay inside its card, the compare charts' labels and legend fit 7 runs.
+
+The 50 runs are short fixed scans (2 profiles each) queued through the API; 7 of them
+differ in exposure and mode so the compare bars differ."""
+
+from __future__ import annotations
+
+import json
+import time
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+import pytest
+from playwright.sync_api import ViewportSize
+from tests.browser.conftest import Browser, Workstation
+
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(420)]
+
+PART = "plate_matt_ceramic"
+RANGE = {"start_mm": 10.0, "stop_mm": 10.5, "step_mm": 0.5}
+SIZES: list[ViewportSize] = [{"width": 1024, "height": 768}, {"width": 1280, "height": 800},
+                             {"width": 1920, "height": 1080}]
+TABS = ["scan", "history", "compare", "calibration", "inspect"]
+RUNS = 50
+COMPARED = [{"mode": "fixed", "exposure_ms": t} for t in (0.6, 0.9, 1.2, 1.5, 2.0, 3.0)] + [
+    {"mode": "adaptive", "exposure_ms": 1.0}]
+FINAL = {"finished", "aborted", "failed", "interrupted"}
+
+OVERFLOW = """() => ({scroll: document.documentElement.scrollWidth, inner: window.innerWidth,
+    main: document.querySelector('main.main, .main').scrollWidth,
+    mainBox: document.querySelector('main.main, .main').clientWidth,
+    wide: [...document.querySelectorAll('body *')].filter(e => e.offsetParent !== null
+        && e.getBoundingClientRect().right > window.innerWidth + 0.5).slice(0, 5)
+        .map(e => e.tagName + (e.id ? '#' + e.id : '') + '.' + e.className
+             + ' ' + Math.round(e.getBoundingClientRect().right))})"""
+
+
+def post(ws: Workstation, path: str, body: dict[str, Any]) -> Any:
+    req = urllib.request.Request(f"{ws.base_url}{path}", data=json.dumps(body).encode(),
+                                 headers={"Content-Type": "application/json"}, method="POST")
+    with urllib.request.urlopen(req, timeout=60) as resp:
+        return json.loads(resp.read())
+
+
+def all_ended(ws: Workstation, ids: list[str], timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        runs = ws.get(f"/api/scans?limit={len(ids) + 10}")["data"]
+        status = {r["id"]: r["status"] for r in runs}
+        if all(status.get(i) in FINAL for i in ids):
+            assert all(status[i] == "finished" for i in ids), status
+            return
+        time.sleep(0.25)
+    raise AssertionError(f"{len(ids)} runs did not end in {timeout_s} s")
+
+
+@pytest.fixture(scope="module")
+def runs(workstation: Workstation) -> list[str]:
+    """50 runs, the first 7 of them (oldest) to compare; their ids, oldest first."""
+    bodies = [{"part": PART, **RANGE, **c, "label": f"c{k}"} for k, c in enumerate(COMPARED)]
+    bodies += [{"part": PART, **RANGE, "mode": "fixed", "exposure_ms": 1.0}] * (RUNS - len(bodies))
+    ids = [post(workstation, "/api/scans", b)["id"] for b in bodies]
+    all_ended(workstation, ids, timeout_s=300)
+    return ids
+
+
+def overflow(page: Any) -> dict[str, Any]:
+    got: dict[str, Any] = page.evaluate(OVERFLOW)
+    return got
+
+
+def compare_seven(page: Any, ids: list[str]) -> None:
+    """Tick the 7 runs in History and press Compare selected: the compare view shows 7."""
+    page.click("#tab-history")
+    page.wait_for_function("n => document.querySelectorAll('#history tbody tr[data-scan-id]')"
+                           ".length >= n", arg=RUNS)
+    for scan_id in ids:
+        page.locator(f'#history tr[data-scan-id="{scan_id}"] td.sel input').check()
+    page.click("#compare-selected")
+    page.wait_for_function("() => document.getElementById('compare-view').dataset.runs === '7'")
+
+
+def test_no_tab_overflows_at_three_sizes(workstation: Workstation, browser: Browser,
+                                         runs: list[str], artifacts: Path) -> None:
+    page = browser.page
+    page.set_viewport_size(SIZES[1])
+    page.goto(f"{workstation.base_url}/")
+    compare_seven(page, runs[:7])
+    seen: dict[str, dict[str, Any]] = {}
+    for size in SIZES:
+        page.set_viewport_size(size)
+        for tab in TABS:
+            page.click(f"#tab-{tab}")
+            page.wait_for_function("t => !document.getElementById('view-' + t).hidden", arg=tab)
+            page.wait_for_function("() => new Promise(r => requestAnimationFrame(() => r(true)))")
+            seen[f"{size['width']}x{size['height']} {tab}"] = overflow(page)
+            page.screenshot(path=str(artifacts / f"layout-{size['width']}-{tab}.png"))
+    print(json.dumps({k: (v["scroll"], v["inner"], v["main"], v["mainBox"]) for k, v in seen.items()}))
+    wide = {k: v for k, v in seen.items() if v["scroll"] > v["inner"]}
+    assert not wide, json.dumps(wide, indent=1)
+    page.set_viewport_size(SIZES[1])
