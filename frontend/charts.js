@@ -146,7 +146,9 @@ export class LineChart extends CanvasChart {
     const ctx = this.ctx;
     const hasData = this.series.some((s) => s.xs.length > 0);
     const [xLo, xHi, yLo, yHi] = this._range();
-    const left = 52, right = 10, top = this.options.legend ? 20 : 8;
+    const left = 52, right = 10;
+    const legend = this.options.legend ? legendRows(ctx, this.series, left, w - right) : [];
+    const top = this.options.legend ? 8 + LEGEND_ROW * Math.max(legend.length, 1) : 8;
     const stripH = this.markers ? 6 : 0;
     const bottom = 30 + stripH;
     const pw = w - left - right, ph = h - top - bottom;
@@ -249,22 +251,46 @@ export class LineChart extends CanvasChart {
       }
     }
 
-    // Legend.
+    // Legend: every series, in as many rows as it takes.
     if (this.options.legend) {
-      let x = left;
       ctx.textAlign = "left";
       ctx.textBaseline = "middle";
-      for (const s of this.series) {
-        if (!s.name) continue;
-        ctx.fillStyle = s.color;
-        ctx.fillRect(x, 7, 10, 6);
+      legend.forEach((row, r) => row.forEach(({ x, text, color }) => {
+        const y = 4 + LEGEND_ROW * r + LEGEND_ROW / 2;
+        ctx.fillStyle = color;
+        ctx.fillRect(x, y - 3, 10, 6);
         ctx.fillStyle = TEXT;
-        ctx.fillText(s.name, x + 14, 10);
-        x += 22 + ctx.measureText(s.name).width;
-        if (x > w - 40) break;
-      }
+        ctx.fillText(text, x + 14, y);
+      }));
+      this.canvas.dataset.legend = String(legend.flat().length);
+      this.canvas.dataset.legendRows = String(legend.length);
     }
   }
+}
+
+const LEGEND_ROW = 14; // px per legend row
+
+/** The legend's rows: [{x, text, color}] per row, each name cut to half the width at
+ * most, wrapped within [x0, x1]. */
+function legendRows(ctx, series, x0, x1) {
+  ctx.font = FONT;
+  const rows = [];
+  let row = [];
+  let x = x0;
+  for (const s of series) {
+    if (!s.name) continue;
+    const text = truncate(ctx, s.name, Math.max((x1 - x0) / 2 - 24, 40));
+    const width = 14 + ctx.measureText(text).width;
+    if (row.length && x + width > x1) {
+      rows.push(row);
+      row = [];
+      x = x0;
+    }
+    row.push({ x, text, color: s.color });
+    x += width + 10;
+  }
+  if (row.length) rows.push(row);
+  return rows;
 }
 
 /**
@@ -300,7 +326,14 @@ export class BarChart extends CanvasChart {
     let yHi = this.options.yMax ?? Math.max(...values, 0);
     if (!(yHi > 0)) yHi = 1;
     if (this.options.yMax === null) yHi *= 1.12;
-    const Y = (v) => top + ph - (v / yHi) * ph;
+    const n = Math.max(this.items.length, 1);
+    const slot = pw / n;
+    const texts = this.items.map((it) => (it.value === null || !Number.isFinite(it.value) ? "n/a" : this.options.format(it.value)));
+    // Values side by side when each fits its slot, else turned upright over the bar
+    // (the bars then leave room above them for the longest).
+    const upright = texts.some((t) => ctx.measureText(t).width > slot - 3);
+    const room = upright ? Math.max(...texts.map((t) => ctx.measureText(t).width)) + 4 : 0;
+    const Y = (v) => top + ph - (v / yHi) * (ph - room);
     ctx.strokeStyle = GRID;
     ctx.fillStyle = AXIS;
     ctx.textAlign = "right";
@@ -312,28 +345,55 @@ export class BarChart extends CanvasChart {
     }
     ctx.strokeStyle = AXIS;
     ctx.beginPath(); ctx.moveTo(left, top + ph + 0.5); ctx.lineTo(left + pw, top + ph + 0.5); ctx.stroke();
-    const n = Math.max(this.items.length, 1);
-    const slot = pw / n;
     const bw = Math.min(slot * 0.62, 56);
+    const names = barNames(ctx, this.items, slot - 4);
+    const boxes = [];
     ctx.textAlign = "center";
     this.items.forEach((it, i) => {
       const cx = left + slot * (i + 0.5);
       ctx.textBaseline = "top";
       ctx.fillStyle = AXIS;
-      ctx.fillText(truncate(ctx, it.label, slot - 4), cx, top + ph + 4);
-      if (it.value === null || !Number.isFinite(it.value)) {
-        ctx.textBaseline = "bottom";
-        ctx.fillText("n/a", cx, top + ph - 2);
-        return;
+      ctx.fillText(names[i], cx, top + ph + 4);
+      const nw = ctx.measureText(names[i]).width;
+      boxes.push({ kind: "name", text: names[i], x0: cx - nw / 2, x1: cx + nw / 2, y0: top + ph + 4, y1: top + ph + 15 });
+      const valued = !(it.value === null || !Number.isFinite(it.value));
+      const y = valued ? Y(Math.min(it.value, yHi)) : top + ph;
+      if (valued) {
+        ctx.fillStyle = it.color;
+        ctx.fillRect(cx - bw / 2, y, bw, top + ph - y);
       }
-      const y = Y(Math.min(it.value, yHi));
-      ctx.fillStyle = it.color;
-      ctx.fillRect(cx - bw / 2, y, bw, top + ph - y);
-      ctx.fillStyle = TEXT;
-      ctx.textBaseline = "bottom";
-      ctx.fillText(this.options.format(it.value), cx, y - 2);
+      ctx.fillStyle = valued ? TEXT : AXIS;
+      const tw = ctx.measureText(texts[i]).width;
+      if (upright) {
+        ctx.save();
+        ctx.translate(cx, y - 2);
+        ctx.rotate(-Math.PI / 2);
+        ctx.textAlign = "left";
+        ctx.textBaseline = "middle";
+        ctx.fillText(texts[i], 0, 0);
+        ctx.restore();
+        boxes.push({ kind: "value", text: texts[i], x0: cx - 6, x1: cx + 6, y0: y - 2 - tw, y1: y - 2 });
+      } else {
+        ctx.textBaseline = "bottom";
+        ctx.fillText(texts[i], cx, y - 2);
+        boxes.push({ kind: "value", text: texts[i], x0: cx - tw / 2, x1: cx + tw / 2, y0: y - 14, y1: y - 2 });
+      }
     });
+    // What was drawn where (CSS px), for the layout tests.
+    this.canvas.dataset.labels = JSON.stringify(boxes.map((b) => ({ ...b,
+      x0: Math.round(b.x0 * 10) / 10, x1: Math.round(b.x1 * 10) / 10, y0: Math.round(b.y0 * 10) / 10, y1: Math.round(b.y1 * 10) / 10 })));
   }
+}
+
+/** The bars' names: each item's `label` when all fit `width`, else each one's `short`
+ * name, else their numbers (1, 2, ...: the legend's). */
+function barNames(ctx, items, width) {
+  const fit = (names) => names.every((t) => ctx.measureText(t).width <= width);
+  const labels = items.map((it) => String(it.label ?? ""));
+  if (fit(labels)) return labels;
+  const shorts = items.map((it, i) => String(it.short ?? labels[i]));
+  if (fit(shorts)) return shorts;
+  return items.map((_, i) => String(i + 1));
 }
 
 function truncate(ctx, text, width) {

@@ -5,7 +5,7 @@
 import { ACTIVE, api, el, fmt, fmtInt, showError } from "./api.js";
 import { BarChart, LineChart } from "./charts.js";
 import { showBand } from "./live.js";
-import { runColor, runName } from "./names.js";
+import { runColor, runName, shortNames } from "./names.js";
 
 const POLL_MS = 2000;
 
@@ -147,8 +147,13 @@ export class CompareView {
       const v = r.metrics?.[key];
       return v === null || v === undefined ? null : Number(v);
     };
+    // Bars: each run's label (Ta, Tb, ...) or the part of its name that differs, else
+    // its number in the legend (charts.js); wider charts as runs are added.
+    const shorts = shortNames(this.runs.map((r) => runName(r)));
+    document.querySelector("#compare-body .bar-grid").style.setProperty(
+      "--bar-min", `${Math.max(160, 44 * this.runs.length + 56)}px`);
     const items = (key, fallback) =>
-      this.runs.map((r) => ({ label: runName(r), value: metric(r, key) ?? (fallback ? fallback(r) : null), color: runColor(r) }));
+      this.runs.map((r, i) => ({ label: r.label || shorts[i], short: shorts[i], value: metric(r, key) ?? (fallback ? fallback(r) : null), color: runColor(r) }));
     this.bars.reff.setItems(items("R_eff"));
     this.bars.rin.setItems(items("R_in"));
     this.bars.points.setItems(items("points", (r) => r.points));

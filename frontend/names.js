@@ -36,12 +36,15 @@ export function modeName(scan) {
   return `adaptive ${scan.controller ?? "?"}`;
 }
 
-/** A run's step between profiles as text ("0.50 mm", or "default step"). */
+/** A run's step between profiles as text ("0.50 mm", or "default step"); a run in
+ * continuous motion is named by its speed ("5.00 mm/s"). */
 export function stepName(scan) {
   if (scan?.config?.motion === "rotary") {
     const deg = scan.config.step_deg; // a turn: the angle between frames
     return deg === null || deg === undefined ? "–" : `${fixed(deg, 2)}°`;
   }
+  const speed = scan?.config?.speed_mm_s;
+  if (speed !== null && speed !== undefined) return `${fixed(speed, 2)} mm/s`;
   const step = scan?.config?.step_mm;
   return step === null || step === undefined ? "default step" : `${fixed(step, 2)} mm`;
 }
@@ -55,4 +58,15 @@ export function runName(scan) {
   if (scan.config?.motion === "rotary") parts = [scan.part ?? "?", "turntable", stepName(scan)]; // a turn: no exposure
   if (scan.label) parts.unshift(scan.label);
   return parts.join(" · ");
+}
+
+/** Short names of runs shown together: the parts of their names (" · " between) that
+ * differ among them, e.g. ["Ta · 0.60 ms", "Tb · 2.00 ms"]; their whole names when
+ * none differ. */
+export function shortNames(names) {
+  const split = names.map((n) => n.split(" · "));
+  const most = Math.max(0, ...split.map((p) => p.length));
+  const differ = [...Array(most).keys()].filter((k) => new Set(split.map((p) => p[k])).size > 1);
+  if (!differ.length || names.length < 2) return names;
+  return split.map((p) => differ.map((k) => p[k]).filter(Boolean).join(" · "));
 }

@@ -65,7 +65,8 @@ def fixed(value: float, digits: int) -> str:
 
 
 def run_name(run: Mapping[str, Any]) -> str:
-    """A run's name for people: ``[label · ]part · mode · exposure · step``; a turn
+    """A run's name for people: ``[label · ]part · mode · exposure · step`` (continuous
+    motion: its speed, ``5.00 mm/s``, for the step); a turn
     (``config.motion`` rotary) is ``[label · ]part · turntable · step°``.
 
     Args:
@@ -85,12 +86,13 @@ def run_name(run: Mapping[str, Any]) -> str:
         what = f"multi-exposure ×{config.get('exposures', '?')}"
     else:
         what = f"adaptive {run.get('controller', '?')}"
-    step = config.get("step_mm")
+    step, speed = config.get("step_mm"), config.get("speed_mm_s")
     parts = [
         str(run.get("part", "?")),
         what,
         f"{fixed(float(run.get('exposure_ms', 0.0)), 2)} ms",
-        "default step" if step is None else f"{fixed(float(step), 2)} mm",
+        f"{fixed(float(speed), 2)} mm/s" if speed is not None
+        else "default step" if step is None else f"{fixed(float(step), 2)} mm",
     ]
     if config.get("motion") == "rotary":  # a turn (an import): no exposure, a step in degrees
         step_deg = config.get("step_deg")

@@ -99,7 +99,49 @@ def test_no_tab_overflows_at_three_sizes(workstation: Workstation, browser: Brow
             page.wait_for_function("() => new Promise(r => requestAnimationFrame(() => r(true)))")
             seen[f"{size['width']}x{size['height']} {tab}"] = overflow(page)
             page.screenshot(path=str(artifacts / f"layout-{size['width']}-{tab}.png"))
+            if tab == "history":
+                check_history_actions(page, runs[-1])
+            if tab == "compare":
+                check_compare_charts(page)
+            if tab == "scan":
+                assert page.eval_on_selector("#preview-info", "e => e.scrollWidth <= e.clientWidth")
     print(json.dumps({k: (v["scroll"], v["inner"], v["main"], v["mainBox"]) for k, v in seen.items()}))
-    wide = {k: v for k, v in seen.items() if v["scroll"] > v["inner"]}
+    wide = {k: v for k, v in seen.items()
+            if v["scroll"] > v["inner"] or v["main"] > v["mainBox"]}
     assert not wide, json.dumps(wide, indent=1)
     page.set_viewport_size(SIZES[1])
+
+
+def check_history_actions(page: Any, scan_id: str) -> None:
+    """The newest run's download links and Delete button lie inside the table's card and
+    the window, unscrolled."""
+    page.eval_on_selector("#history", "t => { t.parentElement.scrollLeft = 0; }")
+    card = page.locator("#view-history .table-wrap").bounding_box()
+    width = page.evaluate("() => window.innerWidth")
+    row = page.locator(f'#history tr[data-scan-id="{scan_id}"]')
+    for what in ('a[data-file="cloud.ply"]', 'a[data-file="mesh.stl"]', 'button[data-action="delete"]'):
+        box = row.locator(what).bounding_box()
+        assert box is not None, what
+        assert card["x"] <= box["x"] and box["x"] + box["width"] <= card["x"] + card["width"] + 0.5, (
+            what, box, card)
+        assert box["x"] + box["width"] <= width, (what, box, width)
+
+
+def overlaps(a: dict[str, float], b: dict[str, float]) -> bool:
+    return a["x0"] < b["x1"] and b["x0"] < a["x1"] and a["y0"] < b["y1"] and b["y0"] < a["y1"]
+
+
+def check_compare_charts(page: Any) -> None:
+    """7 runs: the ASW legend names all 7; each bar chart's names and values are whole
+    (no "…") and none overlaps another."""
+    page.wait_for_function("() => document.getElementById('compare-asw-chart').dataset.legend === '7'")
+    for bar in ("reff", "rin", "points", "holes", "rmse"):
+        page.wait_for_function("id => (JSON.parse(document.getElementById(id).dataset.labels"
+                               " || '[]')).length === 14", arg=f"bar-{bar}")
+        labels = json.loads(page.eval_on_selector(f"#bar-{bar}", "c => c.dataset.labels"))
+        width = page.eval_on_selector(f"#bar-{bar}", "c => c.clientWidth")
+        for k, a in enumerate(labels):
+            assert not a["text"].endswith("…"), (bar, a)
+            assert 0 <= a["x0"] and a["x1"] <= width, (bar, a, width)
+            for b in labels[k + 1:]:
+                assert not overlaps(a, b), (bar, a, b)
