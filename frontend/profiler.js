@@ -251,6 +251,14 @@ class CrossSectionPanel {
 
 // ---------------------------------------------------------------------------- height map
 
+/** The cell index of coordinate v (mm) on an axis of n cells from v0; -1 off the map.
+ * The far edge (v0 + n cells) belongs to the last cell, as the near one to the first. */
+export function cellOf(v, v0, n, cell) {
+  const k = Math.floor((v - v0) / cell);
+  if (k === n && v - v0 <= n * cell + 1e-9) return n - 1;
+  return k >= 0 && k < n ? k : -1;
+}
+
 function viridis(t) {
   const stops = [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]];
   const x = Math.min(Math.max(t, 0), 1) * (stops.length - 1);
@@ -272,6 +280,7 @@ class HeightMapCard {
     this.info = document.getElementById("heightmap-info");
     this.sectionInfo = document.getElementById("section-info");
     this.colour = document.getElementById("heightmap-colour");
+    this.cursor = document.getElementById("heightmap-cursor");
     this.colour.addEventListener("change", () => this.draw());
     this.map = null;
     this.line = null;
@@ -279,6 +288,7 @@ class HeightMapCard {
     this.canvas.addEventListener("pointerdown", (ev) => this._pointer(ev, "down"));
     this.canvas.addEventListener("pointermove", (ev) => this._pointer(ev, "move"));
     this.canvas.addEventListener("pointerup", (ev) => this._pointer(ev, "up"));
+    this.canvas.addEventListener("pointerleave", () => { if (this.map) this._readout(null, null); });
     new ResizeObserver(() => this.draw()).observe(this.canvas);
     new ResizeObserver(() => this._drawSection()).observe(this.section);
   }
@@ -322,13 +332,77 @@ class HeightMapCard {
     return { g: m.z_mm, lo, hi, unit: "height Z (mm)", ramp: (v) => viridis((v - lo) / (hi - lo || 1)) };
   }
 
-  /** Where the map lies in the canvas: origin, pixels per mm (y grows downwards). */
+  /** Where the map lies in the canvas: origin, pixels per mm (y grows downwards), room
+   * for its mm axes on the left and below and for the colour scale on the right. */
   _layout(w, h) {
     const m = this.map;
-    const bar = 56;
+    const bar = 56, left = 46, top = 6, bottom = 30;
     const sw = m.nx * m.cell_mm, sh = m.ny * m.cell_mm;
-    const s = Math.min((w - bar - 8) / sw, (h - 8) / sh);
-    return { ox: 4, oy: 4, s, sw, sh, bar };
+    const s = Math.max(Math.min((w - left - bar - 8) / sw, (h - top - bottom) / sh), 1e-6);
+    return { ox: left, oy: top, s, sw, sh, bar };
+  }
+
+  /** The map's mm axes: x ticks below it, y ticks on its left (part frame, mm); their
+   * values and places (CSS px) in data-ticks. */
+  _drawAxes(ctx, L) {
+    const m = this.map;
+    const x1 = m.x0_mm + L.sw, y1 = m.y0_mm + L.sh;
+    const right = L.ox + L.sw * L.s, bottom = L.oy + L.sh * L.s;
+    const xt = niceTicks(m.x0_mm, x1, Math.max(2, Math.floor((L.sw * L.s) / 60)))
+      .filter((v) => v >= m.x0_mm - 1e-9 && v <= x1 + 1e-9);
+    const yt = niceTicks(m.y0_mm, y1, Math.max(2, Math.floor((L.sh * L.s) / 36)))
+      .filter((v) => v >= m.y0_mm - 1e-9 && v <= y1 + 1e-9);
+    const digits = (t) => Math.min(t.decimals ?? 0, 2);
+    ctx.strokeStyle = AXIS;
+    ctx.fillStyle = AXIS;
+    ctx.lineWidth = 1;
+    ctx.strokeRect(L.ox - 0.5, L.oy - 0.5, L.sw * L.s + 1, L.sh * L.s + 1);
+    const ticks = { x: [], y: [] };
+    ctx.textAlign = "center";
+    ctx.textBaseline = "top";
+    for (const v of xt) {
+      const px = L.ox + (v - m.x0_mm) * L.s;
+      ctx.beginPath(); ctx.moveTo(px, bottom); ctx.lineTo(px, bottom + 4); ctx.stroke();
+      ctx.fillText(v.toFixed(digits(xt)), px, bottom + 5);
+      ticks.x.push({ mm: v, px: Math.round(px * 10) / 10 });
+    }
+    ctx.textAlign = "right";
+    ctx.textBaseline = "middle";
+    for (const v of yt) {
+      const py = L.oy + (v - m.y0_mm) * L.s;
+      ctx.beginPath(); ctx.moveTo(L.ox - 4, py); ctx.lineTo(L.ox, py); ctx.stroke();
+      ctx.fillText(v.toFixed(digits(yt)), L.ox - 6, py);
+      ticks.y.push({ mm: v, px: Math.round(py * 10) / 10 });
+    }
+    ctx.textAlign = "right";
+    ctx.textBaseline = "bottom";
+    ctx.fillText("x (mm)", right, bottom + 30);
+    ctx.save();
+    ctx.translate(10, L.oy + (L.sh * L.s) / 2);
+    ctx.rotate(-Math.PI / 2);
+    ctx.textAlign = "center";
+    ctx.textBaseline = "middle";
+    ctx.fillText("y (mm)", 0, 0);
+    ctx.restore();
+    Object.assign(this.canvas.dataset, { ticks: JSON.stringify(ticks), ox: String(L.ox),
+      oy: String(L.oy), s: String(L.s) });
+  }
+
+  /** x, y (mm, part frame) and the map's height there under the mouse; null clears. */
+  _readout(x, y) {
+    const out = this.cursor;
+    if (x === null) {
+      out.textContent = "";
+      Object.assign(out.dataset, { x: "", y: "", z: "" });
+      return;
+    }
+    const m = this.map;
+    const i = cellOf(y, m.y0_mm, m.ny, m.cell_mm), j = cellOf(x, m.x0_mm, m.nx, m.cell_mm);
+    const z = i < 0 || j < 0 ? null : m.z_mm[i][j];
+    const dev = z !== null && m.deviation_mm && this.colour.value === "deviation" ? m.deviation_mm[i][j] : null;
+    out.textContent = `x ${fmt(x, 2)}  y ${fmt(y, 2)}  z ${z === null ? "–" : fmt(z, 3)} mm`
+      + (dev === null ? "" : `  Δ ${fmt(dev * 1000, 0)} µm`);
+    Object.assign(out.dataset, { x: x.toFixed(3), y: y.toFixed(3), z: z === null ? "" : z.toFixed(4) });
   }
 
   draw() {
@@ -358,6 +432,7 @@ class HeightMapCard {
     ctx.fillRect(L.ox, L.oy, L.sw * L.s, L.sh * L.s);
     ctx.drawImage(off, L.ox, L.oy, L.sw * L.s, L.sh * L.s);
     this._drawScale(ctx, L, w, h, lo, hi, unit, ramp);
+    this._drawAxes(ctx, L);
     if (this.line) {
       const p = this.line.map(([x, y]) => [L.ox + (x - m.x0_mm) * L.s, L.oy + (y - m.y0_mm) * L.s]);
       ctx.strokeStyle = "#fff"; ctx.lineWidth = 2;
@@ -395,6 +470,7 @@ class HeightMapCard {
     const m = this.map;
     const x = Math.min(Math.max(m.x0_mm + (ev.clientX - rect.left - L.ox) / L.s, m.x0_mm), m.x0_mm + L.sw);
     const y = Math.min(Math.max(m.y0_mm + (ev.clientY - rect.top - L.oy) / L.s, m.y0_mm), m.y0_mm + L.sh);
+    this._readout(x, y);
     if (kind === "down") {
       this.dragging = true;
       this.canvas.setPointerCapture?.(ev.pointerId);
@@ -421,9 +497,9 @@ class HeightMapCard {
     const out = { d: [], z: [], nominal: [] };
     for (let k = 0; k < n; k++) {
       const t = k / (n - 1);
-      const j = Math.floor((xa + t * (xb - xa) - m.x0_mm) / m.cell_mm);
-      const i = Math.floor((ya + t * (yb - ya) - m.y0_mm) / m.cell_mm);
-      const inside = i >= 0 && i < m.ny && j >= 0 && j < m.nx;
+      const j = cellOf(xa + t * (xb - xa), m.x0_mm, m.nx, m.cell_mm);
+      const i = cellOf(ya + t * (yb - ya), m.y0_mm, m.ny, m.cell_mm);
+      const inside = i >= 0 && j >= 0; // a line on the far edge: the last cells
       out.d.push(t * len);
       out.z.push(inside ? m.z_mm[i][j] : null);
       out.nominal.push(inside && m.nominal_z_mm ? m.nominal_z_mm[i][j] : null);
