@@ -315,6 +315,7 @@ export class LiveView {
     const last = await loadLastFrame(scanId);
     if (!last || this.scanId !== scanId) return;
     this._showPicture(last.meta, last.bitmap);
+    if (last.meta.profile) this.onPreview(last.meta); // its live profile too (issue 24)
   }
 
   _showPicture(meta, bitmap) {

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import pytest
 from fastapi.testclient import TestClient
 from tests.api.conftest import LONG, SHORT, start, wait_for, wait_status
 
@@ -54,3 +55,27 @@ def test_no_picture_is_a_404_that_says_why(client: TestClient) -> None:
     assert client.post(f"/api/scans/{running['id']}/abort").status_code == 202
     assert wait_status(client, running["id"])["status"] == "aborted"
     assert client.get(f"/api/scans/{running['id']}/preview.png").status_code == 200
+
+
+def test_the_kept_meta_carries_the_last_frames_live_profile(client: TestClient) -> None:
+    """Issue 24: the live profile after a reload. The kept profile is the last frame's
+    points of cloud.ply (the same columns, x and z to the 0.1 um the message rounds to)."""
+    import io
+
+    from plyfile import PlyData
+
+    scan = start(client, SHORT)
+    assert wait_status(client, scan["id"])["status"] == "finished"
+    frames = client.get(f"/api/scans/{scan['id']}/trace").json()["frames"]
+    last = frames[-1]
+    profile = client.get(f"/api/scans/{scan['id']}/preview").json()["profile"]
+    assert profile is not None and profile["index"] == last["index"]
+    v = PlyData.read(io.BytesIO(client.get(f"/api/scans/{scan['id']}/files/cloud.ply").content))["vertex"]
+    mine = np.asarray(v["frame"]) == last["index"]
+    assert last["used"] and mine.sum() > 0
+    cloud = {int(c): (float(x), float(z))
+             for c, x, z in zip(v["column"][mine], v["x"][mine], v["z"][mine], strict=True)}
+    assert 0 < len(profile["columns"]) <= min(320, len(cloud))
+    assert all(profile["valid"]) and profile["image_columns"] == 1280
+    for c, x, z in zip(profile["columns"], profile["x_mm"], profile["z_mm"], strict=True):
+        assert cloud[c] == pytest.approx((x, z), abs=6e-5)

@@ -40,6 +40,8 @@ RUNS = [
     {"part": "imported: real_turntable", "mode": "fixed", "controller": "linear",
      "exposure_ms": 0.0, "label": None,
      "config": {"step_mm": None, "motion": "rotary", "step_deg": 18.0}},
+    {"part": "sphere", "mode": "adaptive", "controller": "linear", "exposure_ms": 2.0,
+     "label": None, "config": {"step_mm": None, "speed_mm_s": 5.0}},
 ]
 
 
@@ -55,6 +57,7 @@ def test_names_give_part_mode_exposure_and_step() -> None:
     assert run_name(RUNS[1]) == "Ta · pink_concave · fixed · 0.13 ms · default step"
     assert run_name(RUNS[2]) == "mickey_mouse · multi-exposure ×3 · 1.00 ms · 0.25 mm"
     assert run_name(RUNS[4]) == "imported: real_turntable · turntable · 18.00°"
+    assert run_name(RUNS[5]) == "sphere · adaptive linear · 2.00 ms · 5.00 mm/s"  # continuous
     # JavaScript's toFixed on the exact binary values: 0.125 -> 0.13, 1.005 (1.00499...) -> 1.00
     assert fixed(0.125, 2) == "0.13" and fixed(1.005, 2) == "1.00" and fixed(2.675, 2) == "2.67"
 

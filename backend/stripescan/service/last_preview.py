@@ -3,7 +3,8 @@
 The stripe image stays drawn after a run, and "view" on an old run shows its last
 frame: the publisher keeps the live run's last frame; when the run leaves the rig,
 :func:`save_last_preview` writes it, shrunk as the live preview is, to ``preview.png``
-(lossless, ~10-60 kB) and its frame index, size and centres to ``preview.json``.
+(lossless, ~10-60 kB) and its frame index, size, centres and live profile (issue 24:
+the Scan view's live profile after a reload) to ``preview.json``.
 """
 
 from __future__ import annotations
@@ -13,9 +14,12 @@ import logging
 from pathlib import Path
 
 import cv2
+import numpy as np
 
 from stripescan import atomic
 from stripescan.scan import FrameEvent
+from stripescan.scan.profile import frame_profile
+from stripescan.schemas.profiler import LiveProfile
 from stripescan.schemas.runs import PREVIEW_FILE, PREVIEW_META_FILE
 from stripescan.service.errors import NotFound
 from stripescan.service.messages import PreviewMessage
@@ -37,7 +41,7 @@ def save_last_preview(event: FrameEvent, run_dir: Path) -> bool:
         if not ok:
             raise RuntimeError("PNG encoding failed")
         meta = PreviewMessage(index=event.record.index, width=width, height=height,
-                              centers=centers)
+                              centers=centers, profile=last_profile(event))
         run_dir.mkdir(parents=True, exist_ok=True)
         atomic.write_bytes(run_dir / PREVIEW_FILE, png.tobytes())
         atomic.write_bytes(run_dir / PREVIEW_META_FILE, json.dumps(meta.model_dump()).encode())
@@ -45,6 +49,21 @@ def save_last_preview(event: FrameEvent, run_dir: Path) -> bool:
     except (OSError, RuntimeError, ValueError, cv2.error):
         log.exception("no picture of the last frame in %s", run_dir)
         return False
+
+
+def last_profile(event: FrameEvent) -> LiveProfile | None:
+    """The frame's live profile as the preview message carries it (the shipped BPNN for
+    a frame that gave no points); None, logged, when it cannot be made."""
+    try:
+        p = frame_profile(event, calibration=event.calibration)
+    except (ValueError, FloatingPointError):
+        log.exception("no live profile of frame %d", event.record.index)
+        return None
+    return LiveProfile(index=p.index, x_mm=np.round(p.x_mm, 4).tolist(),
+                       z_mm=np.round(p.z_mm, 4).tolist(),
+                       y_mm=round(float(p.y_mm.mean()), 4) if p.y_mm.size else None,
+                       columns=p.columns.tolist(), valid=p.valid.tolist(),
+                       image_columns=p.image_columns)
 
 
 def stored_preview(store: Store, run_id: str, name: str) -> Path:
