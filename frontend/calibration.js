@@ -6,6 +6,11 @@
 import { api, el, fmt, loadConfig, showError, showMessage } from "./api.js";
 import { parseNumber } from "./numbers.js";
 
+/** A number with 4 significant digits ("-0.0001234", "0.2513"); "–" when missing. */
+function sig(v) {
+  return v === null || v === undefined || !Number.isFinite(Number(v)) ? "–" : String(Number(Number(v).toPrecision(4)));
+}
+
 const SVG = "http://www.w3.org/2000/svg";
 const PLOT_W = 320;
 const PLOT_H = 180;
@@ -198,8 +203,9 @@ export class CalibrationView {
       ["fy (px)", `${fmt(r.camera.fy, 2)} ± ${fmt(u.fy_std_px, 2)}`],
       ["cx (px)", `${fmt(r.camera.cx, 2)} ± ${fmt(u.cx_std_px, 2)}`],
       ["cy (px)", `${fmt(r.camera.cy, 2)} ± ${fmt(u.cy_std_px, 2)}`],
-      ["distortion", r.camera.dist.map((d) => fmt(d, 4)).join(", ")],
-      ["laser plane", r.laser_plane_camera ? `n (${r.laser_plane_camera.normal.map((v) => fmt(v, 4)).join(", ")}), d ${fmt(r.laser_plane_camera.d_mm, 3)} mm` : "none (camera only)"],
+      // 4 significant digits each: a small k3 or p2 does not read as 0.0000 (issue 24)
+      ["distortion", r.camera.dist.map((d) => sig(d)).join(", ")],
+      ["laser plane", r.laser_plane_camera ? `n (${r.laser_plane_camera.normal.map((v) => fmt(v, 5)).join(", ")}), d ${fmt(r.laser_plane_camera.d_mm, 3)} mm` : "none (camera only)"],
       ["scan direction", r.scan_dir_camera ? `(${r.scan_dir_camera.map((v) => fmt(v, 4)).join(", ")})` : "–"],
       ["stage top", r.stage_top ?? "–"],
     ];

@@ -51,6 +51,18 @@ def test_calibrate_the_simulated_rig(workstation: Workstation, browser: Browser,
     assert first.nth(3).inner_text() == "used"
     assert rows.nth(17).locator("td").nth(5).inner_text() == str(
         detail["per_view"][17]["stripe_points"])
+    # the camera table: its values whole (4 significant digits), wrapping inside its card
+    camera = {r.locator("th").inner_text(): r.locator("td")
+              for r in page.locator("#cal-camera tbody tr").all()}
+    dist = camera["distortion"].inner_text()
+    shown = [float(v) for v in dist.split(", ")]
+    assert shown == pytest.approx(detail["result"]["camera"]["dist"], rel=6e-4, abs=1e-12), dist
+    assert "laser plane" in camera and camera["laser plane"].inner_text().startswith("n (")
+    card = page.locator("#cal-camera").locator("xpath=..").bounding_box()
+    for cell in camera.values():
+        assert cell.evaluate("e => e.scrollWidth <= e.clientWidth")
+        box = cell.bounding_box()
+        assert box["x"] + box["width"] <= card["x"] + card["width"] + 0.5, (box, card)
     # the plane sigma and the residual histogram
     sigma = page.locator("#cal-sigma").inner_text()
     assert sigma == (f"σ {detail['plane_sigma_mm']:.4f} mm over "
