@@ -33,6 +33,8 @@ FINAL = {"finished", "aborted", "failed", "interrupted"}
 OVERFLOW = """() => ({scroll: document.documentElement.scrollWidth, inner: window.innerWidth,
     main: document.querySelector('main.main, .main').scrollWidth,
     mainBox: document.querySelector('main.main, .main').clientWidth,
+    tables: [...document.querySelectorAll('.table-wrap')].filter(e => e.offsetParent !== null)
+        .map(e => [e.firstElementChild.id, e.scrollWidth, e.clientWidth]),
     wide: [...document.querySelectorAll('body *')].filter(e => e.offsetParent !== null
         && e.getBoundingClientRect().right > window.innerWidth + 0.5).slice(0, 5)
         .map(e => e.tagName + (e.id ? '#' + e.id : '') + '.' + e.className
@@ -105,7 +107,8 @@ def test_no_tab_overflows_at_three_sizes(workstation: Workstation, browser: Brow
                 check_compare_charts(page)
             if tab == "scan":
                 assert page.eval_on_selector("#preview-info", "e => e.scrollWidth <= e.clientWidth")
-    print(json.dumps({k: (v["scroll"], v["inner"], v["main"], v["mainBox"]) for k, v in seen.items()}))
+    print(json.dumps({k: (v["scroll"], v["inner"], v["main"], v["mainBox"], v["tables"])
+                      for k, v in seen.items()}))
     wide = {k: v for k, v in seen.items()
             if v["scroll"] > v["inner"] or v["main"] > v["mainBox"]}
     assert not wide, json.dumps(wide, indent=1)
