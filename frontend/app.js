@@ -15,6 +15,7 @@ import { RecipesPanel } from "./recipes.js";
 import { FormError, SetupForm } from "./setup.js";
 import { RunSummary } from "./summary.js";
 import { ViewerGuard } from "./viewerguard.js";
+import { ViewerSwitch } from "./viewerswitch.js";
 
 const HEALTH_MS = 2000;
 const HISTORY_MS = 4000;
@@ -104,10 +105,14 @@ const live = new LiveView({
 
 const profiler = new Profiler({ live });
 const frameSlider = new FrameSlider({ live });
-// Pauses the 3D view when it holds the page's main thread back (viewerguard.js).
-const viewerGuard = new ViewerGuard(document.getElementById("viewer-frame"), {
+// The 3D view's iframe, made only while its switch is on, and paused whenever it holds
+// the page's main thread back (viewerguard.js, viewerswitch.js).
+const viewerGuard = new ViewerGuard(document.getElementById("viewer-box"), {
   frameIndex: () => ({ scanId: live.scanId, index: live.lastFrame?.index ?? null }),
-  watch: () => live.active, // a run's live view to keep up with; idle, the view may be slow
+  watch: () => live.active, // a run's live view: a pause then ends with the run
+});
+const viewerSwitch = new ViewerSwitch(document.getElementById("viewer-switch"), {
+  onChange: () => { if (state.health) setViewer(state.health); },
 });
 
 const parts = new PartsPanel({
@@ -349,28 +354,34 @@ function setHistoryStatus(health) {
 }
 
 function setViewer(health) {
-  const frame = document.getElementById("viewer-frame");
   const missing = document.getElementById("viewer-missing");
+  const off = document.getElementById("viewer-off");
   const open = document.getElementById("viewer-open");
+  const label = document.getElementById("viewer-switch-label");
   if (health.viewer === false) {
     missing.hidden = false;
-    frame.hidden = true;
+    off.hidden = true;
+    label.hidden = true;
     open.hidden = true;
+    viewerGuard.enable(false);
     document.getElementById("viewer-info").textContent = "";
     return;
   }
   // viser's client from this workstation, its websocket through /viewer (with the
   // token, if any): the viser server itself listens on the workstation's loopback only.
   const src = `/viewer/?websocket=${encodeURIComponent(viewerWsUrl())}`;
+  open.href = src;
+  if (viewerSwitch.on !== viewerGuard.enabled) viewerGuard.enable(viewerSwitch.on);
   if (state.viewerSrc !== src) {
     state.viewerSrc = src;
     viewerGuard.setSrc(src);
-    open.href = src;
   }
   missing.hidden = true;
-  frame.hidden = false;
+  label.hidden = false;
+  off.hidden = viewerSwitch.on;
+  off.title = viewerSwitch.reason;
   open.hidden = false;
-  document.getElementById("viewer-info").textContent = "viser";
+  document.getElementById("viewer-info").textContent = viewerSwitch.on ? "viser" : "";
 }
 
 async function pollHealth() {
@@ -477,4 +488,4 @@ async function main() {
 main();
 
 // Exposed for people debugging at the console and for the browser tests.
-window.stripescan = { live, setup, importPanel, frameSlider, recipes, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration, profiler, viewerGuard, summary };
+window.stripescan = { live, setup, importPanel, frameSlider, recipes, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration, profiler, viewerGuard, viewerSwitch, summary };

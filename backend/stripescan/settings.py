@@ -92,6 +92,10 @@ class Settings(BaseSettings):
             (none by default: the UI is served from the same origin).
         preview_fps: most stripe previews per second sent to each websocket.
         viewer: start the 3D viewer (tests may turn it off).
+        viewer_max_points: the 3D view's point budget: most points of one run sent to
+            the browsers (every k-th beyond it; docs/ui.md), ``STRIPESCAN_VIEWER_MAX_POINTS``.
+        viewer_max_faces: the 3D view's face budget: most faces of one run's surface
+            sent (thinned by vertex clustering beyond it), ``STRIPESCAN_VIEWER_MAX_FACES``.
         models_dir: directory of the trained BPNN (``bpnn.npz``), loaded once at
             start-up; the model shipped with the package by default.
         parts_dir: directory of the part manifests the workstation offers; the sample
@@ -184,6 +188,8 @@ class Settings(BaseSettings):
     cors_origins: list[str] = Field(default_factory=list)
     preview_fps: float = Field(default=10.0, gt=0.0, le=60.0)
     viewer: bool = True
+    viewer_max_points: int = Field(default=200_000, ge=1_000, le=20_000_000)
+    viewer_max_faces: int = Field(default=100_000, ge=1_000, le=20_000_000)
     models_dir: Path = Field(default_factory=resources.models_dir)
     parts_dir: Path = Field(default_factory=resources.parts_dir)
     frontend_dir: Path = Field(default_factory=resources.frontend_dir)

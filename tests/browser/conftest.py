@@ -36,6 +36,9 @@ CHROMIUM_ARGS = [
 ]
 VIEWPORT: ViewportSize = {"width": 1280, "height": 800}
 START_TIMEOUT_S = 90.0
+VIEWER_ON_SCRIPT = ("try { if (!localStorage.getItem('stripescan.viewer3d'))"
+                    " localStorage.setItem('stripescan.viewer3d', 'on'); } catch (e) {}")
+"""Switches the 3D view on in a browser that has no choice kept (frontend/viewerswitch.js)."""
 
 
 def free_port() -> int:
@@ -140,6 +143,9 @@ def browser(workstation: Workstation) -> Iterator[Browser]:
         chromium = p.chromium.launch(executable_path=str(CHROMIUM), headless=True,
                                      args=CHROMIUM_ARGS)
         context = chromium.new_context(viewport=VIEWPORT, accept_downloads=True)
+        # These tests drive the 3D view: switched on unless a test chose (headless chromium
+        # renders WebGL in software, where the page leaves it off by default).
+        context.add_init_script(VIEWER_ON_SCRIPT)
         page = context.new_page()
         page.set_default_timeout(30_000)
         b = Browser(page=page)

@@ -86,7 +86,9 @@ def _start_viewer(settings: Settings) -> Viewer:
     # Loopback only: browsers reach it through the workstation's /viewer (with the
     # token), never directly (api/viewer_proxy.py).
     viewer = SceneViewer(host="127.0.0.1", port=settings.viser_port,
-                         parts_dir=settings.part_dirs, min_update_interval_s=VIEWER_UPDATE_S)
+                         parts_dir=settings.part_dirs, min_update_interval_s=VIEWER_UPDATE_S,
+                         max_points_shown=settings.viewer_max_points,
+                         max_surface_faces=settings.viewer_max_faces)
     viewer.start()
     if viewer.port != settings.viser_port:
         viewer.stop()

@@ -24,6 +24,13 @@ from stripescan.viewer._run import (
 )
 
 
+def shown_slice(k: int, stride: int) -> slice:
+    """The points of chunk k the view draws: those whose index in the whole run is a
+    multiple of ``stride`` (chunks hold :data:`CHUNK_POINTS` each but the last), so a run
+    of n points draws ceil(n / stride) of them, at most the budget."""
+    return slice((-k * CHUNK_POINTS) % stride, None, stride)
+
+
 class ViewerBase:
     """The viewer's state (guarded by its lock) and what sends a run's nodes; the
     arguments are :class:`~stripescan.viewer.SceneViewer`'s."""
@@ -56,6 +63,7 @@ class ViewerBase:
         self._max_runs = max_runs
         self._point_size_mm = point_size_mm
         self._max_points_shown = max_points_shown
+        self._points_ceiling = max_points_shown  # the panel's slider only lowers the budget
         self._max_surface_faces = max_surface_faces
         self._verbose = verbose
         self._lock = threading.RLock()
@@ -113,12 +121,13 @@ class ViewerBase:
         return cached
 
     def _colors(self, run: RunState, k: int) -> npt.NDArray[np.uint8]:
-        """Colours of the drawn points (every ``run.stride``-th) of chunk k."""
-        pts = run.chunks_m[k][:: run.stride]
+        """Colours of the drawn points (:func:`shown_slice`) of chunk k."""
+        pick = shown_slice(k, run.stride)
+        pts = run.chunks_m[k][pick]
         if self._color_by == "height":
             return height_colors(pts[:, 2] / MM, z_range_mm=run.z_range_mm)
         if self._color_by == "asw":
-            return width_colors(run.chunks_asw[k][:: run.stride], band_px=run.band_px)
+            return width_colors(run.chunks_asw[k][pick], band_px=run.band_px)
         rgb = np.array(run_color(run.color_index), dtype=np.uint8)
         return np.broadcast_to(rgb, (len(pts), 3)).copy()
 
@@ -146,7 +155,8 @@ class ViewerBase:
             return
         for k in range(run.dirty_from, len(run.chunks_m)):
             handle = server.scene.add_point_cloud(
-                f"{run.node}/cloud/{k}", run.chunks_m[k][:: run.stride], self._colors(run, k),
+                f"{run.node}/cloud/{k}", run.chunks_m[k][shown_slice(k, run.stride)],
+                self._colors(run, k),
                 point_size=self._point_size_mm * MM, point_shape="rounded",
                 precision="float32", point_shading="flat", visible=self._show_points,
             )

@@ -49,10 +49,11 @@ class ViewerGui(LiveSurface):
         point_size = server.gui.add_slider(
             "Point size (mm)", min=0.1, max=2.0, step=0.1, initial_value=self._point_size_mm,
         )
+        top_k = max(10, -(-self._points_ceiling // 10_000) * 10)  # the budget, up to 10 k
         max_shown = server.gui.add_slider(
-            "Max points (k)", min=50, max=2000, step=50,
-            initial_value=int(min(max(round(self._max_points_shown / 50_000) * 50, 50), 2000)),
-            hint="Most points drawn per run; beyond it every k-th point is drawn",
+            "Max points (k)", min=10, max=top_k, step=10, initial_value=top_k,
+            hint="Most points drawn per run (at most the workstation's budget); "
+                 "beyond it every k-th point is drawn",
         )
         self._legend = server.gui.add_html(self._legend_html())
         self._layout_dropdown = server.gui.add_dropdown(
@@ -70,7 +71,7 @@ class ViewerGui(LiveSurface):
         @max_shown.on_update
         def _(_: Any) -> None:
             with self._lock:
-                self._max_points_shown = int(max_shown.value) * 1000
+                self._max_points_shown = min(int(max_shown.value) * 1000, self._points_ceiling)
                 if self._server is not None:
                     for run in self._runs.values():
                         self._flush(self._server, run)

@@ -48,6 +48,7 @@ from stripescan.control import DEFAULT_BAND_PX
 from stripescan.geometry import cluster_mesh, live_grid_mm
 from stripescan.parts import load_part
 from stripescan.runnames import run_color_index
+from stripescan.viewer._base import shown_slice
 from stripescan.viewer._colors import run_color
 from stripescan.viewer._guard import guard_viser
 from stripescan.viewer._gui import ViewerGui
@@ -72,10 +73,13 @@ class SceneViewer(ViewerGui):
         max_runs: runs kept in the scene; beyond it the oldest ended run that is
             not shown is dropped (:meth:`has_run` says whether one is still there).
         point_size_mm: initial point size, mm.
-        max_points_shown: most points drawn per run; beyond it every k-th point is
-            drawn (the view's panel changes it). Keeps the view fluid on machines
-            that render WebGL in software; the run's files keep every point.
-        max_surface_faces: a larger surface is thinned by vertex clustering for display.
+        max_points_shown: most points sent to the browsers per run (the point budget):
+            beyond it every k-th point of the run is drawn, k = ceil(points / budget)
+            (the view's panel may lower it, never raise it). Keeps the browser's page
+            fluid with runs of millions of points; the run's files keep every point.
+        max_surface_faces: the face budget: a larger surface is thinned by vertex
+            clustering for display, and the strips of a growing one are laid on a grid
+            coarse enough that a whole part's hold about this many.
         verbose: let viser print its connection log.
     """
 
@@ -371,7 +375,9 @@ class SceneViewer(ViewerGui):
         """What the view holds: port, connected clients, shown runs, and per run its
         points (received and drawn), chunks, updates sent, whether it ended, its
         surface's faces (given and drawn), its x offset (mm) in the layout and its
-        ASW band (px), its name (the panel's checkbox) and colour (RGB, colour by run)."""
+        ASW band (px), its name (the panel's checkbox) and colour (RGB, colour by run),
+        and the point and face budgets (``points_shown`` is what was sent: at most
+        ``points_budget``, the points still queued not counted)."""
         with self._lock:
             server = self._server
             return {
@@ -384,7 +390,10 @@ class SceneViewer(ViewerGui):
                 "runs": {
                     r.run_id: {
                         "points": r.n_points,
-                        "points_shown": sum(len(c[:: r.stride]) for c in r.chunks_m),
+                        "points_shown": sum(len(c[shown_slice(k, r.stride)])
+                                            for k, c in enumerate(r.chunks_m)),
+                        "points_budget": self._max_points_shown,
+                        "faces_budget": self._max_surface_faces,
                         "chunks": len(r.chunks_m),
                         "updates": r.updates,
                         "ended": r.ended,
