@@ -110,6 +110,7 @@ const frameSlider = new FrameSlider({ live });
 const viewerGuard = new ViewerGuard(document.getElementById("viewer-box"), {
   frameIndex: () => ({ scanId: live.scanId, index: live.lastFrame?.index ?? null }),
   watch: () => live.active, // a run's live view: a pause then ends with the run
+  drawn: () => Number(document.getElementById("preview-canvas").dataset.frames) >= 1,
 });
 const viewerSwitch = new ViewerSwitch(document.getElementById("viewer-switch"), {
   onChange: () => { if (state.health) setViewer(state.health); },

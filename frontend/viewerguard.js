@@ -11,7 +11,8 @@
 // ticks within a few, detach the view (src about:blank) and say so over it, with a
 // Resume button; while the client loads (viser's bundle, the first scene) it allows one
 // stall of up to loadStallMs. A view paused during a live run is attached again by itself
-// when that run ends; one paused when idle stays paused until Resume.
+// when that run ends, and any paused view when a new run has its first frame (its cloud
+// grows from nothing); else it stays paused until Resume.
 //
 // Measured in headless chromium during a 1000-frame scan (see docs/ui.md): the lag of a
 // 100 ms timer was ~2.9 s with the view shown, still 0.3-1.2 s with it display:none
@@ -26,21 +27,26 @@ export class ViewerGuard {
   /**
    * @param {HTMLElement} box the 3D view's box: the iframe is made in it when switched on.
    * @param {{frameIndex?: () => ({scanId: string|null, index: number|null}), watch?: () => boolean,
+   *          drawn?: () => boolean,
    *          lagMs?: number, strikes?: number, windowTicks?: number, graceMs?: number,
    *          stallMs?: number, loadStallMs?: number}} opts
    *   frameIndex: the run shown and the index of its last frame (for "N frames behind");
    *   watch: whether the page has live work now (a run in progress): a view paused then is
    *     attached again by itself when it ends;
+   *   drawn: whether the live view has drawn the shown run's first stripe image (a new
+   *     run's view is attached again only after it: the image comes first);
    *   lagMs: a timer this late counts as a strike; strikes: that many within windowTicks ticks pause;
    *   stallMs: one stall (long task or late tick) this long pauses at once;
    *   loadStallMs: the same while the client loads, and graceMs after it drew its canvas.
    */
-  constructor(box, { frameIndex = () => ({ scanId: null, index: null }), watch = () => true, lagMs = 400,
+  constructor(box, { frameIndex = () => ({ scanId: null, index: null }), watch = () => true,
+    drawn = () => true, lagMs = 400,
     strikes = 2, windowTicks = 8, graceMs = 3000, stallMs = 1000, loadStallMs = 4000 } = {}) {
     this.box = box;
     this.frame = null; // the iframe, while switched on
     this.frameIndex = frameIndex;
     this.watch = watch;
+    this.drawn = drawn;
     this.lagMs = lagMs;
     this.maxStrikes = strikes;
     this.graceMs = graceMs;
@@ -54,6 +60,7 @@ export class ViewerGuard {
     this.lastLagMs = 0;
     this.behind = 0;
     this.stalls = []; // {ms, kind: "longtask"|"timer", at} that paused the view (for tests and the note)
+    this.resumes = []; // {why, at}: when it was attached again
     this._resumeAfterRun = false;
     this._mark = null; // {scanId, index} of the last frame counted while paused
     this._graceUntil = 0;
@@ -77,7 +84,7 @@ export class ViewerGuard {
     resume.id = "viewer-resume";
     resume.textContent = "Resume";
     resume.title = "attach the 3D view again (it pauses again if the page falls behind)";
-    resume.addEventListener("click", () => this.resume());
+    resume.addEventListener("click", () => this.resume("button"));
     this.note.append(this.text, resume);
     this.box.append(this.note);
   }
@@ -131,6 +138,7 @@ export class ViewerGuard {
     if (this.paused || !this.enabled) return;
     this.paused = true;
     this._resumeAfterRun = this.watch();
+    this._pausedOn = this.frameIndex().scanId;
     this.strikes = 0;
     this.behind = 0;
     this._mark = this.frameIndex();
@@ -141,9 +149,10 @@ export class ViewerGuard {
   }
 
   /** Attach the 3D view again (viser resends its scene on connect). */
-  resume() {
+  resume(why = "resume") {
     if (!this.paused) return;
     this.paused = false;
+    this.resumes.push({ why, at: Math.round(performance.now()) });
     this.note.hidden = true;
     this._attach();
   }
@@ -174,8 +183,11 @@ export class ViewerGuard {
     this._last = now;
     if (this.paused) {
       this._count();
-      // The run's live view no longer needs the thread: show the result again.
-      if (this._resumeAfterRun && !this.watch()) this.resume();
+      // The run's live view no longer needs the thread: show the result again. A new run
+      // (past its first frame) starts a light scene: its cloud grows from nothing.
+      const newRun = this.watch() && this.frameIndex().scanId !== this._pausedOn && this.drawn();
+      if (this._resumeAfterRun && !this.watch()) this.resume("run ended");
+      else if (newRun) this.resume("new run");
       return;
     }
     if (this._loading && this.attached && this._hasCanvas()) {
