@@ -32,7 +32,11 @@ def _open(browser: Browser, workstation: Workstation) -> Any:
     page.wait_for_selector(f'#part-list [data-part="{PART}"]')
     page.click("#tab-scan")
     page.click(f'[data-part="{PART}"]')
-    page.frame_locator("#viewer iframe").locator("canvas").first.wait_for(state="attached")
+    # The 3D view drew its canvas, or the guard paused it (a stall while it loaded the
+    # scene the test before left: software WebGL on a loaded box, frontend/viewerguard.js).
+    page.wait_for_function(
+        "() => window.stripescan.viewerGuard.paused || Boolean(document.getElementById("
+        "'viewer-frame')?.contentDocument?.querySelector('canvas'))", polling=100)
     return page
 
 

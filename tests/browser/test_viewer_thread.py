@@ -8,7 +8,7 @@ that keeps its thread busy 400 ms of every 500 ms, embedded four ways:
 - same origin (as the workstation's /viewer/ is now);
 - another port of the same host (viser's own port: another origin, the same site);
 - another port with ``Origin-Agent-Cluster: ?1`` on both pages (an origin-keyed agent
-  cluster: Chromium may give it its own process);
+  cluster: Chromium gives it a process of its own where it can);
 - another site (``localhost`` against ``127.0.0.1``): site isolation puts it in another
   renderer process.
 
@@ -93,7 +93,7 @@ def _measure(page: Any, top_url: str) -> dict[str, Any]:
             "own_process": any(t["type"] == "iframe" for t in targets)}
 
 
-def test_only_another_site_gives_the_iframe_a_thread_of_its_own(
+def test_another_site_or_an_origin_keyed_port_gives_the_iframe_its_own_thread(
     two_servers: tuple[int, int],
 ) -> None:
     a, b = two_servers
@@ -104,10 +104,11 @@ def test_only_another_site_gives_the_iframe_a_thread_of_its_own(
             f"http://127.0.0.1:{a}/top?oac=1&src=http://127.0.0.1:{b}/hog%3Foac=1"),
         "another site": f"http://127.0.0.1:{a}/top?src=http://localhost:{b}/hog",
     }
-    found: dict[str, dict[str, Any]] = {}
+    found: dict[str, Any] = {}
     with sync_playwright() as p:
         chromium = p.chromium.launch(executable_path=str(CHROMIUM), headless=True,
                                      args=CHROMIUM_ARGS)
+        found["chromium"] = chromium.version
         try:
             for name, url in cases.items():
                 context = chromium.new_context(viewport=VIEWPORT)
@@ -120,6 +121,8 @@ def test_only_another_site_gives_the_iframe_a_thread_of_its_own(
     for name in ("same origin", "another port"):
         assert not found[name]["own_process"], found
         assert found[name]["max_lag_ms"] >= 250, found
-    # Another site: its own renderer process, so its own main thread.
-    assert found["another site"]["own_process"], found
-    assert found["another site"]["max_lag_ms"] < 150, found
+    # Another site, or another port whose pages ask for an origin-keyed agent cluster:
+    # a renderer process of its own, so a main thread of its own.
+    for name in ("another site", "another port + Origin-Agent-Cluster"):
+        assert found[name]["own_process"], found
+        assert found[name]["max_lag_ms"] < 150, found
