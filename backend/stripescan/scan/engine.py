@@ -100,8 +100,7 @@ def run_scan(config: ScanConfig, *, rig: Rig | None = None,
              rig_factory: RigFactory | None = None, part: Part | None = None,
              model: BpnnModel | None = None, on_frame: FrameCallback | None = None,
              should_abort: Callable[[], bool] | None = None, out_dir: Path | None = None,
-             realtime: bool = False,
-             abort_reason: Callable[[], str | None] | None = None,
+             realtime: bool = False, abort_reason: Callable[[], str | None] | None = None,
              on_surface: Callable[[float], None] | None = None) -> ScanResult:
     """Run one scan.
 
