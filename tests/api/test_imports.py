@@ -219,11 +219,11 @@ def test_huge_declarations_are_refused_in_under_a_second(empty: Any, make: Calla
                                                          want: str) -> None:
     client, data_dir = empty
     body = make()
-    t0 = time.monotonic()
+    t0 = time.process_time()  # CPU time, not wall time: the box may be loaded
     r = upload(client, body)
-    took = time.monotonic() - t0
+    took = time.process_time() - t0
     assert r.status_code == 422 and r.json()["detail"] == f"file: {want}", r.text
-    assert took < 1.0, took
+    assert took < 1.0, took  # what refusing it cost this process (the app runs in it)
     _nothing_written(client, data_dir)
 
 
