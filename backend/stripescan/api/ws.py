@@ -16,6 +16,7 @@ import asyncio
 import contextlib
 import logging
 from collections.abc import Awaitable
+from typing import Any
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from fastapi.responses import JSONResponse
@@ -29,6 +30,8 @@ from stripescan.api.deps import (
 )
 from stripescan.service.errors import NotFound
 from stripescan.service.events import Outgoing, Subscription
+from stripescan.service.manager import ScanManager
+from stripescan.service.messages import EndMessage, StateMessage
 
 log = logging.getLogger(__name__)
 
@@ -89,6 +92,24 @@ async def _watch_disconnect(websocket: WebSocket, sub: Subscription) -> None:
         sub.close()
 
 
+async def _subscribe(manager: ScanManager,
+                     scan_id: str) -> tuple[Subscription, StateMessage, EndMessage | None]:
+    """``manager.subscribe`` in the loop's thread pool: it may read the run's files
+    (frames.csv, its folder), and the event loop never waits on a lock or a disk. A
+    handler cancelled meanwhile (the server stops) drops the subscription it got."""
+    loop = asyncio.get_running_loop()
+    pending = loop.run_in_executor(None, manager.subscribe, scan_id, loop)
+    try:
+        return await asyncio.shield(pending)
+    except asyncio.CancelledError:
+        def drop(done: asyncio.Future[Any]) -> None:
+            if not done.cancelled() and done.exception() is None:
+                manager.unsubscribe(done.result()[0])
+
+        pending.add_done_callback(drop)
+        raise
+
+
 @router.websocket("/ws/scans/{scan_id}")
 async def stream_scan(
     websocket: WebSocket, scan_id: str, manager: ManagerDep, settings: SettingsDep
@@ -96,9 +117,8 @@ async def stream_scan(
     if not token_ok(websocket, settings):
         await deny(websocket, 401, TOKEN_REQUIRED)
         return
-    loop = asyncio.get_running_loop()
     try:
-        sub, state, end = manager.subscribe(scan_id, loop)
+        sub, state, end = await _subscribe(manager, scan_id)
     except NotFound as exc:
         await deny(websocket, 404, str(exc))
         return

@@ -75,8 +75,9 @@ class UnrecordedEnds:
             log.error("scan %s: its end could not be kept in its folder either: %s", run_id, exc)
 
     def get(self, run_id: str) -> End | None:
-        with self._lock:
-            return self._ends.get(run_id)
+        """The run's end, if it waits; one dict read without the lock (writers hold it,
+        :meth:`record` across its database writes): readers never wait on them."""
+        return self._ends.get(run_id)
 
     def __len__(self) -> int:
         with self._lock:

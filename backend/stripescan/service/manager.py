@@ -163,7 +163,9 @@ class ScanManager:
     # -- reading --------------------------------------------------------------------------
 
     def _row(self, run_id: str) -> RunRow:
-        row = self.store.get(run_id)
+        """The run: a queued or running one as the queue last changed it (no store read,
+        so no wait on a write of the worker), else from the store."""
+        row = self.publisher.row(run_id) or self.store.get(run_id)
         if row is None:
             raise NotFound(f"scan {run_id!r} not found")
         return self.queue.with_end(row)
@@ -265,14 +267,19 @@ class ScanManager:
     def subscribe(self, run_id: str, loop: asyncio.AbstractEventLoop,
                   ) -> tuple[Subscription, StateMessage, EndMessage | None]:
         """A websocket's subscription and first message, taken together so no frame is
-        missed or repeated; and the end message when the run has already ended."""
-        with self.queue.lock:
-            row = self._row(run_id)
-            sub, trace = self.publisher.subscribe(
-                run_id, loop, lambda: self._stored_records(run_id))
+        missed or repeated (the publisher's snapshot, not the queue's lock); and the end
+        message when the run has already ended. It reads files: call it off the loop."""
+        sub, row, records = self.publisher.subscribe(run_id, loop)
+        try:
+            row = row or self._row(run_id)  # not queued or running: as stored
+            if records is None:
+                records = [] if row.status is RunState.QUEUED else self._stored_records(run_id)
             public = self.public(row)
+        except BaseException:
+            self.bus.unsubscribe(sub)
+            raise
         end = EndMessage(scan=public) if row.status in FINAL else None
-        return sub, StateMessage(scan=public, trace=trace), end
+        return sub, StateMessage(scan=public, trace=[compact(r) for r in records]), end
 
     def unsubscribe(self, sub: Subscription) -> None:
         self.bus.unsubscribe(sub)

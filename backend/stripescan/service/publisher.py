@@ -137,6 +137,9 @@ class RunPublisher:
         self._lock = threading.Lock()
         self._live: LiveRun | None = None
         self._ended: tuple[str, LastFrame] | None = None
+        self._rows: dict[str, RunRow] = {}
+        """The queue's runs that have not ended (queued, running), as the queue last
+        changed them: readers take these snapshots instead of the queue's lock."""
 
     # -- the live run ---------------------------------------------------------------------
 
@@ -175,22 +178,37 @@ class RunPublisher:
         return None
 
     def subscribe(self, run_id: str, loop: asyncio.AbstractEventLoop,
-                  stored_trace: Any) -> tuple[Subscription, list[CompactFrame]]:
-        """A subscription and the trace so far, taken together so no frame is missed or
-        repeated (``stored_trace()`` gives the trace of a run that is not live)."""
+                  ) -> tuple[Subscription, RunRow | None, list[dict[str, Any]] | None]:
+        """A subscription, the run's row as the queue last changed it and its trace so
+        far, taken together (in memory, no I/O) so no message is missed or repeated.
+
+        The row is None for a run the queue holds no more (ended: read it from the
+        store); the trace is None unless the run is live.
+        """
         with self._lock:
             live = self._live
-            records = (list(live.trace) if live is not None and live.id == run_id
-                       else stored_trace())
+            records = list(live.trace) if live is not None and live.id == run_id else None
+            row = self._rows.get(run_id)
             sub = self.bus.subscribe(run_id, loop)
-        return sub, [compact(r) for r in records]
+        return sub, row, records
 
-    def run_started(self, run_id: str, state: StateMessage) -> LiveRun:
+    def row(self, run_id: str) -> RunRow | None:
+        """The queued or running run as the queue last changed it (None: not one)."""
+        with self._lock:
+            return self._rows.get(run_id)
+
+    def queued(self, row: RunRow) -> None:
+        """A run was queued (its row is the snapshot readers get until it changes)."""
+        with self._lock:
+            self._rows[row.id] = row
+
+    def run_started(self, row: RunRow, state: StateMessage) -> LiveRun:
         """A run takes the rig: it becomes the live run, with its state message."""
-        live = LiveRun(id=run_id)
+        live = LiveRun(id=row.id)
         with self._lock:
             self._live = live
-            self.bus.publish_state(run_id, state)
+            self._rows[row.id] = row
+            self.bus.publish_state(row.id, state)
         return live
 
     def show_start(self, run_id: str, label: str, part: str,
@@ -271,6 +289,7 @@ class RunPublisher:
                 if self._live.last_frame is not None:
                     self._ended = (run_id, self._live.last_frame)
                 self._live = None
+            self._rows.pop(run_id, None)
             self.bus.publish_end(run_id, end)
 
     def show_result(self, run_id: str, result: ScanResult | None) -> None:
@@ -285,7 +304,9 @@ class RunPublisher:
 
     def publish_end(self, run_id: str, end: EndMessage) -> None:
         """The end of a run that never took the rig (aborted or interrupted in the queue)."""
-        self.bus.publish_end(run_id, end)
+        with self._lock:
+            self._rows.pop(run_id, None)
+            self.bus.publish_end(run_id, end)
 
     # -- the 3D view of stored runs -------------------------------------------------------
 

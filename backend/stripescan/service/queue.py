@@ -138,8 +138,12 @@ class RunQueue:
     ``end_listeners`` are called in the worker after each run has ended and been shown
     (the manager's retention): the queue knows nothing else of who made it.
 
-    ``lock`` is held around every status change and its message; a reader that takes
-    it (then the publisher's) sees a run and its messages consistently.
+    ``lock`` orders the status changes (store.transition) of the worker and of the
+    requests that change runs. Readers never take it: every change is published to the
+    publisher with its message (the run's row, :meth:`RunPublisher.queued`,
+    ``run_started``, ``run_ended``, ``publish_end``), where a reader gets a snapshot of
+    the row, the live trace and a subscription together, under the publisher's lock
+    alone (in memory: it is never held across I/O).
     """
 
     def __init__(self, *, store: Store, publisher: RunPublisher, rig_factory: RigFactory,
@@ -172,6 +176,9 @@ class RunQueue:
     def start(self) -> None:
         """Start the worker; queued runs in the store (none after recovery) are queued again."""
         for run_id in self.store.ids_in(frozenset({RunState.QUEUED})):
+            row = self.store.get(run_id)
+            if row is not None:
+                self.publisher.queued(row)
             self._queue.put(run_id)
         self._thread = threading.Thread(target=self._work, name="stripescan-scan", daemon=True)
         self._thread.start()
@@ -240,6 +247,7 @@ class RunQueue:
                 raise Unavailable("the workstation is shutting down")
             with writing():
                 row = create()
+            self.publisher.queued(row)
             self._queue.put(row.id)
         return row
 
@@ -276,9 +284,9 @@ class RunQueue:
         return self._views.public(self.with_end(row), abort_time=self.abort_time(row.id))
 
     def abort_time(self, run_id: str) -> datetime | None:
-        """When the server took an abort of the run (None: never; not kept over restarts)."""
-        with self.lock:
-            return self._abort_times.get(run_id)
+        """When the server took an abort of the run (None: never; not kept over restarts).
+        One dict read, without the lock (writers hold it): readers never wait on it."""
+        return self._abort_times.get(run_id)
 
     def delete(self, run_id: str) -> None:
         """Delete an ended run with its files (KeyError: no such run)."""
@@ -381,7 +389,7 @@ class RunQueue:
         row, active = taken
         label = row_name(row)
         with self.lock:
-            live = self.publisher.run_started(run_id, self._state_message(row))
+            live = self.publisher.run_started(row, self._state_message(row))
         band = row.config.get("band_px", DEFAULT_BAND_PX)
         self.publisher.show_start(run_id, label, row.part, (float(band[0]), float(band[1])),
                                   rotary=row.config.get("stage") == "turntable")
