@@ -79,6 +79,9 @@ class Settings(BaseSettings):
             required when ``host`` is not a loopback address.
         realtime: the simulated camera delivers frames at its frame rate; False runs
             scans as fast as the machine allows.
+        scan_process: run each scan's rig, pipeline and recorder in a process of its own
+            (``service/scanhost.py``; frames through shared memory): the service's
+            interpreter only publishes. Off by default.
         max_upload_bytes: largest image upload accepted (the /api/asw request body).
         max_calibration_bytes: largest calibration upload (a manifest and all its
             images, ``POST /api/calibrations``); each image is held to max_upload_bytes.
@@ -175,6 +178,7 @@ class Settings(BaseSettings):
     shared_data_root: Path | None = None
     token: SecretStr | None = None
     realtime: bool = True
+    scan_process: bool = False
     # -- request limits (issue 14) --
     max_upload_bytes: int = Field(default=20 * MIB, ge=1024)
     max_json_bytes: int = Field(default=32 * 1024, ge=1024)

@@ -42,7 +42,7 @@ from stripescan import atomic
 from stripescan.calibrate import CalibrationResult, write_calibration
 from stripescan.geometry.calibration import Calibration
 from stripescan.geometry.sensorprofile import DEFAULT_PROFILE, SensorProfile
-from stripescan.service.errors import NotFound, Unavailable
+from stripescan.service.errors import InvalidRequest, NotFound, Unavailable
 from stripescan.store import (
     DB_ERRORS,
     CalibrationBook,
@@ -170,6 +170,30 @@ class CalibrationStore:
         """What a scan triangulates with (None: a camera-only calibration)."""
         data = self.read(cal_id)
         return Calibration.from_dict(data) if data.get("laser_plane_camera") else None
+
+    def resolve(self, name: str | None) -> str:
+        """The calibration a new run uses: an id, or ``"rig"`` for the rig's own.
+
+        Args:
+            name: None (the active one, else the rig's own), ``"rig"``, or an id.
+
+        Raises:
+            InvalidRequest: an unknown id, or a camera-only calibration (422).
+        """
+        if name is None:
+            return self.active_id or RIG
+        if name == RIG:
+            return RIG
+        try:
+            calibration = self.calibration(name)
+        except NotFound:
+            known = [*self.ids()[:5], RIG]
+            raise InvalidRequest("calibration", f"unknown calibration {name!r} (known: "
+                                 f"{', '.join(known)})") from None
+        if calibration is None:
+            raise InvalidRequest("calibration", f"calibration {name} has no laser plane (a "
+                                 "camera-only manifest): scans cannot use it")
+        return name
 
     def ref(self, cal_id: str) -> dict[str, Any]:
         """How a run names the calibration it used: ``{"id", "rms_px", "plane_sigma_mm"}``."""

@@ -64,6 +64,7 @@ from stripescan.service.queue import (
     writing,
 )
 from stripescan.service.runview import RigChooser, RunViews
+from stripescan.service.scanhost import ScanHost
 from stripescan.service.storage import StorageKeeper, reprocess_sources
 from stripescan.service.verdicts import MatchedRuns, verdict_runs, view_verdict
 from stripescan.settings import Settings
@@ -121,7 +122,8 @@ class ScanManager:
         self.rigs_for = RigChooser(self.rigs, self.calibrations)
         """The rig factory of a run by its calibration (None or "rig": the rig's own)."""
         self.queue = RunQueue(store=store, publisher=self.publisher, rig_factory=self.rigs,
-                              realtime=settings.realtime,
+                              realtime=settings.realtime, host=ScanHost(
+                                  settings, self.calibrations) if settings.scan_process else None,
                               views=RunViews(store=store, publisher=self.publisher,
                                              storage=self.storage),
                               model=model, parts=self.parts, rigs_for=self.rigs_for)
@@ -287,28 +289,8 @@ class ScanManager:
     # -- calibrations ---------------------------------------------------------------------
 
     def resolve_calibration(self, name: str | None) -> str:
-        """The calibration a new run uses: an id, or ``"rig"`` for the rig's own.
-
-        Args:
-            name: None (the active one, else the rig's own), ``"rig"``, or an id.
-
-        Raises:
-            InvalidRequest: an unknown id, or a camera-only calibration (422).
-        """
-        if name is None:
-            return self.calibrations.active_id or RIG
-        if name == RIG:
-            return RIG
-        try:
-            calibration = self.calibrations.calibration(name)
-        except NotFound:
-            known = [*self.calibrations.ids()[:5], RIG]
-            raise InvalidRequest("calibration", f"unknown calibration {name!r} (known: "
-                                 f"{', '.join(known)})") from None
-        if calibration is None:
-            raise InvalidRequest("calibration", f"calibration {name} has no laser plane (a "
-                                 "camera-only manifest): scans cannot use it")
-        return name
+        """The calibration a new run uses (``CalibrationStore.resolve``)."""
+        return self.calibrations.resolve(name)
 
     def run_limits(self, calibration: str | None = None) -> RunLimits:
         """What a run on ``calibration`` (a resolved name; None: the active) is held to:

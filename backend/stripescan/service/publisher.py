@@ -220,25 +220,30 @@ class RunPublisher:
                                               rotary=rotary), run_id, label, part)
 
     def frame(self, live: LiveRun, event: FrameEvent) -> None:
-        """One frame of the running scan (called from the worker, never waits)."""
+        """One frame of the running scan (called from the worker, never waits). A frame
+        without pixels (``image.size == 0``: the scan process's ring overwrote them before
+        they were read) is published without a picture."""
         record: dict[str, Any] = to_jsonable(event.record.to_dict())
         message = FrameMessage(**record, total_points=event.total_points,
                                progress=event.progress)
+        pixels = event.image.size > 0
         last = LastFrame(index=event.record.index, image=event.image,
                          asw_px=event.record.asw_px)
         with self._lock:
-            live.last_frame = last
+            if pixels:
+                live.last_frame = last
+                live.last_event = event
             live.trace.append(record)
             live.progress = float(event.progress)
             live.points = int(event.total_points)
-            live.last_event = event
             self.bus.publish_frame(live.id, message)
         if self.viewer is not None and event.new_points.shape[0]:
             asw = np.nan if event.record.asw_px is None else event.record.asw_px
             self._safely("add_points", self.viewer.add_points, live.id, event.new_points,
                          np.full(event.new_points.shape[0], asw, dtype=np.float64))
         now = time.monotonic()
-        if now - live.last_preview >= self._preview_s and self.bus.has_subscribers(live.id):
+        if (pixels and now - live.last_preview >= self._preview_s
+                and self.bus.has_subscribers(live.id)):
             live.last_preview = now
             self._preview(live, event)
         if now - live.last_saved >= PROGRESS_SAVE_S:

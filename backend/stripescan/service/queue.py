@@ -40,6 +40,7 @@ from stripescan.service.errors import Unavailable
 from stripescan.service.messages import EndMessage, StateMessage
 from stripescan.service.publisher import LiveRun, RunPublisher, row_name
 from stripescan.service.runview import RunViews
+from stripescan.service.scanhost import ScanHost
 from stripescan.store import (
     DB_ERRORS,
     RunRow,
@@ -134,6 +135,7 @@ class RunQueue:
         parts: the workstation's part catalogue (None: the shipped sample parts).
         rigs_for: the rig factory of a run by its config's ``calibration`` (None: always
             ``rig_factory``).
+        host: the scan process (``Settings.scan_process``; None: scans in the worker).
 
     ``end_listeners`` are called in the worker after each run has ended and been shown
     (the manager's retention): the queue knows nothing else of who made it.
@@ -149,8 +151,11 @@ class RunQueue:
     def __init__(self, *, store: Store, publisher: RunPublisher, rig_factory: RigFactory,
                  realtime: bool, views: RunViews,
                  model: BpnnModel | None = None, parts: PartCatalog | None = None,
-                 rigs_for: Callable[[str | None], RigFactory] | None = None) -> None:
+                 rigs_for: Callable[[str | None], RigFactory] | None = None,
+                 host: ScanHost | None = None) -> None:
         self.store = store
+        self.host = host
+        """Runs the scans in a process of its own (None: in the worker thread)."""
         self.publisher = publisher
         self.rig_factory = rig_factory
         self.realtime = realtime
@@ -202,6 +207,8 @@ class RunQueue:
             self._thread.join(timeout_s)
             if self._thread.is_alive():
                 log.error("the scan worker did not stop within %.0f s", timeout_s)
+        if self.host is not None:
+            self.host.stop()
         self.record_ends()
 
     @property
@@ -432,6 +439,12 @@ class RunQueue:
                 centres=config.centres, out_dir=self.store.run_dir(row.id), part=part,
                 label=config.label, model=self._model, on_frame=on_frame,
                 should_abort=active.abort.is_set)
+        if self.host is not None:  # the rig and the loop in the scan process
+            return self.host.scan(
+                self.host.job(row.id, row.config, out_dir=self.store.run_dir(row.id),
+                              realtime=self.realtime, abort_reason=SHUTDOWN_ERROR),
+                abort=active.abort, shutdown=lambda: active.shutdown, on_frame=on_frame,
+                on_rig=partial(setattr, self, "last_rig"), on_surface=on_surface)
         faults = Faults(**row.config["faults"]) if row.config.get("faults") else None
         rigs = self._rigs_for(config.calibration)
 
