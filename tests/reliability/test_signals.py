@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import signal
 import time
 from pathlib import Path
 from typing import IO, Any
 
 import httpx
+import pytest
 from plyfile import PlyData
 from tests.api.conftest import LONG
 from tests.reliability.conftest import wait_frames
@@ -23,15 +25,24 @@ from stripescan.service.manager import SHUTDOWN_ERROR
 from stripescan.store import RunState, Store
 
 
+def _children(pid: int) -> list[int]:
+    """The processes ``pid`` started (Linux /proc)."""
+    path = Path(f"/proc/{pid}/task/{pid}/children")
+    return [int(c) for c in path.read_text().split()] if path.exists() else []
+
+
+@pytest.mark.parametrize("scan_process", ["0", "1"])
 def test_sigterm_aborts_the_scan_marks_it_and_exits_0(spawn: Any, server_log: IO[bytes],
-                                                      tmp_path: Path) -> None:
-    server = spawn()
+                                                      tmp_path: Path, scan_process: str) -> None:
+    server = spawn(STRIPESCAN_SCAN_PROCESS=scan_process)
     with httpx.Client(base_url=server.base_url, timeout=10) as http:
         sid = http.post("/api/scans", json=LONG).json()["id"]
         wait_frames(http, sid, 5)
         with connect(f"{server.ws_url}/ws/scans/{sid}", max_size=None) as viewer:
             assert json.loads(viewer.recv(timeout=10))["type"] == "state"
             server.signal(signal.SIGTERM)
+            for child in _children(server.pid):  # as systemd stops the whole cgroup
+                os.kill(child, signal.SIGTERM)
             try:
                 while True:
                     viewer.recv(timeout=30)

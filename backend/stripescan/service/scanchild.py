@@ -12,6 +12,7 @@ then the run's :class:`ScanResult`, or the error that ended it.
 from __future__ import annotations
 
 import multiprocessing
+import queue
 import signal
 import threading
 from dataclasses import dataclass, replace
@@ -31,6 +32,8 @@ from stripescan.service.framering import FrameRing
 from stripescan.stripe import BpnnModel, read_model
 from stripescan.stripe.bpnn import MODEL_FILE
 
+PARENT_POLL_S = 1.0
+"""How often an idle scan process checks that the service still runs, s."""
 NO_PIXELS = np.zeros((0, 0), np.uint8)
 """The image of a frame event on the queue (its pixels are in the ring)."""
 
@@ -99,8 +102,11 @@ def main(setup: HostSetup, ch: Channels) -> None:
     model = _model(setup.models_dir)
     parent = multiprocessing.parent_process()
     try:
-        while True:
-            job: ScanJob | None = ch.jobs.get()
+        while parent is None or parent.is_alive():  # a killed service leaves no orphan
+            try:
+                job: ScanJob | None = ch.jobs.get(timeout=PARENT_POLL_S)
+            except queue.Empty:
+                continue
             if job is None:
                 return
             try:
