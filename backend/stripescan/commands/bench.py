@@ -169,14 +169,21 @@ def run(args: argparse.Namespace) -> int:
     if args.viewers < 0 or args.viewers > 500:
         raise UsageError("--viewers must be between 0 and 500")
     if args.viewers:
-        from stripescan.commands.loadbench import load_benchmark
+        from stripescan.commands.loadbench import side_by_side
 
-        load = load_benchmark(args.viewers)
-        text = (f"{args.viewers} viewers: {load['fps_watched_median']:.1f} fps (median of 3) "
-                f"against {load['fps_alone_median']:.1f} fps alone: {100 * load['kept']:.0f} % "
-                f"kept; the workstation's CPU per frame {load['server_cpu_ms_per_frame_watched']}"
-                f" ms against {load['server_cpu_ms_per_frame_alone']} ms")
-        emit(args, load, text)
+        load = side_by_side(args.viewers)
+        lines = [f"headless loop (run_scan, paced at the camera's rate): "
+                 f"{load['headless_paced_fps_median']:.1f} fps; unpaced "
+                 f"{load['headless_unpaced_fps_median']:.1f} fps"]
+        for key in ("thread", "process"):
+            r = load[key]
+            lines.append(
+                f"served, scan in {'its own process' if key == 'process' else 'the service'}:"
+                f" {r['fps_alone_median']:.1f} fps alone ({100 * load[f'{key}_served_vs_headless']:.0f}"
+                f" % of headless), {r['fps_watched_median']:.1f} fps with {args.viewers} viewers "
+                f"({100 * r['kept']:.0f} % kept); service CPU per frame "
+                f"{r['server_cpu_ms_per_frame_alone']} / {r['server_cpu_ms_per_frame_watched']} ms")
+        emit(args, load, "\n".join(lines))
         return 0
     res = run_benchmarks(args.frames, args.repeats, surface_only=args.surface_only)
     lines = ["| benchmark | value |", "| --- | --- |"]

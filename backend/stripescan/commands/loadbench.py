@@ -69,10 +69,11 @@ class _Server:
                 self.proc.wait(10)
 
 
-def _start_server(data_dir: Path) -> _Server:
+def _start_server(data_dir: Path, *, scan_process: bool = False) -> _Server:
     port = _free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("STRIPESCAN_")}
     env["STRIPESCAN_VIEWER"] = "false"
+    env["STRIPESCAN_SCAN_PROCESS"] = "1" if scan_process else "0"
     proc = subprocess.Popen(
         [sys.executable, "-m", "stripescan", "serve", "--port", str(port), "--viser-port",
          str(_free_port()), "--data-dir", str(data_dir), "--log-level", "warning"],
@@ -160,11 +161,41 @@ def _one_run(server: _Server, viewers: int) -> dict[str, Any]:
             if viewers else 0, "viewer_errors": errors[:3]}
 
 
-def load_benchmark(viewers: int, pairs: int = 3) -> dict[str, Any]:
+def headless_fps(repeats: int = 3) -> dict[str, Any]:
+    """The same scan (:data:`SCAN`, adaptive) by ``run_scan`` in this process, no
+    service: paced at the camera's rate as the served one, and as fast as it goes."""
+    from stripescan.parts import load_part
+    from stripescan.scan import ScanConfig, run_scan
+
+    part = load_part(str(SCAN["part"]))
+    config = ScanConfig(**SCAN)
+    out: dict[str, Any] = {}
+    for name, realtime in (("paced", True), ("unpaced", False)):
+        fps = sorted(float(run_scan(config, part=part, realtime=realtime).metrics["loop_fps"])
+                     for _ in range(repeats))
+        out[f"headless_{name}_fps_median"] = round(fps[len(fps) // 2], 2)
+        out[f"headless_{name}_fps"] = [round(f, 2) for f in fps]
+    return out
+
+
+def side_by_side(viewers: int, pairs: int = 3) -> dict[str, Any]:
+    """The headless loop, and the served loop without and with ``viewers`` viewers, the
+    scan in the service's process and in a process of its own (``scan_process``)."""
+    out: dict[str, Any] = {"viewers": viewers, **headless_fps()}
+    for mode in (False, True):
+        load = load_benchmark(viewers, pairs, scan_process=mode)
+        key = "process" if mode else "thread"
+        out[key] = load
+        out[f"{key}_served_vs_headless"] = round(
+            load["fps_alone_median"] / out["headless_paced_fps_median"], 3)
+    return out
+
+
+def load_benchmark(viewers: int, pairs: int = 3, *, scan_process: bool = False) -> dict[str, Any]:
     """Scans in turns without and with ``viewers`` viewers; each condition's median
     and best loop frame rate, and the drop between the medians."""
     with tempfile.TemporaryDirectory(prefix="stripescan-load-") as tmp:
-        server = _start_server(Path(tmp) / "data")
+        server = _start_server(Path(tmp) / "data", scan_process=scan_process)
         try:
             _one_run(server, 0)  # warm-up: model, part, caches
             runs = []
