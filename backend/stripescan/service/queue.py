@@ -40,6 +40,7 @@ from stripescan.service.errors import Unavailable
 from stripescan.service.messages import EndMessage, StateMessage
 from stripescan.service.publisher import LiveRun, RunPublisher, row_name
 from stripescan.service.runview import RunViews
+from stripescan.service.scanhost import ScanHost
 from stripescan.store import (
     DB_ERRORS,
     RunRow,
@@ -134,19 +135,27 @@ class RunQueue:
         parts: the workstation's part catalogue (None: the shipped sample parts).
         rigs_for: the rig factory of a run by its config's ``calibration`` (None: always
             ``rig_factory``).
+        host: the scan process (``Settings.scan_process``; None: scans in the worker).
 
     ``end_listeners`` are called in the worker after each run has ended and been shown
     (the manager's retention): the queue knows nothing else of who made it.
 
-    ``lock`` is held around every status change and its message; a reader that takes
-    it (then the publisher's) sees a run and its messages consistently.
+    ``lock`` orders the status changes (store.transition) of the worker and of the
+    requests that change runs. Readers never take it: every change is published to the
+    publisher with its message (the run's row, :meth:`RunPublisher.queued`,
+    ``run_started``, ``run_ended``, ``publish_end``), where a reader gets a snapshot of
+    the row, the live trace and a subscription together, under the publisher's lock
+    alone (in memory: it is never held across I/O).
     """
 
     def __init__(self, *, store: Store, publisher: RunPublisher, rig_factory: RigFactory,
                  realtime: bool, views: RunViews,
                  model: BpnnModel | None = None, parts: PartCatalog | None = None,
-                 rigs_for: Callable[[str | None], RigFactory] | None = None) -> None:
+                 rigs_for: Callable[[str | None], RigFactory] | None = None,
+                 host: ScanHost | None = None) -> None:
         self.store = store
+        self.host = host
+        """Runs the scans in a process of its own (None: in the worker thread)."""
         self.publisher = publisher
         self.rig_factory = rig_factory
         self.realtime = realtime
@@ -172,6 +181,9 @@ class RunQueue:
     def start(self) -> None:
         """Start the worker; queued runs in the store (none after recovery) are queued again."""
         for run_id in self.store.ids_in(frozenset({RunState.QUEUED})):
+            row = self.store.get(run_id)
+            if row is not None:
+                self.publisher.queued(row)
             self._queue.put(run_id)
         self._thread = threading.Thread(target=self._work, name="stripescan-scan", daemon=True)
         self._thread.start()
@@ -195,6 +207,8 @@ class RunQueue:
             self._thread.join(timeout_s)
             if self._thread.is_alive():
                 log.error("the scan worker did not stop within %.0f s", timeout_s)
+        if self.host is not None:
+            self.host.stop()
         self.record_ends()
 
     @property
@@ -240,6 +254,7 @@ class RunQueue:
                 raise Unavailable("the workstation is shutting down")
             with writing():
                 row = create()
+            self.publisher.queued(row)
             self._queue.put(row.id)
         return row
 
@@ -276,9 +291,9 @@ class RunQueue:
         return self._views.public(self.with_end(row), abort_time=self.abort_time(row.id))
 
     def abort_time(self, run_id: str) -> datetime | None:
-        """When the server took an abort of the run (None: never; not kept over restarts)."""
-        with self.lock:
-            return self._abort_times.get(run_id)
+        """When the server took an abort of the run (None: never; not kept over restarts).
+        One dict read, without the lock (writers hold it): readers never wait on it."""
+        return self._abort_times.get(run_id)
 
     def delete(self, run_id: str) -> None:
         """Delete an ended run with its files (KeyError: no such run)."""
@@ -381,7 +396,7 @@ class RunQueue:
         row, active = taken
         label = row_name(row)
         with self.lock:
-            live = self.publisher.run_started(run_id, self._state_message(row))
+            live = self.publisher.run_started(row, self._state_message(row))
         band = row.config.get("band_px", DEFAULT_BAND_PX)
         self.publisher.show_start(run_id, label, row.part, (float(band[0]), float(band[1])),
                                   rotary=row.config.get("stage") == "turntable")
@@ -424,6 +439,12 @@ class RunQueue:
                 centres=config.centres, out_dir=self.store.run_dir(row.id), part=part,
                 label=config.label, model=self._model, on_frame=on_frame,
                 should_abort=active.abort.is_set)
+        if self.host is not None:  # the rig and the loop in the scan process
+            return self.host.scan(
+                self.host.job(row.id, row.config, out_dir=self.store.run_dir(row.id),
+                              realtime=self.realtime, abort_reason=SHUTDOWN_ERROR),
+                abort=active.abort, shutdown=lambda: active.shutdown, on_frame=on_frame,
+                on_rig=partial(setattr, self, "last_rig"), on_surface=on_surface)
         faults = Faults(**row.config["faults"]) if row.config.get("faults") else None
         rigs = self._rigs_for(config.calibration)
 
