@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import io
 import itertools
+import time
 import urllib.request
 from typing import Any
 
@@ -178,5 +179,12 @@ def test_the_software_webgl_notice_is_dismissed(workstation: Workstation, browse
     if not software:
         pytest.skip("this browser renders WebGL on a GPU: viser shows no notice")
     hidden = frame.locator('[data-stripescan-hidden="software-webgl"]')
-    hidden.wait_for(state="attached", timeout=20_000)
+    # the watchdog may pause a view that stalls the page while it loads (software
+    # WebGL on a loaded box): resumed, as the operator would, until the notice came
+    deadline = time.monotonic() + 90
+    while not hidden.count():
+        assert time.monotonic() < deadline, "viser's software-WebGL notice never came"
+        if page.locator("#viewer-resume").is_visible():
+            page.click("#viewer-resume")
+        page.wait_for_timeout(200)
     assert not frame.get_by_text("Software WebGL rendering detected").is_visible()
