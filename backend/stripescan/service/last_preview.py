@@ -25,6 +25,7 @@ from stripescan.service.errors import NotFound
 from stripescan.service.messages import PreviewMessage
 from stripescan.service.preview import encode_preview
 from stripescan.store import FINAL, Store, is_run_id
+from stripescan.stripe import BpnnModel
 
 log = logging.getLogger(__name__)
 
@@ -51,11 +52,12 @@ def save_last_preview(event: FrameEvent, run_dir: Path) -> bool:
         return False
 
 
-def last_profile(event: FrameEvent) -> LiveProfile | None:
-    """The frame's live profile as the preview message carries it (the shipped BPNN for
-    a frame that gave no points); None, logged, when it cannot be made."""
+def last_profile(event: FrameEvent, model: BpnnModel | None = None) -> LiveProfile | None:
+    """The frame's live profile as the preview message carries it (``model``: the BPNN
+    for a frame that gave no points; None: the shipped one); None, logged, when it
+    cannot be made."""
     try:
-        p = frame_profile(event, calibration=event.calibration)
+        p = frame_profile(event, calibration=event.calibration, model=model)
     except (ValueError, FloatingPointError):
         log.exception("no live profile of frame %d", event.record.index)
         return None

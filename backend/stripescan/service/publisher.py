@@ -26,11 +26,10 @@ import numpy.typing as npt
 from stripescan.control import DEFAULT_BAND_PX
 from stripescan.runnames import run_name
 from stripescan.scan import FrameEvent, ScanResult
-from stripescan.scan.profile import frame_profile
 from stripescan.schemas.profiler import LiveProfile
 from stripescan.schemas.scans import CompactFrame
 from stripescan.service.events import EventBus, Subscription
-from stripescan.service.last_preview import save_last_preview
+from stripescan.service.last_preview import last_profile, save_last_preview
 from stripescan.service.messages import EndMessage, FrameMessage, PreviewMessage, StateMessage
 from stripescan.service.preview import encode_preview
 from stripescan.store import DB_ERRORS, RunRow, Store, db_message, to_jsonable
@@ -269,16 +268,7 @@ class RunPublisher:
 
     def _profile(self, event: FrameEvent) -> LiveProfile | None:
         """The frame's live profile (None, logged, when it cannot be made)."""
-        try:
-            p = frame_profile(event, calibration=event.calibration, model=self.model)
-        except (ValueError, FloatingPointError):
-            log.exception("no live profile of frame %d", event.record.index)
-            return None
-        return LiveProfile(index=p.index, x_mm=np.round(p.x_mm, 4).tolist(),
-                           z_mm=np.round(p.z_mm, 4).tolist(),
-                           y_mm=round(float(p.y_mm.mean()), 4) if p.y_mm.size else None,
-                           columns=p.columns.tolist(), valid=p.valid.tolist(),
-                           image_columns=p.image_columns)
+        return last_profile(event, self.model)
 
     @staticmethod
     def save_preview(live: LiveRun, run_dir: Path) -> None:
