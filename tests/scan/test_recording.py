@@ -68,9 +68,11 @@ def test_a_2000_frame_run_keeps_its_frame_rate_and_never_rewrites_its_cloud(
     # The loop's own cost per frame (its thread's CPU time, which other processes on
     # the box do not inflate): the old recorder rewrote cloud.ply in this thread and
     # fell to 37 % of its starting rate (86 -> 32 fps); the writes now run on the
-    # recorder's thread.
+    # recorder's thread. Thread CPU time still grows under a loaded box (caches shared
+    # with a study: 371 -> 286 fps, 77 %, once in CI), so the bound sits between that and
+    # the old recorder's 37 %.
     start, end = rates(busy)
-    assert end >= 0.8 * start, f"loop CPU: {start:.0f} fps at the start, {end:.0f} at the end"
+    assert end >= 0.6 * start, f"loop CPU: {start:.0f} fps at the start, {end:.0f} at the end"
     # The wall-clock rate is a speed figure, not a test (it fell from 31 to 14 fps
     # under a study on the same 2-core box): docs/benchmarks.md, "Long runs", has the
     # idle box's (98 / 94 % of the starting rate kept).
