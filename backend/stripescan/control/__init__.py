@@ -35,6 +35,11 @@ from stripescan.control.registry import (
     DEFAULT_CONTROLLER,
     make_controller,
 )
+from stripescan.control.wellexposed import (
+    WellExposedController,
+    predicted_information,
+    predicted_levels,
+)
 
 __all__ = [
     "ASW_CONTROLLERS",
@@ -68,4 +73,7 @@ __all__ = [
     "peak_statistics",
     "simulate",
     "start_state",
+    "WellExposedController",
+    "predicted_information",
+    "predicted_levels",
 ]

@@ -38,7 +38,7 @@ from typing import Literal, Protocol
 import numpy as np
 import numpy.typing as npt
 
-ControllerName = Literal["linear", "secant", "intensity", "clip_share"]
+ControllerName = Literal["linear", "secant", "intensity", "clip_share", "well_exposed"]
 Action = Literal["start", "hold", "correct", "iterate", "secant", "recover_up", "recover_down",
                  "cap_hold"]
 FrameKind = Literal["in_band", "out_of_band", "dark", "bright"]

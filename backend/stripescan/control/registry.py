@@ -13,12 +13,14 @@ from stripescan.control.controllers import (
     SecantController,
 )
 from stripescan.control.intensity import IntensityController
+from stripescan.control.wellexposed import WellExposedController
 
 CONTROLLERS: dict[str, Callable[[ControlConfig], Controller]] = {
     "linear": LinearIteration,
     "secant": SecantController,
     "intensity": IntensityController,
     "clip_share": ClipShareController,
+    "well_exposed": WellExposedController,
 }
 """Controllers by name; "linear" (the paper's eq. 13) is the default."""
 

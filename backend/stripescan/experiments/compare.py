@@ -43,7 +43,7 @@ from stripescan.scan.metrics import truth_normal_errors
 from stripescan.scan.settle import find_ta_tb
 
 RunLabel = Literal["Ta", "Tb", "best_fixed", "fixed_oracle", "intensity", "adaptive", "adaptive_secant",
-                   "multi_exposure", "clip_share"]
+                   "multi_exposure", "clip_share", "well_exposed"]
 
 RUN_LABELS: tuple[str, ...] = get_args(RunLabel)
 """Every run a comparison offers, in the order it runs them."""
@@ -61,7 +61,7 @@ ENTRY_METRICS = ("R_eff", "R_in", "in_band_fraction", "points", "frames", "frame
 def controller_label(name: str) -> str:
     """The comparison label of an adaptive run under controller ``name``."""
     return {"linear": "adaptive", "intensity": "intensity",
-            "clip_share": "clip_share"}.get(name, f"adaptive_{name}")
+            "clip_share": "clip_share", "well_exposed": "well_exposed"}.get(name, f"adaptive_{name}")
 
 
 def check_labels(labels: Sequence[str]) -> tuple[str, ...]:
@@ -110,7 +110,8 @@ def run_config(label: str, base: ScanConfig, ta_ms: float, tb_ms: float, *,
         ratio = max((tb_ms / ta_ms) ** (1.0 / (n - 1)), 1.0)
         return replace(base, mode="multi_exposure", exposure_ms=mid, exposures=n,
                        exposure_ratio=ratio, label=f"multi-exposure {n} x ({ta_ms:.3g}..{tb_ms:.3g} ms)")
-    name = {"adaptive": "linear", "intensity": "intensity", "clip_share": "clip_share"}.get(label)
+    name = {"adaptive": "linear", "intensity": "intensity", "clip_share": "clip_share",
+            "well_exposed": "well_exposed"}.get(label)
     if name is None and label.startswith("adaptive_"):
         name = label.removeprefix("adaptive_")
     if name is None:
