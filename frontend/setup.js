@@ -15,7 +15,7 @@ export class FormError extends Error {
 // How the choices read for people; a choice not named here shows its API name.
 const CHOICE_TEXT = {
   controller: { linear: "linear (paper)", secant: "secant (ours)", intensity: "intensity (auto-exposure)",
-    clip_share: "clip share (ours)" },
+    clip_share: "clip share (ours)", well_exposed: "well exposed (ours, predicted)" },
   "asw-method": { bpnn: "BPNN", gf: "Gaussian fit" },
 };
 
@@ -29,6 +29,7 @@ const RUN_TEXT = {
   adaptive_secant: "adaptive, secant (ours)",
   multi_exposure: "multi-exposure HDR (3 per profile)",
   clip_share: "adaptive, clip share (ours)",
+  well_exposed: "adaptive, well exposed (ours, predicted)",
 };
 /** The runs "Compare" queues until the operator ticks others (the paper's three). */
 const DEFAULT_COMPARE_RUNS = ["Ta", "Tb", "adaptive"];

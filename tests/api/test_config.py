@@ -50,7 +50,7 @@ def test_config_is_the_constants_the_api_checks_with(client: TestClient) -> None
     # every label POST /api/compare takes, and it takes each (422 for another, test_compare)
     assert body["compare_runs"] == ["Ta", "Tb", "best_fixed", "fixed_oracle", "intensity",
                                     "adaptive", "adaptive_secant", "multi_exposure",
-                                    "clip_share"]
+                                    "clip_share", "well_exposed"]
     assert (body["theta_g"], body["theta_w_px"]) == (THETA_G, THETA_W_PX)
     # no active calibration: the simulated sensor (live R_eff and the preview axes use it)
     sensor = SensorModel()

@@ -108,7 +108,7 @@ def test_unknown_part_is_404_with_the_known_ones(client: TestClient) -> None:
         ({"seed": True}, "seed", "must be an integer, not a boolean"),
         ({"label": "x" * 81}, "label", "at most 80 characters"),
         ({"mode": "auto"}, "mode", "'adaptive', 'fixed' or 'multi_exposure'"),
-        ({"controller": "pid"}, "controller", "'linear', 'secant', 'intensity' or 'clip_share'"),
+        ({"controller": "pid"}, "controller", "'linear', 'secant', 'intensity', 'clip_share' or 'well_exposed'"),
         ({"step_mm": 0.001}, "step_mm", "greater than or equal to 0.02"),
         ({"speed_mm_s": 1000}, "speed_mm_s", "less than or equal to 100"),
         ({"start_mm": 20, "stop_mm": 10}, "stop_mm", "must be greater than start_mm (20), got 10"),

@@ -272,7 +272,7 @@ def test_secant_corrects_in_band_and_holds_near_the_target() -> None:
 
 
 def test_registry() -> None:
-    assert set(CONTROLLERS) == {"linear", "secant", "intensity", "clip_share"}
+    assert set(CONTROLLERS) == {"linear", "secant", "intensity", "clip_share", "well_exposed"}
     assert ASW_CONTROLLERS == ("linear", "secant")
     assert isinstance(make_controller(), LinearIteration)  # the paper's method is the default
     assert isinstance(make_controller("secant"), SecantController)

@@ -136,7 +136,7 @@ def test_comparison_labels_and_configs() -> None:
     runs = dict(comparison_runs(base, 1.0, 4.0, labels=RUN_LABELS, best_fixed_ms=2.5,
                                 oracle_ms=1.7))
     assert list(runs) == ["Ta", "Tb", "best_fixed", "fixed_oracle", "intensity", "adaptive",
-                          "adaptive_secant", "multi_exposure", "clip_share"]
+                          "adaptive_secant", "multi_exposure", "clip_share", "well_exposed"]
     assert (runs["clip_share"].mode, runs["clip_share"].controller) == ("adaptive", "clip_share")
     assert [(runs[k].mode, runs[k].exposure_ms) for k in ("Ta", "Tb", "best_fixed",
                                                           "fixed_oracle")] == [
