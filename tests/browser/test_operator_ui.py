@@ -130,7 +130,7 @@ def test_form_and_api_errors_are_shown(workstation: Workstation, browser: Browse
     boxes = page.locator('#compare-run-list input[name="compare-run"]')
     from stripescan.experiments.compare import RUN_LABELS
 
-    assert boxes.count() == len(RUN_LABELS) == 9  # Ta .. clip_share
+    assert boxes.count() == len(RUN_LABELS) == 10  # Ta .. clip_share, well_exposed
     for i in range(boxes.count()):
         boxes.nth(i).uncheck()
     page.click("#compare-btn")
