@@ -35,7 +35,7 @@ class CompareCreate(_RunRequest):
         "with the most points per frame over a sweep), fixed_oracle (fixed at the sweep's "
         "exposure of lowest truth RMSE among those with at least half the most points; a "
         "simulated part's only), intensity (auto-exposure), adaptive "
-        "(linear), adaptive_secant, multi_exposure (3 exposures Ta..Tb), clip_share (ours); null: Ta, Tb and an "
+        "(linear), adaptive_secant, multi_exposure (3 exposures Ta..Tb), clip_share, well_exposed (ours); null: Ta, Tb and an "
         "adaptive run under `controller`",
     )
     step_mm: Float | None = Field(default=scan_default("step_mm"), ge=STEP_LIMITS_MM[0], le=STEP_LIMITS_MM[1])
