@@ -93,3 +93,23 @@ def test_a_turn_with_the_measured_axis_is_within_1_3_times_the_true_axis_error(s
     assert got["calibration"] == "measured" and got["closed"] is True
     assert got["truth_rmse_mm"] <= 1.3 * true["truth_rmse_mm"], (got["truth_rmse_mm"],
                                                                  true["truth_rmse_mm"])
+
+
+def test_a_rig_made_for_a_run_it_cannot_scan_is_closed() -> None:
+    """run_scan refuses a range past a turn after the factory opened the rig: the rig is
+    closed again (before, _start raised outside the try that closes it)."""
+    from stripescan.devices.factory import simulated_rig
+
+    closed: list[bool] = []
+
+    def factory(part, seed, faults):  # the simulator, its close() counted
+        rig = simulated_rig(part, seed, faults)
+        close = rig.close
+        rig.close = lambda: (closed.append(True), close())[1]  # type: ignore[method-assign]
+        return rig
+
+    part = load_part("vase_thread")
+    with pytest.raises(ValueError, match="start_deg \\+ 360"):
+        run_scan(ScanConfig(part=part.name, mode="fixed", start_deg=10.0, stop_deg=400.0),
+                 part=part, rig_factory=factory)
+    assert closed == [True]
