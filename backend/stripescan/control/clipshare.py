@@ -42,9 +42,8 @@ from stripescan.control.controllers import (
     ControlConfig,
     ControlState,
     Measurement,
-    start_state,
 )
-from stripescan.control.intensity import bounded_next, measured_peaks
+from stripescan.control.intensity import PeaksController, bounded_next, measured_peaks
 
 
 def clip_statistics(column_peaks_dn: np.ndarray, config: ControlConfig
@@ -61,21 +60,10 @@ def clip_statistics(column_peaks_dn: np.ndarray, config: ControlConfig
 
 
 @dataclass(frozen=True)
-class ClipShareController:
+class ClipShareController(PeaksController):
     """Exposure by the clipped share of the stripe (module doc): a pure step."""
 
     config: ControlConfig = field(default_factory=ControlConfig)
-
-    @property
-    def uses_wide_asw(self) -> bool:
-        return False
-
-    @property
-    def selects_by_band(self) -> bool:
-        return False
-
-    def initial_state(self, exposure_ms: float) -> ControlState:
-        return start_state(exposure_ms, self.config)
 
     def step(self, state: ControlState, measurement: Measurement) -> tuple[ControlState, float]:
         """One frame's step (module doc).

@@ -101,11 +101,12 @@ def peak_statistics(column_peaks_dn: np.ndarray, config: ControlConfig) -> tuple
     return spots.size / peaks.size, float(np.percentile(spots, config.peak_percentile))
 
 
-@dataclass(frozen=True)
-class IntensityController:
-    """Auto-exposure on the column peaks (module doc): a pure step over frozen state."""
+class PeaksController:
+    """What every controller on the column peaks shares (intensity, clip_share,
+    well_exposed): no wide ASW, no selection by the band (every frame with centres gives
+    points), the start state of its config."""
 
-    config: ControlConfig = field(default_factory=ControlConfig)
+    config: ControlConfig
 
     @property
     def uses_wide_asw(self) -> bool:
@@ -117,6 +118,13 @@ class IntensityController:
 
     def initial_state(self, exposure_ms: float) -> ControlState:
         return start_state(exposure_ms, self.config)
+
+
+@dataclass(frozen=True)
+class IntensityController(PeaksController):
+    """Auto-exposure on the column peaks (module doc): a pure step over frozen state."""
+
+    config: ControlConfig = field(default_factory=ControlConfig)
 
     def step(self, state: ControlState, measurement: Measurement) -> tuple[ControlState, float]:
         """One frame's step (module doc).

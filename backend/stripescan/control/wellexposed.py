@@ -50,9 +50,8 @@ from stripescan.control.controllers import (
     ControlConfig,
     ControlState,
     Measurement,
-    start_state,
 )
-from stripescan.control.intensity import bounded_next, measured_peaks
+from stripescan.control.intensity import PeaksController, bounded_next, measured_peaks
 
 CANDIDATES = 41
 """Scales evaluated per frame, log-spaced over the bounded step (x1/max to x max)."""
@@ -93,7 +92,7 @@ def predicted_information(column_peaks_dn: npt.ArrayLike, scale: float, *, low_d
 
 
 @dataclass(frozen=True)
-class WellExposedController:
+class WellExposedController(PeaksController):
     """The exposure with the most predicted information (module doc): a pure step.
 
     Attributes:
@@ -118,17 +117,6 @@ class WellExposedController:
             raise ValueError(f"need clipped_over >= 1, exact_step > 1, hold_gain >= 0 and "
                              f"offset_dn >= 0, got {self.clipped_over}, {self.exact_step}, "
                              f"{self.hold_gain}, {self.offset_dn}")
-
-    @property
-    def uses_wide_asw(self) -> bool:
-        return False
-
-    @property
-    def selects_by_band(self) -> bool:
-        return False
-
-    def initial_state(self, exposure_ms: float) -> ControlState:
-        return start_state(exposure_ms, self.config)
 
     def best_scale(self, column_peaks_dn: npt.ArrayLike, reach: float | None = None
                    ) -> tuple[float, float]:
