@@ -13,6 +13,23 @@ class UsageError(Exception):
     """Bad input on the command line: exit code 2 and one line on stderr."""
 
 
+def load_settings(given: dict[str, Any]) -> Any:
+    """The workstation's :class:`~stripescan.settings.Settings` from the command line's
+    ``given`` values over the environment; a bad value is a :class:`UsageError` naming
+    the setting ("data_dir: ...")."""
+    from pydantic import ValidationError
+
+    from stripescan.settings import Settings
+
+    try:
+        return Settings(**given)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first.get("loc", ()))
+        msg = str(first.get("msg", "invalid")).removeprefix("Value error, ")
+        raise UsageError(f"{where}: {msg}" if where else msg) from None
+
+
 def require_extra(module: str, extra: str, *, what: str, hint: str = "") -> None:
     """Raise :class:`UsageError` naming the extra to install when ``module`` (an
     optional dependency) cannot be imported.

@@ -15,7 +15,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from stripescan.commands import UsageError, emit
+from stripescan.commands import UsageError, emit, load_settings
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -36,16 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _settings(data_dir: Path | None) -> Any:
-    from pydantic import ValidationError
-
-    from stripescan.settings import Settings
-
-    try:
-        given: dict[str, Any] = {"data_dir": data_dir} if data_dir is not None else {}
-        return Settings(**given)
-    except ValidationError as exc:
-        first = exc.errors()[0]
-        raise UsageError(str(first.get("msg", "invalid")).removeprefix("Value error, ")) from None
+    return load_settings({"data_dir": data_dir} if data_dir is not None else {})
 
 
 def _upgrade(settings: Any, url: str | None) -> tuple[dict[str, Any], str]:

@@ -8,7 +8,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from stripescan.commands import UsageError, emit
+from stripescan.commands import UsageError, emit, load_settings
 from stripescan.parts import SAMPLE_PARTS_DIR, PartError, list_parts, load_part
 
 
@@ -41,16 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _settings(data_dir: Path | None) -> Any:
-    from pydantic import ValidationError
-
-    from stripescan.settings import Settings
-
-    try:
-        given: dict[str, Any] = {"data_dir": data_dir} if data_dir is not None else {}
-        return Settings(**given)
-    except ValidationError as exc:
-        first = exc.errors()[0]
-        raise UsageError(str(first.get("msg", "invalid")).removeprefix("Value error, ")) from None
+    return load_settings({"data_dir": data_dir} if data_dir is not None else {})
 
 
 def _range(text: str | None) -> tuple[float, float] | None:

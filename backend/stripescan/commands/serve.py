@@ -23,9 +23,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from pydantic import ValidationError
-
-from stripescan.commands import UsageError
+from stripescan.commands import UsageError, load_settings
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -53,8 +51,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def settings_from_args(args: argparse.Namespace) -> Any:
     """Settings from the environment with the given options on top (UsageError if unsafe)."""
-    from stripescan.settings import Settings
-
     given: dict[str, Any] = {
         key: value
         for key, value in (
@@ -70,13 +66,7 @@ def settings_from_args(args: argparse.Namespace) -> Any:
     }
     if args.fast:
         given["realtime"] = False
-    try:
-        return Settings(**given)
-    except ValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first.get("loc", ()))
-        msg = str(first.get("msg", "invalid")).removeprefix("Value error, ")
-        raise UsageError(f"{where}: {msg}" if where else msg) from None
+    return load_settings(given)
 
 
 def check_port_free(host: str, port: int, what: str) -> None:
