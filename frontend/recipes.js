@@ -5,12 +5,13 @@ import { api, el, showError } from "./api.js";
 import { FormError } from "./setup.js";
 
 const FORM_KEY = "stripescan.form";
-/** The inputs a setup fills, by id; the radios `mode` and `motion` besides. */
+/** The inputs a setup fills, by id; the radios `mode`, `motion` and `stage` besides. */
 const FIELDS = ["exposure-ms", "exposures", "controller", "step-mm", "speed-mm-s", "asw-method",
   "label", "start-mm", "stop-mm", "band-lo", "band-hi", "target-px", "adapt-speed", "out-of-band",
-  "keep-frames"];
-/** Fields whose meaning depends on the part: restored only for the same part. */
-const PART_FIELDS = new Set(["step-mm", "start-mm", "stop-mm"]);
+  "keep-frames", "step-deg", "start-deg", "stop-deg"];
+/** Fields whose meaning depends on the part (its range, the stage it sits on): restored
+ * only for the same part. */
+const PART_FIELDS = new Set(["step-mm", "start-mm", "stop-mm", "stage", "step-deg", "start-deg", "stop-deg"]);
 
 /** The form's inputs as they stand (text as typed, boxes as ticked). */
 export function snapshot(form) {
@@ -19,12 +20,16 @@ export function snapshot(form) {
     const input = form.querySelector(`#${id}`);
     if (input) values[id] = input.type === "checkbox" ? input.checked : input.value;
   }
-  return { mode: form.elements.mode.value, motion: form.elements.motion.value, values };
+  return { mode: form.elements.mode.value, motion: form.elements.motion.value,
+    stage: form.elements.stage?.value ?? "linear", values };
 }
 
-/** Put a snapshot back into the form (``skip``: ids left as they are). */
-export function restore(form, { mode, motion, values }, skip = new Set()) {
-  for (const [name, value] of [["mode", mode], ["motion", motion]]) {
+/** Put a snapshot back into the form (``skip``: ids left as they are; "stage" the
+ * stage radios). A snapshot kept before the turntable came has no stage: left as is. */
+export function restore(form, { mode, motion, stage, values }, skip = new Set()) {
+  const radios = [["mode", mode], ["motion", motion]];
+  if (stage && !skip.has("stage")) radios.push(["stage", stage]);
+  for (const [name, value] of radios) {
     const radio = form.querySelector(`input[name="${name}"][value="${value}"]`);
     if (radio) radio.checked = true;
   }
@@ -43,9 +48,12 @@ export function setupSnapshot(body) {
   return {
     mode: body.mode,
     motion: body.speed_mm_s === null || body.speed_mm_s === undefined ? "step" : "continuous",
+    stage: body.stage ?? "linear",
     values: {
       "exposure-ms": text(body.exposure_ms), exposures: text(body.exposures),
-      controller: body.controller, "step-mm": text(body.step_mm),
+      controller: body.controller,
+      // a continuous or turntable setup has no profile step: the form keeps its own
+      ...(body.step_mm !== null && body.step_mm !== undefined ? { "step-mm": text(body.step_mm) } : {}),
       "speed-mm-s": text(body.speed_mm_s ?? 10), "asw-method": body.asw_method,
       label: text(body.label), "start-mm": text(body.start_mm), "stop-mm": text(body.stop_mm),
       // a setup without a band or set point takes the sensor's: the form keeps its own
@@ -53,6 +61,10 @@ export function setupSnapshot(body) {
       ...(body.target_px !== null && body.target_px !== undefined ? { "target-px": text(body.target_px) } : {}),
       "adapt-speed": Boolean(body.adapt_speed),
       "out-of-band": body.out_of_band ?? "retake", "keep-frames": Boolean(body.keep_frames),
+      // a turn's degrees; a linear setup leaves the part's own step on the form
+      ...(body.stage === "turntable" ? {
+        "step-deg": text(body.step_deg), "start-deg": text(body.start_deg), "stop-deg": text(body.stop_deg),
+      } : {}),
     },
   };
 }

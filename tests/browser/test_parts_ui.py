@@ -6,6 +6,7 @@ survives a reload. The STL is a frustum written with ``struct`` (tests/api/test_
 
 from __future__ import annotations
 
+import urllib.request
 from pathlib import Path
 from typing import Any
 
@@ -152,6 +153,77 @@ def test_a_recipe_round_trips_and_the_form_survives_a_reload(
     page.wait_for_function(
         "() => document.getElementById('recipe-status').textContent === 'deleted “fine fixed”'")
     assert workstation.get("/api/recipes?part=sphere")["count"] == 0
+
+
+def test_a_turntable_recipe_puts_the_part_back_on_the_turntable(
+        workstation: Workstation, browser: Browser) -> None:
+    """A recipe saved with the vase on the turntable loads the stage and the degrees back,
+    and the kept form survives a reload with them; a linear recipe of the same part puts it
+    back on the linear stage (before: the stage and the degrees were neither saved in the
+    form nor restored, so a loaded turn recipe scanned the part on whatever stage the form
+    showed)."""
+    page = _open(browser, workstation)
+    page.click('[data-part="vase_thread"]')
+    page.wait_for_function("() => document.getElementById('recipe-select').options.length >= 1")
+    assert page.is_checked('input[name="stage"][value="turntable"]')  # its manifest's stage
+    _mode(page, "fixed")
+    page.fill("#exposure-ms", "2.5")
+    page.fill("#step-deg", "3.6")
+    page.fill("#start-deg", "10")
+    page.fill("#stop-deg", "190")
+    page.fill("#recipe-name", "half turn")
+    page.click("#recipe-save")
+    page.wait_for_function(
+        "() => document.getElementById('recipe-status').textContent === 'saved “half turn”'")
+    turn = workstation.get("/api/recipes?part=vase_thread")["data"][0]["setup"]
+    assert (turn["stage"], turn["step_deg"], turn["start_deg"], turn["stop_deg"]) == (
+        "turntable", 3.6, 10.0, 190.0)
+
+    # the part moved to the linear stage and saved as a second recipe
+    page.click('label:has(input[name="stage"][value="linear"])')
+    page.fill("#step-mm", "0.75")
+    page.fill("#recipe-name", "linear top")
+    page.click("#recipe-save")
+    page.wait_for_function(
+        "() => document.getElementById('recipe-status').textContent === 'saved “linear top”'")
+
+    # the form, changed (other degrees, back on the linear stage), then the turn recipe
+    # loaded: stage and degrees are the recipe's
+    page.click('label:has(input[name="stage"][value="turntable"])')
+    page.fill("#step-deg", "9")
+    page.fill("#start-deg", "")
+    page.click('label:has(input[name="stage"][value="linear"])')
+    page.wait_for_function(
+        "() => [...document.getElementById('recipe-select').options].some(o => o.text === 'half turn')")
+    page.select_option("#recipe-select", label="half turn")
+    assert page.is_checked('input[name="stage"][value="turntable"]')
+    assert page.locator("#turntable-fields").is_visible()
+    body = page.evaluate("() => window.stripescan.setup.read()")
+    for key in ("stage", "step_deg", "start_deg", "stop_deg", "mode", "exposure_ms"):
+        assert body[key] == turn[key], key
+    # the profile step of the linear stage kept its own value (a turn has none)
+    assert page.input_value("#step-mm") == "0.75"
+
+    # the kept form survives a reload on the turntable
+    page.reload()
+    page.wait_for_selector('#part-list [data-part="vase_thread"][aria-selected="true"]')
+    page.wait_for_function("() => document.getElementById('step-deg').value === '3.6'")
+    assert page.is_checked('input[name="stage"][value="turntable"]')
+    assert page.input_value("#start-deg") == "10" and page.input_value("#stop-deg") == "190"
+
+    # the linear recipe puts it back on the linear stage
+    page.wait_for_function(
+        "() => [...document.getElementById('recipe-select').options].some(o => o.text === 'linear top')")
+    page.select_option("#recipe-select", label="linear top")
+    assert page.is_checked('input[name="stage"][value="linear"]')
+    body = page.evaluate("() => window.stripescan.setup.read()")
+    assert body["stage"] == "linear" and body["step_mm"] == 0.75
+    for r in workstation.get("/api/recipes?part=vase_thread")["data"]:
+        req = urllib.request.Request(f"{workstation.base_url}/api/recipes/{r['id']}",
+                                     method="DELETE")
+        with urllib.request.urlopen(req, timeout=10) as resp:
+            assert resp.status == 204
+    assert workstation.get("/api/recipes?part=vase_thread")["count"] == 0
 
 
 def test_no_script_errors(browser: Browser) -> None:
