@@ -22,8 +22,8 @@ from stripescan.recording.replay import (
     read_index,
 )
 from stripescan.schemas.frames import KeptFramePublic, KeptFramesPublic
-from stripescan.schemas.runs import PREVIEW_FILE, PREVIEW_META_FILE
 from stripescan.service.errors import NotFound
+from stripescan.service.last_preview import write_preview
 from stripescan.service.messages import PreviewMessage
 from stripescan.service.preview import encode_preview
 from stripescan.store import Store
@@ -96,8 +96,7 @@ def save_last_frame(run_dir: Path, *, centres: CenterMethod, model: BpnnModel | 
     if not frames:
         return
     meta, png = picture(run_dir, frames[-1], centres=centres, model=model)
-    (run_dir / PREVIEW_FILE).write_bytes(png)
-    (run_dir / PREVIEW_META_FILE).write_text(json.dumps(meta.model_dump()))
+    write_preview(run_dir, meta, png)
 
 
 def _theta_w(report_path: Path) -> float:

@@ -43,13 +43,19 @@ def save_last_preview(event: FrameEvent, run_dir: Path) -> bool:
             raise RuntimeError("PNG encoding failed")
         meta = PreviewMessage(index=event.record.index, width=width, height=height,
                               centers=centers, profile=last_profile(event))
-        run_dir.mkdir(parents=True, exist_ok=True)
-        atomic.write_bytes(run_dir / PREVIEW_FILE, png.tobytes())
-        atomic.write_bytes(run_dir / PREVIEW_META_FILE, json.dumps(meta.model_dump()).encode())
+        write_preview(run_dir, meta, png.tobytes())
         return True
     except (OSError, RuntimeError, ValueError, cv2.error):
         log.exception("no picture of the last frame in %s", run_dir)
         return False
+
+
+def write_preview(run_dir: Path, meta: PreviewMessage, png: bytes) -> None:
+    """``preview.png`` and ``preview.json`` into ``run_dir``, each atomically (a reader
+    never sees half a picture)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    atomic.write_bytes(run_dir / PREVIEW_FILE, png)
+    atomic.write_bytes(run_dir / PREVIEW_META_FILE, json.dumps(meta.model_dump()).encode())
 
 
 def last_profile(event: FrameEvent, model: BpnnModel | None = None) -> LiveProfile | None:
