@@ -81,3 +81,40 @@ def test_a_kept_end_is_recorded_at_the_next_start(store: Store) -> None:
     row = store.get(rid)
     assert row is not None and (row.status, row.frames) == (RunState.FINISHED, 12)
     assert not (store.run_dir(rid) / END_FILE).exists()
+
+
+@pytest.fixture
+def client(tmp_path: Path) -> Iterator[Any]:
+    from fastapi.testclient import TestClient
+    from tests.api.conftest import make_settings
+
+    from stripescan.api import create_app
+
+    with TestClient(create_app(make_settings(tmp_path / "data"))) as c:
+        yield c
+
+
+def test_a_run_due_while_the_history_is_away_starts_once_it_is_back(
+        client: Any, caplog: pytest.LogCaptureFixture) -> None:
+    """The worker takes the next queued run while the history refuses every write: the
+    run stays queued there and is started when the history takes writes again (before:
+    it was dropped from the worker's queue and stayed queued until the next restart)."""
+    from tests.api.conftest import LONG, SHORT, start, wait_for, wait_status
+
+    store = client.app.state.manager.store
+    first, due = start(client, LONG), start(client, SHORT)
+    wait_for(lambda: client.get(f"/api/scans/{first['id']}").json()["frames"] >= 3, 60,
+             "the first run's frames")
+    away = _Away()
+    event.listen(store.engine, "before_cursor_execute", away)
+    try:
+        assert client.post(f"/api/scans/{first['id']}/abort").status_code == 202
+        wait_for(lambda: any(f"scan {due['id']} not started" in r.getMessage()
+                             for r in caplog.records), 60, "the worker's try to start it")
+        assert client.get(f"/api/scans/{due['id']}").json()["status"] == "queued"
+    finally:
+        away.away = False
+    ended = wait_status(client, due["id"], timeout_s=60)
+    assert ended["status"] == "finished" and ended["frames"] == 9
+    assert wait_status(client, first["id"])["status"] == "aborted"  # its end written too
+    event.remove(store.engine, "before_cursor_execute", away)

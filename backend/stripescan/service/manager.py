@@ -46,7 +46,14 @@ from stripescan.schemas.setpoint import SetPointCreate, SetPointPublic
 from stripescan.service import rigjobs
 from stripescan.service.calibrations import RIG, CalibrationStore
 from stripescan.service.catalog import PartCatalog
-from stripescan.service.errors import Gone, InvalidRequest, NotFound, Unavailable
+from stripescan.service.errors import (
+    Gone,
+    InvalidRequest,
+    NotFound,
+    Unavailable,
+    storage_error,
+    writing,
+)
 from stripescan.service.events import EventBus, Subscription
 from stripescan.service.imports import reprocess_rotary
 from stripescan.service.jobs import JobService
@@ -60,8 +67,6 @@ from stripescan.service.queue import (
     SHUTDOWN_ERROR,
     RunQueue,
     config_from_json,
-    storage_error,
-    writing,
 )
 from stripescan.service.runview import RigChooser, RunViews
 from stripescan.service.scanhost import ScanHost

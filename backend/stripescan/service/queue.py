@@ -19,9 +19,9 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+import time
 from collections import deque
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from datetime import datetime
 from functools import partial
@@ -36,18 +36,16 @@ from stripescan.scan.reprocess import ReplayError, reprocess_run
 from stripescan.schemas.scans import ScanPublic
 from stripescan.service.catalog import PartCatalog
 from stripescan.service.ends import RETRY_S, End, UnrecordedEnds
-from stripescan.service.errors import Unavailable
+from stripescan.service.errors import STORAGE_ERRORS, Unavailable, storage_error, writing
 from stripescan.service.messages import EndMessage, StateMessage
 from stripescan.service.publisher import LiveRun, RunPublisher, row_name
 from stripescan.service.runview import RunViews
 from stripescan.service.scanhost import ScanHost
 from stripescan.store import (
-    DB_ERRORS,
     RunRow,
     RunState,
     Store,
     TransitionError,
-    db_message,
     to_jsonable,
     utc_now,
 )
@@ -62,32 +60,15 @@ class AbortTooLate(TransitionError):
     """An abort arrived after acquisition had finished (the API answers 409)."""
 
 
+class _StartRefused(Exception):
+    """The history refused a queued run's start: it stays queued, tried again."""
+
+
 log = logging.getLogger(__name__)
 
 SHUTDOWN_ERROR = "aborted: the server shut down during the run"
 NOT_STARTED_ERROR = "the server stopped before the run started"
 CRASH_ERROR = "the server stopped before the run ended"
-
-
-STORAGE_ERRORS: tuple[type[Exception], ...] = (OSError, *DB_ERRORS)
-"""What a failed write of a run's files or of the history raises."""
-
-
-def storage_error(exc: Exception) -> str:
-    """Why the run store could not be written, in one line."""
-    if isinstance(exc, OSError):
-        where = f" ({exc.filename})" if exc.filename else ""
-        return f"could not write the run's data: {exc.strerror or exc}{where}"
-    return f"could not write the run database: {db_message(exc)}"
-
-
-@contextmanager
-def writing() -> Iterator[None]:
-    """Turn a storage failure of a request into 503 (Unavailable) with the reason."""
-    try:
-        yield
-    except STORAGE_ERRORS as exc:
-        raise Unavailable(storage_error(exc)) from None
 
 
 def config_from_json(data: dict[str, Any]) -> ScanConfig:
@@ -357,24 +338,38 @@ class RunQueue:
             log.warning("scan %s: the stage could not be stopped: %s", active.id, exc)
 
     def _work(self) -> None:
+        due: deque[str] = deque()  # taken from the queue, not started yet, in order
+        retry_at = 0.0  # the history refused the first one's start: not before then
         while True:
-            try:  # an end waits for the history: try it again every RETRY_S
-                run_id = self._queue.get(timeout=RETRY_S if self._unrecorded.retrying else None)
+            wait = (max(0.0, retry_at - time.monotonic()) if due
+                    else RETRY_S if self._unrecorded.retrying else None)
+            try:  # an end or a start waits for the history: tried again every RETRY_S
+                item = self._queue.get(timeout=wait)
             except queue.Empty:
                 self.record_ends()
-                continue
+                item = _WAKE
             self._run_jobs()
-            if run_id == _WAKE:
-                continue
-            if run_id is None:
+            if item is None:
                 return
+            if item != _WAKE:
+                due.append(item)
+            if not due or time.monotonic() < retry_at:
+                continue
+            run_id = due.popleft()
             try:
                 self._run_one(run_id)
+            except _StartRefused:  # it stays queued in the history, and first in line
+                due.appendleft(run_id)
+                retry_at = time.monotonic() + RETRY_S
             except Exception:  # keep the worker alive whatever one run does
                 log.exception("scan %s: unexpected failure of the worker", run_id)
 
     def _take(self, run_id: str) -> tuple[RunRow, _Active] | None:
-        """Mark a queued run running (None: it was aborted or deleted while it waited)."""
+        """Mark a queued run running (None: it was aborted or deleted while it waited).
+
+        Raises:
+            _StartRefused: the history could not be written; the run stays queued.
+        """
         with self.lock:
             if self._stopping:
                 return None
@@ -385,7 +380,7 @@ class RunQueue:
                 return None
             except STORAGE_ERRORS as exc:  # it stays queued in the history
                 log.error("scan %s not started: %s", run_id, storage_error(exc))
-                return None
+                raise _StartRefused(run_id) from exc
             self._active = _Active(id=run_id)
             return row, self._active
 
