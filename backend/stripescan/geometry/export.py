@@ -22,35 +22,53 @@ CSV_UNITS = {"asw_px": "px", "exposure_ms": "ms", "intensity": "DN (0-255)",
 """Units of the point properties a cloud.ply carries (scan.outputs.CLOUD_PROPERTIES)."""
 
 
-def stl_bytes(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> bytes:
-    """A triangle mesh as binary STL (float32 coordinates, mm).
+STL_FACES_PER_CHUNK = 32_768
+"""Facets made at once by :func:`stl_chunks` (1.6 MB of STL, about 5 MB of work)."""
+
+
+def stl_chunks(vertices: npt.ArrayLike, faces: npt.ArrayLike, *,
+               faces_per_chunk: int = STL_FACES_PER_CHUNK) -> Iterator[bytes]:
+    """A triangle mesh as binary STL (float32 coordinates, mm), in chunks.
 
     Args:
         vertices: (V, 3) mm.
         faces: (F, 3) vertex indices.
+        faces_per_chunk: facets per chunk after the first (header and count).
 
     Returns:
-        The file: 80-byte header (:data:`STL_HEADER`), the facet count, then per facet
-        its unit normal (right-handed from the vertex order; zero for a degenerate
-        triangle), three vertices and a zero attribute.
+        The file's bytes in order: the 80-byte header (:data:`STL_HEADER`) with the
+        facet count, then per facet its unit normal (right-handed from the vertex order;
+        zero for a degenerate triangle), three vertices and a zero attribute. The
+        shapes and indices are checked before the first chunk.
 
     Raises:
         ValueError: wrong shapes or an index outside the vertices.
     """
     v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
+    f = np.asarray(faces)
     if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
         raise ValueError(f"need (V, 3) vertices and (F, 3) faces, got {v.shape} and {f.shape}")
     if f.size and (f.min() < 0 or f.max() >= len(v)):
         raise ValueError("a face names a vertex that does not exist")
-    tri = v[f]  # (F, 3, 3)
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    n = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
-    facets = np.zeros(len(f), dtype=_STL_FACET)
-    facets["normal"], facets["v"] = n, tri
-    header = STL_HEADER.ljust(80, b" ")[:80]
-    return header + np.uint32(len(f)).tobytes() + facets.tobytes()
+    return _stl_chunks(v, f, faces_per_chunk)
+
+
+def _stl_chunks(v: npt.NDArray[np.float64], f: npt.NDArray[Any],
+                faces_per_chunk: int) -> Iterator[bytes]:
+    yield STL_HEADER.ljust(80, b" ")[:80] + np.uint32(len(f)).tobytes()
+    for lo in range(0, len(f), faces_per_chunk):
+        tri = v[f[lo:lo + faces_per_chunk]]  # (n, 3, 3)
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        length = np.linalg.norm(n, axis=1, keepdims=True)
+        n = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+        facets = np.zeros(len(tri), dtype=_STL_FACET)
+        facets["normal"], facets["v"] = n, tri
+        yield facets.tobytes()
+
+
+def stl_bytes(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> bytes:
+    """The whole binary STL of :func:`stl_chunks` at once (small meshes)."""
+    return b"".join(stl_chunks(vertices, faces))
 
 
 def points_csv(points: npt.ArrayLike, properties: Mapping[str, npt.ArrayLike] | None = None,

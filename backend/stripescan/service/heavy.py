@@ -5,7 +5,7 @@ A height map of a 1.5 M-point cloud costs about 0.7 s and 130 MB to make, so eac
 made once per run, cell and cloud version and kept (:class:`HeightMaps`, the JSON of
 the last :data:`HEIGHTMAPS_KEPT`); two requests for one map at once make it once.
 ``cloud.csv`` is streamed from the memory-mapped cloud.ply, one chunk of points at a
-time; ``mesh.stl`` reads its mesh whole (an STL is as large as the mesh). At most
+time; ``mesh.stl`` reads its mesh whole and writes its facets a chunk at a time. At most
 :data:`EXPORTS_AT_ONCE` exports are under way, one more is 429 (Retry-After).
 """
 
@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from stripescan.geometry.export import chunked_points_csv, stl_bytes
+from stripescan.geometry.export import chunked_points_csv, stl_chunks
 from stripescan.geometry.ply import iter_ply_points, read_ply_mesh, read_ply_points
 from stripescan.service import profiling
 from stripescan.service.errors import NotFound, Unavailable
@@ -83,8 +83,8 @@ class ExportSlots:
         self._slots = threading.BoundedSemaphore(slots)
 
     def export(self, manager: ScanManager, run_id: str, source: str,
-               name: str) -> bytes | Iterator[str]:
-        """``mesh.stl`` (bytes) or ``cloud.csv`` (text chunks) made from the run's
+               name: str) -> Iterator[str | bytes]:
+        """``mesh.stl`` (byte chunks) or ``cloud.csv`` (text chunks) made from the run's
         ``source`` PLY (404 when the run has none yet); the slot is held until the
         last chunk is made (or the client has gone).
 
@@ -95,22 +95,22 @@ class ExportSlots:
             raise Busy(EXPORTS_BUSY, retry_after_s=BUSY_RETRY_S)
         try:
             _, path = manager.file(run_id, source)
+            body: Iterator[str] | Iterator[bytes]
             if name == "mesh.stl":
-                vertices, faces = read_ply_mesh(path)
-                self._slots.release()
-                return stl_bytes(vertices, faces)
-            chunks = iter_ply_points(path)
-            first = next(chunks)  # opened now: a missing or broken file is refused here
-            text = chunked_points_csv(itertools.chain([first], chunks))
+                body = stl_chunks(*read_ply_mesh(path))  # read and checked now
+            else:
+                chunks = iter_ply_points(path)
+                first = next(chunks)  # opened now: a missing or broken file is refused here
+                body = chunked_points_csv(itertools.chain([first], chunks))
         except FileNotFoundError:
             self._slots.release()
             raise NotFound(f"scan {run_id} has no file {source!r} (it was deleted)") from None
         except BaseException:
             self._slots.release()
             raise
-        return self._held(text)
+        return self._held(body)
 
-    def _held(self, chunks: Iterator[str]) -> Iterator[str]:
+    def _held(self, chunks: Iterator[str] | Iterator[bytes]) -> Iterator[str | bytes]:
         try:
             yield from chunks
         finally:

@@ -189,6 +189,4 @@ def export_scan_file(scan_id: str, name: str, manager: ManagerDep,
     source, media_type = EXPORTS[name]
     body = exports.export(manager, scan_id, source, name)
     disposition = {"Content-Disposition": f'attachment; filename="{scan_id[:8]}-{name}"'}
-    if isinstance(body, bytes):
-        return Response(content=body, media_type=media_type, headers=disposition)
     return StreamingResponse(body, media_type=media_type, headers=disposition)
