@@ -88,7 +88,7 @@ OUT: dict[str, set[str]] = {
     "mickey_mouse": set(),
     "aluminum_stamped": {"bead_top", "pan_width", "ramp"},
     "brown_convex": set(),
-    "pink_concave": {"bowl_volume"},
+    "pink_concave": set(),
 }
 """The tools a 2.0 ms scan does not measure within tolerance, each explained below."""
 
@@ -129,16 +129,17 @@ def test_where_aluminium_is_out_and_why(scans: dict[str, tuple[Cloud, dict[str, 
     assert got["bead_top"]["ok"] is False and -0.020 < low < -0.010
 
 
-def test_where_the_pink_bowls_volume_is_out_and_why(
+def test_the_pink_bowls_hole_is_filled_from_its_edges(
         scans: dict[str, tuple[Cloud, dict[str, Any]]]) -> None:
-    """The scan has a hole across the bowl (no point in y 39..40, by the deepest part);
-    the volume tool fills empty cells with the region's mean depth, shallower than the
-    hole's, so the volume misses by about 60 mm3 of 8290 (0.8 %). The points put on the
-    true surface give the same miss: the tool's filling, not the scanned heights."""
+    """The scan has a hole across the bowl (no point in y 39..40, by the deepest part).
+    The volume tool fills empty cells between the filled ones around them, so the points
+    put on the true surface, hole and all, give the true volume within the job's
+    tolerance (before: the region's mean depth stood for the hole's cells, shallower
+    than theirs, and the volume missed by about 60 mm3 of 8290, 0.8 %)."""
     cloud, result = scans["pink_concave"]
-    got = next(t for t in result["tools"] if t["name"] == "bowl_volume")
     want = nominal("pink_concave", "bowl_volume", "volume_mm3")
-    assert got["ok"] is False and 40.0 < got["values"]["volume_mm3"] - want < 90.0
+    lo, hi = next(t for t in job_file("pink_concave")["tools"]
+                  if t["name"] == "bowl_volume")["tolerance"]["volume_mm3"]
     p = cloud.points
     in_x = np.abs(p[:, 0]) <= 10
     assert not (in_x & (p[:, 1] >= 39.0) & (p[:, 1] < 40.0)).any()
@@ -146,4 +147,4 @@ def test_where_the_pink_bowls_volume_is_out_and_why(
     truth[:, 2] = load_part("pink_concave").height(p[:, 0], p[:, 1])
     region = Region(x_mm=(-10.0, 10.0), y_mm=(15.0, 55.0))
     on_truth = measure_volume(Cloud.of(truth), region, plane_z_mm=20.0, cell_mm=1.0)
-    assert on_truth.values["volume_mm3"] == pytest.approx(got["values"]["volume_mm3"], abs=1.0)
+    assert lo <= on_truth.values["volume_mm3"] - want <= hi, on_truth.values
