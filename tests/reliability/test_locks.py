@@ -150,8 +150,10 @@ def test_retention_keeps_a_comparison_group_whole(workstation: Any) -> None:
     _ended(http, newer["id"])
     other = http.post("/api/scans", json=SHORT).json()
     _ended(http, other["id"])
-    listed = {s["id"] for s in http.get("/api/scans").json()["data"]}
-    assert listed == {newer["id"], other["id"]}
+    # retention runs after the end is published (the end listeners): wait for it
+    kept = {newer["id"], other["id"]}
+    wait_for(lambda: {s["id"] for s in http.get("/api/scans").json()["data"]} == kept, 30,
+             "retention after the last end")
 
 
 TRIES = 200
