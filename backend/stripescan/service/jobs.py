@@ -6,7 +6,8 @@ from __future__ import annotations
 import csv
 import io
 import logging
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from typing import Any
 
 from pydantic import ValidationError
 
@@ -22,12 +23,9 @@ from stripescan.schemas.jobs import (
     JobVerdictPublic,
     JobVerdictsPublic,
 )
-from stripescan.schemas.scans import ScanCreate
+from stripescan.schemas.scans import ScanCreate, ScanPublic
 from stripescan.service.errors import InvalidRequest, NotFound
-from stripescan.store import JobRow, RunState, is_run_id, new_run_id, utc_now
-
-if TYPE_CHECKING:
-    from stripescan.service.manager import ScanManager
+from stripescan.store import JobRow, RunState, Store, is_run_id, new_run_id, utc_now
 
 log = logging.getLogger(__name__)
 
@@ -42,12 +40,19 @@ class JobService:
     """The jobs of one workstation.
 
     Args:
-        manager: the scan manager whose queue runs the jobs' scans.
+        store: the run store, which keeps the jobs and their results.
+        queue_scan: queues a scan as POST /api/scans does (the scan manager's ``create``).
+        check_part: raises NotFound for a part the workstation does not have.
+
+    The manager tells the service when a run has ended (:meth:`after_run`); the
+    service knows nothing else of it.
     """
 
-    def __init__(self, manager: ScanManager) -> None:
-        self.manager = manager
-        self.store = manager.store
+    def __init__(self, store: Store, *, queue_scan: Callable[[ScanCreate], ScanPublic],
+                 check_part: Callable[[str], object]) -> None:
+        self.store = store
+        self._queue_scan = queue_scan
+        self._check_part = check_part
 
     def _scan_body(self, part: str, scan: dict[str, Any]) -> ScanCreate:
         try:
@@ -65,7 +70,7 @@ class JobService:
             parse_job(data)
         except JobError as exc:
             raise InvalidRequest("tools", str(exc).removeprefix("job.")) from None
-        self.manager._part(body.part)  # an unknown part is refused now
+        self._check_part(body.part)  # an unknown part is refused now
         self._scan_body(body.part, body.scan)
         return _public(self.store.jobs.save(new_run_id(), data, utc_now()))
 
@@ -91,7 +96,7 @@ class JobService:
     def start_run(self, job_id: str) -> JobRunPublic:
         """Queue a scan with the job's settings; it is measured when it ends."""
         row = self._row(job_id)
-        scan = self.manager.create(self._scan_body(row.part, row.body.get("scan", {})))
+        scan = self._queue_scan(self._scan_body(row.part, row.body.get("scan", {})))
         self.store.jobs.add_run(scan.id, row.id, utc_now())
         return JobRunPublic(job_id=row.id, scan=scan)
 

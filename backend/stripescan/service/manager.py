@@ -137,7 +137,7 @@ class ScanManager:
         """Held while a recording is imported or a turn reprocessed: one at a time (503)."""
         self._sweeping = threading.Lock()
         """Held while a set-point sweep runs: one at a time, the others are 503."""
-        self.jobs = JobService(self)
+        self.jobs = JobService(store, queue_scan=self.create, check_part=self._part)
         """Inspection jobs: their runs go through this queue, measured when they end."""
 
     # -- life -----------------------------------------------------------------------------
