@@ -6,6 +6,7 @@ import { LineChart } from "./charts.js";
 import { loadLastFrame } from "./lastframe.js";
 import { setupEcho } from "./numbers.js";
 import { drawAxes, previewLayout } from "./preview_zoom.js";
+import { emptyText, prepare } from "./plot2d.js";
 
 /** Camera columns at full resolution, V_c of R_eff = N_eff / (V_c * N_val): the sensor's
  * width from GET /api/config (the active calibration's sensor profile, or the default
@@ -494,15 +495,7 @@ export class LiveView {
 
   _drawPreview() {
     const canvas = this.previewCanvas;
-    const dpr = window.devicePixelRatio || 1;
-    const w = Math.max(canvas.clientWidth, 10);
-    const h = Math.max(canvas.clientHeight, 10);
-    if (canvas.width !== Math.round(w * dpr) || canvas.height !== Math.round(h * dpr)) {
-      canvas.width = Math.round(w * dpr);
-      canvas.height = Math.round(h * dpr);
-    }
-    const ctx = canvas.getContext("2d");
-    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+    const { ctx, w, h } = prepare(canvas);
     ctx.fillStyle = "#000";
     ctx.fillRect(0, 0, w, h);
     const bmp = this.bitmap;
@@ -510,11 +503,7 @@ export class LiveView {
     if (!bmp || !meta) {
       this.previewBox = null;
       delete canvas.dataset.rows;
-      ctx.fillStyle = "#8b96a5";
-      ctx.font = "12px system-ui, sans-serif";
-      ctx.textAlign = "center";
-      ctx.textBaseline = "middle";
-      ctx.fillText(this.active ? "waiting for the first stripe image…" : "the stripe image of the running scan appears here", w / 2, h / 2);
+      emptyText(ctx, w, h, this.active ? "waiting for the first stripe image…" : "the stripe image of the running scan appears here");
       return;
     }
     // preview_zoom.js: the rows around the stripe (when asked) and axes in camera px
