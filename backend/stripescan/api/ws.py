@@ -1,9 +1,12 @@
-"""Websocket ``/ws/scans/{id}``: a run's live frames, previews and end.
+"""Websockets ``/ws/scans/{id}`` (a run's live frames, previews and end) and ``/ws/runs``
+(every run's changes, for the page's run store).
 
 On connect: ``state`` (the run and its compact trace so far); then ``frame`` (or
 batched ``frames``) messages, ``preview`` + one binary JPEG at most
 ``preview_fps`` a second, ``state`` again when a queued run starts, and ``end``,
-after which the server closes the socket. See docs/api.md.
+after which the server closes the socket. ``/ws/runs``: ``runs`` (the newest runs, as
+GET /api/scans gives them), then ``run`` (a run changed, with the run) and
+``run_deleted`` messages until the client or the server goes away. See docs/api.md.
 
 A client that stops reading is dropped: a message that waits longer than
 ``ws_send_timeout_s`` to be sent ends the stream (the server then drops the
@@ -16,9 +19,10 @@ import asyncio
 import contextlib
 import logging
 from collections.abc import Awaitable
-from typing import Any
+from functools import partial
+from typing import Annotated, Any
 
-from fastapi import APIRouter, WebSocket, WebSocketDisconnect
+from fastapi import APIRouter, Query, WebSocket, WebSocketDisconnect
 from fastapi.responses import JSONResponse
 
 from stripescan.api.deps import (
@@ -31,7 +35,9 @@ from stripescan.api.deps import (
 from stripescan.service.errors import NotFound
 from stripescan.service.events import Outgoing, Subscription
 from stripescan.service.manager import ScanManager
-from stripescan.service.messages import EndMessage, StateMessage
+from stripescan.service.messages import EndMessage, RunsMessage, StateMessage
+from stripescan.service.runsfeed import FeedSubscription
+from stripescan.store import DB_ERRORS, db_message
 
 log = logging.getLogger(__name__)
 
@@ -79,7 +85,7 @@ def accept_subprotocol(websocket: WebSocket) -> str | None:
     return WS_SUBPROTOCOL if WS_SUBPROTOCOL in offered else None
 
 
-async def _watch_disconnect(websocket: WebSocket, sub: Subscription) -> None:
+async def _watch_disconnect(websocket: WebSocket, sub: Subscription | FeedSubscription) -> None:
     """Read (and ignore) what the client sends, so a vanished client ends the stream."""
     try:
         while True:
@@ -171,3 +177,52 @@ async def _close(websocket: WebSocket, sub: Subscription, watcher: asyncio.Task[
     else:
         return
     await within(close, timeout_s)
+
+
+async def _snapshot(manager: ScanManager, limit: int) -> RunsMessage:
+    """The newest runs as GET /api/scans gives them, read in the loop's thread pool (the
+    store and the runs' folders: the event loop never waits on a lock or a disk)."""
+    loop = asyncio.get_running_loop()
+    listed = await loop.run_in_executor(None, partial(manager.list_scans, limit=limit))
+    return RunsMessage(data=listed.data, count=listed.count)
+
+
+@router.websocket("/ws/runs")
+async def stream_runs(
+    websocket: WebSocket, manager: ManagerDep, settings: SettingsDep,
+    limit: Annotated[int, Query(ge=1, le=500)] = 100,
+) -> None:
+    """Every run's changes: the ``runs`` snapshot (the newest ``limit`` runs), then a
+    ``run`` or ``run_deleted`` message per change, the latest change of each run only
+    for a client that reads slowly (service/runsfeed.py)."""
+    if not token_ok(websocket, settings):
+        await deny(websocket, 401, TOKEN_REQUIRED)
+        return
+    sub = manager.feed.subscribe(asyncio.get_running_loop())  # before the snapshot: no
+    watcher: asyncio.Task[None] | None = None  # change between the two is lost
+    timeout_s = settings.ws_send_timeout_s
+    try:
+        try:
+            snapshot = await _snapshot(manager, limit)
+        except DB_ERRORS as exc:
+            await deny(websocket, 503, f"the history database is unreachable: {db_message(exc)}")
+            return
+        await websocket.accept(subprotocol=accept_subprotocol(websocket))
+        await within(websocket.send_text(snapshot.model_dump_json()), timeout_s)
+        watcher = asyncio.create_task(_watch_disconnect(websocket, sub))
+        while batch := await sub.next():
+            for item in batch:
+                await within(_send(websocket, item), timeout_s)
+        if not watcher.done():  # the feed closed: the server stops
+            await within(websocket.close(code=CLOSE_GOING_AWAY, reason="server shutting down"),
+                         timeout_s)
+    except SlowClient:
+        log.info("websocket /ws/runs: the client stopped reading; dropped")
+    except (WebSocketDisconnect, RuntimeError):
+        pass  # the client went away while we sent
+    finally:
+        manager.feed.unsubscribe(sub)
+        if watcher is not None:
+            watcher.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await watcher

@@ -63,6 +63,7 @@ from stripescan.service.queue import (
     storage_error,
     writing,
 )
+from stripescan.service.runsfeed import RunsFeed
 from stripescan.service.runview import RigChooser, RunViews
 from stripescan.service.scanhost import ScanHost
 from stripescan.service.storage import StorageKeeper, reprocess_sources
@@ -115,8 +116,10 @@ class ScanManager:
         self.parts = parts if parts is not None else PartCatalog(settings.part_dirs)
         self.calibrations = CalibrationStore(settings.data_dir, store.calibrations)
         self.calibrations.share()  # those made before the history kept calibrations
+        self.feed = RunsFeed()
+        """Every run's changes, for ``/ws/runs`` (the queue's go through the publisher)."""
         self.publisher = RunPublisher(store=store, bus=bus, preview_fps=settings.preview_fps,
-                                      viewer=viewer, model=model)
+                                      viewer=viewer, model=model, feed=self.feed)
         self.storage = StorageKeeper(store=store, settings=settings)
         self.matched = MatchedRuns()  # the compare view's verdicts, a cloud read once
         self.rigs_for = RigChooser(self.rigs, self.calibrations)
@@ -146,6 +149,7 @@ class ScanManager:
         (for ``timeout_s``, default the settings' ``worker_stop_s``)."""
         self.queue.stop(self.settings.worker_stop_s if timeout_s is None else timeout_s)
         self.bus.close_all()
+        self.feed.close_all()
 
     @property
     def active_id(self) -> str | None:
@@ -387,9 +391,9 @@ class ScanManager:
             raise TransitionError(f"scan {run_id} kept no frames: only scans started with "
                                   "keep_frames can be reprocessed")
         if is_rotary(self.store.run_dir(run_id)):  # a turn (an import): done at once
-            return self.public(reprocess_rotary(self.store, row, busy=self.importing,
-                                                asw_method=body.asw_method,
-                                                centres=body.centres))
+            return self.imported(reprocess_rotary(self.store, row, busy=self.importing,
+                                                  asw_method=body.asw_method,
+                                                  centres=body.centres))
         source = config_from_json(row.config)
         asw = body.asw_method or source.asw_method
         centres = body.centres or source.centres
@@ -462,8 +466,16 @@ class ScanManager:
         with self.queue.lock, writing():
             row = self._row(run_id)
             self.storage.delete_files(row)
+            public = self.read(run_id)  # under the lock: no delete comes between
+            self.feed.changed("files_deleted", public)
         self.publisher.forget(run_id)
-        return self.read(run_id)
+        return public
+
+    def imported(self, row: RunRow) -> ScanPublic:
+        """A run stored finished at once (an import, a turn reprocessed): to the feed."""
+        public = self.public(row)
+        self.feed.changed("imported", public)
+        return public
 
     def delete(self, run_id: str) -> None:
         """Delete a run that has ended, with its files (409: a queued or running
@@ -476,6 +488,7 @@ class ScanManager:
                                           "or running (a reprocess): delete it when that "
                                           "scan has ended")
                 self.queue.delete(run_id)
+                self.feed.deleted(run_id)
         except KeyError:
             raise NotFound(f"scan {run_id!r} not found") from None
         self.storage.forget(run_id)

@@ -1,4 +1,5 @@
-"""Every websocket message of ``/ws/scans/{id}``: one model each (docs/api.md).
+"""Every websocket message of ``/ws/scans/{id}`` and ``/ws/runs``: one model each
+(docs/api.md).
 
 A frame message carries :class:`stripescan.scan.FrameRecord`'s fields, generated from
 it; ``GET /api/schema/messages`` serves the JSON schema of them all
@@ -67,10 +68,43 @@ class EndMessage(BaseModel):
 
 
 WireMessage = StateMessage | FrameMessage | FramesMessage | PreviewMessage | EndMessage
-"""A JSON text message of the websocket."""
+"""A JSON text message of the websocket ``/ws/scans/{id}``."""
+
+RunEvent = Literal["queued", "started", "state", "ended", "files_deleted", "imported"]
+"""What changed of a run (``/ws/runs``): it was queued; it took the rig; its phase or an
+abort of it changed; it ended (its ``status`` says how); its heavy files were deleted;
+it was imported (or a turn reprocessed), finished at once."""
+
+
+class RunsMessage(BaseModel):
+    """``/ws/runs`` on connect: the newest runs, as GET /api/scans gives them."""
+
+    type: Literal["runs"] = "runs"
+    data: list[ScanPublic] = Field(description="the newest runs, newest first")
+    count: int = Field(description="runs in all (not only these)")
+
+
+class RunMessage(BaseModel):
+    """``/ws/runs``: a run changed; ``scan`` is the run now. A slow client gets only the
+    latest change of each run."""
+
+    type: Literal["run"] = "run"
+    event: RunEvent
+    scan: ScanPublic
+
+
+class RunDeletedMessage(BaseModel):
+    """``/ws/runs``: a run was deleted with its files."""
+
+    type: Literal["run_deleted"] = "run_deleted"
+    id: str = Field(description="the deleted run's id")
+
+
+FeedMessage = RunsMessage | RunMessage | RunDeletedMessage
+"""A JSON text message of the websocket ``/ws/runs``."""
 
 _MESSAGES: TypeAdapter[Any] = TypeAdapter(
-    Annotated[WireMessage, Field(discriminator="type")]
+    Annotated[WireMessage | FeedMessage, Field(discriminator="type")]
 )
 
 
@@ -81,11 +115,11 @@ def messages_json_schema() -> dict[str, Any]:
     return schema
 
 
-def parse_message(text: str) -> WireMessage:
+def parse_message(text: str) -> WireMessage | FeedMessage:
     """A websocket text message, validated as the message its ``type`` names.
 
     Raises:
         pydantic.ValidationError: it is no message, or not a valid one.
     """
-    message: WireMessage = _MESSAGES.validate_json(text)
+    message: WireMessage | FeedMessage = _MESSAGES.validate_json(text)
     return message

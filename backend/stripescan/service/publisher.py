@@ -27,11 +27,12 @@ from stripescan.control import DEFAULT_BAND_PX
 from stripescan.runnames import run_name
 from stripescan.scan import FrameEvent, ScanResult
 from stripescan.schemas.profiler import LiveProfile
-from stripescan.schemas.scans import CompactFrame
+from stripescan.schemas.scans import CompactFrame, ScanPublic
 from stripescan.service.events import EventBus, Subscription
 from stripescan.service.last_preview import last_profile, save_last_preview
 from stripescan.service.messages import EndMessage, FrameMessage, PreviewMessage, StateMessage
 from stripescan.service.preview import encode_preview
+from stripescan.service.runsfeed import RunsFeed
 from stripescan.store import DB_ERRORS, RunRow, Store, db_message, to_jsonable
 from stripescan.stripe import BpnnModel
 
@@ -124,13 +125,18 @@ class RunPublisher:
         preview_fps: most stripe previews a second.
         viewer: the 3D view, or None.
         model: the BPNN the runs use (the live profile of a frame without points).
+        feed: where every run's changes go (``/ws/runs``; None: a feed of its own).
     """
 
     def __init__(self, *, store: Store, bus: EventBus, preview_fps: float,
-                 viewer: Viewer | None = None, model: BpnnModel | None = None) -> None:
+                 viewer: Viewer | None = None, model: BpnnModel | None = None,
+                 feed: RunsFeed | None = None) -> None:
         self.store = store
         self.model = model
         self.bus = bus
+        self.feed = feed if feed is not None else RunsFeed()
+        """The runs feed: the queue's changes (queued, started, state, ended) go there
+        with the messages of the run's own websocket."""
         self.viewer = viewer
         self._preview_s = 1.0 / preview_fps
         self._lock = threading.Lock()
@@ -164,6 +170,7 @@ class RunPublisher:
         """A state message of the live run (its phase or abort changed)."""
         with self._lock:
             self.bus.publish_state(run_id, state)
+            self.feed.changed("state", state.scan)
 
     def last_frame(self, run_id: str) -> tuple[str, LastFrame] | None:
         """The latest frame of ``run_id`` in memory: ("live", frame) while it runs,
@@ -196,10 +203,13 @@ class RunPublisher:
         with self._lock:
             return self._rows.get(run_id)
 
-    def queued(self, row: RunRow) -> None:
-        """A run was queued (its row is the snapshot readers get until it changes)."""
+    def queued(self, row: RunRow, scan: ScanPublic | None = None) -> None:
+        """A run was queued (its row is the snapshot readers get until it changes);
+        ``scan``, its public view, goes to the runs feed."""
         with self._lock:
             self._rows[row.id] = row
+            if scan is not None:
+                self.feed.changed("queued", scan)
 
     def run_started(self, row: RunRow, state: StateMessage) -> LiveRun:
         """A run takes the rig: it becomes the live run, with its state message."""
@@ -208,6 +218,7 @@ class RunPublisher:
             self._live = live
             self._rows[row.id] = row
             self.bus.publish_state(row.id, state)
+            self.feed.changed("started", state.scan)
         return live
 
     def show_start(self, run_id: str, label: str, part: str,
@@ -286,6 +297,7 @@ class RunPublisher:
                 self._live = None
             self._rows.pop(run_id, None)
             self.bus.publish_end(run_id, end)
+            self.feed.changed("ended", end.scan)
 
     def show_result(self, run_id: str, result: ScanResult | None) -> None:
         """The run's surface in the 3D view, and its end there."""
@@ -302,6 +314,7 @@ class RunPublisher:
         with self._lock:
             self._rows.pop(run_id, None)
             self.bus.publish_end(run_id, end)
+            self.feed.changed("ended", end.scan)
 
     # -- the 3D view of stored runs -------------------------------------------------------
 

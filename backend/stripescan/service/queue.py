@@ -254,7 +254,7 @@ class RunQueue:
                 raise Unavailable("the workstation is shutting down")
             with writing():
                 row = create()
-            self.publisher.queued(row)
+            self.publisher.queued(row, self.public(row))  # the runs feed's "queued"
             self._queue.put(row.id)
         return row
 

@@ -40,4 +40,4 @@ async def create_import(
     upload = ImportUpload(file=file.file, file_name=file.filename or "", format=format)
     row = await run_in_threadpool(import_upload, upload, store=manager.store,
                                   busy=manager.importing)
-    return manager.public(row)
+    return manager.imported(row)  # the runs feed tells every page
