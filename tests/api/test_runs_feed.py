@@ -12,6 +12,7 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 from starlette.testclient import WebSocketDenialResponse
+from starlette.websockets import WebSocketDisconnect
 from tests.api.conftest import LONG, SHORT, make_settings, start, wait_for, wait_status
 from tests.api.importzips import turntable_zip
 
@@ -58,9 +59,10 @@ def test_the_snapshot_is_what_get_api_scans_gives(
     with client.websocket_connect("/ws/runs") as ws:
         assert ws.receive_json()["data"] == client.get("/api/scans").json()["data"]
     for bad in ("0", "501", "many"):
-        with pytest.raises(Exception):  # FastAPI refuses the handshake: 1008
+        with pytest.raises(WebSocketDisconnect) as refused:  # FastAPI: a policy close
             with client.websocket_connect(f"/ws/runs?limit={bad}") as ws:
                 ws.receive_json()
+        assert refused.value.code == 1008
 
 
 def test_a_run_queued_started_ended_then_deleted_in_order(client: TestClient) -> None:
