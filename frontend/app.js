@@ -12,13 +12,13 @@ import { LiveView, runName } from "./live.js";
 import { PartUpload, PartsPanel } from "./parts.js";
 import { Profiler } from "./profiler.js";
 import { RecipesPanel } from "./recipes.js";
+import { RunStore } from "./runstore.js";
 import { FormError, SetupForm } from "./setup.js";
 import { RunSummary } from "./summary.js";
 import { ViewerGuard } from "./viewerguard.js";
 import { ViewerSwitch } from "./viewerswitch.js";
 
 const HEALTH_MS = 2000;
-const HISTORY_MS = 4000;
 const VIEWER_SHOW_PATH = "/api/viewer/show";
 
 const state = {
@@ -70,7 +70,7 @@ function switchTab(name) {
     history_.refresh();
     jobTrends.refresh();
   }
-  if (name === "compare") compare.refresh();
+  if (name === "compare" && compare.stale) compare.refresh();
   if (name === "calibration") calibration.refresh();
   if (name === "inspect") inspect.refresh();
 }
@@ -82,23 +82,27 @@ document.querySelector(".banner-close").addEventListener("click", hideMessage);
 
 // ---------------------------------------------------------------------------- views
 
+// The one store of runs (runstore.js): the live view, History and Compare read it.
+const runs = new RunStore();
+
 const summary = new RunSummary(document.getElementById("run-bar"));
 
 const live = new LiveView({
   onChange: (scan) => {
+    runs.put(scan, "live");
     updateButtons();
     profiler?.setScan(scan);
     frameSlider?.setScan(scan);
     notePartShown();
   },
   onPreview: (msg) => profiler?.onPreview(msg),
+  onFrames: (scan, progress) => runs.progress(scan.id, progress),
   onEnd: (scan) => {
+    runs.put(scan, "ended");
     summary.ended(scan);
     if (scan.status === "failed") showMessage(`Run ${runName(scan)} failed: ${scan.error ?? "no reason given"}`, "error");
     else if (scan.status === "aborted") showMessage(`Run ${runName(scan)} aborted${scan.error ? `: ${scan.error}` : ""}`, "info");
     else if (scan.status === "interrupted") showMessage(`Run ${runName(scan)} was interrupted${scan.error ? `: ${scan.error}` : ""}`, "error");
-    history_.refresh();
-    if (compare.has(scan.id)) compare.refresh();
     pollHealth();
   },
 });
@@ -142,8 +146,8 @@ function notePartShown() {
 async function showLatestRun() {
   if (live.scanId) return;
   try {
-    const { data } = await api.get("/api/scans?limit=1");
-    const latest = data[0];
+    await runs.ready; // the feed's snapshot (or the fallback's poll)
+    const latest = runs.list()[0];
     if (!latest || live.scanId) return;
     live.attach(latest);
     if (viewer3d.available && !ACTIVE.has(latest.status) && latest.points > 0) {
@@ -162,13 +166,17 @@ const partUpload = new PartUpload({
   onChange: () => history_.setParts(parts.parts),
 });
 
+// Before anything can call it: switchTab, the live view's end and History use it.
+const compare = new CompareView({ store: runs });
+
 const history_ = new HistoryView({
+  store: runs,
   onCompare: (ids, note = "") => {
     compare.show(ids, note);
     switchTab("compare");
   },
   onOpen: (scan) => {
-    live.attach(scan);
+    live.attach(runs.get(scan.id) ?? scan);
     switchTab("scan");
     if (viewer3d.available) {
       viewer3d.show([scan.id], "overlay").catch((err) => showError("Showing the run in the 3D view failed", err));
@@ -179,10 +187,8 @@ const history_ = new HistoryView({
 // History's "Import a recording": the new run is listed and selected.
 const importPanel = new ImportPanel({
   form: document.getElementById("import-form"),
-  onImported: () => history_.refresh(),
+  onImported: (scan) => runs.put(scan, "imported"),
 });
-
-let compare = null;
 
 const calibration = new CalibrationView({ line: document.getElementById("calibration-line") });
 const inspect = new InspectView();
@@ -217,13 +223,13 @@ async function startScan(body) {
   startBtn.disabled = true;
   try {
     const scan = await api.post("/api/scans", body);
+    runs.put(scan, "queued"); // History shows it now; the feed says the rest
     if (!live.active) {
       live.attach(scan);
     } else {
       showMessage(`Queued ${runName(scan)}: it starts when the rig is free.`, "info");
     }
     switchTab("scan");
-    history_.refresh();
   } catch (err) {
     showError("Starting the scan failed", err);
   } finally {
@@ -265,6 +271,7 @@ compareBtn.addEventListener("click", async () => {
   compareBtn.textContent = "Finding Ta and Tb…";
   try {
     const res = await api.post("/api/compare", body);
+    for (const s of res.scans) runs.put(s, "queued");
     const ids = res.scans.map((s) => s.id);
     const labels = (res.labels ?? []).length ? res.labels : ["Ta", "Tb", "adaptive"];
     const note = `${body.part}: Ta ${res.ta_ms.toFixed(3)} ms, Tb ${res.tb_ms.toFixed(3)} ms; `
@@ -274,7 +281,6 @@ compareBtn.addEventListener("click", async () => {
     showMessage(`Queued ${ids.length} runs of ${body.part} (${labels.join(", ")}). `
       + "The comparison fills in as they finish.", "info");
     if (!live.active) live.attach(res.scans[0]);
-    history_.refresh();
   } catch (err) {
     showError("Starting the comparison failed", err);
   } finally {
@@ -408,7 +414,10 @@ async function pollHealth() {
   else setRigStatus("idle", `rig idle${queued}`);
   document.getElementById("rig-status").title = `stripescan ${health.version}` + (health.station ? ` · station ${health.station}` : "");
   setHistoryStatus(health);
-  history_.station = health.station ?? "";
+  if (history_.station !== (health.station ?? "")) {
+    history_.station = health.station ?? ""; // another station's runs: no actions
+    history_.render();
+  }
   await followRig(health);
 }
 
@@ -418,13 +427,14 @@ async function followRig(health) {
   let id = health.active_scan ?? null;
   state.following = true;
   try {
-    if (!id && health.scan_running) {
-      const { data } = await api.get("/api/scans?status=running&limit=1");
-      id = data[0]?.id ?? null;
-    }
+    // The store knows the runs while the feed is up; else the API is asked.
+    const listed = async (status, query) => (runs.connected
+      ? runs.list().filter((s) => s.status === status && (!health.station || s.station === health.station))
+      : (await api.get(`/api/scans?status=${status}&${query}`)).data);
+    if (!id && health.scan_running) id = (await listed("running", "limit=1"))[0]?.id ?? null;
     if (!id && health.queued) {
       const mine = health.station ? `&station=${encodeURIComponent(health.station)}` : "";
-      const { data } = await api.get(`/api/scans?status=queued&limit=500${mine}`);
+      const data = await listed("queued", `limit=500${mine}`);
       const oldest = data.reduce((a, b) => (a && a.created_at <= b.created_at ? a : b), null);
       id = oldest?.id ?? null;
     }
@@ -451,6 +461,7 @@ async function viewerShowRoute() {
 
 async function main() {
   takeTokenFromUrl();
+  runs.start(); // the runs feed, with the token if one was given
   try {
     const cfg = await loadConfig();
     setup.applyConfig(cfg);
@@ -460,14 +471,12 @@ async function main() {
     showError("Loading the workstation's defaults failed", err);
   }
   viewer3d.available = await viewerShowRoute();
-  compare = new CompareView({
-    show3d: viewer3d.available
-      ? async (ids, layout) => {
-          await viewer3d.show(ids, layout);
-          switchTab("scan");
-        }
-      : null,
-  });
+  compare.setShow3d(viewer3d.available
+    ? async (ids, layout) => {
+        await viewer3d.show(ids, layout);
+        switchTab("scan");
+      }
+    : null);
   updateButtons();
   await pollHealth();
   try {
@@ -478,10 +487,6 @@ async function main() {
     showError("Loading the parts failed", err);
   }
   setInterval(pollHealth, HEALTH_MS);
-  setInterval(() => {
-    if (state.tab === "history" || history_.hasActive) history_.refresh();
-  }, HISTORY_MS);
-  history_.refresh();
   calibration.refresh();
   await showLatestRun();
 }
@@ -489,4 +494,4 @@ async function main() {
 main();
 
 // Exposed for people debugging at the console and for the browser tests.
-window.stripescan = { live, setup, importPanel, frameSlider, recipes, history: history_, get compare() { return compare; }, parts, state, ACTIVE, calibration, profiler, viewerGuard, viewerSwitch, summary };
+window.stripescan = { live, setup, importPanel, frameSlider, recipes, history: history_, compare, runs, parts, state, ACTIVE, calibration, profiler, viewerGuard, viewerSwitch, summary };

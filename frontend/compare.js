@@ -1,13 +1,17 @@
 // Compare: any selection of runs (GET /api/compare?ids=...): overlaid ASW traces with the
 // band, R_eff / R_in / points / holes / truth error bars, and a table of the metrics side
 // by side, the cost of each run (frames, points per frame, scan time) among them.
+//
+// No poll of its own: the page's run store (runstore.js) says when a compared run
+// changes; its status shows at once, and the comparison (traces, metrics, verdict) is
+// read again at most every REFETCH_MS while changes come, while the view is shown.
 
 import { ACTIVE, api, el, fmt, fmtInt, showError } from "./api.js";
 import { BarChart, LineChart } from "./charts.js";
 import { showBand } from "./live.js";
 import { runColor, runName, shortNames } from "./names.js";
 
-const POLL_MS = 2000;
+const REFETCH_MS = 2000;
 
 // Rows of the metrics table: [key, label, digits].
 const METRIC_ROWS = [
@@ -37,14 +41,18 @@ function modeText(r) {
 }
 
 export class CompareView {
-  /** @param {{show3d?: ((ids: string[], layout: string) => Promise<void>) | null}} opts */
-  constructor({ show3d = null } = {}) {
+  /** @param {{store: import("./runstore.js").RunStore, show3d?: ((ids: string[], layout: string) => Promise<void>) | null}} opts */
+  constructor({ store, show3d = null }) {
+    this.store = store;
     this.ids = [];
     this.runs = [];
     this.verdict = null;
     this.note = "";
-    this.timer = null;
-    this.show3d = show3d;
+    this.timer = null; // a refetch due
+    this.lastFetch = -Infinity;
+    this.stale = false; // a compared run changed while the view was hidden
+    this.view = document.getElementById("view-compare");
+    this.show3d = null;
     this.x = "stage_mm";
     this.aswChart = new LineChart(document.getElementById("compare-asw-chart"), {
       xLabel: "stage position (mm)", yLabel: "ASW (px)", yMin: 0,
@@ -63,12 +71,47 @@ export class CompareView {
         this._render();
       });
     }
-    const box = document.getElementById("compare-3d");
-    box.hidden = !show3d;
-    if (show3d) {
-      document.getElementById("show3d-overlay").addEventListener("click", () => this._show3d("overlay"));
-      document.getElementById("show3d-side").addEventListener("click", () => this._show3d("side_by_side"));
+    document.getElementById("show3d-overlay").addEventListener("click", () => this._show3d("overlay"));
+    document.getElementById("show3d-side").addEventListener("click", () => this._show3d("side_by_side"));
+    this.setShow3d(show3d);
+    store.subscribe((change) => this._onStore(change));
+  }
+
+  /** The 3D view's layouts of the compared runs (null: the workstation has none). */
+  setShow3d(show3d) {
+    this.show3d = show3d;
+    document.getElementById("compare-3d").hidden = !show3d;
+  }
+
+  /** A change of the store: a compared run's status at once (from the store), a deleted
+   * one leaves the comparison, and the comparison is read again soon. */
+  _onStore(change) {
+    if (change.type === "deleted" && this.has(change.id)) {
+      this.ids = this.ids.filter((id) => id !== change.id);
+      this.runs = this.runs.filter((r) => r.id !== change.id);
+      this._render();
+      this._refetchSoon();
+      return;
     }
+    if (change.type !== "run" || !this.has(change.id)) return;
+    const at = this.runs.findIndex((r) => r.id === change.id);
+    if (at >= 0) {
+      const { trace } = this.runs[at];
+      this.runs[at] = { ...change.scan, trace };
+      this._render();
+    }
+    this._refetchSoon();
+  }
+
+  /** Read the comparison again, at most every REFETCH_MS (later if hidden: on show). */
+  _refetchSoon() {
+    if (this.view.hidden) {
+      this.stale = true;
+      return;
+    }
+    if (this.timer) return;
+    const wait = Math.max(this.lastFetch + REFETCH_MS - performance.now(), 0);
+    this.timer = setTimeout(() => this.refresh(), wait);
   }
 
   /** Compare these runs; `note` says where they come from (e.g. Ta and Tb). */
@@ -85,22 +128,29 @@ export class CompareView {
 
   async refresh() {
     clearTimeout(this.timer);
+    this.timer = null;
+    this.stale = false;
     if (this.ids.length === 0) {
       this.runs = [];
       this._render();
       return;
     }
+    const ids = this.ids.join(",");
+    this.lastFetch = performance.now();
     try {
-      const q = new URLSearchParams({ ids: this.ids.join(",") });
+      const q = new URLSearchParams({ ids });
       const { runs, verdict } = await api.get(`/api/compare?${q}`);
-      this.runs = runs;
+      if (this.ids.join(",") !== ids) return; // the selection changed meanwhile
+      // A run the store has newer news of (its end came meanwhile) shows the store's.
+      this.runs = runs.map((r) => {
+        const now = this.store.get(r.id);
+        return now && ACTIVE.has(r.status) && !ACTIVE.has(now.status) ? { ...now, trace: r.trace } : r;
+      });
       this.verdict = verdict ?? null;
       this._render();
+      if (this.runs.some((r) => r.status !== (this.store.get(r.id)?.status ?? r.status))) this._refetchSoon();
     } catch (err) {
       showError("Loading the comparison failed", err);
-    }
-    if (this.runs.some((r) => ACTIVE.has(r.status))) {
-      this.timer = setTimeout(() => this.refresh(), POLL_MS);
     }
   }
 

@@ -67,10 +67,11 @@ export function phaseText(scan) {
 }
 
 export class LiveView {
-  /** @param {{onEnd?: (scan: object) => void, onChange?: (scan: object) => void, onPreview?: (msg: object) => void}} opts */
-  constructor({ onEnd = () => {}, onChange = () => {}, onPreview = () => {} } = {}) {
+  /** @param {{onEnd?: (scan: object) => void, onChange?: (scan: object) => void, onPreview?: (msg: object) => void, onFrames?: (scan: object, progress: {progress: number, frames: number, points: number}) => void}} opts */
+  constructor({ onEnd = () => {}, onChange = () => {}, onPreview = () => {}, onFrames = () => {} } = {}) {
     this.onEnd = onEnd;
     this.onChange = onChange;
+    this.onFrames = onFrames; // the run's progress from its frames, for the run store
     this.onPreview = onPreview; // the profiler's live profile (profiler.js)
     this.previewBox = null; // where the picture lies in #preview-canvas: {x0, y0, scale, width}
     this.scan = null;
@@ -391,6 +392,9 @@ export class LiveView {
     this._renderTimer = setTimeout(() => {
       this._renderTimer = null;
       this._renderAll();
+      if (this.scan && !this.ended) {
+        this.onFrames(this.scan, { progress: this.scan.progress, frames: this.d.index.length, points: this.totalPoints });
+      }
     }, RENDER_MS);
   }
 

@@ -109,7 +109,8 @@ def test_messages_schema_names_every_websocket_message(client: TestClient) -> No
     assert r.status_code == 200
     schema = r.json()
     mapping = schema["discriminator"]["mapping"]
-    assert set(mapping) == {"state", "frame", "frames", "preview", "end"}
+    assert set(mapping) == {"state", "frame", "frames", "preview", "end",  # /ws/scans/{id}
+                            "runs", "run", "run_deleted"}  # /ws/runs
     for kind, ref in mapping.items():
         model = schema["$defs"][ref.rsplit("/", 1)[-1]]
         assert model["properties"]["type"]["const"] == kind
