@@ -269,11 +269,13 @@ export class HistoryView {
     }
   }
 
-  /** The space freed is the run's disk use now (the store's, kept current by the feed)
-   * less what the answer says is left. */
+  /** The space freed is the run's disk use now less what the answer says is left: the
+   * run is read again first (its folder may have changed since the feed last said it,
+   * and a row never keeps the run it was drawn from), then taken from the store. */
   async _deleteFiles(id) {
     const name = runName(this.store.get(id));
     try {
+      this.store.put(await api.get(`/api/scans/${encodeURIComponent(id)}`), "put");
       const before = this.store.get(id)?.disk_bytes ?? 0;
       const after = await api.del(`/api/scans/${encodeURIComponent(id)}/files`);
       const freed = Math.max(before - (after?.disk_bytes ?? 0), 0);
