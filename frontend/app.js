@@ -438,8 +438,12 @@ async function followRig(health) {
       const oldest = data.reduce((a, b) => (a && a.created_at <= b.created_at ? a : b), null);
       id = oldest?.id ?? null;
     }
-    if (id && id !== live.scanId) live.attach(await api.get(`/api/scans/${encodeURIComponent(id)}`));
-    else if (id && id === live.scanId && !live.active) live.attach(await api.get(`/api/scans/${encodeURIComponent(id)}`));
+    if (!id || (id === live.scanId && live.active)) return;
+    // The view may be given another run while the run is read (History's "view", a run
+    // started here): then that one stays.
+    const shown = live.scanId;
+    const scan = await api.get(`/api/scans/${encodeURIComponent(id)}`);
+    if (live.scanId === shown && !live.active) live.attach(scan);
   } catch (err) {
     if (err.status !== 404) showError("Following the running scan failed", err);
   } finally {
