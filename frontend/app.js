@@ -1,7 +1,7 @@
 // stripescan operator UI: wires the part chooser, run setup, live view, 3D view,
 // history and compare views to the workstation's API (docs/api.md).
 
-import { ACTIVE, api, config, el, fmt, hideMessage, hooks, loadConfig, setToken, showError, showMessage, viewerWsUrl } from "./api.js";
+import { ACTIVE, api, config, el, fmt, hideMessage, loadConfig, showError, showMessage, viewerWsUrl } from "./api.js";
 import { CalibrationView } from "./calibration.js";
 import { CompareView } from "./compare.js";
 import { HistoryView } from "./history.js";
@@ -15,6 +15,7 @@ import { RecipesPanel } from "./recipes.js";
 import { RunStore } from "./runstore.js";
 import { FormError, SetupForm } from "./setup.js";
 import { RunSummary } from "./summary.js";
+import { takeTokenFromUrl } from "./token.js";
 import { ViewerGuard } from "./viewerguard.js";
 import { ViewerSwitch } from "./viewerswitch.js";
 
@@ -29,32 +30,6 @@ const state = {
   aborting: null,
   following: false, // a lookup of the rig's active run is in flight
 };
-
-// ---------------------------------------------------------------------------- token
-
-function takeTokenFromUrl() {
-  const url = new URL(location.href);
-  const token = url.searchParams.get("token");
-  if (token) {
-    setToken(token);
-    url.searchParams.delete("token");
-    history.replaceState(null, "", url);
-  }
-}
-
-hooks.onUnauthorized = () => {
-  const form = document.getElementById("token-form");
-  form.hidden = false;
-  document.getElementById("token-input").focus();
-};
-
-document.getElementById("token-form").addEventListener("submit", (ev) => {
-  ev.preventDefault();
-  setToken(document.getElementById("token-input").value.trim());
-  document.getElementById("token-form").hidden = true;
-  hideMessage();
-  showMessage("Token set: repeat the action.", "info");
-});
 
 // ---------------------------------------------------------------------------- tabs
 
@@ -105,6 +80,11 @@ const live = new LiveView({
     else if (scan.status === "interrupted") showMessage(`Run ${runName(scan)} was interrupted${scan.error ? `: ${scan.error}` : ""}`, "error");
     pollHealth();
   },
+});
+
+// The live view follows its run's own websocket; an ended run it shows follows the store.
+runs.subscribe((change) => {
+  if (change.type === "run" && change.id === live.scanId && change.event !== "live") live.update(change.scan);
 });
 
 const profiler = new Profiler({ live });

@@ -140,6 +140,16 @@ export class LiveView {
     this.onChange(scan);
   }
 
+  /** The ended run shown changed elsewhere (the run store: its files deleted, say):
+   * its header and numbers as they are now. A live run's own websocket says its news. */
+  update(scan) {
+    if (!this.scan || scan.id !== this.scan.id || !this.ended) return;
+    this.scan = scan;
+    this._renderHeader();
+    this._renderTiles();
+    this.onChange(scan);
+  }
+
   _resetData() {
     this.frames = [];
     this.d = { index: [], asw: [], exposure: [], valid: [], reff: [], rin: [] };

@@ -5,6 +5,7 @@ latest state of each run; the guards refuse what they refuse for ``/ws/scans``."
 from __future__ import annotations
 
 import asyncio
+import base64
 import json
 from pathlib import Path
 from typing import Any
@@ -158,6 +159,16 @@ def test_the_feed_needs_the_token_and_refuses_a_foreign_origin(guarded: TestClie
         assert ws.receive_json()["type"] == "runs"
     with guarded.websocket_connect("/ws/runs", headers={"Authorization": "Bearer s3cret"}) as ws:
         assert ws.receive_json() == {"type": "runs", "data": [], "count": 0}
+    # As the page offers it (frontend/api.js wsProtocols): beside "stripescan".
+    offered = "stripescan-token." + base64.urlsafe_b64encode(b"s3cret").decode().rstrip("=")
+    with guarded.websocket_connect("/ws/runs", subprotocols=["stripescan", offered]) as ws:
+        assert ws.accepted_subprotocol == "stripescan"  # never the token back
+        assert ws.receive_json()["type"] == "runs"
+    wrong = "stripescan-token." + base64.urlsafe_b64encode(b"s3cre").decode().rstrip("=")
+    with pytest.raises(WebSocketDenialResponse) as denied:
+        with guarded.websocket_connect("/ws/runs", subprotocols=["stripescan", wrong]):
+            pass
+    assert denied.value.status_code == 401
     wait_for(lambda: guarded.app.state.manager.feed.subscribers == 0, 10, "unsubscribed")
 
 
