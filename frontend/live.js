@@ -68,10 +68,11 @@ export function phaseText(scan) {
 }
 
 export class LiveView {
-  /** @param {{onEnd?: (scan: object) => void, onChange?: (scan: object) => void, onPreview?: (msg: object) => void}} opts */
-  constructor({ onEnd = () => {}, onChange = () => {}, onPreview = () => {} } = {}) {
+  /** @param {{onEnd?: (scan: object) => void, onChange?: (scan: object) => void, onPreview?: (msg: object) => void, onFrames?: (scan: object, progress: {progress: number, frames: number, points: number}) => void}} opts */
+  constructor({ onEnd = () => {}, onChange = () => {}, onPreview = () => {}, onFrames = () => {} } = {}) {
     this.onEnd = onEnd;
     this.onChange = onChange;
+    this.onFrames = onFrames; // the run's progress from its frames, for the run store
     this.onPreview = onPreview; // the profiler's live profile (profiler.js)
     this.previewBox = null; // where the picture lies in #preview-canvas: {x0, y0, scale, width}
     this.scan = null;
@@ -137,6 +138,16 @@ export class LiveView {
     } else {
       this._connect();
     }
+    this.onChange(scan);
+  }
+
+  /** The ended run shown changed elsewhere (the run store: its files deleted, say):
+   * its header and numbers as they are now. A live run's own websocket says its news. */
+  update(scan) {
+    if (!this.scan || scan.id !== this.scan.id || !this.ended) return;
+    this.scan = scan;
+    this._renderHeader();
+    this._renderTiles();
     this.onChange(scan);
   }
 
@@ -392,6 +403,9 @@ export class LiveView {
     this._renderTimer = setTimeout(() => {
       this._renderTimer = null;
       this._renderAll();
+      if (this.scan && !this.ended) {
+        this.onFrames(this.scan, { progress: this.scan.progress, frames: this.d.index.length, points: this.totalPoints });
+      }
     }, RENDER_MS);
   }
 
