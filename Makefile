@@ -4,7 +4,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint typecheck pytest chromium genicam postgresql train bench docs clean
+.PHONY: run test lint typecheck pytest chromium genicam postgresql train bench docs clean \
+	test-browser-loaded
 
 $(STAMP): pyproject.toml | genicam
 	$(PYTHON) -m venv $(VENV)
@@ -51,11 +52,19 @@ typecheck: $(STAMP)
 pytest: $(STAMP) chromium genicam postgresql
 	@$(BIN)/python -c "import gi" 2>/dev/null || $(BIN)/pip install -q -e '.[genicam]' \
 	  || echo "PyGObject did not build: the GenICam tests will skip"
-	$(BIN)/pytest -q
+	STRIPESCAN_CPU_HOGS= $(BIN)/pytest -q
 
 # The suite leaves the checkout as it was: screenshots and artefacts go to test-artifacts/
 # (`make docs` writes docs/ui_*.png). `.ci/run` checks it with git status.
 test: lint typecheck pytest
+
+# The browser suite three times in a row, each beside one CPU-bound process a core
+# (tests/browser/cpuhogs.py); stops at the first failing pass (docs/reliability.md, Load).
+test-browser-loaded: $(STAMP) chromium
+	@for pass in 1 2 3; do \
+	  echo "loaded browser pass $$pass of 3"; \
+	  STRIPESCAN_CPU_HOGS=1 $(BIN)/pytest -q -p no:cacheprovider tests/browser || exit 1; \
+	done
 
 # docs/ui_*.png, the operator UI's screenshots, regenerated (tests/browser/test_screenshots.py).
 docs: $(STAMP) chromium

@@ -15,13 +15,14 @@ import sys
 import time
 import urllib.error
 import urllib.request
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import pytest
 from playwright.sync_api import ViewportSize, sync_playwright
+from tests.browser import cpuhogs
 
 ROOT = Path(__file__).resolve().parents[2]
 ARTIFACTS = ROOT / "test-artifacts" / "browser"
@@ -39,6 +40,40 @@ START_TIMEOUT_S = 90.0
 VIEWER_ON_SCRIPT = ("try { if (!localStorage.getItem('stripescan.viewer3d'))"
                     " localStorage.setItem('stripescan.viewer3d', 'on'); } catch (e) {}")
 """Switches the 3D view on in a browser that has no choice kept (frontend/viewerswitch.js)."""
+
+
+T = TypeVar("T")
+POLL_S = 0.1
+
+
+def wait_until(condition: Callable[[], T], *, timeout_s: float,
+               what: str | Callable[[], str]) -> T:
+    """Poll ``condition`` (server state, a counter the page's websocket feeds) until it
+    returns something truthy, and return that; fail saying ``what`` after ``timeout_s``.
+    The only place the browser tests pause (tests/browser/test_waits.py): every wait is on
+    a condition, and the timeout is a bound for a loaded box, never a delay. ``what`` may
+    be a function, called only on failure (a log's tail then)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        got = condition()
+        if got:
+            return got
+        if time.monotonic() > deadline:
+            said = what() if callable(what) else what
+            pytest.fail(f"{said}: not within {timeout_s:.0f} s (last: {got!r})")
+        time.sleep(POLL_S)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def cpu_hogs() -> Iterator[cpuhogs.CpuHogs | None]:
+    """With ``STRIPESCAN_CPU_HOGS=1`` (``make test-browser-loaded``), one CPU-bound process
+    a core for the whole session, seen running before the first test and killed and reaped
+    at its end, failed or not (tests/browser/cpuhogs.py); None otherwise."""
+    if not cpuhogs.enabled():
+        yield None
+        return
+    with cpuhogs.running(os.cpu_count() or 1) as hogs:
+        yield hogs
 
 
 def free_port() -> int:
@@ -76,6 +111,17 @@ class Workstation:
             return "(no log)"
 
 
+def up(ws: Workstation) -> dict[str, Any] | None:
+    """The workstation's health once it answers ok; None before; fails if it exited."""
+    if ws.process.poll() is not None:
+        pytest.fail(f"stripescan serve exited with {ws.process.returncode}:\n{ws.log_tail()}")
+    try:
+        health = ws.get("/api/health")
+    except (OSError, ValueError):
+        return None
+    return dict(health) if health.get("status") == "ok" else None
+
+
 @pytest.fixture(scope="session")
 def artifacts() -> Path:
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
@@ -99,19 +145,8 @@ def workstation(tmp_path_factory: pytest.TempPathFactory, artifacts: Path) -> It
     )
     ws = Workstation(f"http://127.0.0.1:{port}", port, viser_port, data_dir, process, log_path)
     try:
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while True:
-            if process.poll() is not None:
-                pytest.fail(f"stripescan serve exited with {process.returncode}:\n{ws.log_tail()}")
-            try:
-                health = ws.get("/api/health")
-                if health["status"] == "ok":
-                    break
-            except (OSError, ValueError):
-                pass
-            if time.monotonic() > deadline:
-                pytest.fail(f"stripescan serve not up after {START_TIMEOUT_S:.0f} s:\n{ws.log_tail()}")
-            time.sleep(0.25)
+        health = wait_until(lambda: up(ws), timeout_s=START_TIMEOUT_S,
+                            what=lambda: f"stripescan serve up\n{ws.log_tail()}")
         assert health["viser_port"] == viser_port
         yield ws
     finally:
