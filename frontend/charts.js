@@ -63,6 +63,7 @@ class CanvasChart {
     const dpr = window.devicePixelRatio || 1;
     const w = Math.max(this.canvas.clientWidth, 10);
     const h = Math.max(this.canvas.clientHeight, 10);
+    this.canvas.dataset.drawnWidth = String(w); // the width last drawn at (tests wait on it)
     if (this.canvas.width !== Math.round(w * dpr) || this.canvas.height !== Math.round(h * dpr)) {
       this.canvas.width = Math.round(w * dpr);
       this.canvas.height = Math.round(h * dpr);

@@ -37,6 +37,7 @@ CHROMIUM_ARGS = [
 ]
 VIEWPORT: ViewportSize = {"width": 1280, "height": 800}
 START_TIMEOUT_S = 90.0
+FINAL = frozenset({"finished", "aborted", "failed", "interrupted"})
 VIEWER_ON_SCRIPT = ("try { if (!localStorage.getItem('stripescan.viewer3d'))"
                     " localStorage.setItem('stripescan.viewer3d', 'on'); } catch (e) {}")
 """Switches the 3D view on in a browser that has no choice kept (frontend/viewerswitch.js)."""
@@ -47,21 +48,38 @@ POLL_S = 0.1
 
 
 def wait_until(condition: Callable[[], T], *, timeout_s: float,
-               what: str | Callable[[], str]) -> T:
-    """Poll ``condition`` (server state, a counter the page's websocket feeds) until it
+               what: str | Callable[[], str], page: Any = None,
+               each: Callable[[], object] | None = None, poll_s: float = POLL_S) -> T:
+    """Check ``condition`` (server state, a count the page's websockets feed) until it
     returns something truthy, and return that; fail saying ``what`` after ``timeout_s``.
-    The only place the browser tests pause (tests/browser/test_waits.py): every wait is on
-    a condition, and the timeout is a bound for a loaded box, never a delay. ``what`` may
-    be a function, called only on failure (a log's tail then)."""
+
+    The only place the browser tests pause (tests/browser/test_waits.py holds it): every
+    wait is on a condition, and the timeout is a bound for a loaded box, never a delay.
+    With ``page``, the pause between checks is the page's (Playwright runs the handlers
+    that count the 3D view's websocket frames only while a call on the page waits).
+    ``each`` runs before every check (an operator's click on the 3D view's Resume).
+    ``what`` may be a function, called only on failure (a log's tail then)."""
     deadline = time.monotonic() + timeout_s
     while True:
+        if each is not None:
+            each()
         got = condition()
         if got:
             return got
         if time.monotonic() > deadline:
             said = what() if callable(what) else what
             pytest.fail(f"{said}: not within {timeout_s:.0f} s (last: {got!r})")
-        time.sleep(POLL_S)
+        if page is None:
+            time.sleep(poll_s)
+        else:
+            page.wait_for_timeout(1000 * poll_s)
+
+
+def resume_view(page: Any) -> None:
+    """Press the 3D view's Resume if its guard paused it (software WebGL on a loaded box
+    stalls the page), as the operator would."""
+    if page.locator("#viewer-resume").is_visible():
+        page.click("#viewer-resume")
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -96,6 +114,33 @@ class Workstation:
     def get(self, path: str) -> Any:
         with urllib.request.urlopen(f"{self.base_url}{path}", timeout=10) as resp:
             return json.loads(resp.read())
+
+    def post(self, path: str, body: Any = None, *, timeout_s: float = 60.0) -> Any:
+        """POST ``body`` as JSON (none when None); the answer's JSON (None when empty)."""
+        req = urllib.request.Request(
+            f"{self.base_url}{path}", method="POST",
+            data=None if body is None else json.dumps(body).encode(),
+            headers={} if body is None else {"Content-Type": "application/json"})
+        with urllib.request.urlopen(req, timeout=timeout_s) as resp:
+            raw = resp.read()
+        return json.loads(raw) if raw else None
+
+    def until(self, path: str, pred: Callable[[Any], object], *, timeout_s: float) -> Any:
+        """GET ``path`` until ``pred(answer)`` holds; that answer."""
+        got: list[Any] = []
+
+        def holds() -> bool:
+            got[:] = [self.get(path)]
+            return bool(pred(got[0]))
+
+        wait_until(holds, timeout_s=timeout_s, what=lambda: f"{path}: {got[0] if got else None}")
+        return got[0]
+
+    def ended(self, scan_id: str, *, timeout_s: float = 120.0) -> dict[str, Any]:
+        """The run once it has ended (finished, aborted, failed or interrupted)."""
+        scan: dict[str, Any] = self.until(f"/api/scans/{scan_id}",
+                                          lambda s: s["status"] in FINAL, timeout_s=timeout_s)
+        return scan
 
     def status_of(self, path: str) -> int:
         try:
@@ -205,6 +250,19 @@ def browser(workstation: Workstation) -> Iterator[Browser]:
         finally:
             context.close()
             chromium.close()
+
+
+def viewer_received(browser: Browser, at_least: int, *, timeout_s: float,
+                    resume: bool = True) -> int:
+    """Wait until the 3D view's websockets have brought ``at_least`` bytes since the page
+    opened (``browser.viser_bytes``); the count then. With ``resume``, its Resume is
+    pressed whenever its guard paused it (the operator's way on a loaded box)."""
+    page = browser.page
+    got: int = wait_until(
+        lambda: browser.viser_bytes[0] if browser.viser_bytes[0] >= at_least else 0,
+        timeout_s=timeout_s, page=page, each=(lambda: resume_view(page)) if resume else None,
+        what=lambda: f"the 3D view's bytes: {browser.viser_bytes[0]:,} of {at_least:,}")
+    return got
 
 
 def start_from_page(page: Any) -> str:

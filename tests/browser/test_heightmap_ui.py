@@ -9,8 +9,6 @@ from x -10 to 12 (a hole of 10 mm at (0, 35) in it)."""
 from __future__ import annotations
 
 import json
-import time
-import urllib.request
 from pathlib import Path
 from typing import Any
 
@@ -21,23 +19,13 @@ pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
 
 SCAN = {"part": "inspection_block", "mode": "fixed", "exposure_ms": 1.0,
         "start_mm": 28.0, "stop_mm": 42.0, "step_mm": 1.0}
-FINAL = {"finished", "aborted", "failed", "interrupted"}
 
 
 @pytest.fixture(scope="module")
 def run(workstation: Workstation) -> dict[str, Any]:
-    req = urllib.request.Request(f"{workstation.base_url}/api/scans", data=json.dumps(SCAN).encode(),
-                                 headers={"Content-Type": "application/json"}, method="POST")
-    with urllib.request.urlopen(req, timeout=60) as resp:
-        scan_id = json.loads(resp.read())["id"]
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        scan: dict[str, Any] = workstation.get(f"/api/scans/{scan_id}")
-        if scan["status"] in FINAL:
-            assert scan["status"] == "finished", scan
-            return scan
-        time.sleep(0.2)
-    raise AssertionError("the scan did not end")
+    scan = workstation.ended(workstation.post("/api/scans", SCAN)["id"], timeout_s=120)
+    assert scan["status"] == "finished", scan
+    return scan
 
 
 class Map:

@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import re
-import time
 import urllib.request
 from pathlib import Path
 from typing import Any
@@ -29,24 +27,6 @@ pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
 
 PART = "plate_matt_ceramic"
 RANGE = {"start_mm": 10.0, "stop_mm": 12.0, "step_mm": 0.5}
-FINAL = {"finished", "aborted", "failed", "interrupted"}
-
-
-def post(ws: Workstation, path: str, body: dict[str, Any]) -> Any:
-    req = urllib.request.Request(f"{ws.base_url}{path}", data=json.dumps(body).encode(),
-                                 headers={"Content-Type": "application/json"}, method="POST")
-    with urllib.request.urlopen(req, timeout=60) as resp:
-        return json.loads(resp.read())
-
-
-def ended(ws: Workstation, scan_id: str, timeout_s: float = 60.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        scan: dict[str, Any] = ws.get(f"/api/scans/{scan_id}")
-        if scan["status"] in FINAL:
-            return scan
-        time.sleep(0.1)
-    raise AssertionError(f"scan {scan_id} did not end in {timeout_s} s")
 
 
 def rgb(hex_colour: str) -> str:
@@ -56,8 +36,8 @@ def rgb(hex_colour: str) -> str:
 
 @pytest.fixture(scope="module")
 def labelled(workstation: Workstation) -> dict[str, Any]:
-    scan = post(workstation, "/api/scans", {"part": PART, **RANGE, "label": "mine"})
-    done = ended(workstation, scan["id"])
+    scan = workstation.post("/api/scans", {"part": PART, **RANGE, "label": "mine"})
+    done = workstation.ended(scan["id"])
     assert done["status"] == "finished", done
     return done
 
@@ -148,9 +128,9 @@ def test_the_stl_and_csv_exports_download_from_history(
 
 def test_a_comparison_reopens_in_one_click_and_names_the_part(
         workstation: Workstation, browser: Browser) -> None:
-    res = post(workstation, "/api/compare", {"part": PART, **RANGE, "runs": ["Ta", "Tb"]})
+    res = workstation.post("/api/compare", {"part": PART, **RANGE, "runs": ["Ta", "Tb"]})
     ids = [s["id"] for s in res["scans"]]
-    runs = [ended(workstation, i) for i in ids]
+    runs = [workstation.ended(i) for i in ids]
     page = open_history(browser, workstation)
     page.evaluate("() => window.stripescan.history.refresh()")
     group = page.locator(f'#history tr.group-row[data-comparison-id="{res["comparison_id"]}"]')

@@ -12,14 +12,13 @@ from __future__ import annotations
 import csv
 import io
 import itertools
-import time
 import urllib.request
 from typing import Any
 
 import numpy as np
 import pytest
 from PIL import Image
-from tests.browser.conftest import Browser, Workstation, start_from_page
+from tests.browser.conftest import Browser, Workstation, resume_view, start_from_page, wait_until
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
 
@@ -181,10 +180,6 @@ def test_the_software_webgl_notice_is_dismissed(workstation: Workstation, browse
     hidden = frame.locator('[data-stripescan-hidden="software-webgl"]')
     # the watchdog may pause a view that stalls the page while it loads (software
     # WebGL on a loaded box): resumed, as the operator would, until the notice came
-    deadline = time.monotonic() + 90
-    while not hidden.count():
-        assert time.monotonic() < deadline, "viser's software-WebGL notice never came"
-        if page.locator("#viewer-resume").is_visible():
-            page.click("#viewer-resume")
-        page.wait_for_timeout(200)
+    wait_until(hidden.count, timeout_s=90, what="viser's software-WebGL notice", page=page,
+               each=lambda: resume_view(page))
     assert not frame.get_by_text("Software WebGL rendering detected").is_visible()

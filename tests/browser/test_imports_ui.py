@@ -5,7 +5,6 @@ downloaded and parsed."""
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +12,7 @@ import numpy as np
 import pytest
 from plyfile import PlyData
 from tests.api.importzips import turntable_zip
-from tests.browser.conftest import Browser, Workstation
+from tests.browser.conftest import Browser, Workstation, viewer_received
 
 from stripescan.runnames import run_name
 
@@ -82,12 +81,7 @@ def test_its_3d_view_and_its_frames(browser: Browser, imported: dict[str, Any]) 
     assert answer.value.json() == {"shown": [imported["id"]], "missing": []}
     # the cloud reaches the page's 3D view: at least its points' float32 xyz, over viser
     # (on a loaded machine the view's guard may pause it: resumed, as the operator would)
-    deadline = time.monotonic() + 60
-    while browser.viser_bytes[0] - before < 12 * imported["points"]:
-        assert time.monotonic() < deadline, (before, browser.viser_bytes[0])
-        if page.locator("#viewer-resume").is_visible():
-            page.click("#viewer-resume")
-        page.wait_for_timeout(100)
+    viewer_received(browser, before + 12 * imported["points"], timeout_s=60)
     assert page.locator("#run-name").inner_text() == run_name(imported)
     # the last frame is drawn first (as for a scanned run), then the slider walks them
     page.wait_for_function("() => document.getElementById('preview-canvas').dataset.index"

@@ -11,7 +11,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 import urllib.request
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -19,7 +18,15 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from tests.browser.conftest import ROOT, START_TIMEOUT_S, Browser, Workstation, free_port
+from tests.browser.conftest import (
+    ROOT,
+    START_TIMEOUT_S,
+    Browser,
+    Workstation,
+    free_port,
+    up,
+    wait_until,
+)
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
 
@@ -49,15 +56,8 @@ def fresh_workstation(data_dir: Path, log_path: Path) -> Iterator[Workstation]:
             cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env=env)
         ws = Workstation(f"http://127.0.0.1:{port}", port, viser_port, data_dir, process, log_path)
         try:
-            deadline = time.monotonic() + START_TIMEOUT_S
-            while True:
-                try:
-                    if ws.get("/api/health")["status"] == "ok":
-                        break
-                except (OSError, ValueError):
-                    pass
-                assert process.poll() is None and time.monotonic() < deadline, ws.log_tail()
-                time.sleep(0.25)
+            wait_until(lambda: up(ws), timeout_s=START_TIMEOUT_S,
+                       what=lambda: f"a second stripescan serve up\n{ws.log_tail()}")
             yield ws
         finally:
             process.send_signal(signal.SIGINT)

@@ -9,14 +9,12 @@ differ in exposure and mode so the compare bars differ."""
 from __future__ import annotations
 
 import json
-import time
-import urllib.request
 from pathlib import Path
 from typing import Any
 
 import pytest
 from playwright.sync_api import ViewportSize
-from tests.browser.conftest import Browser, Workstation
+from tests.browser.conftest import FINAL, Browser, Workstation
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(420)]
 
@@ -28,7 +26,6 @@ TABS = ["scan", "history", "compare", "calibration", "inspect"]
 RUNS = 50
 COMPARED = [{"mode": "fixed", "exposure_ms": t} for t in (0.6, 0.9, 1.2, 1.5, 2.0, 3.0)] + [
     {"mode": "adaptive", "exposure_ms": 1.0}]
-FINAL = {"finished", "aborted", "failed", "interrupted"}
 
 OVERFLOW = """() => ({scroll: document.documentElement.scrollWidth, inner: window.innerWidth,
     main: document.querySelector('main.main, .main').scrollWidth,
@@ -41,23 +38,12 @@ OVERFLOW = """() => ({scroll: document.documentElement.scrollWidth, inner: windo
              + ' ' + Math.round(e.getBoundingClientRect().right))})"""
 
 
-def post(ws: Workstation, path: str, body: dict[str, Any]) -> Any:
-    req = urllib.request.Request(f"{ws.base_url}{path}", data=json.dumps(body).encode(),
-                                 headers={"Content-Type": "application/json"}, method="POST")
-    with urllib.request.urlopen(req, timeout=60) as resp:
-        return json.loads(resp.read())
-
-
 def all_ended(ws: Workstation, ids: list[str], timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        runs = ws.get(f"/api/scans?limit={len(ids) + 10}")["data"]
-        status = {r["id"]: r["status"] for r in runs}
-        if all(status.get(i) in FINAL for i in ids):
-            assert all(status[i] == "finished" for i in ids), status
-            return
-        time.sleep(0.25)
-    raise AssertionError(f"{len(ids)} runs did not end in {timeout_s} s")
+    runs = ws.until(f"/api/scans?limit={len(ids) + 10}",
+                    lambda b: all(r["status"] in FINAL for r in b["data"] if r["id"] in ids)
+                    and {r["id"] for r in b["data"]} >= set(ids), timeout_s=timeout_s)["data"]
+    status = {r["id"]: r["status"] for r in runs}
+    assert all(status[i] == "finished" for i in ids), status
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +51,7 @@ def runs(workstation: Workstation) -> list[str]:
     """50 runs, the first 7 of them (oldest) to compare; their ids, oldest first."""
     bodies = [{"part": PART, **RANGE, **c, "label": f"c{k}"} for k, c in enumerate(COMPARED)]
     bodies += [{"part": PART, **RANGE, "mode": "fixed", "exposure_ms": 1.0}] * (RUNS - len(bodies))
-    ids = [post(workstation, "/api/scans", b)["id"] for b in bodies]
+    ids = [workstation.post("/api/scans", b)["id"] for b in bodies]
     all_ended(workstation, ids, timeout_s=300)
     return ids
 
@@ -98,7 +84,6 @@ def test_no_tab_overflows_at_three_sizes(workstation: Workstation, browser: Brow
         for tab in TABS:
             page.click(f"#tab-{tab}")
             page.wait_for_function("t => !document.getElementById('view-' + t).hidden", arg=tab)
-            page.wait_for_function("() => new Promise(r => requestAnimationFrame(() => r(true)))")
             seen[f"{size['width']}x{size['height']} {tab}"] = overflow(page)
             page.screenshot(path=str(artifacts / f"layout-{size['width']}-{tab}.png"))
             if tab == "history":
@@ -130,6 +115,10 @@ def check_history_actions(page: Any, scan_id: str) -> None:
         assert box["x"] + box["width"] <= width, (what, box, width)
 
 
+DRAWN = "c.dataset.drawnWidth === String(Math.max(c.clientWidth, 10))"
+"""A chart canvas ``c`` drawn at its present width (frontend/charts.js's _prepare)."""
+
+
 def overlaps(a: dict[str, float], b: dict[str, float]) -> bool:
     return a["x0"] < b["x1"] and b["x0"] < a["x1"] and a["y0"] < b["y1"] and b["y0"] < a["y1"]
 
@@ -137,10 +126,14 @@ def overlaps(a: dict[str, float], b: dict[str, float]) -> bool:
 def check_compare_charts(page: Any) -> None:
     """7 runs: the ASW legend names all 7; each bar chart's names and values are whole
     (no "…") and none overlaps another."""
-    page.wait_for_function("() => document.getElementById('compare-asw-chart').dataset.legend === '7'")
+    # Each chart redraws on its next animation frame after a resize: read once it has
+    # been drawn at the window's size (data-drawn-width, frontend/charts.js).
+    page.wait_for_function(f"() => {{ const c = document.getElementById('compare-asw-chart');"
+                           f" return c.dataset.legend === '7' && {DRAWN}; }}")
     for bar in ("reff", "rin", "points", "holes", "rmse"):
-        page.wait_for_function("id => (JSON.parse(document.getElementById(id).dataset.labels"
-                               " || '[]')).length === 14", arg=f"bar-{bar}")
+        page.wait_for_function(f"id => {{ const c = document.getElementById(id);"
+                               f" return (JSON.parse(c.dataset.labels || '[]')).length === 14"
+                               f" && {DRAWN}; }}", arg=f"bar-{bar}")
         labels = json.loads(page.eval_on_selector(f"#bar-{bar}", "c => c.dataset.labels"))
         width = page.eval_on_selector(f"#bar-{bar}", "c => c.clientWidth")
         for k, a in enumerate(labels):

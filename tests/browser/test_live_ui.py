@@ -18,7 +18,13 @@ from typing import Any
 
 import pytest
 from playwright.sync_api import TimeoutError as PlaywrightTimeout
-from tests.browser.conftest import Browser, Workstation, start_from_page
+from tests.browser.conftest import (
+    Browser,
+    Workstation,
+    start_from_page,
+    viewer_received,
+    wait_until,
+)
 
 from stripescan.runnames import run_name
 
@@ -80,14 +86,14 @@ def no_run_left(workstation: Workstation) -> Any:
 def _wait_api(workstation: Workstation, path: str, pred: Any, timeout_s: float,
               every_s: float = 0.05) -> tuple[Any, float]:
     """Poll GET ``path`` until ``pred(answer)``; the answer and the wall time it came."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        got = workstation.get(path)
-        if pred(got):
-            return got, time.time()
-        if time.monotonic() > deadline:
-            raise AssertionError(f"{path}: condition not met in {timeout_s} s: {got}")
-        time.sleep(every_s)
+    got: list[Any] = []
+
+    def holds() -> bool:
+        got[:] = [workstation.get(path)]
+        return bool(pred(got[0]))
+
+    wait_until(holds, timeout_s=timeout_s, poll_s=every_s, what=lambda: f"{path}: {got}")
+    return got[0], time.time()
 
 
 MAX_POINTS_SHOWN = 200_000
@@ -114,10 +120,7 @@ def test_abort_of_a_long_scan_with_the_3d_view_open(
     scan_id = page.evaluate("window.stripescan.live.scanId")
     path = f"/api/scans/{scan_id}"
     _wait_api(workstation, path, lambda s: s["frames"] >= 100, 60)
-    deadline = time.monotonic() + 10
-    while browser.viser_bytes[0] < bytes_before + 12 * 1000 and time.monotonic() < deadline:
-        page.wait_for_timeout(100)
-    assert browser.viser_bytes[0] >= bytes_before + 12 * 1000, "the 3D view received no points"
+    viewer_received(browser, bytes_before + 12 * 1000, timeout_s=30, resume=False)
     # Software WebGL (headless, no GPU) holds the page's thread: the guard detaches the view
     # and says so; the frames it misses count up from the websocket's frame index. Where
     # the page kept up (the guard watches long tasks and its timer's lag, and a light box
@@ -162,12 +165,8 @@ def test_abort_of_a_long_scan_with_the_3d_view_open(
     # whole scene (the points it missed while paused included).
     page.wait_for_function("() => document.getElementById('viewer-paused').hidden",
                            timeout=5_000)
-    deadline = time.monotonic() + 20
-    while (browser.viser_bytes[0] < received + 12 * _drawn(ended["points"])
-           and time.monotonic() < deadline):
-        page.wait_for_timeout(100)
+    viewer_received(browser, received + 12 * _drawn(ended["points"]), timeout_s=60, resume=False)
     assert len(browser.viser_sockets) > sockets, "the 3D view did not connect again"
-    assert browser.viser_bytes[0] >= received + 12 * _drawn(ended["points"]), "no scene resent"
     # Its million points leave the 3D view: the next tests load a light scene.
     req = urllib.request.Request(f"{workstation.base_url}{path}", method="DELETE")
     with urllib.request.urlopen(req, timeout=10) as resp:
@@ -259,10 +258,8 @@ def test_a_finished_runs_summary_survives_a_queued_run_starting(
     page.click("#viewer-resume")
     assert page.locator("#viewer-paused").is_hidden()
     assert page.locator("#viewer-frame").get_attribute("src") != "about:blank"
-    deadline = time.monotonic() + 30
-    while len(browser.viser_sockets) == sockets and time.monotonic() < deadline:
-        page.wait_for_timeout(100)
-    assert len(browser.viser_sockets) > sockets, "Resume: the 3D view did not connect again"
+    wait_until(lambda: len(browser.viser_sockets) > sockets, timeout_s=30, page=page,
+               what="Resume: the 3D view connecting again")
     req = urllib.request.Request(f"{workstation.base_url}/api/scans/{second['id']}/abort",
                                  method="POST")
     try:  # the second run is stopped here; on a quick box it may have ended already (409)

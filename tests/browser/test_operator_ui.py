@@ -20,9 +20,18 @@ import numpy as np
 import pytest
 from PIL import Image
 from plyfile import PlyData
-from tests.browser.conftest import Browser, Workstation, start_from_page
+from tests.browser.conftest import (
+    Browser,
+    Workstation,
+    start_from_page,
+    viewer_received,
+    wait_until,
+)
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(300)]
+SHOT_MS = 90_000
+"""An element screenshot of the 3D view waits for a frame of software WebGL: on a loaded
+box that took over 25 s (issue 24)."""
 
 PART = "sphere"
 SCAN_MM = (20.0, 40.0)  # 101 profiles at 0.2 mm: long enough to watch, still short
@@ -84,11 +93,8 @@ def test_parts_and_the_3d_view_load(
     assert iframe_src == (f"/viewer/?websocket="
                           f"{quote(f'ws://127.0.0.1:{workstation.port}/viewer', safe='')}")
     page.frame_locator("#viewer iframe").locator("canvas").first.wait_for(state="attached")
-    for _ in range(50):
-        if browser.viser_sockets:
-            break
-        page.wait_for_timeout(100)
-    assert browser.viser_sockets, "the viser client inside the iframe opened no websocket"
+    wait_until(lambda: browser.viser_sockets, timeout_s=30, page=page,
+               what="the viser client inside the iframe opening its websocket")
     assert page.locator("#rig-status").get_attribute("data-state") == "idle"
     page.screenshot(path=str(artifacts / "01-start.png"))
 
@@ -229,7 +235,7 @@ def test_adaptive_scan_live_then_download_cloud(
     page.check('input[name="mode"][value="adaptive"]')
     _set_range(page, *SCAN_MM)
     page.fill("#label", SCAN_LABEL)
-    viewer_before = page.locator("#viewer iframe").screenshot()
+    viewer_before = page.locator("#viewer iframe").screenshot(timeout=SHOT_MS)
     bytes_before = browser.viser_bytes[0]
 
     start_from_page(page)
@@ -272,11 +278,10 @@ def test_adaptive_scan_live_then_download_cloud(
     assert page.locator("#progress").get_attribute("aria-valuenow") == "100"
 
     # Every point reached the 3D client (float32 xyz at least once) and the view changed.
-    page.wait_for_timeout(1500)
-    received = browser.viser_bytes[0] - bytes_before
-    assert received >= 12 * scan["points"], (received, scan["points"])
-    viewer_after = page.locator("#viewer iframe").screenshot()
-    assert _changed_fraction(viewer_before, viewer_after) > 0.005
+    viewer_received(browser, bytes_before + 12 * scan["points"], timeout_s=60)
+    view = page.locator("#viewer iframe")
+    wait_until(lambda: _changed_fraction(viewer_before, view.screenshot(timeout=SHOT_MS)) > 0.005,
+               timeout_s=60, page=page, what="the 3D view drawing the run")
     page.screenshot(path=str(artifacts / "03-finished.png"))
 
     # History lists the run with its metrics; its cloud downloads and parses.

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from tests.browser.conftest import Browser, Workstation, start_from_page
+from tests.browser.conftest import Browser, Workstation, start_from_page, wait_until
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(300)]
 
@@ -110,9 +110,9 @@ def test_live_profile_cross_section_and_height_map(
         "() => Number(document.getElementById('section-canvas').dataset.samples) > 5")
     assert "→" in page.locator("#section-info").inner_text()
     page.select_option("#heightmap-colour", "deviation")
-    page.wait_for_timeout(100)  # one animation frame for the redraw
-    near_white = _pixels(page, "heightmap-canvas", (240, 240, 240), tol=30)  # ~0 deviation
-    assert near_white > 500
+    # redrawn in deviation colours: near white where the deviation is about 0
+    wait_until(lambda: _pixels(page, "heightmap-canvas", (240, 240, 240), tol=30) > 500,
+               timeout_s=30, page=page, what="the height map in deviation colours")
     page.locator("#heightmap-card").scroll_into_view_if_needed()
     page.screenshot(path=str(artifacts / "profiler-heightmap.png"))
     assert not browser.errors, browser.errors

@@ -11,7 +11,6 @@ a real PNG of the viewport's size that is not blank, and docs/ui.md must show it
 from __future__ import annotations
 
 import io
-import json
 import os
 import urllib.error
 import urllib.request
@@ -21,7 +20,7 @@ from typing import Any
 import numpy as np
 import pytest
 from PIL import Image
-from tests.browser.conftest import ROOT, VIEWPORT, Browser, Workstation
+from tests.browser.conftest import ROOT, VIEWPORT, Browser, Workstation, wait_until
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
 
@@ -36,20 +35,17 @@ RUNNING_MM = (10.0, 40.0)
 """150 profiles of the plate at its 0.2 mm step: photographed at 15, then aborted."""
 
 
-def _post(workstation: Workstation, path: str, body: dict[str, Any] | None = None) -> Any:
-    data = json.dumps(body or {}).encode()
-    req = urllib.request.Request(f"{workstation.base_url}{path}", data=data, method="POST",
-                                 headers={"Content-Type": "application/json"})
-    with urllib.request.urlopen(req, timeout=10) as resp:
-        return json.loads(resp.read())
+class InFlight:
+    """The page's HTTP requests not yet answered (a view that opens fetches its data)."""
 
+    def __init__(self, page: Any) -> None:
+        self.pending: set[Any] = set()
+        page.on("request", self.pending.add)
+        page.on("requestfinished", self.pending.discard)
+        page.on("requestfailed", self.pending.discard)
 
-def _wait_final(workstation: Workstation, page: Any, scan_id: str) -> None:
-    for _ in range(600):
-        if workstation.get(f"/api/scans/{scan_id}")["status"] in ("finished", "aborted", "failed"):
-            return
-        page.wait_for_timeout(100)
-    raise AssertionError(f"run {scan_id} did not end")
+    def none(self) -> bool:
+        return not self.pending
 
 
 def _shoot(page: Any, name: str) -> Path:
@@ -74,6 +70,7 @@ def _check_png(path: Path) -> None:
 def test_every_page_is_photographed_for_docs_ui(
         workstation: Workstation, browser: Browser) -> None:
     page = browser.page
+    in_flight = InFlight(page)
     page.goto(f"{workstation.base_url}/")
     page.wait_for_selector('#part-list [data-part="sphere"] img')
     page.wait_for_function("() => [...document.querySelectorAll('#part-list img')]"
@@ -81,10 +78,10 @@ def test_every_page_is_photographed_for_docs_ui(
     shots = [_shoot(page, "scan_idle")]
 
     # two short runs for History and Compare
-    ids = [_post(workstation, "/api/scans", {**SHORT, "mode": mode, "exposure_ms": 2.0})["id"]
+    ids = [workstation.post("/api/scans", {**SHORT, "mode": mode, "exposure_ms": 2.0})["id"]
            for mode in ("fixed", "adaptive")]
     for scan_id in ids:
-        _wait_final(workstation, page, scan_id)
+        workstation.ended(scan_id)
 
     # a long run, photographed while it runs, then aborted
     page.click('[data-part="plate_matt_ceramic"]')
@@ -100,10 +97,10 @@ def test_every_page_is_photographed_for_docs_ui(
     running = page.evaluate("window.stripescan.live.scanId")
     shots.append(_shoot(page, "scan_running"))
     try:
-        _post(workstation, f"/api/scans/{running}/abort")
+        workstation.post(f"/api/scans/{running}/abort")
     except urllib.error.HTTPError as exc:
         assert exc.code == 409, exc  # it finished first (a fast machine)
-    _wait_final(workstation, page, running)
+    workstation.ended(running)
 
     page.click("#tab-history")
     page.wait_for_selector(f'#history tr[data-scan-id="{ids[1]}"]')
@@ -123,7 +120,9 @@ def test_every_page_is_photographed_for_docs_ui(
     for tab in page.locator('[role="tab"]').evaluate_all("ts => ts.map((t) => t.dataset.tab)"):
         if tab not in done:  # a page added since: photographed as it opens
             page.click(f'[role="tab"][data-tab="{tab}"]')
-            page.wait_for_timeout(500)
+            page.wait_for_function("t => !document.getElementById(`view-${t}`).hidden", arg=tab)
+            wait_until(in_flight.none, timeout_s=30, what=f"the {tab} tab's requests answered",
+                       page=page)
             shots.append(_shoot(page, tab))
 
     text = (DOCS / "ui.md").read_text()

@@ -5,9 +5,7 @@ faces over viser's websocket; the workstation's report says the surface closes).
 
 from __future__ import annotations
 
-import time
-
-from tests.browser.conftest import Browser, Workstation, start_from_page
+from tests.browser.conftest import Browser, Workstation, start_from_page, viewer_received
 
 
 def test_a_turn_started_from_the_page_grows_a_closed_surface_in_the_3d_view(
@@ -41,10 +39,5 @@ def test_a_turn_started_from_the_page_grows_a_closed_surface_in_the_3d_view(
     assert m["closed"] is True and m["joined_share"] == 1.0
     # the cloud and then the surface (vertices and faces) reach the 3D client
     want = 12 * scan["points"] + 12 * m["mesh_faces"]
-    deadline = time.monotonic() + 90
-    while browser.viser_bytes[0] - before < want:
-        assert time.monotonic() < deadline, (browser.viser_bytes[0] - before, want)
-        if page.locator("#viewer-resume").is_visible():
-            page.click("#viewer-resume")
-        page.wait_for_timeout(100)
+    viewer_received(browser, before + want, timeout_s=90)
     assert [e for e in browser.errors if "Failed to load resource" not in e] == []

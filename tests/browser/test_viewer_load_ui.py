@@ -17,8 +17,6 @@ first animation frame after the tab's view was shown. The figures are printed (p
 from __future__ import annotations
 
 import json
-import time
-import urllib.request
 from pathlib import Path
 from typing import Any
 
@@ -47,24 +45,6 @@ CLICK_PROBE = """() => {
     });
   }
 }"""
-
-
-def _post(workstation: Workstation, path: str, body: dict[str, Any]) -> Any:
-    req = urllib.request.Request(f"{workstation.base_url}{path}", data=json.dumps(body).encode(),
-                                 headers={"Content-Type": "application/json"}, method="POST")
-    with urllib.request.urlopen(req, timeout=10) as resp:
-        return json.loads(resp.read())
-
-
-def _until(workstation: Workstation, path: str, pred: Any, timeout_s: float) -> Any:
-    deadline = time.monotonic() + timeout_s
-    while True:
-        got = workstation.get(path)
-        if pred(got):
-            return got
-        if time.monotonic() > deadline:
-            raise AssertionError(f"{path}: not so in {timeout_s} s: {got}")
-        time.sleep(0.1)
 
 
 def _click_tabs(page: Any, n: int, *, while_: Any = lambda: True) -> list[float]:
@@ -103,8 +83,9 @@ def test_clicks_first_image_and_the_growing_cloud_with_the_3d_view_on(
     report: dict[str, Any] = {}
     # A finished run of about a million points: the latest run, so the page shows it
     # (live view and 3D scene) when it loads.
-    big = _post(workstation, "/api/scans", BIG_RUN)
-    big = _until(workstation, f"/api/scans/{big['id']}", lambda s: s["status"] == "finished", 400)
+    big = workstation.post("/api/scans", BIG_RUN)
+    big = workstation.until(f"/api/scans/{big['id']}", lambda s: s["status"] == "finished",
+                           timeout_s=400)
     assert big["points"] >= 900_000, big["points"]
     report["big_run_points"] = big["points"]
 
@@ -165,7 +146,7 @@ def test_clicks_first_image_and_the_growing_cloud_with_the_3d_view_on(
     report["viser_bytes_during_scan"] = browser.viser_bytes[0] - bytes_at_start
     report["still_running_after_clicks"] = running()
     report["guard_during_scan"] = _guard(page)
-    ended = _until(workstation, path, lambda s: s["status"] != "running", 120)
+    ended = workstation.until(path, lambda s: s["status"] != "running", timeout_s=120)
     report["scan_frames"] = ended["frames"]
     (artifacts / "viewer-load.json").write_text(json.dumps(report, indent=2))
     print(json.dumps(report, indent=2))

@@ -13,7 +13,7 @@ from urllib.parse import urlparse
 
 import pytest
 from playwright.sync_api import sync_playwright
-from tests.browser.conftest import CHROMIUM, CHROMIUM_ARGS, VIEWPORT, Workstation
+from tests.browser.conftest import CHROMIUM, CHROMIUM_ARGS, VIEWPORT, Workstation, wait_until
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
 
@@ -108,10 +108,6 @@ def test_off_by_default_on_software_webgl_and_no_viser_code_is_loaded(
     assert page.locator("#viewer iframe").count() == 0
 
 
-def _wait(cond: Any, page: Any, message: str, timeout_ms: int = 15_000) -> None:
+def _wait(cond: Any, page: Any, message: str, timeout_s: float = 60.0) -> None:
     """Wait on a condition the test sees (Playwright's events), letting the page run."""
-    for _ in range(timeout_ms // 50):
-        if cond():
-            return
-        page.wait_for_timeout(50)  # events are delivered while Playwright waits
-    raise AssertionError(message)
+    wait_until(cond, timeout_s=timeout_s, what=message, page=page, poll_s=0.05)
