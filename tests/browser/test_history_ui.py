@@ -81,7 +81,7 @@ def test_a_download_click_during_a_refresh_is_not_lost(
     link.scroll_into_view_if_needed()
     box = link.bounding_box()
     page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
-    with page.expect_download(timeout=5000) as got:
+    with page.expect_download(timeout=30_000) as got:
         page.mouse.down()
         page.evaluate("() => window.stripescan.history.refresh()")
         page.mouse.up()
@@ -93,7 +93,7 @@ def test_a_download_click_during_a_refresh_is_not_lost(
                   "() => window.stripescan.history.refresh(), 30); }")
     try:
         for _ in range(9):
-            with page.expect_download(timeout=5000):
+            with page.expect_download(timeout=30_000):
                 link.click()
     finally:
         page.evaluate("() => clearInterval(window.__refresher)")

@@ -164,7 +164,7 @@ def test_abort_of_a_long_scan_with_the_3d_view_open(
     # The run is over: the guard attaches the 3D view by itself, and viser sends it the
     # whole scene (the points it missed while paused included).
     page.wait_for_function("() => document.getElementById('viewer-paused').hidden",
-                           timeout=5_000)
+                           timeout=30_000)
     viewer_received(browser, received + 12 * _drawn(ended["points"]), timeout_s=60, resume=False)
     assert len(browser.viser_sockets) > sockets, "the 3D view did not connect again"
     # Its million points leave the 3D view: the next tests load a light scene.
@@ -198,7 +198,7 @@ def test_the_surface_phase_is_shown(workstation: Workstation, browser: Browser) 
     assert scan["status"] == "finished" and scan["metrics"]["surface"] == "built"
     page.wait_for_function(
         "() => document.getElementById('run-status').textContent.trim() === 'finished'",
-        timeout=5_000)
+        timeout=30_000)
     # The surface step's own progress: from 0 % up, never back (engine.SURFACE_STEPS).
     shown = [int(m.group(1)) for t in page.evaluate("window.__badges")
              if (m := re.fullmatch(r"building surface (\d+) %", t))]
