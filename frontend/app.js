@@ -428,8 +428,12 @@ async function followRig(health) {
       const oldest = data.reduce((a, b) => (a && a.created_at <= b.created_at ? a : b), null);
       id = oldest?.id ?? null;
     }
-    if (id && id !== live.scanId) live.attach(await api.get(`/api/scans/${encodeURIComponent(id)}`));
-    else if (id && id === live.scanId && !live.active) live.attach(await api.get(`/api/scans/${encodeURIComponent(id)}`));
+    if (!id || (id === live.scanId && live.active)) return;
+    // Under load the health may be stale by now (the run ended meanwhile) and the view
+    // given another run while this one is read (History's "view"): then nothing changes.
+    const shown = live.scanId;
+    const scan = await api.get(`/api/scans/${encodeURIComponent(id)}`);
+    if (live.scanId === shown && !live.active && ACTIVE.has(scan.status)) live.attach(scan);
   } catch (err) {
     if (err.status !== 404) showError("Following the running scan failed", err);
   } finally {

@@ -272,9 +272,10 @@ def test_a_finished_runs_summary_survives_a_queued_run_starting(
     trace = workstation.get(f"/api/scans/{first_id}/trace")["frames"]
     page.evaluate("async (id) => window.stripescan.live.attach("
                   "await (await fetch(`/api/scans/${id}`)).json())", first_id)
-    page.wait_for_function(
-        f"() => document.getElementById('preview-canvas').dataset.index === '{trace[-1]['index']}'",
-        polling=100)
+    shown = lambda: page.evaluate(  # noqa: E731
+        "() => [window.stripescan.live.scanId, document.getElementById('preview-canvas').dataset.index]")
+    wait_until(lambda: shown() == [first_id, str(trace[-1]["index"])], timeout_s=30, page=page,
+               what=lambda: f"the first run's last frame drawn (run, frame shown: {shown()})")
     assert page.locator("#preview-info").inner_text().startswith(f"#{trace[-1]['index']}")
     assert page.locator("#asw-chart").get_attribute("data-frames") == str(len(trace))
     page.click("#run-summary .run-summary-close")
