@@ -43,6 +43,14 @@ setInterval(() => {{ const now = performance.now(); window.lags.push(now - last 
 </script>"""
 
 
+LATE_MS = 250.0
+"""A tick of the top page's timer this late waited out most of one of the iframe's 400 ms
+tasks. Sharing the thread, about one tick in three is (one per 500 ms cycle); with a
+thread of its own, only where the box's load delays the top page itself (under a CPU hog
+on every core, load 10: one tick 247 ms late, which failed the old bound of 150 ms on the
+worst tick; none of 40 over 250 ms in three runs)."""
+
+
 class Pages(http.server.BaseHTTPRequestHandler):
     """/top?src=URL embeds URL; /hog is the busy page; ?oac=1 adds Origin-Agent-Cluster."""
 
@@ -90,6 +98,7 @@ def _measure(page: Any, top_url: str) -> dict[str, Any]:
     targets = cdp.send("Target.getTargets")["targetInfos"]
     cdp.detach()
     return {"median_lag_ms": round(lags[len(lags) // 2], 1), "max_lag_ms": round(lags[-1], 1),
+            "late_share": round(sum(lag >= LATE_MS for lag in lags) / len(lags), 3),
             "own_process": any(t["type"] == "iframe" for t in targets)}
 
 
@@ -120,9 +129,11 @@ def test_another_site_or_an_origin_keyed_port_gives_the_iframe_its_own_thread(
     # Sharing the thread: the top page's timer waits out the iframe's 400 ms tasks.
     for name in ("same origin", "another port"):
         assert not found[name]["own_process"], found
-        assert found[name]["max_lag_ms"] >= 250, found
+        assert found[name]["late_share"] >= 0.15, found
     # Another site, or another port whose pages ask for an origin-keyed agent cluster:
-    # a renderer process of its own, so a main thread of its own.
+    # a renderer process of its own, so a main thread of its own: its timer is late only
+    # as the box's load makes any page late, far less often than a page that shares.
+    shared = min(found[name]["late_share"] for name in ("same origin", "another port"))
     for name in ("another site", "another port + Origin-Agent-Cluster"):
         assert found[name]["own_process"], found
-        assert found[name]["max_lag_ms"] < 150, found
+        assert found[name]["late_share"] <= shared / 3, found
