@@ -197,6 +197,18 @@ def _matched_rmse_um(ws: Workstation, ids: list[str]) -> tuple[float, float]:
     return float(a), float(b)
 
 
+def _apply_retention(page: Any) -> None:
+    """Press Apply and wait for the page's PUT to be answered: the status line still says
+    "applied" from the press before until then (under CPU hogs the check after the third
+    press read the second's limits)."""
+    with page.expect_response(lambda r: r.url.endswith("/api/storage/retention")
+                              and r.request.method == "PUT") as put:
+        page.click("#retention-apply")
+    assert put.value.ok, put.value.status
+    page.wait_for_function(
+        "() => document.getElementById('retention-status').textContent.startsWith('applied')")
+
+
 def test_the_retention_form_sets_what_the_server_applies(workstation: Workstation,
                                                         browser: Browser) -> None:
     page = open_history(browser, workstation)
@@ -210,15 +222,11 @@ def test_the_retention_form_sets_what_the_server_applies(workstation: Workstatio
     # generous limits, so the session's other runs stay; a decimal comma is a point
     page.fill("#keep-runs", "500")
     page.fill("#keep-gb", "2,5")
-    page.click("#retention-apply")
-    page.wait_for_function(
-        "() => document.getElementById('retention-status').textContent.startsWith('applied')")
+    _apply_retention(page)
     assert workstation.get("/api/storage")["retention"] == {"keep_runs": 500, "keep_gb": 2.5}
     page.fill("#keep-runs", "")
     page.fill("#keep-gb", "")
-    page.click("#retention-apply")
-    page.wait_for_function(
-        "() => document.getElementById('retention-status').textContent.startsWith('applied')")
+    _apply_retention(page)
     assert workstation.get("/api/storage")["retention"] == {"keep_runs": None, "keep_gb": None}
 
 
