@@ -419,11 +419,11 @@ async function followRig(health) {
       id = oldest?.id ?? null;
     }
     if (!id || (id === live.scanId && live.active)) return;
-    // The view may be given another run while the run is read (History's "view", a run
-    // started here): then that one stays.
+    // Under load the health may be stale by now (the run ended meanwhile) and the view
+    // given another run while this one is read (History's "view"): then nothing changes.
     const shown = live.scanId;
     const scan = await api.get(`/api/scans/${encodeURIComponent(id)}`);
-    if (live.scanId === shown && !live.active) live.attach(scan);
+    if (live.scanId === shown && !live.active && ACTIVE.has(scan.status)) live.attach(scan);
   } catch (err) {
     if (err.status !== 404) showError("Following the running scan failed", err);
   } finally {

@@ -15,13 +15,14 @@ import sys
 import time
 import urllib.error
 import urllib.request
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import pytest
 from playwright.sync_api import ViewportSize, sync_playwright
+from tests.browser import cpuhogs
 
 ROOT = Path(__file__).resolve().parents[2]
 ARTIFACTS = ROOT / "test-artifacts" / "browser"
@@ -36,9 +37,61 @@ CHROMIUM_ARGS = [
 ]
 VIEWPORT: ViewportSize = {"width": 1280, "height": 800}
 START_TIMEOUT_S = 90.0
+FINAL = frozenset({"finished", "aborted", "failed", "interrupted"})
 VIEWER_ON_SCRIPT = ("try { if (!localStorage.getItem('stripescan.viewer3d'))"
                     " localStorage.setItem('stripescan.viewer3d', 'on'); } catch (e) {}")
 """Switches the 3D view on in a browser that has no choice kept (frontend/viewerswitch.js)."""
+
+
+T = TypeVar("T")
+POLL_S = 0.1
+
+
+def wait_until(condition: Callable[[], T], *, timeout_s: float,
+               what: str | Callable[[], str], page: Any = None,
+               each: Callable[[], object] | None = None, poll_s: float = POLL_S) -> T:
+    """Check ``condition`` (server state, a count the page's websockets feed) until it
+    returns something truthy, and return that; fail saying ``what`` after ``timeout_s``.
+
+    The only place the browser tests pause (tests/browser/test_waits.py holds it): every
+    wait is on a condition, and the timeout is a bound for a loaded box, never a delay.
+    With ``page``, the pause between checks is the page's (Playwright runs the handlers
+    that count the 3D view's websocket frames only while a call on the page waits).
+    ``each`` runs before every check (an operator's click on the 3D view's Resume).
+    ``what`` may be a function, called only on failure (a log's tail then)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        if each is not None:
+            each()
+        got = condition()
+        if got:
+            return got
+        if time.monotonic() > deadline:
+            said = what() if callable(what) else what
+            pytest.fail(f"{said}: not within {timeout_s:.0f} s (last: {got!r})")
+        if page is None:
+            time.sleep(poll_s)
+        else:
+            page.wait_for_timeout(1000 * poll_s)
+
+
+def resume_view(page: Any) -> None:
+    """Press the 3D view's Resume if its guard paused it (software WebGL on a loaded box
+    stalls the page), as the operator would."""
+    if page.locator("#viewer-resume").is_visible():
+        page.click("#viewer-resume")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def cpu_hogs() -> Iterator[cpuhogs.CpuHogs | None]:
+    """With ``STRIPESCAN_CPU_HOGS=1`` (``make test-browser-loaded``), one CPU-bound process
+    a core for the whole session, seen running before the first test and killed and reaped
+    at its end, failed or not (tests/browser/cpuhogs.py); None otherwise."""
+    if not cpuhogs.enabled():
+        yield None
+        return
+    with cpuhogs.running(os.cpu_count() or 1) as hogs:
+        yield hogs
 
 
 def free_port() -> int:
@@ -62,6 +115,33 @@ class Workstation:
         with urllib.request.urlopen(f"{self.base_url}{path}", timeout=10) as resp:
             return json.loads(resp.read())
 
+    def post(self, path: str, body: Any = None, *, timeout_s: float = 60.0) -> Any:
+        """POST ``body`` as JSON (none when None); the answer's JSON (None when empty)."""
+        req = urllib.request.Request(
+            f"{self.base_url}{path}", method="POST",
+            data=None if body is None else json.dumps(body).encode(),
+            headers={} if body is None else {"Content-Type": "application/json"})
+        with urllib.request.urlopen(req, timeout=timeout_s) as resp:
+            raw = resp.read()
+        return json.loads(raw) if raw else None
+
+    def until(self, path: str, pred: Callable[[Any], object], *, timeout_s: float) -> Any:
+        """GET ``path`` until ``pred(answer)`` holds; that answer."""
+        got: list[Any] = []
+
+        def holds() -> bool:
+            got[:] = [self.get(path)]
+            return bool(pred(got[0]))
+
+        wait_until(holds, timeout_s=timeout_s, what=lambda: f"{path}: {got[0] if got else None}")
+        return got[0]
+
+    def ended(self, scan_id: str, *, timeout_s: float = 120.0) -> dict[str, Any]:
+        """The run once it has ended (finished, aborted, failed or interrupted)."""
+        scan: dict[str, Any] = self.until(f"/api/scans/{scan_id}",
+                                          lambda s: s["status"] in FINAL, timeout_s=timeout_s)
+        return scan
+
     def status_of(self, path: str) -> int:
         try:
             with urllib.request.urlopen(f"{self.base_url}{path}", timeout=10) as resp:
@@ -74,6 +154,17 @@ class Workstation:
             return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-n:])
         except OSError:
             return "(no log)"
+
+
+def up(ws: Workstation) -> dict[str, Any] | None:
+    """The workstation's health once it answers ok; None before; fails if it exited."""
+    if ws.process.poll() is not None:
+        pytest.fail(f"stripescan serve exited with {ws.process.returncode}:\n{ws.log_tail()}")
+    try:
+        health = ws.get("/api/health")
+    except (OSError, ValueError):
+        return None
+    return dict(health) if health.get("status") == "ok" else None
 
 
 @pytest.fixture(scope="session")
@@ -99,19 +190,8 @@ def workstation(tmp_path_factory: pytest.TempPathFactory, artifacts: Path) -> It
     )
     ws = Workstation(f"http://127.0.0.1:{port}", port, viser_port, data_dir, process, log_path)
     try:
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while True:
-            if process.poll() is not None:
-                pytest.fail(f"stripescan serve exited with {process.returncode}:\n{ws.log_tail()}")
-            try:
-                health = ws.get("/api/health")
-                if health["status"] == "ok":
-                    break
-            except (OSError, ValueError):
-                pass
-            if time.monotonic() > deadline:
-                pytest.fail(f"stripescan serve not up after {START_TIMEOUT_S:.0f} s:\n{ws.log_tail()}")
-            time.sleep(0.25)
+        health = wait_until(lambda: up(ws), timeout_s=START_TIMEOUT_S,
+                            what=lambda: f"stripescan serve up\n{ws.log_tail()}")
         assert health["viser_port"] == viser_port
         yield ws
     finally:
@@ -170,6 +250,19 @@ def browser(workstation: Workstation) -> Iterator[Browser]:
         finally:
             context.close()
             chromium.close()
+
+
+def viewer_received(browser: Browser, at_least: int, *, timeout_s: float,
+                    resume: bool = True) -> int:
+    """Wait until the 3D view's websockets have brought ``at_least`` bytes since the page
+    opened (``browser.viser_bytes``); the count then. With ``resume``, its Resume is
+    pressed whenever its guard paused it (the operator's way on a loaded box)."""
+    page = browser.page
+    got: int = wait_until(
+        lambda: browser.viser_bytes[0] if browser.viser_bytes[0] >= at_least else 0,
+        timeout_s=timeout_s, page=page, each=(lambda: resume_view(page)) if resume else None,
+        what=lambda: f"the 3D view's bytes: {browser.viser_bytes[0]:,} of {at_least:,}")
+    return got
 
 
 def start_from_page(page: Any) -> str:

@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import re
-import time
 import urllib.request
 from pathlib import Path
 from typing import Any
@@ -29,24 +27,6 @@ pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
 
 PART = "plate_matt_ceramic"
 RANGE = {"start_mm": 10.0, "stop_mm": 12.0, "step_mm": 0.5}
-FINAL = {"finished", "aborted", "failed", "interrupted"}
-
-
-def post(ws: Workstation, path: str, body: dict[str, Any]) -> Any:
-    req = urllib.request.Request(f"{ws.base_url}{path}", data=json.dumps(body).encode(),
-                                 headers={"Content-Type": "application/json"}, method="POST")
-    with urllib.request.urlopen(req, timeout=60) as resp:
-        return json.loads(resp.read())
-
-
-def ended(ws: Workstation, scan_id: str, timeout_s: float = 60.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        scan: dict[str, Any] = ws.get(f"/api/scans/{scan_id}")
-        if scan["status"] in FINAL:
-            return scan
-        time.sleep(0.1)
-    raise AssertionError(f"scan {scan_id} did not end in {timeout_s} s")
 
 
 def rgb(hex_colour: str) -> str:
@@ -56,8 +36,8 @@ def rgb(hex_colour: str) -> str:
 
 @pytest.fixture(scope="module")
 def labelled(workstation: Workstation) -> dict[str, Any]:
-    scan = post(workstation, "/api/scans", {"part": PART, **RANGE, "label": "mine"})
-    done = ended(workstation, scan["id"])
+    scan = workstation.post("/api/scans", {"part": PART, **RANGE, "label": "mine"})
+    done = workstation.ended(scan["id"])
     assert done["status"] == "finished", done
     return done
 
@@ -101,7 +81,7 @@ def test_a_download_click_during_a_refresh_is_not_lost(
     link.scroll_into_view_if_needed()
     box = link.bounding_box()
     page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
-    with page.expect_download(timeout=5000) as got:
+    with page.expect_download(timeout=30_000) as got:
         page.mouse.down()
         page.evaluate("() => window.stripescan.history.refresh()")
         page.mouse.up()
@@ -113,7 +93,7 @@ def test_a_download_click_during_a_refresh_is_not_lost(
                   "() => window.stripescan.history.refresh(), 30); }")
     try:
         for _ in range(9):
-            with page.expect_download(timeout=5000):
+            with page.expect_download(timeout=30_000):
                 link.click()
     finally:
         page.evaluate("() => clearInterval(window.__refresher)")
@@ -148,9 +128,9 @@ def test_the_stl_and_csv_exports_download_from_history(
 
 def test_a_comparison_reopens_in_one_click_and_names_the_part(
         workstation: Workstation, browser: Browser) -> None:
-    res = post(workstation, "/api/compare", {"part": PART, **RANGE, "runs": ["Ta", "Tb"]})
+    res = workstation.post("/api/compare", {"part": PART, **RANGE, "runs": ["Ta", "Tb"]})
     ids = [s["id"] for s in res["scans"]]
-    runs = [ended(workstation, i) for i in ids]
+    runs = [workstation.ended(i) for i in ids]
     page = open_history(browser, workstation)
     page.evaluate("() => window.stripescan.history.refresh()")
     group = page.locator(f'#history tr.group-row[data-comparison-id="{res["comparison_id"]}"]')
@@ -217,6 +197,18 @@ def _matched_rmse_um(ws: Workstation, ids: list[str]) -> tuple[float, float]:
     return float(a), float(b)
 
 
+def _apply_retention(page: Any) -> None:
+    """Press Apply and wait for the page's PUT to be answered: the status line still says
+    "applied" from the press before until then (under CPU hogs the check after the third
+    press read the second's limits)."""
+    with page.expect_response(lambda r: r.url.endswith("/api/storage/retention")
+                              and r.request.method == "PUT") as put:
+        page.click("#retention-apply")
+    assert put.value.ok, put.value.status
+    page.wait_for_function(
+        "() => document.getElementById('retention-status').textContent.startsWith('applied')")
+
+
 def test_the_retention_form_sets_what_the_server_applies(workstation: Workstation,
                                                         browser: Browser) -> None:
     page = open_history(browser, workstation)
@@ -230,15 +222,11 @@ def test_the_retention_form_sets_what_the_server_applies(workstation: Workstatio
     # generous limits, so the session's other runs stay; a decimal comma is a point
     page.fill("#keep-runs", "500")
     page.fill("#keep-gb", "2,5")
-    page.click("#retention-apply")
-    page.wait_for_function(
-        "() => document.getElementById('retention-status').textContent.startsWith('applied')")
+    _apply_retention(page)
     assert workstation.get("/api/storage")["retention"] == {"keep_runs": 500, "keep_gb": 2.5}
     page.fill("#keep-runs", "")
     page.fill("#keep-gb", "")
-    page.click("#retention-apply")
-    page.wait_for_function(
-        "() => document.getElementById('retention-status').textContent.startsWith('applied')")
+    _apply_retention(page)
     assert workstation.get("/api/storage")["retention"] == {"keep_runs": None, "keep_gb": None}
 
 
