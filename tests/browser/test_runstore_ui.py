@@ -10,7 +10,6 @@ Ground truth is the server's: runs made and deleted through the API, disk use fr
 from __future__ import annotations
 
 import json
-import time
 import urllib.request
 from collections.abc import Iterator
 from typing import Any
@@ -24,7 +23,6 @@ pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
 
 PART = "plate_matt_ceramic"
 RANGE = {"start_mm": 10.0, "stop_mm": 12.0, "step_mm": 0.5}
-FINAL = {"finished", "aborted", "failed", "interrupted"}
 
 
 def call(ws: Workstation, method: str, path: str, body: dict[str, Any] | None = None) -> Any:
@@ -38,13 +36,7 @@ def call(ws: Workstation, method: str, path: str, body: dict[str, Any] | None = 
 
 
 def ended(ws: Workstation, scan_id: str, timeout_s: float = 90.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        scan: dict[str, Any] = ws.get(f"/api/scans/{scan_id}")
-        if scan["status"] in FINAL:
-            return scan
-        time.sleep(0.1)
-    raise AssertionError(f"scan {scan_id} did not end in {timeout_s} s")
+    return ws.ended(scan_id, timeout_s=timeout_s)
 
 
 def new_run(ws: Workstation, **extra: Any) -> dict[str, Any]:

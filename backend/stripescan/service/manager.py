@@ -47,7 +47,6 @@ from stripescan.service import rigjobs
 from stripescan.service.calibrations import RIG, CalibrationStore
 from stripescan.service.catalog import PartCatalog
 from stripescan.service.errors import (
-    Gone,
     InvalidRequest,
     NotFound,
     Unavailable,
@@ -261,18 +260,7 @@ class ScanManager:
         row = self._row(run_id)
         path = self.store.path_of(row, name)
         if path is None:
-            note = self.storage.deleted(run_id)
-            if note is not None and name in note.removed:
-                when = note.deleted_at.strftime("%Y-%m-%d %H:%M")
-                raise Gone(f"scan {run_id}'s {name} was deleted on {when} UTC to free disk "
-                           "space; its metrics are kept")
-            if row.station != self.store.station:
-                raise NotFound(f"scan {run_id} was made on station {row.station!r}: its {name} "
-                               f"is kept there, not on this station ({self.store.station!r}); "
-                               "download it from that station"
-                               + ("" if self.store.shared_root is None else
-                                  f" (not found under {self.store.shared_root / row.station})"))
-            raise NotFound(f"scan {run_id} has no file {name!r} (yet)")
+            raise self.storage.missing(row, name)
         return row, path
 
     def subscribe(self, run_id: str, loop: asyncio.AbstractEventLoop,

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from stripescan import atomic
 from stripescan.schemas.storage import RetentionPublic, RetentionUpdate, StoragePublic
+from stripescan.service.errors import Gone, NotFound
 from stripescan.settings import Settings
 from stripescan.store import ACTIVE, FINAL, RunRow, Store, TransitionError, is_run_id, utc_now
 from stripescan.store.storage import FilesDeleted, delete_heavy_files, disk_bytes, files_deleted
@@ -111,6 +112,22 @@ class StorageKeeper:
     def deleted(self, run_id: str) -> FilesDeleted | None:
         """When and what of the run's files were deleted, if they were."""
         return files_deleted(self.store.run_dir(run_id))
+
+    def missing(self, row: RunRow, name: str) -> NotFound:
+        """Why a run has no file ``name``: deleted to free space (410), kept on the
+        station that made it, or not written (yet)."""
+        note = self.deleted(row.id)
+        if note is not None and name in note.removed:
+            when = note.deleted_at.strftime("%Y-%m-%d %H:%M")
+            return Gone(f"scan {row.id}'s {name} was deleted on {when} UTC to free disk "
+                        "space; its metrics are kept")
+        station, root = self.store.station, self.store.shared_root
+        if row.station != station:
+            return NotFound(f"scan {row.id} was made on station {row.station!r}: its {name} "
+                            f"is kept there, not on this station ({station!r}); download it "
+                            "from that station" + ("" if root is None else
+                                                   f" (not found under {root / row.station})"))
+        return NotFound(f"scan {row.id} has no file {name!r} (yet)")
 
     # -- retention ------------------------------------------------------------------------
 
