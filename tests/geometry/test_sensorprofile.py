@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from stripescan.control import DEFAULT_BAND_PX, DEFAULT_TARGET_PX
+from stripescan.control import DEFAULT_BAND_PX, DEFAULT_TARGET_PX, ControlConfig
 from stripescan.geometry import DEFAULT_PROFILE, Calibration, SensorProfile
 from stripescan.parts import load_part
 from stripescan.sim import SimulatedRig
@@ -31,6 +31,17 @@ def test_the_default_is_todays_constants() -> None:
     assert p.exposure_limits_ms == sensor.exposure_limits_ms
     assert (p.theta_g_dn, p.theta_w_px, p.width_window_px) == (THETA_G, THETA_W_PX, N_WINDOW)
     assert (p.favourite_px, p.band_px) == (DEFAULT_TARGET_PX, DEFAULT_BAND_PX)
+    # gray + (clamp - dark) grows in proportion to the exposure: the controllers' default
+    assert p.offset_dn == sensor.black_clamp_dn - sensor.black_level_dn == ControlConfig().offset_dn
+    assert p.dark_dn == sensor.black_level_dn == ControlConfig().dark_dn
+
+
+def test_a_profile_stored_before_the_offset_reads_as_the_simulators() -> None:
+    measured = replace(MEASURED, offset_dn=-1.0)  # FabScanPi-like: no clamp, dark 1 DN
+    data = measured.to_dict()
+    assert SensorProfile.from_dict(data) == measured
+    del data["offset_dn"]
+    assert SensorProfile.from_dict(data) == replace(measured, offset_dn=37.0)
 
 
 def test_a_calibration_json_round_trips_its_profile(tmp_path: Path) -> None:

@@ -20,7 +20,7 @@ from stripescan.imageio import read_stripe_image
 from stripescan.parts import load_part
 from stripescan.recording.records import ScanConfig
 from stripescan.scan import run_scan
-from stripescan.scan.sensorprofile import profile_from_frames
+from stripescan.scan.sensorprofile import linear_offset_of, profile_from_frames
 from stripescan.sim import SimulatedRig
 from stripescan.sim.sensor import SensorModel
 from stripescan.stripe import extract_centers
@@ -195,3 +195,67 @@ def test_a_recording_gives_the_profile_of_its_frames(tmp_path: Path, capsys) -> 
     assert replace(p, source="") == replace(expected, source="")
     assert p.source == "recording: run, 5 frames"
     assert p.theta_w_px == pytest.approx(PAPER_THETA_W_PX, rel=0.10)
+
+
+def test_the_simulators_offset_is_its_black_clamp_minus_its_dark_level(
+        simulated: dict[str, Any]) -> None:
+    """The sweep's fit of peak = a t - offset on the simulator: its gray is
+    gain * e - clamp + dark, so gray + (clamp - dark) grows in proportion (37 DN)."""
+    sensor = SensorModel()
+    truth = sensor.black_clamp_dn - sensor.black_level_dn
+    assert SensorProfile.from_dict(simulated["out"]).offset_dn == pytest.approx(truth, abs=3.0)
+    for name in ("mickey_mouse", "aluminum_stamped"):
+        rig = SimulatedRig(load_part(name), seed=1)
+        times = [0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0]
+        images = [rig.capture(t, 30.0).image for t in times]
+        assert linear_offset_of(images, times, low_dn=70.0) == pytest.approx(truth, abs=3.0)
+
+
+def _synthetic_frames(offset_dn: float, times: list[float], dark: float) -> list[np.ndarray]:
+    """Columns whose peak is a_c * t - offset (clamped at the dark level, clipped at 255),
+    a_c spread over 40..200 DN/ms, on a dark background."""
+    slopes = np.linspace(40.0, 200.0, 200)
+    frames = []
+    for t in times:
+        image = np.full((240, slopes.size), dark)
+        image[100] = np.clip(slopes * t - offset_dn, dark, 255.0)
+        frames.append(np.rint(image).astype(np.uint8))
+    return frames
+
+
+@pytest.mark.parametrize("offset", [37.0, 12.0, -3.0])
+def test_the_offset_fit_gives_back_a_known_offset(offset: float) -> None:
+    times = [0.8, 1.0, 1.3, 1.7]
+    assert linear_offset_of(_synthetic_frames(offset, times, 3.0), times,
+                            low_dn=70.0) == pytest.approx(offset, abs=0.3)
+    with pytest.raises(ValueError, match="two or more exposures"):
+        linear_offset_of(_synthetic_frames(offset, [1.0, 1.0], 3.0), [1.0, 1.0], low_dn=70.0)
+    with pytest.raises(ValueError, match="columns between"):
+        linear_offset_of(_synthetic_frames(offset, [0.1, 0.2], 3.0), [0.1, 0.2], low_dn=70.0)
+
+
+def test_frames_without_exposures_take_no_clamp_and_with_them_fit_it() -> None:
+    times = [0.8, 1.0, 1.3, 1.7]
+    frames = _synthetic_frames(20.0, times, 3.0)
+    assert profile_from_frames(frames).offset_dn == -3.0
+    assert profile_from_frames(frames, exposures_ms=times).offset_dn == pytest.approx(20.0, abs=0.3)
+
+
+def test_a_profiles_offset_reaches_the_controller() -> None:
+    """A calibration's profile sets the offset well_exposed scales the peaks by: the same
+    frames with offset 37 (the simulator's, measured) and -3 (no clamp) lead it to other
+    exposures; without a profile it is the default's 37."""
+    part = load_part(PART)
+    factory = rig_factory("simulated")
+    truth = SimulatedRig(part).calibration
+    config = ScanConfig(part=PART, mode="adaptive", controller="well_exposed", exposure_ms=0.3,
+                        start_mm=20.0, stop_mm=24.0, step_mm=1.0)
+
+    def exposures(profile: SensorProfile | None) -> list[float]:
+        cal = replace(truth, sensor_profile=profile)
+        result = run_scan(config, rig_factory=with_calibration(factory, cal), part=part)
+        return [r.exposure_ms for r in result.records]
+
+    plain = exposures(None)
+    assert exposures(SensorProfile(offset_dn=37.0)) == plain
+    assert exposures(SensorProfile(offset_dn=-3.0)) != plain

@@ -37,6 +37,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--exposure-limits-ms", type=float, nargs=2, metavar=("LO", "HI"),
                    default=None, help="--images: the camera's exposure range, ms (default "
                                       "the simulated camera's)")
+    p.add_argument("--exposures-ms", type=float, nargs="+", default=None, metavar="MS",
+                   help="--images: each file's exposure, ms, where the files are one view at "
+                        "two or more exposures (the offset at which gray is proportional to "
+                        "exposure is fitted on them; without: -dark)")
     p.add_argument("--stage-mm", type=float, nargs="+", default=None,
                    help="--part: profiles to sweep (default 30%%, 50%% and 70%% of the scan range)")
     p.add_argument("--seed", type=int, default=0, help="noise seed of the simulated rig")
@@ -82,8 +86,15 @@ def _measure(args: argparse.Namespace) -> SensorProfile:
         limits = args.exposure_limits_ms
         if limits is not None and not (all(map(math.isfinite, limits)) and 0 < limits[0] < limits[1]):
             raise UsageError(f"--exposure-limits-ms needs 0 < LO < HI, got {limits[0]:g} {limits[1]:g}")
-        images = [_read_image(f, args) for f in _image_files(args.images)]
-        extra = {} if limits is None else {"exposure_limits_ms": (limits[0], limits[1])}
+        files = _image_files(args.images)
+        images = [_read_image(f, args) for f in files]
+        extra: dict[str, Any] = ({} if limits is None
+                                 else {"exposure_limits_ms": (limits[0], limits[1])})
+        if args.exposures_ms is not None:
+            if len(args.exposures_ms) != len(files):
+                raise UsageError(f"--exposures-ms: {len(args.exposures_ms)} exposures for "
+                                 f"{len(files)} images")
+            extra["exposures_ms"] = tuple(args.exposures_ms)
         return profile_from_frames(images, channel=args.channel,
                                    source=f"images: {len(images)} files", **extra)
     return profile_from_sweep(*_sweep_rig(args), source=f"sweep: {args.part}, rig {args.rig}")
@@ -162,6 +173,7 @@ def _text(p: SensorProfile, args: argparse.Namespace) -> str:
         f"  sensor            {p.width_px} x {p.height_px} px, laser channel {p.laser_channel}",
         f"  dark, noise       {p.dark_dn:g} DN, {p.noise_dn:g} DN",
         f"  theta_g           {p.theta_g_dn:g} DN",
+        f"  offset            {p.offset_dn:g} DN (gray + offset proportional to exposure)",
         f"  widths (GF)       {w5:g} / {w50:g} / {w95:g} px (5th / 50th / 95th percentile)",
         f"  theta_w, window   {p.theta_w_px:g} px, {p.width_window_px} px",
         f"  favourite, band   {p.favourite_px:g} px, {p.band_px[0]:g}..{p.band_px[1]:g} px",

@@ -110,6 +110,11 @@ class ControlConfig:
             ``min_spot_fraction``, ``recover_up_factor``, ``intensity_gain``,
             ``tolerance_dn``, ``intensity_max_step`` and the band's top (its width
             guard), :mod:`stripescan.control.clipshare`.
+        offset_dn: the sensor's offset at which gray is proportional to exposure (a
+            lit column's peak plus it grows in proportion, the sensor profile's
+            ``offset_dn``), DN: clip_share and well_exposed scale ``peak + offset_dn``.
+        dark_dn: the sensor's dark level (the profile's ``dark_dn``), DN: a column at
+            it tells nothing of its signal.
     """
 
     target_px: float = DEFAULT_TARGET_PX
@@ -138,6 +143,8 @@ class ControlConfig:
     saturation_dn: float = 255.0
     intensity_max_step: float = 2.0
     clip_share: float = 0.15
+    offset_dn: float = 37.0
+    dark_dn: float = 3.0
 
     def __post_init__(self) -> None:
         lo, hi = self.band_px
@@ -173,6 +180,10 @@ class ControlConfig:
             raise ValueError("intensity_gain must be in (0, 1] and saturated_step in (0, 1)")
         if self.tolerance_dn < 0:
             raise ValueError(f"tolerance_dn must not be negative, got {self.tolerance_dn}")
+        if not (0 <= self.dark_dn < self.spot_threshold_dn
+                and -self.spot_threshold_dn < self.offset_dn < self.saturation_dn):
+            raise ValueError(f"need 0 <= dark_dn < spot_threshold_dn and -spot_threshold_dn < "
+                             f"offset_dn < saturation_dn, got {self.dark_dn}, {self.offset_dn}")
         if not 0 < self.clip_share < 1 or not self.intensity_max_step > 1:
             raise ValueError(f"clip_share must be in (0, 1) and intensity_max_step above 1, "
                              f"got {self.clip_share} and {self.intensity_max_step}")

@@ -13,7 +13,8 @@ the exposure, so one frame's column peaks predict where every column lands at an
 candidate scale s of the exposure:
 
 - an unclipped column at p DN lands at level ``((p + offset) * s - offset) / clip``
-  (``offset``: the black clamp minus the dark level, 37 DN on the simulated sensor);
+  (``offset``: the sensor profile's, 37 DN on the simulated sensor: its black clamp
+  minus its dark level);
 - a clipped one is over by an unknown amount: it is taken ``clipped_over`` (1.5) times
   its lower bound;
 - a column at the dark level tells nothing (its signal is under the clamp).
@@ -31,9 +32,10 @@ top: never up, down by ``band_top / ASW``) is kept. Every frame with centres giv
 points (``selects_by_band`` is False).
 
 Parameters: theta_g (``spot_threshold_dn``), the clip level (``saturation_dn``), the
-band's top and the exposure limits come from the run's :class:`ControlConfig`; the
-offset and dark level are the simulated sensor's (SensorParams: black clamp 40 DN,
-black level 3 DN); :data:`WEIGHTS`, ``clipped_over``, ``exact_step`` and ``hold_gain``
+band's top, the exposure limits, the offset and the dark level (``offset_dn``,
+``dark_dn``: the sensor profile's, measured by ``stripescan profile``; without a
+profile the simulated sensor's, 37 and 3 DN) come from the run's
+:class:`ControlConfig`; :data:`WEIGHTS`, ``clipped_over``, ``exact_step`` and ``hold_gain``
 are design constants chosen on tuning seeds 200 and 201 of the four sample parts
 (never the study's seeds 0-4).
 """
@@ -100,23 +102,20 @@ class WellExposedController(PeaksController):
         clipped_over: how far over the clip a clipped column is taken to be.
         exact_step: the step bound when no column is clipped (the prediction is exact).
         hold_gain: the least predicted gain over the frame's own exposure that steps.
-        offset_dn: the sensor's black clamp minus its dark level, DN.
-        dark_dn: the sensor's dark level, DN.
+
+    The sensor's offset and dark level are the config's (``offset_dn``, ``dark_dn``:
+    its sensor profile's).
     """
 
     config: ControlConfig = field(default_factory=ControlConfig)
     clipped_over: float = 1.5
     exact_step: float = 4.0
     hold_gain: float = 0.02
-    offset_dn: float = 37.0
-    dark_dn: float = 3.0
 
     def __post_init__(self) -> None:
-        if not (self.clipped_over >= 1 and self.exact_step > 1 and self.hold_gain >= 0
-                and self.offset_dn >= 0):
-            raise ValueError(f"need clipped_over >= 1, exact_step > 1, hold_gain >= 0 and "
-                             f"offset_dn >= 0, got {self.clipped_over}, {self.exact_step}, "
-                             f"{self.hold_gain}, {self.offset_dn}")
+        if not (self.clipped_over >= 1 and self.exact_step > 1 and self.hold_gain >= 0):
+            raise ValueError(f"need clipped_over >= 1, exact_step > 1 and hold_gain >= 0, got "
+                             f"{self.clipped_over}, {self.exact_step}, {self.hold_gain}")
 
     def best_scale(self, column_peaks_dn: npt.ArrayLike, reach: float | None = None
                    ) -> tuple[float, float]:
@@ -127,7 +126,7 @@ class WellExposedController(PeaksController):
         scales = np.exp(np.linspace(-top, top, CANDIDATES))
         info = np.array([predicted_information(
             column_peaks_dn, float(s), low_dn=cfg.spot_threshold_dn, clip_dn=cfg.saturation_dn,
-            offset_dn=self.offset_dn, dark_dn=self.dark_dn, clipped_over=self.clipped_over)
+            offset_dn=cfg.offset_dn, dark_dn=cfg.dark_dn, clipped_over=self.clipped_over)
             for s in scales])
         here = info[CANDIDATES // 2]  # scale 1: the frame's own exposure
         if info.max() <= here * (1.0 + self.hold_gain):

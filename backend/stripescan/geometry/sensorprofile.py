@@ -27,6 +27,12 @@ LASER_CHANNELS: tuple[LaserChannel, ...] = ("red", "green", "blue", "gray")
 
 PROFILE_FORMAT = "stripescan-sensor-profile/1"
 
+SIM_OFFSET_DN = 37.0
+"""The simulated sensor's offset: its black clamp (40 DN) minus its black level (3 DN)."""
+OPTIONAL_KEYS = ("source", "offset_dn")
+"""Keys a stored profile may lack: ``offset_dn`` came later, and a profile stored before
+it reads as :data:`SIM_OFFSET_DN`, as a calibration without a profile does."""
+
 
 @dataclass(frozen=True)
 class SensorProfile:
@@ -39,6 +45,11 @@ class SensorProfile:
         dark_dn: the dark level: median gray of the pixels away from the stripe, DN.
         noise_dn: the noise floor: standard deviation of those pixels, DN.
         theta_g_dn: least peak gray of an effective column, DN (from dark and noise).
+        offset_dn: the offset at which gray is proportional to exposure: a lit
+            column's peak plus ``offset_dn`` grows in proportion to the exposure (the fit
+            ``peak = a * t - offset_dn`` over frames at two or more exposures), DN. A
+            camera with a black clamp has it positive (the clamp minus the dark level),
+            one without has ``-dark_dn``.
         widths_px: (5th, 50th, 95th) percentile of the lit columns' widths (GF, 6 sigma,
             on a window that holds the whole stripe) at the working exposure, px.
         theta_w_px: widest profile that gives a centre, px (from the widths).
@@ -56,6 +67,7 @@ class SensorProfile:
     dark_dn: float = 3.0
     noise_dn: float = 0.0
     theta_g_dn: float = 70.0
+    offset_dn: float = SIM_OFFSET_DN
     widths_px: tuple[float, float, float] = (8.0, 10.0, 12.0)
     theta_w_px: float = 25.0
     width_window_px: int = 31
@@ -89,7 +101,7 @@ class SensorProfile:
         unknown = sorted(set(data) - known - {"format"})
         if unknown:
             raise ValueError(f"sensor profile: unknown key {unknown[0]!r}")
-        missing = sorted(known - set(data) - {"source"})
+        missing = sorted(known - set(data) - set(OPTIONAL_KEYS))
         if missing:
             raise ValueError(f"sensor profile: missing key {missing[0]!r}")
         try:
@@ -97,6 +109,7 @@ class SensorProfile:
                 width_px=int(data["width_px"]), height_px=int(data["height_px"]),
                 laser_channel=data["laser_channel"], dark_dn=float(data["dark_dn"]),
                 noise_dn=float(data["noise_dn"]), theta_g_dn=float(data["theta_g_dn"]),
+                offset_dn=float(data.get("offset_dn", SIM_OFFSET_DN)),
                 widths_px=_floats(data["widths_px"], 3),
                 theta_w_px=float(data["theta_w_px"]),
                 width_window_px=int(data["width_window_px"]),
@@ -124,7 +137,7 @@ def _floats(values: Any, n: int) -> Any:
 def _problems(p: SensorProfile) -> list[str]:
     """What is wrong with a profile (empty: nothing)."""
     out: list[str] = []
-    numbers = (p.dark_dn, p.noise_dn, p.theta_g_dn, *p.widths_px, p.theta_w_px,
+    numbers = (p.dark_dn, p.noise_dn, p.theta_g_dn, p.offset_dn, *p.widths_px, p.theta_w_px,
                p.favourite_px, *p.band_px, *p.exposure_limits_ms)
     if not all(math.isfinite(v) for v in numbers):
         out.append("every number must be finite")
@@ -136,6 +149,8 @@ def _problems(p: SensorProfile) -> list[str]:
     if not 0 <= p.dark_dn < p.theta_g_dn or p.noise_dn < 0:
         out.append(f"need 0 <= dark_dn < theta_g_dn and noise_dn >= 0, got {p.dark_dn:g}, "
                    f"{p.theta_g_dn:g}, {p.noise_dn:g}")
+    if not -255 < p.offset_dn < 255:
+        out.append(f"need -255 < offset_dn < 255, got {p.offset_dn:g}")
     if p.theta_w_px <= 0 or p.width_window_px < 31 or p.width_window_px % 2 == 0:
         out.append(f"need theta_w_px > 0 and an odd width_window_px >= 31, got "
                    f"{p.theta_w_px:g}, {p.width_window_px}")

@@ -178,9 +178,13 @@ def _start(config: ScanConfig, part: Part, rig: Rig, out_dir: Path | None,
            model: BpnnModel | None) -> _Run:
     """Everything a run needs before its first frame."""
     profile = rig.calibration.sensor_profile
+    # the sensor's linearity (offset, dark level) from its profile; none: the defaults,
+    # which are the simulated sensor's (DEFAULT_PROFILE)
     cc = ControlConfig(target_px=config.target_px, band_px=config.band_px,
                        exposure_limits_ms=rig.camera.exposure_limits_ms,
                        target_dn=config.target_dn)
+    if profile is not None:
+        cc = replace(cc, offset_dn=profile.offset_dn, dark_dn=profile.dark_dn)
     controller = make_controller(config.controller, cc)
     motion = motion_plan(config, part, frame_rate_hz=rig.camera.frame_rate_hz,
                          max_holds=cc.max_iterations, by_band=controller.selects_by_band,

@@ -34,6 +34,14 @@ The rules (docs/sensor_profile.md):
 - **favourite width and band**: the paper's criterion (sec. 6.2) as ``stripescan
   setpoint`` applies it: the median GF width of the brightest 10 % of the unsaturated
   effective columns; the band +-20 %.
+- **the offset** at which gray is proportional to exposure (:func:`linear_offset_of`):
+  on frames of the same profile at two or more exposures, each column whose peak lies
+  in [theta_g, :data:`LINEAR_TOP_DN`) at two or more of them is fitted ``peak = a * t -
+  offset`` (least squares, its own slope a); the profile's offset is the median over
+  the columns. A camera's black clamp makes it positive (the simulator's: 40 - 3 = 37
+  DN). Frames without exposures of one view (a set of images, a recording, whose
+  frames are of different profiles) cannot measure it: it is taken as ``-dark`` (no
+  clamp: gray above the dark level proportional).
 """
 
 from __future__ import annotations
@@ -74,6 +82,11 @@ MAX_WINDOW_PX = 2 * WIDE_MAX_HALF_WINDOW + 1
 WIDTH_INTERVAL = 4
 """Column interval of the width distribution, px."""
 
+LINEAR_TOP_DN = 250.0
+"""Peaks at or above this are left out of the offset's fit (near the clip, noise clips)."""
+MIN_OFFSET_COLUMNS = 20
+"""The fewest columns the offset's fit needs."""
+
 UInt8Image = npt.NDArray[np.uint8]
 
 
@@ -101,6 +114,34 @@ def theta_g_of(dark_dn: float, noise_dn: float, top_dn: float = 255.0) -> float:
     return round(dark_dn + max(K_NOISE * noise_dn, SIGNAL_SHARE * (top_dn - dark_dn)), 1)
 
 
+def linear_offset_of(images: Sequence[UInt8Image], exposures_ms: Sequence[float], *,
+                     low_dn: float, high_dn: float = LINEAR_TOP_DN) -> float:
+    """The offset at which gray is proportional to exposure, DN (module doc), from frames
+    of one profile at ``exposures_ms``: the median over the columns of ``-b`` of each
+    column's fit ``peak = a t + b`` over its peaks in [``low_dn``, ``high_dn``).
+
+    Raises:
+        ValueError: fewer than two distinct exposures, mismatched lengths, or fewer than
+            :data:`MIN_OFFSET_COLUMNS` columns in range at two exposures.
+    """
+    t = np.asarray(exposures_ms, dtype=np.float64)
+    if len(images) != t.size or np.unique(t).size < 2:
+        raise ValueError(f"the offset needs frames at two or more exposures, got "
+                         f"{len(images)} frames at {np.unique(t).size} exposures")
+    peaks = np.stack([np.asarray(img).max(axis=0) for img in images]).astype(np.float64)
+    ok = (peaks >= low_dn) & (peaks < high_dn)
+    cols = np.flatnonzero(ok.sum(axis=0) >= 2)
+    offsets = []
+    for c in cols:
+        m = ok[:, c]
+        if np.unique(t[m]).size >= 2:
+            offsets.append(-float(np.polyfit(t[m], peaks[m, c], 1)[1]))
+    if len(offsets) < MIN_OFFSET_COLUMNS:
+        raise ValueError(f"the offset needs {MIN_OFFSET_COLUMNS} columns between "
+                         f"{low_dn:g} and {high_dn:g} DN at two exposures, got {len(offsets)}")
+    return round(float(np.median(offsets)), 1)
+
+
 def lit_widths(image: UInt8Image, theta_g: float) -> npt.NDArray[np.float64]:
     """GF widths (6 sigma, px) of the lit columns of a frame (every
     :data:`WIDTH_INTERVAL`-th), on a window that holds the whole stripe."""
@@ -126,12 +167,12 @@ def _percentiles(widths: npt.NDArray[np.float64]) -> tuple[float, float, float]:
 
 def _profile(size_hw: tuple[int, int], channel: LaserChannel, dark: float, noise: float,
              theta_g: float, widths: npt.NDArray[np.float64], favourite: float,
-             limits_ms: tuple[float, float], source: str) -> SensorProfile:
+             limits_ms: tuple[float, float], source: str, offset: float) -> SensorProfile:
     theta_w, window = theta_w_of(widths)
     lo, hi = band_around(favourite)
     return SensorProfile(
         width_px=int(size_hw[1]), height_px=int(size_hw[0]), laser_channel=channel,
-        dark_dn=round(dark, 2), noise_dn=round(noise, 2), theta_g_dn=theta_g,
+        dark_dn=round(dark, 2), noise_dn=round(noise, 2), theta_g_dn=theta_g, offset_dn=offset,
         widths_px=_percentiles(widths), theta_w_px=theta_w, width_window_px=window,
         favourite_px=favourite, band_px=(lo, hi),
         exposure_limits_ms=(float(limits_ms[0]), float(limits_ms[1])), source=source)
@@ -149,9 +190,11 @@ def profile_from_sweep(rig: Rig, stages_mm: Sequence[float], *, frames: int = 2,
         raise ValueError("the sweep needs at least one profile")
     lo_ms, hi_ms = rig.camera.exposure_limits_ms
     middle = stages[len(stages) // 2]
-    images = [rig.capture(float(np.clip(t, lo_ms, hi_ms)), middle).image for t in EXPOSURES_MS]
+    times = [float(np.clip(t, lo_ms, hi_ms)) for t in EXPOSURES_MS]
+    images = [rig.capture(t, middle).image for t in times]
     dark, noise = background_stats(images)
     theta_g = theta_g_of(dark, noise)
+    offset = linear_offset_of(images, times, low_dn=theta_g)
     study = find_paper_set_point(rig, stages, frames=frames, theta_g=theta_g)
     per_exposure = [lit_widths(img, theta_g) for img in images]
     lit = [w for w in per_exposure if w.size]
@@ -159,17 +202,22 @@ def profile_from_sweep(rig: Rig, stages_mm: Sequence[float], *, frames: int = 2,
         raise ValueError(f"no lit column in the sweep: no column reaches theta_g = {theta_g:g}")
     working = min(lit, key=lambda w: abs(float(np.median(w)) - study.favourite_px))
     return _profile(images[0].shape, channel, dark, noise, theta_g, working,
-                    study.favourite_px, (lo_ms, hi_ms), source)
+                    study.favourite_px, (lo_ms, hi_ms), source, offset)
 
 
 def profile_from_frames(images: Sequence[UInt8Image], *, channel: LaserChannel = "gray",
                         exposure_limits_ms: tuple[float, float] = (0.05, 50.0),
-                        source: str = "frames") -> SensorProfile:
+                        source: str = "frames",
+                        exposures_ms: Sequence[float] | None = None) -> SensorProfile:
     """A profile from frames as they are: a fixed-exposure recording or a folder of
-    images (module doc); ``exposure_limits_ms``: the camera's, as known.
+    images (module doc); ``exposure_limits_ms``: the camera's, as known;
+    ``exposures_ms``: each frame's exposure where the frames are one view at two or more
+    exposures (the offset is fitted on them), else None (the offset is not measured and
+    taken as ``-dark``: no black clamp).
 
     Raises:
-        ValueError: no frame, frames of mixed sizes, nothing lit, no unsaturated column.
+        ValueError: no frame, frames of mixed sizes, nothing lit, no unsaturated column;
+            exposures that cannot give the offset.
     """
     if not images:
         raise ValueError("no frame to measure")
@@ -185,8 +233,12 @@ def profile_from_frames(images: Sequence[UInt8Image], *, channel: LaserChannel =
     except ValueError:
         raise ValueError("no unsaturated effective column in the frames: the favourite "
                          "width needs some columns below saturation") from None
+    if exposures_ms is None:
+        offset = -round(dark, 1)  # not measured: no black clamp assumed
+    else:
+        offset = linear_offset_of(images, exposures_ms, low_dn=theta_g)
     return _profile(np.asarray(images[0]).shape, channel, dark, noise, theta_g, widths,
-                    favourite, exposure_limits_ms, source)
+                    favourite, exposure_limits_ms, source, offset)
 
 
 def profile_from_recording(run_dir: Path) -> SensorProfile:
