@@ -33,10 +33,11 @@ def test_the_quantile_is_brought_to_the_clip_level_in_bounded_steps() -> None:
     ctl = make_controller("clip_share", ControlConfig(clip_share=0.05))
     assert isinstance(ctl, ClipShareController) and not ctl.selects_by_band
     s0 = ctl.initial_state(1.0)
-    # No column clipped, the 95 % quantile at 204 DN: T (255 / 204) ** 0.8.
+    # No column clipped, the 95 % quantile at 204 DN: T ((255 + 37) / (204 + 37)) ** 0.8
+    # (gray + 37 DN grows in proportion to the exposure: the default offset).
     peaks = frame_peaks([204.0] * 60, 40)
     state, nxt = ctl.step(s0, Measurement(9.0, 1.0, column_peaks_dn=peaks))
-    assert nxt == pytest.approx((255 / 204) ** 0.8) and state.action == "iterate"
+    assert nxt == pytest.approx((292 / 241) ** 0.8) and state.action == "iterate"
     # Far too dark for the clip (quantile 80 DN): the step is x2 at most.
     _, nxt = ctl.step(s0, Measurement(6.0, 1.0, column_peaks_dn=frame_peaks([80.0] * 60, 40)))
     assert nxt == pytest.approx(2.0)
@@ -76,3 +77,22 @@ def test_config_is_checked_and_peaks_are_needed() -> None:
     ctl = ClipShareController()
     with pytest.raises(ValueError, match="needs the frame's column peaks"):
         ctl.step(ctl.initial_state(1.0), Measurement(10.0, 1.0))
+
+
+@pytest.mark.parametrize("offset", [37.0, 0.0, -3.0])
+def test_one_undamped_step_brings_a_linear_sensors_quantile_to_the_clip(offset: float) -> None:
+    """Columns whose gray is a_c t - offset (a sensor of that offset): at 1 ms the 85 %
+    quantile sits at 120 DN; undamped (gain 1), the next exposure puts it at 255 DN."""
+    cfg = ControlConfig(clip_share=0.15, intensity_gain=1.0, intensity_max_step=4.0,
+                        offset_dn=offset)
+    slopes = np.linspace(80.0, 180.0, 101) + offset  # DN per ms, gray = a t - offset
+    peaks = slopes * 1.0 - offset
+    q = float(np.quantile(peaks, 0.85))
+    _, nxt = ClipShareController(cfg).step(
+        ClipShareController(cfg).initial_state(1.0),
+        Measurement(9.0, 1.0, column_peaks_dn=np.round(peaks).astype(np.uint8)))
+    a_q = q + offset  # the quantile column's slope
+    assert a_q * nxt - offset == pytest.approx(255.0, abs=1.5)
+    # the raw peak's ratio (the first version) over-steps on a clamped sensor
+    if offset > 0:
+        assert a_q * (255.0 / q) - offset > 270.0

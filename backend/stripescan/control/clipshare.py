@@ -5,9 +5,14 @@ whose peak clips at 255 DN has lost the top of its profile and, with blooming, s
 charge along the stripe; its centre is 15-30 % worse per x1.39 exposure step. Under-
 exposure costs points: a column whose peak stays under theta_g gives none. The
 exposure that balances the two lets only the brightest few columns of a frame touch
-the clip level. Gray above the black clamp grows linearly with exposure, so one frame
-tells how far that is: the ``(1 - clip_share)`` quantile q of the lit columns' peaks
-reaches 255 DN at ``T * 255 / q``.
+the clip level. A lit column's gray plus the sensor's offset (``offset_dn``, the sensor
+profile's: 37 DN on the simulator, its black clamp minus its dark level) grows in
+proportion to the exposure, so one frame tells how far that is: the ``(1 - clip_share)``
+quantile q of the lit columns' peaks reaches 255 DN at ``T * (255 + offset) / (q +
+offset)``. (Its first version scaled the raw peak, ``T * 255 / q``: on a sensor with a
+black clamp that over-steps a dim frame: at q = 100 DN it asks x2.55 where x2.13 brings
+the quantile to the clip, and a frame in the tolerance band is reached only by the
+damping's undershoot.)
 
 Per frame, from the column peaks and the BPNN's ASW:
 
@@ -16,8 +21,8 @@ Per frame, from the column peaks and the BPNN's ASW:
 - more than ``clip_share`` of the lit columns clipped: step down by the share that
   should clip over the share that does (``clip_share / clipped``), since how far
   over a clipped column is cannot be read;
-- else the step ``(saturation_dn / q) ** intensity_gain`` that brings the quantile
-  to the clip level; within ``tolerance_dn`` of it: hold;
+- else the step ``((saturation_dn + offset_dn) / (q + offset_dn)) ** intensity_gain``
+  that brings the quantile to the clip level; within ``tolerance_dn`` of it: hold;
 - the width guard: a stripe wider than the band's top (the BPNN's ASW, which sees
   blooming the peaks cannot: a clipped column is 255 however far over it is) is
   never stepped up, and is stepped down by ``band_top / ASW``.
@@ -59,6 +64,13 @@ def clip_statistics(column_peaks_dn: np.ndarray, config: ControlConfig
     return lit.size / peaks.size, clipped, q
 
 
+def clip_step(quantile_dn: float, config: ControlConfig) -> float:
+    """The exposure factor that brings a quantile at ``quantile_dn`` to the clip level,
+    damped: ``((clip + offset) / (q + offset)) ** intensity_gain`` (module doc)."""
+    off = config.offset_dn
+    return float(((config.saturation_dn + off) / (quantile_dn + off)) ** config.intensity_gain)
+
+
 @dataclass(frozen=True)
 class ClipShareController(PeaksController):
     """Exposure by the clipped share of the stripe (module doc): a pure step."""
@@ -82,7 +94,7 @@ class ClipShareController(PeaksController):
         elif q >= cfg.saturation_dn - cfg.tolerance_dn:
             ratio, action = 1.0, "hold"
         else:
-            ratio, action = (cfg.saturation_dn / q) ** cfg.intensity_gain, "iterate"
+            ratio, action = clip_step(q, cfg), "iterate"
         top = cfg.band_px[1]
         asw = measurement.asw_px
         if asw is not None and asw > top and q is not None:  # the width guard
