@@ -173,6 +173,16 @@ def test_the_exposure_study_section_says_what_its_rows_say(tmp_path: Path) -> No
             "on 4 of 4 parts") in text
     assert "on matched_rmse_mm on 4 of 4 parts" in text
     assert "- points per captured frame above intensity and multi_exposure on 4 of 4" in text
+    # with ceilings: a part where intensity takes every visible column is said so, and the
+    # section can be written against another reference
+    by = {(r.part, r.label, r.metric): r for r in mod.summarize(rows, reference="intensity",
+                                                               metrics=mod.METRICS)}
+    lines = mod.acceptance(by, "intensity", {"mickey_mouse": 851.2, "brown_convex": 900.0})
+    ppf_line = next(line for line in lines if line.startswith("- points per captured"))
+    assert "on mickey_mouse 851.0 of 851.2" in ppf_line and "brown_convex" not in ppf_line
+    other = mod.section(rows, {"seeds": [0, 1, 2]}, "intensity", {"mickey_mouse": 851.2})
+    assert "| ceiling (visible columns) | - | - | - | 851.2 |" in other
+    assert "| run | truth RMSE (µm) | - intensity (µm), 95 % CI |" in other
     assert "- mickey_mouse: clip_share 6.01 µm, fixed_oracle 6.11 µm (-0.10 µm" in text
 
 
