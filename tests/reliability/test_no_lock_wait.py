@@ -15,6 +15,9 @@ import json
 import sqlite3
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -65,8 +68,22 @@ def _subscribe(url: str) -> tuple[float, dict[str, Any], Any]:
     return time.perf_counter() - t0, first, ws
 
 
-def test_health_and_a_new_subscription_answer_while_the_worker_waits_on_sqlite(
-        tmp_path: Path) -> None:
+@dataclass
+class Stalled:
+    """A run whose end waits on SQLite's write lock (held from another connection)."""
+
+    url: str
+    http: httpx.Client
+    warm: dict[str, Any]
+    scan: dict[str, Any]
+    returned: threading.Event
+    stall: WriteStall
+
+
+@contextmanager
+def stalled_end(tmp_path: Path) -> Iterator[Stalled]:
+    """A served workstation whose second run's end is stalled inside SQLite's write for
+    STALL_S (the first run and a subscription to it warm the server up)."""
     data = tmp_path / "data"
     app = create_app(make_settings(data))
     with serving(app) as url, httpx.Client(base_url=url, timeout=60) as http:
@@ -98,7 +115,13 @@ def test_health_and_a_new_subscription_answer_while_the_worker_waits_on_sqlite(
         _subscribe(f"{url.replace('http', 'ws')}/ws/scans/{warm['id']}")[2].close()
         scan = http.post("/api/scans", json=SHORT).json()
         assert stalled.wait(60), "the run never reached its end"
+        yield Stalled(url, http, warm, scan, returned, stall)
 
+
+def test_health_and_a_new_subscription_answer_while_the_worker_waits_on_sqlite(
+        tmp_path: Path) -> None:
+    with stalled_end(tmp_path) as st:
+        url, http, scan, returned, stall = st.url, st.http, st.scan, st.returned, st.stall
         health, subs = [], []
         with httpx.Client(base_url=url, timeout=30) as probe:
             for _ in range(5):
@@ -127,3 +150,23 @@ def test_health_and_a_new_subscription_answer_while_the_worker_waits_on_sqlite(
         assert stall.released.wait(30)
         wait_for(returned.is_set, 30, "the end's write")
         assert http.get(f"/api/scans/{scan['id']}").json()["status"] == "finished"
+
+
+def test_the_runs_feed_answers_while_the_worker_waits_on_sqlite(tmp_path: Path) -> None:
+    """``/ws/runs`` meanwhile: its snapshot (the store's list, read off the event loop)
+    within 100 ms, the stalled run running in it; its end on the feed once written."""
+    with stalled_end(tmp_path) as s:
+        answer, snapshot, feed = _subscribe(f"{s.url.replace('http', 'ws')}/ws/runs")
+        during = not s.returned.is_set()
+        try:
+            assert answer < ANSWER_S, f"the runs feed {round(answer * 1e3)} ms"
+            assert during, "the stall ended before the check: not measured"
+            listed = {r["id"]: r["status"] for r in snapshot["data"]}
+            assert listed == {s.warm["id"]: "finished", s.scan["id"]: "running"}, listed
+            # Once the write goes through: the run's end (after its surface's states).
+            while (change := json.loads(feed.recv(timeout=3 * STALL_S)))["event"] != "ended":
+                assert change["scan"]["id"] == s.scan["id"]
+            assert change["scan"]["id"] == s.scan["id"] and change["scan"]["status"] == "finished"
+        finally:
+            feed.close()
+        assert s.stall.released.wait(30)

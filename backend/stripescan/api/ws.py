@@ -181,9 +181,10 @@ async def _close(websocket: WebSocket, sub: Subscription, watcher: asyncio.Task[
 
 async def _snapshot(manager: ScanManager, limit: int) -> RunsMessage:
     """The newest runs as GET /api/scans gives them, read in the loop's thread pool (the
-    store and the runs' folders: the event loop never waits on a lock or a disk)."""
+    store and the runs' folders: the event loop never waits on a lock or a disk), on a
+    connection of its own (``now``: not behind a write the worker waits in)."""
     loop = asyncio.get_running_loop()
-    listed = await loop.run_in_executor(None, partial(manager.list_scans, limit=limit))
+    listed = await loop.run_in_executor(None, partial(manager.list_scans, limit=limit, now=True))
     return RunsMessage(data=listed.data, count=listed.count)
 
 

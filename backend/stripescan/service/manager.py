@@ -211,11 +211,11 @@ class ScanManager:
 
     def list_scans(self, *, part: str | None = None, status: RunState | None = None,
                    mode: str | None = None, comparison_id: str | None = None,
-                   station: str | None = None, limit: int = 100,
-                   offset: int = 0) -> ScansPublic:
+                   station: str | None = None, limit: int = 100, offset: int = 0,
+                   now: bool = False) -> ScansPublic:
         rows, count = self.store.list_runs(part=part, status=status, mode=mode,
                                            comparison_id=comparison_id, station=station,
-                                           limit=limit, offset=offset)
+                                           limit=limit, offset=offset, now=now)
         return ScansPublic(data=[self.public(r) for r in rows], count=count)
 
     def _stored_records(self, run_id: str) -> list[dict[str, Any]]:

@@ -242,19 +242,33 @@ class Store:
         station: str | None = None,
         limit: int = 100,
         offset: int = 0,
+        now: bool = False,
     ) -> tuple[list[RunRow], int]:
         """Runs matching every filter given (of every station unless ``station`` names
-        one), newest first, and how many match in all."""
+        one), newest first, and how many match in all. ``now``: on a connection of its
+        own, without the store's lock, as :meth:`count_now` (the runs feed's snapshot
+        while the worker waits inside a write)."""
         where = [runs.c[column] == _db_value(column, value) for column, value in (
             ("part", part), ("status", status), ("mode", mode),
             ("comparison_id", comparison_id), ("station", station),
         ) if value is not None]
         query = sa.select(runs).where(*where).order_by(runs.c.created_at.desc(), self._tie().desc()).limit(limit)
-        with self._db.read() as conn:
+
+        def listed(conn: sa.Connection) -> tuple[list[RunRow], int]:
             count = int(conn.execute(
                 sa.select(sa.func.count()).select_from(runs).where(*where)).scalar_one())
             records = conn.execute(query.offset(offset)).all()
-        return [_row(r._mapping) for r in records], count
+            return [_row(r._mapping) for r in records], count
+
+        if now:
+            try:
+                with self.engine.connect().execution_options(**READ) as conn:
+                    return listed(conn)
+            except DB_ERRORS:  # SQLite busy (a WAL recovery): rare, and then the locked way
+                if self._db.dialect != "sqlite":
+                    raise
+        with self._db.read() as conn:
+            return listed(conn)
 
     def ids_in(self, states: frozenset[RunState]) -> list[str]:
         """Ids of this station's runs in any of ``states``, oldest first."""
