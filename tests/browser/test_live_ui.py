@@ -262,11 +262,11 @@ def test_a_finished_runs_summary_survives_a_queued_run_starting(
                what="Resume: the 3D view connecting again")
     req = urllib.request.Request(f"{workstation.base_url}/api/scans/{second['id']}/abort",
                                  method="POST")
-    try:  # the second run is stopped here; on a quick box it may have ended already (409)
+    try:  # the second run is stopped here; it may have ended already, or be building its
+        # surface, too late to abort (409; under CPU hogs it was): then it finishes
         urllib.request.urlopen(req, timeout=10).close()
     except urllib.error.HTTPError as exc:
-        assert exc.code == 409 and workstation.get(
-            f"/api/scans/{second['id']}")["status"] == "finished", exc
+        assert exc.code == 409 and workstation.ended(second["id"])["status"] == "finished", exc
     _wait_api(workstation, f"/api/scans/{second['id']}", lambda s: s["status"] != "running", 30)
     # "view" on the finished run (what History's view does): its last frame and its trace.
     trace = workstation.get(f"/api/scans/{first_id}/trace")["frames"]

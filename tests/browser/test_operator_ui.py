@@ -260,8 +260,12 @@ def test_adaptive_scan_live_then_download_cloud(
         }"""
     )
     assert lit > 100, "the stripe preview canvas is blank"
-    if page.locator("#run-status").get_attribute("data-status") == "running":
-        assert page.locator("#abort").is_enabled()
+    # read together: the run may end between two reads (under CPU hogs it did)
+    status, abort_enabled = page.evaluate(
+        "() => [document.getElementById('run-status').dataset.status,"
+        " !document.getElementById('abort').disabled]")
+    if status == "running":
+        assert abort_enabled
     page.screenshot(path=str(artifacts / "02-scanning.png"))
 
     page.wait_for_function(
