@@ -250,8 +250,9 @@ def test_a_finished_runs_summary_survives_a_queued_run_starting(
     page.evaluate("window.stripescan.viewerGuard.setSrc("
                   "`/viewer/?websocket=${encodeURIComponent(`ws://${location.host}/viewer`)}`)")
     page.evaluate("window.stripescan.viewerGuard.pause()")
-    # N counts the frames of the second run since the pause (it is running).
-    assert re.fullmatch(r"3D view paused: \d+ frames? behind",
+    # N counts the frames of the second run since the pause while it runs; once it has
+    # ended (a loaded box: before the pause) the note says how long the page was held
+    assert re.fullmatch(r"3D view paused: (\d+ frames? behind|it held the page \d+(\.\d+)? s)",
                         page.locator("#viewer-paused-text").inner_text())
     assert page.locator("#viewer-frame").get_attribute("src") == "about:blank"
     sockets = len(browser.viser_sockets)
