@@ -97,28 +97,17 @@ class Outgoing:
         return cls(message=batch, text=text)
 
 
-class Subscription:
-    """One websocket's mailbox for one run. Written from any thread, read in its loop."""
+class Mailbox:
+    """What every websocket's mailbox shares: written from any thread under ``_lock``
+    (held for in-memory updates only), its reader woken in its loop, at most once per
+    drain (``_signaled``), through ``call_soon_threadsafe``."""
 
-    def __init__(
-        self, run_id: str, loop: asyncio.AbstractEventLoop, *, max_frames: int = DEFAULT_MAX_FRAMES,
-        batch_s: float = DEFAULT_BATCH_S,
-    ) -> None:
-        self.run_id = run_id
+    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
         self._loop = loop
-        self._max_frames = max_frames
-        self._batch_s = batch_s
-        self._last_drain = -float("inf")
         self._wake = asyncio.Event()
         self._lock = threading.Lock()
-        self._states: list[Message] = []
-        self._frames: list[Message] = []
-        self._preview: tuple[Message, bytes] | None = None
-        self._end: Message | None = None
         self._signaled = False
         self.closed = False
-        self.overflowed = False
-        self.ended = False
 
     def _notify(self) -> None:
         """Wake the reader (the caller holds the lock)."""
@@ -129,6 +118,26 @@ class Subscription:
             self._loop.call_soon_threadsafe(self._wake.set)
         except RuntimeError:  # the loop is gone: the client vanished with it
             self.closed = True
+
+
+class Subscription(Mailbox):
+    """One websocket's mailbox for one run. Written from any thread, read in its loop."""
+
+    def __init__(
+        self, run_id: str, loop: asyncio.AbstractEventLoop, *, max_frames: int = DEFAULT_MAX_FRAMES,
+        batch_s: float = DEFAULT_BATCH_S,
+    ) -> None:
+        super().__init__(loop)
+        self.run_id = run_id
+        self._max_frames = max_frames
+        self._batch_s = batch_s
+        self._last_drain = -float("inf")
+        self._states: list[Message] = []
+        self._frames: list[Message] = []
+        self._preview: tuple[Message, bytes] | None = None
+        self._end: Message | None = None
+        self.overflowed = False
+        self.ended = False
 
     def put_state(self, message: Message) -> None:
         with self._lock:

@@ -27,20 +27,16 @@ import threading
 from collections import OrderedDict
 
 from stripescan.schemas.scans import ScanPublic
-from stripescan.service.events import Message, Outgoing
+from stripescan.service.events import Mailbox, Message, Outgoing
 from stripescan.service.messages import RunDeletedMessage, RunEvent, RunMessage
 
 
-class FeedSubscription:
+class FeedSubscription(Mailbox):
     """One websocket's mailbox of run changes. Written from any thread, read in its loop."""
 
     def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
-        self._loop = loop
-        self._wake = asyncio.Event()
-        self._lock = threading.Lock()
+        super().__init__(loop)
         self._pending: OrderedDict[str, Message] = OrderedDict()
-        self._signaled = False
-        self.closed = False
 
     def put(self, run_id: str, message: Message) -> None:
         """The run's latest change: replaces its pending one, sent after the others."""
@@ -50,16 +46,6 @@ class FeedSubscription:
             self._pending.pop(run_id, None)
             self._pending[run_id] = message
             self._notify()
-
-    def _notify(self) -> None:
-        """Wake the reader (the caller holds the lock)."""
-        if self._signaled or self.closed:
-            return
-        self._signaled = True
-        try:
-            self._loop.call_soon_threadsafe(self._wake.set)
-        except RuntimeError:  # the loop is gone: the client vanished with it
-            self.closed = True
 
     def close(self) -> None:
         """Stop the reader: :meth:`next` returns what is left, then nothing."""
