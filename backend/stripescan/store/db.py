@@ -18,8 +18,9 @@ import re
 import shutil
 import threading
 from collections.abc import Callable, Mapping
+from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import sqlalchemy as sa
 
@@ -41,6 +42,8 @@ from stripescan.store.rows import (
 )
 from stripescan.store.states import ACTIVE, FINAL, RunState, TransitionError, check_transition
 from stripescan.store.tables import runs
+
+T = TypeVar("T")
 
 RUN_FILES: tuple[str, ...] = ("cloud.ply", "mesh.ply", "report.json", "frames.csv")
 """The files a run may have, in the order the API lists them."""
@@ -260,15 +263,7 @@ class Store:
             records = conn.execute(query.offset(offset)).all()
             return [_row(r._mapping) for r in records], count
 
-        if now:
-            try:
-                with self.engine.connect().execution_options(**READ) as conn:
-                    return listed(conn)
-            except DB_ERRORS:  # SQLite busy (a WAL recovery): rare, and then the locked way
-                if self._db.dialect != "sqlite":
-                    raise
-        with self._db.read() as conn:
-            return listed(conn)
+        return self._read_now(listed) if now else self._read(listed)
 
     def ids_in(self, states: frozenset[RunState]) -> list[str]:
         """Ids of this station's runs in any of ``states``, oldest first."""
@@ -281,17 +276,26 @@ class Store:
     def count_now(self, state: RunState) -> int:
         """:meth:`count` on a connection of its own, without the store's lock (a writer
         never blocks a WAL reader): /api/health answers while a run folder is deleted."""
-        try:
-            with self.engine.connect().execution_options(**READ) as conn:
-                return self._count(conn, state)
-        except DB_ERRORS:  # SQLite busy (a WAL recovery): rare, and then the locked way
-            if self._db.dialect != "sqlite":
-                raise  # a server away: the caller says so
-            return self.count(state)
+        return self._read_now(partial(self._count, state=state))
 
     def count(self, state: RunState) -> int:
+        return self._read(partial(self._count, state=state))
+
+    def _read(self, read: Callable[[sa.Connection], T]) -> T:
+        """``read`` on the store's reading connection, under its lock."""
         with self._db.read() as conn:
-            return self._count(conn, state)
+            return read(conn)
+
+    def _read_now(self, read: Callable[[sa.Connection], T]) -> T:
+        """``read`` on a connection of its own, without the store's lock (a writer never
+        blocks a WAL reader); SQLite busy (a WAL recovery, rare): the locked way."""
+        try:
+            with self.engine.connect().execution_options(**READ) as conn:
+                return read(conn)
+        except DB_ERRORS:
+            if self._db.dialect != "sqlite":
+                raise  # a server away: the caller says so
+            return self._read(read)
 
     def _count(self, conn: sa.Connection, state: RunState) -> int:
         """How many of this station's runs are in ``state``."""
