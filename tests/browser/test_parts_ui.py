@@ -155,6 +155,20 @@ def test_a_recipe_round_trips_and_the_form_survives_a_reload(
     assert workstation.get("/api/recipes?part=sphere")["count"] == 0
 
 
+def _save_recipe(page: Any, name: str) -> None:
+    page.fill("#recipe-name", name)
+    page.click("#recipe-save")
+    page.wait_for_function(
+        "n => document.getElementById('recipe-status').textContent === `saved “${n}”`", arg=name)
+
+
+def _load_recipe(page: Any, name: str) -> None:
+    page.wait_for_function(
+        "n => [...document.getElementById('recipe-select').options].some(o => o.text === n)",
+        arg=name)
+    page.select_option("#recipe-select", label=name)
+
+
 def test_a_turntable_recipe_puts_the_part_back_on_the_turntable(
         workstation: Workstation, browser: Browser) -> None:
     """A recipe saved with the vase on the turntable loads the stage and the degrees back,
@@ -171,10 +185,7 @@ def test_a_turntable_recipe_puts_the_part_back_on_the_turntable(
     page.fill("#step-deg", "3.6")
     page.fill("#start-deg", "10")
     page.fill("#stop-deg", "190")
-    page.fill("#recipe-name", "half turn")
-    page.click("#recipe-save")
-    page.wait_for_function(
-        "() => document.getElementById('recipe-status').textContent === 'saved “half turn”'")
+    _save_recipe(page, "half turn")
     turn = workstation.get("/api/recipes?part=vase_thread")["data"][0]["setup"]
     assert (turn["stage"], turn["step_deg"], turn["start_deg"], turn["stop_deg"]) == (
         "turntable", 3.6, 10.0, 190.0)
@@ -182,10 +193,7 @@ def test_a_turntable_recipe_puts_the_part_back_on_the_turntable(
     # the part moved to the linear stage and saved as a second recipe
     page.click('label:has(input[name="stage"][value="linear"])')
     page.fill("#step-mm", "0.75")
-    page.fill("#recipe-name", "linear top")
-    page.click("#recipe-save")
-    page.wait_for_function(
-        "() => document.getElementById('recipe-status').textContent === 'saved “linear top”'")
+    _save_recipe(page, "linear top")
 
     # the form, changed (other degrees, back on the linear stage), then the turn recipe
     # loaded: stage and degrees are the recipe's
@@ -193,9 +201,7 @@ def test_a_turntable_recipe_puts_the_part_back_on_the_turntable(
     page.fill("#step-deg", "9")
     page.fill("#start-deg", "")
     page.click('label:has(input[name="stage"][value="linear"])')
-    page.wait_for_function(
-        "() => [...document.getElementById('recipe-select').options].some(o => o.text === 'half turn')")
-    page.select_option("#recipe-select", label="half turn")
+    _load_recipe(page, "half turn")
     assert page.is_checked('input[name="stage"][value="turntable"]')
     assert page.locator("#turntable-fields").is_visible()
     body = page.evaluate("() => window.stripescan.setup.read()")
@@ -212,9 +218,7 @@ def test_a_turntable_recipe_puts_the_part_back_on_the_turntable(
     assert page.input_value("#start-deg") == "10" and page.input_value("#stop-deg") == "190"
 
     # the linear recipe puts it back on the linear stage
-    page.wait_for_function(
-        "() => [...document.getElementById('recipe-select').options].some(o => o.text === 'linear top')")
-    page.select_option("#recipe-select", label="linear top")
+    _load_recipe(page, "linear top")
     assert page.is_checked('input[name="stage"][value="linear"]')
     body = page.evaluate("() => window.stripescan.setup.read()")
     assert body["stage"] == "linear" and body["step_mm"] == 0.75
