@@ -145,8 +145,6 @@ class WellExposedController(PeaksController):
         p = np.asarray(peaks, dtype=np.float64)
         lit = float(np.mean(p >= cfg.spot_threshold_dn)) if p.size else 0.0
         action: Action
-        if lit < cfg.min_spot_fraction:
-            ratio, action = cfg.recover_up_factor, "recover_up"
         exact = not np.any(p >= cfg.saturation_dn)  # nothing clipped: the prediction is exact
         bound = replace(cfg, intensity_max_step=max(self.exact_step, cfg.intensity_max_step)
                         ) if exact else cfg

@@ -18,7 +18,8 @@ The runs, by label (:data:`RUN_LABELS`, in this order):
   out-of-band frames as the paper does (R_eff, R_in, dropped frames), where an
   operator's adaptive scan retakes them (``ScanConfig.out_of_band``);
 - ``multi_exposure``: 3 exposures per profile log-spaced from Ta to Tb;
-- ``clip_share``: adaptive under our controller (:mod:`stripescan.control.clipshare`).
+- ``clip_share``, ``well_exposed``: adaptive under our controllers
+  (:mod:`stripescan.control.clipshare`, :mod:`stripescan.control.wellexposed`).
 
 Every adaptive and multi-exposure run starts at (or is centred on) sqrt(Ta Tb).
 """
