@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -120,7 +121,7 @@ REFERENCE = "adaptive"
 """The run every other is compared with, seed by seed: the paper's linear iteration."""
 STEP_MM = 0.5
 """Profile spacing of the study's scans, mm: 2.5 times the parts' default (0.2 mm), so
-the 140 scans fit a session on 2 cores; the ratios and errors are per frame and point,
+the 200 scans fit a session on 2 cores; the ratios and errors are per frame and point,
 frames and scan time scale with it."""
 QUICK = {"start_mm": 30.0, "stop_mm": 31.0, "step_mm": STEP_MM}
 """--quick: a 1 mm scan range at 0.5 mm steps, to check the script end to end."""
@@ -281,16 +282,41 @@ frames a run uses, and ASW control drops its out-of-band frames, so R_eff cannot
 frames it throws away; points per frame can, and there the picture is mixed. And this
 sensor's most accurate centres come from stripes narrower than the paper's band (the
 width table below: best at 3-8 px, worse from 10 px, where the core saturates); an
-intensity loop that keeps the 90th-percentile peak at 220 DN keeps the stripes narrow
-and unsaturated, while a band of [8, 12] px pushes them wide. {gap_text} What ASW control does buy here is
+intensity loop that keeps the median peak at 220 DN keeps the stripes narrow and mostly
+unsaturated, while a band of [8, 12] px pushes them wide (half the ASW runs' centres sit
+on clipped pixels: the saturated share in the section "Exposure control against every
+rival"). {gap_text} What ASW control does buy here is
 a steady stripe width (R_in) and the most complete profiles per used frame (R_eff),
-which is what the paper optimises; it does not buy accuracy over an intensity loop."""
+which is what the paper optimises; it does not buy accuracy over an intensity loop. Our
+own controllers on the stripe's peaks, `clip_share` and `well_exposed`, are compared
+with every rival in that section."""
+
+
+def merged_rows(paths: list[Path]) -> list[dict[str, Any]]:
+    """The rows of several study.csv files, one per (part, variant, label, seed): a scan
+    in two files must have the same figures (scans are deterministic per seed).
+
+    Raises:
+        ValueError: one scan with different figures in two files.
+    """
+    out: dict[tuple[str, ...], dict[str, Any]] = {}
+    for path in paths:
+        for row in read_csv(path):
+            key = (row["part"], row.get("variant", ""), row["label"], str(row["seed"]))
+            seen = out.setdefault(key, row)
+            for metric in ("points", "truth_rmse_mm", "frames"):
+                if seen.get(metric) != row.get(metric):
+                    raise ValueError(f"{key}: {metric} differs between the studies "
+                                     f"({seen.get(metric)} and {row.get(metric)})")
+    return list(out.values())
 
 
 def load_rows(runs: Path, *, seeds: int, workers: int, scheduler: str | None, quick: bool,
-              reuse: bool) -> list[dict[str, Any]]:
-    """The study's rows: read from runs/study.csv with ``reuse`` (as `stripescan study
-    --out RUNS --keep-runs` writes it), else run."""
+              reuse: bool, rows: list[Path] | None = None) -> list[dict[str, Any]]:
+    """The study's rows: from the ``rows`` files (merged), from runs/study.csv with
+    ``reuse`` (as `stripescan study --out RUNS --keep-runs` writes it), else run."""
+    if rows:
+        return merged_rows(rows)
     path = runs / "study.csv"
     if reuse and path.exists():
         return read_csv(path)
@@ -322,7 +348,7 @@ def check_table(runs_by_part: dict[str, dict[str, dict]]) -> tuple[list[dict], l
     return checks, lines
 
 
-def results_text(*, seeds: int, rows: list[str], rival_rows: list[str], tally: list[str],
+def results_text(*, seeds: int, source: str, rows: list[str], rival_rows: list[str], tally: list[str],
                  sentences: list[str], reading_text: str, secant_fewer: int,
                  check_rows: list[str], width_rows: list[str], gray_rows: list[str],
                  set_point_rows: list[str], wins: dict[str, int]) -> str:
@@ -332,7 +358,7 @@ def results_text(*, seeds: int, rows: list[str], rival_rows: list[str], tally: l
 
 Written by `examples/results.py` with the study runner (`stripescan study`; rerun
 it to regenerate, or `--reuse` to rewrite this page from the study.csv and scans of
-`--runs`). For each of the paper's four parts and each of {seeds} seeds (seeds
+`--runs`, or `--rows` from study.csv files already made). {source} For each of the paper's four parts and each of {seeds} seeds (seeds
 change the sensor noise, the part's speckle field and the settling of Ta and Tb),
 every run of `stripescan compare`:
 
@@ -340,19 +366,29 @@ every run of `stripescan compare`:
   least reflective of nine profiles along the scan (settled per seed), the paper's
   two fixed runs;
 - `best_fixed`: the single fixed exposure with the most points per frame over a
-  sweep on the part (8 exposures from Ta/2 to 2 Tb on 5 profiles; the sweep's own
-  frames are not counted), the oracle a fixed-exposure operator could at best reach;
-- `intensity`: an intensity auto-exposure loop (the 90th percentile of the column
-  peaks held at 220 DN, the exposure raised below a minimum spot count), as cameras
-  and LMI Gocator's *Dynamic exposure* do;
+  sweep on the part (8 exposures log-spaced from Ta/2 to 2 Tb on 9 profiles, the counts
+  smoothed over neighbouring exposures so one lucky exposure does not win; the sweep's
+  own frames are not counted), what a fixed-exposure operator could at best pick;
+- `fixed_oracle` (simulation only): fixed at the sweep's exposure with the lowest truth
+  RMSE among those with at least half the most points per frame, the ceiling of fixed
+  exposure;
+- `intensity`: an intensity auto-exposure loop, as cameras and LMI Gocator's *Dynamic
+  exposure* do: the median of the lit columns' peaks held at 220 DN (percentile and
+  target chosen by a sweep on a seed outside the study's, docs/control.md), every step
+  at most x2 and halved on a reversal, so it does not cycle;
 - `multi_exposure`: 3 exposures per profile log-spaced from Ta to Tb (Gocator's
   *Multiple exposure*), each column's point from the best-exposed of them (unclipped,
   width nearest the set point), three frames counted per profile;
 - `adaptive`: the paper's linear iteration (eq. 13), `adaptive_secant`: our secant
-  controller, both on the BPNN's ASW at interval 10 and band [8, 12] px; every
-  adaptive run starts at sqrt(Ta Tb).
+  controller, both on the BPNN's ASW at interval 10 and band [8, 12] px, dropping their
+  out-of-band frames as the paper does;
+- `clip_share` and `well_exposed`: our controllers on the stripe's peaks (a share of the
+  lit columns at the clip level; the exposure a frame predicts gives the most
+  information), every frame used (docs/control.md).
 
-All at {STEP_MM:g} mm profile spacing (2.5 x the parts' default, to fit the 140 scans in a
+Every adaptive run starts at sqrt(Ta Tb).
+
+All at {STEP_MM:g} mm profile spacing (2.5 x the parts' default, to fit the 200 scans in a
 session). Each cell is the mean over seeds ± half its
 95 % interval (Student t, n - 1). R_eff (eq. 14) counts effective points per image
 column and used frame (a frame whose centres became points: every frame of a fixed run,
@@ -457,10 +493,11 @@ script): `results_<part>_asw_traces.png` (ASW along the scan with the band, Fig.
 
 
 def main(out: Path, runs: Path, *, seeds: int = 5, workers: int = 2,
-         scheduler: str | None = None, quick: bool = False, reuse: bool = False) -> Path:
+         scheduler: str | None = None, quick: bool = False, reuse: bool = False,
+         rows_from: list[Path] | None = None) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     study = load_rows(runs, seeds=seeds, workers=workers, scheduler=scheduler, quick=quick,
-                      reuse=reuse)
+                      reuse=reuse, rows=rows_from)
     seeds = len({int(r["seed"]) for r in study})
     rows, runs_by_part = table_rows(study)
     checks, check_rows = check_table(runs_by_part)
@@ -481,7 +518,10 @@ def main(out: Path, runs: Path, *, seeds: int = 5, workers: int = 2,
     wins = {name: sum(w[name] for _, w in set_point) for name in ("linear", "secant")}
     gap_um = 1000 * max(w["gap_mm"] for _, w in set_point)
     secant_fewer = sum(bool(c["R_in ours < linear"]) for c in checks)
-    text = results_text(seeds=seeds, rows=rows, rival_rows=rival_table(verdicts),
+    source = (f"This page's rows: the {len(rows_from)} study.csv files under "
+              f"`{Path(os.path.commonpath([p.parent for p in rows_from])).as_posix()}` "
+              "(merged).") if rows_from else ""
+    text = results_text(seeds=seeds, source=source, rows=rows, rival_rows=rival_table(verdicts),
                         tally=rival_tally(verdicts), secant_fewer=secant_fewer,
                         reading_text=reading(verdicts, set_point_gap_um=gap_um),
                         sentences=rival_sentences(verdicts), check_rows=check_rows,
@@ -506,6 +546,9 @@ if __name__ == "__main__":
     ap.add_argument("--reuse", action="store_true",
                     help="read the study from --runs/study.csv (and its scans from --runs/runs) "
                          "instead of scanning again")
+    ap.add_argument("--rows", type=Path, nargs="+", default=None, metavar="CSV",
+                    help="read the study's rows from these study.csv files (merged; the "
+                         "gray table still reads its three scans from --runs/runs)")
     a = ap.parse_args()
     print(main(a.out, a.runs, seeds=a.seeds, workers=a.workers, scheduler=a.scheduler,
-               quick=a.quick, reuse=a.reuse))
+               quick=a.quick, reuse=a.reuse, rows_from=a.rows))

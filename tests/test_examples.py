@@ -186,6 +186,28 @@ def test_the_exposure_study_section_says_what_its_rows_say(tmp_path: Path) -> No
     assert "- mickey_mouse: clip_share 6.01 µm, fixed_oracle 6.11 µm (-0.10 µm" in text
 
 
+def test_results_merges_studies_and_refuses_one_scan_with_two_figures(tmp_path: Path) -> None:
+    """examples/results.py --rows: two study.csv files that both hold (p, default, a, 0)
+    with the same figures give it once beside each file's own rows; a third holding it
+    with another truth RMSE is refused, naming the scan and the metric."""
+    import importlib.util
+
+    script = next(p for p in EXAMPLES if p.stem == "results")
+    spec = importlib.util.spec_from_file_location("results", script)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    head = "part,variant,label,seed,points,truth_rmse_mm,frames\n"
+    one, two, bad = tmp_path / "one.csv", tmp_path / "two.csv", tmp_path / "bad.csv"
+    one.write_text(head + "p,default,a,0,100,0.01,10\np,default,b,0,90,0.02,10\n")
+    two.write_text(head + "p,default,a,0,100,0.01,10\np,default,c,0,80,0.03,10\n")
+    bad.write_text(head + "p,default,a,0,100,0.011,10\n")
+    rows = mod.merged_rows([one, two])
+    assert sorted(r["label"] for r in rows) == ["a", "b", "c"]
+    with pytest.raises(ValueError, match=r"'a', '0'\): truth_rmse_mm differs"):
+        mod.merged_rows([one, bad])
+
+
 def test_part_accuracy_gives_each_labels_deviation_from_the_nominals(tmp_path: Path) -> None:
     """examples/part_accuracy.py on a hand-made study: label a is 1, 3 and 2 um above a
     1 mm nominal (mean 2, t(0.975, 2) 4.303 * 1 / sqrt(3) = 2.48), label b 20 um above,
