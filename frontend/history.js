@@ -342,6 +342,9 @@ export class HistoryView {
       status.textContent = err.message;
       return;
     }
+    const apply = document.getElementById("retention-apply");
+    status.textContent = "applying…";
+    apply.disabled = true;  // one PUT at a time: the line then says what this one did
     try {
       const storage = await api.put("/api/storage/retention", body);
       const n = storage.deleted?.length ?? 0;
@@ -351,6 +354,8 @@ export class HistoryView {
     } catch (err) {
       status.textContent = "";
       showError("Setting the retention failed", err);
+    } finally {
+      apply.disabled = false;
     }
   }
 

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pytest
 from plyfile import PlyData
-from tests.browser.conftest import Browser, Workstation
+from tests.browser.conftest import Browser, Workstation, wait_until
 
 from stripescan.runnames import run_color_hex, run_name
 
@@ -228,6 +228,32 @@ def test_the_retention_form_sets_what_the_server_applies(workstation: Workstatio
     page.fill("#keep-gb", "")
     _apply_retention(page)
     assert workstation.get("/api/storage")["retention"] == {"keep_runs": None, "keep_gb": None}
+
+
+def test_the_retention_form_says_applying_while_its_put_is_under_way(
+        workstation: Workstation, browser: Browser) -> None:
+    """The PUT held by the test: until it is answered the status line says "applying…" and
+    Apply is disabled (before, the line went on saying what the last press had applied);
+    released, the line says what this press applied and Apply is enabled again."""
+    page = open_history(browser, workstation)
+    page.locator("#retention").evaluate("d => { d.open = true; }")  # open, whatever it was
+    held: list[Any] = []
+    page.route("**/api/storage/retention", lambda route: held.append(route))
+    page.fill("#keep-runs", "600")
+    page.click("#retention-apply")
+    wait_until(lambda: bool(held), timeout_s=30, what="the page's PUT", page=page)
+    page.wait_for_function(
+        "() => document.getElementById('retention-status').textContent === 'applying…'"
+        " && document.getElementById('retention-apply').disabled")
+    with page.expect_response(lambda r: r.url.endswith("/api/storage/retention")):
+        held[0].continue_()
+    page.wait_for_function(
+        "() => document.getElementById('retention-status').textContent.startsWith('applied')"
+        " && !document.getElementById('retention-apply').disabled")
+    page.unroute("**/api/storage/retention")
+    assert workstation.get("/api/storage")["retention"]["keep_runs"] == 600
+    page.fill("#keep-runs", "")
+    _apply_retention(page)
 
 
 def test_the_run_bar_names_the_part(workstation: Workstation, browser: Browser,
