@@ -1,0 +1,133 @@
+"""Deleting a run removes its folder outside every lock (store/trash.py).
+
+A run with kept frames is hundreds of MB and thousands of files: removing its folder
+takes seconds on a slow disk, and the old deletion did it holding the run queue's and
+the store's locks, so a scan POST, an abort, the listing and the worker's start and
+end of a run all waited for the disk. Here the disk's slowness is stood in for, in an
+in-process server: ``shutil.rmtree`` is wrapped so that the removal of the deleted
+run's folder (or of its frames, for "delete files") waits on a ``threading.Event``
+that the test sets. Meanwhile the listing, an abort of the running run and a new
+scan POST each answer within 1 s, and the worker records the aborted run's end, then
+starts the new run and records its end; once the removal is let go the DELETE
+answers and the files are gone from the disk.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import threading
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+from tests.api.conftest import LONG, SHORT, make_settings, wait_for
+from tests.reliability.conftest import serving
+
+from stripescan.api import create_app
+
+ANSWER_S = 1.0
+"""How fast a request that needs the queue's or the store's lock answers meanwhile, s."""
+
+
+class StalledRemoval:
+    """``shutil.rmtree`` of any path that names ``run_id`` waits for :attr:`release`."""
+
+    def __init__(self, run_id: str) -> None:
+        self.run_id = run_id
+        self.entered = threading.Event()
+        self.release = threading.Event()
+        self.removed = threading.Event()
+        self._real = shutil.rmtree
+
+    def __call__(self, path: Any, *args: Any, **kwargs: Any) -> Any:
+        if self.run_id not in os.fspath(path):
+            return self._real(path, *args, **kwargs)
+        self.entered.set()
+        assert self.release.wait(120), "the test never let the removal go"
+        try:
+            return self._real(path, *args, **kwargs)
+        finally:
+            self.removed.set()
+
+
+def du(path: Path) -> int:
+    out = subprocess.run(["du", "-s", "-B1", str(path)], capture_output=True, text=True,
+                         check=True)
+    return int(out.stdout.split()[0])
+
+
+def _status(http: httpx.Client, scan_id: str) -> str:
+    return str(http.get(f"/api/scans/{scan_id}").json()["status"])
+
+
+def _quick(call: Any, what: str, *args: Any, **kwargs: Any) -> httpx.Response:
+    """``call(...)`` on a client whose timeout is ANSWER_S; a timeout fails the test."""
+    try:
+        return call(*args, **kwargs)  # type: ignore[no-any-return]
+    except httpx.TimeoutException:
+        pytest.fail(f"{what} waited for the folder's removal (more than {ANSWER_S} s)")
+
+
+def _delete(url: str, path: str, answer: dict[str, Any]) -> None:
+    with httpx.Client(base_url=url, timeout=120) as http:
+        answer["response"] = http.delete(path)
+
+
+@pytest.mark.parametrize("what", ["run", "files"])
+def test_requests_and_the_worker_go_on_while_a_deleted_folder_is_removed(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, what: str) -> None:
+    data = tmp_path / "data"
+    app = create_app(make_settings(data))
+    with serving(app) as url, httpx.Client(base_url=url, timeout=60) as http:
+        old = http.post("/api/scans", json={**SHORT, "keep_frames": True}).json()
+        wait_for(lambda: _status(http, old["id"]) == "finished", 60, "the run to delete")
+        folder = data / "runs" / old["id"]
+        assert (folder / "frames").is_dir()
+        running = http.post("/api/scans", json=LONG).json()
+        wait_for(lambda: _status(http, running["id"]) == "running", 60, "the long run")
+        stall = StalledRemoval(old["id"])
+        monkeypatch.setattr(shutil, "rmtree", stall)
+        path = f"/api/scans/{old['id']}" + ("/files" if what == "files" else "")
+        answer: dict[str, Any] = {}
+        deleter = threading.Thread(target=_delete, args=(url, path, answer), daemon=True)
+        deleter.start()
+        try:
+            assert stall.entered.wait(60), "the folder's removal never started"
+            with httpx.Client(base_url=url, timeout=ANSWER_S) as quick:
+                listed = _quick(quick.get, "the listing", "/api/scans")
+                abort = _quick(quick.post, "an abort", f"/api/scans/{running['id']}/abort")
+                new = _quick(quick.post, "a scan POST", "/api/scans", json=SHORT)
+            assert abort.status_code == 202, abort.text
+            assert new.status_code == 202, new.text
+            # The worker records the abort's end, then starts the new run and ends it.
+            wait_for(lambda: _status(http, running["id"]) == "aborted", 60, "the abort's end")
+            wait_for(lambda: _status(http, new.json()["id"]) == "finished", 60, "the new run")
+            scans = {s["id"]: s for s in listed.json()["data"]}
+            if what == "run":  # gone from the list before its folder is gone from the disk
+                assert old["id"] not in scans
+            else:
+                assert scans[old["id"]]["files_deleted_at"] is not None
+                assert not (folder / "frames").exists()
+            # The trash is no run's: the figures are du's while it waits to be removed.
+            usage = http.get("/api/storage").json()
+            runs = [p for p in (data / "runs").iterdir() if p.is_dir()]
+            assert usage["runs"] == len(runs) == (3 if what == "files" else 2)
+            assert usage["runs_bytes"] == sum(du(p) for p in runs)
+            assert usage["data_bytes"] == du(data)
+            assert not stall.removed.is_set() and deleter.is_alive(), "not measured"
+        finally:
+            stall.release.set()
+            deleter.join(60)
+        assert not deleter.is_alive(), "the DELETE never answered"
+        assert answer["response"].status_code == (204 if what == "run" else 200)
+        assert stall.removed.is_set()
+        assert list((data / ".trash").iterdir()) == []
+        ids = [s["id"] for s in http.get("/api/scans").json()["data"]]
+        if what == "run":
+            assert old["id"] not in ids and not folder.exists()
+            assert http.get(f"/api/scans/{old['id']}").status_code == 404
+        else:
+            assert old["id"] in ids and (folder / "report.json").is_file()
