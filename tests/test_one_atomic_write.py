@@ -16,6 +16,9 @@ FOLDER_MOVES = {
     "scan/turntable.py": 1,
     # an import's hidden working folder to runs/<id> (POST /api/imports, shutil.move)
     "service/imports.py": 1,
+    # a deleted run's folder (or its heavy files) into the data directory's trash, and
+    # back when the history refuses the deletion (store/trash.py: put, put_back)
+    "store/trash.py": 2,
 }
 """Renames of whole folders, counted per module: not temp files, so not the atomic
 module's (a folder move is atomic by itself on one file system)."""

@@ -1,11 +1,13 @@
 """Smaller holes an outside red team found (issue 14): paging numbers SQLite cannot
-hold, numbers given as booleans or strings, deleting on a full disk, temporary files
-a kill leaves, a file read racing its deletion."""
+hold, numbers given as booleans or strings, deleting on a full disk (a run, and a
+run's files, through the trash: store/trash.py), temporary files a kill leaves, a
+file read racing its deletion."""
 
 from __future__ import annotations
 
+import errno
 import sqlite3
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -14,8 +16,10 @@ from fastapi.testclient import TestClient
 from sqlalchemy import event
 from tests.api.conftest import SHORT, make_settings, start, wait_status
 
+from stripescan import atomic
 from stripescan.api import create_app
 from stripescan.store import Store
+from stripescan.store.storage import DELETED_NOTE
 
 
 @pytest.fixture
@@ -71,17 +75,24 @@ def test_compare_faults_and_setpoint_numbers_are_strict(tmp_path: Path) -> None:
 
 
 class _FullDisk:
-    """The run database on a disk that is full while ``run_dir`` holds files: every
-    write fails as SQLite's does (``database or disk is full``), on every connection of
-    the store's engine."""
+    """The run database on a disk that is full while ``full()`` is true: every write
+    fails as SQLite's does (``database or disk is full``), on every connection of the
+    store's engine."""
 
-    def __init__(self, run_dir: Path) -> None:
-        self._run_dir = run_dir
+    def __init__(self, full: Callable[[], bool]) -> None:
+        self._full = full
 
     def __call__(self, _conn: Any, _cursor: Any, statement: str, *_args: Any) -> None:
         writes = statement.lstrip().split(" ", 1)[0].upper() in ("INSERT", "UPDATE", "DELETE")
-        if writes and self._run_dir.exists():
+        if writes and self._full():
             raise sqlite3.OperationalError("database or disk is full")
+
+
+def _on_disk(data_dir: Path, file: Path) -> Callable[[], bool]:
+    """Whether ``file`` (by its inode) is still anywhere under ``data_dir``: in its run's
+    folder or in the trash a deletion moved it to."""
+    inode = file.stat().st_ino
+    return lambda: any(p.lstat().st_ino == inode for p in data_dir.rglob("*"))
 
 
 def test_a_run_can_be_deleted_while_the_disk_is_full(client: TestClient,
@@ -91,7 +102,7 @@ def test_a_run_can_be_deleted_while_the_disk_is_full(client: TestClient,
     store: Store = client.app.state.manager.store  # type: ignore[attr-defined]
     run_dir = store.run_dir(scan["id"])
     assert (run_dir / "cloud.ply").is_file()
-    full = _FullDisk(run_dir)
+    full = _FullDisk(run_dir.exists)
     event.listen(store.engine, "before_cursor_execute", full)
     assert client.post("/api/scans", json=SHORT).status_code == 503  # the disk is full
     r = client.delete(f"/api/scans/{scan['id']}")
@@ -99,6 +110,75 @@ def test_a_run_can_be_deleted_while_the_disk_is_full(client: TestClient,
     assert not run_dir.exists()
     assert client.get(f"/api/scans/{scan['id']}").status_code == 404
     event.remove(store.engine, "before_cursor_execute", full)
+
+
+def test_a_deletion_on_a_full_disk_removes_the_trash_and_tries_again(
+        client: TestClient) -> None:
+    """The disk stays full while the run's files are anywhere on it (the deletion moved
+    them to the trash): the row's deletion fails, the trash is removed at once, and the
+    second try has the room."""
+    scan = wait_status(client, start(client, SHORT)["id"])
+    store: Store = client.app.state.manager.store  # type: ignore[attr-defined]
+    run_dir = store.run_dir(scan["id"])
+    on_disk = _on_disk(store.data_dir, run_dir / "cloud.ply")
+    full = _FullDisk(on_disk)
+    event.listen(store.engine, "before_cursor_execute", full)
+    try:
+        r = client.delete(f"/api/scans/{scan['id']}")
+        assert r.status_code == 204, r.text
+        assert not run_dir.exists() and not on_disk()
+        assert list(store.trash.root.iterdir()) == []
+        assert client.get(f"/api/scans/{scan['id']}").status_code == 404
+    finally:
+        event.remove(store.engine, "before_cursor_execute", full)
+
+
+def test_a_deletion_that_finds_no_room_leaves_the_run_listed_without_its_files(
+        client: TestClient) -> None:
+    """Store.delete's promise: the files go first; with no room even then, the call
+    fails (503) and the run stays listed, its files gone."""
+    scan = wait_status(client, start(client, SHORT)["id"])
+    store: Store = client.app.state.manager.store  # type: ignore[attr-defined]
+    on_disk = _on_disk(store.data_dir, store.run_dir(scan["id"]) / "cloud.ply")
+    full = _FullDisk(lambda: True)
+    event.listen(store.engine, "before_cursor_execute", full)
+    try:
+        r = client.delete(f"/api/scans/{scan['id']}")
+    finally:
+        event.remove(store.engine, "before_cursor_execute", full)
+    assert r.status_code == 503, r.text
+    assert r.json() == {"detail": "could not write the run database: database or disk is full"}
+    listed = client.get(f"/api/scans/{scan['id']}").json()
+    assert (listed["status"], listed["files"], listed["disk_bytes"]) == ("finished", [], 0)
+    assert not on_disk() and list(store.trash.root.iterdir()) == []
+    assert client.delete(f"/api/scans/{scan['id']}").status_code == 204  # room again
+
+
+def test_deleting_files_on_a_full_disk_writes_the_note_once_they_are_gone(
+        client: TestClient, monkeypatch: pytest.MonkeyPatch) -> None:
+    """"Delete files" moves them to the trash, then writes its note: on a disk that is
+    full while they are on it, the note's write fails, they are removed at once, and
+    the note goes in."""
+    scan = wait_status(client, start(client, {**SHORT, "keep_frames": True})["id"])
+    store: Store = client.app.state.manager.store  # type: ignore[attr-defined]
+    run_dir = store.run_dir(scan["id"])
+    on_disk = _on_disk(store.data_dir, next((run_dir / "frames").iterdir()))
+    write_json, refused = atomic.write_json, []
+
+    def full(path: Any, *args: Any, **kwargs: Any) -> Any:
+        if Path(path).name == DELETED_NOTE and on_disk():
+            refused.append(path)
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return write_json(path, *args, **kwargs)
+
+    monkeypatch.setattr(atomic, "write_json", full)
+    r = client.delete(f"/api/scans/{scan['id']}/files")
+    assert r.status_code == 200, r.text
+    assert len(refused) == 1, refused  # the first write, while they were in the trash
+    assert r.json()["files_deleted_at"] is not None
+    assert r.json()["files"] == ["report.json", "frames.csv"]
+    assert not on_disk() and list(store.trash.root.iterdir()) == []
+    assert (run_dir / DELETED_NOTE).is_file()
 
 
 def test_temporary_files_a_kill_left_are_removed_at_start(tmp_path: Path) -> None:

@@ -114,6 +114,66 @@ def test_delete_refuses_active_runs(store: Store) -> None:
     assert store.get(rid) is None and not store.run_dir(rid).exists()
 
 
+def _ended_with_files(store: Store) -> str:
+    rid = _new(store)
+    store.transition(rid, RunState.ABORTED)
+    (store.run_dir(rid) / "frames").mkdir()
+    (store.run_dir(rid) / "frames" / "000000.png").write_bytes(b"x" * 5000)
+    (store.run_dir(rid) / "cloud.ply").write_bytes(b"ply")
+    return rid
+
+
+def test_discard_moves_the_folder_to_the_trash_for_the_caller_to_remove(store: Store) -> None:
+    rid = _ended_with_files(store)
+    moved = store.discard(rid)
+    assert store.get(rid) is None and not store.run_dir(rid).exists()
+    assert moved is not None and moved.parent == store.data_dir / ".trash"
+    assert (moved / "frames" / "000000.png").read_bytes() == b"x" * 5000
+    assert store.list_runs() == ([], 0)
+    store.trash.remove(moved)
+    assert not moved.exists() and list(store.trash.root.iterdir()) == []
+    with pytest.raises(KeyError):
+        store.discard(rid)
+
+
+def test_a_deletion_the_history_refuses_puts_the_folder_back(store: Store) -> None:
+    """Not for lack of room (a locked database, a server away): the run stays whole."""
+    from sqlalchemy import event
+
+    rid = _ended_with_files(store)
+
+    def refuse(_conn: object, _cursor: object, statement: str, *_args: object) -> None:
+        if statement.lstrip().upper().startswith("DELETE"):
+            raise sqlite3.OperationalError("database is locked")
+
+    event.listen(store.engine, "before_cursor_execute", refuse)
+    try:
+        with pytest.raises(Exception, match="database is locked"):
+            store.delete(rid)
+    finally:
+        event.remove(store.engine, "before_cursor_execute", refuse)
+    assert store.get(rid) is not None and store.files(rid) == ["cloud.ply"]
+    assert (store.run_dir(rid) / "frames" / "000000.png").is_file()
+    assert list(store.trash.root.iterdir()) == []
+
+
+def test_what_a_crash_left_in_the_trash_is_removed_when_the_store_opens(tmp_path: Path) -> None:
+    """A crash between a deletion's move and its removal; the run folders stay."""
+    trash = tmp_path / ".trash"
+    left = trash / f"{'a' * 32}.0123abcd"
+    (left / "frames").mkdir(parents=True)
+    (left / "frames" / "000000.png").write_bytes(b"x" * 5000)
+    (trash / f"{'b' * 32}-cloud.ply.89abcdef").write_bytes(b"ply")
+    kept = tmp_path / "runs" / ("c" * 32) / "report.json"
+    kept.parent.mkdir(parents=True)
+    kept.write_text("{}")
+    store = Store(tmp_path)
+    try:
+        assert list(trash.iterdir()) == [] and kept.read_text() == "{}"
+    finally:
+        store.close()
+
+
 def test_csv_reader_skips_a_half_written_line() -> None:
     text = b"index,points\n0,3\n1,5\n2,"
     assert read_csv_rows(text) == [{"index": "0", "points": "3"}, {"index": "1", "points": "5"}]

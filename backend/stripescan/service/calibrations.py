@@ -310,8 +310,9 @@ class CalibrationStore:
                                           "camera-only manifest): scans cannot use it")
             write_json(self.root / ACTIVE_FILE, {"id": cal_id})
 
-    def delete(self, cal_id: str, *, in_use: list[str]) -> None:
-        """Delete a calibration with its files.
+    def delete(self, cal_id: str, *, in_use: list[str]) -> Path:
+        """Delete a calibration: its folder is moved out of the listing and answered,
+        for the caller to remove (:meth:`discard`) once it holds no lock.
 
         Args:
             cal_id: the calibration.
@@ -331,10 +332,10 @@ class CalibrationStore:
                                       "queued or running: delete it when the scan has ended")
             trash = self.root / f"{INCOMING_PREFIX}{new_run_id()}"
             os.replace(folder, trash)  # gone from the listing at once
-            shutil.rmtree(trash, ignore_errors=True)
         if self.book is not None:
             try:
                 self.book.delete(cal_id)
             except DB_ERRORS as exc:
                 log.warning("calibration %s deleted, but still in the history: %s", cal_id,
                             db_message(exc))
+        return trash

@@ -192,16 +192,17 @@ class ScanManager:
         except Exception:
             log.exception("measuring run %s for its job failed", run_id)
         try:
-            self.apply_retention()
+            self.apply_retention(later=True)  # the next run waits for no folder's removal
         except Exception:
             log.exception("retention after run %s failed", run_id)
 
-    def apply_retention(self) -> list[str]:
-        """Delete the runs the retention setting does not keep (StorageKeeper.victims)."""
+    def apply_retention(self, *, later: bool = False) -> list[str]:
+        """Delete the runs the retention setting does not keep (StorageKeeper.victims;
+        ``later``: as :meth:`delete`)."""
         deleted = []
         for run_id in self.storage.victims():
             try:
-                self.delete(run_id)
+                self.delete(run_id, later=later)
             except (NotFound, TransitionError):
                 continue  # gone already, or needed meanwhile
             deleted.append(run_id)
@@ -314,7 +315,8 @@ class ScanManager:
                 row = self.store.get(run_id)
                 if row is not None and row.config.get("calibration") == cal_id:
                     in_use.append(run_id)
-            self.calibrations.delete(cal_id, in_use=in_use)
+            moved = self.calibrations.delete(cal_id, in_use=in_use)
+        self.calibrations.discard(moved)  # its files: outside the queue's lock
 
     # -- acting ---------------------------------------------------------------------------
 
@@ -458,10 +460,11 @@ class ScanManager:
         """Delete an ended run's heavy files (clouds, meshes, frames); keep its metrics."""
         with self.queue.lock, writing():
             row = self._row(run_id)
-            self.storage.delete_files(row)
+            _, moved = self.storage.delete_files(row)
             public = self.read(run_id)  # under the lock: no delete comes between
             self.feed.changed("files_deleted", public)
         self.publisher.forget(run_id)
+        self.storage.remove(moved)  # outside every lock (store/trash.py)
         return public
 
     def imported(self, row: RunRow) -> ScanPublic:
@@ -470,9 +473,10 @@ class ScanManager:
         self.feed.changed("imported", public)
         return public
 
-    def delete(self, run_id: str) -> None:
+    def delete(self, run_id: str, *, later: bool = False) -> None:
         """Delete a run that has ended, with its files (409: a queued or running
-        reprocess replays it)."""
+        reprocess replays it); its folder is removed outside every lock, before this
+        returns or (``later``) in a thread of its own (StorageKeeper.remove)."""
         try:
             with self.queue.lock:
                 user = reprocess_sources(self.store).get(run_id)
@@ -480,12 +484,13 @@ class ScanManager:
                     raise TransitionError(f"scan {run_id} is replayed by scan {user}, queued "
                                           "or running (a reprocess): delete it when that "
                                           "scan has ended")
-                self.queue.delete(run_id)
+                moved = self.queue.delete(run_id)
                 self.feed.deleted(run_id)
         except KeyError:
             raise NotFound(f"scan {run_id!r} not found") from None
         self.storage.forget(run_id)
         self.publisher.forget(run_id)
+        self.storage.remove([moved] if moved is not None else [], later=later)
 
 
 def _motion(stage: str | None) -> str:

@@ -25,6 +25,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from datetime import datetime
 from functools import partial
+from pathlib import Path
 from typing import Any, TypeVar
 
 from stripescan.control import DEFAULT_BAND_PX
@@ -276,12 +277,14 @@ class RunQueue:
         One dict read, without the lock (writers hold it): readers never wait on it."""
         return self._abort_times.get(run_id)
 
-    def delete(self, run_id: str) -> None:
-        """Delete an ended run with its files (KeyError: no such run)."""
+    def delete(self, run_id: str) -> Path | None:
+        """Delete an ended run (KeyError: no such run); its folder, moved to the trash,
+        for the caller to remove once it holds no lock (:meth:`Store.discard`)."""
         with self.lock:
             self.record_ends()
             with writing():
-                self.store.delete(run_id)
+                moved = self.store.discard(run_id)
+            return moved
 
     # -- the worker -----------------------------------------------------------------------
 

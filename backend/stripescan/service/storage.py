@@ -95,8 +95,10 @@ class StorageKeeper:
 
     # -- delete files, keep metrics -------------------------------------------------------
 
-    def delete_files(self, row: RunRow) -> FilesDeleted:
-        """Remove an ended run's clouds, meshes and kept frames; its row and metrics stay.
+    def delete_files(self, row: RunRow) -> tuple[FilesDeleted, list[Path]]:
+        """Take an ended run's clouds, meshes and kept frames out of its folder (into
+        the trash); its row and metrics stay. The note, and what the caller removes
+        (``store.trash.remove``) once it holds no lock.
 
         Raises:
             TransitionError: the run is queued or running (409).
@@ -105,9 +107,23 @@ class StorageKeeper:
         if row.status not in FINAL:
             raise TransitionError(f"scan {row.id} is {row.status.value}: its files can be "
                                   "deleted once it has ended")
-        note = delete_heavy_files(self.store.run_dir(row.id), now=utc_now())
+        done = delete_heavy_files(self.store.run_dir(row.id), now=utc_now(),
+                                  trash=self.store.trash)
         self.forget(row.id)
-        return note
+        return done
+
+    def remove(self, moved: list[Path], *, later: bool = False) -> None:
+        """Remove what a deletion moved to the trash (:meth:`Store.discard`,
+        :meth:`delete_files`); call it holding no lock. Now, or (``later``: retention in
+        the worker, so the next run waits for no disk) in a thread of its own; a crash
+        meanwhile leaves it to the store's next opening (``Trash.empty``)."""
+        if not moved:
+            return
+        if not later:
+            self.store.trash.remove(*moved)
+            return
+        threading.Thread(target=self.store.trash.remove, args=moved, name="stripescan-trash",
+                         daemon=True).start()
 
     def deleted(self, run_id: str) -> FilesDeleted | None:
         """When and what of the run's files were deleted, if they were."""

@@ -15,7 +15,6 @@ from __future__ import annotations
 import fcntl
 import platform
 import re
-import shutil
 import threading
 from collections.abc import Callable, Mapping
 from functools import partial
@@ -42,6 +41,7 @@ from stripescan.store.rows import (
 )
 from stripescan.store.states import ACTIVE, FINAL, RunState, TransitionError, check_transition
 from stripescan.store.tables import runs
+from stripescan.store.trash import Trash
 
 T = TypeVar("T")
 
@@ -105,6 +105,8 @@ class Store:
         self.shared_root = Path(shared_root) if shared_root is not None else None
         self.runs_dir = self.data_dir / "runs"
         self.runs_dir.mkdir(parents=True, exist_ok=True)
+        self.trash = Trash(self.data_dir)
+        """Where deleted run folders and files wait for their removal (store/trash.py)."""
         self.url = url or sqlite_url(self.data_dir)
         self._lock_file = open(self.data_dir / LOCK_NAME, "a+")  # noqa: SIM115
         try:
@@ -130,6 +132,7 @@ class Store:
         self.recipes = RecipeBook(self._db)
         self.jobs = JobBook(self._db)
         self.calibrations = CalibrationBook(self._db, self.station)
+        self.trash.empty()  # a crash between a deletion's move and its removal
         self.remove_temp_files()
 
     def remove_temp_files(self) -> list[Path]:
@@ -340,9 +343,26 @@ class Store:
         return _row(record._mapping)
 
     def delete(self, run_id: str) -> None:
-        """Remove a run that has ended, with its files (the files first: a full disk
-        then has room to record the deletion; if it still has none, the run stays listed
-        without its files and the call raises).
+        """Remove a run that has ended, with its files, before returning
+        (:meth:`discard`, then the folder's removal outside the store's lock).
+
+        Raises:
+            KeyError: no such run.
+            OtherStation: another station holds the run.
+            TransitionError: the run is queued or running.
+        """
+        self.trash.remove(self.discard(run_id))
+
+    def discard(self, run_id: str) -> Path | None:
+        """Remove a run that has ended from the history; its folder is moved to the
+        trash (one rename) and answered, for the caller to remove
+        (``store.trash.remove``) once it holds no lock (None: it had no folder).
+
+        The files go first: on a full disk the row's deletion fails, the trash is then
+        removed at once (the room the database needs) and the deletion tried again; if
+        the disk still has no room, the run stays listed without its files and the call
+        raises. A deletion the history refuses for another reason (a server away) puts
+        the folder back: the run stays whole.
 
         Raises:
             KeyError: no such run.
@@ -358,10 +378,20 @@ class Store:
             state = RunState(self._own(run_id, found.station, found.status))
             if state not in FINAL:
                 raise TransitionError(f"scan {run_id} is {state.value}: abort it before deleting")
-            # The files first: on a full disk they free the room the database needs.
-            shutil.rmtree(self.run_dir(run_id), ignore_errors=True)
-            with self._db.begin() as conn:
-                conn.execute(sa.delete(runs).where(this))
+            moved = self.trash.put(self.run_dir(run_id), name=run_id)
+            held = [moved] if moved is not None else []
+
+            def forget() -> None:
+                with self._db.begin() as conn:
+                    conn.execute(sa.delete(runs).where(this))
+
+            try:
+                self.trash.write_or_free(held, forget)
+            except BaseException:
+                if held:  # not for lack of room (a server away): the run stays whole
+                    self.trash.put_back(held[0], self.run_dir(run_id))
+                raise
+        return held[0] if held else None
 
     def check_own(self, row: RunRow) -> None:
         """Raise OtherStation unless ``row`` is this station's run."""

@@ -4,20 +4,22 @@ Disk use is what ``du -s -B1`` reports: the blocks allocated (``st_blocks * 512`
 every file and folder under the run's folder, links not followed. A run's *heavy*
 files are its clouds, meshes and kept frames (:data:`HEAVY_FILES`,
 :data:`HEAVY_DIRS`); after :func:`delete_heavy_files` its report.json, frames.csv and
-calibration.json stay, with a note of what was removed (:data:`DELETED_NOTE`).
+calibration.json stay, with a note of what was removed (:data:`DELETED_NOTE`); the
+files go to the data directory's trash (store/trash.py), removed outside the locks.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
 from dataclasses import dataclass
 from datetime import datetime
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 from stripescan import atomic
+from stripescan.store.trash import Trash
 
 HEAVY_FILES: tuple[str, ...] = ("cloud.ply", "mesh.ply")
 """A run's files that "delete files, keep metrics" removes."""
@@ -64,26 +66,32 @@ class FilesDeleted:
     bytes_freed: int
 
 
-def delete_heavy_files(run_dir: Path, *, now: datetime) -> FilesDeleted:
-    """Remove a run's clouds, meshes and kept frames; note it in :data:`DELETED_NOTE`.
+def delete_heavy_files(run_dir: Path, *, now: datetime,
+                       trash: Trash) -> tuple[FilesDeleted, list[Path]]:
+    """Move a run's clouds, meshes and kept frames into ``trash`` (a rename each); note it
+    in :data:`DELETED_NOTE`. The note, and where they lie now, for the caller to remove
+    (``trash.remove``) once it holds no lock; on a full disk the note is written after
+    their removal (:meth:`Trash.write_or_free`), and the list is empty. A note that
+    cannot be written for another reason puts them back (and raises).
 
     Deleting again removes what has appeared since (nothing, for an ended run) and keeps
     the first note's time, adding up the bytes freed.
     """
-    before = disk_bytes(run_dir)
     removed: list[str] = []
-    for name in HEAVY_FILES:
-        path = run_dir / name
-        if path.is_file():
-            path.unlink()
-            removed.append(name)
-    for name in HEAVY_DIRS:
-        path = run_dir / name
-        if path.is_dir():
-            shutil.rmtree(path)
-            removed.append(f"{name}/")
+    moved: list[Path] = []
+    came_from: dict[Path, Path] = {}
+    freed = 0
+    for name in (*HEAVY_FILES, *HEAVY_DIRS):
+        path, folder = run_dir / name, name in HEAVY_DIRS
+        if not (path.is_dir() if folder else path.is_file()):
+            continue
+        freed += disk_bytes(path)
+        there = trash.put(path, name=f"{run_dir.name}-{name}")
+        if there is not None:
+            moved.append(there)
+            came_from[there] = path
+        removed.append(f"{name}/" if folder else name)
     earlier = files_deleted(run_dir)
-    freed = max(before - disk_bytes(run_dir), 0)
     note = FilesDeleted(
         deleted_at=earlier.deleted_at if earlier else now,
         removed=tuple(dict.fromkeys([*(earlier.removed if earlier else ()), *removed])),
@@ -91,8 +99,14 @@ def delete_heavy_files(run_dir: Path, *, now: datetime) -> FilesDeleted:
     )
     body = {"deleted_at": note.deleted_at.isoformat(), "removed": list(note.removed),
             "bytes_freed": note.bytes_freed}
-    atomic.write_json(run_dir / DELETED_NOTE, body, indent=1)
-    return note
+    try:
+        trash.write_or_free(moved, partial(atomic.write_json, run_dir / DELETED_NOTE, body,
+                                           indent=1))
+    except BaseException:  # not for lack of room (those are removed): they go back
+        for there in moved:
+            trash.put_back(there, came_from[there])
+        raise
+    return note, moved
 
 
 def files_deleted(run_dir: Path) -> FilesDeleted | None:
