@@ -18,6 +18,7 @@ import os
 import shutil
 import subprocess
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -64,11 +65,15 @@ def _status(http: httpx.Client, scan_id: str) -> str:
 
 
 def _quick(call: Any, what: str, *args: Any, **kwargs: Any) -> httpx.Response:
-    """``call(...)`` on a client whose timeout is ANSWER_S; a timeout fails the test."""
+    """``call(...)`` on a client whose timeout is ANSWER_S; a timeout fails the test. Its
+    answer time is printed (``pytest -s``)."""
+    t0 = time.perf_counter()
     try:
-        return call(*args, **kwargs)  # type: ignore[no-any-return]
+        response: httpx.Response = call(*args, **kwargs)
     except httpx.TimeoutException:
         pytest.fail(f"{what} waited for the folder's removal (more than {ANSWER_S} s)")
+    print(f"{what}: {(time.perf_counter() - t0) * 1e3:.0f} ms during the removal")
+    return response
 
 
 def _delete(url: str, path: str, answer: dict[str, Any]) -> None:
