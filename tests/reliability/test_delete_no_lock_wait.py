@@ -9,7 +9,8 @@ run's folder (or of its frames, for "delete files") waits on a ``threading.Event
 that the test sets. Meanwhile the listing, an abort of the running run and a new
 scan POST each answer within 1 s, and the worker records the aborted run's end, then
 starts the new run and records its end; once the removal is let go the DELETE
-answers and the files are gone from the disk.
+answers and the files are gone from the disk. Retention after a run, in the worker,
+leaves the removal to a thread of its own: the next run starts and ends meanwhile.
 """
 
 from __future__ import annotations
@@ -136,3 +137,34 @@ def test_requests_and_the_worker_go_on_while_a_deleted_folder_is_removed(
             assert http.get(f"/api/scans/{old['id']}").status_code == 404
         else:
             assert old["id"] in ids and (folder / "report.json").is_file()
+
+
+def test_the_worker_goes_on_while_a_run_retention_deleted_is_removed(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Retention after a run deletes in the worker: the folder's removal runs in a thread
+    of its own, so the next run starts and ends while it is stalled (the old worker
+    removed it holding the queue's lock: the POST of the next run waited too)."""
+    data = tmp_path / "data"
+    app = create_app(make_settings(data, keep_runs=1))
+    with serving(app) as url, httpx.Client(base_url=url, timeout=60) as http:
+        old = http.post("/api/scans", json={**SHORT, "keep_frames": True}).json()
+        wait_for(lambda: _status(http, old["id"]) == "finished", 60, "the first run")
+        stall = StalledRemoval(old["id"])
+        monkeypatch.setattr(shutil, "rmtree", stall)
+        try:
+            assert http.post("/api/scans", json=SHORT).status_code == 202  # its end: retention
+            assert stall.entered.wait(60), "retention never removed the first run"
+            with httpx.Client(base_url=url, timeout=ANSWER_S) as quick:
+                gone = _quick(quick.get, "a read of the deleted run", f"/api/scans/{old['id']}")
+                assert gone.status_code == 404, gone.text
+                third = _quick(quick.post, "a scan POST", "/api/scans", json=SHORT)
+            assert third.status_code == 202, third.text
+            wait_for(lambda: _status(http, third.json()["id"]) == "finished", 60, "the next run")
+            assert not stall.removed.is_set(), "not measured"
+        finally:
+            stall.release.set()
+        wait_for(stall.removed.is_set, 60, "the removal")
+        wait_for(lambda: not (data / "runs" / old["id"]).exists()
+                 and list((data / ".trash").iterdir()) == [], 60, "an empty trash")
+        wait_for(lambda: [s["id"] for s in http.get("/api/scans").json()["data"]]
+                 == [third.json()["id"]], 60, "the newest run kept alone")
