@@ -80,7 +80,7 @@ def test_the_fixture_is_a_history_before_alembic(v0_dir: Path) -> None:
 
 def test_upgrade_keeps_every_row(v0_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
     done = _cli(capsys, "upgrade", "--data-dir", str(v0_dir))
-    assert done["revision"] == head() == "0003"
+    assert done["revision"] == head() == "0004"
     assert done["rows"] == {"runs": 13, "recipes": 3, "jobs": 2, "job_runs": 3, "calibrations": 0}
     store = Store(v0_dir, station=STATION)
     try:

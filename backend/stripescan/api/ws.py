@@ -48,6 +48,8 @@ CLOSE_GOING_AWAY = 1001
 CLOSE_POLICY = 1008
 CLOSE_TRY_AGAIN = 1013
 """The client fell too far behind: reconnect for a fresh state."""
+RESYNC = "changes may have been missed: reconnect for a fresh snapshot"
+"""Why `/ws/runs` closes with 1013 after the feed lost another station's changes."""
 
 
 async def deny(websocket: WebSocket, status_code: int, detail: str) -> None:
@@ -214,9 +216,10 @@ async def stream_runs(
         while batch := await sub.next():
             for item in batch:
                 await within(_send(websocket, item), timeout_s)
-        if not watcher.done():  # the feed closed: the server stops
-            await within(websocket.close(code=CLOSE_GOING_AWAY, reason="server shutting down"),
-                         timeout_s)
+        if not watcher.done():  # the feed closed: a resync, or the server stops
+            close = (websocket.close(code=CLOSE_TRY_AGAIN, reason=RESYNC) if sub.resync else
+                     websocket.close(code=CLOSE_GOING_AWAY, reason="server shutting down"))
+            await within(close, timeout_s)
     except SlowClient:
         log.info("websocket /ws/runs: the client stopped reading; dropped")
     except (WebSocketDisconnect, RuntimeError):

@@ -70,6 +70,7 @@ from stripescan.service.queue import (
 from stripescan.service.runsfeed import RunsFeed
 from stripescan.service.runview import RigChooser, RunViews
 from stripescan.service.scanhost import ScanHost
+from stripescan.service.stations import StationsWatch
 from stripescan.service.storage import StorageKeeper, reprocess_sources
 from stripescan.service.verdicts import MatchedRuns, verdict_runs, view_verdict
 from stripescan.settings import Settings
@@ -141,17 +142,22 @@ class ScanManager:
         """Held while a set-point sweep runs: one at a time, the others are 503."""
         self.jobs = JobService(store, queue_scan=self.create, check_part=self._part)
         """Inspection jobs: their runs go through this queue, measured when they end."""
+        self.stations = StationsWatch(store=store, feed=self.feed, public=self.public)
+        """Other stations' run changes into the feed (a shared PostgreSQL history)."""
 
     # -- life -----------------------------------------------------------------------------
 
     def start(self) -> None:
-        """Start the worker (runs still queued in the store are queued again)."""
+        """Start the worker (runs still queued in the store are queued again) and the
+        watch of other stations' runs."""
         self.queue.start()
+        self.stations.start()
 
     def stop(self, timeout_s: float | None = None) -> None:
         """Abort the running scan (it ends as aborted), drop the queue, join the worker
         (for ``timeout_s``, default the settings' ``worker_stop_s``)."""
         self.queue.stop(self.settings.worker_stop_s if timeout_s is None else timeout_s)
+        self.stations.stop()
         self.bus.close_all()
         self.feed.close_all()
 

@@ -37,6 +37,8 @@ class FeedSubscription(Mailbox):
     def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
         super().__init__(loop)
         self._pending: OrderedDict[str, Message] = OrderedDict()
+        self.resync = False
+        """Closed by :meth:`RunsFeed.resync`: the client reconnects for a fresh snapshot."""
 
     def put(self, run_id: str, message: Message) -> None:
         """The run's latest change: replaces its pending one, sent after the others."""
@@ -47,9 +49,12 @@ class FeedSubscription(Mailbox):
             self._pending[run_id] = message
             self._notify()
 
-    def close(self) -> None:
-        """Stop the reader: :meth:`next` returns what is left, then nothing."""
+    def close(self, *, resync: bool = False) -> None:
+        """Stop the reader: :meth:`next` returns what is left, then nothing (``resync``:
+        the client is told to reconnect, unless it was closed already)."""
         with self._lock:
+            if resync and not self.closed:
+                self.resync = True
             self._notify()
             self.closed = True
 
@@ -126,3 +131,12 @@ class RunsFeed:
     def close_all(self) -> None:
         for sub in self._all():
             sub.close()
+
+    def resync(self) -> int:
+        """Close every subscription, its client told to reconnect for a fresh snapshot
+        (changes this feed may have missed: another station's, while the history's
+        announcements were away, service/stations.py). How many were closed."""
+        subs = self._all()
+        for sub in subs:
+            sub.close(resync=True)
+        return len(subs)

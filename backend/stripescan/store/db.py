@@ -265,6 +265,20 @@ class Store:
 
         return self._read_now(listed) if now else self._read(listed)
 
+    def rows_now(self, run_ids: list[str]) -> dict[str, RunRow]:
+        """The runs of ``run_ids`` there are, by id, read on a connection of its own
+        without the store's lock (:meth:`count_now`): the runs feed's reads of other
+        stations' changes never wait for this station's worker."""
+        wanted = sorted({i for i in run_ids if is_run_id(i)})
+        if not wanted:
+            return {}
+
+        def read(conn: sa.Connection) -> dict[str, RunRow]:
+            records = conn.execute(sa.select(runs).where(runs.c.id.in_(wanted))).all()
+            return {str(r.id): _row(r._mapping) for r in records}
+
+        return self._read_now(read)
+
     def ids_in(self, states: frozenset[RunState]) -> list[str]:
         """Ids of this station's runs in any of ``states``, oldest first."""
         query = (sa.select(runs.c.id).where(runs.c.station == self.station,
