@@ -116,10 +116,10 @@ class StationsWatch:
         self._thread: threading.Thread | None = None
 
     def start(self) -> None:
-        """Start listening (a thread), when the history announces changes."""
-        if self.listener is None or self._thread is not None:
+        """Start listening (a thread), when the history announces changes (once: a watch
+        stopped stays stopped)."""
+        if self.listener is None or self._thread is not None or self._stop.is_set():
             return
-        self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="stripescan-stations",
                                         daemon=True)
         self._thread.start()
@@ -128,14 +128,16 @@ class StationsWatch:
         """Stop listening: the thread ends, its connection closed (a read of rows under
         way finishes first)."""
         thread, listener = self._thread, self.listener
-        if thread is None or listener is None:
+        if listener is None:
             return
         self._stop.set()
-        listener.wake()
-        thread.join(timeout_s)
-        if thread.is_alive():
-            log.warning("runs feed: the other stations' listener did not stop in %g s", timeout_s)
-            return
+        if thread is not None:
+            listener.wake()
+            thread.join(timeout_s)
+            if thread.is_alive():
+                log.warning("runs feed: the other stations' listener did not stop in %g s",
+                            timeout_s)
+                return
         self._thread = None
         listener.close()
 

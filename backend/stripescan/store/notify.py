@@ -159,8 +159,8 @@ class ChangeListener:
         """Make :meth:`wait` return now (any thread)."""
         try:
             os.write(self._wake_w, b"x")
-        except BlockingIOError:
-            pass  # woken already
+        except OSError:
+            pass  # woken already (the pipe full), or closed
 
     def _drain_wake(self) -> None:
         try:
@@ -175,14 +175,13 @@ class ChangeListener:
         if conn is not None:
             try:
                 conn.close()
-            except Exception:  # noqa: BLE001 - a connection already broken
+            except Exception:  # a connection already broken
                 pass
 
     def close(self) -> None:
         """Disconnect and release the wake-up pipe (the listener is not used again)."""
         self.disconnect()
-        for fd in (self._wake_r, self._wake_w):
-            try:
+        fds, (self._wake_r, self._wake_w) = (self._wake_r, self._wake_w), (-1, -1)
+        for fd in fds:
+            if fd >= 0:  # once: a number closed is soon another file's
                 os.close(fd)
-            except OSError:
-                pass
