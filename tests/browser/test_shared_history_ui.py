@@ -82,3 +82,56 @@ def test_the_page_shows_other_stations_runs_and_an_unreachable_history(
             chromium.close()
     finally:
         desk.kill()
+
+
+def test_another_stations_run_arrives_live_in_history(
+        own_pg: PgServer, tmp_path: Path, log: IO[bytes]) -> None:
+    """Issue 27's runs feed across stations: the desk's History open, the line's run
+    shows without a Refresh as it is queued, runs, finishes and is deleted, marked as
+    the line's; the page's feed stays up (no poll)."""
+    url = own_pg.url(own_pg.create_database())
+    desk = ServerProcess(tmp_path / "desk", log, STRIPESCAN_DATABASE_URL=url,
+                         STRIPESCAN_STATION="desk").start()
+    line = Store(tmp_path / "line-1", url, station="line-1")
+    try:
+        with sync_playwright() as p:
+            chromium = p.chromium.launch(executable_path=str(CHROMIUM), headless=True,
+                                         args=CHROMIUM_ARGS)
+            page = chromium.new_context(viewport=VIEWPORT).new_page()
+            page.set_default_timeout(30_000)
+            page.goto(f"{desk.base_url}/")
+            page.wait_for_function("() => window.stripescan.runs.connected")
+            page.wait_for_function("() => document.getElementById('rig-status').dataset.state "
+                                   "=== 'idle'")  # the page knows its station now
+            page.click("#tab-history")
+            run = line.create(part="plate_matt_ceramic", mode="adaptive", controller="linear",
+                              exposure_ms=2.0, label="live from the line",
+                              config={"step_mm": 0.5})
+            row = page.locator(f'#history tr[data-scan-id="{run.id}"]')
+            row.wait_for(timeout=10_000)
+            assert row.locator("[data-station]").inner_text() == "on line-1"
+            status = row.locator(".badge[data-status]").first
+            assert status.get_attribute("data-status") == "queued"
+            line.transition(run.id, RunState.RUNNING)
+            line.update(run.id, progress=0.5, frames=4, points=400)
+            page.wait_for_function(
+                "(id) => { const s = window.stripescan.runs.get(id);"
+                " return s && s.status === 'running' && s.progress === 0.5; }", arg=run.id,
+                timeout=10_000)
+            page.locator(f'#history tr[data-scan-id="{run.id}"] '
+                         '.badge[data-status="running"]').wait_for(timeout=10_000)
+            assert "50 %" in row.inner_text()
+            line.transition(run.id, RunState.FINISHED, frames=9, points=1234,
+                            metrics={"R_eff": 0.875, "R_in": 0.5})
+            page.locator(f'#history tr[data-scan-id="{run.id}"] '
+                         '.badge[data-status="finished"]').wait_for(timeout=10_000)
+            assert "0.875" in row.inner_text() and "1,234" in row.inner_text()
+            assert row.locator("[data-action=delete]").count() == 0  # the line's, not ours
+            line.delete(run.id)
+            row.wait_for(state="detached", timeout=10_000)
+            assert page.evaluate("() => window.stripescan.runs.polls") == 0
+            assert page.evaluate("() => window.stripescan.runs.connected") is True
+            chromium.close()
+    finally:
+        line.close()
+        desk.kill()
