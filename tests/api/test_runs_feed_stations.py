@@ -251,3 +251,27 @@ def test_the_listener_survives_its_connection_killed(
         again.until(deleted(later))
     finally:
         again.close()
+
+
+def test_the_listener_reconnects_after_the_server_restarts(
+        desk: tuple[FastAPI, int], line: TestClient, pg: PgServer) -> None:
+    app, port = desk
+    watch = app.state.manager.stations
+    feed = Feed(port)
+    try:
+        pg.stop()  # fast: every connection cut, as when the server goes away
+        wait_for(lambda: not watch.connected.is_set(), 30, "the desk noticing")
+        pg.start()
+        with pytest.raises(ConnectionClosed) as closed:  # back: told to resync
+            feed.until(lambda m: False, timeout_s=30)
+        assert closed.value.rcvd is not None and closed.value.rcvd.code == 1013
+    finally:
+        feed.close()
+    assert watch.connected.is_set() and watch.connections >= 2
+    again = Feed(port)
+    try:
+        later = start(line, SHORT)["id"]
+        _, end = again.until(ended(later))
+        assert end["scan"]["status"] == "finished" and end["scan"]["station"] == "line-1"
+    finally:
+        again.close()

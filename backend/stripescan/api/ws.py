@@ -6,7 +6,9 @@ batched ``frames``) messages, ``preview`` + one binary JPEG at most
 ``preview_fps`` a second, ``state`` again when a queued run starts, and ``end``,
 after which the server closes the socket. ``/ws/runs``: ``runs`` (the newest runs, as
 GET /api/scans gives them), then ``run`` (a run changed, with the run) and
-``run_deleted`` messages until the client or the server goes away. See docs/api.md.
+``run_deleted`` messages until the client or the server goes away (1013 when the feed may
+have missed another station's changes: the client reconnects for a fresh snapshot).
+See docs/api.md.
 
 A client that stops reading is dropped: a message that waits longer than
 ``ws_send_timeout_s`` to be sent ends the stream (the server then drops the
