@@ -132,3 +132,17 @@ def test_changes_taken_together_give_each_run_once_with_its_event() -> None:
     assert event_of(progress["f"], RunState.RUNNING) == "state"
     started = coalesce([c("g", "update", "running", "queued")])
     assert event_of(started["g"], RunState.RUNNING) == "started"
+
+
+def test_rows_now_reads_many_ids_in_batches(tmp_path: Path, pg_url: str) -> None:
+    """A history copied in at once announces thousands of runs together: their rows are
+    read a thousand ids a query (PostgreSQL takes at most 65535 parameters a query)."""
+    store = Store(tmp_path / "desk", pg_url, station="desk")
+    try:
+        made = [_new(store) for _ in range(3)]
+        asked = [f"{i:032x}" for i in range(70_000)] + made + ["not an id"]
+        rows = store.rows_now(asked)
+        assert sorted(rows) == sorted(made) and all(rows[i].id == i for i in made)
+        assert store.rows_now([]) == {}
+    finally:
+        store.close()

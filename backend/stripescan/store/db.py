@@ -28,7 +28,7 @@ from stripescan import atomic
 from stripescan.store.calibrations import CalibrationBook
 from stripescan.store.engine import DB_ERRORS, READ, Database, open_engine, sqlite_url
 from stripescan.store.jobs import JobBook
-from stripescan.store.migrate import upgrade
+from stripescan.store.migrate import BATCH, upgrade
 from stripescan.store.recipes import RecipeBook
 from stripescan.store.rows import (
     RunRow,
@@ -268,14 +268,18 @@ class Store:
     def rows_now(self, run_ids: list[str]) -> dict[str, RunRow]:
         """The runs of ``run_ids`` there are, by id, read on a connection of its own
         without the store's lock (:meth:`count_now`): the runs feed's reads of other
-        stations' changes never wait for this station's worker."""
+        stations' changes never wait for this station's worker (a history copied in at
+        once: a thousand ids a query, ``store.migrate.BATCH``)."""
         wanted = sorted({i for i in run_ids if is_run_id(i)})
         if not wanted:
             return {}
 
         def read(conn: sa.Connection) -> dict[str, RunRow]:
-            records = conn.execute(sa.select(runs).where(runs.c.id.in_(wanted))).all()
-            return {str(r.id): _row(r._mapping) for r in records}
+            found: dict[str, RunRow] = {}
+            for i in range(0, len(wanted), BATCH):
+                query = sa.select(runs).where(runs.c.id.in_(wanted[i:i + BATCH]))
+                found.update((str(r.id), _row(r._mapping)) for r in conn.execute(query))
+            return found
 
         return self._read_now(read)
 
