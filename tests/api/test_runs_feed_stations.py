@@ -114,11 +114,12 @@ def _feed_threads() -> list[threading.Thread]:
 
 @pytest.fixture
 def desk(tmp_path: Path, pg_url: str, pg: PgServer) -> Iterator[tuple[FastAPI, int]]:
-    """The desk's workstation under a real uvicorn on a free port: its app and port.
-    Stopped, it leaves no listener thread and no listening connection."""
+    """The desk's workstation under a real uvicorn on a free port: its app and port (the
+    line's files read from the shared root). Stopped, it leaves no listener thread and no
+    listening connection."""
     port = free_port()
     app = create_app(make_settings(tmp_path / "desk", database_url=pg_url, station="desk",
-                                   port=port))
+                                   port=port, shared_data_root=tmp_path / "stations"))
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port,
                                            log_level="warning"))
     thread = threading.Thread(target=server.run, daemon=True)
@@ -139,7 +140,9 @@ def desk(tmp_path: Path, pg_url: str, pg: PgServer) -> Iterator[tuple[FastAPI, i
 
 @pytest.fixture
 def line(tmp_path: Path, pg_url: str) -> Iterator[TestClient]:
-    app = create_app(make_settings(tmp_path / "line", database_url=pg_url, station="line-1"))
+    """The line's workstation, in process; its data folder under the desk's shared root."""
+    app = create_app(make_settings(tmp_path / "stations" / "line-1", database_url=pg_url,
+                                   station="line-1"))
     with TestClient(app) as client:
         yield client
 
@@ -275,3 +278,23 @@ def test_the_listener_reconnects_after_the_server_restarts(
         assert end["scan"]["status"] == "finished" and end["scan"]["station"] == "line-1"
     finally:
         again.close()
+
+
+def test_the_lines_files_deleted_reach_the_desk(
+        desk: tuple[FastAPI, int], line: TestClient) -> None:
+    """What the row does not show, announced by the line's store: its files deleted."""
+    _, port = desk
+    scan = wait_status(line, start(line, SHORT)["id"])
+    assert scan["status"] == "finished"
+    feed = Feed(port)
+    try:
+        [listed] = [s for s in feed.snapshot["data"] if s["id"] == scan["id"]]
+        assert "cloud.ply" in listed["files"]  # the desk serves it from the shared root
+        assert line.delete(f"/api/scans/{scan['id']}/files").status_code == 200
+        _, message = feed.until(lambda m: is_of(m, scan["id"]))
+    finally:
+        feed.close()
+    assert message["event"] == "files_deleted" and message["scan"]["status"] == "finished"
+    assert "cloud.ply" not in message["scan"]["files"]
+    assert message["scan"] == httpx.get(f"http://127.0.0.1:{port}/api/scans/{scan['id']}",
+                                        timeout=10).json()

@@ -60,6 +60,13 @@ def test_every_change_of_a_run_row_is_announced_at_commit(tmp_path: Path, pg_url
             RunChange(rid, "line-1", "delete", None, "finished"),
         ]
         assert listener.wait(0.2) == []  # the rollback sent nothing
+        kept = _new(line)
+        line.transition(kept, RunState.RUNNING)
+        row = line.transition(kept, RunState.FINISHED)
+        _changes(listener, 3)
+        line.announce_files_deleted(row)  # the row unchanged: the store says it
+        assert _changes(listener, 1) == [RunChange(kept, "line-1", "files", "finished",
+                                                   "finished")]
     finally:
         listener.close()
         line.close()
@@ -96,6 +103,9 @@ def test_sqlite_announces_nothing_and_no_thread_starts(tmp_path: Path) -> None:
     store = Store(tmp_path / "solo")
     try:
         assert not announces(store.engine)
+        rid = _new(store)
+        store.transition(rid, RunState.RUNNING)
+        store.announce_files_deleted(store.transition(rid, RunState.FINISHED))  # a no-op
         watch = StationsWatch(store=store, feed=RunsFeed(), public=lambda row: None)  # type: ignore[arg-type,return-value]
         watch.start()
         assert watch.listener is None
@@ -128,6 +138,11 @@ def test_changes_taken_together_give_each_run_once_with_its_event() -> None:
     assert event_of(seen["d"], RunState.FINISHED) == "imported"
     assert event_of(seen["b"], RunState.FINISHED) == "ended"
     assert seen["e"].deleted
+    files = coalesce([c("h", "update", "finished", "running"),
+                      c("h", "files", "finished", "finished")])
+    assert event_of(files["h"], RunState.FINISHED) == "ended"  # both: its end first
+    files = coalesce([c("h", "files", "finished", "finished")])
+    assert event_of(files["h"], RunState.FINISHED) == "files_deleted"
     progress = coalesce([c("f", "update", "running", "running")])
     assert event_of(progress["f"], RunState.RUNNING) == "state"
     started = coalesce([c("g", "update", "running", "queued")])

@@ -54,6 +54,8 @@ class _Seen:
     """The status it was inserted with (None: not inserted in these)."""
     moved: bool = False
     """Its status changed."""
+    files: bool = False
+    """Its heavy files were deleted (its station's store says so; the row unchanged)."""
     deleted: bool = False
     """Its last change was its deletion."""
 
@@ -68,6 +70,8 @@ def coalesce(changes: Sequence[RunChange]) -> OrderedDict[str, _Seen]:
         elif change.op == "update":
             one.moved = one.moved or change.status != change.was
             one.deleted = False
+        elif change.op == "files":
+            one.files, one.deleted = True, False
         else:
             one.deleted = True
         seen[change.id] = one
@@ -77,15 +81,15 @@ def coalesce(changes: Sequence[RunChange]) -> OrderedDict[str, _Seen]:
 def event_of(seen: _Seen, status: RunState) -> RunEvent:
     """The feed's event of a run's changes taken together, its status now: a new run is
     ``queued`` (``imported`` when it was stored ended at once: the page counts both as a
-    new run); a change of status ``started`` or ``ended``; anything else ``state``
-    (progress saved, a phase)."""
+    new run); a change of status ``started`` or ``ended``; its files deleted
+    ``files_deleted``; anything else ``state`` (progress saved, a phase)."""
     if seen.inserted is not None:
         return "imported" if seen.inserted in ENDED else "queued"
     if seen.moved and status is RunState.RUNNING:
         return "started"
     if seen.moved and status in FINAL:
         return "ended"
-    return "state"
+    return "files_deleted" if seen.files else "state"
 
 
 class StationsWatch:

@@ -25,7 +25,17 @@ from stripescan import atomic
 from stripescan.schemas.storage import RetentionPublic, RetentionUpdate, StoragePublic
 from stripescan.service.errors import Gone, NotFound
 from stripescan.settings import Settings
-from stripescan.store import ACTIVE, FINAL, RunRow, Store, TransitionError, is_run_id, utc_now
+from stripescan.store import (
+    ACTIVE,
+    DB_ERRORS,
+    FINAL,
+    RunRow,
+    Store,
+    TransitionError,
+    db_message,
+    is_run_id,
+    utc_now,
+)
 from stripescan.store.storage import FilesDeleted, delete_heavy_files, disk_bytes, files_deleted
 
 log = logging.getLogger(__name__)
@@ -107,6 +117,11 @@ class StorageKeeper:
                                   "deleted once it has ended")
         note = delete_heavy_files(self.store.run_dir(row.id), now=utc_now())
         self.forget(row.id)
+        try:  # the other stations of a shared history: their pages show it
+            self.store.announce_files_deleted(row)
+        except DB_ERRORS as exc:  # the files are gone all the same: they see it on a refresh
+            log.warning("scan %s: its files' deletion not announced, the history is "
+                        "unreachable: %s", row.id, db_message(exc))
         return note
 
     def deleted(self, run_id: str) -> FilesDeleted | None:

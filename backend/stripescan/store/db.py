@@ -29,6 +29,7 @@ from stripescan.store.calibrations import CalibrationBook
 from stripescan.store.engine import DB_ERRORS, READ, Database, open_engine, sqlite_url
 from stripescan.store.jobs import JobBook
 from stripescan.store.migrate import BATCH, upgrade
+from stripescan.store.notify import RunChange, announce, announces
 from stripescan.store.recipes import RecipeBook
 from stripescan.store.rows import (
     RunRow,
@@ -380,6 +381,16 @@ class Store:
             shutil.rmtree(self.run_dir(run_id), ignore_errors=True)
             with self._db.begin() as conn:
                 conn.execute(sa.delete(runs).where(this))
+
+    def announce_files_deleted(self, row: RunRow) -> None:
+        """Tell the other stations of a PostgreSQL history that this station's run lost
+        its heavy files (its row unchanged, so the trigger of revision 0004 says nothing);
+        nothing on SQLite."""
+        if not announces(self.engine):
+            return
+        change = RunChange(row.id, row.station, "files", row.status.value, row.status.value)
+        with self._db.begin() as conn:
+            announce(conn, change)
 
     def check_own(self, row: RunRow) -> None:
         """Raise OtherStation unless ``row`` is this station's run."""

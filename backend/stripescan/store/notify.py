@@ -4,8 +4,9 @@ listener on a connection of its own (psycopg 3, autocommit, ``LISTEN stripescan_
 The trigger of revision 0004 sends one notification per insert, update and delete of a
 run row, when the writer's transaction commits, in commit order; its payload is JSON
 with the run's ``id``, ``station``, ``op`` (insert, update, delete), ``status`` (the row's
-now; null after a delete) and ``was`` (before; null for an insert). SQLite has none of
-this: :func:`announces` says whether a history does.
+now; null after a delete) and ``was`` (before; null for an insert). The store adds what
+the trigger cannot see, a run's files deleted (``op`` files, :func:`announce`). SQLite
+has none of this: :func:`announces` says whether a history does.
 """
 
 from __future__ import annotations
@@ -31,7 +32,9 @@ KEEPALIVE = (("keepalives", 1), ("keepalives_idle", 10), ("keepalives_interval",
 """TCP keepalives of the listening connection: a server that vanished without closing
 the connection (a network cut) is noticed in about 25 s, not hours later."""
 
-Op = Literal["insert", "update", "delete"]
+Op = Literal["insert", "update", "delete", "files"]
+"""What happened to a run: its row inserted, updated or deleted (the trigger), or its
+heavy files deleted, its row unchanged (:func:`announce`, from the store)."""
 
 
 class ListenerLost(OSError):
@@ -58,7 +61,7 @@ def parse_change(payload: str) -> RunChange | None:
     try:
         found: Any = json.loads(payload)
         op = found["op"]
-        if op not in ("insert", "update", "delete"):
+        if op not in ("insert", "update", "delete", "files"):
             return None
         return RunChange(id=str(found["id"]), station=str(found["station"]), op=op,
                          status=found.get("status"), was=found.get("was"))
@@ -69,6 +72,15 @@ def parse_change(payload: str) -> RunChange | None:
 def announces(engine: sa.Engine) -> bool:
     """Whether the history sends run changes (PostgreSQL through psycopg)."""
     return engine.dialect.name == "postgresql"
+
+
+def announce(conn: sa.Connection, change: RunChange) -> None:
+    """Send ``change`` on the channel, in ``conn``'s transaction (delivered when it
+    commits): what the trigger cannot see, the row unchanged (PostgreSQL only)."""
+    payload = json.dumps({"id": change.id, "station": change.station, "op": change.op,
+                          "status": change.status, "was": change.was})
+    conn.execute(sa.text("SELECT pg_notify(:channel, :payload)"),
+                 {"channel": CHANNEL, "payload": payload})
 
 
 class ChangeListener:
