@@ -110,8 +110,9 @@ class StationsWatch:
         self.public = public
         self.retry_s = tuple(retry_s)
         self.check_s = check_s
-        self.listener = (ChangeListener(store.engine, name=f"{APPLICATION_NAME} {store.station}")
-                         if announces(store.engine) else None)
+        self.listener: ChangeListener | None = None
+        """The listening connection, made by :meth:`start` (None: not started, or a history
+        that announces nothing)."""
         self.connected = threading.Event()
         """Set while the listener LISTENs."""
         self.connections = 0
@@ -122,8 +123,10 @@ class StationsWatch:
     def start(self) -> None:
         """Start listening (a thread), when the history announces changes (once: a watch
         stopped stays stopped)."""
-        if self.listener is None or self._thread is not None or self._stop.is_set():
+        if not announces(self.store.engine) or self._thread is not None or self._stop.is_set():
             return
+        self.listener = ChangeListener(self.store.engine,
+                                       name=f"{APPLICATION_NAME} {self.store.station}")
         self._thread = threading.Thread(target=self._run, name="stripescan-stations",
                                         daemon=True)
         self._thread.start()
@@ -131,10 +134,10 @@ class StationsWatch:
     def stop(self, timeout_s: float = 10.0) -> None:
         """Stop listening: the thread ends, its connection closed (a read of rows under
         way finishes first)."""
+        self._stop.set()
         thread, listener = self._thread, self.listener
         if listener is None:
             return
-        self._stop.set()
         if thread is not None:
             listener.wake()
             thread.join(timeout_s)
