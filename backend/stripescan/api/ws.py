@@ -6,7 +6,9 @@ batched ``frames``) messages, ``preview`` + one binary JPEG at most
 ``preview_fps`` a second, ``state`` again when a queued run starts, and ``end``,
 after which the server closes the socket. ``/ws/runs``: ``runs`` (the newest runs, as
 GET /api/scans gives them), then ``run`` (a run changed, with the run) and
-``run_deleted`` messages until the client or the server goes away. See docs/api.md.
+``run_deleted`` messages until the client or the server goes away (1013 when the feed may
+have missed another station's changes: the client reconnects for a fresh snapshot).
+See docs/api.md.
 
 A client that stops reading is dropped: a message that waits longer than
 ``ws_send_timeout_s`` to be sent ends the stream (the server then drops the
@@ -48,6 +50,8 @@ CLOSE_GOING_AWAY = 1001
 CLOSE_POLICY = 1008
 CLOSE_TRY_AGAIN = 1013
 """The client fell too far behind: reconnect for a fresh state."""
+RESYNC = "changes may have been missed: reconnect for a fresh snapshot"
+"""Why `/ws/runs` closes with 1013 after the feed lost another station's changes."""
 
 
 async def deny(websocket: WebSocket, status_code: int, detail: str) -> None:
@@ -214,9 +218,10 @@ async def stream_runs(
         while batch := await sub.next():
             for item in batch:
                 await within(_send(websocket, item), timeout_s)
-        if not watcher.done():  # the feed closed: the server stops
-            await within(websocket.close(code=CLOSE_GOING_AWAY, reason="server shutting down"),
-                         timeout_s)
+        if not watcher.done():  # the feed closed: a resync, or the server stops
+            close = (websocket.close(code=CLOSE_TRY_AGAIN, reason=RESYNC) if sub.resync else
+                     websocket.close(code=CLOSE_GOING_AWAY, reason="server shutting down"))
+            await within(close, timeout_s)
     except SlowClient:
         log.info("websocket /ws/runs: the client stopped reading; dropped")
     except (WebSocketDisconnect, RuntimeError):

@@ -27,7 +27,8 @@ from stripescan import atomic
 from stripescan.store.calibrations import CalibrationBook
 from stripescan.store.engine import DB_ERRORS, READ, Database, open_engine, sqlite_url
 from stripescan.store.jobs import JobBook
-from stripescan.store.migrate import upgrade
+from stripescan.store.migrate import BATCH, upgrade
+from stripescan.store.notify import RunChange, announce, announces
 from stripescan.store.recipes import RecipeBook
 from stripescan.store.rows import (
     RunRow,
@@ -268,6 +269,24 @@ class Store:
 
         return self._read_now(listed) if now else self._read(listed)
 
+    def rows_now(self, run_ids: list[str]) -> dict[str, RunRow]:
+        """The runs of ``run_ids`` there are, by id, read on a connection of its own
+        without the store's lock (:meth:`count_now`): the runs feed's reads of other
+        stations' changes never wait for this station's worker (a history copied in at
+        once: a thousand ids a query, ``store.migrate.BATCH``)."""
+        wanted = sorted({i for i in run_ids if is_run_id(i)})
+        if not wanted:
+            return {}
+
+        def read(conn: sa.Connection) -> dict[str, RunRow]:
+            found: dict[str, RunRow] = {}
+            for i in range(0, len(wanted), BATCH):
+                query = sa.select(runs).where(runs.c.id.in_(wanted[i:i + BATCH]))
+                found.update((str(r.id), _row(r._mapping)) for r in conn.execute(query))
+            return found
+
+        return self._read_now(read)
+
     def ids_in(self, states: frozenset[RunState]) -> list[str]:
         """Ids of this station's runs in any of ``states``, oldest first."""
         query = (sa.select(runs.c.id).where(runs.c.station == self.station,
@@ -392,6 +411,16 @@ class Store:
                     self.trash.put_back(held[0], self.run_dir(run_id))
                 raise
         return held[0] if held else None
+
+    def announce_files_deleted(self, row: RunRow) -> None:
+        """Tell the other stations of a PostgreSQL history that this station's run lost
+        its heavy files (its row unchanged, so the trigger of revision 0004 says nothing);
+        nothing on SQLite."""
+        if not announces(self.engine):
+            return
+        change = RunChange(row.id, row.station, "files", row.status.value, row.status.value)
+        with self._db.begin() as conn:
+            announce(conn, change)
 
     def check_own(self, row: RunRow) -> None:
         """Raise OtherStation unless ``row`` is this station's run."""
