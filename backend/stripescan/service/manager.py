@@ -148,8 +148,7 @@ class ScanManager:
     # -- life -----------------------------------------------------------------------------
 
     def start(self) -> None:
-        """Start the worker (runs still queued in the store are queued again) and the
-        watch of other stations' runs."""
+        """Start the worker (queued runs are queued again) and the other stations' watch."""
         self.queue.start()
         self.stations.start()
 
@@ -203,8 +202,7 @@ class ScanManager:
             log.exception("retention after run %s failed", run_id)
 
     def apply_retention(self, *, later: bool = False) -> list[str]:
-        """Delete the runs the retention setting does not keep (StorageKeeper.victims;
-        ``later``: as :meth:`delete`)."""
+        """Delete what retention does not keep (StorageKeeper.victims; ``later``: as delete)."""
         deleted = []
         for run_id in self.storage.victims():
             try:
@@ -480,16 +478,14 @@ class ScanManager:
         return public
 
     def delete(self, run_id: str, *, later: bool = False) -> None:
-        """Delete a run that has ended, with its files (409: a queued or running
-        reprocess replays it); its folder is removed outside every lock, before this
-        returns or (``later``) in a thread of its own (StorageKeeper.remove)."""
+        """Delete an ended run with its files (409: a reprocess replays it); the folder is
+        removed outside every lock, now or (``later``) in a thread (StorageKeeper.remove)."""
         try:
             with self.queue.lock:
                 user = reprocess_sources(self.store).get(run_id)
                 if user is not None:
-                    raise TransitionError(f"scan {run_id} is replayed by scan {user}, queued "
-                                          "or running (a reprocess): delete it when that "
-                                          "scan has ended")
+                    raise TransitionError(f"scan {run_id} is replayed by scan {user}, queued or "
+                                          "running (a reprocess): delete it when that ends")
                 moved = self.queue.delete(run_id)
                 self.feed.deleted(run_id)
         except KeyError:
