@@ -9,7 +9,7 @@
 import { ACTIVE, api, el, fmt, fmtInt, showError } from "./api.js";
 import { BarChart, LineChart } from "./charts.js";
 import { showBand } from "./live.js";
-import { runColor, runName, shortNames } from "./names.js";
+import { fixedText, runColor, runName, shortNames } from "./names.js";
 
 const REFETCH_MS = 2000;
 
@@ -35,7 +35,7 @@ const METRIC_ROWS = [
 
 /** How a run's exposure mode reads in the table. */
 function modeText(r) {
-  if (r.mode === "fixed") return `fixed ${fmt(r.exposure_ms, 3)} ms`;
+  if (r.mode === "fixed") return fixedText(r, 3);
   if (r.mode === "multi_exposure") return `multi-exposure · ${r.config?.exposures ?? "?"} × around ${fmt(r.exposure_ms, 3)} ms`;
   return `adaptive · ${r.controller}`;
 }

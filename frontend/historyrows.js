@@ -4,7 +4,7 @@
 // Two rows with the same markup are the same row, which is what patchRow compares.
 
 import { ACTIVE, FILE_NAMES, el, fileUrl, fmt, fmtDuration, fmtInt } from "./api.js";
-import { runColor, runName, stepName } from "./names.js";
+import { exposureText, runColor, runName, stepName } from "./names.js";
 
 /** The exports of a run: [file, the run file it is made from, link text, what it is]. */
 const EXPORTS = [
@@ -188,7 +188,7 @@ export function runRow(s, look) {
     statusCell(s, look.verdict),
     el("td", {}, when(s.started_at ?? s.created_at)),
     el("td", { class: "num", dataset: { col: "duration" } }, s.ended_at || !s.started_at ? fmtDuration(durationS(s)) : "…"),
-    el("td", { class: "num", dataset: { col: "exposure" }, title: s.mode === "fixed" ? "exposure" : "start exposure" }, `${fmt(s.exposure_ms, 2)} ms`),
+    el("td", { class: "num", dataset: { col: "exposure" }, title: s.mode === "fixed" ? "exposure" : "start exposure" }, exposureText(s, 2)),
     el("td", { class: "num", dataset: { col: "step" } }, stepName(s)),
     el("td", { class: "num", dataset: { col: "band" } }, bandText(s)),
     el("td", { class: "num" }, fmtInt(s.frames)),

@@ -49,6 +49,19 @@ export function stepName(scan) {
   return step === null || step === undefined ? "default step" : `${fixed(step, 2)} mm`;
 }
 
+/** A run's exposure for people, "2.00 ms" (``digits`` decimals), or "not recorded" where
+ * its recording kept none (an import: the API's exposure_ms 0, "unknown"). */
+export function exposureText(scan, digits = 2) {
+  const e = scan?.exposure_ms;
+  return Number.isFinite(e) && e > 0 ? `${fixed(e, digits)} ms` : "not recorded";
+}
+
+/** A fixed run's mode for people: "fixed 2.00 ms", or "fixed, exposure not recorded". */
+export function fixedText(scan, digits = 2) {
+  const e = exposureText(scan, digits);
+  return e.endsWith(" ms") ? `fixed ${e}` : `fixed, exposure ${e}`;
+}
+
 /** A run's name for people: "[label · ]part · mode · exposure · step" (a turn:
  * "[label · ]part · turntable · 18.00°"), e.g.
  * "brown_convex · adaptive linear · 2.00 ms · 0.50 mm" (runnames.run_name). */

@@ -4,6 +4,7 @@
 
 import { el, fmt, fmtDuration, fmtInt, showMessage } from "./api.js";
 import { runName } from "./live.js";
+import { fixedText } from "./names.js";
 
 /** "took 12 s" of a run: from its start to its end (server times). */
 function duration(scan) {
@@ -15,7 +16,7 @@ function duration(scan) {
 /** What a run is: mode, and the controller of an adaptive run or the exposure of a fixed one. */
 function modeText(scan) {
   if (scan.mode === "adaptive") return `adaptive (${scan.controller})`;
-  if (scan.mode === "fixed") return `fixed ${fmt(scan.exposure_ms, 2)} ms`;
+  if (scan.mode === "fixed") return fixedText(scan, 2);
   return scan.mode;
 }
 

@@ -51,6 +51,9 @@ def test_the_imported_run_is_listed_with_its_name(browser: Browser,
     assert row.locator(".run-name").inner_text() == want
     assert f"imported {want}" in page.locator("#import-status").inner_text()
     assert row.locator('[data-col="step"]').inner_text() == "18.00°"  # the angle between frames
+    # FabScanPi keeps no exposure: the row says so, not "0.00 ms" (the API's 0: unknown)
+    assert imported["exposure_ms"] == 0
+    assert row.locator('[data-col="exposure"]').inner_text() == "not recorded"
     for name in ("cloud.ply", "mesh.ply", "mesh.stl", "cloud.csv"):
         assert row.locator(f'a[data-file="{name}"]').count() == 1
 
