@@ -7,8 +7,9 @@ and the notice goes when the server is back. A server of its own (tests/pg.py)."
 from __future__ import annotations
 
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import pytest
 from playwright.sync_api import sync_playwright
@@ -37,6 +38,23 @@ def log(tmp_path: Path) -> Iterator[IO[bytes]]:
         yield fh
 
 
+@contextmanager
+def desk_page(desk: ServerProcess) -> Iterator[Any]:
+    """The desk's page in chromium, loaded, its station known (the rig idle)."""
+    with sync_playwright() as p:
+        chromium = p.chromium.launch(executable_path=str(CHROMIUM), headless=True,
+                                     args=CHROMIUM_ARGS)
+        try:
+            page = chromium.new_context(viewport=VIEWPORT).new_page()
+            page.set_default_timeout(30_000)
+            page.goto(f"{desk.base_url}/")
+            page.wait_for_function("() => document.getElementById('rig-status').dataset.state "
+                                   "=== 'idle'")
+            yield page
+        finally:
+            chromium.close()
+
+
 def test_the_page_shows_other_stations_runs_and_an_unreachable_history(
         own_pg: PgServer, tmp_path: Path, log: IO[bytes]) -> None:
     url = own_pg.url(own_pg.create_database())
@@ -52,14 +70,7 @@ def test_the_page_shows_other_stations_runs_and_an_unreachable_history(
     desk = ServerProcess(tmp_path / "desk", log, STRIPESCAN_DATABASE_URL=url,
                          STRIPESCAN_STATION="desk").start()
     try:
-        with sync_playwright() as p:
-            chromium = p.chromium.launch(executable_path=str(CHROMIUM), headless=True,
-                                         args=CHROMIUM_ARGS)
-            page = chromium.new_context(viewport=VIEWPORT).new_page()
-            page.set_default_timeout(30_000)
-            page.goto(f"{desk.base_url}/")
-            page.wait_for_function("() => document.getElementById('rig-status').dataset.state "
-                                   "=== 'idle'")
+        with desk_page(desk) as page:
             assert page.locator("[data-testid=history-status]").is_hidden()
             page.click("#tab-history")
             row = page.locator(f'#history tr[data-scan-id="{run.id}"]')
@@ -79,7 +90,6 @@ def test_the_page_shows_other_stations_runs_and_an_unreachable_history(
             assert page.locator("#rig-status").get_attribute("data-state") == "idle"
             own_pg.start()
             notice.wait_for(state="hidden", timeout=10_000)
-            chromium.close()
     finally:
         desk.kill()
 
@@ -94,15 +104,8 @@ def test_another_stations_run_arrives_live_in_history(
                          STRIPESCAN_STATION="desk").start()
     line = Store(tmp_path / "line-1", url, station="line-1")
     try:
-        with sync_playwright() as p:
-            chromium = p.chromium.launch(executable_path=str(CHROMIUM), headless=True,
-                                         args=CHROMIUM_ARGS)
-            page = chromium.new_context(viewport=VIEWPORT).new_page()
-            page.set_default_timeout(30_000)
-            page.goto(f"{desk.base_url}/")
+        with desk_page(desk) as page:
             page.wait_for_function("() => window.stripescan.runs.connected")
-            page.wait_for_function("() => document.getElementById('rig-status').dataset.state "
-                                   "=== 'idle'")  # the page knows its station now
             page.click("#tab-history")
             run = line.create(part="plate_matt_ceramic", mode="adaptive", controller="linear",
                               exposure_ms=2.0, label="live from the line",
@@ -131,7 +134,6 @@ def test_another_stations_run_arrives_live_in_history(
             row.wait_for(state="detached", timeout=10_000)
             assert page.evaluate("() => window.stripescan.runs.polls") == 0
             assert page.evaluate("() => window.stripescan.runs.connected") is True
-            chromium.close()
     finally:
         line.close()
         desk.kill()
