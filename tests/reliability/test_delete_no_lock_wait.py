@@ -10,11 +10,14 @@ that the test sets. Meanwhile the listing, an abort of the running run and a new
 scan POST each answer within 1 s, and the worker records the aborted run's end, then
 starts the new run and records its end; once the removal is let go the DELETE
 answers and the files are gone from the disk. Retention after a run, in the worker,
-leaves the removal to a thread of its own: the next run starts and ends meanwhile.
+leaves the removal to a thread of its own: the next run starts and ends meanwhile,
+and the manager's stop waits for it, within its bound (what it leaves, the store's
+next opening removes). A deleted calibration's folder is removed after the lock too.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import subprocess
@@ -29,28 +32,30 @@ from tests.api.conftest import LONG, SHORT, make_settings, wait_for
 from tests.reliability.conftest import serving
 
 from stripescan.api import create_app
+from stripescan.store import Store
 
 ANSWER_S = 1.0
 """How fast a request that needs the queue's or the store's lock answers meanwhile, s."""
 
 
 class StalledRemoval:
-    """``shutil.rmtree`` of any path that names ``run_id`` waits for :attr:`release`."""
+    """``shutil.rmtree`` of any path that holds ``part`` (a run's id) waits for
+    :attr:`release`."""
 
-    def __init__(self, run_id: str) -> None:
-        self.run_id = run_id
+    def __init__(self, part: str) -> None:
+        self.part = part
         self.entered = threading.Event()
         self.release = threading.Event()
         self.removed = threading.Event()
-        self._real = shutil.rmtree
+        self.real = shutil.rmtree
 
     def __call__(self, path: Any, *args: Any, **kwargs: Any) -> Any:
-        if self.run_id not in os.fspath(path):
-            return self._real(path, *args, **kwargs)
+        if self.part not in os.fspath(path):
+            return self.real(path, *args, **kwargs)
         self.entered.set()
         assert self.release.wait(120), "the test never let the removal go"
         try:
-            return self._real(path, *args, **kwargs)
+            return self.real(path, *args, **kwargs)
         finally:
             self.removed.set()
 
@@ -168,3 +173,122 @@ def test_the_worker_goes_on_while_a_run_retention_deleted_is_removed(
                  and list((data / ".trash").iterdir()) == [], 60, "an empty trash")
         wait_for(lambda: [s["id"] for s in http.get("/api/scans").json()["data"]]
                  == [third.json()["id"]], 60, "the newest run kept alone")
+
+
+def _logged(caplog: pytest.LogCaptureFixture, *words: str) -> bool:
+    return any(all(w in r.getMessage() for w in words) for r in caplog.records)
+
+
+def _retention_stalled(http: httpx.Client, monkeypatch: pytest.MonkeyPatch,
+                       ) -> tuple[str, StalledRemoval]:
+    """A run kept its frames; the next run's end deletes it (keep_runs 1): its removal
+    is stalled. The deleted run's id, and the stall."""
+    old = http.post("/api/scans", json={**SHORT, "keep_frames": True}).json()
+    wait_for(lambda: _status(http, old["id"]) == "finished", 60, "the first run")
+    stall = StalledRemoval(old["id"])
+    monkeypatch.setattr(shutil, "rmtree", stall)
+    assert http.post("/api/scans", json=SHORT).status_code == 202  # its end: retention
+    assert stall.entered.wait(60), "retention never removed the first run"
+    return old["id"], stall
+
+
+def test_the_stop_waits_for_a_removal_retention_left_running(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        caplog: pytest.LogCaptureFixture) -> None:
+    """The manager's stop (the server's shutdown) joins retention's removal thread: let
+    go while the stop waits, the removal ends before the stop returns (before, the stop
+    returned at once and the trash kept the folder until the next start)."""
+    caplog.set_level(logging.INFO, logger="stripescan.service.storage")
+    data = tmp_path / "data"
+    app = create_app(make_settings(data, keep_runs=1))
+    with serving(app) as url, httpx.Client(base_url=url, timeout=60) as http:
+        old, stall = _retention_stalled(http, monkeypatch)
+        stopper = threading.Thread(target=app.state.manager.stop, daemon=True)
+        try:
+            stopper.start()
+            wait_for(lambda: _logged(caplog, "removal(s) from the trash"), 30,
+                     "the stop to wait for the removal")
+            assert stopper.is_alive() and not stall.removed.is_set(), "not measured"
+        finally:
+            stall.release.set()
+        stopper.join(60)
+        assert not stopper.is_alive(), "the stop never returned"
+        assert stall.removed.is_set()
+        assert list((data / ".trash").iterdir()) == []
+        assert not (data / "runs" / old).exists()
+        assert not _logged(caplog, "left for the next start")
+
+
+def test_a_stop_waits_for_a_removal_only_its_bound_and_the_next_start_ends_it(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        caplog: pytest.LogCaptureFixture) -> None:
+    """A removal that never ends: the stop returns after its bound (the settings'
+    worker_stop_s), says what it left; the store's next opening removes it."""
+    caplog.set_level(logging.INFO, logger="stripescan.service.storage")
+    data = tmp_path / "data"
+    settings = make_settings(data, keep_runs=1, shutdown_grace_s=5.0)
+    bound = settings.worker_stop_s
+    app = create_app(settings)
+    try:
+        with serving(app) as url, httpx.Client(base_url=url, timeout=60) as http:
+            old, stall = _retention_stalled(http, monkeypatch)
+            t0 = time.perf_counter()
+            app.state.manager.stop()
+            took = time.perf_counter() - t0
+            print(f"the stop took {took:.2f} s (bound {bound:.2f} s)")
+            assert bound - 0.05 <= took < bound + 1.5, (took, bound)
+            assert not stall.removed.is_set()
+            left = [p.name for p in (data / ".trash").iterdir()]
+            assert len(left) == 1 and left[0].startswith(old), left
+            assert _logged(caplog, left[0], "left for the next start")
+        monkeypatch.setattr(shutil, "rmtree", stall.real)  # the next start's disk is fast
+        store = Store(data)
+        try:
+            assert list((data / ".trash").iterdir()) == []
+            assert store.get(old) is None and not (data / "runs" / old).exists()
+        finally:
+            store.close()
+    finally:
+        stall.release.set()
+    wait_for(stall.removed.is_set, 60, "the stalled thread's end")
+
+
+def test_requests_go_on_while_a_deleted_calibrations_folder_is_removed(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A calibration's DELETE moves its folder out of the listing under the queue's lock
+    and removes it after: the listing, a scan POST and the calibrations' listing answer
+    while the removal is stalled."""
+    data = tmp_path / "data"
+    app = create_app(make_settings(data))
+    with serving(app) as url, httpx.Client(base_url=url, timeout=120) as http:
+        made = http.post("/api/calibrations", json={"simulated": {"seed": 0}})
+        assert made.status_code == 201, made.text
+        cal_id = made.json()["id"]
+        # The first calibration became the default: the active one cannot be deleted.
+        assert http.post("/api/calibrations/rig/activate").status_code == 200
+        cals = data / "calibrations"
+        assert (cals / cal_id).is_dir()
+        stall = StalledRemoval(os.fspath(cals / ".incoming-"))
+        monkeypatch.setattr(shutil, "rmtree", stall)
+        answer: dict[str, Any] = {}
+        deleter = threading.Thread(target=_delete, daemon=True,
+                                   args=(url, f"/api/calibrations/{cal_id}", answer))
+        deleter.start()
+        try:
+            assert stall.entered.wait(60), "the calibration's removal never started"
+            with httpx.Client(base_url=url, timeout=ANSWER_S) as quick:
+                _quick(quick.get, "the listing", "/api/scans").raise_for_status()
+                new = _quick(quick.post, "a scan POST", "/api/scans", json=SHORT)
+                listed = _quick(quick.get, "the calibrations", "/api/calibrations")
+            assert new.status_code == 202, new.text
+            assert listed.status_code == 200, listed.text
+            assert cal_id not in [c["id"] for c in listed.json()["data"]]
+            wait_for(lambda: _status(http, new.json()["id"]) == "finished", 60, "the new run")
+            assert not stall.removed.is_set() and deleter.is_alive(), "not measured"
+        finally:
+            stall.release.set()
+            deleter.join(60)
+        assert not deleter.is_alive(), "the DELETE never answered"
+        assert answer["response"].status_code == 204, answer["response"].text
+        assert stall.removed.is_set()
+        assert sorted(p.name for p in cals.iterdir()) == ["active.json"]

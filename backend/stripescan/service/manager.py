@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import threading
+import time
 from dataclasses import asdict, replace
 from functools import partial
 from pathlib import Path
@@ -71,7 +72,7 @@ from stripescan.service.runsfeed import RunsFeed
 from stripescan.service.runview import RigChooser, RunViews
 from stripescan.service.scanhost import ScanHost
 from stripescan.service.stations import StationsWatch
-from stripescan.service.storage import StorageKeeper, reprocess_sources
+from stripescan.service.storage import StorageKeeper, calibration_users, reprocess_sources
 from stripescan.service.verdicts import MatchedRuns, verdict_runs, view_verdict
 from stripescan.settings import Settings
 from stripescan.store import (
@@ -153,9 +154,13 @@ class ScanManager:
         self.stations.start()
 
     def stop(self, timeout_s: float | None = None) -> None:
-        """Abort the running scan (it ends as aborted), drop the queue, join the worker
-        (for ``timeout_s``, default the settings' ``worker_stop_s``)."""
-        self.queue.stop(self.settings.worker_stop_s if timeout_s is None else timeout_s)
+        """Abort the running scan (it ends as aborted), drop the queue, join the worker,
+        then retention's removals (StorageKeeper.stop): ``timeout_s`` in all, default the
+        settings' ``worker_stop_s``."""
+        until = time.monotonic() + (self.settings.worker_stop_s if timeout_s is None
+                                    else timeout_s)
+        self.queue.stop(until - time.monotonic())
+        self.storage.stop(until - time.monotonic())
         self.stations.stop()
         self.bus.close_all()
         self.feed.close_all()
@@ -311,15 +316,9 @@ class ScanManager:
 
     def delete_calibration(self, cal_id: str) -> None:
         """Delete a calibration (409: the active one, or one a queued or running run uses)."""
-        from stripescan.store import ACTIVE
-
-        with self.queue.lock:
-            in_use = []
-            for run_id in self.store.ids_in(ACTIVE):
-                row = self.store.get(run_id)
-                if row is not None and row.config.get("calibration") == cal_id:
-                    in_use.append(run_id)
-            moved = self.calibrations.delete(cal_id, in_use=in_use)
+        with self.queue.lock:  # no scan of it is queued meanwhile
+            users = calibration_users(self.store, cal_id)
+            moved = self.calibrations.delete(cal_id, in_use=users)
         self.calibrations.discard(moved)  # its files: outside the queue's lock
 
     # -- acting ---------------------------------------------------------------------------

@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import shutil
 import threading
+import time
 from pathlib import Path
 
 from stripescan import atomic
@@ -58,6 +60,10 @@ class StorageKeeper:
         self._lock = threading.Lock()
         self._sizes: dict[str, tuple[int, int]] = {}
         """run id -> (its folder's mtime_ns, disk bytes) of runs that have ended."""
+        self._removals: dict[threading.Thread, tuple[Path, ...]] = {}
+        """Retention's removals still running (:meth:`remove` ``later``): what each removes."""
+        self.stop_s = settings.worker_stop_s
+        """What :meth:`stop` waits for them by default, s."""
         self.retention = RetentionPublic(keep_runs=settings.keep_runs, keep_gb=settings.keep_gb)
         stored = self._read_retention()
         if stored is not None:
@@ -130,15 +136,48 @@ class StorageKeeper:
     def remove(self, moved: list[Path], *, later: bool = False) -> None:
         """Remove what a deletion moved to the trash (:meth:`Store.discard`,
         :meth:`delete_files`); call it holding no lock. Now, or (``later``: retention in
-        the worker, so the next run waits for no disk) in a thread of its own; a crash
-        meanwhile leaves it to the store's next opening (``Trash.empty``)."""
+        the worker, so the next run waits for no disk) in a thread of its own, which
+        :meth:`stop` waits for; a crash meanwhile leaves it to the store's next opening
+        (``Trash.empty``)."""
         if not moved:
             return
         if not later:
             self.store.trash.remove(*moved)
             return
-        threading.Thread(target=self.store.trash.remove, args=moved, name="stripescan-trash",
-                         daemon=True).start()
+        thread = threading.Thread(target=self._remove_later, args=moved,
+                                  name="stripescan-trash", daemon=True)
+        with self._lock:  # started under it: :meth:`stop` never sees one not started
+            self._removals[thread] = tuple(moved)
+            thread.start()
+
+    def _remove_later(self, *moved: Path) -> None:
+        try:
+            self.store.trash.remove(*moved)
+        finally:
+            with self._lock:
+                self._removals.pop(threading.current_thread(), None)
+
+    def stop(self, timeout_s: float | None = None) -> list[Path]:
+        """Wait for retention's removals still running, ``timeout_s`` at most in all
+        (None: the settings' ``worker_stop_s``); what they have not removed by then
+        stays in the trash for the store's next opening (``Trash.empty``), logged, and
+        answered."""
+        timeout_s = self.stop_s if timeout_s is None else max(0.0, timeout_s)
+        with self._lock:
+            running = list(self._removals)
+        if not running:
+            return []
+        log.info("waiting up to %.1f s for %d removal(s) from the trash", timeout_s,
+                 len(running))
+        until = time.monotonic() + timeout_s
+        for thread in running:
+            thread.join(max(0.0, until - time.monotonic()))
+        with self._lock:
+            left = [p for paths in self._removals.values() for p in paths if os.path.lexists(p)]
+        if left:
+            log.warning("the trash's removal did not end within %.1f s: %s left for the "
+                        "next start", timeout_s, ", ".join(map(str, left)))
+        return left
 
     def deleted(self, run_id: str) -> FilesDeleted | None:
         """When and what of the run's files were deleted, if they were."""
@@ -214,3 +253,13 @@ def reprocess_sources(store: Store) -> dict[str, str]:
         if source.get("source_id"):
             sources[str(source["source_id"])] = run_id
     return sources
+
+
+def calibration_users(store: Store, cal_id: str) -> list[str]:
+    """The queued or running runs that use calibration ``cal_id``: their ids."""
+    users = []
+    for run_id in store.ids_in(ACTIVE):
+        row = store.get(run_id)
+        if row is not None and row.config.get("calibration") == cal_id:
+            users.append(run_id)
+    return users
