@@ -6,6 +6,7 @@ allocated), an independent count of the same folders.
 
 from __future__ import annotations
 
+import json
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -74,6 +75,24 @@ def test_delete_files_keeps_the_row_and_its_metrics(client: TestClient, data_dir
     # It stays listed; deleting again is harmless.
     assert run["id"] in listed(client)
     assert client.delete(f"/api/scans/{run['id']}/files").status_code == 200
+
+
+def test_the_note_of_deleted_files_has_the_bytes_they_held(client: TestClient,
+                                                            data_dir: Path) -> None:
+    """files_deleted.json's bytes_freed is du's count of the clouds, meshes and frames
+    before the deletion (measured on them in the trash, after the locks); deleting
+    again adds nothing and keeps the first time."""
+    run = finished(client, keep_frames=True)
+    folder = data_dir / "runs" / run["id"]
+    heavy = sum(du(folder / name) for name in ("cloud.ply", "mesh.ply", "frames"))
+    assert heavy > 9 * 4096
+    assert client.delete(f"/api/scans/{run['id']}/files").status_code == 200
+    note = json.loads((folder / "files_deleted.json").read_text())
+    assert note["bytes_freed"] == heavy
+    assert note["removed"] == ["cloud.ply", "mesh.ply", "frames/"]
+    assert list((data_dir / ".trash").iterdir()) == []
+    assert client.delete(f"/api/scans/{run['id']}/files").status_code == 200
+    assert json.loads((folder / "files_deleted.json").read_text()) == note
 
 
 def test_delete_files_refuses_an_active_or_unknown_run(client: TestClient) -> None:

@@ -12,7 +12,8 @@ starts the new run and records its end; once the removal is let go the DELETE
 answers and the files are gone from the disk. Retention after a run, in the worker,
 leaves the removal to a thread of its own: the next run starts and ends meanwhile,
 and the manager's stop waits for it, within its bound (what it leaves, the store's
-next opening removes). A deleted calibration's folder is removed after the lock too.
+next opening removes). A deleted calibration's folder is removed after the lock too,
+and the bytes "delete files" notes are measured after it.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import shutil
 import subprocess
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -33,21 +35,22 @@ from tests.reliability.conftest import serving
 
 from stripescan.api import create_app
 from stripescan.store import Store
+from stripescan.store import storage as run_storage
 
 ANSWER_S = 1.0
 """How fast a request that needs the queue's or the store's lock answers meanwhile, s."""
 
 
 class StalledRemoval:
-    """``shutil.rmtree`` of any path that holds ``part`` (a run's id) waits for
-    :attr:`release`."""
+    """``shutil.rmtree`` (or ``real``) of any path that holds ``part`` (a run's id) waits
+    for :attr:`release`."""
 
-    def __init__(self, part: str) -> None:
+    def __init__(self, part: str, real: Callable[..., Any] = shutil.rmtree) -> None:
         self.part = part
         self.entered = threading.Event()
         self.release = threading.Event()
         self.removed = threading.Event()
-        self.real = shutil.rmtree
+        self.real = real
 
     def __call__(self, path: Any, *args: Any, **kwargs: Any) -> Any:
         if self.part not in os.fspath(path):
@@ -77,7 +80,7 @@ def _quick(call: Any, what: str, *args: Any, **kwargs: Any) -> httpx.Response:
     try:
         response: httpx.Response = call(*args, **kwargs)
     except httpx.TimeoutException:
-        pytest.fail(f"{what} waited for the folder's removal (more than {ANSWER_S} s)")
+        pytest.fail(f"{what} waited for the stalled disk (more than {ANSWER_S} s)")
     print(f"{what}: {(time.perf_counter() - t0) * 1e3:.0f} ms during the removal")
     return response
 
@@ -292,3 +295,49 @@ def test_requests_go_on_while_a_deleted_calibrations_folder_is_removed(
         assert answer["response"].status_code == 204, answer["response"].text
         assert stall.removed.is_set()
         assert sorted(p.name for p in cals.iterdir()) == ["active.json"]
+
+
+def test_requests_go_on_while_deleted_files_are_measured(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """"Delete files" notes the bytes it freed: a stat per kept frame, measured on the
+    moved frames after the queue's lock (before, under it: a scan POST and an abort
+    waited). Stalled, the listing, an abort and a scan POST answer meanwhile; the note's
+    bytes are du's of the files before, once let go."""
+    data = tmp_path / "data"
+    app = create_app(make_settings(data))
+    with serving(app) as url, httpx.Client(base_url=url, timeout=60) as http:
+        old = http.post("/api/scans", json={**SHORT, "keep_frames": True}).json()
+        wait_for(lambda: _status(http, old["id"]) == "finished", 60, "the run")
+        folder = data / "runs" / old["id"]
+        heavy = sum(du(folder / name) for name in ("cloud.ply", "mesh.ply", "frames"))
+        running = http.post("/api/scans", json=LONG).json()
+        wait_for(lambda: _status(http, running["id"]) == "running", 60, "the long run")
+        real = run_storage.disk_bytes
+        stall = StalledRemoval(old["id"], real=real)
+
+        def measuring(path: Path) -> int:  # the frames, wherever they lie
+            return int(stall(path) if "frames" in path.name else real(path))
+
+        monkeypatch.setattr(run_storage, "disk_bytes", measuring)
+        answer: dict[str, Any] = {}
+        deleter = threading.Thread(target=_delete, daemon=True,
+                                   args=(url, f"/api/scans/{old['id']}/files", answer))
+        deleter.start()
+        try:
+            assert stall.entered.wait(60), "the frames were never measured"
+            with httpx.Client(base_url=url, timeout=ANSWER_S) as quick:
+                _quick(quick.get, "the listing", "/api/scans").raise_for_status()
+                abort = _quick(quick.post, "an abort", f"/api/scans/{running['id']}/abort")
+                new = _quick(quick.post, "a scan POST", "/api/scans", json=SHORT)
+            assert abort.status_code == 202, abort.text
+            assert new.status_code == 202, new.text
+            assert not stall.removed.is_set() and deleter.is_alive(), "not measured"
+        finally:
+            stall.release.set()
+            deleter.join(60)
+        assert not deleter.is_alive(), "the DELETE never answered"
+        assert answer["response"].status_code == 200, answer["response"].text
+        assert answer["response"].json()["files_deleted_at"] is not None
+        note = run_storage.files_deleted(folder)
+        assert note is not None and note.bytes_freed == heavy
+        assert list((data / ".trash").iterdir()) == []

@@ -19,7 +19,7 @@ from tests.api.conftest import SHORT, make_settings, start, wait_status
 from stripescan import atomic
 from stripescan.api import create_app
 from stripescan.store import Store
-from stripescan.store.storage import DELETED_NOTE
+from stripescan.store.storage import DELETED_NOTE, disk_bytes, files_deleted
 
 
 @pytest.fixture
@@ -157,12 +157,13 @@ def test_a_deletion_that_finds_no_room_leaves_the_run_listed_without_its_files(
 def test_deleting_files_on_a_full_disk_writes_the_note_once_they_are_gone(
         client: TestClient, monkeypatch: pytest.MonkeyPatch) -> None:
     """"Delete files" moves them to the trash, then writes its note: on a disk that is
-    full while they are on it, the note's write fails, they are removed at once, and
-    the note goes in."""
+    full while they are on it, the note's write fails, they are measured and removed at
+    once, and the note goes in, with their bytes."""
     scan = wait_status(client, start(client, {**SHORT, "keep_frames": True})["id"])
     store: Store = client.app.state.manager.store  # type: ignore[attr-defined]
     run_dir = store.run_dir(scan["id"])
     on_disk = _on_disk(store.data_dir, next((run_dir / "frames").iterdir()))
+    heavy = sum(disk_bytes(run_dir / name) for name in ("cloud.ply", "mesh.ply", "frames"))
     write_json, refused = atomic.write_json, []
 
     def full(path: Any, *args: Any, **kwargs: Any) -> Any:
@@ -178,7 +179,8 @@ def test_deleting_files_on_a_full_disk_writes_the_note_once_they_are_gone(
     assert r.json()["files_deleted_at"] is not None
     assert r.json()["files"] == ["report.json", "frames.csv"]
     assert not on_disk() and list(store.trash.root.iterdir()) == []
-    assert (run_dir / DELETED_NOTE).is_file()
+    note = files_deleted(run_dir)
+    assert note is not None and note.bytes_freed == heavy > 0
 
 
 def test_temporary_files_a_kill_left_are_removed_at_start(tmp_path: Path) -> None:

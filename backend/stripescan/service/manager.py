@@ -467,7 +467,7 @@ class ScanManager:
             public = self.read(run_id)  # under the lock: no delete comes between
             self.feed.changed("files_deleted", public)
         self.publisher.forget(run_id)
-        self.storage.remove(moved)  # outside every lock (store/trash.py)
+        self.storage.remove_files(run_id, moved)  # measured, removed: outside every lock
         return public
 
     def imported(self, row: RunRow) -> ScanPublic:

@@ -38,7 +38,13 @@ from stripescan.store import (
     is_run_id,
     utc_now,
 )
-from stripescan.store.storage import FilesDeleted, delete_heavy_files, disk_bytes, files_deleted
+from stripescan.store.storage import (
+    FilesDeleted,
+    count_freed,
+    delete_heavy_files,
+    disk_bytes,
+    files_deleted,
+)
 
 log = logging.getLogger(__name__)
 
@@ -64,6 +70,8 @@ class StorageKeeper:
         """Retention's removals still running (:meth:`remove` ``later``): what each removes."""
         self.stop_s = settings.worker_stop_s
         """What :meth:`stop` waits for them by default, s."""
+        self._notes = threading.Lock()
+        """Held to read and write a run's note of deleted files (last of all locks)."""
         self.retention = RetentionPublic(keep_runs=settings.keep_runs, keep_gb=settings.keep_gb)
         stored = self._read_retention()
         if stored is not None:
@@ -113,8 +121,8 @@ class StorageKeeper:
 
     def delete_files(self, row: RunRow) -> tuple[FilesDeleted, list[Path]]:
         """Take an ended run's clouds, meshes and kept frames out of its folder (into
-        the trash); its row and metrics stay. The note, and what the caller removes
-        (``store.trash.remove``) once it holds no lock.
+        the trash); its row and metrics stay. The note (without their bytes), and what
+        the caller measures and removes (:meth:`remove_files`) once it holds no lock.
 
         Raises:
             TransitionError: the run is queued or running (409).
@@ -124,7 +132,7 @@ class StorageKeeper:
             raise TransitionError(f"scan {row.id} is {row.status.value}: its files can be "
                                   "deleted once it has ended")
         done = delete_heavy_files(self.store.run_dir(row.id), now=utc_now(),
-                                  trash=self.store.trash)
+                                  trash=self.store.trash, lock=self._notes)
         self.forget(row.id)
         try:  # the other stations of a shared history: their pages show it
             self.store.announce_files_deleted(row)
@@ -132,6 +140,12 @@ class StorageKeeper:
             log.warning("scan %s: its files' deletion not announced, the history is "
                         "unreachable: %s", row.id, db_message(exc))
         return done
+
+    def remove_files(self, run_id: str, moved: list[Path]) -> None:
+        """After :meth:`delete_files`, holding no lock: add the moved files' bytes to the
+        run's note (a stat per file: thousands of frames), then remove them."""
+        count_freed(self.store.run_dir(run_id), moved, lock=self._notes)
+        self.remove(moved)
 
     def remove(self, moved: list[Path], *, later: bool = False) -> None:
         """Remove what a deletion moved to the trash (:meth:`Store.discard`,

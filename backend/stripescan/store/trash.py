@@ -110,16 +110,20 @@ class Trash:
         self.remove(*left)
         return left
 
-    def write_or_free(self, moved: list[Path], write: Callable[[], T]) -> T:
+    def write_or_free(self, moved: list[Path], write: Callable[[], T], *,
+                      before_free: Callable[[], object] | None = None) -> T:
         """``write()``; if it fails for lack of room (:func:`no_room`), remove ``moved``
-        now (the room their files hold), clear the list, and ``write()`` once more:
-        what that raises is raised (the moved files are gone by then)."""
+        now (the room their files hold; ``before_free()`` first, e.g. to measure them),
+        clear the list, and ``write()`` once more: what that raises is raised (the moved
+        files are gone by then)."""
         try:
             return write()
         except Exception as exc:
             if not moved or not no_room(exc):
                 raise
             log.warning("no room to record a deletion: its files are removed first")
+        if before_free is not None:
+            before_free()
         self.remove(*moved)
         moved.clear()
         return write()
