@@ -144,7 +144,11 @@ class StorageKeeper:
     def remove_files(self, run_id: str, moved: list[Path]) -> None:
         """After :meth:`delete_files`, holding no lock: add the moved files' bytes to the
         run's note (a stat per file: thousands of frames), then remove them."""
-        count_freed(self.store.run_dir(run_id), moved, lock=self._notes)
+        try:
+            count_freed(self.store.run_dir(run_id), moved, lock=self._notes)
+        except OSError as exc:  # deleted all the same: only the note's count is missing
+            log.warning("scan %s: the bytes its deleted files held are not noted: %s",
+                        run_id, exc)
         self.remove(moved)
 
     def remove(self, moved: list[Path], *, later: bool = False) -> None:
@@ -162,7 +166,11 @@ class StorageKeeper:
                                   name="stripescan-trash", daemon=True)
         with self._lock:  # started under it: :meth:`stop` never sees one not started
             self._removals[thread] = tuple(moved)
-            thread.start()
+            try:
+                thread.start()
+            except BaseException:  # no thread to be had: the next start removes them
+                del self._removals[thread]
+                raise
 
     def _remove_later(self, *moved: Path) -> None:
         try:
