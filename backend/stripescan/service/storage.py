@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import shutil
 import threading
+import time
 from pathlib import Path
 
 from stripescan import atomic
@@ -36,7 +38,13 @@ from stripescan.store import (
     is_run_id,
     utc_now,
 )
-from stripescan.store.storage import FilesDeleted, delete_heavy_files, disk_bytes, files_deleted
+from stripescan.store.storage import (
+    FilesDeleted,
+    count_freed,
+    delete_heavy_files,
+    disk_bytes,
+    files_deleted,
+)
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +66,12 @@ class StorageKeeper:
         self._lock = threading.Lock()
         self._sizes: dict[str, tuple[int, int]] = {}
         """run id -> (its folder's mtime_ns, disk bytes) of runs that have ended."""
+        self._removals: dict[threading.Thread, tuple[Path, ...]] = {}
+        """Retention's removals still running (:meth:`remove` ``later``): what each removes."""
+        self.stop_s = settings.worker_stop_s
+        """What :meth:`stop` waits for them by default, s."""
+        self._notes = threading.Lock()
+        """Held to read and write a run's note of deleted files (last of all locks)."""
         self.retention = RetentionPublic(keep_runs=settings.keep_runs, keep_gb=settings.keep_gb)
         stored = self._read_retention()
         if stored is not None:
@@ -107,8 +121,8 @@ class StorageKeeper:
 
     def delete_files(self, row: RunRow) -> tuple[FilesDeleted, list[Path]]:
         """Take an ended run's clouds, meshes and kept frames out of its folder (into
-        the trash); its row and metrics stay. The note, and what the caller removes
-        (``store.trash.remove``) once it holds no lock.
+        the trash); its row and metrics stay. The note (without their bytes), and what
+        the caller measures and removes (:meth:`remove_files`) once it holds no lock.
 
         Raises:
             TransitionError: the run is queued or running (409).
@@ -118,7 +132,7 @@ class StorageKeeper:
             raise TransitionError(f"scan {row.id} is {row.status.value}: its files can be "
                                   "deleted once it has ended")
         done = delete_heavy_files(self.store.run_dir(row.id), now=utc_now(),
-                                  trash=self.store.trash)
+                                  trash=self.store.trash, lock=self._notes)
         self.forget(row.id)
         try:  # the other stations of a shared history: their pages show it
             self.store.announce_files_deleted(row)
@@ -127,18 +141,65 @@ class StorageKeeper:
                         "unreachable: %s", row.id, db_message(exc))
         return done
 
+    def remove_files(self, run_id: str, moved: list[Path]) -> None:
+        """After :meth:`delete_files`, holding no lock: add the moved files' bytes to the
+        run's note (a stat per file: thousands of frames), then remove them."""
+        try:
+            count_freed(self.store.run_dir(run_id), moved, lock=self._notes)
+        except OSError as exc:  # deleted all the same: only the note's count is missing
+            log.warning("scan %s: the bytes its deleted files held are not noted: %s",
+                        run_id, exc)
+        self.remove(moved)
+
     def remove(self, moved: list[Path], *, later: bool = False) -> None:
         """Remove what a deletion moved to the trash (:meth:`Store.discard`,
         :meth:`delete_files`); call it holding no lock. Now, or (``later``: retention in
-        the worker, so the next run waits for no disk) in a thread of its own; a crash
-        meanwhile leaves it to the store's next opening (``Trash.empty``)."""
+        the worker, so the next run waits for no disk) in a thread of its own, which
+        :meth:`stop` waits for; a crash meanwhile leaves it to the store's next opening
+        (``Trash.empty``)."""
         if not moved:
             return
         if not later:
             self.store.trash.remove(*moved)
             return
-        threading.Thread(target=self.store.trash.remove, args=moved, name="stripescan-trash",
-                         daemon=True).start()
+        thread = threading.Thread(target=self._remove_later, args=moved,
+                                  name="stripescan-trash", daemon=True)
+        with self._lock:  # started under it: :meth:`stop` never sees one not started
+            self._removals[thread] = tuple(moved)
+            try:
+                thread.start()
+            except BaseException:  # no thread to be had: the next start removes them
+                del self._removals[thread]
+                raise
+
+    def _remove_later(self, *moved: Path) -> None:
+        try:
+            self.store.trash.remove(*moved)
+        finally:
+            with self._lock:
+                self._removals.pop(threading.current_thread(), None)
+
+    def stop(self, timeout_s: float | None = None) -> list[Path]:
+        """Wait for retention's removals still running, ``timeout_s`` at most in all
+        (None: the settings' ``worker_stop_s``); what they have not removed by then
+        stays in the trash for the store's next opening (``Trash.empty``), logged, and
+        answered."""
+        timeout_s = self.stop_s if timeout_s is None else max(0.0, timeout_s)
+        with self._lock:
+            running = list(self._removals)
+        if not running:
+            return []
+        log.info("waiting up to %.1f s for %d removal(s) from the trash", timeout_s,
+                 len(running))
+        until = time.monotonic() + timeout_s
+        for thread in running:
+            thread.join(max(0.0, until - time.monotonic()))
+        with self._lock:
+            left = [p for paths in self._removals.values() for p in paths if os.path.lexists(p)]
+        if left:
+            log.warning("the trash's removal did not end within %.1f s: %s left for the "
+                        "next start", timeout_s, ", ".join(map(str, left)))
+        return left
 
     def deleted(self, run_id: str) -> FilesDeleted | None:
         """When and what of the run's files were deleted, if they were."""
@@ -214,3 +275,13 @@ def reprocess_sources(store: Store) -> dict[str, str]:
         if source.get("source_id"):
             sources[str(source["source_id"])] = run_id
     return sources
+
+
+def calibration_users(store: Store, cal_id: str) -> list[str]:
+    """The queued or running runs that use calibration ``cal_id``: their ids."""
+    users = []
+    for run_id in store.ids_in(ACTIVE):
+        row = store.get(run_id)
+        if row is not None and row.config.get("calibration") == cal_id:
+            users.append(run_id)
+    return users
