@@ -118,6 +118,11 @@ def test_retention_and_delete_keep_the_source_of_a_queued_reprocess(workstation:
     r = http.delete(f"/api/scans/{source['id']}")
     assert r.status_code == 409, r.text
     assert f"replayed by scan {replay.json()['id']}" in r.json()["detail"]
+    # deleting only its files would take the frames the reprocess replays: refused too
+    r = http.delete(f"/api/scans/{source['id']}/files")
+    assert r.status_code == 409, r.text
+    assert f"replayed by scan {replay.json()['id']}" in r.json()["detail"]
+    assert http.get(f"/api/scans/{source['id']}").json().get("files_deleted_at") is None
 
     http.post(f"/api/scans/{busy['id']}/abort")
     done = _ended(http, replay.json()["id"])

@@ -72,7 +72,7 @@ from stripescan.service.runsfeed import RunsFeed
 from stripescan.service.runview import RigChooser, RunViews
 from stripescan.service.scanhost import ScanHost
 from stripescan.service.stations import StationsWatch
-from stripescan.service.storage import StorageKeeper, calibration_users, reprocess_sources
+from stripescan.service.storage import StorageKeeper, calibration_users, refuse_replayed
 from stripescan.service.verdicts import MatchedRuns, verdict_runs, view_verdict
 from stripescan.settings import Settings
 from stripescan.store import (
@@ -460,9 +460,11 @@ class ScanManager:
             return self.public(self.queue.abort(run_id, self._row(run_id)))
 
     def delete_files(self, run_id: str) -> ScanPublic:
-        """Delete an ended run's heavy files (clouds, meshes, frames); keep its metrics."""
+        """Delete an ended run's heavy files (clouds, meshes, frames); keep its metrics
+        (409: a reprocess replays it)."""
         with self.queue.lock, writing():
             row = self._row(run_id)
+            refuse_replayed(self.store, run_id, "delete its files")
             _, moved = self.storage.delete_files(row)
             public = self.read(run_id)  # under the lock: no delete comes between
             self.feed.changed("files_deleted", public)
@@ -481,10 +483,7 @@ class ScanManager:
         removed outside every lock, now or (``later``) in a thread (StorageKeeper.remove)."""
         try:
             with self.queue.lock:
-                user = reprocess_sources(self.store).get(run_id)
-                if user is not None:
-                    raise TransitionError(f"scan {run_id} is replayed by scan {user}, queued or "
-                                          "running (a reprocess): delete it when that ends")
+                refuse_replayed(self.store, run_id, "delete it")
                 moved = self.queue.delete(run_id)
                 self.feed.deleted(run_id)
         except KeyError:

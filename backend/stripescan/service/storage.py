@@ -277,6 +277,15 @@ def reprocess_sources(store: Store) -> dict[str, str]:
     return sources
 
 
+def refuse_replayed(store: Store, run_id: str, what: str) -> None:
+    """Raise TransitionError (409) when a queued or running reprocess replays ``run_id``:
+    ``what`` (deleting the run, or its files) would take the frames it reads."""
+    user = reprocess_sources(store).get(run_id)
+    if user is not None:
+        raise TransitionError(f"scan {run_id} is replayed by scan {user}, queued or running "
+                              f"(a reprocess): {what} when that ends")
+
+
 def calibration_users(store: Store, cal_id: str) -> list[str]:
     """The queued or running runs that use calibration ``cal_id``: their ids."""
     users = []
