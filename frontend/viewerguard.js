@@ -1,8 +1,9 @@
 // The 3D view's watchdog: the page's own work (the stripe image, charts, live profile,
 // height map, the controls) must never wait on the 3D view. viser's client runs in a
-// same-origin iframe, so Chromium runs it on the page's main thread (docs/benchmarks.md:
-// neither another port nor Origin-Agent-Cluster gives it a thread of its own); where
-// WebGL renders in software it can take that thread for seconds at a time.
+// same-origin iframe, so Chromium runs it on the page's main thread; where WebGL renders
+// in software it can take that thread for seconds at a time. (Another origin with
+// Origin-Agent-Cluster gives it a process of its own, but the page's frames still wait
+// on the one GPU process that renders both: measured, docs/architecture.md.)
 //
 // The guard owns the iframe: it exists only while the 3D view is switched on
 // (viewerswitch.js). It watches always, live run or not, two signs that the page waits:
