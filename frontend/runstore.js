@@ -25,13 +25,11 @@ function rank(status) {
 export function merged(prev, next) {
   if (!prev) return next;
   if (rank(next.status) < rank(prev.status)) return prev;
-  if (next.status === "running" && prev.status === "running") {
-    return {
-      ...next,
-      progress: Math.max(next.progress ?? 0, prev.progress ?? 0),
-      frames: Math.max(next.frames ?? 0, prev.frames ?? 0),
-      points: Math.max(next.points ?? 0, prev.points ?? 0),
-    };
+  if (next.status === "running") {
+    const ran = prev.status === "running";
+    const furthest = (key) => Math.max(next[key] ?? 0, ran ? prev[key] ?? 0 : 0);
+    return { ...next, progress: furthest("progress"), frames: furthest("frames"),
+      points: furthest("points") };
   }
   return next;
 }
@@ -99,13 +97,7 @@ export class RunStore {
   progress(id, { progress, frames, points }) {
     const prev = this.runs.get(id);
     if (!prev || !ACTIVE.has(prev.status)) return;
-    const next = {
-      ...prev,
-      status: "running",
-      progress: Math.max(progress ?? 0, prev.progress ?? 0),
-      frames: Math.max(frames ?? 0, prev.frames ?? 0),
-      points: Math.max(points ?? 0, prev.points ?? 0),
-    };
+    const next = merged(prev, { ...prev, status: "running", progress, frames, points });
     if (next.progress === prev.progress && next.frames === prev.frames
         && next.points === prev.points && prev.status === "running") return;
     this.runs.set(id, next);
