@@ -59,7 +59,9 @@ def test_the_live_profile_is_the_frames_points_of_the_cloud_in_mm(client: TestCl
         assert len(p["z_mm"]) == len(p["valid"]) == len(p["columns"]) == n <= 320
         assert p["image_columns"] == 1280
         mine = xyz[frame_of == p["index"]]
-        if records[p["index"]]["valid"]:
+        # Points in the cloud where the frame's centres were used: in the band, or the
+        # last take of a profile kept out of it (``valid`` says the band only).
+        if records[p["index"]]["used"]:
             assert n and all(p["valid"])
             seen_valid = True
             # every profile point is one of the frame's cloud points (x, z to 0.1 um
@@ -71,7 +73,7 @@ def test_the_live_profile_is_the_frames_points_of_the_cloud_in_mm(client: TestCl
             assert min(p["x_mm"]) - mine[:, 0].min() < 0.5
             assert mine[:, 0].max() - max(p["x_mm"]) < 0.5
             assert n == min(320, len(mine))
-        else:  # no cloud points: what the centres would give, all flagged invalid
+        else:  # a retaken frame, no cloud points: what the centres would give, all invalid
             assert mine.shape[0] == 0 and not any(p["valid"])
     assert seen_valid
 

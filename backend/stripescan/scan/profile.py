@@ -1,10 +1,12 @@
 """The live profile of one frame, as a profiler shows it: Z against X in mm.
 
 :func:`frame_profile` gives the frame's points in the part frame (the frame of
-cloud.ply), decimated for the wire. A frame that gave points (``record.valid``)
-shows those points, valid; a frame that gave none (out of the band in an adaptive
-run) shows the centres it would have given, triangulated the same way, invalid, so
-the operator sees where the stripe was.
+cloud.ply), decimated for the wire. A frame that gave points (``record.used``: in the
+band, or out of it where its centres were kept all the same, as in a fixed or intensity
+run or a profile's last take) shows those points, valid; a frame that gave none (an
+adaptive run's frame out of the band, retaken or dropped) shows the centres it would
+have given, triangulated the same way, invalid, so the operator sees where the stripe
+was.
 """
 
 from __future__ import annotations
@@ -59,7 +61,7 @@ def frame_profile(event: FrameEvent, *, calibration: Calibration | None = None,
     """
     cols = np.asarray(event.center_cols, dtype=np.int64)
     points = np.asarray(event.new_points, dtype=np.float64).reshape(-1, 3)
-    valid = bool(event.record.valid and points.shape[0] == cols.size and cols.size)
+    valid = bool(event.record.used and points.shape[0] == cols.size and cols.size)
     if not valid:
         cols, points = _would_give(event, calibration, model)
     if cols.size > max_points:
