@@ -16,6 +16,7 @@ import time
 import urllib.error
 import urllib.request
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
@@ -173,36 +174,42 @@ def artifacts() -> Path:
     return ARTIFACTS
 
 
-@pytest.fixture(scope="module")
-def workstation(tmp_path_factory: pytest.TempPathFactory, artifacts: Path) -> Iterator[Workstation]:
+@contextmanager
+def serving(data_dir: Path, log_path: Path, *, fast: bool = True) -> Iterator[Workstation]:
+    """``stripescan serve`` on two free ports with ``data_dir``, up; stopped after.
+    ``fast``: scans as fast as they go (``--fast``); else at the camera's frame rate."""
     port, viser_port = free_port(), free_port()
     while viser_port == port:
         viser_port = free_port()
-    data_dir = tmp_path_factory.mktemp("stripescan-data")
-    log_path = artifacts / "server.log"
-    log = log_path.open("wb")
     env = {k: v for k, v in os.environ.items() if not k.startswith("STRIPESCAN_")}
-    process = subprocess.Popen(
-        [sys.executable, "-m", "stripescan", "serve", "--port", str(port),
-         "--viser-port", str(viser_port), "--data-dir", str(data_dir), "--fast",
-         "--log-level", "warning"],
-        cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env=env,
-    )
-    ws = Workstation(f"http://127.0.0.1:{port}", port, viser_port, data_dir, process, log_path)
-    try:
-        health = wait_until(lambda: up(ws), timeout_s=START_TIMEOUT_S,
-                            what=lambda: f"stripescan serve up\n{ws.log_tail()}")
-        assert health["viser_port"] == viser_port
+    with log_path.open("wb") as log:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "stripescan", "serve", "--port", str(port),
+             "--viser-port", str(viser_port), "--data-dir", str(data_dir),
+             *(["--fast"] if fast else []), "--log-level", "warning"],
+            cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env=env,
+        )
+        ws = Workstation(f"http://127.0.0.1:{port}", port, viser_port, data_dir, process,
+                         log_path)
+        try:
+            health = wait_until(lambda: up(ws), timeout_s=START_TIMEOUT_S,
+                                what=lambda: f"stripescan serve up\n{ws.log_tail()}")
+            assert health["viser_port"] == viser_port
+            yield ws
+        finally:
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+                try:
+                    process.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def workstation(tmp_path_factory: pytest.TempPathFactory, artifacts: Path) -> Iterator[Workstation]:
+    with serving(tmp_path_factory.mktemp("stripescan-data"), artifacts / "server.log") as ws:
         yield ws
-    finally:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-            try:
-                process.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait(timeout=10)
-        log.close()
 
 
 @dataclass

@@ -7,26 +7,12 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
-import signal
-import subprocess
-import sys
 import urllib.request
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import pytest
-from tests.browser.conftest import (
-    ROOT,
-    START_TIMEOUT_S,
-    Browser,
-    Workstation,
-    free_port,
-    up,
-    wait_until,
-)
+from tests.browser.conftest import Browser, Workstation, serving
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
 
@@ -42,30 +28,6 @@ JOB: dict[str, Any] = {
          "nominal": {"depth_mm": 2.0}, "tolerance": {"depth_mm": [-0.05, 0.05]}},
     ],
 }
-
-
-@contextmanager
-def fresh_workstation(data_dir: Path, log_path: Path) -> Iterator[Workstation]:
-    """A second workstation with its own empty data folder."""
-    port, viser_port = free_port(), free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("STRIPESCAN_")}
-    with log_path.open("wb") as log:
-        process = subprocess.Popen(
-            [sys.executable, "-m", "stripescan", "serve", "--port", str(port), "--viser-port",
-             str(viser_port), "--data-dir", str(data_dir), "--fast", "--log-level", "warning"],
-            cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env=env)
-        ws = Workstation(f"http://127.0.0.1:{port}", port, viser_port, data_dir, process, log_path)
-        try:
-            wait_until(lambda: up(ws), timeout_s=START_TIMEOUT_S,
-                       what=lambda: f"a second stripescan serve up\n{ws.log_tail()}")
-            yield ws
-        finally:
-            process.send_signal(signal.SIGINT)
-            try:
-                process.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait(timeout=10)
 
 
 def run_in_page(page: Any) -> str:
@@ -150,7 +112,7 @@ def test_a_job_made_in_the_page_travels_by_file(browser: Browser, workstation: W
     draw_a_tool(page)
     page.screenshot(path=str(artifacts / "inspect.png"))
 
-    with fresh_workstation(tmp_path / "fresh", artifacts / "server-fresh.log") as fresh:
+    with serving(tmp_path / "fresh", artifacts / "server-fresh.log") as fresh:
         assert fresh.get("/api/jobs") == {"data": [], "count": 0}
         page.goto(fresh.base_url)
         page.click("#tab-inspect")

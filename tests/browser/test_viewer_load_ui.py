@@ -17,12 +17,13 @@ first animation frame after the tab's view was shown. The figures are printed (p
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from tests.browser.conftest import Browser, Workstation
+from tests.browser.conftest import Browser, Workstation, serving
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(600)]
 
@@ -45,6 +46,16 @@ CLICK_PROBE = """() => {
     });
   }
 }"""
+
+
+@pytest.fixture(scope="module")
+def workstation(tmp_path_factory: pytest.TempPathFactory, artifacts: Path) -> Iterator[Workstation]:
+    """This module's workstation scans at the camera's frame rate, not ``--fast``: the
+    600-frame scan lasts as long as on the rig (11 s at 54 fps) whatever the box's load,
+    so the clicks are taken during it (on a loaded box a ``--fast`` scan ended after 12)."""
+    with serving(tmp_path_factory.mktemp("viewer-load"), artifacts / "server-viewer-load.log",
+                 fast=False) as ws:
+        yield ws
 
 
 def _click_tabs(page: Any, n: int, *, while_: Any = lambda: True) -> list[float]:
