@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from tests.browser.conftest import (
     Browser,
     Workstation,
@@ -126,10 +125,13 @@ def test_abort_of_a_long_scan_with_the_3d_view_open(
     # the page kept up (the guard watches long tasks and its timer's lag, and a light box
     # may never stall it), the view is paused as the guard would (its own pause()), so the
     # rest (abort, the scene resent afterwards) is held either way.
-    try:
-        page.wait_for_function("() => !document.getElementById('viewer-paused').hidden",
-                               timeout=15_000, polling=100)
-    except PlaywrightTimeout:
+    # The wait is bounded by the scan's progress, not by time: on an idle box the scan
+    # had ended within a 15 s wait, before the abort.
+    page.wait_for_function(
+        "() => !document.getElementById('viewer-paused').hidden"
+        " || (window.stripescan.live.lastFrame?.index ?? 0) >= 400",
+        timeout=120_000, polling=100)
+    if page.locator("#viewer-paused").is_hidden():
         page.evaluate("window.stripescan.viewerGuard.pause()")
     note = page.locator("#viewer-paused-text")
     first = int(page.locator("#viewer-paused").get_attribute("data-behind") or "0")
@@ -187,13 +189,16 @@ def test_the_surface_phase_is_shown(workstation: Workstation, browser: Browser) 
             .observe(b, { childList: true, characterData: true, subtree: true }); }""")
     start_from_page(page)
     scan_id = page.evaluate("window.stripescan.live.scanId")
+    # The badge and the time line, read together while the phase lasts (read one after the
+    # other, an idle box had ended the run in between: "took 3 s").
     seen = page.wait_for_function(
         """() => {
             const b = document.getElementById('run-status');
-            return b.dataset.phase === 'building_surface' ? b.textContent.trim() : null;
+            const left = document.getElementById('time-left').textContent.trim();
+            return b.dataset.phase === 'building_surface' && left === 'building surface…'
+                ? b.textContent.trim() : null;
         }""", timeout=60_000, polling=20).json_value()
     assert re.fullmatch(r"building surface \d+ %", seen), seen
-    assert page.locator("#time-left").inner_text() == "building surface…"
     scan, _ = _wait_api(workstation, f"/api/scans/{scan_id}", lambda s: s["status"] != "running", 60)
     assert scan["status"] == "finished" and scan["metrics"]["surface"] == "built"
     page.wait_for_function(
