@@ -202,3 +202,32 @@ def test_a_scan_post_and_a_delete_of_its_part_never_both_succeed(workstation: An
     print("outcomes (POST, DELETE): count", outcomes)
     assert (202, 204) not in outcomes and not any(p >= 500 or d >= 500 for p, d in outcomes)
     assert set(outcomes) <= {(202, 409), (404, 204)}, outcomes
+
+
+def test_an_abort_while_the_worker_takes_the_queued_run_stops_that_run(
+        workstation: Any) -> None:
+    """The worker marks a queued run running, then (after the queue's lock) tells the
+    live view; an abort that came between the two read the live view's row, still
+    queued, and marked the run aborted in the history while the worker scanned it: its
+    end ("finished") was then refused, the worker logged an unexpected failure and the run
+    read "running" for ever (seen in a clean-clone CI, test above). The abort is made
+    here in that moment, by a hook on the live view's start."""
+    http, app = workstation
+    manager = app.state.manager
+    publisher = manager.queue.publisher
+    real = publisher.run_started
+    answers: list[Any] = []
+
+    def run_started(row: Any, state: Any) -> Any:
+        if not answers:  # the first run only: an abort in the moment it is taken
+            answers.append(manager.abort(row.id))
+        return real(row, state)
+
+    publisher.run_started = run_started  # an instance attribute: the queue's publisher
+    scan = http.post("/api/scans", json=LONG).json()
+    ended = _ended(http, scan["id"], timeout_s=60)
+    assert answers and answers[0].status == "running", answers
+    assert ended["status"] == "aborted" and ended["abort_requested_at"] is not None, ended
+    assert ended["frames"] < 300, ended  # it stopped after a frame, not at the scan's end
+    # The worker goes on: the next run scans and ends as it should.
+    assert _ended(http, http.post("/api/scans", json=SHORT).json()["id"])["status"] == "finished"

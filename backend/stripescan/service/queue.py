@@ -248,19 +248,24 @@ class RunQueue:
         """
         with self.lock:
             self.store.check_own(row)  # another station's run: 409 naming it
+            active = self._active if self._active is not None and self._active.id == run_id \
+                else None
+            if active is not None and row.status is RunState.QUEUED:
+                # Taken by the worker, its live view not told yet (the caller's row is the
+                # live view's): the store says running, and the run must be stopped.
+                row = self.store.get(run_id) or row
             if row.status is RunState.QUEUED:
                 with writing():
                     row = self.store.transition(run_id, RunState.ABORTED, ended_at=utc_now())
                 self.publisher.publish_end(run_id, self._end_message(row))
-            elif (row.status is RunState.RUNNING and self._active is not None
-                  and self._active.id == run_id):
+            elif row.status is RunState.RUNNING and active is not None:
                 live = self.publisher.live(run_id)
                 if live is not None and live.phase == "building_surface":
                     raise AbortTooLate(f"scan {run_id}: {TOO_LATE}")
-                if not self._active.abort.is_set():
+                if not active.abort.is_set():
                     self._abort_times[run_id] = utc_now()
-                    self._active.abort.set()
-                    self._stop_stage(self._active)
+                    active.abort.set()
+                    self._stop_stage(active)
                     self.publisher.publish_state(run_id, self._state_message(row))
             else:
                 raise TransitionError(f"scan {run_id} is {row.status.value}: only queued or "
