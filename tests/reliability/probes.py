@@ -4,6 +4,8 @@ memory probe of a process, and small uploads."""
 from __future__ import annotations
 
 import io
+import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -71,6 +73,51 @@ class HealthProbe:
         return (f"{len(lat)} health checks: median {np.median(lat):.0f} ms, p95 "
                 f"{np.percentile(lat, 95):.0f} ms, worst {lat.max():.0f} ms; statuses "
                 f"{sorted(set(map(str, self.statuses)))}")
+
+
+CHILD_PROBE = """
+import sys, time, httpx
+url, every_s = sys.argv[1], float(sys.argv[2])
+with httpx.Client(base_url=url, timeout=5) as http:
+    while True:
+        t0 = time.perf_counter()
+        try:
+            status = str(http.get("/api/health").status_code)
+        except httpx.HTTPError as exc:
+            status = type(exc).__name__
+        print(f"{time.perf_counter() - t0:.6f} {status}", flush=True)
+        time.sleep(every_s)
+"""
+
+
+@dataclass
+class ProcessHealthProbe(HealthProbe):
+    """A :class:`HealthProbe` that polls from a process of its own: where the test's own
+    process is busy beside it (40 client threads reading large answers under one GIL), a
+    probe thread there waits for that process, not for the server, and its latencies are
+    the test's. Its lines are read into ``latencies_s`` as they come."""
+
+    _child: subprocess.Popen[str] | None = None
+
+    def _run(self) -> None:
+        assert self._child is not None and self._child.stdout is not None
+        for line in self._child.stdout:
+            latency, _, status = line.strip().partition(" ")
+            self.latencies_s.append(float(latency))
+            self.statuses.append(int(status) if status.isdigit() else status)
+
+    def __enter__(self) -> ProcessHealthProbe:
+        self._child = subprocess.Popen(
+            [sys.executable, "-c", CHILD_PROBE, self.base_url, str(self.every_s)],
+            stdout=subprocess.PIPE, text=True)
+        super().__enter__()
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        assert self._child is not None
+        self._child.terminate()
+        self._child.wait(30)
+        super().__exit__()
 
 
 def rss_bytes(pid: int, field: str = "VmRSS") -> int:

@@ -16,7 +16,13 @@ from typing import Any
 import httpx
 import numpy as np
 from tests.api.conftest import wait_for
-from tests.reliability.probes import HealthProbe, MemoryProbe, box_stl, rss_bytes
+from tests.reliability.probes import (
+    HealthProbe,
+    MemoryProbe,
+    ProcessHealthProbe,
+    box_stl,
+    rss_bytes,
+)
 
 from stripescan.geometry.ply import write_ply_points
 from stripescan.parts import load_part
@@ -122,7 +128,10 @@ def test_forty_height_map_gets_of_a_large_run_at_once_are_bounded(
         answers.append(http.get(f"/api/scans/{run_id}/heightmap"))
 
     threads = [threading.Thread(target=get, args=(c,)) for c in clients]
-    with MemoryProbe(server.pid) as memory, HealthProbe(server.base_url) as probe:
+    # The probe polls from a process of its own: this one is busy with the 40 clients
+    # (two clean-clone runs of the suite saw p95 316 ms over 7 checks from a thread
+    # here, 33-55 ms alone; the clients' answers are read under this process's GIL).
+    with MemoryProbe(server.pid) as memory, ProcessHealthProbe(server.base_url) as probe:
         wait_for(lambda: probe.latencies_s, 10, "a first health check")
         t0 = time.perf_counter()
         for t in threads:
