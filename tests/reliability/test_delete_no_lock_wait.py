@@ -24,7 +24,9 @@ import shutil
 import subprocess
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -90,6 +92,34 @@ def _delete(url: str, path: str, answer: dict[str, Any]) -> None:
         answer["response"] = http.delete(path)
 
 
+@dataclass
+class Deleting:
+    """A DELETE under way in a thread of its own; its answer once it came."""
+
+    thread: threading.Thread
+    answer: dict[str, Any]
+
+    @property
+    def response(self) -> httpx.Response:
+        response: httpx.Response = self.answer["response"]
+        return response
+
+
+@contextmanager
+def deleting(url: str, path: str, stall: StalledRemoval) -> Iterator[Deleting]:
+    """DELETE ``path`` from a thread while the block runs; then let the stalled work go
+    and wait for the DELETE's answer."""
+    answer: dict[str, Any] = {}
+    thread = threading.Thread(target=_delete, args=(url, path, answer), daemon=True)
+    thread.start()
+    try:
+        yield Deleting(thread, answer)
+    finally:
+        stall.release.set()
+        thread.join(60)
+    assert not thread.is_alive(), "the DELETE never answered"
+
+
 @pytest.mark.parametrize("what", ["run", "files"])
 def test_requests_and_the_worker_go_on_while_a_deleted_folder_is_removed(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, what: str) -> None:
@@ -105,10 +135,7 @@ def test_requests_and_the_worker_go_on_while_a_deleted_folder_is_removed(
         stall = StalledRemoval(old["id"])
         monkeypatch.setattr(shutil, "rmtree", stall)
         path = f"/api/scans/{old['id']}" + ("/files" if what == "files" else "")
-        answer: dict[str, Any] = {}
-        deleter = threading.Thread(target=_delete, args=(url, path, answer), daemon=True)
-        deleter.start()
-        try:
+        with deleting(url, path, stall) as deleter:
             assert stall.entered.wait(60), "the folder's removal never started"
             with httpx.Client(base_url=url, timeout=ANSWER_S) as quick:
                 listed = _quick(quick.get, "the listing", "/api/scans")
@@ -131,12 +158,8 @@ def test_requests_and_the_worker_go_on_while_a_deleted_folder_is_removed(
             assert usage["runs"] == len(runs) == (3 if what == "files" else 2)
             assert usage["runs_bytes"] == sum(du(p) for p in runs)
             assert usage["data_bytes"] == du(data)
-            assert not stall.removed.is_set() and deleter.is_alive(), "not measured"
-        finally:
-            stall.release.set()
-            deleter.join(60)
-        assert not deleter.is_alive(), "the DELETE never answered"
-        assert answer["response"].status_code == (204 if what == "run" else 200)
+            assert not stall.removed.is_set() and deleter.thread.is_alive(), "not measured"
+        assert deleter.response.status_code == (204 if what == "run" else 200)
         assert stall.removed.is_set()
         assert list((data / ".trash").iterdir()) == []
         ids = [s["id"] for s in http.get("/api/scans").json()["data"]]
@@ -273,11 +296,7 @@ def test_requests_go_on_while_a_deleted_calibrations_folder_is_removed(
         assert (cals / cal_id).is_dir()
         stall = StalledRemoval(os.fspath(cals / ".incoming-"))
         monkeypatch.setattr(shutil, "rmtree", stall)
-        answer: dict[str, Any] = {}
-        deleter = threading.Thread(target=_delete, daemon=True,
-                                   args=(url, f"/api/calibrations/{cal_id}", answer))
-        deleter.start()
-        try:
+        with deleting(url, f"/api/calibrations/{cal_id}", stall) as deleter:
             assert stall.entered.wait(60), "the calibration's removal never started"
             with httpx.Client(base_url=url, timeout=ANSWER_S) as quick:
                 _quick(quick.get, "the listing", "/api/scans").raise_for_status()
@@ -287,12 +306,8 @@ def test_requests_go_on_while_a_deleted_calibrations_folder_is_removed(
             assert listed.status_code == 200, listed.text
             assert cal_id not in [c["id"] for c in listed.json()["data"]]
             wait_for(lambda: _status(http, new.json()["id"]) == "finished", 60, "the new run")
-            assert not stall.removed.is_set() and deleter.is_alive(), "not measured"
-        finally:
-            stall.release.set()
-            deleter.join(60)
-        assert not deleter.is_alive(), "the DELETE never answered"
-        assert answer["response"].status_code == 204, answer["response"].text
+            assert not stall.removed.is_set() and deleter.thread.is_alive(), "not measured"
+        assert deleter.response.status_code == 204, deleter.response.text
         assert stall.removed.is_set()
         assert sorted(p.name for p in cals.iterdir()) == ["active.json"]
 
@@ -319,11 +334,7 @@ def test_requests_go_on_while_deleted_files_are_measured(
             return int(stall(path) if "frames" in path.name else real(path))
 
         monkeypatch.setattr(run_storage, "disk_bytes", measuring)
-        answer: dict[str, Any] = {}
-        deleter = threading.Thread(target=_delete, daemon=True,
-                                   args=(url, f"/api/scans/{old['id']}/files", answer))
-        deleter.start()
-        try:
+        with deleting(url, f"/api/scans/{old['id']}/files", stall) as deleter:
             assert stall.entered.wait(60), "the frames were never measured"
             with httpx.Client(base_url=url, timeout=ANSWER_S) as quick:
                 _quick(quick.get, "the listing", "/api/scans").raise_for_status()
@@ -331,13 +342,9 @@ def test_requests_go_on_while_deleted_files_are_measured(
                 new = _quick(quick.post, "a scan POST", "/api/scans", json=SHORT)
             assert abort.status_code == 202, abort.text
             assert new.status_code == 202, new.text
-            assert not stall.removed.is_set() and deleter.is_alive(), "not measured"
-        finally:
-            stall.release.set()
-            deleter.join(60)
-        assert not deleter.is_alive(), "the DELETE never answered"
-        assert answer["response"].status_code == 200, answer["response"].text
-        assert answer["response"].json()["files_deleted_at"] is not None
+            assert not stall.removed.is_set() and deleter.thread.is_alive(), "not measured"
+        assert deleter.response.status_code == 200, deleter.response.text
+        assert deleter.response.json()["files_deleted_at"] is not None
         note = run_storage.files_deleted(folder)
         assert note is not None and note.bytes_freed == heavy
         assert list((data / ".trash").iterdir()) == []
